@@ -1,0 +1,60 @@
+"""gpdmp: robot reaching by Gaussian process regression of dynamic movement primitives.
+
+The public API is re-exported here. Heavy parts (the MuJoCo simulator, the
+scikit-learn estimator) are imported lazily, on first use.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from gpdmp.errors import (
+    DatabaseError,
+    DMPError,
+    GpdmpError,
+    GPError,
+    OutsideWorkspaceError,
+    ReachError,
+    RobotError,
+    SimulationError,
+    SkillError,
+    UncertainQueryError,
+    VisionError,
+)
+
+__version__ = "0.1.0"
+
+# name -> module that defines it; resolved on first attribute access so that
+# `import gpdmp` stays fast and optional dependencies stay optional.
+_LAZY: dict[str, str] = {}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'gpdmp' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
+
+__all__ = [
+    "DMPError",
+    "DatabaseError",
+    "GPError",
+    "GpdmpError",
+    "OutsideWorkspaceError",
+    "ReachError",
+    "RobotError",
+    "SimulationError",
+    "SkillError",
+    "UncertainQueryError",
+    "VisionError",
+    "__version__",
+    *_LAZY,
+]

@@ -1,0 +1,3 @@
+from gpdmp.cli import main
+
+main()

@@ -1,0 +1,66 @@
+"""The error types of gpdmp.
+
+Every error raised for bad input is a subclass of :class:`GpdmpError`, itself a
+:class:`ValueError`, so callers can catch ``ValueError`` or ours.
+"""
+
+from __future__ import annotations
+
+
+class GpdmpError(ValueError):
+    """Base class of every gpdmp error about bad input or an impossible request."""
+
+
+class DMPError(GpdmpError):
+    """Bad input to the movement-primitive engine (:mod:`gpdmp.dmp`)."""
+
+
+class GPError(GpdmpError):
+    """Bad input to the Gaussian-process engine (:mod:`gpdmp.gp`)."""
+
+
+class DatabaseError(GpdmpError):
+    """A database or data file that cannot be read or written as asked."""
+
+
+class RobotError(GpdmpError):
+    """Bad joint values, unreachable positions or a robot that cannot do what is asked."""
+
+
+class SkillError(GpdmpError):
+    """A skill that cannot be built, loaded or queried as asked."""
+
+
+class OutsideWorkspaceError(SkillError):
+    """A query outside the learned workspace (pass ``extrapolate=True`` to allow it)."""
+
+
+class UncertainQueryError(SkillError):
+    """A query whose predictive deviation is above the allowed threshold."""
+
+
+class VisionError(GpdmpError):
+    """Bad images, failed calibration or an object that cannot be located."""
+
+
+class SimulationError(GpdmpError):
+    """The MuJoCo simulation cannot be built or run as asked."""
+
+
+class ReachError(GpdmpError):
+    """The reaching controller cannot start or was given bad settings."""
+
+
+__all__ = [
+    "DMPError",
+    "DatabaseError",
+    "GPError",
+    "GpdmpError",
+    "OutsideWorkspaceError",
+    "ReachError",
+    "RobotError",
+    "SimulationError",
+    "SkillError",
+    "UncertainQueryError",
+    "VisionError",
+]
