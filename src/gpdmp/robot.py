@@ -1,0 +1,524 @@
+"""The HOAP-3 humanoid's kinematics and the :class:`Robot` interface.
+
+The right arm (shoulder pitch, roll, yaw and elbow) and the pan-tilt head are
+built from the modified (Craig) Denavit-Hartenberg table of the HOAP-3 manual
+(Fujitsu 2006, Table 6.1-2), joint ranges from its Table 6.4-1. The base frame
+is the waist joint: x forward, y left, z up. Units: metres and radians.
+
+Everything here is batched: joint arrays of shape ``(..., 4)`` give results of
+shape ``(..., 3)`` (positions), ``(..., 4, 4)`` (frames) or ``(..., 3, 4)``
+(Jacobians).
+
+The :class:`Robot` protocol is what the reaching controller talks to; the
+:class:`KinematicRobot` implements it without physics (commands are reached
+exactly at the next tick). The MuJoCo implementation lives in :mod:`gpdmp.sim`;
+real users implement the protocol for their own robot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from gpdmp.errors import RobotError
+
+ARM_JOINT_NAMES: tuple[str, ...] = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow")
+HEAD_JOINT_NAMES: tuple[str, ...] = ("head_pan", "head_tilt")
+
+_DEG = np.pi / 180.0
+
+
+@dataclass(frozen=True)
+class DHRow:
+    """One row of a modified (Craig) DH table: ``T = RotX(alpha) TransX(a) RotZ(theta) TransZ(d)``.
+
+    Attributes
+    ----------
+    a_m, alpha_rad, d_m, theta_offset_rad
+        The row's constants; ``theta = q + theta_offset_rad`` for a joint row,
+        ``theta = theta_offset_rad`` for a fixed one.
+    joint
+        Name of the joint that drives the row, or ``None`` for a fixed frame.
+    sign
+        +1 or -1: ``theta = sign * q + theta_offset_rad`` (the head tilt uses -1
+        so that a negative tilt looks down, as in the public HOAP-3 URDF).
+    """
+
+    a_m: float
+    alpha_rad: float
+    d_m: float
+    theta_offset_rad: float = 0.0
+    joint: str | None = None
+    sign: float = 1.0
+
+
+@dataclass(frozen=True)
+class HOAP3Dimensions:
+    """Link lengths of the HOAP-3 (manual Table 6.1-2) and the eye placement (URDF), metres."""
+
+    body_link1_m: float = 0.125  # waist joint up to shoulder height
+    body_link2_m: float = 0.035  # chest lies this far behind the waist joint
+    arm_link1_m: float = 0.111  # chest centre to shoulder, sideways
+    arm_link2_m: float = 0.111  # upper arm
+    arm_link3_m: float = 0.171  # forearm, elbow to hand end
+    head_link1_m: float = 0.103  # chest up to the head pan axis
+    head_link2_m: float = 0.015  # forward offset of the tilt axis
+    eye_forward_m: float = 0.05  # eyes in front of the tilt axis
+    eye_down_m: float = 0.004  # eyes below the tilt axis
+    eye_half_baseline_m: float = 0.03  # each eye this far to the side (6 cm baseline)
+
+
+def _deg(lo: float, hi: float) -> tuple[float, float]:
+    return (lo * _DEG, hi * _DEG)
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Joint ranges in radians (manual Table 6.4-1, right side)."""
+
+    arm_rad: tuple[tuple[float, float], ...] = (
+        _deg(-91, 151),  # shoulder pitch
+        _deg(-96, 1),  # shoulder roll
+        _deg(-91, 91),  # shoulder yaw
+        _deg(-115, 1),  # elbow
+    )
+    head_rad: tuple[tuple[float, float], ...] = (
+        _deg(-60, 60),  # pan, positive looks left
+        _deg(-45, 15),  # tilt, negative looks down
+    )
+
+
+def dh_transform(a: np.ndarray, alpha: np.ndarray, d: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Batched modified-DH transform ``RotX(alpha) TransX(a) RotZ(theta) TransZ(d)``.
+
+    All arguments broadcast together; the result has shape ``(..., 4, 4)``.
+    """
+    a, alpha, d, theta = np.broadcast_arrays(
+        *(np.asarray(v, dtype=float) for v in (a, alpha, d, theta))
+    )
+    ca, sa = np.cos(alpha), np.sin(alpha)
+    ct, st = np.cos(theta), np.sin(theta)
+    out = np.zeros((*a.shape, 4, 4))
+    out[..., 0, 0] = ct
+    out[..., 0, 1] = -st
+    out[..., 0, 3] = a
+    out[..., 1, 0] = ca * st
+    out[..., 1, 1] = ca * ct
+    out[..., 1, 2] = -sa
+    out[..., 1, 3] = -sa * d
+    out[..., 2, 0] = sa * st
+    out[..., 2, 1] = sa * ct
+    out[..., 2, 2] = ca
+    out[..., 2, 3] = ca * d
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def _chain(rows: tuple[DHRow, ...], q: np.ndarray, joint_order: tuple[str, ...]) -> np.ndarray:
+    """Frames after each row of ``rows`` for joint values ``q`` (..., n_joints): (..., len(rows), 4, 4)."""
+    lead = q.shape[:-1]
+    frames = np.empty((*lead, len(rows), 4, 4))
+    current = np.broadcast_to(np.eye(4), (*lead, 4, 4))
+    for k, row in enumerate(rows):
+        theta = np.full(lead, row.theta_offset_rad)
+        if row.joint is not None:
+            theta = theta + row.sign * q[..., joint_order.index(row.joint)]
+        current = current @ dh_transform(row.a_m, row.alpha_rad, row.d_m, theta)
+        frames[..., k, :, :] = current
+    return frames
+
+
+def _as_joints(q: object, n: int, what: str) -> np.ndarray:
+    arr = np.asarray(q, dtype=float)
+    if arr.ndim == 0 or arr.shape[-1] != n:
+        raise RobotError(f"{what} must have shape (..., {n}), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise RobotError(f"{what} contains NaN or inf")
+    return arr
+
+
+@dataclass(frozen=True)
+class HOAP3:
+    """Kinematic model of the HOAP-3's right arm and pan-tilt head.
+
+    Parameters
+    ----------
+    dimensions
+        Link lengths and eye placement in metres (defaults: the manual's).
+    limits
+        Joint ranges in radians (defaults: the manual's).
+    natural_posture_rad
+        The posture that inverse kinematics prefers for the arm's redundant
+        degree of freedom (shoulder pitch, roll, yaw, elbow in radians).
+    initial_posture_rad
+        The common start of every reach: the arm hanging beside the body with
+        the elbow slightly bent.
+
+    Examples
+    --------
+    >>> robot = HOAP3()
+    >>> robot.forward_kinematics([0.0, 0.0, 0.0, 0.0]).round(3)
+    array([ 0.247, -0.111,  0.125])
+    """
+
+    dimensions: HOAP3Dimensions = field(default_factory=HOAP3Dimensions)
+    limits: JointLimits = field(default_factory=JointLimits)
+    natural_posture_rad: tuple[float, ...] = (0.35, -0.35, 0.0, -1.2)
+    initial_posture_rad: tuple[float, ...] = (1.3, -0.15, 0.0, -0.5)
+
+    # ------------------------------------------------------------------ tables
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Names of the four arm joints, in the order of every joint array."""
+        return ARM_JOINT_NAMES
+
+    @property
+    def head_joint_names(self) -> tuple[str, ...]:
+        """Names of the two head joints (pan, tilt)."""
+        return HEAD_JOINT_NAMES
+
+    @property
+    def joint_limits(self) -> np.ndarray:
+        """Arm joint ranges, shape (4, 2): (min, max) in radians."""
+        return np.array(self.limits.arm_rad)
+
+    @property
+    def head_limits(self) -> np.ndarray:
+        """Head joint ranges, shape (2, 2): (min, max) in radians for pan and tilt."""
+        return np.array(self.limits.head_rad)
+
+    @property
+    def chest_row(self) -> DHRow:
+        """The fixed chest frame, from the waist."""
+        d = self.dimensions
+        return DHRow(-d.body_link2_m, 0.0, d.body_link1_m)
+
+    @property
+    def arm_dh(self) -> tuple[DHRow, ...]:
+        """DH rows of the right arm from the base: chest, shoulder mount, pitch, roll, yaw, elbow."""
+        d = self.dimensions
+        half = np.pi / 2
+        return (
+            self.chest_row,
+            DHRow(0.0, -half, -d.arm_link1_m),
+            DHRow(0.0, 0.0, 0.0, 0.0, "shoulder_pitch"),
+            DHRow(0.0, half, 0.0, half, "shoulder_roll"),
+            DHRow(0.0, half, d.arm_link2_m, half, "shoulder_yaw"),
+            DHRow(0.0, half, 0.0, 0.0, "elbow"),
+        )
+
+    @property
+    def hand_offset_m(self) -> np.ndarray:
+        """The hand end in the elbow's frame: ARM_LINK3 along +y."""
+        return np.array([0.0, self.dimensions.arm_link3_m, 0.0])
+
+    @property
+    def head_dh(self) -> tuple[DHRow, ...]:
+        """DH rows of the head from the base: chest, pan, tilt (negative tilt looks down)."""
+        d = self.dimensions
+        return (
+            self.chest_row,
+            DHRow(0.0, 0.0, d.head_link1_m, 0.0, "head_pan"),
+            DHRow(d.head_link2_m, -np.pi / 2, 0.0, 0.0, "head_tilt", sign=-1.0),
+        )
+
+    # ------------------------------------------------------------------ arm
+    def check_joints(self, q: object) -> np.ndarray:
+        """Validate arm joint values (radians, shape (..., 4)) and return them as an array."""
+        return _as_joints(q, 4, "arm joint angles q")
+
+    def link_frames(self, q: object) -> np.ndarray:
+        """Frames after each arm DH row (see :attr:`arm_dh`), shape (..., 6, 4, 4)."""
+        q = self.check_joints(q)
+        return _chain(self.arm_dh, q, ARM_JOINT_NAMES)
+
+    def hand_frame(self, q: object) -> np.ndarray:
+        """Pose of the hand end in the base frame, shape (..., 4, 4) (orientation of the forearm frame)."""
+        frames = self.link_frames(q)
+        hand = frames[..., -1, :, :].copy()
+        hand[..., :3, 3] += hand[..., :3, :3] @ self.hand_offset_m
+        return hand
+
+    def forward_kinematics(self, q: object) -> np.ndarray:
+        """Hand position in the base frame, metres, shape (..., 3), for arm angles ``q`` (..., 4) in radians."""
+        return self.hand_frame(q)[..., :3, 3]
+
+    def jacobian(self, q: object) -> np.ndarray:
+        """Positional Jacobian d(hand)/dq, shape (..., 3, 4), metres per radian."""
+        frames = self.link_frames(q)
+        hand = frames[..., -1, :3, 3] + frames[..., -1, :3, :3] @ self.hand_offset_m
+        cols = []
+        for k in range(2, 6):  # the four joint rows rotate about their own z axes
+            axis = frames[..., k, :3, 2]
+            origin = frames[..., k, :3, 3]
+            cols.append(np.cross(axis, hand - origin))
+        return np.stack(cols, axis=-1)
+
+    def within_limits(self, q: object, tol_rad: float = 1e-9) -> np.ndarray:
+        """Whether each posture ``q`` (..., 4) is inside the arm's ranges."""
+        q = self.check_joints(q)
+        lim = self.joint_limits
+        return np.all((q >= lim[:, 0] - tol_rad) & (q <= lim[:, 1] + tol_rad), axis=-1)
+
+    def clip_to_limits(self, q: object) -> np.ndarray:
+        """``q`` with every joint clipped into its range."""
+        q = self.check_joints(q)
+        lim = self.joint_limits
+        return np.clip(q, lim[:, 0], lim[:, 1])
+
+    def inverse_kinematics(
+        self,
+        position_m: object,
+        q_start: object | None = None,
+        *,
+        posture_gain: float = 0.1,
+        damping: float = 1e-3,
+        tol_m: float = 1e-6,
+        max_iterations: int = 300,
+        strict: bool = True,
+    ) -> np.ndarray:
+        """Joint angles that put the hand at ``position_m``, within the joint ranges.
+
+        Damped least squares, ``dq = J^T (J J^T + damping^2 I)^-1 e + (I - J^+ J) k (q_n - q)``,
+        where the null-space term pulls the redundant degree of freedom towards
+        :attr:`natural_posture_rad`; every step is clipped into the ranges. The
+        iteration is deterministic (same input, same answer).
+
+        Parameters
+        ----------
+        position_m
+            Target hand position(s) in the base frame, metres, shape (..., 3).
+        q_start
+            Initial guess (..., 4) in radians; default the natural posture.
+        posture_gain
+            Gain of the null-space pull towards the natural posture.
+        damping
+            Damping of the least-squares step (metres).
+        tol_m
+            Position tolerance in metres.
+        max_iterations
+            Iteration cap.
+        strict
+            If True, raise :class:`RobotError` when some target is not reached
+            within ``tol_m * 1000`` (it is outside the arm's reach or ranges).
+
+        Returns
+        -------
+        numpy.ndarray
+            Joint angles (..., 4) in radians.
+        """
+        target = np.asarray(position_m, dtype=float)
+        if target.ndim == 0 or target.shape[-1] != 3:
+            raise RobotError(f"target position must have shape (..., 3), got {target.shape}")
+        if not np.all(np.isfinite(target)):
+            raise RobotError("target position contains NaN or inf")
+        lead = target.shape[:-1]
+        natural = np.asarray(self.natural_posture_rad)
+        if q_start is None:
+            q = np.broadcast_to(natural, (*lead, 4)).copy()
+        else:
+            q = np.broadcast_to(self.check_joints(q_start), (*lead, 4)).copy()
+        q = self.clip_to_limits(q)
+        lim = self.joint_limits
+        eye3 = np.eye(3)
+        eye4 = np.eye(4)
+        for _ in range(max_iterations):
+            err = target - self.forward_kinematics(q)
+            if np.all(np.linalg.norm(err, axis=-1) < tol_m):
+                break
+            jac = self.jacobian(q)
+            jjt = jac @ np.swapaxes(jac, -1, -2) + damping**2 * eye3
+            pinv = np.swapaxes(jac, -1, -2) @ np.linalg.inv(jjt)
+            step = (pinv @ err[..., None])[..., 0]
+            null = eye4 - pinv @ jac
+            step = step + (null @ (posture_gain * (natural - q))[..., None])[..., 0]
+            q = np.clip(q + step, lim[:, 0], lim[:, 1])
+        if strict:
+            miss = np.linalg.norm(target - self.forward_kinematics(q), axis=-1)
+            if np.any(miss > tol_m * 1000):
+                worst = float(np.max(miss))
+                raise RobotError(
+                    f"target out of reach: inverse kinematics misses by {worst * 1000:.1f} mm "
+                    "within the joint ranges"
+                )
+        return q
+
+    # ------------------------------------------------------------------ head
+    def check_head(self, head_q: object) -> np.ndarray:
+        """Validate head joint values (pan, tilt in radians, shape (..., 2))."""
+        return _as_joints(head_q, 2, "head joint angles (pan, tilt)")
+
+    def head_frame(self, head_q: object) -> np.ndarray:
+        """Pose of the tilt frame in the base frame, shape (..., 4, 4).
+
+        At zero pan and tilt its x axis points forward, y down and z left.
+        """
+        head_q = self.check_head(head_q)
+        return _chain(self.head_dh, head_q, HEAD_JOINT_NAMES)[..., -1, :, :]
+
+    def camera_in_head(self, eye: str) -> np.ndarray:
+        """Pose of one eye's camera in the tilt frame, (4, 4), OpenCV axes.
+
+        The camera frame follows OpenCV: x right in the image, y down, z along
+        the optical axis (forward). ``eye`` is ``"left"`` or ``"right"``.
+        """
+        if eye not in ("left", "right"):
+            raise RobotError(f"eye must be 'left' or 'right', got {eye!r}")
+        d = self.dimensions
+        side = d.eye_half_baseline_m if eye == "left" else -d.eye_half_baseline_m
+        pose = np.eye(4)
+        # columns: camera x (right) = -z_tilt, camera y (down) = y_tilt, camera z = x_tilt
+        pose[:3, :3] = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+        pose[:3, 3] = (d.eye_forward_m, d.eye_down_m, side)
+        return pose
+
+    def camera_pose(self, head_q: object, eye: str = "right") -> np.ndarray:
+        """Pose of one eye's camera in the base frame (base <- camera), shape (..., 4, 4)."""
+        return self.head_frame(head_q) @ self.camera_in_head(eye)
+
+    def camera_poses(self, head_q: object) -> tuple[np.ndarray, np.ndarray]:
+        """Poses (left, right) of both cameras in the base frame, each (..., 4, 4)."""
+        head = self.head_frame(head_q)
+        return head @ self.camera_in_head("left"), head @ self.camera_in_head("right")
+
+    def clip_head(self, head_q: object) -> np.ndarray:
+        """Head angles clipped into their ranges."""
+        head_q = self.check_head(head_q)
+        lim = self.head_limits
+        return np.clip(head_q, lim[:, 0], lim[:, 1])
+
+
+@runtime_checkable
+class Robot(Protocol):
+    """What the reaching controller needs from a robot; implement it for yours.
+
+    The controller runs one loop iteration per control tick: it reads the arm,
+    commands the arm (and the head), then calls :meth:`wait_tick`, which returns
+    when the next tick starts (a real robot sleeps until its deadline; a
+    simulator advances its physics by one tick). Units: radians and seconds.
+    """
+
+    @property
+    def kinematics(self) -> HOAP3:
+        """The robot's kinematic model (hand and camera poses)."""
+        ...
+
+    @property
+    def control_rate_hz(self) -> float:
+        """The fixed control rate (the HOAP-3 runs at 120 Hz)."""
+        ...
+
+    @property
+    def time_s(self) -> float:
+        """Time since the robot was started, seconds."""
+        ...
+
+    def read_arm(self) -> np.ndarray:
+        """Measured arm joint angles (4,), radians."""
+        ...
+
+    def command_arm(self, q_rad: np.ndarray) -> None:
+        """Command arm joint positions (4,), radians, to be reached at the next tick."""
+        ...
+
+    def read_head(self) -> np.ndarray:
+        """Measured head angles (pan, tilt), radians."""
+        ...
+
+    def command_head(self, pan_tilt_rad: np.ndarray) -> None:
+        """Command head angles (pan, tilt), radians."""
+        ...
+
+    def set_hand(self, closed: bool) -> None:
+        """Close (True) or open (False) the hand."""
+        ...
+
+    def grab_images(self) -> tuple[np.ndarray, np.ndarray]:
+        """The current left and right camera images, each (H, W, 3) uint8 RGB."""
+        ...
+
+    def wait_tick(self) -> None:
+        """Block until the next control tick (simulators advance time here)."""
+        ...
+
+
+class KinematicRobot:
+    """A robot without physics: commanded positions are reached at the next tick.
+
+    Useful to test controllers, and as a template for real robots. It has no
+    cameras unless ``render`` is given: a callable ``render(robot) -> (left, right)``.
+
+    Parameters
+    ----------
+    kinematics
+        The kinematic model (default :class:`HOAP3`).
+    control_rate_hz
+        The control rate; :meth:`wait_tick` advances time by one period.
+    q0_rad
+        Initial arm posture (default the model's initial posture).
+    """
+
+    def __init__(
+        self,
+        kinematics: HOAP3 | None = None,
+        control_rate_hz: float = 120.0,
+        q0_rad: np.ndarray | None = None,
+        render: object | None = None,
+    ) -> None:
+        if not (np.isfinite(control_rate_hz) and control_rate_hz > 0):
+            raise RobotError(f"control_rate_hz must be positive, got {control_rate_hz}")
+        self._kin = kinematics or HOAP3()
+        self._rate = float(control_rate_hz)
+        q0 = self._kin.initial_posture_rad if q0_rad is None else q0_rad
+        self._q = self._kin.clip_to_limits(np.asarray(q0, dtype=float)).copy()
+        self._q_cmd = self._q.copy()
+        self._head = np.zeros(2)
+        self._head_cmd = np.zeros(2)
+        self._ticks = 0
+        self._render = render
+        self.hand_closed = False
+
+    @property
+    def kinematics(self) -> HOAP3:
+        return self._kin
+
+    @property
+    def control_rate_hz(self) -> float:
+        return self._rate
+
+    @property
+    def time_s(self) -> float:
+        return self._ticks / self._rate
+
+    def read_arm(self) -> np.ndarray:
+        return self._q.copy()
+
+    def command_arm(self, q_rad: np.ndarray) -> None:
+        q = self._kin.check_joints(q_rad)
+        if q.shape != (4,):
+            raise RobotError(f"arm command must have shape (4,), got {q.shape}")
+        self._q_cmd = self._kin.clip_to_limits(q)
+
+    def read_head(self) -> np.ndarray:
+        return self._head.copy()
+
+    def command_head(self, pan_tilt_rad: np.ndarray) -> None:
+        head = self._kin.check_head(pan_tilt_rad)
+        if head.shape != (2,):
+            raise RobotError(f"head command must have shape (2,), got {head.shape}")
+        self._head_cmd = self._kin.clip_head(head)
+
+    def set_hand(self, closed: bool) -> None:
+        self.hand_closed = bool(closed)
+
+    def grab_images(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._render is None:
+            raise RobotError("this KinematicRobot has no cameras (pass render=...)")
+        return self._render(self)  # type: ignore[operator]
+
+    def wait_tick(self) -> None:
+        self._q = self._q_cmd.copy()
+        self._head = self._head_cmd.copy()
+        self._ticks += 1

@@ -1,0 +1,117 @@
+"""HOAP-3 kinematics against the manual's test vectors, and the kinematic robot."""
+
+import numpy as np
+import pytest
+
+from gpdmp.errors import RobotError
+from gpdmp.robot import HOAP3, KinematicRobot, Robot
+
+DEG = np.pi / 180
+# (q in degrees, hand in metres) from ../shared/reference/hoap3.md
+EXACT = [
+    ((0, 0, 0, 0), (0.24700, -0.11100, 0.12500)),
+    ((90, 0, 0, 0), (-0.03500, -0.11100, -0.15700)),
+    ((0, -90, 0, 0), (-0.03500, -0.39300, 0.12500)),
+    ((0, 0, 0, -90), (0.07600, -0.11100, 0.29600)),
+    ((0, 0, 90, -90), (0.07600, -0.28200, 0.12500)),
+]
+ROUNDED = [  # printed to 5 decimals in the reference: agreement within the rounding
+    ((30, -20, 10, -60), (0.19021, -0.20237, 0.16337)),
+    ((45, -30, -20, -80), (0.18342, -0.13147, 0.13038)),
+]
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return HOAP3()
+
+
+@pytest.mark.parametrize(("q_deg", "hand"), EXACT)
+def test_fk_exact_vectors(robot, q_deg, hand):
+    np.testing.assert_allclose(robot.forward_kinematics(np.array(q_deg) * DEG), hand, atol=1e-9)
+
+
+@pytest.mark.parametrize(("q_deg", "hand"), ROUNDED)
+def test_fk_rounded_vectors(robot, q_deg, hand):
+    np.testing.assert_allclose(robot.forward_kinematics(np.array(q_deg) * DEG), hand, atol=5e-6)
+
+
+def test_fk_batched_any_shape(robot):
+    q = np.random.default_rng(0).uniform(-1, 0.5, (3, 5, 4))
+    p = robot.forward_kinematics(q)
+    assert p.shape == (3, 5, 3)
+    np.testing.assert_allclose(p[1, 2], robot.forward_kinematics(q[1, 2]), atol=1e-15)
+
+
+def test_jacobian_matches_finite_differences(robot):
+    q = np.random.default_rng(1).uniform(-1.0, 0.5, (20, 4))
+    jac = robot.jacobian(q)
+    eps = 1e-6
+    num = np.stack(
+        [
+            (robot.forward_kinematics(q + eps * e) - robot.forward_kinematics(q - eps * e))
+            / (2 * eps)
+            for e in np.eye(4)
+        ],
+        axis=-1,
+    )
+    np.testing.assert_allclose(jac, num, atol=1e-8)
+
+
+def test_ik_round_trip_within_limits(robot):
+    rng = np.random.default_rng(2)
+    lim = robot.joint_limits
+    # random postures in a comfortable part of the ranges, reached from the natural posture
+    q_true = rng.uniform(
+        lim[:, 0] * 0.6 + lim[:, 1] * 0.4, lim[:, 0] * 0.4 + lim[:, 1] * 0.6, (50, 4)
+    )
+    q_true[:, 3] = rng.uniform(-1.9, -0.6, 50)
+    target = robot.forward_kinematics(q_true)
+    q = robot.inverse_kinematics(target, strict=False)
+    assert robot.within_limits(q).all()
+    miss = np.linalg.norm(robot.forward_kinematics(q) - target, axis=-1)
+    assert np.median(miss) < 1e-6
+    assert np.mean(miss < 1e-5) > 0.9
+
+
+def test_ik_is_deterministic(robot):
+    p = np.array([0.15, -0.15, 0.05])
+    np.testing.assert_array_equal(robot.inverse_kinematics(p), robot.inverse_kinematics(p))
+
+
+def test_ik_unreachable_raises(robot):
+    with pytest.raises(RobotError, match="out of reach"):
+        robot.inverse_kinematics([0.6, -0.1, 0.1])
+
+
+@pytest.mark.parametrize("bad", [[0.1, 0.2], [np.nan, 0, 0, 0]])
+def test_bad_joint_input(robot, bad):
+    with pytest.raises(RobotError):
+        robot.forward_kinematics(bad)
+
+
+def test_head_and_cameras(robot):
+    left, right = robot.camera_poses([0.0, 0.0])
+    # eyes 5 cm in front of and 4 mm below the tilt axis at (-0.020, 0, 0.228), 6 cm apart
+    np.testing.assert_allclose(left[:3, 3], [0.03, 0.03, 0.224], atol=1e-12)
+    np.testing.assert_allclose(right[:3, 3], [0.03, -0.03, 0.224], atol=1e-12)
+    np.testing.assert_allclose(right[:3, 2], [1, 0, 0], atol=1e-12)  # optical axis forward
+    np.testing.assert_allclose(right[:3, 0], [0, -1, 0], atol=1e-12)  # image x to the right
+    # a negative tilt looks down, a positive pan looks left
+    down = robot.camera_pose([0.0, -0.5])
+    assert down[2, 2] < -0.4
+    leftward = robot.camera_pose([0.5, 0.0])
+    assert leftward[1, 2] > 0.4
+
+
+def test_kinematic_robot_follows_commands():
+    bot = KinematicRobot()
+    assert isinstance(bot, Robot)
+    q = bot.read_arm()
+    bot.command_arm(q + 0.1)
+    np.testing.assert_array_equal(bot.read_arm(), q)
+    bot.wait_tick()
+    np.testing.assert_allclose(bot.read_arm(), q + 0.1)
+    assert bot.time_s == pytest.approx(1 / 120)
+    with pytest.raises(RobotError, match="no cameras"):
+        bot.grab_images()
