@@ -115,3 +115,11 @@ def test_kinematic_robot_follows_commands():
     assert bot.time_s == pytest.approx(1 / 120)
     with pytest.raises(RobotError, match="no cameras"):
         bot.grab_images()
+
+
+def test_camera_spec_is_consistent(robot):
+    cam = robot.camera
+    a = cam.camera_matrix()
+    assert a[0, 0] == a[1, 1] == pytest.approx(cam.focal_px)
+    assert 2 * np.degrees(np.arctan(0.5 * cam.height_px / a[1, 1])) == pytest.approx(cam.fovy_deg)
+    assert cam.fovx_deg > cam.fovy_deg

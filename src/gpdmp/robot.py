@@ -70,6 +70,42 @@ class HOAP3Dimensions:
     eye_half_baseline_m: float = 0.03  # each eye this far to the side (6 cm baseline)
 
 
+@dataclass(frozen=True)
+class CameraSpec:
+    """The true (simulated) eye cameras: an ideal pinhole, no distortion.
+
+    No intrinsics of the HOAP-3's USB cameras are published; these are the
+    simulator's documented choice: 320 x 240 pixels, 45 degrees vertical field
+    of view (about 58 degrees horizontal), square pixels, principal point at the
+    image centre.
+    """
+
+    width_px: int = 320
+    height_px: int = 240
+    fovy_deg: float = 45.0
+
+    @property
+    def focal_px(self) -> float:
+        """Focal length in pixels (fx = fy)."""
+        return 0.5 * self.height_px / float(np.tan(0.5 * self.fovy_deg * _DEG))
+
+    @property
+    def fovx_deg(self) -> float:
+        """Horizontal field of view, degrees."""
+        return 2.0 * float(np.arctan(0.5 * self.width_px / self.focal_px)) / _DEG
+
+    def camera_matrix(self) -> np.ndarray:
+        """The 3 x 3 intrinsic matrix A of paper eq. 18 (pixels); pixel centres at integers."""
+        f = self.focal_px
+        return np.array(
+            [
+                [f, 0.0, (self.width_px - 1) / 2.0],
+                [0.0, f, (self.height_px - 1) / 2.0],
+                [0.0, 0.0, 1.0],
+            ]
+        )
+
+
 def _deg(lo: float, hi: float) -> tuple[float, float]:
     return (lo * _DEG, hi * _DEG)
 
@@ -152,6 +188,8 @@ class HOAP3:
     natural_posture_rad
         The posture that inverse kinematics prefers for the arm's redundant
         degree of freedom (shoulder pitch, roll, yaw, elbow in radians).
+    camera
+        The eye cameras' true intrinsics (both eyes alike).
     initial_posture_rad
         The common start of every reach: the arm hanging beside the body with
         the elbow slightly bent.
@@ -165,6 +203,7 @@ class HOAP3:
 
     dimensions: HOAP3Dimensions = field(default_factory=HOAP3Dimensions)
     limits: JointLimits = field(default_factory=JointLimits)
+    camera: CameraSpec = field(default_factory=CameraSpec)
     natural_posture_rad: tuple[float, ...] = (0.35, -0.35, 0.0, -1.2)
     initial_posture_rad: tuple[float, ...] = (1.3, -0.15, 0.0, -0.5)
 
