@@ -27,7 +27,10 @@ __version__ = "0.1.0"
 
 # name -> module that defines it; resolved on first attribute access so that
 # `import gpdmp` stays fast and optional dependencies stay optional.
-_LAZY: dict[str, str] = {}
+_LAZY: dict[str, str] = {
+    "Demonstration": "gpdmp.database",
+    "MovementDatabase": "gpdmp.database",
+}
 
 
 def __getattr__(name: str) -> Any:

@@ -1,0 +1,1329 @@
+"""The database of example movements: demonstrations stored in one SQLite file.
+
+The paper accumulates the robot's motor knowledge "as a database of example
+movements" (Sec. I and IV): joint trajectories recorded at 120 Hz by kinesthetic
+guiding, each with the 3-D endpoint it reached. :class:`MovementDatabase` keeps
+them in one SQLite file (standard library, WAL mode) that never loses or
+half-writes a demonstration:
+
+* each :meth:`MovementDatabase.add` / :meth:`MovementDatabase.add_many` is one
+  transaction, validated completely before anything is written, so a crash, a
+  killed process or a bad array leaves the file as it was;
+* readers in other threads or processes see a consistent snapshot while a writer
+  appends (WAL; every read runs inside a read transaction);
+* arrays are stored as little-endian float64 BLOBs with their shape and a CRC-32,
+  checked on every read, so a corrupted row is reported, never returned.
+
+Import and export move data to a documented CSV long format and to ``.npz``
+(see :func:`write_csv`, :func:`write_npz`, and ``docs/sections/database.md``).
+
+Examples
+--------
+>>> import numpy as np, tempfile, os
+>>> from gpdmp.database import Demonstration, MovementDatabase
+>>> q = np.linspace([0.0, 0.0], [0.5, -0.2], 121)          # (T, D) radians
+>>> demo = Demonstration(q, rate_hz=120.0, joint_names=("a", "b"),
+...                      endpoint=(0.2, -0.1, 0.05), metadata={"source": "doc"})
+>>> path = os.path.join(tempfile.mkdtemp(), "demos.sqlite")
+>>> with MovementDatabase(path) as db:
+...     new_id = db.add(demo)
+...     back = db.get(new_id)
+...     len(db), back.duration, db.query(source="doc")[0].id == new_id
+(1, 1.0, True)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import math
+import operator
+import os
+import sqlite3
+import tempfile
+import threading
+import zlib
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import KW_ONLY, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gpdmp.errors import DatabaseError
+
+__all__ = [
+    "CSV_FORMAT_VERSION",
+    "NPZ_FORMAT_VERSION",
+    "SCHEMA_VERSION",
+    "DatabaseInfo",
+    "DemoSummary",
+    "Demonstration",
+    "MovementDatabase",
+    "read_csv",
+    "read_movements",
+    "read_npz",
+    "write_csv",
+    "write_movements",
+    "write_npz",
+]
+
+#: Version of the SQLite schema (``PRAGMA user_version``); checked on open.
+SCHEMA_VERSION = 1
+#: ``PRAGMA application_id`` of our files: ASCII "GPDM".
+APPLICATION_ID = 0x4750444D
+#: Version of the CSV long format (first line ``# gpdmp-movements-csv 1``).
+CSV_FORMAT_VERSION = 1
+#: Version of the ``.npz`` layout (array ``format_version``).
+NPZ_FORMAT_VERSION = 1
+
+DEFAULT_RATE_HZ = 120.0
+_CSV_MAGIC = "# gpdmp-movements-csv"
+_NPZ_MAGIC = "gpdmp-movements"
+_ENDPOINT_COLUMNS = ("endpoint_x_m", "endpoint_y_m", "endpoint_z_m")
+_CAMERA_COLUMNS = ("camera_endpoint_x_m", "camera_endpoint_y_m", "camera_endpoint_z_m")
+_TAIL_COLUMNS = (*_ENDPOINT_COLUMNS, *_CAMERA_COLUMNS, "rate_hz", "metadata_json")
+_RESERVED = frozenset(("demo_id", "time_s", *_TAIL_COLUMNS))
+_DTYPE = np.dtype("<f8")
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _vector3(value: Any, what: str) -> np.ndarray | None:
+    if value is None:
+        return None
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise DatabaseError(f"{what} must be 3 numbers in metres, got {value!r}") from exc
+    if arr.shape != (3,):
+        raise DatabaseError(f"{what} must have shape (3,) (x, y, z in metres), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise DatabaseError(f"{what} must be finite, got {arr.tolist()}")
+    arr.setflags(write=False)
+    return arr
+
+
+def _clean_metadata(metadata: Any) -> dict[str, Any]:
+    if metadata is None:
+        return {}
+    if not isinstance(metadata, Mapping):
+        raise DatabaseError(f"metadata must be a dict, got {type(metadata).__name__}")
+    for key in metadata:
+        if not isinstance(key, str):
+            raise DatabaseError(f"metadata keys must be strings, got {key!r}")
+    try:
+        text = json.dumps(dict(metadata), allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise DatabaseError(f"metadata must be JSON-serializable (no NaN/inf): {exc}") from exc
+    return json.loads(text)
+
+
+def _clean_joint_names(names: Any, n_joints: int) -> tuple[str, ...]:
+    if names is None:
+        return tuple(f"joint_{i}" for i in range(n_joints))
+    if isinstance(names, str):
+        raise DatabaseError("joint_names must be a sequence of names, not one string")
+    try:
+        names = tuple(names)
+    except TypeError as exc:
+        raise DatabaseError(f"joint_names must be a sequence of strings, got {names!r}") from exc
+    if len(names) != n_joints:
+        raise DatabaseError(
+            f"joint_names has {len(names)} names but positions have {n_joints} joints (columns)"
+        )
+    for name in names:
+        if not isinstance(name, str) or not name.strip() or name != name.strip():
+            raise DatabaseError(
+                f"joint names must be non-empty strings without edge spaces: {name!r}"
+            )
+        if any(ord(c) < 32 for c in name):
+            raise DatabaseError(f"joint name {name!r} contains a control character")
+        if name in _RESERVED or f"{name}_rad" in _RESERVED:
+            raise DatabaseError(f"joint name {name!r} is reserved (a CSV column name)")
+    if len(set(names)) != len(names):
+        raise DatabaseError(f"joint names must be unique, got {names}")
+    return names
+
+
+def _clean_id(value: Any) -> int:
+    if isinstance(value, bool):
+        raise DatabaseError(f"a demonstration id must be an integer, got {value!r}")
+    try:
+        ident = operator.index(value)
+    except TypeError as exc:
+        raise DatabaseError(f"a demonstration id must be an integer, got {value!r}") from exc
+    if ident < 1:
+        raise DatabaseError(f"a demonstration id is a positive integer, got {ident}")
+    return ident
+
+
+# --------------------------------------------------------------------------- records
+
+
+@dataclass(frozen=True, eq=False)
+class Demonstration:
+    """One demonstrated movement: a joint trajectory sampled at a fixed rate.
+
+    Parameters
+    ----------
+    positions : array_like, shape (T, D)
+        Joint angles in radians, one row per sample (T >= 2), one column per joint.
+        Stored as a read-only float64 copy.
+    rate_hz : float
+        Sampling rate in Hz (the paper records at 120 Hz).
+    joint_names : sequence of str, optional
+        One unique name per column; ``joint_0, joint_1, ...`` if omitted.
+    endpoint : array_like, shape (3,), optional
+        Where the hand ended, in metres in the robot's base frame (the paper
+        computes it from the final joint angles by forward kinematics). ``None``
+        if unknown.
+    camera_endpoint : array_like, shape (3,), optional
+        The endpoint as the stereo cameras saw it, in metres in the base frame;
+        ``None`` until the vision step fills it in.
+    metadata : dict, optional
+        Free-form JSON-serializable data (stored as JSON; tuples come back as lists).
+    id : int, optional
+        The database id; ``None`` until the demonstration is stored.
+
+    Raises
+    ------
+    DatabaseError
+        If an array has the wrong shape or a non-finite value, ``rate_hz <= 0``,
+        there are fewer than 2 samples, the names do not match the columns, or the
+        metadata is not JSON.
+    """
+
+    positions: np.ndarray
+    _: KW_ONLY
+    rate_hz: float = DEFAULT_RATE_HZ
+    joint_names: tuple[str, ...] | None = None
+    endpoint: np.ndarray | None = None
+    camera_endpoint: np.ndarray | None = None
+    metadata: dict[str, Any] = field(default_factory=dict)
+    id: int | None = None
+
+    def __post_init__(self) -> None:
+        try:
+            q = np.array(self.positions, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise DatabaseError(f"positions must be numbers (radians): {exc}") from exc
+        if q.ndim != 2:
+            raise DatabaseError(
+                f"positions must have shape (T, D) (samples x joints), got shape {q.shape}; "
+                "for one joint use positions.reshape(-1, 1)"
+            )
+        if q.shape[0] < 2:
+            raise DatabaseError(f"a demonstration needs at least 2 samples, got {q.shape[0]}")
+        if q.shape[1] < 1:
+            raise DatabaseError("positions must have at least one joint column")
+        if not np.all(np.isfinite(q)):
+            bad = np.argwhere(~np.isfinite(q))[0]
+            raise DatabaseError(
+                f"positions must be finite; sample {bad[0]}, joint {bad[1]} is {q[tuple(bad)]}"
+            )
+        q.setflags(write=False)
+        if isinstance(self.rate_hz, bool):
+            raise DatabaseError(f"rate_hz must be a number in Hz, got {self.rate_hz!r}")
+        try:
+            rate = float(self.rate_hz)
+        except (TypeError, ValueError) as exc:
+            raise DatabaseError(f"rate_hz must be a number in Hz, got {self.rate_hz!r}") from exc
+        if not math.isfinite(rate) or rate <= 0.0:
+            raise DatabaseError(f"rate_hz must be positive and finite, got {rate}")
+        set_ = object.__setattr__
+        set_(self, "positions", q)
+        set_(self, "rate_hz", rate)
+        set_(self, "joint_names", _clean_joint_names(self.joint_names, q.shape[1]))
+        set_(self, "endpoint", _vector3(self.endpoint, "endpoint"))
+        set_(self, "camera_endpoint", _vector3(self.camera_endpoint, "camera_endpoint"))
+        set_(self, "metadata", _clean_metadata(self.metadata))
+        if self.id is not None:
+            set_(self, "id", _clean_id(self.id))
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples T."""
+        return int(self.positions.shape[0])
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints D."""
+        return int(self.positions.shape[1])
+
+    @property
+    def duration(self) -> float:
+        """Duration in seconds, ``(T - 1) / rate_hz``."""
+        return (self.n_samples - 1) / self.rate_hz
+
+    @property
+    def times(self) -> np.ndarray:
+        """Sample times in seconds, shape (T,): ``arange(T) / rate_hz``."""
+        return np.arange(self.n_samples) / self.rate_hz
+
+    def __repr__(self) -> str:
+        end = None if self.endpoint is None else np.round(self.endpoint, 4).tolist()
+        return (
+            f"Demonstration(id={self.id}, n_samples={self.n_samples}, "
+            f"n_joints={self.n_joints}, rate_hz={self.rate_hz:g}, "
+            f"duration={self.duration:.3f} s, endpoint={end})"
+        )
+
+
+@dataclass(frozen=True)
+class DemoSummary:
+    """A stored demonstration without its trajectory (from :meth:`MovementDatabase.list`)."""
+
+    id: int
+    n_samples: int
+    n_joints: int
+    rate_hz: float
+    duration: float
+    joint_names: tuple[str, ...]
+    endpoint: tuple[float, float, float] | None
+    camera_endpoint: tuple[float, float, float] | None
+    metadata: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class DatabaseInfo:
+    """Aggregate facts about a database (from :meth:`MovementDatabase.info`).
+
+    Durations in seconds, endpoints in metres (base frame); the bounding box is
+    ``None`` when no demonstration has a known endpoint.
+    """
+
+    path: str
+    schema_version: int
+    count: int
+    joint_sets: tuple[tuple[str, ...], ...]
+    rates_hz: tuple[float, ...]
+    duration_range: tuple[float, float] | None
+    samples_range: tuple[int, int] | None
+    endpoint_min: tuple[float, float, float] | None
+    endpoint_max: tuple[float, float, float] | None
+    n_with_endpoint: int
+    n_with_camera_endpoint: int
+
+
+# --------------------------------------------------------------------------- SQLite
+
+_SCHEMA = """
+CREATE TABLE meta (
+    key   TEXT PRIMARY KEY,
+    value TEXT NOT NULL
+);
+CREATE TABLE demonstrations (
+    id          INTEGER PRIMARY KEY AUTOINCREMENT,
+    n_samples   INTEGER NOT NULL CHECK (n_samples >= 2),
+    n_joints    INTEGER NOT NULL CHECK (n_joints >= 1),
+    rate_hz     REAL    NOT NULL CHECK (rate_hz > 0),
+    duration_s  REAL    NOT NULL,
+    joint_names TEXT    NOT NULL CHECK (json_valid(joint_names)),
+    positions   BLOB    NOT NULL,
+    crc32       INTEGER NOT NULL,
+    endpoint_x  REAL, endpoint_y REAL, endpoint_z REAL,
+    camera_x    REAL, camera_y   REAL, camera_z   REAL,
+    metadata    TEXT    NOT NULL DEFAULT '{}' CHECK (json_valid(metadata)),
+    created_utc TEXT    NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))
+);
+"""
+
+_SUMMARY_COLUMNS = (
+    "id, n_samples, n_joints, rate_hz, duration_s, joint_names, "
+    "endpoint_x, endpoint_y, endpoint_z, camera_x, camera_y, camera_z, metadata"
+)
+_FULL_COLUMNS = _SUMMARY_COLUMNS + ", positions, crc32"
+
+_INSERT = (
+    "INSERT INTO demonstrations (n_samples, n_joints, rate_hz, duration_s, joint_names, "
+    "positions, crc32, endpoint_x, endpoint_y, endpoint_z, camera_x, camera_y, camera_z, "
+    "metadata) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
+)
+
+
+def _xyz_or_nones(v: np.ndarray | None) -> tuple[float | None, float | None, float | None]:
+    if v is None:
+        return (None, None, None)
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _row_params(demo: Demonstration) -> tuple[Any, ...]:
+    blob = np.ascontiguousarray(demo.positions, dtype=_DTYPE).tobytes()
+    return (
+        demo.n_samples,
+        demo.n_joints,
+        demo.rate_hz,
+        demo.duration,
+        json.dumps(list(demo.joint_names)),
+        sqlite3.Binary(blob),
+        zlib.crc32(blob),
+        *_xyz_or_nones(demo.endpoint),
+        *_xyz_or_nones(demo.camera_endpoint),
+        json.dumps(demo.metadata, allow_nan=False, sort_keys=True),
+    )
+
+
+def _insert_demos(conn: sqlite3.Connection, rows: Sequence[tuple[Any, ...]]) -> list[int]:
+    """Insert prepared rows inside the caller's transaction; return the new ids."""
+    ids = []
+    for row in rows:
+        cur = conn.execute(_INSERT, row)
+        ids.append(int(cur.lastrowid))
+    return ids
+
+
+def _xyz_from_row(x: Any, y: Any, z: Any, ident: int, what: str) -> np.ndarray | None:
+    vals = (x, y, z)
+    if all(v is None for v in vals):
+        return None
+    if any(v is None for v in vals):
+        raise DatabaseError(f"corrupted row (id {ident}): {what} is partly missing")
+    return np.array(vals, dtype=np.float64)
+
+
+def _summary_from_row(row: Sequence[Any]) -> DemoSummary:
+    ident = int(row[0])
+    try:
+        names = tuple(json.loads(row[5]))
+        metadata = json.loads(row[12])
+    except (TypeError, ValueError) as exc:
+        raise DatabaseError(f"corrupted row (id {ident}): bad JSON ({exc})") from exc
+    end = _xyz_from_row(row[6], row[7], row[8], ident, "endpoint")
+    cam = _xyz_from_row(row[9], row[10], row[11], ident, "camera endpoint")
+    return DemoSummary(
+        id=ident,
+        n_samples=int(row[1]),
+        n_joints=int(row[2]),
+        rate_hz=float(row[3]),
+        duration=float(row[4]),
+        joint_names=names,
+        endpoint=None if end is None else (float(end[0]), float(end[1]), float(end[2])),
+        camera_endpoint=None if cam is None else (float(cam[0]), float(cam[1]), float(cam[2])),
+        metadata=metadata,
+    )
+
+
+def _demo_from_row(row: Sequence[Any]) -> Demonstration:
+    ident = int(row[0])
+    n, d = int(row[1]), int(row[2])
+    blob = row[13]
+    if not isinstance(blob, bytes | memoryview):
+        raise DatabaseError(f"corrupted row (id {ident}): positions are not a BLOB")
+    blob = bytes(blob)
+    if len(blob) != n * d * _DTYPE.itemsize:
+        raise DatabaseError(
+            f"corrupted row (id {ident}): positions BLOB has {len(blob)} bytes, "
+            f"expected {n} x {d} x 8 = {n * d * 8}"
+        )
+    if zlib.crc32(blob) != int(row[14]):
+        raise DatabaseError(f"corrupted row (id {ident}): positions fail their CRC-32 check")
+    try:
+        names = json.loads(row[5])
+        metadata = json.loads(row[12])
+        return Demonstration(
+            np.frombuffer(blob, dtype=_DTYPE).reshape(n, d),
+            rate_hz=row[3],
+            joint_names=names,
+            endpoint=_xyz_from_row(row[6], row[7], row[8], ident, "endpoint"),
+            camera_endpoint=_xyz_from_row(row[9], row[10], row[11], ident, "camera endpoint"),
+            metadata=metadata,
+            id=ident,
+        )
+    except (TypeError, ValueError) as exc:  # DatabaseError is a ValueError
+        raise DatabaseError(f"corrupted row (id {ident}): {exc}") from exc
+
+
+def _metadata_filter(
+    where: Mapping[str, Any] | None, equals: Mapping[str, Any]
+) -> tuple[str, list]:
+    """SQL WHERE clause (with leading ' WHERE ') for metadata key == value tests."""
+    conditions: dict[str, Any] = {}
+    for source in (where or {}), equals:
+        if not isinstance(source, Mapping):
+            raise DatabaseError(f"where must be a dict of metadata key -> value, got {source!r}")
+        conditions.update(source)
+    clauses: list[str] = []
+    params: list[Any] = []
+    for key, value in conditions.items():
+        if not isinstance(key, str) or not key or '"' in key:
+            raise DatabaseError(f"bad metadata key {key!r} (non-empty string without '\"')")
+        path = f'$."{key}"'
+        if value is None:
+            clauses.append("json_type(metadata, ?) = 'null'")
+            params.append(path)
+        elif isinstance(value, bool):
+            clauses.append("json_type(metadata, ?) = ?")
+            params += [path, "true" if value else "false"]
+        elif isinstance(value, int | float | np.integer | np.floating):
+            if not math.isfinite(float(value)):
+                raise DatabaseError(f"metadata value for {key!r} must be finite, got {value}")
+            clauses.append(
+                "json_type(metadata, ?) IN ('integer', 'real') AND json_extract(metadata, ?) = ?"
+            )
+            params += [path, path, value.item() if isinstance(value, np.generic) else value]
+        elif isinstance(value, str):
+            clauses.append("json_type(metadata, ?) = 'text' AND json_extract(metadata, ?) = ?")
+            params += [path, path, value]
+        else:
+            raise DatabaseError(
+                f"metadata query values must be str, int, float, bool or None; "
+                f"got {type(value).__name__} for {key!r}"
+            )
+    if not clauses:
+        return "", []
+    return " WHERE " + " AND ".join(f"({c})" for c in clauses), params
+
+
+class MovementDatabase:
+    """A database of example movements in one SQLite file (WAL mode).
+
+    Parameters
+    ----------
+    path : str or Path
+        The database file. Created (with the schema) if missing or empty and
+        ``create`` is true.
+    create : bool
+        Allow creating a new database. :meth:`open` passes ``False``.
+    timeout_s : float
+        How long a connection waits for a lock held by another writer (busy timeout).
+
+    Raises
+    ------
+    DatabaseError
+        If the file is not a SQLite database, is a SQLite file that is not ours,
+        has a newer schema than this gpdmp understands, or does not exist and
+        ``create`` is false.
+
+    Notes
+    -----
+    One object can be shared by threads: each thread gets its own connection.
+    Every write is one ``BEGIN IMMEDIATE ... COMMIT`` transaction with
+    ``synchronous=FULL``; every read runs in a read transaction, so it sees a
+    consistent snapshot even while another process appends. Use
+    :meth:`snapshot` to make several reads see the same state.
+    """
+
+    def __init__(
+        self, path: str | os.PathLike[str], *, create: bool = True, timeout_s: float = 30.0
+    ):
+        self._path = Path(path)
+        self._timeout_s = float(timeout_s)
+        self._local = threading.local()
+        self._lock = threading.Lock()
+        self._connections: list[sqlite3.Connection] = []
+        self._closed = False
+        if self._path.is_dir():
+            raise DatabaseError(f"{self._path} is a directory, not a database file")
+        exists = self._path.exists()
+        if not exists and not create:
+            raise DatabaseError(f"no database at {self._path}")
+        if not exists and not self._path.parent.is_dir():
+            raise DatabaseError(f"cannot create {self._path}: folder {self._path.parent} missing")
+        try:
+            self._initialise(create)
+        except BaseException:
+            self.close()
+            raise
+
+    # -- construction
+
+    @classmethod
+    def create(cls, path: str | os.PathLike[str], **kwargs: Any) -> MovementDatabase:
+        """Create a new, empty database; fails if ``path`` exists and is not empty."""
+        p = Path(path)
+        if p.exists() and (p.is_dir() or p.stat().st_size > 0):
+            raise DatabaseError(f"{p} already exists; use MovementDatabase.open to open it")
+        return cls(p, create=True, **kwargs)
+
+    @classmethod
+    def open(cls, path: str | os.PathLike[str], **kwargs: Any) -> MovementDatabase:
+        """Open an existing database; fails if it does not exist or is not ours."""
+        return cls(path, create=False, **kwargs)
+
+    def _connect(self) -> sqlite3.Connection:
+        try:
+            conn = sqlite3.connect(
+                self._path,
+                timeout=self._timeout_s,
+                isolation_level=None,  # we issue BEGIN/COMMIT ourselves
+                check_same_thread=False,  # one connection per thread; close() may run elsewhere
+            )
+        except sqlite3.Error as exc:
+            raise DatabaseError(f"cannot open {self._path}: {exc}") from exc
+        with self._lock:
+            self._connections.append(conn)
+        return conn
+
+    def _configure(self, conn: sqlite3.Connection) -> None:
+        conn.execute(f"PRAGMA busy_timeout = {int(self._timeout_s * 1000)}")
+        conn.execute("PRAGMA synchronous = FULL")
+        conn.execute("PRAGMA foreign_keys = ON")
+
+    def _initialise(self, create: bool) -> None:
+        conn = self._connect()
+        try:
+            self._configure(conn)
+            app_id, version, n_objects = self._header(conn)
+            if app_id == 0 and version == 0 and n_objects == 0:
+                if not create:
+                    raise DatabaseError(f"{self._path} is an empty file, not a movement database")
+                mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+                if str(mode).lower() != "wal":
+                    raise DatabaseError(f"{self._path}: cannot enable WAL mode (got {mode!r})")
+                conn.execute("BEGIN IMMEDIATE")
+                try:
+                    app_id, version, n_objects = self._header(conn)
+                    if app_id == 0 and version == 0 and n_objects == 0:
+                        for statement in _SCHEMA.split(";"):
+                            if statement.strip():
+                                conn.execute(statement)
+                        conn.execute(
+                            "INSERT INTO meta (key, value) VALUES ('format', 'gpdmp movement database')"
+                        )
+                        conn.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+                        conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+                    conn.execute("COMMIT")
+                except BaseException:
+                    conn.execute("ROLLBACK")
+                    raise
+                app_id, version, n_objects = self._header(conn)
+            self._check_header(app_id, version)
+            mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+            if str(mode).lower() != "wal":
+                raise DatabaseError(f"{self._path}: cannot enable WAL mode (got {mode!r})")
+            tables = {
+                r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
+            }
+            if not {"meta", "demonstrations"} <= tables:
+                raise DatabaseError(f"{self._path} is damaged: its tables are missing")
+        except sqlite3.Error as exc:
+            raise DatabaseError(f"{self._path} is not a usable SQLite database: {exc}") from exc
+        self._local.conn = conn
+        self._local.pid = os.getpid()
+        self._schema_version = version
+
+    @staticmethod
+    def _header(conn: sqlite3.Connection) -> tuple[int, int, int]:
+        app_id = int(conn.execute("PRAGMA application_id").fetchone()[0])
+        version = int(conn.execute("PRAGMA user_version").fetchone()[0])
+        n_objects = int(conn.execute("SELECT count(*) FROM sqlite_master").fetchone()[0])
+        return app_id, version, n_objects
+
+    def _check_header(self, app_id: int, version: int) -> None:
+        if app_id != APPLICATION_ID:
+            raise DatabaseError(
+                f"{self._path} is a SQLite database but not a gpdmp movement database"
+            )
+        if version > SCHEMA_VERSION:
+            raise DatabaseError(
+                f"{self._path} has schema version {version}, newer than this gpdmp "
+                f"understands ({SCHEMA_VERSION}); upgrade gpdmp"
+            )
+        if version < 1:
+            raise DatabaseError(f"{self._path} has an invalid schema version {version}")
+
+    def _conn(self) -> sqlite3.Connection:
+        if self._closed:
+            raise DatabaseError(f"the database {self._path} is closed")
+        conn = getattr(self._local, "conn", None)
+        if conn is None or self._local.pid != os.getpid():
+            conn = self._connect()
+            try:
+                self._configure(conn)
+            except sqlite3.Error as exc:
+                raise DatabaseError(f"cannot open {self._path}: {exc}") from exc
+            self._local.conn = conn
+            self._local.pid = os.getpid()
+        return conn
+
+    @contextlib.contextmanager
+    def _read(self) -> Iterator[sqlite3.Connection]:
+        conn = self._conn()
+        if conn.in_transaction:  # inside snapshot(): reuse it
+            yield conn
+            return
+        try:
+            conn.execute("BEGIN")
+        except sqlite3.Error as exc:
+            raise DatabaseError(f"cannot read {self._path}: {exc}") from exc
+        try:
+            yield conn
+        except sqlite3.Error as exc:
+            raise DatabaseError(f"cannot read {self._path}: {exc}") from exc
+        finally:
+            if conn.in_transaction:
+                conn.execute("COMMIT")
+
+    @contextlib.contextmanager
+    def _write(self) -> Iterator[sqlite3.Connection]:
+        conn = self._conn()
+        if conn.in_transaction:
+            raise DatabaseError("cannot write inside snapshot(); leave the snapshot first")
+        try:
+            conn.execute("BEGIN IMMEDIATE")
+        except sqlite3.Error as exc:
+            raise DatabaseError(f"cannot write {self._path}: {exc}") from exc
+        try:
+            yield conn
+            conn.execute("COMMIT")
+        except BaseException as exc:
+            if conn.in_transaction:
+                conn.execute("ROLLBACK")
+            if isinstance(exc, sqlite3.Error):
+                raise DatabaseError(f"cannot write {self._path}: {exc}") from exc
+            raise
+
+    @contextlib.contextmanager
+    def snapshot(self) -> Iterator[MovementDatabase]:
+        """Make every read inside the ``with`` block see the same state.
+
+        Examples
+        --------
+        ``with db.snapshot(): n, demos = len(db), db.all()`` gives ``n == len(demos)``
+        even while another process appends.
+        """
+        conn = self._conn()
+        if conn.in_transaction:
+            yield self
+            return
+        conn.execute("BEGIN")
+        try:
+            conn.execute("SELECT count(*) FROM demonstrations").fetchone()  # pin the snapshot
+            yield self
+        finally:
+            if conn.in_transaction:
+                conn.execute("COMMIT")
+
+    def close(self) -> None:
+        """Close every connection of this object (all threads). Idempotent."""
+        self._closed = True
+        with self._lock:
+            conns, self._connections = self._connections, []
+        for conn in conns:
+            with contextlib.suppress(sqlite3.Error):
+                conn.close()
+
+    def __enter__(self) -> MovementDatabase:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        state = "closed" if self._closed else f"{len(self)} demonstrations"
+        return f"MovementDatabase({str(self._path)!r}, {state})"
+
+    # -- properties
+
+    @property
+    def path(self) -> Path:
+        """The database file."""
+        return self._path
+
+    @property
+    def schema_version(self) -> int:
+        """The file's schema version (``PRAGMA user_version``)."""
+        return self._schema_version
+
+    # -- writing
+
+    def add(self, demo: Demonstration) -> int:
+        """Store one demonstration in one transaction; return its new id.
+
+        ``demo.id`` is ignored: the database assigns ids (never reused after
+        :meth:`delete`).
+        """
+        return self.add_many([demo])[0]
+
+    def add_many(self, demos: Iterable[Demonstration]) -> list[int]:
+        """Store several demonstrations in ONE transaction; return their ids in order.
+
+        Every demonstration is validated and encoded before anything is written:
+        if one is bad, or the process dies mid-way, none is stored.
+        """
+        demos = list(demos)
+        for i, demo in enumerate(demos):
+            if not isinstance(demo, Demonstration):
+                raise DatabaseError(
+                    f"item {i} is a {type(demo).__name__}, not a Demonstration; nothing was stored"
+                )
+        rows = [_row_params(d) for d in demos]
+        if not rows:
+            return []
+        with self._write() as conn:
+            return _insert_demos(conn, rows)
+
+    def delete(self, demo_id: int) -> None:
+        """Remove a demonstration; raises DatabaseError if there is no such id."""
+        ident = _clean_id(demo_id)
+        with self._write() as conn:
+            if conn.execute("DELETE FROM demonstrations WHERE id = ?", (ident,)).rowcount == 0:
+                raise DatabaseError(f"no demonstration with id {ident}")
+
+    def set_camera_endpoint(self, demo_id: int, xyz: Any) -> None:
+        """Record the endpoint as the cameras saw it (metres, base frame); ``None`` clears it."""
+        ident = _clean_id(demo_id)
+        params = _xyz_or_nones(_vector3(xyz, "camera_endpoint"))
+        with self._write() as conn:
+            cur = conn.execute(
+                "UPDATE demonstrations SET camera_x = ?, camera_y = ?, camera_z = ? WHERE id = ?",
+                (*params, ident),
+            )
+            if cur.rowcount == 0:
+                raise DatabaseError(f"no demonstration with id {ident}")
+
+    def update_metadata(self, demo_id: int, changes: Mapping[str, Any]) -> dict[str, Any]:
+        """Merge ``changes`` into a demonstration's metadata (one transaction); return the result."""
+        ident = _clean_id(demo_id)
+        changes = _clean_metadata(changes)
+        with self._write() as conn:
+            row = conn.execute(
+                "SELECT metadata FROM demonstrations WHERE id = ?", (ident,)
+            ).fetchone()
+            if row is None:
+                raise DatabaseError(f"no demonstration with id {ident}")
+            merged = {**json.loads(row[0]), **changes}
+            conn.execute(
+                "UPDATE demonstrations SET metadata = ? WHERE id = ?",
+                (json.dumps(merged, allow_nan=False, sort_keys=True), ident),
+            )
+        return merged
+
+    # -- reading
+
+    def __len__(self) -> int:
+        with self._read() as conn:
+            return int(conn.execute("SELECT count(*) FROM demonstrations").fetchone()[0])
+
+    def __contains__(self, demo_id: object) -> bool:
+        try:
+            ident = _clean_id(demo_id)
+        except DatabaseError:
+            return False
+        with self._read() as conn:
+            sql = "SELECT 1 FROM demonstrations WHERE id = ?"
+            return conn.execute(sql, (ident,)).fetchone() is not None
+
+    def __iter__(self) -> Iterator[DemoSummary]:
+        """Iterate over lightweight summaries (no trajectories), in id order."""
+        return iter(self.list())
+
+    def get(self, demo_id: int) -> Demonstration:
+        """The demonstration with this id; DatabaseError if absent or corrupted."""
+        ident = _clean_id(demo_id)
+        with self._read() as conn:
+            sql = f"SELECT {_FULL_COLUMNS} FROM demonstrations WHERE id = ?"
+            row = conn.execute(sql, (ident,)).fetchone()
+        if row is None:
+            raise DatabaseError(f"no demonstration with id {ident}")
+        return _demo_from_row(row)
+
+    def ids(self, where: Mapping[str, Any] | None = None, **metadata_equals: Any) -> list[int]:
+        """Ids in increasing order, optionally only those whose metadata match (see :meth:`query`)."""
+        clause, params = _metadata_filter(where, metadata_equals)
+        with self._read() as conn:
+            sql = f"SELECT id FROM demonstrations{clause} ORDER BY id"
+            return [int(r[0]) for r in conn.execute(sql, params)]
+
+    def list(
+        self,
+        limit: int | None = None,
+        where: Mapping[str, Any] | None = None,
+        **metadata_equals: Any,
+    ) -> list[DemoSummary]:
+        """Summaries (id, n_samples, duration, endpoints, metadata) in id order, no trajectories."""
+        clause, params = _metadata_filter(where, metadata_equals)
+        sql = f"SELECT {_SUMMARY_COLUMNS} FROM demonstrations{clause} ORDER BY id"
+        if limit is not None:
+            if isinstance(limit, bool) or operator.index(limit) < 0:
+                raise DatabaseError(f"limit must be a non-negative integer, got {limit!r}")
+            sql += f" LIMIT {operator.index(limit)}"
+        with self._read() as conn:
+            rows = conn.execute(sql, params).fetchall()
+        return [_summary_from_row(r) for r in rows]
+
+    def query(
+        self, where: Mapping[str, Any] | None = None, **metadata_equals: Any
+    ) -> list[Demonstration]:
+        """Demonstrations whose metadata have the given top-level values, in id order.
+
+        ``db.query(source="teach")`` or ``db.query({"plate distance": 0.2})``.
+        Types must match (``True`` does not match ``1``, ``None`` matches JSON
+        null but not a missing key). Values: str, int, float, bool or None.
+        """
+        clause, params = _metadata_filter(where, metadata_equals)
+        with self._read() as conn:
+            sql = f"SELECT {_FULL_COLUMNS} FROM demonstrations{clause} ORDER BY id"
+            rows = conn.execute(sql, params).fetchall()
+        return [_demo_from_row(r) for r in rows]
+
+    def all(self) -> list[Demonstration]:
+        """Every demonstration, in id order, read in one query (one consistent snapshot)."""
+        return self.query()
+
+    def info(self) -> DatabaseInfo:
+        """Counts, joint sets, rates, duration range and endpoint bounding box."""
+        with self._read() as conn:
+            agg = conn.execute(
+                "SELECT count(*), min(duration_s), max(duration_s), min(n_samples), "
+                "max(n_samples), min(endpoint_x), min(endpoint_y), min(endpoint_z), "
+                "max(endpoint_x), max(endpoint_y), max(endpoint_z), count(endpoint_x), "
+                "count(camera_x) FROM demonstrations"
+            ).fetchone()
+            joint_sets = tuple(
+                tuple(json.loads(r[0]))
+                for r in conn.execute(
+                    "SELECT joint_names FROM demonstrations GROUP BY joint_names ORDER BY min(id)"
+                )
+            )
+            rates = tuple(
+                float(r[0])
+                for r in conn.execute("SELECT DISTINCT rate_hz FROM demonstrations ORDER BY 1")
+            )
+        count = int(agg[0])
+        has_end = int(agg[11]) > 0
+        return DatabaseInfo(
+            path=str(self._path),
+            schema_version=self._schema_version,
+            count=count,
+            joint_sets=joint_sets,
+            rates_hz=rates,
+            duration_range=(float(agg[1]), float(agg[2])) if count else None,
+            samples_range=(int(agg[3]), int(agg[4])) if count else None,
+            endpoint_min=tuple(float(v) for v in agg[5:8]) if has_end else None,
+            endpoint_max=tuple(float(v) for v in agg[8:11]) if has_end else None,
+            n_with_endpoint=int(agg[11]),
+            n_with_camera_endpoint=int(agg[12]),
+        )
+
+    def integrity_check(self) -> None:
+        """Run SQLite's integrity check and decode every row; DatabaseError on any damage."""
+        with self._read() as conn:
+            result = [r[0] for r in conn.execute("PRAGMA integrity_check")]
+            if result != ["ok"]:
+                raise DatabaseError(f"{self._path} is damaged: {'; '.join(result[:3])}")
+        self.all()
+
+    # -- import / export
+
+    def export(self, path: str | os.PathLike[str], ids: Iterable[int] | None = None) -> int:
+        """Write demonstrations to ``.csv`` or ``.npz`` (chosen by suffix); return how many.
+
+        The file is written to a temporary name and renamed, so an interrupted
+        export never leaves a partial file.
+        """
+        if ids is None:
+            demos = self.all()
+        else:
+            with self.snapshot():
+                demos = [self.get(i) for i in ids]
+        write_movements(demos, path)
+        return len(demos)
+
+    def import_from(self, path: str | os.PathLike[str]) -> list[int]:
+        """Add every demonstration of a ``.csv``, ``.npz`` or another movement database.
+
+        The whole file is read and validated first, then inserted in one
+        transaction: a bad file raises DatabaseError and stores nothing. Ids are
+        reassigned; the new ids are returned in file order.
+        """
+        demos = read_movements(path)
+        return self.add_many(demos)
+
+
+# --------------------------------------------------------------------------- files
+
+
+def _common_joints(demos: Sequence[Demonstration], fmt: str) -> tuple[str, ...]:
+    if not demos:
+        raise DatabaseError(f"nothing to export: no demonstrations ({fmt})")
+    names = demos[0].joint_names
+    for d in demos[1:]:
+        if d.joint_names != names:
+            raise DatabaseError(
+                f"cannot export to {fmt}: demonstrations have different joints "
+                f"({names} vs {d.joint_names}); export them separately"
+            )
+    return names  # type: ignore[return-value]
+
+
+@contextlib.contextmanager
+def _atomic_output(path: Path, mode: str, **kwargs: Any) -> Iterator[Any]:
+    if path.is_dir():
+        raise DatabaseError(f"{path} is a directory")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, mode, **kwargs) as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _demo_label(demo: Demonstration, i: int) -> int:
+    return demo.id if demo.id is not None else i + 1
+
+
+def write_csv(demos: Sequence[Demonstration], path: str | os.PathLike[str]) -> None:
+    """Write demonstrations to the CSV long format (one row per sample).
+
+    Layout (``docs/sections/database.md``): line 1 ``# gpdmp-movements-csv 1``;
+    line 2 the header ``demo_id, time_s, <joint>_rad..., endpoint_x_m,
+    endpoint_y_m, endpoint_z_m, camera_endpoint_x_m, camera_endpoint_y_m,
+    camera_endpoint_z_m, rate_hz, metadata_json``; then one row per sample.
+    Endpoints repeat on every row of a demonstration (empty when unknown);
+    ``metadata_json`` is on the first row of each demonstration only. Floats are
+    written with 17 significant digits, so a round trip is exact.
+    """
+    demos = list(demos)
+    names = _common_joints(demos, "CSV")
+    path = Path(path)
+    header = ["demo_id", "time_s", *(f"{n}_rad" for n in names), *_TAIL_COLUMNS]
+    labels = [_demo_label(d, i) for i, d in enumerate(demos)]
+    if len(set(labels)) != len(labels):
+        labels = list(range(1, len(demos) + 1))
+    with _atomic_output(path, "w", newline="", encoding="utf-8") as f:
+        f.write(f"{_CSV_MAGIC} {CSV_FORMAT_VERSION}\n")
+        writer = csv.writer(f, lineterminator="\n")
+        writer.writerow(header)
+        for label, demo in zip(labels, demos, strict=True):
+            end = ["" if v is None else repr(v) for v in _xyz_or_nones(demo.endpoint)]
+            cam = ["" if v is None else repr(v) for v in _xyz_or_nones(demo.camera_endpoint)]
+            rate = repr(demo.rate_hz)
+            meta = json.dumps(demo.metadata, allow_nan=False, sort_keys=True)
+            for k, (t, q) in enumerate(
+                zip(demo.times.tolist(), demo.positions.tolist(), strict=True)
+            ):
+                writer.writerow(
+                    [label, repr(t), *map(repr, q), *end, *cam, rate, meta if k == 0 else ""]
+                )
+
+
+def _parse_float(text: str, line: int, column: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise DatabaseError(f"line {line}: column {column} is not a number: {text!r}") from None
+    if not math.isfinite(value):
+        raise DatabaseError(f"line {line}: column {column} is not finite: {text!r}")
+    return value
+
+
+def _parse_xyz(fields: Sequence[str], line: int, columns: Sequence[str]) -> tuple | None:
+    if all(f == "" for f in fields):
+        return None
+    if any(f == "" for f in fields):
+        raise DatabaseError(f"line {line}: {', '.join(columns)} must be all empty or all numbers")
+    return tuple(_parse_float(f, line, c) for f, c in zip(fields, columns, strict=True))
+
+
+def read_csv(path: str | os.PathLike[str]) -> list[Demonstration]:
+    """Read the CSV long format written by :func:`write_csv`; validate every row.
+
+    Raises
+    ------
+    DatabaseError
+        If the file is not ours, has a newer format version, or any row is bad
+        (wrong field count, non-numbers, times that do not follow ``rate_hz``,
+        endpoints that change within a demonstration, rows of one demonstration
+        that are not contiguous). The message names the line.
+    """
+    path = Path(path)
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            first = f.readline().rstrip("\r\n")
+            if not first.startswith(_CSV_MAGIC):
+                raise DatabaseError(
+                    f"{path} is not a gpdmp movement CSV (line 1 must be '{_CSV_MAGIC} N')"
+                )
+            try:
+                version = int(first[len(_CSV_MAGIC) :].strip())
+            except ValueError:
+                raise DatabaseError(f"{path}: bad format line {first!r}") from None
+            if version > CSV_FORMAT_VERSION:
+                raise DatabaseError(
+                    f"{path} has CSV format version {version}, newer than this gpdmp "
+                    f"understands ({CSV_FORMAT_VERSION}); upgrade gpdmp"
+                )
+            if version < 1:
+                raise DatabaseError(f"{path}: bad CSV format version {version}")
+            rows = csv.reader(f)
+            header = next(rows, None)
+            return _parse_csv_rows(path, header, rows)
+    except UnicodeDecodeError as exc:
+        raise DatabaseError(f"{path} is not a UTF-8 text CSV: {exc}") from exc
+    except csv.Error as exc:
+        raise DatabaseError(f"{path}: malformed CSV: {exc}") from exc
+
+
+def _parse_csv_rows(
+    path: Path, header: list[str] | None, rows: Iterator[list[str]]
+) -> list[Demonstration]:
+    if header is None:
+        raise DatabaseError(f"{path}: the header line is missing")
+    n_tail = len(_TAIL_COLUMNS)
+    if (
+        len(header) < 3 + n_tail
+        or header[:2] != ["demo_id", "time_s"]
+        or tuple(header[-n_tail:]) != _TAIL_COLUMNS
+    ):
+        raise DatabaseError(
+            f"{path}: unexpected header; expected demo_id, time_s, <joint>_rad..., "
+            f"{', '.join(_TAIL_COLUMNS)}"
+        )
+    joint_cols = header[2:-n_tail]
+    if not all(c.endswith("_rad") and len(c) > 4 for c in joint_cols):
+        raise DatabaseError(f"{path}: joint columns must be named <joint>_rad, got {joint_cols}")
+    names = tuple(c[:-4] for c in joint_cols)
+    d = len(names)
+    groups: list[dict[str, Any]] = []
+    seen: set[str] = set()
+    current: dict[str, Any] | None = None
+    for line_no, fields in enumerate(rows, start=3):
+        if not fields:
+            continue  # blank line
+        if len(fields) != len(header):
+            raise DatabaseError(
+                f"{path}: line {line_no} has {len(fields)} fields, the header has {len(header)}"
+            )
+        label = fields[0].strip()
+        if not label:
+            raise DatabaseError(f"{path}: line {line_no}: demo_id is empty")
+        tail = fields[-n_tail:]
+        if current is None or label != current["label"]:
+            if label in seen:
+                raise DatabaseError(
+                    f"{path}: line {line_no}: rows of demo_id {label} are not contiguous"
+                )
+            seen.add(label)
+            try:
+                metadata = json.loads(tail[7]) if tail[7].strip() else {}
+            except ValueError as exc:
+                raise DatabaseError(f"{path}: line {line_no}: bad metadata_json: {exc}") from exc
+            if not isinstance(metadata, dict):
+                raise DatabaseError(f"{path}: line {line_no}: metadata_json must be a JSON object")
+            current = {
+                "label": label,
+                "line": line_no,
+                "tail": tail[:7],
+                "times": [],
+                "q": [],
+                "metadata": metadata,
+            }
+            groups.append(current)
+        else:
+            if tail[:7] != current["tail"]:
+                raise DatabaseError(
+                    f"{path}: line {line_no}: endpoint or rate_hz differ from the first row of "
+                    f"demo_id {label} (line {current['line']})"
+                )
+            if tail[7].strip():
+                raise DatabaseError(
+                    f"{path}: line {line_no}: metadata_json belongs on the first row of a demo only"
+                )
+        current["times"].append(_parse_float(fields[1], line_no, "time_s"))
+        current["q"].append(
+            [
+                _parse_float(v, line_no, c)
+                for v, c in zip(fields[2 : 2 + d], joint_cols, strict=True)
+            ]
+        )
+    if not groups:
+        raise DatabaseError(f"{path} contains no demonstrations")
+    demos = []
+    for g in groups:
+        line, tail = g["line"], g["tail"]
+        rate = _parse_float(tail[6], line, "rate_hz")
+        try:
+            demo = Demonstration(
+                np.array(g["q"], dtype=np.float64),
+                rate_hz=rate,
+                joint_names=names,
+                endpoint=_parse_xyz(tail[0:3], line, _ENDPOINT_COLUMNS),
+                camera_endpoint=_parse_xyz(tail[3:6], line, _CAMERA_COLUMNS),
+                metadata=g["metadata"],
+            )
+        except DatabaseError as exc:
+            raise DatabaseError(f"{path}: demo_id {g['label']} (line {line}): {exc}") from exc
+        times = np.array(g["times"])
+        worst = np.max(np.abs(times - demo.times))
+        if worst > 1e-3 / rate:
+            k = int(np.argmax(np.abs(times - demo.times)))
+            raise DatabaseError(
+                f"{path}: line {line + k}: time_s {times[k]!r} does not match sample {k} at "
+                f"{rate:g} Hz ({demo.times[k]!r} s)"
+            )
+        demos.append(demo)
+    return demos
+
+
+def write_npz(demos: Sequence[Demonstration], path: str | os.PathLike[str]) -> None:
+    """Write demonstrations to a compressed ``.npz`` (no pickled objects).
+
+    Arrays: ``format`` ("gpdmp-movements"), ``format_version`` (1),
+    ``joint_names`` (D,), ``positions`` (sum of T, D) radians, all trajectories
+    stacked, ``offsets`` (N + 1,) so demonstration ``i`` is
+    ``positions[offsets[i]:offsets[i + 1]]``, ``rate_hz`` (N,), ``demo_id`` (N,),
+    ``endpoint_m`` and ``camera_endpoint_m`` (N, 3) with NaN rows when unknown,
+    ``metadata_json`` (N,) JSON strings.
+    """
+    demos = list(demos)
+    names = _common_joints(demos, "npz")
+    path = Path(path)
+    if path.suffix != ".npz":
+        raise DatabaseError(f"an npz file name must end in .npz, got {path.name}")
+
+    def xyz(v: np.ndarray | None) -> np.ndarray:
+        return np.full(3, np.nan) if v is None else v
+
+    arrays = {
+        "format": np.array(_NPZ_MAGIC),
+        "format_version": np.array(NPZ_FORMAT_VERSION, dtype=np.int64),
+        "joint_names": np.array(names, dtype=str),
+        "positions": np.concatenate([d.positions for d in demos]).astype(_DTYPE),
+        "offsets": np.concatenate([[0], np.cumsum([d.n_samples for d in demos])]).astype(np.int64),
+        "rate_hz": np.array([d.rate_hz for d in demos], dtype=np.float64),
+        "demo_id": np.array([_demo_label(d, i) for i, d in enumerate(demos)], dtype=np.int64),
+        "endpoint_m": np.array([xyz(d.endpoint) for d in demos], dtype=np.float64),
+        "camera_endpoint_m": np.array([xyz(d.camera_endpoint) for d in demos], dtype=np.float64),
+        "metadata_json": np.array(
+            [json.dumps(d.metadata, allow_nan=False, sort_keys=True) for d in demos], dtype=str
+        ),
+    }
+    with _atomic_output(path, "wb") as f:
+        np.savez_compressed(f, **arrays)
+
+
+_NPZ_KEYS = (
+    "format",
+    "format_version",
+    "joint_names",
+    "positions",
+    "offsets",
+    "rate_hz",
+    "demo_id",
+    "endpoint_m",
+    "camera_endpoint_m",
+    "metadata_json",
+)
+
+
+def read_npz(path: str | os.PathLike[str]) -> list[Demonstration]:
+    """Read a ``.npz`` written by :func:`write_npz` (``allow_pickle=False``); validate all."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if not hasattr(data, "files"):
+                raise DatabaseError(f"{path} is a single .npy array, not a gpdmp movement .npz")
+            if "format" not in data.files or str(data["format"][()]) != _NPZ_MAGIC:
+                raise DatabaseError(f"{path} is not a gpdmp movement .npz (no 'format' marker)")
+            version = int(data["format_version"][()]) if "format_version" in data.files else 0
+            if version > NPZ_FORMAT_VERSION:
+                raise DatabaseError(
+                    f"{path} has npz format version {version}, newer than this gpdmp "
+                    f"understands ({NPZ_FORMAT_VERSION}); upgrade gpdmp"
+                )
+            missing = [k for k in _NPZ_KEYS if k not in data.files]
+            if missing or version < 1:
+                raise DatabaseError(f"{path}: missing arrays {missing} or bad format_version")
+            arrays = {k: data[k] for k in _NPZ_KEYS}
+    except DatabaseError:
+        raise
+    except (OSError, ValueError, EOFError, KeyError, TypeError) as exc:
+        if isinstance(exc, FileNotFoundError):
+            raise
+        raise DatabaseError(f"{path} is not a readable .npz file: {exc}") from exc
+    except Exception as exc:  # zipfile.BadZipFile and friends from a damaged archive
+        raise DatabaseError(f"{path} is a damaged .npz file: {exc}") from exc
+    return _demos_from_npz(path, arrays)
+
+
+def _demos_from_npz(path: Path, a: Mapping[str, np.ndarray]) -> list[Demonstration]:
+    names = a["joint_names"]
+    positions, offsets = a["positions"], a["offsets"]
+    n = a["rate_hz"].shape[0] if a["rate_hz"].ndim == 1 else -1
+    problems = []
+    if names.ndim != 1 or names.dtype.kind != "U":
+        problems.append("joint_names must be a 1-D string array")
+    if positions.ndim != 2 or positions.dtype.kind != "f" or positions.shape[1] != names.shape[0]:
+        problems.append(f"positions must be float (sum T, {names.shape[0]}), got {positions.shape}")
+    if offsets.ndim != 1 or offsets.dtype.kind not in "iu" or offsets.shape[0] != n + 1 or n < 1:
+        problems.append("offsets must be integers of length N + 1")
+    elif offsets[0] != 0 or offsets[-1] != positions.shape[0] or np.any(np.diff(offsets) < 2):
+        problems.append("offsets must start at 0, end at len(positions), and step by >= 2")
+    for key, shape in (
+        ("demo_id", (n,)),
+        ("endpoint_m", (n, 3)),
+        ("camera_endpoint_m", (n, 3)),
+        ("metadata_json", (n,)),
+    ):
+        if a[key].shape != shape:
+            problems.append(f"{key} must have shape {shape}, got {a[key].shape}")
+    if a["metadata_json"].dtype.kind != "U":
+        problems.append("metadata_json must be strings")
+    if problems:
+        raise DatabaseError(f"{path}: corrupted arrays: {'; '.join(problems)}")
+    demos = []
+    for i in range(n):
+
+        def xyz(v: np.ndarray, what: str, i: int = i) -> np.ndarray | None:
+            if np.all(np.isnan(v)):
+                return None
+            if np.any(np.isnan(v)):
+                raise DatabaseError(f"{what} is partly NaN")
+            return v
+
+        try:
+            metadata = json.loads(str(a["metadata_json"][i]))
+            demos.append(
+                Demonstration(
+                    positions[offsets[i] : offsets[i + 1]],
+                    rate_hz=float(a["rate_hz"][i]),
+                    joint_names=tuple(str(s) for s in names),
+                    endpoint=xyz(a["endpoint_m"][i], "endpoint"),
+                    camera_endpoint=xyz(a["camera_endpoint_m"][i], "camera endpoint"),
+                    metadata=metadata,
+                )
+            )
+        except ValueError as exc:  # includes DatabaseError and JSON errors
+            raise DatabaseError(
+                f"{path}: demonstration {i} (demo_id {a['demo_id'][i]}): {exc}"
+            ) from exc
+    return demos
+
+
+def write_movements(demos: Sequence[Demonstration], path: str | os.PathLike[str]) -> None:
+    """Write to ``.csv`` or ``.npz`` according to the suffix."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".csv":
+        write_csv(demos, path)
+    elif suffix == ".npz":
+        write_npz(demos, path)
+    else:
+        raise DatabaseError(f"unknown export format {suffix!r}: use a .csv or .npz file name")
+
+
+def read_movements(path: str | os.PathLike[str]) -> list[Demonstration]:
+    """Read every demonstration of a ``.csv``, ``.npz`` or movement database file.
+
+    The format is chosen by suffix (``.csv``, ``.npz``; anything else is opened
+    as a movement database, read-only use).
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise DatabaseError(f"no such file: {p}")
+    suffix = p.suffix.lower()
+    if suffix == ".csv":
+        return read_csv(p)
+    if suffix == ".npz":
+        return read_npz(p)
+    with MovementDatabase.open(p) as other:
+        demos = other.all()
+    return demos
