@@ -46,3 +46,111 @@ def main() -> None:
 
 def run() -> None:  # pragma: no cover - thin wrapper for `python -m gpdmp`
     sys.exit(main())
+
+
+# --------------------------------------------------------------------------- gpdmp db
+
+_DB_OPTION = click.option(
+    "--db",
+    "db_path",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="The movement database file (SQLite).",
+)
+
+
+@main.group(name="db", cls=_Group)
+def db_group() -> None:
+    """Inspect the database of example movements and move data in and out."""
+
+
+@db_group.command(name="info")
+@_DB_OPTION
+def db_info(db_path: str) -> None:
+    """Count, joints, rate, duration range, endpoint bounding box, schema version."""
+    from gpdmp.database import MovementDatabase
+
+    with MovementDatabase.open(db_path) as db:
+        info = db.info()
+    click.echo(f"database: {info.path}")
+    click.echo(f"schema version: {info.schema_version}")
+    click.echo(f"demonstrations: {info.count}")
+    for names in info.joint_sets:
+        click.echo(f"joints: {', '.join(names)}")
+    if info.rates_hz:
+        click.echo(f"rate: {', '.join(f'{r:g}' for r in info.rates_hz)} Hz")
+    if info.duration_range is not None and info.samples_range is not None:
+        (d0, d1), (n0, n1) = info.duration_range, info.samples_range
+        click.echo(f"duration: {d0:.3f} .. {d1:.3f} s ({n0} .. {n1} samples)")
+    if info.endpoint_min is not None and info.endpoint_max is not None:
+        click.echo(f"endpoints known: {info.n_with_endpoint} of {info.count}")
+        for axis, lo, hi in zip("xyz", info.endpoint_min, info.endpoint_max, strict=True):
+            click.echo(f"endpoint {axis}: {lo:+.4f} .. {hi:+.4f} m ({(hi - lo) * 100:.1f} cm)")
+    else:
+        click.echo("endpoints known: 0")
+    click.echo(f"camera endpoints known: {info.n_with_camera_endpoint} of {info.count}")
+
+
+@db_group.command(name="list")
+@_DB_OPTION
+@click.option("--limit", type=click.IntRange(min=0), default=None, help="Show at most N.")
+def db_list(db_path: str, limit: int | None) -> None:
+    """One line per demonstration: id, samples, duration, endpoint, metadata."""
+    import json
+
+    from gpdmp.database import MovementDatabase
+
+    with MovementDatabase.open(db_path) as db:
+        rows = db.list(limit=limit)
+        total = len(db)
+
+    def xyz(v: tuple[float, float, float] | None) -> str:
+        return "-" if v is None else " ".join(f"{c:+.4f}" for c in v)
+
+    click.echo(f"{'id':>6} {'samples':>7} {'dur_s':>6}  {'endpoint_m (x y z)':<23}  metadata")
+    for s in rows:
+        meta = json.dumps(s.metadata, sort_keys=True)
+        if len(meta) > 60:
+            meta = meta[:57] + "..."
+        click.echo(f"{s.id:>6} {s.n_samples:>7} {s.duration:>6.3f}  {xyz(s.endpoint):<23}  {meta}")
+    if len(rows) < total:
+        click.echo(f"({len(rows)} of {total} shown)")
+
+
+@db_group.command(name="export")
+@_DB_OPTION
+@click.option(
+    "--out",
+    "out_path",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Output file: .csv (long format) or .npz.",
+)
+def db_export(db_path: str, out_path: str) -> None:
+    """Write every demonstration to a .csv (long format) or .npz file."""
+    from gpdmp.database import MovementDatabase
+
+    with MovementDatabase.open(db_path) as db:
+        n = db.export(out_path)
+    click.echo(f"exported {n} demonstrations to {out_path}")
+
+
+@db_group.command(name="import")
+@_DB_OPTION
+@click.option(
+    "--in",
+    "in_path",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Input file: .csv, .npz or another movement database.",
+)
+def db_import(db_path: str, in_path: str) -> None:
+    """Add every demonstration of a file (all or nothing); creates the database if needed."""
+    from gpdmp.database import MovementDatabase, read_movements
+
+    demos = read_movements(in_path)  # validate the whole file before touching the database
+    with MovementDatabase(db_path) as db:
+        ids = db.add_many(demos)
+        total = len(db)
+    span = f" (ids {ids[0]}..{ids[-1]})" if ids else ""
+    click.echo(f"imported {len(ids)} demonstrations{span}; {db_path} now holds {total}")
