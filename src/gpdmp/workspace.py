@@ -1,0 +1,459 @@
+"""The learned workspace: a region that encloses every learned endpoint.
+
+The paper describes the operating range of the right hand "analytically with
+four ellipsoids and two planes so that the surface area includes all of the
+endpoints of learned trajectories" (Sec. IV, Fig. 4). :class:`Workspace` is that
+region, fitted automatically from the endpoints:
+
+1. the endpoints are split into ``n_ellipsoids`` clusters by k-means (seeded,
+   deterministic; with the paper's layout the clusters are the plate distances);
+2. each cluster gets the ellipsoid of its (regularised) covariance, scaled so that
+   every point of the cluster lies inside, then enlarged by ``margin_m`` on every
+   semi-axis;
+3. the union of the ellipsoids is cut by two parallel planes perpendicular to the
+   thinnest direction of the point cloud (its last principal axis; or a normal the
+   caller gives, e.g. ``(0, 0, 1)`` for a floor and a ceiling), placed ``margin_m``
+   beyond the extreme endpoints.
+
+Every endpoint used for the fit is inside by construction. The signed distance
+(metres, negative inside) is exact for the planes and, for an ellipsoid, the
+*radial* distance: the distance from the point to the ellipsoid surface along the
+ray from the ellipsoid's centre. It has the sign of the true distance, equals it
+on a sphere and along the principal axes, and overestimates the true distance of
+an outside point by at most the ellipsoid's axis ratio. The region's distance is
+``max(min_k d_ellipsoid_k, d_plane_1, d_plane_2)`` and :meth:`Workspace.contains`
+is exactly ``signed_distance <= 0``, so both always agree.
+
+Examples
+--------
+>>> import numpy as np
+>>> from gpdmp.workspace import Workspace
+>>> rng = np.random.default_rng(0)
+>>> pts = rng.uniform([0.1, -0.2, 0.0], [0.3, 0.1, 0.1], size=(60, 3))
+>>> ws = Workspace.fit(pts)
+>>> bool(ws.contains(pts).all()), bool(ws.contains([1.0, 1.0, 1.0]))
+(True, False)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gpdmp.errors import SkillError
+
+__all__ = ["WORKSPACE_FORMAT_VERSION", "Workspace", "kmeans"]
+
+#: Version of the JSON layout written by :meth:`Workspace.save`.
+WORKSPACE_FORMAT_VERSION = 1
+_MAGIC = "gpdmp-workspace"
+
+
+# ----------------------------------------------------------------------------- maths
+def kmeans(
+    points: np.ndarray, k: int, *, seed: int = 0, restarts: int = 8, iterations: int = 100
+) -> np.ndarray:
+    """Deterministic k-means (k-means++ seeding, Lloyd iterations, best of ``restarts``).
+
+    Parameters
+    ----------
+    points
+        Points of shape (n, d).
+    k
+        Number of clusters (clipped to the number of distinct points).
+    seed
+        Seed of the k-means++ initialisation.
+    restarts, iterations
+        Number of seeded restarts and Lloyd iterations per restart.
+
+    Returns
+    -------
+    numpy.ndarray
+        Cluster label of every point, shape (n,), values ``0 .. k'-1`` with every
+        label used (empty clusters are dropped).
+    """
+    pts = np.asarray(points, dtype=float)
+    n = pts.shape[0]
+    k = int(min(k, len(np.unique(pts, axis=0))))
+    if k <= 1:
+        return np.zeros(n, dtype=int)
+    rng = np.random.default_rng(seed)
+    best_labels: np.ndarray | None = None
+    best_inertia = np.inf
+    for _ in range(restarts):
+        centers = np.empty((k, pts.shape[1]))
+        centers[0] = pts[rng.integers(n)]
+        d2 = np.sum((pts - centers[0]) ** 2, axis=1)
+        for j in range(1, k):
+            total = d2.sum()
+            idx = rng.choice(n, p=d2 / total) if total > 0 else rng.integers(n)
+            centers[j] = pts[idx]
+            d2 = np.minimum(d2, np.sum((pts - centers[j]) ** 2, axis=1))
+        labels = np.full(n, -1)
+        for _ in range(iterations):
+            dist = np.sum((pts[:, None, :] - centers[None]) ** 2, axis=2)
+            new = np.argmin(dist, axis=1)
+            if np.array_equal(new, labels):
+                break
+            labels = new
+            for j in range(k):
+                members = pts[labels == j]
+                if len(members):
+                    centers[j] = members.mean(axis=0)
+        inertia = float(np.sum((pts - centers[labels]) ** 2))
+        if inertia < best_inertia - 1e-15:
+            best_inertia, best_labels = inertia, labels
+    assert best_labels is not None
+    _, relabelled = np.unique(best_labels, return_inverse=True)
+    return relabelled.reshape(-1)
+
+
+def _check_points(points: Any, what: str = "points") -> np.ndarray:
+    arr = np.asarray(points, dtype=float)
+    if arr.ndim == 0 or arr.shape[-1] != 3:
+        raise SkillError(f"{what} must have shape (..., 3) in metres, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise SkillError(f"{what} contain NaN or inf")
+    return arr
+
+
+# ----------------------------------------------------------------------------- region
+@dataclass(frozen=True, eq=False)
+class Workspace:
+    """Union of ellipsoids intersected with half-spaces (paper Fig. 4).
+
+    A point ``x`` is inside when it is inside at least one ellipsoid
+    ``|diag(1/radii_k) R_k^T (x - c_k)| <= 1`` and on the inner side of every
+    plane ``n_j . x <= b_j``.
+
+    Parameters
+    ----------
+    centers_m
+        Ellipsoid centres, shape (K, 3), metres.
+    rotations
+        Ellipsoid principal axes as the columns of rotation matrices, shape (K, 3, 3).
+    radii_m
+        Ellipsoid semi-axes along those columns, shape (K, 3), metres (> 0).
+    plane_normals
+        Unit outward normals of the bounding planes, shape (P, 3) (P may be 0).
+    plane_offsets_m
+        Plane offsets ``b_j`` (metres), shape (P,): inside is ``n_j . x <= b_j``.
+    settings
+        The fitting settings (for :meth:`refit`); informative only.
+    """
+
+    centers_m: np.ndarray
+    rotations: np.ndarray
+    radii_m: np.ndarray
+    plane_normals: np.ndarray
+    plane_offsets_m: np.ndarray
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        c = np.array(self.centers_m, dtype=float, ndmin=2)
+        r = np.array(self.rotations, dtype=float, ndmin=3)
+        a = np.array(self.radii_m, dtype=float, ndmin=2)
+        n = np.array(self.plane_normals, dtype=float).reshape(-1, 3)
+        b = np.array(self.plane_offsets_m, dtype=float).reshape(-1)
+        k = c.shape[0]
+        if c.shape != (k, 3) or k < 1:
+            raise SkillError(f"workspace centers must have shape (K, 3), K >= 1, got {c.shape}")
+        if r.shape != (k, 3, 3):
+            raise SkillError(f"workspace rotations must have shape ({k}, 3, 3), got {r.shape}")
+        if a.shape != (k, 3):
+            raise SkillError(f"workspace radii must have shape ({k}, 3), got {a.shape}")
+        if n.shape[0] != b.shape[0]:
+            raise SkillError("workspace needs one offset per plane normal")
+        for name, arr in (
+            ("centers", c),
+            ("rotations", r),
+            ("radii", a),
+            ("planes", n),
+            ("offsets", b),
+        ):
+            if not np.all(np.isfinite(arr)):
+                raise SkillError(f"workspace {name} contain NaN or inf")
+        if np.any(a <= 0):
+            raise SkillError("workspace radii must be positive (metres)")
+        norms = np.linalg.norm(n, axis=1)
+        if np.any(norms < 1e-12):
+            raise SkillError("workspace plane normals must be non-zero")
+        n = n / norms[:, None]
+        for name, arr in (
+            ("centers_m", c),
+            ("rotations", r),
+            ("radii_m", a),
+            ("plane_normals", n),
+            ("plane_offsets_m", b),
+        ):
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        object.__setattr__(self, "settings", dict(self.settings))
+        # whitening maps stacked: z = M x - o, shape (3K,), so one matvec tests all ellipsoids
+        whiten = np.swapaxes(r, 1, 2) / a[:, :, None]  # (K, 3, 3): diag(1/a) R^T
+        object.__setattr__(self, "_m", whiten.reshape(3 * k, 3).copy())
+        object.__setattr__(self, "_o", np.einsum("kij,kj->ki", whiten, c).reshape(3 * k))
+        # fast single-point path: ellipsoid rows then plane rows in one matvec
+        object.__setattr__(self, "_m_all", np.vstack([self._m, n]))
+        object.__setattr__(self, "_o_all", np.concatenate([self._o, b]))
+        object.__setattr__(self, "_sum", np.kron(np.eye(k), np.ones((3, 1))))
+        object.__setattr__(self, "_k3", 3 * k)
+
+    # ------------------------------------------------------------------ fitting
+    @classmethod
+    def fit(
+        cls,
+        points: Any,
+        *,
+        n_ellipsoids: int = 4,
+        margin_m: float = 0.02,
+        regularization_m: float = 0.01,
+        plane_normal: Any | None = None,
+        n_planes: int = 2,
+        seed: int = 0,
+    ) -> Workspace:
+        """Fit the region to endpoints (paper Fig. 4: four ellipsoids and two planes).
+
+        Parameters
+        ----------
+        points
+            The learned endpoints, shape (n, 3), metres, n >= 1.
+        n_ellipsoids
+            Number of ellipsoids K (k-means clusters); at most the number of
+            distinct points.
+        margin_m
+            Added to every semi-axis, and the planes' distance beyond the extreme
+            points, metres (>= 0).
+        regularization_m
+            Standard deviation added in every direction of a cluster's covariance
+            (metres, > 0), so that flat clusters (points on a plate) still get a
+            thickness and single points a sphere.
+        plane_normal
+            Normal of the two bounding planes; default the thinnest principal
+            direction of the points.
+        n_planes
+            2 (both sides, as the paper), 0 (ellipsoids only).
+        seed
+            Seed of the k-means initialisation (the fit is deterministic).
+
+        Returns
+        -------
+        Workspace
+            A region that contains every point of ``points``.
+        """
+        pts = _check_points(points, "workspace points")
+        if pts.ndim != 2 or pts.shape[0] < 1:
+            raise SkillError(f"workspace points must have shape (n, 3), n >= 1, got {pts.shape}")
+        if int(n_ellipsoids) < 1:
+            raise SkillError(f"n_ellipsoids must be >= 1, got {n_ellipsoids}")
+        if not (np.isfinite(margin_m) and margin_m >= 0):
+            raise SkillError(f"margin_m must be a finite number >= 0, got {margin_m}")
+        if not (np.isfinite(regularization_m) and regularization_m > 0):
+            raise SkillError(f"regularization_m must be > 0 (metres), got {regularization_m}")
+        if n_planes not in (0, 2):
+            raise SkillError(f"n_planes must be 0 or 2, got {n_planes}")
+        labels = kmeans(pts, int(n_ellipsoids), seed=seed)
+        centers, rotations, radii = [], [], []
+        for j in range(int(labels.max()) + 1):
+            members = pts[labels == j]
+            c = members.mean(axis=0)
+            d = members - c
+            cov = d.T @ d / len(members) + regularization_m**2 * np.eye(3)
+            evals, evecs = np.linalg.eigh(cov)
+            if np.linalg.det(evecs) < 0:
+                evecs[:, 0] = -evecs[:, 0]
+            sd = np.sqrt(evals)
+            maha = np.linalg.norm((d @ evecs) / sd, axis=1)
+            scale = max(1.0, float(maha.max()) * (1 + 1e-9))
+            centers.append(c)
+            rotations.append(evecs)
+            radii.append(scale * sd + margin_m)
+        if n_planes == 0:
+            normals = np.zeros((0, 3))
+            offsets = np.zeros(0)
+        else:
+            if plane_normal is None:
+                centred = pts - pts.mean(axis=0)
+                _, evecs = np.linalg.eigh(centred.T @ centred + 1e-18 * np.eye(3))
+                normal = evecs[:, 0]
+                normal = normal * (1.0 if normal[np.argmax(np.abs(normal))] > 0 else -1.0)
+            else:
+                normal = np.asarray(_check_points(plane_normal, "plane_normal"), dtype=float)
+                if normal.shape != (3,) or np.linalg.norm(normal) < 1e-12:
+                    raise SkillError("plane_normal must be a non-zero vector of shape (3,)")
+                normal = normal / np.linalg.norm(normal)
+            proj = pts @ normal
+            normals = np.stack([normal, -normal])
+            # + 1 nm so that rounding never puts an extreme point outside when margin_m = 0
+            offsets = np.array([proj.max() + margin_m, -proj.min() + margin_m]) + 1e-9
+        settings = {
+            "n_ellipsoids": int(n_ellipsoids),
+            "margin_m": float(margin_m),
+            "regularization_m": float(regularization_m),
+            "plane_normal": None if plane_normal is None else [float(v) for v in normal],
+            "n_planes": int(n_planes),
+            "seed": int(seed),
+        }
+        return cls(
+            np.array(centers), np.array(rotations), np.array(radii), normals, offsets, settings
+        )
+
+    def refit(self, points: Any) -> Workspace:
+        """Fit a new region to ``points`` with this region's settings."""
+        return Workspace.fit(points, **self.settings)
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def n_ellipsoids(self) -> int:
+        """Number of ellipsoids K."""
+        return int(self.centers_m.shape[0])
+
+    def ellipsoid_radial(self, points: Any) -> np.ndarray:
+        """Normalised radius ``|diag(1/a_k) R_k^T (x - c_k)|`` per ellipsoid, shape (..., K).
+
+        Below 1 inside ellipsoid k, 1 on its surface.
+        """
+        x = _check_points(points)
+        z = x @ self._m.T - self._o  # (..., 3K)
+        z = z.reshape(*x.shape[:-1], self.n_ellipsoids, 3)
+        return np.sqrt(np.sum(z * z, axis=-1))
+
+    def signed_distance(self, points: Any) -> np.ndarray:
+        """Signed distance to the region's boundary, metres, shape (...,); negative inside.
+
+        Exact for the planes; radial for the ellipsoids (see the module docstring).
+        """
+        x = _check_points(points)
+        rho = self.ellipsoid_radial(x)  # (..., K)
+        # radius of ellipsoid k in the direction of x - c_k: |x - c_k| / rho
+        dist = np.linalg.norm(x[..., None, :] - self.centers_m, axis=-1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ray = np.where(rho > 1e-12, dist / np.maximum(rho, 1e-300), self.radii_m.min(axis=1))
+        d = np.min((rho - 1.0) * ray, axis=-1)
+        if self.plane_normals.shape[0]:
+            dp = x @ self.plane_normals.T - self.plane_offsets_m
+            d = np.maximum(d, np.max(dp, axis=-1))
+        return d
+
+    def contains(self, points: Any) -> np.ndarray:
+        """Whether each point (..., 3), metres, is inside: exactly ``signed_distance <= 0``."""
+        return self.signed_distance(points) <= 0.0
+
+    def contains_point(self, point: np.ndarray) -> bool:
+        """Fast test of one point (3,), metres, already validated (the control-loop path)."""
+        z = self._m_all @ point - self._o_all
+        e = z[: self._k3]
+        if len(z) > self._k3 and z[self._k3 :].max() > 0.0:
+            return False
+        return bool(((e * e) @ self._sum).min() <= 1.0)
+
+    def bounds(self) -> np.ndarray:
+        """Axis-aligned box around the ellipsoids, shape (2, 3): (min, max) corners, metres."""
+        # half-extent of an ellipsoid along axis i: sqrt(sum_j (R_ij a_j)^2)
+        half = np.sqrt(np.sum((self.rotations * self.radii_m[:, None, :]) ** 2, axis=2))
+        return np.stack([(self.centers_m - half).min(axis=0), (self.centers_m + half).max(axis=0)])
+
+    def grid(self, spacing_m: float = 0.01) -> np.ndarray:
+        """Points of a regular grid (``spacing_m`` apart) that are inside, shape (m, 3)."""
+        if not (np.isfinite(spacing_m) and spacing_m > 0):
+            raise SkillError(f"spacing_m must be > 0, got {spacing_m}")
+        lo, hi = self.bounds()
+        axes = [np.arange(lo[i], hi[i] + 0.5 * spacing_m, spacing_m) for i in range(3)]
+        if np.prod([len(a) for a in axes]) > 5_000_000:
+            raise SkillError(f"grid spacing {spacing_m} m is too fine for this workspace")
+        pts = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        return pts[self.contains(pts)]
+
+    def sample(self, n: int, seed: int | np.random.Generator | None = 0) -> np.ndarray:
+        """``n`` points drawn uniformly inside the region (rejection sampling), shape (n, 3)."""
+        if int(n) < 0:
+            raise SkillError(f"n must be >= 0, got {n}")
+        rng = np.random.default_rng(seed)
+        lo, hi = self.bounds()
+        out: list[np.ndarray] = []
+        have = 0
+        for _ in range(1000):
+            if have >= n:
+                break
+            cand = rng.uniform(lo, hi, size=(max(64, 4 * (n - have)), 3))
+            keep = cand[self.contains(cand)]
+            out.append(keep)
+            have += len(keep)
+        if have < n:
+            raise SkillError("could not sample the workspace (is it empty?)")
+        return np.concatenate(out)[: int(n)] if out else np.zeros((0, 3))
+
+    def volume_m3(self, n_samples: int = 200_000, seed: int = 0) -> float:
+        """Monte-Carlo estimate of the region's volume, cubic metres."""
+        rng = np.random.default_rng(seed)
+        lo, hi = self.bounds()
+        cand = rng.uniform(lo, hi, size=(int(n_samples), 3))
+        return float(np.prod(hi - lo) * np.mean(self.contains(cand)))
+
+    # ------------------------------------------------------------------ persistence
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON description (lists of floats); round trip exact with :meth:`from_dict`."""
+        return {
+            "format": _MAGIC,
+            "version": WORKSPACE_FORMAT_VERSION,
+            "centers_m": self.centers_m.tolist(),
+            "rotations": self.rotations.tolist(),
+            "radii_m": self.radii_m.tolist(),
+            "plane_normals": self.plane_normals.tolist(),
+            "plane_offsets_m": self.plane_offsets_m.tolist(),
+            "settings": dict(self.settings),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Workspace:
+        """Rebuild a region from :meth:`to_dict` output."""
+        if not isinstance(data, dict) or data.get("format") != _MAGIC:
+            raise SkillError("not a gpdmp workspace description")
+        if int(data.get("version", -1)) > WORKSPACE_FORMAT_VERSION:
+            raise SkillError(
+                f"workspace format version {data.get('version')} is newer than this gpdmp "
+                f"({WORKSPACE_FORMAT_VERSION})"
+            )
+        try:
+            return cls(
+                np.array(data["centers_m"], dtype=float),
+                np.array(data["rotations"], dtype=float),
+                np.array(data["radii_m"], dtype=float),
+                np.array(data["plane_normals"], dtype=float).reshape(-1, 3),
+                np.array(data["plane_offsets_m"], dtype=float).reshape(-1),
+                dict(data.get("settings", {})),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, SkillError):
+                raise
+            raise SkillError(f"bad workspace description: {exc}") from exc
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the region as JSON (atomically: a temporary file then a rename)."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(self.to_dict(), indent=1))
+        os.replace(tmp, path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Workspace:
+        """Read a region written by :meth:`save`."""
+        try:
+            data = json.loads(Path(path).read_text())
+        except json.JSONDecodeError as exc:
+            raise SkillError(f"{path}: not a JSON workspace file ({exc})") from exc
+        return cls.from_dict(data)
+
+    def __repr__(self) -> str:
+        lo, hi = self.bounds()
+        size = np.round((hi - lo) * 100, 1)
+        return (
+            f"Workspace({self.n_ellipsoids} ellipsoids, {self.plane_normals.shape[0]} planes, "
+            f"box {size[0]} x {size[1]} x {size[2]} cm)"
+        )
