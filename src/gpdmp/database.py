@@ -1157,8 +1157,8 @@ def _parse_csv_rows(
         if worst > 1e-3 / rate:
             k = int(np.argmax(np.abs(times - demo.times)))
             raise DatabaseError(
-                f"{path}: line {line + k}: time_s {times[k]!r} does not match sample {k} at "
-                f"{rate:g} Hz ({demo.times[k]!r} s)"
+                f"{path}: line {line + k}: time_s {float(times[k])!r} does not match sample {k} "
+                f"at {rate:g} Hz ({float(demo.times[k])!r} s)"
             )
         demos.append(demo)
     return demos
