@@ -526,6 +526,16 @@ def test_threads_share_one_database_object(db):
     assert len(db) == 60
 
 
+def test_finished_threads_do_not_leak_connections(db):
+    db.add(make_demo(1))
+    for _ in range(10):
+        t = threading.Thread(target=lambda: db.get(1))
+        t.start()
+        t.join()
+    db.get(1)
+    assert len(db._connections) <= 2  # this thread's and at most the last worker's
+
+
 def test_snapshot_pins_one_state(tmp_path):
     path = tmp_path / "snap.sqlite"
     with MovementDatabase(path) as a, MovementDatabase.open(path) as b:
@@ -749,6 +759,11 @@ def test_cli_errors_exit_2_with_one_line(tmp_path):
         assert result.exit_code == 2, (args, result.output)
         lines = result.output.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("error: "), result.output
+    result = runner.invoke(
+        main, ["db", "import", "--db", str(tmp_path / "new.sqlite"), "--in", str(junk)]
+    )
+    assert result.exit_code == 2 and "not a gpdmp movement CSV" in result.output
     assert not (tmp_path / "absent.sqlite").exists()
+    assert not (tmp_path / "new.sqlite").exists()  # a bad file creates nothing
     with MovementDatabase.open(good) as db:
         assert db.ids() == [1]

@@ -513,7 +513,8 @@ class MovementDatabase:
         self._timeout_s = float(timeout_s)
         self._local = threading.local()
         self._lock = threading.Lock()
-        self._connections: list[sqlite3.Connection] = []
+        # (owner thread, process id, connection): one connection per thread and process
+        self._connections: list[tuple[threading.Thread, int, sqlite3.Connection]] = []
         self._closed = False
         if self._path.is_dir():
             raise DatabaseError(f"{self._path} is a directory, not a database file")
@@ -554,7 +555,15 @@ class MovementDatabase:
         except sqlite3.Error as exc:
             raise DatabaseError(f"cannot open {self._path}: {exc}") from exc
         with self._lock:
-            self._connections.append(conn)
+            alive = []
+            for owner, pid, other in self._connections:  # close those of finished threads
+                if owner.is_alive() or pid != os.getpid():
+                    alive.append((owner, pid, other))
+                else:
+                    with contextlib.suppress(sqlite3.Error):
+                        other.close()
+            alive.append((threading.current_thread(), os.getpid(), conn))
+            self._connections = alive
         return conn
 
     def _configure(self, conn: sqlite3.Connection) -> None:
@@ -702,9 +711,10 @@ class MovementDatabase:
         self._closed = True
         with self._lock:
             conns, self._connections = self._connections, []
-        for conn in conns:
-            with contextlib.suppress(sqlite3.Error):
-                conn.close()
+        for _, pid, conn in conns:
+            if pid == os.getpid():  # a forked child leaves its parent's connections alone
+                with contextlib.suppress(sqlite3.Error):
+                    conn.close()
 
     def __enter__(self) -> MovementDatabase:
         return self
