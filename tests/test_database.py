@@ -201,6 +201,14 @@ def test_set_camera_endpoint_and_update_metadata(db):
         db.set_camera_endpoint(7, (0.0, 0.0, 0.0))
     db.set_camera_endpoint(ident, None)
     assert db.get(ident).camera_endpoint is None
+    other = db.add(make_demo(4))
+    with pytest.raises(DatabaseError, match="no demonstration with id 99; nothing was updated"):
+        db.set_camera_endpoints({other: (1.0, 2.0, 3.0), 99: (0.0, 0.0, 0.0)})
+    assert db.get(other).camera_endpoint is None  # the whole update was rolled back
+    db.set_camera_endpoints({ident: (0.5, 0.5, 0.5), other: (1.0, 2.0, 3.0)})
+    np.testing.assert_array_equal(db.get(other).camera_endpoint, [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(db.get(ident).camera_endpoint, [0.5, 0.5, 0.5])
+    db.set_camera_endpoint(ident, None)
     assert db.update_metadata(ident, {"seen": True}) == {"seed": 3, "seen": True}
     assert db.get(ident).metadata == {"seed": 3, "seen": True}
     assert db.ids(seen=True) == [ident]

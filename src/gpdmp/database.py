@@ -785,6 +785,27 @@ class MovementDatabase:
             if cur.rowcount == 0:
                 raise DatabaseError(f"no demonstration with id {ident}")
 
+    def set_camera_endpoints(self, endpoints: Mapping[int, Any]) -> None:
+        """Set many camera endpoints (id -> xyz metres or ``None``) in ONE transaction.
+
+        All values are validated first; an unknown id aborts the whole update.
+        """
+        if not isinstance(endpoints, Mapping):
+            raise DatabaseError("endpoints must be a dict of demonstration id -> (x, y, z)")
+        rows = [
+            (*_xyz_or_nones(_vector3(xyz, f"camera_endpoint of id {i}")), _clean_id(i))
+            for i, xyz in endpoints.items()
+        ]
+        with self._write() as conn:
+            for row in rows:
+                cur = conn.execute(
+                    "UPDATE demonstrations SET camera_x = ?, camera_y = ?, camera_z = ? "
+                    "WHERE id = ?",
+                    row,
+                )
+                if cur.rowcount == 0:
+                    raise DatabaseError(f"no demonstration with id {row[3]}; nothing was updated")
+
     def update_metadata(self, demo_id: int, changes: Mapping[str, Any]) -> dict[str, Any]:
         """Merge ``changes`` into a demonstration's metadata (one transaction); return the result."""
         ident = _clean_id(demo_id)
