@@ -30,6 +30,18 @@ __version__ = "0.1.0"
 _LAZY: dict[str, str] = {
     "Demonstration": "gpdmp.database",
     "MovementDatabase": "gpdmp.database",
+    "GaussianProcess": "gpdmp.gp",
+    "Hyperparameters": "gpdmp.gp",
+    "GPBounds": "gpdmp.gp",
+    "GPPriors": "gpdmp.gp",
+    "LogNormalPrior": "gpdmp.gp",
+    "LOOResult": "gpdmp.gp",
+    "GPJitterWarning": "gpdmp.gp",
+    "GPRegressor": "gpdmp.gp_sklearn",
+    "DMP": "gpdmp.dmp",
+    "DMPRunner": "gpdmp.dmp",
+    "DMPState": "gpdmp.dmp",
+    "Trajectory": "gpdmp.dmp",
 }
 
 
