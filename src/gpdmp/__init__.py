@@ -42,6 +42,20 @@ _LAZY: dict[str, str] = {
     "DMPRunner": "gpdmp.dmp",
     "DMPState": "gpdmp.dmp",
     "Trajectory": "gpdmp.dmp",
+    "CameraIntrinsics": "gpdmp.vision",
+    "StereoRig": "gpdmp.vision",
+    "StereoCalibration": "gpdmp.vision",
+    "Chessboard": "gpdmp.vision",
+    "BallColor": "gpdmp.vision",
+    "Detection": "gpdmp.vision",
+    "HeadServo": "gpdmp.vision",
+    "VisionErrorModel": "gpdmp.vision",
+    "calibrate_stereo": "gpdmp.vision",
+    "detect_ball": "gpdmp.vision",
+    "locate": "gpdmp.vision",
+    "triangulate": "gpdmp.vision",
+    "measure_bias": "gpdmp.vision",
+    "camera_endpoints": "gpdmp.vision",
 }
 
 

@@ -154,3 +154,37 @@ def db_import(db_path: str, in_path: str) -> None:
         total = len(db)
     span = f" (ids {ids[0]}..{ids[-1]})" if ids else ""
     click.echo(f"imported {len(ids)} demonstrations{span}; {db_path} now holds {total}")
+
+
+@main.command()
+@click.option(
+    "--left", "left_glob", required=True, help="Glob of the left camera's images (quote it)."
+)
+@click.option(
+    "--right", "right_glob", required=True, help="Glob of the right camera's images (quote it)."
+)
+@click.option("--board", default="9x6", show_default=True, help="Inner corners, columns x rows.")
+@click.option("--square", "square_m", type=float, required=True, help="Side of one square, metres.")
+@click.option(
+    "--out",
+    "out_path",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Calibration file (JSON).",
+)
+def calibrate(left_glob: str, right_glob: str, board: str, square_m: float, out_path: str) -> None:
+    """Calibrate the stereo cameras from chessboard image pairs; print the RMS errors, write JSON.
+
+    The images are paired in sorted file-name order. Corner detection uses the
+    pinned settings of gpdmp.vision (cornerSubPix window 11x11, 30 iterations,
+    eps 1e-3).
+    """
+    from gpdmp.vision import Chessboard, calibrate_stereo_files, expand_glob
+
+    chessboard = Chessboard.parse(board, square_m)
+    left = expand_glob(left_glob)
+    right = expand_glob(right_glob)
+    calibration = calibrate_stereo_files(left, right, chessboard)
+    calibration.save(out_path)
+    click.echo(calibration.summary())
+    click.echo(f"wrote {out_path}")

@@ -1,0 +1,1 @@
+"""Implementation of :mod:`gpdmp.vision` (import from there)."""

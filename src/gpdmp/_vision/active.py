@@ -1,0 +1,448 @@
+"""Active vision on a robot: error models, the bias they cause, tracking, and Fig. 7's trick.
+
+* :class:`VisionErrorModel` describes how the robot's belief about its eyes
+  (a :class:`StereoRig`) differs from the truth; its default is the paper's
+  situation: the nominal camera placement of Fig. 3, which leaves out the eyes'
+  5 cm forward offset, plus small head encoder offsets.
+* :func:`measure_bias` computes, by pure geometry, where the robot believes a
+  set of points are after servoing its head onto each of them (project with
+  the true cameras, triangulate with the believed ones).
+* :func:`track_and_locate` runs the head servo (eqs. 12-13) on a robot's images
+  until the ball is centred, then triangulates it.
+* :func:`camera_endpoints` is the bias cancellation of Fig. 7: the hand is put
+  at each demonstration's final posture with a ball in it, and the cameras say
+  where they see it; training on those endpoints cancels the cameras' bias.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from gpdmp._vision.calibration import StereoCalibration
+from gpdmp._vision.camera import CameraIntrinsics, StereoRig, to_camera_frame
+from gpdmp._vision.detection import BallColor
+from gpdmp._vision.servo import HeadServo, ServoGains, servo_step
+from gpdmp._vision.stereo import Sighting, observe, triangulate_rig
+from gpdmp.errors import VisionError
+from gpdmp.robot import HOAP3, Robot
+
+_DEG = math.pi / 180.0
+
+#: Default head encoder offsets of the imperfect model, (pan, tilt) radians.
+DEFAULT_HEAD_OFFSET_RAD: tuple[float, float] = (-2.0 * _DEG, -3.0 * _DEG)
+
+
+@dataclass(frozen=True)
+class VisionErrorModel:
+    """How the robot's model of its cameras is wrong (builds the believed :class:`StereoRig`).
+
+    Parameters
+    ----------
+    mounting
+        ``"paper"``: the paper's base-to-camera placement (Fig. 3, (-2, 3, 22.4)
+        cm at zero head angles): cameras on the tilt axis, without the eyes'
+        5 cm forward offset. ``"true"``: the real placement.
+    head_offset_rad
+        Encoder offsets of (pan, tilt), radians: believed minus true angle.
+    focal_scale
+        Factor on both cameras' focal lengths (1 = exact).
+    principal_shift_px
+        Shift of both cameras' principal points, pixels.
+    calibration
+        If given, the cameras' intrinsics (and the right camera's placement
+        relative to the left, from the stereo extrinsics) come from this
+        calibration instead of the truth; ``focal_scale`` and
+        ``principal_shift_px`` then apply on top of it.
+
+    Examples
+    --------
+    >>> rig = VisionErrorModel().rig()          # the paper's imperfect model
+    >>> rig.left_in_head[0, 3]                  # no forward offset
+    0.0
+    >>> VisionErrorModel.perfect().rig().name
+    'perfect'
+    """
+
+    mounting: str = "paper"
+    head_offset_rad: tuple[float, float] = DEFAULT_HEAD_OFFSET_RAD
+    focal_scale: float = 1.0
+    principal_shift_px: tuple[float, float] = (0.0, 0.0)
+    calibration: StereoCalibration | None = None
+
+    def __post_init__(self) -> None:
+        if self.mounting not in ("paper", "true"):
+            raise VisionError(f"mounting must be 'paper' or 'true', got {self.mounting!r}")
+        off = tuple(float(v) for v in self.head_offset_rad)
+        if len(off) != 2 or not all(math.isfinite(v) for v in off):
+            raise VisionError(
+                f"head_offset_rad must be two finite angles, got {self.head_offset_rad!r}"
+            )
+        object.__setattr__(self, "head_offset_rad", off)
+        if not (math.isfinite(self.focal_scale) and self.focal_scale > 0):
+            raise VisionError(f"focal_scale must be positive, got {self.focal_scale}")
+
+    @classmethod
+    def perfect(cls) -> VisionErrorModel:
+        """No error at all: the believed rig is the true one."""
+        return cls(mounting="true", head_offset_rad=(0.0, 0.0))
+
+    @property
+    def is_perfect(self) -> bool:
+        """Whether this model introduces no error."""
+        return (
+            self.mounting == "true"
+            and self.head_offset_rad == (0.0, 0.0)
+            and self.focal_scale == 1.0
+            and tuple(self.principal_shift_px) == (0.0, 0.0)
+            and self.calibration is None
+        )
+
+    def rig(self, robot: HOAP3 | None = None) -> StereoRig:
+        """The rig the robot believes in, for a robot whose true model is ``robot``."""
+        robot = robot or HOAP3()
+        if self.is_perfect:
+            return StereoRig.perfect(robot)
+        base = StereoRig.perfect(robot) if self.mounting == "true" else StereoRig.paper(robot)
+        if self.calibration is not None:
+            base = base.with_calibration(self.calibration)
+        left = base.left.perturbed(self.focal_scale, tuple(self.principal_shift_px))  # type: ignore[arg-type]
+        right = base.right.perturbed(self.focal_scale, tuple(self.principal_shift_px))  # type: ignore[arg-type]
+        rig = base.with_intrinsics(left, right).with_head_offset(self.head_offset_rad)
+        object.__setattr__(rig, "name", f"{self.mounting}-mounting")
+        return rig
+
+
+# --------------------------------------------------------------------------- geometry only
+
+
+def servo_onto_points(
+    points_m: Any,
+    truth: StereoRig,
+    servo_intrinsics: CameraIntrinsics | None = None,
+    *,
+    head_q0: Any = (0.0, 0.0),
+    gains: ServoGains | None = None,
+    n_steps: int = 40,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Where the head ends when it servos (eqs. 12-13) onto each point, by pure geometry.
+
+    The object is projected into the TRUE right camera; the servo reads the
+    pixel through ``servo_intrinsics`` (the believed right camera; default the
+    true one), as the robot would.
+
+    Returns
+    -------
+    head_q : numpy.ndarray
+        Final (pan, tilt) per point (N, 2), radians.
+    error_px : numpy.ndarray
+        Final distance of the object's image from the servo's principal point (N,).
+    """
+    pts = np.asarray(points_m, dtype=float).reshape(-1, 3)
+    intr = servo_intrinsics or truth.right
+    gains = gains or ServoGains()
+    lim = truth.kinematics.head_limits
+    head = np.broadcast_to(np.asarray(head_q0, dtype=float), (len(pts), 2)).copy()
+    for _ in range(n_steps):
+        cam = to_camera_frame(pts, truth.camera_pose(head, "right"))
+        uv = truth.right.project(cam)
+        xy = intr.normalize(np.nan_to_num(uv, nan=0.0))
+        head = servo_step(head, np.where(cam[:, 2:3] > 0, xy, 0.0), gains, lim)
+    uv = truth.right.project(to_camera_frame(pts, truth.camera_pose(head, "right")))
+    err = np.hypot(uv[:, 0] - intr.cx, uv[:, 1] - intr.cy)
+    return head, np.where(np.isfinite(err), err, np.inf)
+
+
+@dataclass(frozen=True, eq=False)
+class BiasReport:
+    """Where the cameras see a set of points, and how far that is from the truth.
+
+    Attributes
+    ----------
+    points_m
+        True positions (N, 3), metres, base frame.
+    estimates_m
+        Positions seen by the cameras (N, 3); NaN where not seen.
+    head_q
+        Head angles used for each point (N, 2), radians (NaN if not known).
+    """
+
+    points_m: np.ndarray
+    estimates_m: np.ndarray
+    head_q: np.ndarray
+
+    @property
+    def seen(self) -> np.ndarray:
+        """Which points were seen (N,) bool."""
+        return np.all(np.isfinite(self.estimates_m), axis=1)
+
+    @property
+    def n_seen(self) -> int:
+        return int(np.count_nonzero(self.seen))
+
+    @property
+    def errors_m(self) -> np.ndarray:
+        """Estimate minus truth of the seen points (n_seen, 3), metres."""
+        return (self.estimates_m - self.points_m)[self.seen]
+
+    @property
+    def distances_m(self) -> np.ndarray:
+        """Length of each seen point's error (n_seen,), metres."""
+        return np.linalg.norm(self.errors_m, axis=1)
+
+    @property
+    def mean_error_m(self) -> float:
+        """Mean length of the error over the seen points (the paper's "63 mm on average")."""
+        return float(np.mean(self.distances_m)) if self.n_seen else math.nan
+
+    @property
+    def max_error_m(self) -> float:
+        return float(np.max(self.distances_m)) if self.n_seen else math.nan
+
+    @property
+    def mean_offset_m(self) -> np.ndarray:
+        """Mean error vector (3,): the systematic part of the bias."""
+        return self.errors_m.mean(axis=0) if self.n_seen else np.full(3, math.nan)
+
+    @property
+    def spread_m(self) -> float:
+        """RMS of the errors about their mean: how much the bias varies over the points."""
+        if not self.n_seen:
+            return math.nan
+        return float(np.sqrt(np.mean(np.sum((self.errors_m - self.mean_offset_m) ** 2, axis=1))))
+
+    def summary(self) -> str:
+        off = self.mean_offset_m * 1000
+        return (
+            f"{self.n_seen}/{len(self.points_m)} points seen; error mean {self.mean_error_m * 1000:.1f} mm, "
+            f"max {self.max_error_m * 1000:.1f} mm; mean offset ({off[0]:.1f}, {off[1]:.1f}, {off[2]:.1f}) mm, "
+            f"spread {self.spread_m * 1000:.1f} mm"
+        )
+
+
+def measure_bias(
+    points_m: Any,
+    believed: StereoRig,
+    truth: StereoRig | None = None,
+    *,
+    gains: ServoGains | None = None,
+    margin_px: float = 3.0,
+    centred_px: float = 2.0,
+) -> BiasReport:
+    """The systematic error of stereo vision over a set of points, by pure geometry.
+
+    For each point the head servos onto it (:func:`servo_onto_points`), the point
+    is projected with the TRUE cameras (``truth``, default the perfect rig of
+    ``believed.kinematics``) and triangulated with the BELIEVED rig, which also
+    adds its head encoder offset to the head angles. Points the servo cannot
+    centre (outside the head's range) or that leave either image are "not seen".
+
+    Parameters
+    ----------
+    points_m
+        True positions (N, 3), metres, base frame.
+    believed
+        What the robot believes about its cameras.
+    truth
+        The true cameras (default ``StereoRig.perfect(believed.kinematics)``).
+    margin_px
+        A point closer than this to an image edge is not seen.
+    centred_px
+        A point the servo leaves farther than this from the image centre is not seen.
+    """
+    truth = truth or StereoRig.perfect(believed.kinematics)
+    pts = np.asarray(points_m, dtype=float).reshape(-1, 3)
+    head, err = servo_onto_points(pts, truth, believed.right, gains=gains)
+    uv_l, uv_r = truth.project(pts, head)
+    seen = (
+        (err <= centred_px)
+        & truth.left.contains(uv_l, margin_px)
+        & truth.right.contains(uv_r, margin_px)
+    )
+    est = np.full_like(pts, np.nan)
+    if np.any(seen):
+        est[seen] = triangulate_rig(uv_l[seen], uv_r[seen], believed, head[seen])
+    return BiasReport(pts, est, head)
+
+
+def workspace_grid(
+    x_m: tuple[float, float] = (0.10, 0.25),
+    y_m: tuple[float, float] = (-0.25, 0.0),
+    z_m: tuple[float, float] = (0.0, 0.10),
+    spacing_m: float = 0.05,
+) -> np.ndarray:
+    """Points on a regular grid (N, 3), metres: by default the paper's plate area.
+
+    The default box is in front of the right shoulder, the demonstrations'
+    endpoints 5 cm apart (paper Sec. IV, about 30 x 30 x 10 cm in all).
+    """
+    axes = [np.arange(lo, hi + 1e-9, spacing_m) for lo, hi in (x_m, y_m, z_m)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+# --------------------------------------------------------------------------- on a robot
+
+
+@dataclass(frozen=True, eq=False)
+class TrackResult:
+    """Outcome of :func:`track_and_locate`.
+
+    Attributes
+    ----------
+    position_m
+        The ball in the base frame (3,), metres, averaged over the centred
+        frames; ``None`` if it was not located.
+    head_q
+        Head angles at the end, radians.
+    error_px
+        Last distance of the ball from the right image's centre (``None`` if not seen).
+    n_updates
+        Images processed.
+    last
+        The last :class:`Sighting`.
+    """
+
+    position_m: np.ndarray | None
+    head_q: np.ndarray
+    error_px: float | None
+    n_updates: int
+    last: Sighting | None
+
+
+def track_and_locate(
+    robot: Robot,
+    rig: StereoRig,
+    color: BallColor | None = None,
+    *,
+    gains: ServoGains | None = None,
+    search: Any = None,
+    tolerance_px: float = 1.5,
+    max_updates: int = 120,
+    ticks_per_update: int = 4,
+    n_average: int = 3,
+    **observe_kwargs: Any,
+) -> TrackResult:
+    """Servo the head onto the ball (eqs. 12-13, searching if needed) and triangulate it.
+
+    Each update grabs both images, reads the head, locates the ball
+    (:func:`observe`), commands the head (:class:`HeadServo` on the right
+    camera) and lets ``ticks_per_update`` control ticks pass. Once the ball has
+    been within ``tolerance_px`` of the right image's centre for ``n_average``
+    updates in a row, their triangulated positions are averaged.
+
+    Parameters
+    ----------
+    robot
+        Any :class:`~gpdmp.robot.Robot` with cameras (``grab_images``).
+    rig
+        What the robot believes about its cameras.
+    color
+        The ball's colour.
+    max_updates
+        Give up (``position_m = None``) after this many images.
+    """
+    if n_average < 1 or max_updates < 1 or ticks_per_update < 1:
+        raise VisionError("n_average, max_updates and ticks_per_update must be at least 1")
+    servo = HeadServo(
+        rig.right, robot.kinematics.head_limits, gains, search, tolerance_px=tolerance_px
+    )
+    found: list[np.ndarray] = []
+    sighting: Sighting | None = None
+    head = np.asarray(robot.read_head(), dtype=float)
+    for k in range(1, max_updates + 1):
+        left, right = robot.grab_images()
+        head = np.asarray(robot.read_head(), dtype=float)
+        sighting = observe(left, right, head, rig, color, **observe_kwargs)
+        command = servo.update(head, sighting.right)
+        if servo.centred and sighting.position_m is not None:
+            found.append(sighting.position_m)
+            if len(found) >= n_average:
+                pos = np.mean(found, axis=0)
+                return TrackResult(pos, head, servo.error_px, k, sighting)
+        else:
+            found.clear()
+        robot.command_head(command)
+        for _ in range(ticks_per_update):
+            robot.wait_tick()
+    return TrackResult(None, head, servo.error_px, max_updates, sighting)
+
+
+def move_arm(robot: Robot, q_rad: Any, duration_s: float = 1.0, settle_s: float = 0.2) -> None:
+    """Move the arm to ``q_rad`` along a smooth (minimum-jerk) joint path, then wait ``settle_s``."""
+    target = robot.kinematics.check_joints(q_rad)
+    start = np.asarray(robot.read_arm(), dtype=float)
+    n = max(1, round(duration_s * robot.control_rate_hz))
+    for i in range(1, n + 1):
+        s = i / n
+        blend = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+        robot.command_arm(start + blend * (target - start))
+        robot.wait_tick()
+    for _ in range(round(settle_s * robot.control_rate_hz)):
+        robot.command_arm(target)
+        robot.wait_tick()
+
+
+def camera_endpoints(
+    robot: Robot,
+    postures_rad: Any,
+    rig: StereoRig,
+    place_ball: Callable[[Robot, np.ndarray], None],
+    color: BallColor | None = None,
+    *,
+    move_time_s: float = 1.0,
+    progress: Callable[[int, int], None] | None = None,
+    **track_kwargs: Any,
+) -> list[np.ndarray | None]:
+    """The bias cancellation of Fig. 7: where the cameras see the hand at each final posture.
+
+    For every posture the arm is moved there, ``place_ball(robot, posture)``
+    puts the small ball in the hand (on a real robot: a person does; in
+    simulation: the caller moves the simulated ball), and the head servos onto
+    the ball and triangulates it (:func:`track_and_locate`). Storing the result
+    with :meth:`gpdmp.database.MovementDatabase.set_camera_endpoint` and
+    training on it makes the training targets carry the same bias as the
+    targets the cameras will give when reaching, so the two cancel.
+
+    Returns
+    -------
+    list of numpy.ndarray or None
+        The camera-seen endpoint (3,) of each posture, metres, base frame;
+        ``None`` where the cameras did not see the ball (the paper dropped 8 of
+        148 such demonstrations).
+    """
+    postures = np.asarray(postures_rad, dtype=float)
+    if postures.ndim != 2 or postures.shape[1] != 4:
+        raise VisionError(f"postures must have shape (N, 4), got {postures.shape}")
+    out: list[np.ndarray | None] = []
+    for i, q in enumerate(postures):
+        move_arm(robot, q, move_time_s)
+        place_ball(robot, q)
+        out.append(track_and_locate(robot, rig, color, **track_kwargs).position_m)
+        if progress is not None:
+            progress(i + 1, len(postures))
+    return out
+
+
+def locate_points(
+    robot: Robot,
+    points_m: Any,
+    rig: StereoRig,
+    place_object: Callable[[Robot, np.ndarray], None],
+    color: BallColor | None = None,
+    **track_kwargs: Any,
+) -> BiasReport:
+    """Put the object at each point (``place_object``), locate it, and compare (the bias, measured on a robot)."""
+    pts = np.asarray(points_m, dtype=float).reshape(-1, 3)
+    est = np.full_like(pts, np.nan)
+    heads = np.full((len(pts), 2), np.nan)
+    for i, p in enumerate(pts):
+        place_object(robot, p)
+        res = track_and_locate(robot, rig, color, **track_kwargs)
+        heads[i] = res.head_q
+        if res.position_m is not None:
+            est[i] = res.position_m
+    return BiasReport(pts, est, heads)

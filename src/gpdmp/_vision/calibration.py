@@ -1,0 +1,507 @@
+"""Chessboard calibration of the stereo cameras with OpenCV.
+
+Corner detection settings are PINNED (results depend on them; see
+``../shared/data/opencv-stereo/PROVENANCE.md``):
+
+* ``cv2.findChessboardCorners`` with ``CALIB_CB_ADAPTIVE_THRESH | CALIB_CB_NORMALIZE_IMAGE``;
+* ``cv2.cornerSubPix`` with ``winSize=(11, 11)`` ("window 11x11" in OpenCV's
+  samples and PROVENANCE.md; OpenCV's winSize is a half-size, so the search
+  area is 23 x 23 pixels), no dead zone, stopping after 30 iterations or when a
+  corner moves less than 1e-3 px;
+* ``cv2.calibrateCamera`` with OpenCV's default 5-coefficient model (flags 0),
+  then ``cv2.stereoCalibrate`` with ``CALIB_FIX_INTRINSIC``.
+"""
+
+from __future__ import annotations
+
+import glob as _glob
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from gpdmp._vision.camera import CameraIntrinsics
+from gpdmp.errors import VisionError
+
+#: ``cornerSubPix`` window (passed as ``winSize``), pinned.
+SUBPIX_WINDOW: tuple[int, int] = (11, 11)
+#: ``cornerSubPix`` stop: at most this many iterations ...
+SUBPIX_ITERATIONS: int = 30
+#: ... or when a corner moves less than this, pixels.
+SUBPIX_EPS: float = 1e-3
+#: ``findChessboardCorners`` flags, pinned.
+FIND_FLAGS: int = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+
+_FORMAT = "gpdmp-stereo-calibration"
+_FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Chessboard:
+    """A calibration chessboard: its inner-corner grid and square size.
+
+    Parameters
+    ----------
+    columns, rows
+        Inner corners per row and per column (OpenCV's ``patternSize``), e.g. 9 x 6.
+    square_m
+        Side of one square, metres.
+    """
+
+    columns: int = 9
+    rows: int = 6
+    square_m: float = 0.025
+
+    def __post_init__(self) -> None:
+        for name in ("columns", "rows"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or int(v) < 2:
+                raise VisionError(f"chessboard {name} must be a whole number >= 2, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        s = float(self.square_m)
+        if not math.isfinite(s) or s <= 0:
+            raise VisionError(
+                f"square_m must be a positive length in metres, got {self.square_m!r}"
+            )
+        object.__setattr__(self, "square_m", s)
+
+    @classmethod
+    def parse(cls, text: str, square_m: float) -> Chessboard:
+        """From ``"9x6"`` (inner corners, columns x rows) and the square size in metres."""
+        parts = str(text).lower().replace(" ", "").split("x")
+        if len(parts) != 2 or not all(p.isdigit() for p in parts):
+            raise VisionError(f"board must look like 9x6 (inner corners), got {text!r}")
+        return cls(int(parts[0]), int(parts[1]), square_m)
+
+    @property
+    def pattern_size(self) -> tuple[int, int]:
+        """``(columns, rows)`` as OpenCV wants it."""
+        return (self.columns, self.rows)
+
+    @property
+    def n_corners(self) -> int:
+        """Number of inner corners."""
+        return self.columns * self.rows
+
+    def object_points(self) -> np.ndarray:
+        """Corner positions on the board (z = 0), metres, (n_corners, 3), OpenCV's order."""
+        grid = np.mgrid[0 : self.columns, 0 : self.rows].T.reshape(-1, 2)
+        pts = np.zeros((self.n_corners, 3), np.float32)
+        pts[:, :2] = grid * self.square_m
+        return pts
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"columns": self.columns, "rows": self.rows, "square_m": self.square_m}
+
+
+def _gray(image: Any, what: str) -> np.ndarray:
+    if not isinstance(image, np.ndarray) or image.size == 0:
+        raise VisionError(f"{what} is empty or not an image array")
+    if image.dtype != np.uint8:
+        raise VisionError(f"{what} must be 8-bit (uint8), got {image.dtype}")
+    if image.ndim == 2:
+        return image
+    if image.ndim == 3 and image.shape[2] == 3:
+        return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    if image.ndim == 3 and image.shape[2] == 1:
+        return image[:, :, 0]
+    raise VisionError(f"{what} must be (H, W) grey or (H, W, 3) RGB, got shape {image.shape}")
+
+
+def find_chessboard(image: np.ndarray, board: Chessboard) -> np.ndarray | None:
+    """Inner corners of the chessboard in an image, refined to sub-pixel accuracy.
+
+    Uses the pinned settings of this module (:data:`FIND_FLAGS`,
+    :data:`SUBPIX_WINDOW`, :data:`SUBPIX_ITERATIONS`, :data:`SUBPIX_EPS`).
+
+    Parameters
+    ----------
+    image
+        (H, W) grey or (H, W, 3) RGB, uint8.
+    board
+        The chessboard.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        Corners (n_corners, 2) in pixels, OpenCV's order; ``None`` if the board
+        was not found.
+    """
+    gray = _gray(image, "image")
+    found, corners = cv2.findChessboardCorners(gray, board.pattern_size, None, FIND_FLAGS)
+    if not found or corners is None:
+        return None
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_MAX_ITER, SUBPIX_ITERATIONS, SUBPIX_EPS)
+    corners = cv2.cornerSubPix(gray, corners, SUBPIX_WINDOW, (-1, -1), criteria)
+    return corners.reshape(-1, 2).astype(np.float64)
+
+
+@dataclass(frozen=True, eq=False)
+class CameraCalibration:
+    """Result of calibrating one camera.
+
+    Attributes
+    ----------
+    intrinsics
+        The estimated intrinsics.
+    rms_px
+        RMS reprojection error over all corners of all views, pixels.
+    n_views
+        Number of views used.
+    per_view_rms_px
+        RMS reprojection error of each view, pixels.
+    """
+
+    intrinsics: CameraIntrinsics
+    rms_px: float
+    n_views: int
+    per_view_rms_px: tuple[float, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "intrinsics": self.intrinsics.to_dict(),
+            "rms_px": self.rms_px,
+            "n_views": self.n_views,
+            "per_view_rms_px": list(self.per_view_rms_px),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> CameraCalibration:
+        return cls(
+            CameraIntrinsics.from_dict(data["intrinsics"]),
+            float(data["rms_px"]),
+            int(data["n_views"]),
+            tuple(float(v) for v in data.get("per_view_rms_px", ())),
+        )
+
+
+def _check_views(corner_sets: Sequence[np.ndarray], board: Chessboard, what: str) -> None:
+    if len(corner_sets) < 3:
+        raise VisionError(
+            f"{what}: calibration needs at least 3 views with the board, got {len(corner_sets)}"
+        )
+    for c in corner_sets:
+        if np.asarray(c).shape != (board.n_corners, 2):
+            raise VisionError(
+                f"{what}: corner set of shape {np.asarray(c).shape}, expected ({board.n_corners}, 2)"
+            )
+
+
+def calibrate_camera_from_corners(
+    corner_sets: Sequence[np.ndarray],
+    board: Chessboard,
+    image_size: tuple[int, int],
+    flags: int = 0,
+) -> CameraCalibration:
+    """Intrinsics from detected corners (``cv2.calibrateCamera``; eqs. 17-18 plus distortion).
+
+    Parameters
+    ----------
+    corner_sets
+        One (n_corners, 2) array per view (from :func:`find_chessboard`).
+    board
+        The chessboard.
+    image_size
+        ``(width, height)`` in pixels.
+    flags
+        ``cv2.calibrateCamera`` flags (default 0: the 5-coefficient model with
+        everything free).
+    """
+    _check_views(corner_sets, board, "camera")
+    obj = board.object_points()
+    img = [np.asarray(c, np.float32).reshape(-1, 1, 2) for c in corner_sets]
+    rms, mtx, dist, rvecs, tvecs = cv2.calibrateCamera(
+        [obj] * len(img), img, tuple(int(v) for v in image_size), None, None, flags=flags
+    )
+    per_view = []
+    for im, rv, tv in zip(img, rvecs, tvecs, strict=True):
+        proj, _ = cv2.projectPoints(obj, rv, tv, mtx, dist)
+        per_view.append(float(np.sqrt(np.mean(np.sum((proj - im) ** 2, axis=-1)))))
+    intr = CameraIntrinsics.from_matrix(mtx, dist, image_size)
+    return CameraCalibration(intr, float(rms), len(img), tuple(per_view))
+
+
+@dataclass(frozen=True, eq=False)
+class StereoCalibration:
+    """A calibrated stereo pair: both cameras' intrinsics and the transform between them.
+
+    ``x_right = rotation @ x_left + translation_m`` maps points from the left
+    camera's frame into the right one's (OpenCV's ``R, T``), metres.
+
+    Attributes
+    ----------
+    left, right
+        Per-camera calibrations.
+    rotation
+        3 x 3 rotation from the left camera's frame to the right one's.
+    translation_m
+        Translation (3,), metres (board squares times ``board.square_m``).
+    rms_px
+        RMS reprojection error of ``cv2.stereoCalibrate`` (both cameras), pixels.
+    n_pairs
+        Number of image pairs in which both cameras found the board.
+    board
+        The chessboard used.
+    sources
+        Names of the image pairs used (for the record).
+    """
+
+    left: CameraCalibration
+    right: CameraCalibration
+    rotation: np.ndarray
+    translation_m: np.ndarray
+    rms_px: float
+    n_pairs: int
+    board: Chessboard
+    sources: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        rot = np.array(self.rotation, dtype=float).reshape(3, 3)
+        t = np.array(self.translation_m, dtype=float).reshape(3)
+        rot.setflags(write=False)
+        t.setflags(write=False)
+        object.__setattr__(self, "rotation", rot)
+        object.__setattr__(self, "translation_m", t)
+
+    @property
+    def baseline_m(self) -> float:
+        """Distance between the camera centres, metres."""
+        return float(np.linalg.norm(self.translation_m))
+
+    @property
+    def rotation_deg(self) -> float:
+        """Angle of the rotation between the cameras, degrees."""
+        c = (np.trace(self.rotation) - 1.0) / 2.0
+        return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+    @property
+    def left_to_right(self) -> np.ndarray:
+        """4 x 4 transform taking left-camera coordinates to right-camera ones."""
+        t = np.eye(4)
+        t[:3, :3] = self.rotation
+        t[:3, 3] = self.translation_m
+        return t
+
+    def summary(self) -> str:
+        """A few human-readable lines: RMS errors, focal lengths, baseline."""
+        lines = []
+        for eye, cal in (("left", self.left), ("right", self.right)):
+            k = cal.intrinsics
+            lines.append(
+                f"{eye:5s}: RMS {cal.rms_px:.4f} px over {cal.n_views} views; "
+                f"fx {k.fx:.2f} fy {k.fy:.2f} cx {k.cx:.2f} cy {k.cy:.2f} px"
+            )
+        lines.append(
+            f"stereo: RMS {self.rms_px:.4f} px over {self.n_pairs} pairs; "
+            f"baseline {self.baseline_m:.6g} m ({self.baseline_m / self.board.square_m:.4f} squares), "
+            f"rotation {self.rotation_deg:.3f} deg"
+        )
+        return "\n".join(lines)
+
+    # ------------------------------------------------------------ JSON
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": _FORMAT,
+            "version": _FORMAT_VERSION,
+            "board": self.board.to_dict(),
+            "left": self.left.to_dict(),
+            "right": self.right.to_dict(),
+            "rotation": [[float(v) for v in row] for row in self.rotation],
+            "translation_m": [float(v) for v in self.translation_m],
+            "rms_px": self.rms_px,
+            "n_pairs": self.n_pairs,
+            "sources": list(self.sources),
+            "corner_settings": {
+                "find_flags": FIND_FLAGS,
+                "subpix_window": list(SUBPIX_WINDOW),
+                "subpix_iterations": SUBPIX_ITERATIONS,
+                "subpix_eps": SUBPIX_EPS,
+            },
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> StereoCalibration:
+        if not isinstance(data, Mapping) or data.get("format") != _FORMAT:
+            raise VisionError(f"not a gpdmp stereo calibration (expected format {_FORMAT!r})")
+        if data.get("version") != _FORMAT_VERSION:
+            raise VisionError(f"unsupported stereo calibration version {data.get('version')!r}")
+        try:
+            return cls(
+                CameraCalibration.from_dict(data["left"]),
+                CameraCalibration.from_dict(data["right"]),
+                np.asarray(data["rotation"], dtype=float),
+                np.asarray(data["translation_m"], dtype=float),
+                float(data["rms_px"]),
+                int(data["n_pairs"]),
+                Chessboard(**data["board"]),
+                tuple(str(s) for s in data.get("sources", ())),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, VisionError):
+                raise
+            raise VisionError(f"bad stereo calibration file: {exc!r}") from exc
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write as JSON, atomically (a temporary file renamed over ``path``)."""
+        path = Path(path)
+        text = json.dumps(self.to_dict(), indent=2)
+        directory = path.parent if str(path.parent) else Path(".")
+        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=directory)
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                fh.write(text + "\n")
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> StereoCalibration:
+        """Read a file written by :meth:`save`."""
+        try:
+            data = json.loads(Path(path).read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise VisionError(f"{path}: not valid JSON ({exc})") from exc
+        return cls.from_dict(data)
+
+
+def calibrate_stereo(
+    left_images: Sequence[np.ndarray],
+    right_images: Sequence[np.ndarray],
+    board: Chessboard,
+    *,
+    names: Sequence[str] | None = None,
+    max_missing_fraction: float = 0.5,
+    flags: int = 0,
+) -> StereoCalibration:
+    """Calibrate a stereo pair from chessboard image pairs.
+
+    Each camera's intrinsics come from all its images in which the board was
+    found (``cv2.calibrateCamera``); the extrinsics from the pairs where both
+    found it (``cv2.stereoCalibrate`` with ``CALIB_FIX_INTRINSIC``).
+
+    Parameters
+    ----------
+    left_images, right_images
+        Equally many images, pair by pair, all of one size (grey or RGB uint8).
+    board
+        The chessboard (its ``square_m`` sets the translation's unit).
+    names
+        Names of the pairs, for messages and the record.
+    max_missing_fraction
+        Raise if the board is missing in more than this fraction of the pairs.
+    flags
+        Flags for ``cv2.calibrateCamera``.
+
+    Raises
+    ------
+    VisionError
+        Different counts or image sizes, bad images, too few boards found.
+    """
+    n = len(left_images)
+    if n != len(right_images):
+        raise VisionError(f"{n} left images but {len(right_images)} right images")
+    if n == 0:
+        raise VisionError("no calibration images")
+    names = list(names) if names is not None else [f"pair {i}" for i in range(n)]
+    if len(names) != n:
+        raise VisionError(f"{len(names)} names for {n} image pairs")
+    size: tuple[int, int] | None = None
+    found_l: list[np.ndarray | None] = []
+    found_r: list[np.ndarray | None] = []
+    for i in range(n):
+        for eye, img, found in (
+            ("left", left_images[i], found_l),
+            ("right", right_images[i], found_r),
+        ):
+            gray = _gray(img, f"{eye} image of {names[i]}")
+            hw = (gray.shape[1], gray.shape[0])
+            if size is None:
+                size = hw
+            elif hw != size:
+                raise VisionError(
+                    f"{eye} image of {names[i]} is {hw[0]}x{hw[1]}, the others are {size[0]}x{size[1]}"
+                )
+            found.append(find_chessboard(gray, board))
+    assert size is not None
+    both = [i for i in range(n) if found_l[i] is not None and found_r[i] is not None]
+    missing = n - len(both)
+    if missing > max_missing_fraction * n or len(both) < 3:
+        bad = [names[i] for i in range(n) if i not in both]
+        raise VisionError(
+            f"chessboard {board.columns}x{board.rows} not found in {missing} of {n} image pairs "
+            f"({', '.join(bad[:6])}{', ...' if len(bad) > 6 else ''}); check --board and the images"
+        )
+    left = calibrate_camera_from_corners([c for c in found_l if c is not None], board, size, flags)
+    right = calibrate_camera_from_corners([c for c in found_r if c is not None], board, size, flags)
+    obj = board.object_points()
+    img_l = [np.asarray(found_l[i], np.float32).reshape(-1, 1, 2) for i in both]
+    img_r = [np.asarray(found_r[i], np.float32).reshape(-1, 1, 2) for i in both]
+    kl, kr = left.intrinsics, right.intrinsics
+    out = cv2.stereoCalibrate(
+        [obj] * len(both),
+        img_l,
+        img_r,
+        kl.matrix,
+        kl.dist_coeffs,
+        kr.matrix,
+        kr.dist_coeffs,
+        size,
+        flags=cv2.CALIB_FIX_INTRINSIC,
+        criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-6),
+    )
+    rms, rot, trans = float(out[0]), out[5], out[6]
+    return StereoCalibration(
+        left, right, rot, np.ravel(trans), rms, len(both), board, tuple(names[i] for i in both)
+    )
+
+
+def read_image(path: str | os.PathLike[str]) -> np.ndarray:
+    """Read an image file as uint8 (grey stays grey, colour becomes RGB)."""
+    p = Path(path)
+    if not p.is_file():
+        raise VisionError(f"{p}: no such image file")
+    if p.stat().st_size == 0:
+        raise VisionError(f"{p}: empty file")
+    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+    if img is None or img.size == 0:
+        raise VisionError(f"{p}: not a readable image")
+    if img.dtype != np.uint8:
+        raise VisionError(f"{p}: only 8-bit images are supported, got {img.dtype}")
+    if img.ndim == 3 and img.shape[2] == 4:
+        img = cv2.cvtColor(img, cv2.COLOR_BGRA2RGB)
+    elif img.ndim == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+    return img
+
+
+def expand_glob(pattern: str) -> list[Path]:
+    """Sorted files matching a glob pattern (``~`` expanded); raise if none."""
+    files = sorted(Path(p) for p in _glob.glob(os.path.expanduser(pattern)))
+    files = [f for f in files if f.is_file()]
+    if not files:
+        raise VisionError(f"no files match {pattern!r}")
+    return files
+
+
+def calibrate_stereo_files(
+    left: Sequence[str | os.PathLike[str]],
+    right: Sequence[str | os.PathLike[str]],
+    board: Chessboard,
+    **kwargs: Any,
+) -> StereoCalibration:
+    """:func:`calibrate_stereo` on image files (paired in the given order)."""
+    if len(left) != len(right):
+        raise VisionError(f"{len(left)} left images but {len(right)} right images")
+    left_imgs = [read_image(p) for p in left]
+    right_imgs = [read_image(p) for p in right]
+    names = [f"{Path(a).name}/{Path(b).name}" for a, b in zip(left, right, strict=True)]
+    return calibrate_stereo(left_imgs, right_imgs, board, names=names, **kwargs)

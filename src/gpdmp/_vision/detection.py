@@ -1,0 +1,242 @@
+"""Finding the coloured ball in an image, with a sub-pixel centre or a clear "not seen".
+
+The ball is segmented by colour in HSV (:class:`BallColor`), the largest blob
+is kept and checked (minimum area, roundness). A blob clear of the image
+border gives its centre by the moments of the filled blob; a blob cut by the
+border is fitted with a circle through its boundary points that are NOT on the
+border, so a partly visible ball still gives its true centre (which may lie
+outside the image). Anything that does not look like a ball gives ``None``,
+never a wrong point.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from gpdmp.errors import VisionError
+
+
+@dataclass(frozen=True)
+class BallColor:
+    """HSV thresholds of the ball's colour.
+
+    The defaults select saturated red (the simulator's ball, the only saturated
+    red in its scene) and reject the brownish table (hue about 28 degrees,
+    saturation about 105).
+
+    Parameters
+    ----------
+    hue_deg
+        Centre of the hue band, degrees (0 red, 30 orange, 60 yellow, 120 green, 240 blue).
+    hue_tolerance_deg
+        Half-width of the hue band, degrees (the band wraps around 0/360).
+    min_saturation, min_value
+        Lowest saturation and value, 0-255 (rejects grey, white and dark pixels).
+    max_value
+        Highest value, 0-255.
+
+    Examples
+    --------
+    >>> BallColor.named("green").hue_deg
+    120.0
+    """
+
+    hue_deg: float = 0.0
+    hue_tolerance_deg: float = 18.0
+    min_saturation: int = 150
+    min_value: int = 40
+    max_value: int = 255
+
+    def __post_init__(self) -> None:
+        for name in ("hue_deg", "hue_tolerance_deg"):
+            v = float(getattr(self, name))
+            if not math.isfinite(v):
+                raise VisionError(f"{name} must be finite, got {v}")
+            object.__setattr__(self, name, v)
+        if not 0.0 < self.hue_tolerance_deg <= 180.0:
+            raise VisionError(
+                f"hue_tolerance_deg must be in (0, 180], got {self.hue_tolerance_deg}"
+            )
+        for name in ("min_saturation", "min_value", "max_value"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or not 0 <= int(v) <= 255:
+                raise VisionError(f"{name} must be a whole number in 0..255, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        if self.min_value > self.max_value:
+            raise VisionError("min_value must not exceed max_value")
+
+    @classmethod
+    def named(cls, name: str) -> BallColor:
+        """A preset: ``red`` (the default), ``orange``, ``yellow``, ``green``, ``blue``."""
+        hues = {"red": 0.0, "orange": 25.0, "yellow": 58.0, "green": 120.0, "blue": 225.0}
+        if name not in hues:
+            raise VisionError(f"unknown colour {name!r}; choose one of {', '.join(hues)}")
+        return cls(hue_deg=hues[name])
+
+    def mask(self, image: np.ndarray) -> np.ndarray:
+        """Binary mask (H, W) uint8 (0/255) of the pixels of this colour in an RGB image."""
+        hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV)
+        hue = hsv[..., 0].astype(np.float32) * 2.0  # OpenCV stores hue / 2
+        dh = np.abs(((hue - self.hue_deg + 180.0) % 360.0) - 180.0)
+        ok = (
+            (dh <= self.hue_tolerance_deg)
+            & (hsv[..., 1] >= self.min_saturation)
+            & (hsv[..., 2] >= self.min_value)
+            & (hsv[..., 2] <= self.max_value)
+        )
+        return ok.astype(np.uint8) * 255
+
+
+@dataclass(frozen=True)
+class Detection:
+    """The ball found in one image.
+
+    Attributes
+    ----------
+    u_px, v_px
+        Centre in pixels (sub-pixel; pixel centres at integers). For a ball cut
+        by the image border it may lie outside the image.
+    radius_px
+        Apparent radius, pixels.
+    area_px
+        Visible area of the blob, pixels.
+    roundness
+        Blob area over the area of the fitted circle within the image (1 for a
+        perfect disc).
+    partial
+        Whether the ball is cut by the image border (centre from a circle fit).
+    """
+
+    u_px: float
+    v_px: float
+    radius_px: float
+    area_px: float
+    roundness: float
+    partial: bool = False
+
+    @property
+    def uv(self) -> np.ndarray:
+        """The centre ``(u, v)`` in pixels, shape (2,)."""
+        return np.array([self.u_px, self.v_px])
+
+
+def check_rgb(image: object, what: str = "image") -> np.ndarray:
+    """Validate an (H, W, 3) uint8 RGB image; raise :class:`VisionError` naming the problem."""
+    if not isinstance(image, np.ndarray):
+        raise VisionError(f"{what} must be a numpy array, got {type(image).__name__}")
+    if image.size == 0:
+        raise VisionError(f"{what} is empty (shape {image.shape})")
+    if image.ndim != 3 or image.shape[2] != 3:
+        raise VisionError(f"{what} must be (H, W, 3) RGB, got shape {image.shape}")
+    if image.dtype != np.uint8:
+        raise VisionError(f"{what} must be uint8, got {image.dtype}")
+    return image
+
+
+def fit_circle(points: np.ndarray) -> tuple[float, float, float, float]:
+    """Algebraic least-squares circle through 2-D points (Kasa fit).
+
+    Returns ``(u, v, radius, rms_residual)`` in the points' units.
+    """
+    p = np.asarray(points, dtype=float)
+    mean = p.mean(axis=0)
+    q = p - mean
+    a = np.column_stack([q, np.ones(len(q))])
+    b = np.sum(q * q, axis=1)
+    sol, *_ = np.linalg.lstsq(a, b, rcond=None)
+    cu, cv = sol[0] / 2.0, sol[1] / 2.0
+    r = math.sqrt(max(sol[2] + cu * cu + cv * cv, 0.0))
+    resid = np.hypot(q[:, 0] - cu, q[:, 1] - cv) - r
+    return float(cu + mean[0]), float(cv + mean[1]), r, float(np.sqrt(np.mean(resid**2)))
+
+
+def detect_ball(
+    image: np.ndarray,
+    color: BallColor | None = None,
+    *,
+    min_area_px: float = 12.0,
+    min_roundness: float = 0.7,
+    min_border_arc_points: int = 10,
+    max_fit_residual_px: float = 1.0,
+) -> Detection | None:
+    """Find the ball in an RGB image.
+
+    Parameters
+    ----------
+    image
+        (H, W, 3) uint8 RGB.
+    color
+        The ball's colour (default :class:`BallColor`, saturated red).
+    min_area_px
+        Smallest visible blob taken for a ball, pixels.
+    min_roundness
+        Lowest ratio of the blob's area to its circle's area (inside the image):
+        rejects elongated, hollow or ragged blobs.
+    min_border_arc_points
+        A ball cut by the border needs at least this many boundary points off
+        the border for its circle fit.
+    max_fit_residual_px
+        Largest RMS distance of those points from the fitted circle (scaled up
+        for big balls: ``max(max_fit_residual_px, 0.08 * radius)``).
+
+    Returns
+    -------
+    Detection or None
+        ``None`` when no blob of the colour passes the checks.
+    """
+    check_rgb(image)
+    color = color or BallColor()
+    h, w = image.shape[:2]
+    mask = color.mask(image)
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return None
+    # largest blob by filled pixel count (contourArea undercounts thin blobs)
+    best = max(contours, key=cv2.contourArea)
+    filled = np.zeros((h, w), np.uint8)
+    cv2.drawContours(filled, [best], -1, 255, thickness=cv2.FILLED)
+    area = float(np.count_nonzero(filled))
+    if area < min_area_px:
+        return None
+    pts = best.reshape(-1, 2).astype(float)
+    on_border = (pts[:, 0] <= 0) | (pts[:, 0] >= w - 1) | (pts[:, 1] <= 0) | (pts[:, 1] >= h - 1)
+    if not np.any(on_border):
+        m = cv2.moments(filled, binaryImage=True)
+        u, v = m["m10"] / m["m00"], m["m01"] / m["m00"]
+        (_, _), r_enc = cv2.minEnclosingCircle(best)
+        radius = math.sqrt(area / math.pi)
+        roundness = area / (math.pi * (r_enc + 0.5) ** 2)
+        if roundness < min_roundness:
+            return None
+        return Detection(float(u), float(v), radius, area, float(roundness), False)
+    # cut by the border: circle through the boundary points away from the border
+    near = (pts[:, 0] <= 1) | (pts[:, 0] >= w - 2) | (pts[:, 1] <= 1) | (pts[:, 1] >= h - 2)
+    arc = pts[~near]
+    if len(arc) < min_border_arc_points:
+        return None
+    u, v, r, resid = fit_circle(arc)
+    r += 0.5  # boundary pixel centres lie half a pixel inside the edge
+    if not (2.0 <= r <= 2.0 * max(h, w)) or resid > max(max_fit_residual_px, 0.08 * r):
+        return None
+    disc = np.zeros((h, w), np.uint8)
+    shift = 4
+    cv2.circle(
+        disc,
+        (round(u * 2**shift), round(v * 2**shift)),
+        round(r * 2**shift),
+        255,
+        thickness=-1,
+        shift=shift,
+    )
+    disc_area = float(np.count_nonzero(disc))
+    overlap = float(np.count_nonzero(disc & filled))
+    if disc_area <= 0:
+        return None
+    roundness = overlap / max(disc_area, area)
+    if roundness < min_roundness:
+        return None
+    return Detection(u, v, r, area, float(roundness), True)

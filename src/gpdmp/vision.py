@@ -1,0 +1,128 @@
+"""Active stereo vision: the HOAP-3's calibrated eyes on a moving head.
+
+The cameras find a coloured ball, keep it centred in the right image by moving
+the head (paper eqs. 12-13) and say where it is in the robot's base frame
+(eqs. 17-18 plus OpenCV's lens model, triangulation, head kinematics). The
+robot's belief about its cameras (:class:`StereoRig`) is kept apart from the
+truth, so that the errors of a real robot (calibration, camera mounting, head
+encoders; :class:`VisionErrorModel`) and their systematic bias, the paper's
+63 mm, can be reproduced and measured (:func:`measure_bias`), and cancelled as
+in the paper's Fig. 7 (:func:`camera_endpoints`).
+
+Layers: this module uses :mod:`gpdmp.robot` (kinematics, the ``Robot``
+protocol) and OpenCV; it does not know the simulator.
+
+Examples
+--------
+>>> import numpy as np
+>>> from gpdmp.vision import StereoRig, triangulate_rig
+>>> rig = StereoRig.perfect()
+>>> head = np.array([0.0, -0.5])
+>>> point = np.array([0.2, -0.05, 0.05])
+>>> uv_left, uv_right = rig.project(point, head)
+>>> triangulate_rig(uv_left, uv_right, rig, head).round(6)
+array([ 0.2 , -0.05,  0.05])
+"""
+
+from __future__ import annotations
+
+from gpdmp._vision.active import (
+    DEFAULT_HEAD_OFFSET_RAD,
+    BiasReport,
+    TrackResult,
+    VisionErrorModel,
+    camera_endpoints,
+    locate_points,
+    measure_bias,
+    move_arm,
+    servo_onto_points,
+    track_and_locate,
+    workspace_grid,
+)
+from gpdmp._vision.calibration import (
+    FIND_FLAGS,
+    SUBPIX_EPS,
+    SUBPIX_ITERATIONS,
+    SUBPIX_WINDOW,
+    CameraCalibration,
+    Chessboard,
+    StereoCalibration,
+    calibrate_camera_from_corners,
+    calibrate_stereo,
+    calibrate_stereo_files,
+    expand_glob,
+    find_chessboard,
+    read_image,
+)
+from gpdmp._vision.camera import (
+    CameraIntrinsics,
+    StereoRig,
+    invert_pose,
+    project_points,
+    to_camera_frame,
+)
+from gpdmp._vision.detection import BallColor, Detection, detect_ball, fit_circle
+from gpdmp._vision.servo import (
+    HeadServo,
+    ServoGains,
+    normalized_from_point,
+    search_pattern,
+    servo_step,
+)
+from gpdmp._vision.stereo import (
+    Sighting,
+    locate,
+    observe,
+    ray_gap,
+    rays,
+    triangulate,
+    triangulate_rig,
+)
+
+__all__ = [
+    "DEFAULT_HEAD_OFFSET_RAD",
+    "FIND_FLAGS",
+    "SUBPIX_EPS",
+    "SUBPIX_ITERATIONS",
+    "SUBPIX_WINDOW",
+    "BallColor",
+    "BiasReport",
+    "CameraCalibration",
+    "CameraIntrinsics",
+    "Chessboard",
+    "Detection",
+    "HeadServo",
+    "ServoGains",
+    "Sighting",
+    "StereoCalibration",
+    "StereoRig",
+    "TrackResult",
+    "VisionErrorModel",
+    "calibrate_camera_from_corners",
+    "calibrate_stereo",
+    "calibrate_stereo_files",
+    "camera_endpoints",
+    "detect_ball",
+    "expand_glob",
+    "find_chessboard",
+    "fit_circle",
+    "invert_pose",
+    "locate",
+    "locate_points",
+    "measure_bias",
+    "move_arm",
+    "normalized_from_point",
+    "observe",
+    "project_points",
+    "ray_gap",
+    "rays",
+    "read_image",
+    "search_pattern",
+    "servo_onto_points",
+    "servo_step",
+    "to_camera_frame",
+    "track_and_locate",
+    "triangulate",
+    "triangulate_rig",
+    "workspace_grid",
+]
