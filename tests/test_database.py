@@ -450,7 +450,7 @@ _APPENDER = textwrap.dedent(
         sys.stdin.readline()
         for batch in range(40):
             db.add_many([demo(3 * batch + k) for k in range(3)])
-            time.sleep(0.002)
+            time.sleep(0.005)
     """
 )
 
