@@ -28,6 +28,11 @@ __version__ = "0.1.0"
 # name -> module that defines it; resolved on first attribute access so that
 # `import gpdmp` stays fast and optional dependencies stay optional.
 _LAZY: dict[str, str] = {
+    "MujocoRobot": "gpdmp.sim",
+    "SceneConfig": "gpdmp.sim",
+    "ServoConfig": "gpdmp.sim",
+    "ChessboardSpec": "gpdmp.sim",
+    "SimRecording": "gpdmp.sim",
     "Demonstration": "gpdmp.database",
     "MovementDatabase": "gpdmp.database",
     "GaussianProcess": "gpdmp.gp",

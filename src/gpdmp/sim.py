@@ -1,0 +1,37 @@
+"""The simulated HOAP-3 in MuJoCo: physics, stereo cameras, ball, plate and chessboard.
+
+:class:`MujocoRobot` implements :class:`gpdmp.robot.Robot` on a MuJoCo model
+generated from the kinematic model (:func:`build_mjcf`), so the simulated
+joints, hand and cameras are exactly those of :class:`gpdmp.robot.HOAP3`.
+
+Headless rendering: ``MUJOCO_GL`` is read by MuJoCo when it is first imported.
+If it is unset, importing this module sets it to ``egl`` (Mesa EGL) when
+libEGL is installed and to ``osmesa`` otherwise; set ``MUJOCO_GL=osmesa``
+yourself, before importing, if EGL fails on your machine.
+"""
+
+from __future__ import annotations
+
+from gpdmp._sim.mjcf import (
+    CV_TO_MJ_CAMERA,
+    ChessboardSpec,
+    SceneConfig,
+    ServoConfig,
+    build_mjcf,
+    look_at_rotation,
+)
+from gpdmp._sim.recording import SimRecording, write_gif
+from gpdmp._sim.robot import MujocoRobot, look_at_angles
+
+__all__ = [
+    "CV_TO_MJ_CAMERA",
+    "ChessboardSpec",
+    "MujocoRobot",
+    "SceneConfig",
+    "ServoConfig",
+    "SimRecording",
+    "build_mjcf",
+    "look_at_angles",
+    "look_at_rotation",
+    "write_gif",
+]
