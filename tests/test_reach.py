@@ -1,0 +1,440 @@
+"""Tests of the reaching controller (gpdmp.reach)."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+from gpdmp.dmp import DMP
+from gpdmp.errors import OutsideWorkspaceError, ReachError
+from gpdmp.reach import (
+    AlphaBetaFilter,
+    HeadCamera,
+    KnownTargetEstimator,
+    Phase,
+    ReachConfig,
+    ReachController,
+    ReachLog,
+    TargetPath,
+)
+from gpdmp.robot import HOAP3, KinematicRobot
+
+KIN = HOAP3()
+Q0 = np.array(KIN.initial_posture_rad)
+DT = 1.0 / 120.0
+TARGET = np.array([0.20, -0.15, 0.05])
+BOX = (np.array([0.12, -0.24, -0.04]), np.array([0.22, -0.04, 0.10]))
+
+
+class IKSkill:
+    """A test stand-in for gpdmp.skill.Skill: IK goal + a DMP fitted to a min-jerk demo.
+
+    The shape is a minimum-jerk joint path with a bump (in the spirit of the DMP
+    notes' reference demonstration), so the goal error is ~0 (IK) and the controller's
+    own contribution to the final error can be measured alone.
+    """
+
+    def __init__(self, offset_m=(0.0, 0.0, 0.0), duration_s: float = 1.2) -> None:
+        self.offset = np.asarray(offset_m, dtype=float)
+        self.duration_s = duration_s
+        self.calls: list[np.ndarray] = []
+        self._last = np.array(KIN.natural_posture_rad)
+
+    def contains(self, p: np.ndarray) -> bool:
+        return bool(np.all(p >= BOX[0]) and np.all(p <= BOX[1]))
+
+    def goal(self, target: np.ndarray) -> np.ndarray:
+        g = KIN.inverse_kinematics(np.asarray(target) + self.offset, q_start=self._last)
+        self._last = g
+        return g
+
+    def query(self, target: np.ndarray) -> DMP:
+        target = np.asarray(target, dtype=float)
+        if not self.contains(target):
+            raise OutsideWorkspaceError(f"target {target} outside the test box")
+        self.calls.append(target.copy())
+        g = self.goal(target)
+        n = round(self.duration_s / DT) + 1
+        s = np.linspace(0.0, 1.0, n)[:, None]
+        mj = 10 * s**3 - 15 * s**4 + 6 * s**5
+        # a bump with zero velocity and acceleration at both ends, like the min-jerk curve
+        bump = 6.4 * (s * (1 - s)) ** 3 * np.array([1.0, -1.0, 0.5, 0.8])
+        return DMP.fit(Q0 + (g - Q0) * mj + bump, DT, integrator="euler")
+
+
+def run(estimator, skill=None, config=None, robot=None):
+    robot = robot or KinematicRobot()
+    ctl = ReachController(robot, skill or IKSkill(), estimator, config)
+    out = ctl.run()
+    return ctl, out
+
+
+def jerk_max(q: np.ndarray) -> float:
+    """Largest step-to-step change of the commanded acceleration, rad/s^2 per tick."""
+    acc = np.diff(q, 2, axis=0) / DT**2
+    return float(np.max(np.abs(np.diff(acc, axis=0))))
+
+
+@pytest.fixture(scope="module")
+def static_run():
+    return run(KnownTargetEstimator(TARGET))
+
+
+# --------------------------------------------------------------------------- parts
+
+
+def test_head_camera_matches_robot_kinematics():
+    rng = np.random.default_rng(1)
+    lim = KIN.head_limits
+    for eye in ("left", "right"):
+        cam = HeadCamera(KIN, eye)
+        for head in rng.uniform(lim[:, 0], lim[:, 1], size=(20, 2)):
+            np.testing.assert_allclose(cam.pose(head), KIN.camera_pose(head, eye), atol=1e-12)
+
+
+def test_servo_step_centres_the_point():
+    cam = HeadCamera(KIN)
+    head = np.array([0.0, -0.3])
+    offs = []
+    for _ in range(60):
+        head, off = cam.servo(head, TARGET, 0.25, 0.25)
+        offs.append(off)
+    assert offs[0] > 0.2  # it started well off-centre
+    assert offs[-1] < 1e-3  # eqs. 12-13 converge onto the optical axis
+    assert cam.in_view(head, TARGET)
+
+
+def test_alpha_beta_filter_tracks_a_ramp_and_rejects_outliers():
+    f = AlphaBetaFilter(0.25, 0.02, gate_m=0.05, reset_count=4)
+    v = np.array([0.05, -0.02, 0.0])  # m/s
+    for k in range(400):
+        assert f.update(TARGET + v * k * DT, k * DT)
+    np.testing.assert_allclose(f.velocity, v, atol=1e-3)
+    np.testing.assert_allclose(f.position, TARGET + v * 399 * DT, atol=1e-4)
+    # a wild point is rejected, the estimate does not move
+    before = f.position.copy()
+    assert not f.update(TARGET + 1.0, 400 * DT)
+    np.testing.assert_array_equal(f.position, before)
+    # a real jump: after reset_count outliers in a row, the filter re-seeds there
+    for k in range(401, 405):
+        f.update(TARGET + 0.2, k * DT)
+    np.testing.assert_allclose(f.position, TARGET + 0.2)
+
+
+def test_target_path_interpolates_and_round_trips(tmp_path):
+    path = TargetPath([1.0, 2.0], [[0.2, -0.1, 0.0], [0.2, -0.2, 0.1]])
+    np.testing.assert_allclose(path.position(0.0), [0.2, -0.1, 0.0])
+    np.testing.assert_allclose(path.position(1.5), [0.2, -0.15, 0.05])
+    np.testing.assert_allclose(path.position(9.0), [0.2, -0.2, 0.1])
+    assert path.max_speed_m_s == pytest.approx(np.sqrt(0.02))
+    f = tmp_path / "p.csv"
+    path.to_csv(f)
+    back = TargetPath.from_csv(f)
+    np.testing.assert_array_equal(back.times_s, path.times_s)
+    np.testing.assert_array_equal(back.points_m, path.points_m)
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("", "empty"),
+        ("t,x,y,z\n0,1,2,3\n", "header"),
+        ("time_s,x_m,y_m,z_m\n", "no waypoints"),
+        ("time_s,x_m,y_m,z_m\n0,1,2\n", "4 columns"),
+        ("time_s,x_m,y_m,z_m\n0,1,2,a\n", "not numeric"),
+        ("time_s,x_m,y_m,z_m\n1,0,0,0\n0,0,0,0\n", "increasing"),
+        ("time_s,x_m,y_m,z_m\n0,nan,0,0\n", "finite"),
+    ],
+)
+def test_target_path_bad_csv(tmp_path, text, match):
+    f = tmp_path / "bad.csv"
+    f.write_text(text)
+    with pytest.raises(ReachError, match=match):
+        TargetPath.from_csv(f)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"integrator": "leapfrog"}, "integrator"),
+        ({"goal_filter": "third"}, "goal_filter"),
+        ({"estimate_count": 0}, "estimate_count"),
+        ({"lost_timeout_s": -1.0}, "lost_timeout_s"),
+        ({"k_pitch": 1.5}, "k_pitch"),
+        ({"max_time_s": float("nan")}, "max_time_s"),
+        ({"search_tilts_rad": ()}, "search_tilts_rad"),
+    ],
+)
+def test_config_validation(kwargs, match):
+    with pytest.raises(ReachError, match=match):
+        ReachConfig(**kwargs)
+
+
+def test_config_round_trip():
+    cfg = ReachConfig(integrator="rk4", search_tilts_rad=(-0.5,))
+    assert ReachConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ReachError, match="unknown"):
+        ReachConfig.from_dict({"speed": 1})
+
+
+def test_controller_rejects_bad_skill_and_estimator():
+    with pytest.raises(ReachError, match="query"):
+        ReachController(KinematicRobot(), object(), KnownTargetEstimator(TARGET))
+    with pytest.raises(ReachError, match="estimate"):
+        ReachController(KinematicRobot(), IKSkill(), object())
+
+
+# --------------------------------------------------------------------------- behaviour
+
+
+def test_static_reach_visits_every_phase_and_reaches(static_run):
+    ctl, out = static_run
+    assert out.success, out.reason
+    assert out.phase == Phase.DONE and out.stop_kind is None
+    visited = [Phase(p) for p in dict.fromkeys(ctl.log.phase.tolist())]
+    assert visited == [Phase.SEARCH, Phase.SERVO, Phase.ESTIMATE, Phase.CHECK, Phase.REACH,
+                       Phase.GRASP, Phase.RETURN, Phase.DONE]  # fmt: skip
+    # the IK skill's goal is exact: what is left is the DMP's convergence
+    assert out.final_error_m is not None and out.final_error_m < 1.5e-3
+    assert out.goal_changes == 0
+    # the head ended looking at the target, the hand closed, the arm came back
+    assert HeadCamera(KIN).in_view(ctl.log.head_rad[-1], TARGET)
+    assert ctl.robot.hand_closed
+    np.testing.assert_allclose(ctl.robot.read_arm(), Q0, atol=1e-9)
+
+
+def test_static_reach_follows_the_demonstrated_shape(static_run):
+    ctl, _ = static_run
+    sl = ctl.log.phase_slice(Phase.REACH)
+    q = ctl.log.q_cmd_rad[sl]
+    skill = IKSkill()
+    dmp = skill.query(TARGET)
+    ref = dmp.rollout(DT, integrator="euler", y0=Q0)[1:]
+    n = min(len(ref), len(q))
+    # Euler playback of an Euler-fitted DMP reproduces the demonstrated path
+    assert np.max(np.abs(q[:n] - ref[:n])) < 1e-9
+
+
+def test_reach_with_noisy_estimates_is_filtered():
+    est = KnownTargetEstimator(TARGET, noise_std_m=0.003, seed=3)
+    ctl, out = run(est)
+    assert out.success, out.reason
+    # the hand error stays well below the camera noise's single-shot error
+    assert out.final_error_m < 0.003
+    raw = np.linalg.norm(ctl.log.estimate_m - ctl.log.true_target_m, axis=1)
+    filt = np.linalg.norm(ctl.log.filtered_m - ctl.log.true_target_m, axis=1)
+    seen = np.isfinite(raw) & (ctl.log.phase == int(Phase.REACH))
+    assert np.mean(filt[seen]) < 0.6 * np.mean(raw[seen])
+
+
+def _reach_start_s(static_run) -> float:
+    ctl, _ = static_run
+    return float(ctl.log.time_s[ctl.log.phase_slice(Phase.REACH).start])
+
+
+@pytest.mark.parametrize("goal_filter", ["second", "first"])
+def test_moving_target_is_followed_without_acceleration_jump(static_run, goal_filter):
+    t0 = _reach_start_s(static_run) + 0.3
+    end = TARGET + np.array([0.0, 0.06, 0.03])  # 6.7 cm during the reach
+    path = TargetPath([t0, t0 + 0.6], [TARGET, end])
+    cfg = ReachConfig(goal_filter=goal_filter)
+    ctl, out = run(KnownTargetEstimator(path), config=cfg)
+    assert out.success, out.reason
+    assert out.goal_changes >= 5
+    assert out.final_error_m < 1.5e-3  # at the target's final position
+    np.testing.assert_allclose(ctl.log.true_target_m[-1], end)
+    sl = ctl.log.phase_slice(Phase.REACH)
+    moving = jerk_max(ctl.log.q_cmd_rad[sl.start - 1 : sl.stop])
+    sctl, _ = static_run
+    ssl = sctl.log.phase_slice(Phase.REACH)
+    static = jerk_max(sctl.log.q_cmd_rad[ssl.start - 1 : ssl.stop])
+    print(f"max jerk step: moving {moving:.2f}, static {static:.2f} rad/s^2 per tick")
+    assert moving < 3.0 * static, (moving, static)
+
+
+def test_instant_goal_switch_would_jump(static_run):
+    """The same moving target without the goal filter: the jump the filter removes."""
+    t0 = _reach_start_s(static_run) + 0.3
+    path = TargetPath([t0, t0 + 1e-3], [TARGET, TARGET + np.array([0.0, 0.06, 0.03])])
+    ctl, out = run(KnownTargetEstimator(path), config=ReachConfig(goal_filter="none"))
+    fctl, fout = run(KnownTargetEstimator(path), config=ReachConfig(goal_filter="second"))
+    assert out.success and fout.success
+    sl, fsl = ctl.log.phase_slice(Phase.REACH), fctl.log.phase_slice(Phase.REACH)
+    jump = jerk_max(ctl.log.q_cmd_rad[sl.start - 1 : sl.stop])
+    smooth = jerk_max(fctl.log.q_cmd_rad[fsl.start - 1 : fsl.stop])
+    print(f"max jerk step: instant switch {jump:.2f}, filtered {smooth:.2f}")
+    assert jump > 5.0 * smooth
+
+
+def test_out_of_workspace_target_is_refused_before_moving():
+    far = np.array([0.30, -0.15, 0.05])  # in view, outside the skill's box
+    robot = KinematicRobot()
+    _ctl, out = run(KnownTargetEstimator(far), robot=robot)
+    assert not out.success and out.phase == Phase.STOPPED
+    assert out.stop_kind == "outside_workspace"
+    assert "outside the workspace" in out.reason and "0.300" in out.reason
+    np.testing.assert_array_equal(robot.read_arm(), Q0)  # the arm never moved
+    assert out.final_error_m is None
+
+
+def test_target_leaving_the_workspace_stops_and_holds(static_run):
+    t0 = _reach_start_s(static_run) + 0.2
+    path = TargetPath([t0, t0 + 0.5], [TARGET, TARGET + np.array([0.0, 0.0, 0.10])])
+    ctl, out = run(KnownTargetEstimator(path))
+    assert out.stop_kind == "outside_workspace", out.reason
+    stop = ctl.log.phase_slice(Phase.STOPPED)
+    held = ctl.log.q_cmd_rad[stop]
+    assert np.all(held == held[0])
+    np.testing.assert_array_equal(ctl.robot.read_arm(), held[0])
+    # it stopped mid-reach, away from the start
+    assert np.max(np.abs(held[0] - Q0)) > 0.05
+
+
+def test_lost_target_stops_and_holds(static_run):
+    t0 = _reach_start_s(static_run) + 0.3
+    est = KnownTargetEstimator(TARGET, hidden_s=(t0, 1e9))
+    ctl, out = run(est, config=ReachConfig(lost_timeout_s=0.25))
+    assert out.stop_kind == "target_lost"
+    assert "not seen" in out.reason
+    stop = ctl.log.phase_slice(Phase.STOPPED)
+    assert ctl.log.time_s[stop.start] == pytest.approx(t0 + 0.25, abs=2 * DT)
+    held = ctl.log.q_cmd_rad[stop]
+    assert np.all(held == held[0])
+    np.testing.assert_array_equal(ctl.robot.read_arm(), held[0])
+
+
+def test_short_occlusion_is_tolerated(static_run):
+    t0 = _reach_start_s(static_run) + 0.3
+    est = KnownTargetEstimator(TARGET, hidden_s=(t0, t0 + 0.15))
+    _, out = run(est, config=ReachConfig(lost_timeout_s=0.25))
+    assert out.success, out.reason
+
+
+def test_too_fast_target_stops(static_run):
+    t0 = _reach_start_s(static_run) + 0.2
+    # 0.6 m/s, staying inside the workspace box
+    path = TargetPath([t0, t0 + 0.1], [TARGET, TARGET + np.array([0.0, 0.06, 0.0])])
+    ctl, out = run(KnownTargetEstimator(path), config=ReachConfig(max_target_speed_m_s=0.3))
+    assert out.stop_kind == "target_too_fast", out.reason
+    assert "m/s" in out.reason
+    held = ctl.log.q_cmd_rad[ctl.log.phase_slice(Phase.STOPPED)]
+    assert np.all(held == held[0])
+
+
+def test_target_never_seen_stops_after_search():
+    behind = np.array([-0.3, 0.0, 0.1])
+    _, out = run(KnownTargetEstimator(behind), config=ReachConfig(search_timeout_s=1.0))
+    assert out.stop_kind == "not_found"
+
+
+def test_skill_swap_takes_effect_at_the_next_tick(static_run):
+    robot = KinematicRobot()
+    old, new = IKSkill(), IKSkill(offset_m=(0.0, 0.02, 0.0))
+    ctl = ReachController(robot, old, KnownTargetEstimator(TARGET))
+    while ctl.phase != Phase.REACH:
+        ctl.step()
+        robot.wait_tick()
+    for _ in range(30):
+        ctl.step()
+        robot.wait_tick()
+    ctl.swap_skill(new)
+    assert ctl.skill is old  # not before the tick boundary
+    assert not new.calls
+    ctl.step()
+    assert ctl.skill is new and len(new.calls) == 1
+    out = ctl.run()
+    assert out.success
+    # the new skill's goal (2 cm to the left) is where the hand went
+    assert out.final_error_m == pytest.approx(0.02, abs=2e-3)
+    assert any(e.get("event") == "skill_swap" for e in ctl.log.events)
+
+
+def test_learner_thread_swapping_skills_never_blocks_the_loop():
+    robot = KinematicRobot()
+    skills = [IKSkill() for _ in range(4)]
+    ctl = ReachController(robot, skills[0], KnownTargetEstimator(TARGET))
+    stop = threading.Event()
+
+    def learner():
+        i = 0
+        while not stop.is_set():
+            ctl.swap_skill(skills[i % 4])
+            i += 1
+
+    thread = threading.Thread(target=learner)
+    thread.start()
+    try:
+        out = ctl.run()
+    finally:
+        stop.set()
+        thread.join()
+    assert out.success, out.reason
+
+
+def test_accurate_integrator_also_reaches():
+    _, out = run(KnownTargetEstimator(TARGET), config=ReachConfig(integrator="rk4"))
+    assert out.success and out.final_error_m < 1.5e-3
+
+
+# --------------------------------------------------------------------------- logs
+
+
+def _assert_logs_equal(a: ReachLog, b: ReachLog) -> None:
+    assert len(a) == len(b)
+    for name in ("time_s", "phase", "estimate_m", "filtered_m", "true_target_m", "q_cmd_rad",
+                 "q_meas_rad", "goal_rad", "head_rad", "control_s", "estimate_s"):  # fmt: skip
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert a.events == b.events
+    assert a.meta == b.meta
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".json"])
+def test_log_round_trip(static_run, tmp_path, suffix):
+    ctl, _ = static_run
+    f = tmp_path / f"log{suffix}"
+    ctl.log.save(f)
+    back = ReachLog.load(f)
+    _assert_logs_equal(ctl.log, back)
+    np.testing.assert_allclose(back.hand_m, ctl.log.hand_m)
+
+
+def test_log_bad_files(tmp_path, static_run):
+    ctl, _ = static_run
+    with pytest.raises(ReachError, match=r"\.npz or \.json"):
+        ctl.log.save(tmp_path / "log.pkl")
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "something-else"}')
+    with pytest.raises(ReachError):
+        ReachLog.load(bad)
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_log_to_demonstration(static_run):
+    ctl, _out = static_run
+    demo = ctl.log.to_demonstration()
+    assert demo.rate_hz == 120.0
+    assert demo.joint_names == KIN.joint_names
+    np.testing.assert_allclose(demo.positions[0], Q0)
+    np.testing.assert_allclose(demo.endpoint, TARGET, atol=1.5e-3)
+    np.testing.assert_allclose(demo.camera_endpoint, TARGET, atol=1e-9)
+    assert demo.metadata["source"] == "reach"
+    # the demonstration can be learned again: its DMP ends where the hand ended
+    dmp = DMP.fit(demo.positions, 1 / demo.rate_hz)
+    np.testing.assert_allclose(KIN.forward_kinematics(dmp.goal), demo.endpoint, atol=1e-9)
+
+
+def test_failed_run_is_not_a_demonstration():
+    ctl, _out = run(KnownTargetEstimator(np.array([0.30, -0.15, 0.05])))
+    with pytest.raises(ReachError, match="successful"):
+        ctl.log.to_demonstration()
+
+
+def test_timing_is_recorded(static_run):
+    ctl, out = static_run
+    t = out.timing
+    assert t.ticks == len(ctl.log)
+    assert 0 < t.control_median_s <= t.control_p99_s <= t.control_max_s
+    assert np.all(ctl.log.control_s > 0)
+    assert "median" in t.table()
