@@ -273,36 +273,98 @@ def _savgol(y: np.ndarray, window: int, order: int, combo: np.ndarray) -> np.nda
 
 # --------------------------------------------------------------------------- fitting
 
-#: Zero-forcing rows appended after the end of the demonstration, as a fraction
-#: of its samples: the demonstration is taken to rest at its goal afterwards, so
-#: the late basis functions do not push the DMP off the goal after ``tau``.
+#: Rows appended after the end of the demonstration, as a fraction of its
+#: samples: the demonstration is taken to rest at its goal afterwards, so the
+#: late basis functions do not push the DMP off the goal after ``tau``.
 _TAIL_FRACTION = 0.5
 
 
-@lru_cache(maxsize=64)
-def _ridge_operator(
-    n_samples: int, n_basis: int, alpha_x: float, regularization: float, euler: bool
-) -> np.ndarray:
-    """``(Phi^T Phi + lambda I)^-1 Phi^T``, shape (N, K), for the demo's phase samples.
+@dataclass(frozen=True)
+class _FitOperator:
+    """Everything of a fit that does not depend on the positions."""
 
-    The phase at sample k depends only on ``k / (T - 1)``: ``exp(-alpha_x k / (T - 1))``
-    (eq. 9 solved), or ``(1 - alpha_x / (T - 1))^k`` for the Euler recursion (eq. 14),
-    whose last sample has no forcing target. ``Phi`` also holds
-    ``_TAIL_FRACTION (T - 1)`` rows after the end whose target is zero (they only
-    enter the Gram matrix).
+    ridge: np.ndarray  # (N, rows): (M^T M + lambda I)^-1 M^T
+    a00: float
+    tr: float
+    det: float
+    first_sum: float  # sum of the taps of the first equation
+    taps_sum: float  # sum of the taps of the recursion
+    n_tail: int
+
+
+def _filter_taps(disc: _Discretization) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Taps of ``y_{k+2} - tr y_{k+1} + det y_k`` (and the z row) on the input samples.
+
+    Returns ``taps`` (2, n_taps) on ``u_k, [u_{k+1/2},] u_{k+1}, [u_{k+3/2},] u_{k+2}``,
+    ``first`` (2, n_first): ``s_1 - A s_0`` on ``u_0, [u_{1/2},] u_1``, and tr, det of A.
+    """
+    a = disc.a
+    tr = float(a[0, 0] + a[1, 1])
+    det = float(a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0])
+    b = a - tr * np.eye(2)
+    g0, gh, g1 = disc.g0, disc.gh, disc.g1
+    if disc.uses_midpoint:
+        taps = np.stack([b @ g0, b @ gh, g0 + b @ g1, gh, g1], axis=1)
+        first = np.stack([g0, gh, g1], axis=1)
+    else:
+        taps = np.stack([b @ g0, g0 + b @ g1, g1], axis=1)
+        first = np.stack([g0, g1], axis=1)
+    return taps, first, tr, det
+
+
+@lru_cache(maxsize=64)
+def _fit_operator(
+    n_samples: int,
+    n_basis: int,
+    alpha_x: float,
+    regularization: float,
+    integrator: str,
+    alpha_z: float,
+    beta_z: float,
+) -> _FitOperator:
+    """Least-squares operator of a fit consistent with ``integrator`` at the demo's rate.
+
+    The rollout of ``integrator`` at the demo's step ``r = dt / tau = 1 / (T - 1)``
+    makes the positions obey ``y_1 - A_00 y_0 = first . u`` (start at rest) and
+    ``y_{k+2} - tr y_{k+1} + det y_k = taps . u`` (see :func:`_linear_rollout`), with
+    ``u = alpha_z beta_z g + Phi w``: linear equations in the weights ``w``, one
+    row per sample, solved by ridge regression. The phase at every input sample is
+    ``exp(-alpha_x j r / sub)`` (eq. 9 solved; ``sub = 2`` with a midpoint), or
+    ``(1 - alpha_x r)^j`` for Euler (eq. 14). Depends only on the sample count,
+    not on ``dt``.
     """
     steps = n_samples - 1
-    n_rows = steps if euler else n_samples
+    r = 1.0 / steps
+    disc = _discretization(integrator, r, alpha_z, beta_z)
+    taps, first, tr, det = _filter_taps(disc)
     n_tail = round(_TAIL_FRACTION * steps)
-    k = np.arange(n_rows + n_tail)
-    x = (1.0 - alpha_x / steps) ** k if euler else np.exp(-alpha_x * k / steps)
+    n_total = n_samples + n_tail
+    sub = 2 if disc.uses_midpoint else 1
+    j = np.arange(sub * (n_total - 1) + 1)
+    x = (1.0 - alpha_x * r) ** j if disc.euler_phase else np.exp(-alpha_x * r * j / sub)
     centres, widths = _basis(n_basis, alpha_x)
     phi = _features(x, centres, widths)
-    gram = phi.T @ phi
+    n_taps = taps.shape[1]
+    s0, s1 = phi.strides
+    windows = np.lib.stride_tricks.as_strided(
+        phi, shape=(n_total - 2, n_taps, n_basis), strides=(sub * s0, s0, s1), writeable=False
+    )
+    design = np.empty((n_total - 1, n_basis))
+    design[0] = first[0] @ phi[: first.shape[1]]
+    design[1:] = taps[0] @ windows
+    gram = design.T @ design
     lam = regularization * np.trace(gram) / n_basis
     gram[np.diag_indices_from(gram)] += lam
-    op = scipy.linalg.solve(gram, phi[:n_rows].T, assume_a="pos")
-    return _readonly(op)
+    ridge = _readonly(scipy.linalg.solve(gram, design.T, assume_a="pos"))
+    return _FitOperator(
+        ridge=ridge,
+        a00=float(disc.a[0, 0]),
+        tr=tr,
+        det=det,
+        first_sum=float(first[0].sum()),
+        taps_sum=float(taps[0].sum()),
+        n_tail=n_tail,
+    )
 
 
 # --------------------------------------------------------------------------- results
@@ -471,7 +533,7 @@ class DMP:
         alpha_x: float = DEFAULT_ALPHA_X,
         regularization: float = 1e-9,
         window: int | None = None,
-        order: int = 5,
+        order: int = 3,
     ) -> DMP:
         """Learn a DMP from one demonstration.
 
@@ -481,19 +543,26 @@ class DMP:
         dt : sampling period (s). The duration is ``tau = (T - 1) dt``; ``y0`` and
             ``goal`` are the first and last samples.
         n_basis : N basis functions per joint (the paper uses 25).
-        integrator : the integrator the DMP will be played with.
-            ``"rk4"``/``"exact"``: the forcing target of eq. 10,
-            ``f = tau^2 y'' - alpha_z (beta_z (g - y) - tau y')``, is computed from
-            Savitzky-Golay derivatives (``window`` samples, polynomial ``order``),
-            so any accurate integrator at any rate reproduces the demonstration.
-            ``"euler"``: the target is read off the paper's Euler recursion
-            (eqs. 14-16) applied to the (Savitzky-Golay smoothed) demonstration
-            at its own rate, so an Euler rollout at ``dt`` reproduces it.
+        integrator : the integrator the DMP will be played with (``"rk4"``,
+            ``"exact"`` or ``"euler"``), stored as the DMP's default. The weights
+            are fitted so that *this* integrator, run at the demonstration's own
+            rate, reproduces the demonstration: its rollout obeys the linear
+            recursion ``y_{k+2} - tr(A) y_{k+1} + det(A) y_k = sum_j c_j u_j``
+            (``u = alpha_z beta_z g + f(x)``, eq. 10 discretized), so the weights
+            solve a least-squares problem on the positions themselves. No
+            derivative is estimated: the second difference of the recording is
+            matched by a 25-function forcing term, which averages the noise out
+            (on the reference demo with 1e-4 rad white noise the Euler fit plays
+            back within 4e-5 rad of the clean curve). For ``"rk4"``/``"exact"``
+            the result is (to ~1e-5 rad) the continuous DMP, so any accurate
+            integrator at any rate and duration plays it; an ``"euler"`` fit is
+            exact for Euler at the demonstration's ``dt / tau``.
         alpha_z, beta_z, alpha_x : gains (see :class:`DMP`).
-        regularization : ridge factor, relative to the mean diagonal of
-            ``Phi^T Phi``.
-        window, order : Savitzky-Golay window (odd, samples; default 9) and
-            polynomial order (default 5). Widen the window for noisy recordings.
+        regularization : ridge factor, relative to the mean diagonal of the
+            Gram matrix.
+        window, order : optional Savitzky-Golay pre-smoothing of the positions
+            (odd window in samples, polynomial order; default no smoothing). The
+            first and last samples are kept as ``y0`` and ``goal``.
 
         Returns
         -------
@@ -524,29 +593,28 @@ class DMP:
         window, order = _check_window(window, order, n_samples)
 
         steps = n_samples - 1  # tau / dt
+        if name == "euler" and alpha_x >= steps:
+            raise DMPError(
+                f"alpha_x={alpha_x} is too large for an Euler phase with "
+                f"{n_samples} samples (needs alpha_x < T - 1)"
+            )
+        if window is not None:
+            y_fit = _savgol(y, window, order, np.array([1.0, 0.0, 0.0]))
+            y_fit[0], y_fit[-1] = y[0], y[-1]
+        else:
+            y_fit = y
+        op = _fit_operator(n_samples, n_basis, alpha_x, regularization, name, alpha_z, beta_z)
         goal = y[-1]
         ab = alpha_z * beta_z
-        if name == "euler":
-            if alpha_x >= steps:
-                raise DMPError(
-                    f"alpha_x={alpha_x} is too large for an Euler phase with "
-                    f"{n_samples} samples (needs alpha_x < T - 1)"
-                )
-            ys = _savgol(y, window, order, np.array([1.0, 0.0, 0.0]))
-            ys[0], ys[-1] = y[0], y[-1]
-            # eq. 16: y_{k+1} = y_k + (dt / tau) z_{k+1}; eq. 15 solved for f(x_k), z_0 = 0.
-            z_next = np.diff(ys, axis=0) * steps  # z_1 .. z_{T-1}
-            z = np.empty_like(z_next)
-            z[0] = 0.0
-            z[1:] = z_next[:-1]
-            target = (z_next - z) * steps + alpha_z * z + ab * ys[:-1] - ab * goal
-        else:
-            # f = tau^2 y'' + alpha_z tau y' + ab y - ab g (eq. 10), derivatives in samples.
-            combo = np.array([ab, alpha_z * steps, float(steps * steps)])
-            target = _savgol(y, window, order, combo) - ab * goal
-        op = _ridge_operator(n_samples, n_basis, alpha_x, regularization, name == "euler")
+        padded = np.empty((n_samples + op.n_tail, y.shape[1]))
+        padded[:n_samples] = y_fit
+        padded[n_samples:] = goal
+        rhs = np.empty((padded.shape[0] - 1, y.shape[1]))
+        rhs[0] = y_fit[1] - op.a00 * y_fit[0] - (ab * op.first_sum) * goal
+        rhs[1:] = padded[2:] - op.tr * padded[1:-1] + op.det * padded[:-2]
+        rhs[1:] -= (ab * op.taps_sum) * goal
         return cls._trusted(
-            y[0].copy(), goal.copy(), steps * dt, op @ target, alpha_z, beta_z, alpha_x, name
+            y[0].copy(), goal.copy(), steps * dt, op.ridge @ rhs, alpha_z, beta_z, alpha_x, name
         )
 
     @classmethod
@@ -847,13 +915,11 @@ def _check_positions(positions: Any) -> np.ndarray:
     return y
 
 
-def _check_window(window: int | None, order: int, n_samples: int) -> tuple[int, int]:
-    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 2:
-        raise DMPError(f"Savitzky-Golay order must be an integer >= 2, got {order!r}")
+def _check_window(window: int | None, order: int, n_samples: int) -> tuple[int | None, int]:
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
+        raise DMPError(f"Savitzky-Golay order must be an integer >= 1, got {order!r}")
     if window is None:
-        window = max(order + 2 + (order % 2), 9)
-        if window > n_samples:
-            window = n_samples if n_samples % 2 else n_samples - 1
+        return None, int(order)
     if isinstance(window, bool) or not isinstance(window, (int, np.integer)):
         raise DMPError(f"Savitzky-Golay window must be an odd integer, got {window!r}")
     window = int(window)
