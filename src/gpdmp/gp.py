@@ -1,0 +1,1302 @@
+"""Gaussian-process regression engine (paper section II, eqs. 1-5).
+
+A Gaussian process with the ARD squared-exponential covariance of the paper's eq. (2),
+
+    k(x, x') = sf^2 exp(-1/2 sum_d (x_d - x'_d)^2 / l_d^2) + sn^2 delta(x, x'),
+
+whose hyperparameters (sf, sn, l_1..l_D) maximise the log marginal likelihood
+(Rasmussen & Williams 2006, eq. 5.8) with its analytic gradient (R&W eq. 5.9), by
+L-BFGS-B on their logarithms, within bounds, from seeded restarts, optionally with
+log-normal priors (a MAP estimate).
+
+Multi-output: the outputs are split into *groups*; the outputs of one group share one
+set of hyperparameters, hence one covariance matrix and one Cholesky factor, and their
+log marginal likelihoods add. ``groups="shared"`` puts every output in one group (as
+scikit-learn does), ``groups="per_output"`` gives every output its own, and a mapping
+``{"goal": [0, 1, 2, 3], "w_j1": range(4, 29), ...}`` names the groups.
+
+Everything goes through Cholesky factors (LAPACK ``potrf``/``potrs``/``potri`` and
+triangular solves): the predictive mean is eq. (4), the variance eq. (5), the
+leave-one-out predictions R&W eq. (5.12), and adding training points extends the
+factor by a block update in O(n^2) per point.
+
+Units: inputs and outputs are in whatever units the caller uses (the skills pass
+target positions in metres and DMP parameters in radians/seconds); lengthscales are
+reported in input units, signal and noise deviations relative to each output's scale
+(see :class:`GaussianProcess`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import warnings
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from scipy.linalg import blas, lapack, solve_triangular
+from scipy.optimize import minimize
+from scipy.spatial.distance import cdist
+
+from gpdmp.errors import GPError
+
+__all__ = [
+    "MEAN_FUNCTIONS",
+    "GPBounds",
+    "GPJitterWarning",
+    "GPPriors",
+    "GaussianProcess",
+    "Hyperparameters",
+    "LOOResult",
+    "LogNormalPrior",
+    "log_marginal_likelihood_and_gradient",
+    "se_kernel",
+]
+
+MeanKind = Literal["zero", "constant", "linear"]
+#: The mean functions: name -> number of regression coefficients given D inputs.
+MEAN_FUNCTIONS: dict[str, Any] = {
+    "zero": lambda d: 0,
+    "constant": lambda d: 1,
+    "linear": lambda d: d + 1,
+}
+
+_LOG_2PI = math.log(2.0 * math.pi)
+_FORMAT = "gpdmp.GaussianProcess"
+_FORMAT_VERSION = 1
+#: Jitter tried, relative to the mean diagonal of K, when a factorization fails.
+_JITTERS = (0.0, 1e-12, 1e-11, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4)
+#: Queries are predicted in chunks of this many rows to bound memory in batch mode.
+_CHUNK = 2048
+
+
+class GPJitterWarning(RuntimeWarning):
+    """A covariance matrix needed extra diagonal jitter to be factorized."""
+
+
+# ----------------------------------------------------------------------------------
+# parameters
+# ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Hyperparameters:
+    """Hyperparameters of the ARD squared-exponential kernel (paper eq. 2).
+
+    Parameters
+    ----------
+    signal_std : float
+        sf, the signal standard deviation, relative to the output scale (1 = one
+        standard deviation of the standardised output; the output's own units when
+        the process does not standardise).
+    noise_std : float
+        sn, the noise standard deviation, in the same units as ``signal_std``.
+    lengthscales : tuple of float
+        l_1..l_D in input units (metres for target positions).
+    """
+
+    signal_std: float
+    noise_std: float
+    lengthscales: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        ls = tuple(float(v) for v in np.atleast_1d(np.asarray(self.lengthscales, float)))
+        object.__setattr__(self, "signal_std", float(self.signal_std))
+        object.__setattr__(self, "noise_std", float(self.noise_std))
+        object.__setattr__(self, "lengthscales", ls)
+        values = (self.signal_std, self.noise_std, *ls)
+        if not ls or not all(math.isfinite(v) and v > 0.0 for v in values):
+            raise GPError(
+                "hyperparameters must be finite and > 0, got "
+                f"signal_std={self.signal_std}, noise_std={self.noise_std}, lengthscales={ls}"
+            )
+
+
+@dataclass(frozen=True)
+class GPBounds:
+    """Box bounds (lower, upper) of the hyperparameters for the optimizer.
+
+    Lengthscale bounds are relative to each input's standard deviation when the
+    process normalises its inputs (``normalize_x=True``), absolute otherwise; signal
+    and noise bounds are relative to the output scale like :class:`Hyperparameters`.
+    """
+
+    signal_std: tuple[float, float] = (1e-3, 1e3)
+    noise_std: tuple[float, float] = (1e-4, 1e1)
+    lengthscale: tuple[float, float] = (1e-2, 1e3)
+
+    def __post_init__(self) -> None:
+        for name in ("signal_std", "noise_std", "lengthscale"):
+            lo, hi = (float(v) for v in getattr(self, name))
+            if not (0.0 < lo <= hi < math.inf):
+                raise GPError(f"bounds.{name} must satisfy 0 < lower <= upper < inf, got {lo, hi}")
+            object.__setattr__(self, name, (lo, hi))
+
+
+@dataclass(frozen=True)
+class LogNormalPrior:
+    """A log-normal prior: ``log(value) ~ N(log(median), log_std^2)``.
+
+    Parameters
+    ----------
+    median : float
+        Median of the prior (same units as the matching :class:`GPBounds` entry).
+    log_std : float
+        Standard deviation of the logarithm.
+    """
+
+    median: float
+    log_std: float
+
+    def __post_init__(self) -> None:
+        if not (self.median > 0 and self.log_std > 0 and math.isfinite(self.median)):
+            raise GPError(f"LogNormalPrior needs median > 0 and log_std > 0, got {self}")
+
+    def log_density(self, log_value: np.ndarray) -> tuple[float, np.ndarray]:
+        """Log density of ``log(value)`` (up to a constant) and its derivative."""
+        r = (np.asarray(log_value) - math.log(self.median)) / self.log_std
+        return float(-0.5 * np.sum(r * r)), -r / self.log_std
+
+
+@dataclass(frozen=True)
+class GPPriors:
+    """Optional priors on the hyperparameters (turning the fit into a MAP estimate).
+
+    The lengthscale prior applies to every lengthscale, in the units of
+    :class:`GPBounds` (relative to the input deviation when inputs are normalised).
+    """
+
+    signal_std: LogNormalPrior | None = None
+    noise_std: LogNormalPrior | None = None
+    lengthscale: LogNormalPrior | None = None
+
+
+@dataclass(frozen=True)
+class LOOResult:
+    """Leave-one-out predictions in closed form (Rasmussen & Williams eq. 5.12).
+
+    Attributes
+    ----------
+    mean : ndarray, shape (n, m) or (n,)
+        Prediction at each training input from the other n - 1 points.
+    std : ndarray, shape (n, m) or (n,)
+        Predictive standard deviation of the held-out observation (noise included).
+    residual : ndarray, shape (n, m) or (n,)
+        ``Y - mean``.
+    log_predictive : float
+        Sum over points and outputs of the log predictive density of the held-out
+        observations (R&W eq. 5.10), in the output units.
+    """
+
+    mean: np.ndarray
+    std: np.ndarray
+    residual: np.ndarray
+    log_predictive: float
+
+    @property
+    def rmse(self) -> np.ndarray:
+        """Root-mean-square leave-one-out error per output."""
+        return np.sqrt(np.mean(self.residual**2, axis=0))
+
+
+# ----------------------------------------------------------------------------------
+# pure maths
+# ----------------------------------------------------------------------------------
+
+
+def se_kernel(
+    A: np.ndarray, B: np.ndarray, signal_std: float, lengthscales: np.ndarray
+) -> np.ndarray:
+    """ARD squared-exponential covariance without the noise term (paper eq. 2).
+
+    Parameters
+    ----------
+    A : ndarray, shape (p, D)
+    B : ndarray, shape (q, D)
+    signal_std : float
+        sf.
+    lengthscales : ndarray, shape (D,)
+        l_1..l_D in the units of ``A`` and ``B``.
+
+    Returns
+    -------
+    ndarray, shape (p, q)
+        ``sf^2 exp(-1/2 sum_d (a_d - b_d)^2 / l_d^2)``.
+    """
+    ell = np.asarray(lengthscales, dtype=float)
+    r2 = cdist(A / ell, B / ell, metric="sqeuclidean")
+    np.multiply(r2, -0.5, out=r2)
+    np.exp(r2, out=r2)
+    r2 *= signal_std * signal_std
+    return r2
+
+
+def _cholesky(Kf: np.ndarray, diag_add: float) -> tuple[np.ndarray, float]:
+    """Lower Cholesky factor (Fortran order) of ``Kf + diag_add I``, with jitter on failure.
+
+    ``Kf`` (symmetric) is not modified. When the factorization fails, jitter of
+    1e-12, 1e-11, ... 1e-4 times the mean diagonal is added on top of ``diag_add``.
+    Returns the factor and the jitter added (0.0 when none was needed).
+    """
+    n = Kf.shape[0]
+    scale = float(np.mean(np.diag(Kf))) + diag_add
+    for rel in _JITTERS:
+        jit = rel * scale
+        A = np.array(Kf.T, order="F")  # symmetric: same matrix, Fortran layout, no transpose
+        A.flat[:: n + 1] += diag_add + jit
+        L, info = lapack.dpotrf(A, lower=1, clean=1, overwrite_a=1)
+        if info == 0:
+            return L, jit
+    raise GPError(
+        "the covariance matrix is not positive definite even with jitter "
+        f"{_JITTERS[-1]:.0e} x its mean diagonal (inputs or hyperparameters degenerate)"
+    )
+
+
+def _factor(Xn: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Kernel matrix without noise, the Cholesky factor of K + sn^2 I, and the jitter."""
+    sf = math.exp(theta[0])
+    sn2 = math.exp(2.0 * theta[1])
+    Kf = se_kernel(Xn, Xn, sf, np.exp(theta[2:]))
+    L, jit = _cholesky(Kf, sn2)
+    return Kf, L, jit
+
+
+def log_marginal_likelihood_and_gradient(
+    log_params: np.ndarray, X: np.ndarray, Y: np.ndarray, *, gradient: bool = True
+) -> tuple[float, np.ndarray]:
+    """Log marginal likelihood of a zero-mean GP and its gradient (R&W eqs. 5.8, 5.9).
+
+    Parameters
+    ----------
+    log_params : ndarray, shape (D + 2,)
+        ``[log sf, log sn, log l_1, ..., log l_D]``.
+    X : ndarray, shape (n, D)
+        Training inputs.
+    Y : ndarray, shape (n,) or (n, m)
+        Training targets; the columns share the kernel and their likelihoods add.
+    gradient : bool
+        Compute the gradient too (otherwise an empty array is returned for it).
+
+    Returns
+    -------
+    lml : float
+        ``sum_j [-1/2 y_j^T K^-1 y_j - 1/2 log|K| - n/2 log 2 pi]`` with
+        ``K = sf^2 exp(...) + sn^2 I`` (plus jitter if the factorization needed it).
+    grad : ndarray, shape (D + 2,)
+        d lml / d log_params: ``1/2 tr((alpha alpha^T - m K^-1) dK/dtheta)``.
+    """
+    theta = np.asarray(log_params, dtype=float)
+    Y2 = Y.reshape(len(Y), -1)
+    return _lml_grad(theta, X - X.mean(axis=0), Y2, gradient)
+
+
+def _lml_grad(
+    theta: np.ndarray, Xc: np.ndarray, Y: np.ndarray, gradient: bool
+) -> tuple[float, np.ndarray]:
+    n, m = Y.shape
+    Kf, L, _ = _factor(Xc, theta)
+    alpha, _ = lapack.dpotrs(L, Y, lower=1)
+    lml = (
+        -0.5 * float(np.vdot(Y, alpha))
+        - m * float(np.sum(np.log(np.diag(L))))
+        - 0.5 * n * m * _LOG_2PI
+    )
+    if not gradient:
+        return lml, np.empty(0)
+    Kinv, _ = lapack.dpotri(L, lower=1, overwrite_c=1)  # lower triangle of K^-1
+    Kinv = np.tril(Kinv)
+    Kinv += np.tril(Kinv, -1).T
+    W = alpha @ alpha.T
+    W -= m * Kinv
+    trW = float(np.trace(W))
+    W *= Kf  # (alpha alpha^T - m K^-1) * Kf, elementwise
+    sn2 = math.exp(2.0 * theta[1])
+    ell = np.exp(theta[2:])
+    Xs = Xc / ell
+    s = W.sum(axis=1)
+    P = W @ Xs
+    grad = np.empty(len(theta))
+    grad[0] = float(s.sum())  # 1/2 tr(W 2 Kf)
+    grad[1] = sn2 * trW  # 1/2 tr(W 2 sn^2 I)
+    # 1/2 sum_ij W_ij Kf_ij (xs_id - xs_jd)^2 = s . xs_d^2 - xs_d . (W xs)_d
+    grad[2:] = s @ (Xs * Xs) - np.sum(Xs * P, axis=0)
+    return lml, grad
+
+
+# ----------------------------------------------------------------------------------
+# validation helpers
+# ----------------------------------------------------------------------------------
+
+
+def _as_array(name: str, value: Any) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise GPError(f"{name} must be numeric, got {type(value).__name__}: {exc}") from None
+    if arr.size and not np.all(np.isfinite(arr)):
+        raise GPError(f"{name} contains NaN or infinite values")
+    return arr
+
+
+def _inputs(name: str, value: Any, n_inputs: int | None) -> np.ndarray:
+    X = _as_array(name, value)
+    if X.ndim != 2:
+        raise GPError(f"{name} must be a 2-D array (n_points, n_inputs), got shape {X.shape}")
+    if n_inputs is not None and X.shape[1] != n_inputs:
+        raise GPError(
+            f"{name} has {X.shape[1]} input dimensions, the process was fitted on {n_inputs}"
+        )
+    return X
+
+
+def _targets(value: Any, n: int, n_outputs: int | None) -> np.ndarray:
+    Y = _as_array("Y", value)
+    if Y.ndim == 1:
+        Y = Y[:, None]
+    if Y.ndim != 2:
+        raise GPError(f"Y must be 1-D (n,) or 2-D (n, m), got shape {Y.shape}")
+    if Y.shape[0] != n:
+        raise GPError(f"X has {n} points but Y has {Y.shape[0]} rows")
+    if Y.shape[1] == 0:
+        raise GPError("Y has no output columns")
+    if n_outputs is not None and Y.shape[1] != n_outputs:
+        raise GPError(f"Y has {Y.shape[1]} outputs, the process was fitted on {n_outputs}")
+    return Y
+
+
+def _resolve_groups(groups: Any, m: int) -> dict[str, np.ndarray]:
+    if groups is None or (isinstance(groups, str) and groups == "shared"):
+        return {"all": np.arange(m)}
+    if isinstance(groups, str):
+        if groups == "per_output":
+            return {f"y{j}": np.array([j]) for j in range(m)}
+        raise GPError(f"groups must be 'shared', 'per_output' or a mapping, got {groups!r}")
+    if not isinstance(groups, Mapping) or not groups:
+        raise GPError(
+            "groups must be 'shared', 'per_output' or a non-empty mapping name -> columns"
+        )
+    out: dict[str, np.ndarray] = {}
+    owner = np.full(m, -1)
+    for gi, (name, cols) in enumerate(groups.items()):
+        if not isinstance(name, str) or not name:
+            raise GPError(f"group names must be non-empty strings, got {name!r}")
+        if isinstance(cols, slice):
+            idx = np.arange(m)[cols]
+        else:
+            try:
+                idx = np.atleast_1d(np.asarray(list(cols) if not np.isscalar(cols) else [cols]))
+            except TypeError:
+                raise GPError(f"group {name!r}: columns must be integers, got {cols!r}") from None
+        if idx.size == 0 or not np.issubdtype(idx.dtype, np.integer):
+            raise GPError(f"group {name!r}: columns must be a non-empty list of integers")
+        if idx.min() < 0 or idx.max() >= m:
+            raise GPError(f"group {name!r}: columns must lie in 0..{m - 1}, got {idx.tolist()}")
+        taken = idx[owner[idx] >= 0]
+        if taken.size or len(np.unique(idx)) != idx.size:
+            raise GPError(f"group {name!r}: columns {taken.tolist() or idx.tolist()} appear twice")
+        owner[idx] = gi
+        out[name] = idx.astype(np.intp)
+    missing = np.flatnonzero(owner < 0)
+    if missing.size:
+        raise GPError(f"output columns {missing.tolist()} are in no group")
+    return out
+
+
+def _nonzero_scale(s: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Replace scales that are zero (up to rounding) by 1, as scikit-learn does."""
+    s = np.array(s, dtype=float)
+    s[s <= 10.0 * np.finfo(float).eps * np.maximum(1.0, ref)] = 1.0
+    return s
+
+
+# ----------------------------------------------------------------------------------
+# the process
+# ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Preprocessing:
+    """Affine input normalisation, the mean function and per-output scales."""
+
+    x_offset: np.ndarray  # (D,)
+    x_scale: np.ndarray  # (D,)
+    mean: str
+    coef: np.ndarray  # (p, m) regression coefficients on [1, xn] (p = 0, 1, D + 1)
+    y_scale: np.ndarray  # (m,)
+
+    def xn(self, X: np.ndarray) -> np.ndarray:
+        return (X - self.x_offset) / self.x_scale
+
+    def prior_mean(self, Xn: np.ndarray) -> np.ndarray:
+        if self.mean == "zero":
+            return np.zeros((len(Xn), self.y_scale.size))
+        if self.mean == "constant":
+            return np.broadcast_to(self.coef[0], (len(Xn), self.y_scale.size))
+        return self.coef[0] + Xn @ self.coef[1:]
+
+    def ys(self, Xn: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        return (Y - self.prior_mean(Xn)) / self.y_scale
+
+
+class _Group:
+    """State of one group of outputs sharing a kernel (one Cholesky factor)."""
+
+    __slots__ = ("L", "alpha", "cols", "jitter", "name", "theta", "z")
+
+    def __init__(self, name: str, cols: np.ndarray, theta: np.ndarray) -> None:
+        self.name = name
+        self.cols = cols
+        self.theta = np.asarray(theta, dtype=float)
+        self.L = np.empty((0, 0))
+        self.z = np.empty((0, cols.size))  # L^-1 y
+        self.alpha = np.empty((0, cols.size))  # K^-1 y
+        self.jitter = 0.0
+
+    @property
+    def sf2(self) -> float:
+        return math.exp(2.0 * self.theta[0])
+
+    @property
+    def sn2(self) -> float:
+        return math.exp(2.0 * self.theta[1])
+
+    @property
+    def ell(self) -> np.ndarray:
+        return np.exp(self.theta[2:])
+
+    def lml(self) -> float:
+        n, m = self.z.shape
+        return (
+            -0.5 * float(np.vdot(self.z, self.z))
+            - m * float(np.sum(np.log(np.diag(self.L))))
+            - 0.5 * n * m * _LOG_2PI
+        )
+
+
+class GaussianProcess:
+    """Multi-output Gaussian-process regression with the ARD SE kernel (paper eqs. 1-5).
+
+    Parameters
+    ----------
+    groups : "shared", "per_output" or mapping of str to column indices
+        Which outputs share hyperparameters (and one Cholesky factor). A mapping must
+        put every output column in exactly one group, e.g.
+        ``{"goal": [0, 1, 2, 3], "w_j1": range(4, 29), ...}``.
+    mean : {"zero", "constant", "linear"}
+        Prior mean function, fitted per output by least squares before the GP models
+        the residuals. "constant" with ``standardize=True`` is scikit-learn's
+        ``normalize_y=True``; "zero" without standardisation is its default.
+    normalize_x : bool
+        Express inputs relative to their mean and standard deviation; lengthscale
+        bounds, priors and restarts are then relative to each input's spread.
+    standardize : bool
+        Divide each output's residual by its standard deviation, so that outputs of
+        very different scales (joint angles, DMP weights, durations) can share a
+        kernel.
+    optimize : bool
+        Fit the hyperparameters by maximising the log marginal likelihood; when
+        False, ``init`` (or the default start) is used as given.
+    n_restarts : int
+        Additional optimizer starts drawn log-uniformly (seeded) besides ``init``.
+    seed : int
+        Seed of the restarts.
+    bounds : GPBounds
+        Box bounds of the hyperparameters.
+    priors : GPPriors or None
+        Optional log-normal priors (the objective becomes the log posterior).
+    init : Hyperparameters, mapping of group name to Hyperparameters, or None
+        First optimizer start (or the fixed values when ``optimize=False``).
+        Default: sf = 1, sn = 0.1, l_d = standard deviation of input d.
+    max_iter : int
+        Maximum L-BFGS-B iterations per start.
+
+    Notes
+    -----
+    The reported log marginal likelihood is that of the standardised residuals
+    (what the optimizer maximises, and what scikit-learn reports with
+    ``normalize_y=True``). The predictive variance is that of the latent function
+    (eq. 5 without the noise term) unless ``noise=True`` is passed to
+    :meth:`predict`. Memory: one n x n factor per group plus O(n m).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gpdmp.gp import GaussianProcess
+    >>> rng = np.random.default_rng(0)
+    >>> Q = rng.uniform(-0.15, 0.15, size=(40, 3))          # targets, metres
+    >>> P = np.column_stack([np.sin(5 * Q[:, 0]), Q[:, 1] * Q[:, 2]])
+    >>> gp = GaussianProcess(mean="linear").fit(Q, P)
+    >>> mean, std = gp.predict(Q[:2], return_std=True)
+    >>> mean.shape, std.shape
+    ((2, 2), (2, 2))
+    """
+
+    def __init__(
+        self,
+        *,
+        groups: str | Mapping[str, Any] | None = "shared",
+        mean: MeanKind = "constant",
+        normalize_x: bool = True,
+        standardize: bool = True,
+        optimize: bool = True,
+        n_restarts: int = 2,
+        seed: int = 0,
+        bounds: GPBounds | None = None,
+        priors: GPPriors | None = None,
+        init: Hyperparameters | Mapping[str, Hyperparameters] | None = None,
+        max_iter: int = 500,
+    ) -> None:
+        if mean not in MEAN_FUNCTIONS:
+            raise GPError(f"mean must be one of {sorted(MEAN_FUNCTIONS)}, got {mean!r}")
+        if int(n_restarts) < 0 or int(max_iter) < 1:
+            raise GPError("n_restarts must be >= 0 and max_iter >= 1")
+        if isinstance(groups, str) and groups not in ("shared", "per_output"):
+            raise GPError(f"groups must be 'shared', 'per_output' or a mapping, got {groups!r}")
+        self.groups = groups
+        self.mean = mean
+        self.normalize_x = bool(normalize_x)
+        self.standardize = bool(standardize)
+        self.optimize = bool(optimize)
+        self.n_restarts = int(n_restarts)
+        self.seed = int(seed)
+        self.bounds = bounds if bounds is not None else GPBounds()
+        self.priors = priors
+        self.init = init
+        self.max_iter = int(max_iter)
+        self._fitted = False
+
+    # ------------------------------------------------------------------ fitting
+
+    def fit(self, X: Any, Y: Any) -> GaussianProcess:
+        """Fit the preprocessing, the hyperparameters and the Cholesky factors.
+
+        Parameters
+        ----------
+        X : array_like, shape (n, D)
+            Training inputs (e.g. target positions in metres), n >= 2.
+        Y : array_like, shape (n, m) or (n,)
+            Training outputs (e.g. DMP parameters).
+
+        Returns
+        -------
+        GaussianProcess
+            ``self``.
+        """
+        X = _inputs("X", X, None)
+        if X.shape[0] < 2:
+            raise GPError(f"need at least 2 training points, got {X.shape[0]}")
+        if X.shape[1] == 0:
+            raise GPError("X has no input dimensions")
+        single = np.ndim(Y) == 1
+        Y = _targets(Y, X.shape[0], None)
+        self._fit(X.copy(), Y.copy(), single, warm=None)
+        return self
+
+    def refit(self) -> GaussianProcess:
+        """Re-estimate preprocessing and hyperparameters on all current training data.
+
+        The current hyperparameters are the first optimizer start. This is the explicit
+        (O(n^3) per optimizer step) counterpart of :meth:`add`.
+        """
+        self._check_fitted()
+        warm = self.hyperparameters
+        self._fit(self._X.copy(), self._Y.copy(), self._single, warm=warm)
+        return self
+
+    def _fit(
+        self, X: np.ndarray, Y: np.ndarray, single: bool, warm: dict[str, Hyperparameters] | None
+    ) -> None:
+        n, D = X.shape
+        m = Y.shape[1]
+        groups = _resolve_groups(self.groups, m)
+        spread = X.std(axis=0)
+        spread = _nonzero_scale(spread, np.abs(X).max(axis=0))
+        if self.normalize_x:
+            pre_x = (X.mean(axis=0), spread)
+        else:
+            pre_x = (np.zeros(D), np.ones(D))
+        Xn = (X - pre_x[0]) / pre_x[1]
+        p = MEAN_FUNCTIONS[self.mean](D)
+        if p == 0:
+            coef = np.zeros((0, m))
+            R = Y
+        else:
+            H = np.ones((n, p))
+            if p > 1:
+                H[:, 1:] = Xn
+            coef = np.linalg.lstsq(H, Y, rcond=None)[0]
+            R = Y - H @ coef
+        if self.standardize:
+            y_scale = _nonzero_scale(R.std(axis=0), np.abs(Y).max(axis=0))
+        else:
+            y_scale = np.ones(m)
+        self._pre = _Preprocessing(pre_x[0], pre_x[1], self.mean, coef, y_scale)
+        self._X, self._Y, self._Xn = X, Y, Xn
+        self._Ys = R / y_scale
+        self._single = single
+        self._spread_n = spread / pre_x[1]  # input spread in internal units
+        self._groups: list[_Group] = []
+        for name, cols in groups.items():
+            start = warm.get(name) if warm else None
+            theta0 = self._theta_from(start if start is not None else self._init_for(name), D)
+            if self.optimize:
+                theta = self._optimize(self._Ys[:, cols], theta0, name)
+            else:
+                theta = theta0
+            self._groups.append(_Group(name, cols, theta))
+        self._fitted = True
+        self.recompute()
+
+    def _init_for(self, name: str) -> Hyperparameters | None:
+        if self.init is None or isinstance(self.init, Hyperparameters):
+            return self.init
+        if not isinstance(self.init, Mapping):
+            raise GPError(
+                "init must be Hyperparameters, a mapping group -> Hyperparameters or None"
+            )
+        return self.init.get(name)
+
+    def _theta_from(self, hp: Hyperparameters | None, D: int) -> np.ndarray:
+        if hp is None:
+            return np.concatenate([[0.0, math.log(0.1)], np.log(self._spread_n)])
+        if len(hp.lengthscales) != D:
+            raise GPError(f"init has {len(hp.lengthscales)} lengthscales for {D} input dimensions")
+        ell = np.asarray(hp.lengthscales) / self._pre.x_scale
+        return np.concatenate([[math.log(hp.signal_std), math.log(hp.noise_std)], np.log(ell)])
+
+    def _log_bounds(self, D: int) -> np.ndarray:
+        b = self.bounds
+        ls = np.log(b.lengthscale)
+        if not self.normalize_x:
+            ls = ls[None, :] + np.zeros((D, 1))
+        else:
+            ls = np.tile(ls, (D, 1))
+        return np.vstack([np.log(b.signal_std), np.log(b.noise_std), ls])
+
+    def _log_prior(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
+        lp, g = 0.0, np.zeros_like(theta)
+        if self.priors is None:
+            return lp, g
+        for sl, prior in (
+            (slice(0, 1), self.priors.signal_std),
+            (slice(1, 2), self.priors.noise_std),
+            (slice(2, None), self.priors.lengthscale),
+        ):
+            if prior is not None:
+                v, d = prior.log_density(theta[sl])
+                lp += v
+                g[sl] = d
+        return lp, g
+
+    def _optimize(self, Ys: np.ndarray, theta0: np.ndarray, name: str) -> np.ndarray:
+        D = self._Xn.shape[1]
+        bounds = self._log_bounds(D)
+        Xc = self._Xn - self._Xn.mean(axis=0)
+        scale = float(Ys.size)  # objective per output value keeps L-BFGS-B tolerances sane
+
+        def objective(theta: np.ndarray) -> tuple[float, np.ndarray]:
+            lml, g = _lml_grad(theta, Xc, Ys, True)
+            lp, gp = self._log_prior(theta)
+            return -(lml + lp) / scale, -(g + gp) / scale
+
+        rng = np.random.default_rng(self.seed)
+        # restart box: sf in [0.3, 3], sn in [1e-3, 0.3], l in [0.1, 10] x input spread
+        box = np.vstack(
+            [
+                np.log([0.3, 3.0]),
+                np.log([1e-3, 0.3]),
+                np.log(self._spread_n)[:, None] + np.log([0.1, 10.0]),
+            ]
+        )
+        box[:, 0] = np.clip(box[:, 0], bounds[:, 0], bounds[:, 1])
+        box[:, 1] = np.clip(box[:, 1], bounds[:, 0], bounds[:, 1])
+        starts = [np.clip(theta0, bounds[:, 0], bounds[:, 1])]
+        starts += [rng.uniform(box[:, 0], box[:, 1]) for _ in range(self.n_restarts)]
+        best_f, best_x = math.inf, starts[0]
+        for x0 in starts:
+            try:
+                res = minimize(
+                    objective,
+                    x0,
+                    jac=True,
+                    method="L-BFGS-B",
+                    bounds=bounds,
+                    options={"maxiter": self.max_iter},
+                )
+            except GPError:
+                continue
+            if np.isfinite(res.fun) and res.fun < best_f:
+                best_f, best_x = float(res.fun), np.asarray(res.x)
+        if not math.isfinite(best_f):
+            raise GPError(f"group {name!r}: hyperparameter optimization failed from every start")
+        return best_x
+
+    def recompute(self) -> GaussianProcess:
+        """Recompute every Cholesky factor from scratch at the current hyperparameters.
+
+        The preprocessing (normalisation, mean function, scales) is kept. After
+        :meth:`add` this gives the same predictions to rounding error.
+        """
+        self._check_fitted()
+        for g in self._groups:
+            _, L, jit = _factor(self._Xn, g.theta)
+            g.L, g.jitter = L, jit
+            g.z = np.ascontiguousarray(
+                solve_triangular(L, self._Ys[:, g.cols], lower=True, check_finite=False)
+            )
+            g.alpha = np.ascontiguousarray(
+                solve_triangular(L, g.z, lower=True, trans="T", check_finite=False)
+            )
+            if jit > 0.0:
+                warnings.warn(
+                    f"GP group {g.name!r}: added jitter {jit:.3g} to the diagonal "
+                    f"(noise variance {g.sn2:.3g}) to factorize the covariance",
+                    GPJitterWarning,
+                    stacklevel=3,
+                )
+        self._build_fast()
+        return self
+
+    # ------------------------------------------------------------------ incremental
+
+    def add(self, X: Any, Y: Any) -> GaussianProcess:
+        """Add training points, updating the Cholesky factors in O(n^2) per point.
+
+        Hyperparameters and preprocessing stay as they are (call :meth:`refit` to
+        re-optimise them). The result equals :meth:`recompute` to rounding error.
+
+        Parameters
+        ----------
+        X : array_like, shape (p, D) or (D,)
+        Y : array_like, shape (p, m), (m,) or, for a single-output process, (p,)
+        """
+        self._check_fitted()
+        D, m = self._X.shape[1], self._Y.shape[1]
+        Xa = _as_array("X", X)
+        if Xa.ndim == 1:
+            Xa = Xa[None, :]
+        Xa = _inputs("X", Xa, D)
+        Ya = _as_array("Y", Y)
+        if Ya.ndim == 1:
+            Ya = Ya[:, None] if (self._single and m == 1 and Ya.size == len(Xa)) else Ya[None, :]
+        Ya = _targets(Ya, len(Xa), m)
+        if len(Xa) == 0:
+            return self
+        Xn_new = self._pre.xn(Xa)
+        Ys_new = self._pre.ys(Xn_new, Ya)
+        n, p = len(self._X), len(Xa)
+        for g in self._groups:
+            sf = math.sqrt(g.sf2)
+            K12 = se_kernel(self._Xn, Xn_new, sf, g.ell)
+            K22 = se_kernel(Xn_new, Xn_new, sf, g.ell)
+            K22.flat[:: p + 1] += g.sn2 + g.jitter
+            B = solve_triangular(g.L, K12, lower=True, check_finite=False)  # (n, p)
+            S = K22 - B.T @ B
+            S = 0.5 * (S + S.T)
+            L22, info = lapack.dpotrf(np.asfortranarray(S), lower=1, clean=1)
+            if info != 0:  # the new points are (numerically) duplicates: refactorize
+                self._append_data(Xa, Ya, Xn_new, Ys_new)
+                return self.recompute()
+            L = np.zeros((n + p, n + p), order="F")
+            L[:n, :n] = g.L
+            L[n:, :n] = B.T
+            L[n:, n:] = L22
+            z2 = solve_triangular(
+                L22, Ys_new[:, g.cols] - B.T @ g.z, lower=True, check_finite=False
+            )
+            g.L = L
+            g.z = np.ascontiguousarray(np.vstack([g.z, z2]))
+            g.alpha = np.ascontiguousarray(
+                solve_triangular(L, g.z, lower=True, trans="T", check_finite=False)
+            )
+        self._append_data(Xa, Ya, Xn_new, Ys_new)
+        self._build_fast()
+        return self
+
+    def _append_data(self, X: np.ndarray, Y: np.ndarray, Xn: np.ndarray, Ys: np.ndarray) -> None:
+        self._X = np.vstack([self._X, X])
+        self._Y = np.vstack([self._Y, Y])
+        self._Xn = np.vstack([self._Xn, Xn])
+        self._Ys = np.vstack([self._Ys, Ys])
+
+    # ------------------------------------------------------------------ prediction
+
+    def _build_fast(self) -> None:
+        """Precompute the arrays of the single-query path (raw input units)."""
+        pre = self._pre
+        n, D = self._X.shape
+        m = self._Y.shape[1]
+        self._D, self._m = D, m
+        self._xoff = pre.x_offset.copy()
+        Xc = self._X - pre.x_offset  # centred raw inputs
+        self._Xc = Xc
+        G = len(self._groups)
+        W = np.empty((D, G))  # -1/2 / l^2 in raw units, one column per group
+        A = np.empty((n, m))  # sf^2 alpha y_scale, original column order
+        gidx = np.empty(m, dtype=np.intp)
+        for gi, g in enumerate(self._groups):
+            ell_raw = g.ell * pre.x_scale
+            W[:, gi] = -0.5 / ell_raw**2
+            A[:, g.cols] = g.alpha * (g.sf2 * pre.y_scale[g.cols])
+            gidx[g.cols] = gi
+        self._W, self._gidx = W, gidx
+        self._A = np.asfortranarray(A)
+        # mean function in centred raw units: c0 + xc @ B
+        if pre.mean == "zero":
+            c0, B = np.zeros(m), None
+        elif pre.mean == "constant":
+            c0, B = pre.coef[0].copy(), None
+        else:
+            # xn = xc / x_scale
+            c0, B = pre.coef[0].copy(), pre.coef[1:] / pre.x_scale[:, None]
+        self._c0, self._B = c0, (None if B is None else np.asfortranarray(B))
+        if G == 1:
+            w = W[:, 0]
+            self._Gx = np.asfortranarray(-2.0 * Xc * w)
+            self._g0 = (Xc * Xc) @ w
+            self._wl = w.tolist()
+        self._offl = pre.x_offset.tolist()
+        self._ys2 = pre.y_scale**2
+        self._ys = pre.y_scale.copy()
+
+    def _check_fitted(self) -> None:
+        if not self._fitted:
+            raise GPError("the Gaussian process is not fitted yet: call fit(X, Y) first")
+
+    def predict_one(self, x: Any, return_std: bool = False) -> Any:
+        """Fast path for one query (the 120 Hz control loop).
+
+        Parameters
+        ----------
+        x : array_like, shape (D,)
+            The query (e.g. a target position in metres).
+        return_std : bool
+            Also return the predictive standard deviation (latent function, eq. 5).
+
+        Returns
+        -------
+        mean : ndarray, shape (m,) (a 0-d array for a single-output process)
+        std : ndarray, same shape, only when ``return_std``
+        """
+        if not self._fitted:
+            self._check_fitted()
+        xa = np.asarray(x, dtype=float)
+        if xa.shape != (self._D,):
+            raise GPError(f"query must have shape ({self._D},), got {xa.shape}")
+        groups = self._groups
+        if len(groups) == 1:
+            xl = xa.tolist()
+            xc = [a - b for a, b in zip(xl, self._offl, strict=True)]
+            s = 0.0
+            for a, w in zip(xc, self._wl, strict=True):
+                s += w * a * a
+            if s != s or s < -700.0:  # NaN query, or far away: overflow-safe route
+                return self._predict_one_safe(xa, return_std)
+            u = np.array(xc)
+            # exponent minus the query-only term: g0_i - 2 sum_d w_d x_d X_id
+            e = np.exp(blas.dgemv(1.0, self._Gx, u, beta=1.0, y=self._g0))
+            es = math.exp(s)
+            if self._B is None:
+                mean = blas.dgemv(es, self._A, e, beta=1.0, y=self._c0, trans=1)
+            else:
+                c = blas.dgemv(1.0, self._B, u, beta=1.0, y=self._c0, trans=1)
+                mean = blas.dgemv(es, self._A, e, beta=1.0, y=c, trans=1, overwrite_y=1)
+            if not return_std:
+                return mean[0] if self._single else mean
+            g = groups[0]
+            v = blas.dtrsv(g.L, e, lower=1)
+            k2 = g.sf2 * es
+            var = g.sf2 - k2 * k2 * float(blas.ddot(v, v))
+            std = np.sqrt(self._ys2 * (var if var > 0.0 else 0.0))
+            return (mean[0], std[0]) if self._single else (mean, std)
+        return self._predict_one_safe(xa, return_std)
+
+    def _predict_one_safe(self, xa: np.ndarray, return_std: bool) -> Any:
+        if not np.all(np.isfinite(xa)):
+            raise GPError("query contains NaN or infinite values")
+        d = xa - self._xoff - self._Xc
+        E = np.exp((d * d) @ self._W)  # (n, G)
+        if len(self._groups) == 1:
+            mean = E[:, 0] @ self._A
+        else:
+            mean = np.einsum("ij,ij->j", E[:, self._gidx], self._A)
+        mean += self._c0
+        if self._B is not None:
+            mean += (xa - self._xoff) @ self._B
+        if not return_std:
+            return mean[0] if self._single else mean
+        var = np.empty(self._m)
+        for gi, g in enumerate(self._groups):
+            v = blas.dtrsv(g.L, E[:, gi], lower=1)
+            vg = g.sf2 - g.sf2 * g.sf2 * float(blas.ddot(v, v))
+            var[g.cols] = vg if vg > 0.0 else 0.0
+        std = np.sqrt(self._ys2 * var)
+        return (mean[0], std[0]) if self._single else (mean, std)
+
+    def predict(
+        self,
+        Xq: Any,
+        return_std: bool = False,
+        return_cov: bool = False,
+        noise: bool = False,
+    ) -> Any:
+        """Predictive mean (eq. 4) and optionally deviation or covariance (eq. 5).
+
+        Parameters
+        ----------
+        Xq : array_like, shape (q, D) or (D,)
+            Queries; a 1-D array is one query and drops the query axis of the results.
+        return_std : bool
+            Also return the predictive standard deviation.
+        return_cov : bool
+            Also return the full predictive covariance of the batch (not with
+            ``return_std``).
+        noise : bool
+            Include the noise variance sn^2 (distribution of a new observation rather
+            than of the latent function).
+
+        Returns
+        -------
+        mean : ndarray, shape (q, m) ((q,) for a single-output process)
+        std : ndarray, same shape as mean, when ``return_std``
+        cov : ndarray, shape (q, q, m) ((q, q) for a single output), when ``return_cov``
+        """
+        self._check_fitted()
+        if return_std and return_cov:
+            raise GPError("ask for return_std or return_cov, not both")
+        Xa = _as_array("Xq", Xq)
+        one = Xa.ndim == 1
+        if one:
+            Xa = Xa[None, :]
+        Xa = _inputs("Xq", Xa, self._D)
+        Xn = self._pre.xn(Xa)
+        q, m = len(Xa), self._m
+        mean = np.empty((q, m))
+        std = np.empty((q, m)) if return_std else None
+        cov = np.empty((q, q, m)) if return_cov else None
+        chunk = q if return_cov else _CHUNK
+        for a in range(0, max(q, 1), chunk):
+            b = min(q, a + chunk)
+            Xb = Xn[a:b]
+            for g in self._groups:
+                Ks = se_kernel(Xb, self._Xn, math.sqrt(g.sf2), g.ell)
+                mean[a:b, g.cols] = Ks @ g.alpha
+                if return_std or return_cov:
+                    V = solve_triangular(g.L, Ks.T, lower=True, check_finite=False)
+                    extra = g.sn2 if noise else 0.0
+                    if return_std:
+                        var = g.sf2 + extra - np.einsum("ij,ij->j", V, V)
+                        std[a:b, g.cols] = np.sqrt(np.maximum(var, 0.0))[:, None]
+                    else:
+                        C = se_kernel(Xb, Xb, math.sqrt(g.sf2), g.ell) - V.T @ V
+                        C.flat[:: len(Xb) + 1] += extra
+                        cov[:, :, g.cols] = C[:, :, None]
+        ys = self._pre.y_scale
+        mean = self._pre.prior_mean(Xn) + mean * ys
+        out: list[np.ndarray] = [mean]
+        if return_std:
+            out.append(std * ys)
+        if return_cov:
+            out.append(cov * ys**2)
+        if self._single:
+            out = [o[..., 0] for o in out]
+        if one:
+            out = [o[0] if i == 0 or return_std else o[0, 0] for i, o in enumerate(out)]
+        return out[0] if len(out) == 1 else tuple(out)
+
+    def mean_gradient(self, Xq: Any) -> np.ndarray:
+        """Gradient of the predictive mean with respect to the query.
+
+        Parameters
+        ----------
+        Xq : array_like, shape (q, D) or (D,)
+
+        Returns
+        -------
+        ndarray, shape (q, m, D) (or (m, D) for one query; the m axis is dropped for a
+        single-output process): d mean_j / d x_d in output units per input unit.
+        """
+        self._check_fitted()
+        Xa = _as_array("Xq", Xq)
+        one = Xa.ndim == 1
+        if one:
+            Xa = Xa[None, :]
+        Xa = _inputs("Xq", Xa, self._D)
+        Xn = self._pre.xn(Xa)
+        q, D, m = len(Xa), self._D, self._m
+        grad = np.empty((q, m, D))
+        for g in self._groups:
+            Ks = se_kernel(Xn, self._Xn, math.sqrt(g.sf2), g.ell)  # (q, n)
+            M = Ks @ g.alpha  # (q, mg)
+            mg = g.cols.size
+            XA = (self._Xn[:, :, None] * g.alpha[:, None, :]).reshape(len(self._Xn), D * mg)
+            KXA = (Ks @ XA).reshape(q, D, mg)
+            # d/dxn_d sum_i k_i a_i = -(xn_d M - (K X_d a)) / l_d^2
+            gd = -(Xn[:, :, None] * M[:, None, :] - KXA) / (g.ell**2)[None, :, None]
+            grad[:, g.cols, :] = np.transpose(gd, (0, 2, 1))
+        pre = self._pre
+        grad *= pre.y_scale[None, :, None]
+        if pre.mean == "linear":
+            grad += pre.coef[1:].T[None, :, :]
+        grad /= pre.x_scale[None, None, :]
+        if self._single:
+            grad = grad[:, 0, :]
+        return grad[0] if one else grad
+
+    # ------------------------------------------------------------------ likelihood, LOO
+
+    def log_marginal_likelihood(
+        self, hyperparameters: Hyperparameters | Mapping[str, Hyperparameters] | None = None
+    ) -> float:
+        """Log marginal likelihood of the standardised residuals (R&W eq. 5.8).
+
+        Summed over groups and outputs; at the fitted hyperparameters unless others
+        are given (one set for every group, or a mapping by group name).
+        """
+        self._check_fitted()
+        if hyperparameters is None:
+            return float(sum(g.lml() for g in self._groups))
+        total = 0.0
+        D = self._D
+        Xc = self._Xn - self._Xn.mean(axis=0)
+        for g in self._groups:
+            hp = (
+                hyperparameters
+                if isinstance(hyperparameters, Hyperparameters)
+                else hyperparameters[g.name]
+            )
+            total += _lml_grad(self._theta_from(hp, D), Xc, self._Ys[:, g.cols], False)[0]
+        return total
+
+    def loo(self) -> LOOResult:
+        """Leave-one-out predictions in closed form (R&W eq. 5.12), no refitting.
+
+        Hyperparameters and preprocessing (mean function, scales) are held at their
+        full-data values, as in R&W section 5.4.2.
+        """
+        self._check_fitted()
+        n, m = self._Y.shape
+        mu = np.empty((n, m))
+        var = np.empty((n, m))
+        for g in self._groups:
+            Kinv, _ = lapack.dpotri(g.L, lower=1)
+            d = np.diag(Kinv).copy()
+            mu[:, g.cols] = self._Ys[:, g.cols] - g.alpha / d[:, None]
+            var[:, g.cols] = (1.0 / d)[:, None]
+        ys = self._pre.y_scale
+        r_s = self._Ys - mu
+        lpd = float(np.sum(-0.5 * np.log(var) - 0.5 * r_s**2 / var - 0.5 * _LOG_2PI))
+        lpd -= n * float(np.sum(np.log(ys)))
+        mean = self._pre.prior_mean(self._Xn) + mu * ys
+        std = np.sqrt(var) * ys
+        res = self._Y - mean
+        if self._single:
+            mean, std, res = mean[:, 0], std[:, 0], res[:, 0]
+        return LOOResult(mean=mean, std=std, residual=res, log_predictive=lpd)
+
+    # ------------------------------------------------------------------ properties
+
+    @property
+    def n_train(self) -> int:
+        """Number of training points."""
+        self._check_fitted()
+        return len(self._X)
+
+    @property
+    def n_inputs(self) -> int:
+        """Input dimension D."""
+        self._check_fitted()
+        return self._X.shape[1]
+
+    @property
+    def n_outputs(self) -> int:
+        """Number of outputs m."""
+        self._check_fitted()
+        return self._Y.shape[1]
+
+    @property
+    def X_train(self) -> np.ndarray:
+        """Training inputs (a copy)."""
+        self._check_fitted()
+        return self._X.copy()
+
+    @property
+    def Y_train(self) -> np.ndarray:
+        """Training outputs (a copy, (n,) for a single-output process)."""
+        self._check_fitted()
+        return self._Y[:, 0].copy() if self._single else self._Y.copy()
+
+    @property
+    def group_columns(self) -> dict[str, np.ndarray]:
+        """Output columns of each group."""
+        self._check_fitted()
+        return {g.name: g.cols.copy() for g in self._groups}
+
+    @property
+    def hyperparameters(self) -> dict[str, Hyperparameters]:
+        """Fitted hyperparameters per group (lengthscales in input units)."""
+        self._check_fitted()
+        out = {}
+        for g in self._groups:
+            ell = g.ell * self._pre.x_scale
+            out[g.name] = Hyperparameters(
+                math.exp(g.theta[0]), math.exp(g.theta[1]), tuple(ell.tolist())
+            )
+        return out
+
+    @property
+    def jitter(self) -> dict[str, float]:
+        """Diagonal jitter added on top of sn^2 per group (0.0 when none was needed)."""
+        self._check_fitted()
+        return {g.name: g.jitter for g in self._groups}
+
+    def __repr__(self) -> str:
+        state = f"n={len(self._X)}, m={self._Y.shape[1]}" if self._fitted else "unfitted"
+        return f"GaussianProcess(groups={self.groups!r}, mean={self.mean!r}, {state})"
+
+    # ------------------------------------------------------------------ persistence
+
+    def _state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        self._check_fitted()
+        meta = {
+            "format": _FORMAT,
+            "version": _FORMAT_VERSION,
+            "config": {
+                "groups": {g.name: g.cols.tolist() for g in self._groups},
+                "mean": self.mean,
+                "normalize_x": self.normalize_x,
+                "standardize": self.standardize,
+                "optimize": self.optimize,
+                "n_restarts": self.n_restarts,
+                "seed": self.seed,
+                "bounds": asdict(self.bounds),
+                "priors": None if self.priors is None else asdict(self.priors),
+                "max_iter": self.max_iter,
+            },
+            "single": self._single,
+            "group_names": [g.name for g in self._groups],
+            "jitter": [g.jitter for g in self._groups],
+        }
+        arrays = {
+            "X": self._X,
+            "Y": self._Y,
+            "Xn": self._Xn,
+            "Ys": self._Ys,
+            "spread_n": self._spread_n,
+            "x_offset": self._pre.x_offset,
+            "x_scale": self._pre.x_scale,
+            "coef": self._pre.coef,
+            "y_scale": self._pre.y_scale,
+        }
+        for i, g in enumerate(self._groups):
+            arrays[f"g{i}_theta"] = g.theta
+            arrays[f"g{i}_L"] = np.ascontiguousarray(g.L)
+            arrays[f"g{i}_z"] = g.z
+            arrays[f"g{i}_alpha"] = g.alpha
+        return meta, arrays
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Save to ``.npz`` or ``.json`` (chosen by the suffix); loading is exact.
+
+        The file is written to a temporary name and moved into place, so an existing
+        file is never left half-written.
+        """
+        path = Path(path)
+        suffix = path.suffix.lower()
+        if suffix not in (".npz", ".json"):
+            raise GPError(f"save path must end in .npz or .json, got {path.name!r}")
+        meta, arrays = self._state()
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                if suffix == ".npz":
+                    np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
+                else:
+                    doc = dict(meta)
+                    doc["arrays"] = {
+                        k: {"shape": list(v.shape), "data": v.ravel().tolist()}
+                        for k, v in arrays.items()
+                    }
+                    fh.write(json.dumps(doc).encode())
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> GaussianProcess:
+        """Load a process written by :meth:`save` (``.npz`` or ``.json``)."""
+        path = Path(path)
+        try:
+            if path.suffix.lower() == ".npz":
+                with np.load(path, allow_pickle=False) as data:
+                    meta = json.loads(str(data["meta"]))
+                    arrays = {k: np.array(data[k]) for k in data.files if k != "meta"}
+            else:
+                meta = json.loads(path.read_text())
+                arrays = None
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise GPError(f"cannot read Gaussian process file {str(path)!r}: {exc}") from None
+        if not isinstance(meta, dict) or meta.get("format") != _FORMAT:
+            raise GPError(f"{str(path)!r} is not a saved gpdmp Gaussian process")
+        if meta.get("version") != _FORMAT_VERSION:
+            raise GPError(f"{str(path)!r} has format version {meta.get('version')}, expected 1")
+        try:
+            if arrays is None:
+                arrays = {
+                    k: np.array(v["data"], dtype=float).reshape(v["shape"])
+                    for k, v in meta["arrays"].items()
+                }
+            cfg = meta["config"]
+            pri = cfg["priors"]
+            priors = None
+            if pri is not None:
+                priors = GPPriors(
+                    **{k: (None if v is None else LogNormalPrior(**v)) for k, v in pri.items()}
+                )
+            gp = cls(
+                groups={k: list(v) for k, v in cfg["groups"].items()},
+                mean=cfg["mean"],
+                normalize_x=cfg["normalize_x"],
+                standardize=cfg["standardize"],
+                optimize=cfg["optimize"],
+                n_restarts=cfg["n_restarts"],
+                seed=cfg["seed"],
+                bounds=GPBounds(**{k: tuple(v) for k, v in cfg["bounds"].items()}),
+                priors=priors,
+                max_iter=cfg["max_iter"],
+            )
+            gp._X, gp._Y = arrays["X"], arrays["Y"]
+            gp._X, gp._Y = np.ascontiguousarray(gp._X), np.ascontiguousarray(gp._Y)
+            gp._Xn, gp._Ys = np.ascontiguousarray(arrays["Xn"]), np.ascontiguousarray(arrays["Ys"])
+            gp._spread_n = arrays["spread_n"]
+            m = gp._Y.shape[1]
+            gp._pre = _Preprocessing(
+                arrays["x_offset"],
+                arrays["x_scale"],
+                cfg["mean"],
+                arrays["coef"].reshape(-1, m),
+                arrays["y_scale"],
+            )
+            gp._single = bool(meta["single"])
+            gp._groups = []
+            cols = _resolve_groups(gp.groups, m)
+            for i, name in enumerate(meta["group_names"]):
+                g = _Group(name, cols[name], arrays[f"g{i}_theta"])
+                g.L = np.asfortranarray(arrays[f"g{i}_L"])
+                g.z = np.ascontiguousarray(arrays[f"g{i}_z"].reshape(len(gp._X), -1))
+                g.alpha = np.ascontiguousarray(arrays[f"g{i}_alpha"].reshape(len(gp._X), -1))
+                g.jitter = float(meta["jitter"][i])
+                gp._groups.append(g)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise GPError(f"{str(path)!r} is an incomplete Gaussian process file: {exc}") from None
+        gp._fitted = True
+        gp._build_fast()
+        return gp

@@ -1,0 +1,492 @@
+"""Tests of the Gaussian-process engine (gpdmp.gp) against scikit-learn and the maths."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+
+from gpdmp.errors import GPError
+from gpdmp.gp import (
+    GaussianProcess,
+    GPBounds,
+    GPJitterWarning,
+    GPPriors,
+    Hyperparameters,
+    LogNormalPrior,
+    log_marginal_likelihood_and_gradient,
+    se_kernel,
+)
+
+sk_gp = pytest.importorskip("sklearn.gaussian_process")
+sk_kernels = pytest.importorskip("sklearn.gaussian_process.kernels")
+
+HP = Hyperparameters(signal_std=1.3, noise_std=0.07, lengthscales=(0.08, 0.11, 0.05))
+RAW = {"mean": "zero", "standardize": False, "normalize_x": False, "optimize": False}
+
+
+def _data(n: int = 40, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Targets in a 30 x 30 x 10 cm box (metres) -> 3 outputs of different scales."""
+    rng = np.random.default_rng(seed)
+    X = rng.uniform([-0.15, -0.15, -0.05], [0.15, 0.15, 0.05], size=(n, 3))
+    Y = np.column_stack(
+        [
+            np.sin(8 * X[:, 0]) + 2 * X[:, 1],
+            50.0 + 30.0 * np.cos(6 * X[:, 1]) * X[:, 2] * 10,
+            0.01 * X[:, 0] * X[:, 1] / 0.02,
+        ]
+    )
+    # demonstrations are noisy: 1 % of each output's spread
+    return X, Y + 0.01 * Y.std(0) * rng.standard_normal(Y.shape)
+
+
+def _sklearn(hp: Hyperparameters, normalize_y: bool, optimizer: str | None = None, **kw):
+    k = sk_kernels
+    kernel = k.ConstantKernel(hp.signal_std**2) * k.RBF(np.array(hp.lengthscales)) + (
+        k.WhiteKernel(hp.noise_std**2)
+    )
+    return sk_gp.GaussianProcessRegressor(
+        kernel, optimizer=optimizer, normalize_y=normalize_y, alpha=0.0, **kw
+    )
+
+
+def _rel(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(np.asarray(a) - b)) / max(np.max(np.abs(b)), 1e-300))
+
+
+# ------------------------------------------------------------------ versus scikit-learn
+
+
+@pytest.mark.parametrize("normalize_y", [True, False])
+@pytest.mark.parametrize("multi", [True, False])
+def test_fixed_hyperparameters_equal_sklearn(normalize_y: bool, multi: bool) -> None:
+    X, Y = _data()
+    Y = Y if multi else Y[:, 0]
+    Xq = _data(12, seed=5)[0]
+    sk = _sklearn(HP, normalize_y).fit(X, Y)
+    cfg = {"mean": "constant", "standardize": True} if normalize_y else {}
+    gp = GaussianProcess(**{**RAW, **cfg}, init=HP).fit(X, Y)
+    m_sk, s_sk = sk.predict(Xq, return_std=True)
+    m, s = gp.predict(Xq, return_std=True, noise=True)  # sklearn's std includes WhiteKernel
+    assert m.shape == m_sk.shape and s.shape == s_sk.shape
+    assert _rel(m, m_sk) < 1e-8
+    assert _rel(s, s_sk) < 1e-8
+    _, c_sk = sk.predict(Xq, return_cov=True)
+    _, c = gp.predict(Xq, return_cov=True, noise=True)
+    assert c.shape == c_sk.shape
+    assert _rel(c, c_sk) < 1e-8
+    lml_sk = sk.log_marginal_likelihood_value_
+    assert abs(gp.log_marginal_likelihood() - lml_sk) < 1e-8 * abs(lml_sk)
+    # normalising the inputs only reparametrises the lengthscales: same answers
+    gp_n = GaussianProcess(**{**RAW, **cfg, "normalize_x": True}, init=HP).fit(X, Y)
+    assert _rel(gp_n.predict(Xq), m_sk) < 1e-8
+    assert abs(gp_n.log_marginal_likelihood() - lml_sk) < 1e-8 * abs(lml_sk)
+
+
+def test_latent_variance_is_noisy_variance_minus_noise() -> None:
+    X, Y = _data()
+    gp = GaussianProcess(**RAW, init=HP).fit(X, Y)
+    Xq = _data(6, seed=3)[0]
+    _, s_lat = gp.predict(Xq, return_std=True)
+    _, s_noisy = gp.predict(Xq, return_std=True, noise=True)
+    np.testing.assert_allclose(s_noisy**2 - s_lat**2, HP.noise_std**2, rtol=1e-9)
+
+
+@pytest.mark.parametrize("multi", [True, False])
+def test_optimized_lml_at_least_sklearn(multi: bool) -> None:
+    X, Y = _data(50, seed=2)
+    Y = Y + 0.05 * Y.std(0) * np.random.default_rng(3).standard_normal(Y.shape)  # noisy
+    Y = Y if multi else Y[:, 1]
+    start = Hyperparameters(1.0, 0.3, (0.1, 0.1, 0.1))
+    sk = _sklearn(start, True, optimizer="fmin_l_bfgs_b", n_restarts_optimizer=2, random_state=0)
+    sk.fit(X, Y)
+    gp = GaussianProcess(mean="constant", n_restarts=2, seed=0).fit(X, Y)
+    lml_sk = sk.log_marginal_likelihood_value_
+    assert gp.log_marginal_likelihood() >= lml_sk - 1e-6 * abs(lml_sk)
+    # and the reported value is sklearn's likelihood at our hyperparameters
+    hp = gp.hyperparameters["all"]
+    theta = np.log([hp.signal_std**2, *hp.lengthscales, hp.noise_std**2])
+    assert abs(sk.log_marginal_likelihood(theta) - gp.log_marginal_likelihood()) < 1e-8 * abs(
+        lml_sk
+    )
+
+
+# ------------------------------------------------------------------ the maths
+
+
+@pytest.mark.parametrize("m", [1, 3])
+def test_gradient_matches_finite_differences(m: int) -> None:
+    X, Y = _data(25, seed=1)
+    Y = (Y - Y.mean(0)) / Y.std(0)
+    theta = np.log([0.9, 0.2, 0.07, 0.12, 0.04])
+    lml, grad = log_marginal_likelihood_and_gradient(theta, X, Y[:, :m])
+    h = 1e-6
+    fd = np.array(
+        [
+            (
+                log_marginal_likelihood_and_gradient(theta + h * e, X, Y[:, :m], gradient=False)[0]
+                - log_marginal_likelihood_and_gradient(theta - h * e, X, Y[:, :m], gradient=False)[
+                    0
+                ]
+            )
+            / (2 * h)
+            for e in np.eye(len(theta))
+        ]
+    )
+    np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-6 * abs(lml))
+
+
+def test_lml_formula_matches_dense_computation() -> None:
+    X, Y = _data(20, seed=4)
+    theta = np.log([1.1, 0.3, 0.1, 0.1, 0.05])
+    K = se_kernel(X, X, 1.1, np.array([0.1, 0.1, 0.05])) + 0.09 * np.eye(20)
+    sign, logdet = np.linalg.slogdet(K)
+    y = Y[:, 0]
+    expected = -0.5 * y @ np.linalg.solve(K, y) - 0.5 * logdet - 10 * np.log(2 * np.pi)
+    assert sign > 0
+    lml, _ = log_marginal_likelihood_and_gradient(theta, X, y)
+    assert abs(lml - expected) < 1e-9 * abs(expected)
+
+
+@pytest.mark.parametrize("groups", ["shared", {"a": [0, 2], "b": [1]}])
+def test_loo_equals_explicit_refits(groups) -> None:
+    X, Y = _data(30, seed=6)
+    init = {"a": HP, "b": Hyperparameters(0.8, 0.2, (0.2, 0.1, 0.3)), "all": HP}
+    cfg = {**RAW, "groups": groups, "init": init}
+    loo = GaussianProcess(**cfg).fit(X, Y).loo()
+    for i in range(len(X)):
+        keep = np.arange(len(X)) != i
+        gp_i = GaussianProcess(**cfg).fit(X[keep], Y[keep])
+        mean, std = gp_i.predict(X[i], return_std=True, noise=True)
+        np.testing.assert_allclose(loo.mean[i], mean, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(loo.std[i], std, rtol=1e-9)
+    np.testing.assert_allclose(loo.residual, Y - loo.mean)
+
+
+def test_loo_uses_preprocessing_consistently() -> None:
+    # with standardisation and a linear mean, LOO equals refits that keep the
+    # full-data preprocessing: checked through the residual GP it defines
+    X, Y = _data(30, seed=7)
+    gp = GaussianProcess(mean="linear", optimize=False, init=HP).fit(X, Y)
+    loo = gp.loo()
+    # an explicit leave-one-out at point 0 with fixed preprocessing, by hand
+    pre = gp._pre
+    Xn, Ys = pre.xn(X), pre.ys(pre.xn(X), Y)
+    g = gp._groups[0]
+    K = se_kernel(Xn, Xn, np.sqrt(g.sf2), g.ell) + g.sn2 * np.eye(len(X))
+    k = K[0, 1:]
+    mu = k @ np.linalg.solve(K[1:, 1:], Ys[1:])
+    var = K[0, 0] - k @ np.linalg.solve(K[1:, 1:], k)
+    np.testing.assert_allclose(loo.mean[0], pre.prior_mean(Xn[:1])[0] + mu * pre.y_scale, rtol=1e-9)
+    np.testing.assert_allclose(loo.std[0], np.sqrt(var) * pre.y_scale, rtol=1e-9)
+
+
+# ------------------------------------------------------------------ incremental learning
+
+
+@pytest.mark.parametrize("groups", ["shared", "per_output", {"g0": [1], "g1": [0, 2]}])
+def test_add_equals_full_recomputation(groups) -> None:
+    X, Y = _data(45, seed=8)
+    gp = GaussianProcess(groups=groups, mean="linear", n_restarts=0, max_iter=50).fit(
+        X[:30], Y[:30]
+    )
+    hp_before = gp.hyperparameters
+    gp.add(X[30], Y[30])  # one point
+    gp.add(X[31:45], Y[31:45])  # a block
+    assert gp.n_train == 45
+    assert gp.hyperparameters == hp_before
+    Xq = _data(9, seed=9)[0]
+    m_inc, s_inc = gp.predict(Xq, return_std=True)
+    lml_inc = gp.log_marginal_likelihood()
+    loo_inc = gp.loo()
+    gp.recompute()
+    m_full, s_full = gp.predict(Xq, return_std=True)
+    scale = np.abs(Y).max(axis=0)  # compare relative to each output's scale
+    np.testing.assert_allclose(m_inc / scale, m_full / scale, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(s_inc / scale, s_full / scale, rtol=0, atol=1e-9)
+    # the likelihood sums n m terms: compare per term
+    assert abs(lml_inc - gp.log_marginal_likelihood()) < 1e-9 * Y.size
+    np.testing.assert_allclose(loo_inc.mean / scale, gp.loo().mean / scale, rtol=0, atol=1e-9)
+
+
+def test_add_equals_fresh_fit_at_same_hyperparameters() -> None:
+    X, Y = _data(40, seed=10)
+    gp = GaussianProcess(**RAW, init=HP).fit(X[:25], Y[:25]).add(X[25:], Y[25:])
+    fresh = GaussianProcess(**RAW, init=HP).fit(X, Y)
+    Xq = _data(7, seed=11)[0]
+    for a, b in zip(
+        gp.predict(Xq, return_std=True), fresh.predict(Xq, return_std=True), strict=True
+    ):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)
+    assert abs(gp.log_marginal_likelihood() - fresh.log_marginal_likelihood()) < 1e-9 * abs(
+        fresh.log_marginal_likelihood()
+    )
+
+
+def test_add_single_output_and_refit() -> None:
+    X, Y = _data(30, seed=12)
+    gp = GaussianProcess(n_restarts=0).fit(X[:20], Y[:20, 0])
+    gp.add(X[20:], Y[20:, 0])
+    assert gp.Y_train.shape == (30,)
+    lml_before = gp.log_marginal_likelihood()
+    gp.refit()
+    # refitting re-optimises from the current values: the likelihood cannot drop much
+    # (the preprocessing is re-estimated, so it is compared to a fresh fit instead)
+    fresh = GaussianProcess(n_restarts=0).fit(X, Y[:, 0])
+    assert gp.log_marginal_likelihood() >= fresh.log_marginal_likelihood() - 1e-6 * abs(lml_before)
+
+
+# ------------------------------------------------------------------ groups, means
+
+
+def test_per_output_equals_separate_processes() -> None:
+    X, Y = _data(35, seed=13)
+    gp = GaussianProcess(groups="per_output", n_restarts=1).fit(X, Y)
+    Xq = _data(5, seed=14)[0]
+    mean, std = gp.predict(Xq, return_std=True)
+    for j in range(3):
+        single = GaussianProcess(n_restarts=1).fit(X, Y[:, j])
+        # same objective and starts; equal up to the optimizer's tolerance
+        hp, hp1 = gp.hyperparameters[f"y{j}"], single.hyperparameters["all"]
+        assert hp.signal_std == pytest.approx(hp1.signal_std, rel=1e-3)
+        assert hp.lengthscales == pytest.approx(hp1.lengthscales, rel=1e-3)
+        m1, s1 = single.predict(Xq, return_std=True)
+        np.testing.assert_allclose(mean[:, j], m1, rtol=1e-5, atol=1e-6 * np.abs(m1).max())
+        np.testing.assert_allclose(std[:, j], s1, rtol=1e-3)
+
+
+def test_named_groups_validation() -> None:
+    X, Y = _data(10)
+    with pytest.raises(GPError, match="in no group"):
+        GaussianProcess(groups={"a": [0, 1]}).fit(X, Y)
+    with pytest.raises(GPError, match="twice"):
+        GaussianProcess(groups={"a": [0, 1], "b": [1, 2]}).fit(X, Y)
+    with pytest.raises(GPError, match=r"0\.\.2"):
+        GaussianProcess(groups={"a": [0, 1, 2, 3]}).fit(X, Y)
+    with pytest.raises(GPError, match="groups"):
+        GaussianProcess(groups="everything")
+    gp = GaussianProcess(groups={"a": range(0, 2), "b": 2}, optimize=False).fit(X, Y)
+    assert {k: v.tolist() for k, v in gp.group_columns.items()} == {"a": [0, 1], "b": [2]}
+
+
+def test_linear_mean_extrapolates_linear_function() -> None:
+    rng = np.random.default_rng(15)
+    X = rng.uniform(-0.1, 0.1, size=(30, 3))
+    Y = 0.3 + X @ np.array([2.0, -1.0, 0.5]) + 0.02 * np.cos(30 * X[:, 0])
+    far = np.array([[3.0, 3.0, 3.0]])  # many x0-lengthscales away
+    lin = GaussianProcess(mean="linear").fit(X, Y)
+    zero = GaussianProcess(mean="zero", standardize=False).fit(X, Y)
+    ols = np.linalg.lstsq(np.column_stack([np.ones(len(X)), X]), Y, rcond=None)[0]
+    assert lin.predict(far)[0] == pytest.approx(ols[0] + far[0] @ ols[1:], rel=1e-6)
+    assert lin.predict(far)[0] == pytest.approx(0.3 + 4.5, rel=0.05)
+    assert abs(zero.predict(far)[0]) < 1e-6  # a zero-mean GP falls back to 0
+
+
+def test_prior_pulls_hyperparameter_to_its_median() -> None:
+    X, Y = _data(30, seed=16)
+    strong = GPPriors(noise_std=LogNormalPrior(median=0.5, log_std=1e-3))
+    gp = GaussianProcess(priors=strong, n_restarts=0).fit(X, Y[:, 0])
+    assert gp.hyperparameters["all"].noise_std == pytest.approx(0.5, rel=1e-2)
+    free = GaussianProcess(n_restarts=0).fit(X, Y[:, 0])
+    assert free.hyperparameters["all"].noise_std < 0.2
+
+
+def test_bounds_are_respected() -> None:
+    X, Y = _data(30, seed=17)
+    b = GPBounds(noise_std=(0.2, 0.3), lengthscale=(2.0, 5.0))
+    hp = GaussianProcess(bounds=b, n_restarts=1).fit(X, Y).hyperparameters["all"]
+    assert 0.2 - 1e-12 <= hp.noise_std <= 0.3 + 1e-12
+    spread = X.std(axis=0)
+    assert np.all(np.array(hp.lengthscales) >= 2.0 * spread * (1 - 1e-12))
+
+
+# ------------------------------------------------------------------ prediction paths
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        {"mean": "constant"},
+        {"mean": "linear"},
+        {"mean": "zero", "standardize": False},
+        {"mean": "linear", "groups": {"a": [0], "b": [1, 2]}},
+        {"mean": "constant", "groups": "per_output"},
+    ],
+)
+def test_predict_one_equals_batch(cfg) -> None:
+    X, Y = _data(40, seed=18)
+    gp = GaussianProcess(**cfg, n_restarts=0, max_iter=30).fit(X, Y)
+    for x in [*_data(5, seed=19)[0], np.array([3.0, -2.0, 1.0])]:  # last: far, safe path
+        m1, s1 = gp.predict_one(x, return_std=True)
+        m2, s2 = gp.predict(x, return_std=True)
+        np.testing.assert_allclose(m1, m2, rtol=1e-10, atol=1e-12 * np.abs(Y).max())
+        np.testing.assert_allclose(s1, s2, rtol=1e-8, atol=1e-12)
+        np.testing.assert_allclose(gp.predict_one(x), m2, rtol=1e-10, atol=1e-12 * np.abs(Y).max())
+    single = GaussianProcess(n_restarts=0).fit(X, Y[:, 0])
+    m, s = single.predict_one(X[0], return_std=True)
+    assert np.ndim(m) == 0 and np.ndim(s) == 0
+    assert m == pytest.approx(single.predict(X[:1])[0], rel=1e-10)
+
+
+def test_shapes() -> None:
+    X, Y = _data(20)
+    gp = GaussianProcess(n_restarts=0).fit(X, Y)
+    assert gp.predict(X[:4]).shape == (4, 3)
+    assert gp.predict(X[0]).shape == (3,)
+    assert gp.predict(X[:4], return_cov=True)[1].shape == (4, 4, 3)
+    assert gp.mean_gradient(X[:4]).shape == (4, 3, 3)
+    assert gp.mean_gradient(X[0]).shape == (3, 3)
+    g1 = GaussianProcess(n_restarts=0).fit(X, Y[:, 0])
+    assert g1.predict(X[:4]).shape == (4,)
+    m, s = g1.predict(X[0], return_std=True)
+    assert np.ndim(m) == 0 and np.ndim(s) == 0
+    assert g1.predict(X[:4], return_cov=True)[1].shape == (4, 4)
+    assert g1.mean_gradient(X[:4]).shape == (4, 3)
+
+
+@pytest.mark.parametrize("mean", ["zero", "constant", "linear"])
+def test_mean_gradient_matches_finite_differences(mean: str) -> None:
+    X, Y = _data(30, seed=20)
+    gp = GaussianProcess(mean=mean, groups={"a": [0, 1], "b": [2]}, n_restarts=0).fit(X, Y)
+    xq = np.array([0.01, -0.02, 0.005])
+    G = gp.mean_gradient(xq)
+    h = 1e-6
+    fd = np.stack(
+        [(gp.predict(xq + h * e) - gp.predict(xq - h * e)) / (2 * h) for e in np.eye(3)], axis=-1
+    )
+    np.testing.assert_allclose(G, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+
+
+def test_batch_chunks_agree() -> None:
+    X, Y = _data(20)
+    gp = GaussianProcess(n_restarts=0).fit(X, Y)
+    Xq = np.random.default_rng(0).uniform(-0.2, 0.2, size=(2500, 3))  # > one chunk
+    m, s = gp.predict(Xq, return_std=True)
+    m1, s1 = gp.predict(Xq[2100:2110], return_std=True)
+    np.testing.assert_allclose(m[2100:2110], m1, rtol=1e-12)
+    np.testing.assert_allclose(s[2100:2110], s1, rtol=1e-12)
+
+
+# ------------------------------------------------------------------ persistence
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".json"])
+def test_save_load_round_trip_exact(tmp_path, suffix: str) -> None:
+    X, Y = _data(30, seed=21)
+    gp = GaussianProcess(groups={"a": [0], "b": [1, 2]}, mean="linear", n_restarts=0)
+    gp.fit(X[:25], Y[:25]).add(X[25:], Y[25:])
+    path = gp.save(tmp_path / f"gp{suffix}")
+    back = GaussianProcess.load(path)
+    Xq = _data(6, seed=22)[0]
+    for a, b in zip(
+        gp.predict(Xq, return_std=True), back.predict(Xq, return_std=True), strict=True
+    ):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(gp.predict_one(Xq[0]), back.predict_one(Xq[0]))
+    assert back.hyperparameters == gp.hyperparameters
+    assert back.log_marginal_likelihood() == gp.log_marginal_likelihood()
+    back.add(Xq[:1], Y[:1])  # a loaded process keeps learning
+    assert back.n_train == 31
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_load_rejects_bad_files(tmp_path) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"format": "something else"}))
+    with pytest.raises(GPError, match="not a saved"):
+        GaussianProcess.load(bad)
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(GPError, match="cannot read"):
+        GaussianProcess.load(tmp_path / "junk.npz")
+    with pytest.raises(GPError, match="cannot read"):
+        GaussianProcess.load(tmp_path / "missing.npz")
+    X, Y = _data(10)
+    with pytest.raises(GPError, match=r"\.npz or \.json"):
+        GaussianProcess(optimize=False).fit(X, Y).save(tmp_path / "gp.pkl")
+
+
+# ------------------------------------------------------------------ bad input, edge cases
+
+
+def test_bad_input_raises_gperror() -> None:
+    X, Y = _data(10)
+    gp = GaussianProcess(optimize=False)
+    Xnan = X.copy()
+    Xnan[3, 1] = np.nan
+    Yinf = Y.copy()
+    Yinf[2, 0] = np.inf
+    with pytest.raises(GPError, match="NaN"):
+        gp.fit(Xnan, Y)
+    with pytest.raises(GPError, match="NaN or infinite"):
+        gp.fit(X, Yinf)
+    with pytest.raises(GPError, match="2-D"):
+        gp.fit(X[:, 0], Y)
+    with pytest.raises(GPError, match="rows"):
+        gp.fit(X, Y[:5])
+    with pytest.raises(GPError, match="at least 2"):
+        gp.fit(X[:1], Y[:1])
+    with pytest.raises(GPError, match="numeric"):
+        gp.fit([["a", "b", "c"]] * 3, Y[:3])
+    with pytest.raises(GPError, match="not fitted"):
+        gp.predict(X)
+    gp.fit(X, Y)
+    with pytest.raises(GPError, match="input dimensions"):
+        gp.predict(X[:, :2])
+    with pytest.raises(GPError, match=r"shape \(3,\)"):
+        gp.predict_one(X[0, :2])
+    with pytest.raises(GPError, match="NaN"):
+        gp.predict(Xnan)
+    with pytest.raises(GPError, match="NaN"):
+        gp.predict_one(Xnan[3])
+    with pytest.raises(GPError, match="outputs"):
+        gp.add(X[:2], Y[:2, :2])
+    with pytest.raises(GPError, match="not both"):
+        gp.predict(X, return_std=True, return_cov=True)
+    with pytest.raises(GPError, match="mean"):
+        GaussianProcess(mean="quadratic")
+    with pytest.raises(GPError, match="> 0"):
+        Hyperparameters(1.0, -0.1, (1.0,))
+    with pytest.raises(GPError, match="lengthscales"):
+        GaussianProcess(init=Hyperparameters(1.0, 0.1, (1.0, 1.0)), optimize=False).fit(X, Y)
+
+
+def test_duplicates_and_constant_outputs_do_not_crash() -> None:
+    X, Y = _data(20)
+    X = np.vstack([X, X[:5]])  # exact duplicates
+    Y = np.vstack([Y, Y[:5]])
+    Y[:, 1] = 4.2  # a constant output
+    gp = GaussianProcess(groups="per_output").fit(X, Y)
+    mean, std = gp.predict(X[:3], return_std=True)
+    assert np.all(np.isfinite(mean)) and np.all(np.isfinite(std))
+    np.testing.assert_allclose(mean[:, 1], 4.2, rtol=1e-9)
+    assert np.all(np.isfinite(gp.loo().mean))
+    gp.add(X[:2], Y[:2])  # duplicate again, incrementally
+    assert np.all(np.isfinite(gp.predict(X[:3])))
+
+
+def test_jitter_is_added_and_reported() -> None:
+    X, Y = _data(15)
+    X = np.vstack([X, X])
+    Y = np.vstack([Y, Y])
+    hp = Hyperparameters(1.0, 1e-12, (0.3, 0.3, 0.3))  # noise far below rounding
+    with pytest.warns(GPJitterWarning, match="jitter"):
+        gp = GaussianProcess(**RAW, init=hp).fit(X, Y)
+    assert gp.jitter["all"] > 0
+    assert np.all(np.isfinite(gp.predict(X[:2])))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ok = GaussianProcess(**RAW, init=HP).fit(*_data(15))
+    assert ok.jitter["all"] == 0.0
+
+
+def test_import_gpdmp_does_not_import_sklearn() -> None:
+    code = (
+        "import sys, gpdmp; gp = gpdmp.GaussianProcess; "
+        "print('sklearn' in sys.modules, 'gpdmp.gp' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True"]
