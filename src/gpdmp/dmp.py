@@ -561,8 +561,8 @@ class DMP:
         regularization : ridge factor, relative to the mean diagonal of the
             Gram matrix.
         window, order : optional Savitzky-Golay pre-smoothing of the positions
-            (odd window in samples, polynomial order; default no smoothing). The
-            first and last samples are kept as ``y0`` and ``goal``.
+            (odd window in samples, polynomial order; default no smoothing). With
+            smoothing, ``y0`` and ``goal`` are the smoothed first and last samples.
 
         Returns
         -------
@@ -600,11 +600,10 @@ class DMP:
             )
         if window is not None:
             y_fit = _savgol(y, window, order, np.array([1.0, 0.0, 0.0]))
-            y_fit[0], y_fit[-1] = y[0], y[-1]
         else:
             y_fit = y
         op = _fit_operator(n_samples, n_basis, alpha_x, regularization, name, alpha_z, beta_z)
-        goal = y[-1]
+        goal = y_fit[-1]
         ab = alpha_z * beta_z
         padded = np.empty((n_samples + op.n_tail, y.shape[1]))
         padded[:n_samples] = y_fit
@@ -614,7 +613,7 @@ class DMP:
         rhs[1:] = padded[2:] - op.tr * padded[1:-1] + op.det * padded[:-2]
         rhs[1:] -= (ab * op.taps_sum) * goal
         return cls._trusted(
-            y[0].copy(), goal.copy(), steps * dt, op.ridge @ rhs, alpha_z, beta_z, alpha_x, name
+            y_fit[0].copy(), goal.copy(), steps * dt, op.ridge @ rhs, alpha_z, beta_z, alpha_x, name
         )
 
     @classmethod
