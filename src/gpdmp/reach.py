@@ -141,7 +141,8 @@ class ReachConfig:
         SEARCH gives up (STOPPED, ``not_found``) after this long.
     centre_tolerance_rad
         SERVO is done when the object is within this angle of the right camera's
-        optical axis for ``centre_ticks`` consecutive estimates.
+        optical axis (or the head, at the end of its range, no longer moves) for
+        ``centre_ticks`` consecutive estimates.
     centre_ticks
         See ``centre_tolerance_rad``.
     servo_timeout_s
@@ -449,22 +450,31 @@ class HeadCamera:
         return rot.T @ (np.asarray(point_m, dtype=float) - pose[:3, 3])
 
     def servo(
-        self, head_q: np.ndarray, point_m: np.ndarray, k_pitch: float, k_yaw: float
+        self,
+        head_q: np.ndarray,
+        point_m: np.ndarray,
+        k_pitch: float,
+        k_yaw: float,
+        base_q: np.ndarray | None = None,
     ) -> tuple[np.ndarray, float]:
         """Visual servoing step of paper eqs. 12-13 towards a base-frame point.
 
         ``pitch_new = pitch_old - (y / z) k_pitch`` and ``yaw_new = yaw_old - (x / z)
         k_yaw`` with (x, y, z) the point in the right camera's frame (the tilt is
         the pitch, the pan the yaw; our tilt is negative looking down and the pan
-        positive looking left, so the signs are the paper's). Returns the new
+        positive looking left, so the signs are the paper's). The camera frame is
+        that of the measured ``head_q``; the step is added to ``base_q`` (default
+        ``head_q``): passing the previous *command* makes the servo integrate, so a
+        head whose servo lags its command still ends centred. Returns the new
         (pan, tilt) clipped into the head's ranges and the angle between the point
         and the optical axis (radians).
         """
         x, y, z = self.to_camera(head_q, point_m)
+        base = head_q if base_q is None else base_q
         if z <= 1e-6:  # behind the camera: turn towards it at the gains' pace
             z = 1e-6
         off = math.atan(math.hypot(x, y) / z)
-        new = np.array([head_q[0] - (x / z) * k_yaw, head_q[1] - (y / z) * k_pitch])
+        new = np.array([base[0] - (x / z) * k_yaw, base[1] - (y / z) * k_pitch])
         lim = self._kin.head_limits
         return np.clip(new, lim[:, 0], lim[:, 1]), off
 
@@ -587,30 +597,54 @@ class KnownTargetEstimator:
 
 
 class StereoEstimator:
-    """The paper's eyes: grab both images, find the ball, triangulate through the head.
+    """The paper's eyes: grab both images, find the ball, triangulate it through the head.
+
+    Each call renders or grabs the stereo pair (``robot.grab_images()``), detects
+    the ball in both images and triangulates it into the base frame with the
+    rig the robot *believes* in (:func:`gpdmp.vision.observe`), using the head
+    angles read at that moment.
 
     Parameters
     ----------
-    locate
-        ``locate(left, right, head_q) -> position (3,) | None``; by default
-        :func:`gpdmp.vision.locate` with its default (imperfect) camera models.
+    rig
+        A :class:`gpdmp.vision.StereoRig`; default
+        ``gpdmp.vision.VisionErrorModel().rig(kinematics)``: the paper's imperfect
+        camera model (mounting without the eyes' forward offset, head encoder
+        offsets), whose bias a camera-trained skill cancels (paper Fig. 7).
+    kinematics
+        The robot's kinematic model, for the default rig.
+    color
+        The ball's colour (:class:`gpdmp.vision.BallColor`), default vision's.
     truth
-        Optional ``truth(robot) -> position (3,)`` (e.g. the simulator's ball) for logs.
+        Optional ``truth(robot) -> position (3,)`` (e.g. the simulator's ball) for
+        logs and the final error.
+
+    Attributes
+    ----------
+    image_time_s, locate_time_s
+        Time of the last call spent grabbing images (rendering, in simulation)
+        and in detection + triangulation.
+    last_sighting
+        The last :class:`gpdmp.vision.Sighting` (why a ball was not located).
     """
 
     def __init__(
         self,
-        locate: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray | None] | None = None,
+        rig: Any = None,
+        *,
+        kinematics: HOAP3 | None = None,
+        color: Any = None,
         truth: Callable[[Robot], np.ndarray | None] | None = None,
     ) -> None:
-        if locate is None:
-            from gpdmp import vision
+        from gpdmp import vision
 
-            locate = vision.locate
-        self._locate = locate
+        self._observe = vision.observe
+        self.rig = rig if rig is not None else vision.VisionErrorModel().rig(kinematics)
+        self.color = color
         self._truth = truth
-        self.image_time_s = 0.0  # time spent grabbing images (rendering) in the last call
-        self.locate_time_s = 0.0  # time spent in detection and triangulation
+        self.image_time_s = 0.0
+        self.locate_time_s = 0.0
+        self.last_sighting: Any = None
 
     def truth(self, robot: Robot) -> np.ndarray | None:
         """The true target (from the ``truth`` callable), or None."""
@@ -620,15 +654,11 @@ class StereoEstimator:
         t0 = time.perf_counter()
         left, right = robot.grab_images()
         t1 = time.perf_counter()
-        found = self._locate(left, right, robot.read_head())
+        sighting = self._observe(left, right, robot.read_head(), self.rig, self.color)
         self.image_time_s = t1 - t0
         self.locate_time_s = time.perf_counter() - t1
-        if found is None:
-            return None
-        p = np.asarray(getattr(found, "position_m", found), dtype=float).reshape(-1)
-        if p.shape != (3,) or not np.all(np.isfinite(p)):
-            return None
-        return p
+        self.last_sighting = sighting
+        return sighting.position_m
 
 
 # --------------------------------------------------------------------------- filter
@@ -1341,8 +1371,8 @@ class ReachController:
 
     def _servo_head(self, head: np.ndarray, target: np.ndarray) -> float:
         cfg = self.config
-        new, off = self._camera.servo(head, target, cfg.k_pitch, cfg.k_yaw)
-        self._head_cmd = self._limit_head(head, new)
+        new, off = self._camera.servo(head, target, cfg.k_pitch, cfg.k_yaw, self._head_cmd)
+        self._head_cmd = self._limit_head(self._head_cmd, new)
         return off
 
     def _limit_head(self, head: np.ndarray, new: np.ndarray) -> np.ndarray:
@@ -1367,12 +1397,12 @@ class ReachController:
                 lim[1, 1],
             )
         )
-        pan = float(head[0]) + self._scan_dir * cfg.search_speed_rad_s * self.dt
+        pan = float(self._head_cmd[0]) + self._scan_dir * cfg.search_speed_rad_s * self.dt
         if pan >= lim[0, 1] or pan <= lim[0, 0]:
             pan = float(np.clip(pan, lim[0, 0], lim[0, 1]))
             self._scan_dir = -self._scan_dir
             self._scan_row += 1
-        self._head_cmd = self._limit_head(head, np.array([pan, tilt]))
+        self._head_cmd = self._limit_head(self._head_cmd, np.array([pan, tilt]))
 
     def _do_servo(self, seen: bool, head: np.ndarray, now: float) -> None:
         cfg = self.config
@@ -1382,8 +1412,11 @@ class ReachController:
             return
         if not seen:
             return
+        previous = self._head_cmd.copy()
         off = self._servo_head(head, self.filter.position)
-        self._centred = self._centred + 1 if off < cfg.centre_tolerance_rad else 0
+        # centred, or as centred as the head's range allows (the command no longer moves it)
+        still = float(np.max(np.abs(self._head_cmd - previous))) < 1e-3
+        self._centred = self._centred + 1 if (off < cfg.centre_tolerance_rad or still) else 0
         if self._centred >= cfg.centre_ticks or now - self._phase_start_s > cfg.servo_timeout_s:
             self._samples.clear()
             self._set_phase(Phase.ESTIMATE)
