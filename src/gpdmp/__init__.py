@@ -61,6 +61,15 @@ _LAZY: dict[str, str] = {
     "triangulate": "gpdmp.vision",
     "measure_bias": "gpdmp.vision",
     "camera_endpoints": "gpdmp.vision",
+    "ReachController": "gpdmp.reach",
+    "ReachConfig": "gpdmp.reach",
+    "ReachLog": "gpdmp.reach",
+    "ReachOutcome": "gpdmp.reach",
+    "ReachPhase": "gpdmp.reach",
+    "TargetEstimator": "gpdmp.reach",
+    "KnownTargetEstimator": "gpdmp.reach",
+    "StereoEstimator": "gpdmp.reach",
+    "TargetPath": "gpdmp.reach",
 }
 
 

@@ -68,6 +68,7 @@ __all__ = [
     "ReachController",
     "ReachLog",
     "ReachOutcome",
+    "ReachPhase",
     "StereoEstimator",
     "TargetEstimator",
     "TargetPath",
@@ -81,8 +82,8 @@ _LOG_MAGIC = "gpdmp-reach-log"
 # --------------------------------------------------------------------------- phases
 
 
-class Phase(enum.IntEnum):
-    """The controller's phases, in the order a successful run visits them."""
+class ReachPhase(enum.IntEnum):
+    """The controller's phases, in the order a successful run visits them (alias ``Phase``)."""
 
     SEARCH = 0
     SERVO = 1
@@ -94,6 +95,8 @@ class Phase(enum.IntEnum):
     DONE = 7
     STOPPED = 8
 
+
+Phase = ReachPhase
 
 #: Why a run stopped (:attr:`ReachOutcome.stop_kind`).
 STOP_KINDS = (
