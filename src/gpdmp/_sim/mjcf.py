@@ -106,6 +106,10 @@ class SceneConfig:
         The third-person camera ``"view"`` (for GIFs): where it is and what it looks at.
     view_size_px
         Width and height of third-person renders, pixels.
+    antialias_samples
+        Multisampling of the off-screen renders (MuJoCo ``offsamples``). 0 (the
+        default) is about 3 times faster with Mesa's software renderer; 4 gives
+        smoother edges (chessboard corners about twice as precise).
     """
 
     marked_points_m: tuple[tuple[float, float, float], ...] | None = None
@@ -121,6 +125,7 @@ class SceneConfig:
     view_position_m: tuple[float, float, float] = (0.75, -0.65, 0.45)
     view_target_m: tuple[float, float, float] = (0.08, -0.08, 0.02)
     view_size_px: tuple[int, int] = (480, 360)
+    antialias_samples: int = 0
 
     def __post_init__(self) -> None:
         if self.marked_points_m is not None:
@@ -136,6 +141,10 @@ class SceneConfig:
             )
         if self.table_top_z_m >= self.plate_top_z_m - 0.011:
             raise SimulationError("table_top_z_m must lie more than 11 mm below plate_top_z_m")
+        if self.antialias_samples not in (0, 1, 2, 4, 8):
+            raise SimulationError(
+                f"antialias_samples must be 0, 1, 2, 4 or 8, got {self.antialias_samples}"
+            )
         w, h = self.view_size_px
         if int(w) != w or int(h) != h or w < 16 or h < 16:
             raise SimulationError(
@@ -351,7 +360,7 @@ def build_mjcf(
     w('  <statistic extent="1.0" center="0.1 -0.1 0.0"/>')
     w("  <visual>")
     w(f'    <global offwidth="{off_w}" offheight="{off_h}"/>')
-    w('    <quality shadowsize="0" offsamples="0"/>')
+    w(f'    <quality shadowsize="0" offsamples="{scene.antialias_samples}"/>')
     w('    <map znear="0.004" zfar="20"/>')
     w('    <headlight ambient="0.3 0.3 0.3" diffuse="0.3 0.3 0.3" specular="0.05 0.05 0.05"/>')
     w("  </visual>")

@@ -285,8 +285,7 @@ class MujocoRobot:
             raise SimulationError("the simulation diverged (non-finite joint values)")
         self._q_prev = q1.copy()
         self._ticks += 1
-        self._update_ball()
-        mujoco.mj_forward(m, d)
+        self._sync()
         self._check_grasp()
         self._record()
 
@@ -380,8 +379,7 @@ class MujocoRobot:
         d.ctrl[self._arm_act] = q
         self._q_cmd = q.copy()
         self._q_prev = q.copy()
-        self._update_ball()
-        mujoco.mj_forward(self.model, d)
+        self._sync()
 
     def set_head_joints(self, pan_tilt_rad: object) -> None:
         """Teleport the head to (pan, tilt) radians at rest (also the new command)."""
@@ -398,8 +396,7 @@ class MujocoRobot:
         d.qvel[self._head_dadr] = 0.0
         self._head_cmd = head.copy()
         d.ctrl[self._head_act] = head
-        self._update_ball()
-        mujoco.mj_forward(self.model, d)
+        self._sync()
 
     def look_at(self, point_m: object, *, teleport: bool = False) -> np.ndarray:
         """Point the head at ``point_m`` (base frame, metres); returns the (pan, tilt) used.
@@ -457,8 +454,7 @@ class MujocoRobot:
         self._ball_path = path
         _as_vec(path(0.0), 3, "ball path output")
         if self._held_offset is None:
-            self._update_ball()
-            mujoco.mj_forward(self.model, self.data)
+            self._sync()
 
     def ball_position(self) -> np.ndarray:
         """The ball's centre in the base frame, (3,) metres."""
@@ -482,6 +478,12 @@ class MujocoRobot:
             d.mocap_pos[self._ball_mocap] = p
         else:
             d.mocap_pos[self._ball_mocap] = self._ball_static
+
+    def _sync(self) -> None:
+        """Make everything (hand site, held or scripted ball, cameras) consistent with qpos."""
+        mujoco.mj_kinematics(self.model, self.data)
+        self._update_ball()
+        mujoco.mj_forward(self.model, self.data)
 
     def _check_grasp(self) -> None:
         if not self._hand_closed or self._held_offset is not None:
