@@ -61,7 +61,14 @@ from gpdmp._vision.camera import (
     project_points,
     to_camera_frame,
 )
-from gpdmp._vision.detection import BallColor, Detection, detect_ball, fit_circle
+from gpdmp._vision.detection import (
+    BallColor,
+    Detection,
+    ball_direction,
+    detect_ball,
+    edge_points,
+    fit_circle,
+)
 from gpdmp._vision.servo import (
     HeadServo,
     ServoGains,
@@ -98,11 +105,13 @@ __all__ = [
     "StereoRig",
     "TrackResult",
     "VisionErrorModel",
+    "ball_direction",
     "calibrate_camera_from_corners",
     "calibrate_stereo",
     "calibrate_stereo_files",
     "camera_endpoints",
     "detect_ball",
+    "edge_points",
     "expand_glob",
     "find_chessboard",
     "fit_circle",

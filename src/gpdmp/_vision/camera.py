@@ -17,13 +17,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-import cv2
 import numpy as np
 
 from gpdmp.errors import VisionError
 from gpdmp.robot import HOAP3, CameraSpec
-
-_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
 
 
 def _finite(value: Any, what: str) -> float:
@@ -193,19 +190,34 @@ class CameraIntrinsics:
         """Undistorted normalized coordinates ``(x/z, y/z)`` of pixels (..., 2).
 
         The inverse of :meth:`project` up to depth: the ray through a pixel is
-        ``(x, y, 1)`` in the camera frame. Distortion is removed iteratively
-        (``cv2.undistortPointsIter``, converged to 1e-12).
+        ``(x, y, 1)`` in the camera frame. Distortion is removed by Newton's
+        method on the lens model (analytic Jacobian), converged to 1e-13.
         """
         uv = _points(pixels, 2, "pixels")
+        xd = (uv[..., 0] - self.cx) / self.fx
+        yd = (uv[..., 1] - self.cy) / self.fy
         if not self.has_distortion:
-            return np.stack(
-                [(uv[..., 0] - self.cx) / self.fx, (uv[..., 1] - self.cy) / self.fy], -1
-            )
-        flat = uv.reshape(-1, 1, 2).astype(np.float64)
-        out = cv2.undistortPointsIter(
-            flat, self.matrix, self.dist_coeffs, None, None, _UNDISTORT_CRITERIA
-        )
-        return out.reshape(uv.shape)
+            return np.stack([xd, yd], -1)
+        k1, k2, p1, p2, k3 = self.dist
+        x, y = xd.copy(), yd.copy()
+        for _ in range(30):
+            r2 = x * x + y * y
+            rad = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            drad = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d rad / d r2
+            fx_ = x * rad + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - xd
+            fy_ = y * rad + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - yd
+            a = rad + 2.0 * x * x * drad + 2.0 * p1 * y + 6.0 * p2 * x
+            b = 2.0 * x * y * drad + 2.0 * p1 * x + 2.0 * p2 * y
+            d = rad + 2.0 * y * y * drad + 6.0 * p1 * y + 2.0 * p2 * x
+            det = a * d - b * b
+            with np.errstate(divide="ignore", invalid="ignore"):
+                dx = (d * fx_ - b * fy_) / det
+                dy = (a * fy_ - b * fx_) / det
+            x = x - dx
+            y = y - dy
+            if np.all(np.abs(dx) + np.abs(dy) < 1e-13):
+                break
+        return np.stack([x, y], -1)
 
     def undistort_pixels(self, pixels: Any) -> np.ndarray:
         """Where pixels (..., 2) would be seen by the same camera without lens distortion."""

@@ -12,7 +12,8 @@ never a wrong point.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -79,27 +80,35 @@ class BallColor:
 
     def mask(self, image: np.ndarray) -> np.ndarray:
         """Binary mask (H, W) uint8 (0/255) of the pixels of this colour in an RGB image."""
-        hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV)
-        hue = hsv[..., 0].astype(np.float32) * 2.0  # OpenCV stores hue / 2
-        dh = np.abs(((hue - self.hue_deg + 180.0) % 360.0) - 180.0)
-        ok = (
-            (dh <= self.hue_tolerance_deg)
-            & (hsv[..., 1] >= self.min_saturation)
-            & (hsv[..., 2] >= self.min_value)
-            & (hsv[..., 2] <= self.max_value)
-        )
-        return ok.astype(np.uint8) * 255
+        hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV)  # hue in 0..179 (degrees / 2)
+        lo_deg = self.hue_deg - self.hue_tolerance_deg
+        hi_deg = self.hue_deg + self.hue_tolerance_deg
+        if hi_deg - lo_deg >= 360.0:
+            bands = [(0.0, 180.0)]
+        else:
+            lo, hi = (lo_deg % 360.0) / 2.0, (hi_deg % 360.0) / 2.0
+            bands = [(lo, hi)] if lo <= hi else [(lo, 180.0), (0.0, hi)]
+        mask = np.zeros(image.shape[:2], np.uint8)
+        for a, b in bands:
+            low = np.array([math.ceil(a - 1e-9), self.min_saturation, self.min_value], np.uint8)
+            high = np.array([min(math.floor(b + 1e-9), 179), 255, self.max_value], np.uint8)
+            mask |= cv2.inRange(hsv, low, high)
+        return mask
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Detection:
     """The ball found in one image.
 
     Attributes
     ----------
     u_px, v_px
-        Centre in pixels (sub-pixel; pixel centres at integers). For a ball cut
-        by the image border it may lie outside the image.
+        Centre of the ball's image in pixels (sub-pixel; pixel centres at
+        integers): the blob's centroid, or for a ball cut by the image border
+        the centre of a circle fitted to its edge (it may lie outside the image).
+        Under perspective the centroid of a sphere's image is slightly off the
+        image of the sphere's centre (up to about 0.5 px here);
+        :func:`ball_direction` corrects for that.
     radius_px
         Apparent radius, pixels.
     area_px
@@ -108,7 +117,10 @@ class Detection:
         Blob area over the area of the fitted circle within the image (1 for a
         perfect disc).
     partial
-        Whether the ball is cut by the image border (centre from a circle fit).
+        Whether the ball is cut by the image border.
+    edge_px
+        Points on the ball's visible outline (K, 2), pixels, at the cracks
+        between ball and background pixels; never on the image border.
     """
 
     u_px: float
@@ -117,11 +129,62 @@ class Detection:
     area_px: float
     roundness: float
     partial: bool = False
+    edge_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
     @property
     def uv(self) -> np.ndarray:
         """The centre ``(u, v)`` in pixels, shape (2,)."""
         return np.array([self.u_px, self.v_px])
+
+    def __repr__(self) -> str:
+        return (
+            f"Detection(u_px={self.u_px:.3f}, v_px={self.v_px:.3f}, radius_px={self.radius_px:.2f}, "
+            f"area_px={self.area_px:.0f}, roundness={self.roundness:.2f}, partial={self.partial})"
+        )
+
+
+def edge_points(mask: np.ndarray) -> np.ndarray:
+    """Sub-pixel outline of a binary mask: midpoints between inside and outside neighbours (K, 2).
+
+    Only pairs of pixels inside the image count, so the image border is never
+    taken for an edge of the object.
+    """
+    m = mask > 0
+    ys, xs = np.nonzero(m[:, :-1] != m[:, 1:])
+    horiz = np.column_stack([xs + 0.5, ys])
+    ys, xs = np.nonzero(m[:-1, :] != m[1:, :])
+    vert = np.column_stack([xs, ys + 0.5])
+    return np.concatenate([horiz, vert]).astype(float)
+
+
+def ball_direction(detection: Detection, intrinsics: Any) -> np.ndarray:
+    """Normalized coordinates ``(x/z, y/z)`` of the ray through the ball's centre.
+
+    The rays grazing a sphere form a circular cone whose axis passes through
+    the sphere's centre, so every outline ray ``b_i`` (unit vector) satisfies
+    ``b_i . d = cos(alpha)`` for the centre direction ``d``. Solving
+    ``B w = 1`` in least squares gives ``d = w / |w|``: exact under
+    perspective and lens distortion (the outline is undistorted first), and it
+    uses only the visible outline, so a ball cut by the border works too.
+    Falls back to the undistorted pixel centre with fewer than 6 outline points.
+
+    Parameters
+    ----------
+    detection
+        A detection with its outline (:attr:`Detection.edge_px`).
+    intrinsics
+        The camera's :class:`~gpdmp.vision.CameraIntrinsics`.
+    """
+    edge = detection.edge_px
+    if len(edge) < 6:
+        return intrinsics.normalize(detection.uv)
+    xy = intrinsics.normalize(edge)
+    b = np.column_stack([xy, np.ones(len(xy))])
+    b /= np.linalg.norm(b, axis=1, keepdims=True)
+    w, *_ = np.linalg.lstsq(b, np.ones(len(b)), rcond=None)
+    if not np.all(np.isfinite(w)) or w[2] <= 0:
+        return intrinsics.normalize(detection.uv)
+    return w[:2] / w[2]
 
 
 def check_rgb(image: object, what: str = "image") -> np.ndarray:
@@ -160,8 +223,10 @@ def detect_ball(
     *,
     min_area_px: float = 12.0,
     min_roundness: float = 0.7,
-    min_border_arc_points: int = 10,
-    max_fit_residual_px: float = 1.0,
+    min_solidity: float = 0.7,
+    min_border_arc_points: int = 12,
+    max_fit_residual_px: float = 0.6,
+    min_visible_fraction: float = 0.15,
 ) -> Detection | None:
     """Find the ball in an RGB image.
 
@@ -176,12 +241,17 @@ def detect_ball(
     min_roundness
         Lowest ratio of the blob's area to its circle's area (inside the image):
         rejects elongated, hollow or ragged blobs.
+    min_solidity
+        Lowest fraction of the filled blob that has the colour (holes such as a
+        highlight are filled; a ring is rejected).
     min_border_arc_points
-        A ball cut by the border needs at least this many boundary points off
+        A ball cut by the border needs at least this many outline points off
         the border for its circle fit.
     max_fit_residual_px
         Largest RMS distance of those points from the fitted circle (scaled up
         for big balls: ``max(max_fit_residual_px, 0.08 * radius)``).
+    min_visible_fraction
+        A ball cut by the border must show at least this fraction of its disc.
 
     Returns
     -------
@@ -195,14 +265,17 @@ def detect_ball(
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
         return None
-    # largest blob by filled pixel count (contourArea undercounts thin blobs)
     best = max(contours, key=cv2.contourArea)
     filled = np.zeros((h, w), np.uint8)
     cv2.drawContours(filled, [best], -1, 255, thickness=cv2.FILLED)
     area = float(np.count_nonzero(filled))
     if area < min_area_px:
         return None
-    pts = best.reshape(-1, 2).astype(float)
+    # holes (a highlight) are filled, but a hollow blob is no ball
+    if np.count_nonzero(mask & filled) < min_solidity * area:
+        return None
+    edge = edge_points(filled)
+    pts = best.reshape(-1, 2)
     on_border = (pts[:, 0] <= 0) | (pts[:, 0] >= w - 1) | (pts[:, 1] <= 0) | (pts[:, 1] >= h - 1)
     if not np.any(on_border):
         m = cv2.moments(filled, binaryImage=True)
@@ -212,14 +285,11 @@ def detect_ball(
         roundness = area / (math.pi * (r_enc + 0.5) ** 2)
         if roundness < min_roundness:
             return None
-        return Detection(float(u), float(v), radius, area, float(roundness), False)
-    # cut by the border: circle through the boundary points away from the border
-    near = (pts[:, 0] <= 1) | (pts[:, 0] >= w - 2) | (pts[:, 1] <= 1) | (pts[:, 1] >= h - 2)
-    arc = pts[~near]
-    if len(arc) < min_border_arc_points:
+        return Detection(float(u), float(v), radius, area, float(roundness), False, edge)
+    # cut by the border: a circle through the visible outline
+    if len(edge) < min_border_arc_points:
         return None
-    u, v, r, resid = fit_circle(arc)
-    r += 0.5  # boundary pixel centres lie half a pixel inside the edge
+    u, v, r, resid = fit_circle(edge)
     if not (2.0 <= r <= 2.0 * max(h, w)) or resid > max(max_fit_residual_px, 0.08 * r):
         return None
     disc = np.zeros((h, w), np.uint8)
@@ -233,10 +303,12 @@ def detect_ball(
         shift=shift,
     )
     disc_area = float(np.count_nonzero(disc))
-    overlap = float(np.count_nonzero(disc & filled))
     if disc_area <= 0:
         return None
-    roundness = overlap / max(disc_area, area)
+    roundness = float(np.count_nonzero(disc & filled)) / max(disc_area, area)
     if roundness < min_roundness:
         return None
-    return Detection(u, v, r, area, float(roundness), True)
+    # too little of the ball in view for a trustworthy centre
+    if area < min_visible_fraction * math.pi * r * r:
+        return None
+    return Detection(u, v, r, area, roundness, True, edge)

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from gpdmp._vision.camera import CameraIntrinsics
-from gpdmp._vision.detection import Detection
+from gpdmp._vision.detection import Detection, ball_direction
 from gpdmp.errors import VisionError
 from gpdmp.robot import HOAP3
 
@@ -197,9 +197,9 @@ class HeadServo:
         return self.error_px is not None and self.error_px <= self.tolerance_px
 
     def pixel_error(self, detection: Detection) -> float:
-        """Distance of a detection from the (undistorted) principal point, pixels."""
-        uv = self.intrinsics.undistort_pixels(detection.uv)
-        return float(np.hypot(uv[0] - self.intrinsics.cx, uv[1] - self.intrinsics.cy))
+        """Distance of the ball's centre (:func:`ball_direction`) from the principal point, pixels."""
+        xy = ball_direction(detection, self.intrinsics)
+        return float(np.hypot(xy[0] * self.intrinsics.fx, xy[1] * self.intrinsics.fy))
 
     def update(self, head_q: Any, detection: Detection | None) -> np.ndarray:
         """The next head command (pan, tilt), radians, from one right-camera detection."""
@@ -210,7 +210,7 @@ class HeadServo:
             self._missed = 0
             self._searching = False
             self.error_px = self.pixel_error(detection)
-            xy = self.intrinsics.normalize(detection.uv)
+            xy = ball_direction(detection, self.intrinsics)
             self.command = servo_step(q, xy, self.gains, self.limits)
             return self.command.copy()
         self.error_px = None

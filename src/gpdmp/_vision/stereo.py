@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from gpdmp._vision.camera import CameraIntrinsics, StereoRig, as_pose, invert_pose
-from gpdmp._vision.detection import BallColor, Detection, check_rgb, detect_ball
+from gpdmp._vision.detection import BallColor, Detection, ball_direction, check_rgb, detect_ball
 from gpdmp.errors import VisionError
 
 
@@ -21,6 +21,13 @@ def _uv(pixels: Any, what: str) -> np.ndarray:
     return arr
 
 
+def _rays_normalized(xy: np.ndarray, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    d_cam = np.concatenate([xy, np.ones((*xy.shape[:-1], 1))], axis=-1)
+    d = (pose[..., :3, :3] @ d_cam[..., None])[..., 0]
+    d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+    return np.broadcast_to(pose[..., :3, 3], d.shape), d
+
+
 def rays(
     pixels: Any, intrinsics: CameraIntrinsics, camera_pose: Any
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -30,12 +37,7 @@ def rays(
     """
     uv = _uv(pixels, "pixels")
     pose = as_pose(camera_pose, "camera_pose")
-    xy = intrinsics.normalize(uv)
-    d_cam = np.concatenate([xy, np.ones((*xy.shape[:-1], 1))], axis=-1)
-    d = (pose[..., :3, :3] @ d_cam[..., None])[..., 0]
-    d = d / np.linalg.norm(d, axis=-1, keepdims=True)
-    origin = np.broadcast_to(pose[..., :3, 3], d.shape)
-    return origin, d
+    return _rays_normalized(intrinsics.normalize(uv), pose)
 
 
 def _midpoint(
@@ -178,6 +180,10 @@ def observe(
 ) -> Sighting:
     """Detect the ball in both images and triangulate it into the base frame.
 
+    The ray through the ball's centre in each image comes from its outline
+    (:func:`ball_direction`: exact under perspective, and for a ball cut by
+    the border); the two rays are intersected by linear triangulation.
+
     Parameters
     ----------
     left_image, right_image
@@ -213,13 +219,17 @@ def observe(
         )
         return Sighting(None, det_l, det_r, None, f"not seen in {which}")
     pl, pr = rig.camera_poses(head_q)
-    gap, s, t = ray_gap(det_l.uv, det_r.uv, rig.left, rig.right, pl, pr)
+    xy_l = ball_direction(det_l, rig.left)
+    xy_r = ball_direction(det_r, rig.right)
+    c1, d1 = _rays_normalized(xy_l, pl)
+    c2, d2 = _rays_normalized(xy_r, pr)
+    _, gap, s, t = _midpoint(c1, d1, c2, d2)
     gap_f = float(gap)
     if not np.isfinite(gap_f) or gap_f > max_ray_gap_m:
         return Sighting(None, det_l, det_r, gap_f, f"viewing rays miss by {gap_f * 1000:.0f} mm")
     if not (min_depth_m <= float(s) <= max_depth_m and min_depth_m <= float(t) <= max_depth_m):
         return Sighting(None, det_l, det_r, gap_f, "intersection not in front of the cameras")
-    pos = triangulate(det_l.uv, det_r.uv, rig.left, rig.right, pl, pr)
+    pos = _linear(xy_l, xy_r, invert_pose(pl), invert_pose(pr))
     return Sighting(pos, det_l, det_r, gap_f, "ok")
 
 
