@@ -355,7 +355,7 @@ def _fit_operator(
     gram = design.T @ design
     lam = regularization * np.trace(gram) / n_basis
     gram[np.diag_indices_from(gram)] += lam
-    ridge = _readonly(scipy.linalg.solve(gram, design.T, assume_a="pos"))
+    ridge = _readonly(np.linalg.solve(gram, design.T))
     return _FitOperator(
         ridge=ridge,
         a00=float(disc.a[0, 0]),
@@ -1106,6 +1106,15 @@ class DMPRunner:
         self._psi = np.empty(dmp.n_basis)
         self._acc = np.empty(n + 1)
         self._acc_head = self._acc[:n]
+        # two phases at once (middle and end of a step): columns of (3, 2) powers
+        self._quad2 = np.ascontiguousarray(self._quad)
+        self._powers2 = np.ones((3, 2))
+        self._psi2 = np.empty((dmp.n_basis, 2))
+        self._w_aug_t = np.ascontiguousarray(self._w_aug.T)
+        self._acc2 = np.empty((n + 1, 2))
+        self._acc2_head = self._acc2[:n]
+        self._acc2_sum = self._acc2[n]
+        self._xs = np.empty(2)
         self._bufs = [np.zeros(8 * n), np.zeros(8 * n)]
         self._heads = [b[: 5 * n] for b in self._bufs]
         self._blocks = [[b[i * n : (i + 1) * n] for i in range(8)] for b in self._bufs]
@@ -1114,6 +1123,8 @@ class DMPRunner:
             view = blocks[0].view()
             view.flags.writeable = False
             self._y_views.append(view)
+        # (D, 2) views of the (fh, f1) blocks of each buffer
+        self._pair_views = [b[6 * n : 8 * n].reshape(2, n).T for b in self._bufs]
         self._cur = 0
         self._n = n
         blocks = self._blocks[0]
@@ -1156,6 +1167,23 @@ class DMPRunner:
         np.dot(psi, self._w_aug, out=acc)
         np.multiply(self._acc_head, x / acc[-1], out=out)
 
+    def _forcing2_into(self, x_half: float, x_end: float, cur: int) -> None:
+        """Forcing at two phases in one pass, into the ``fh`` and ``f1`` blocks."""
+        powers = self._powers2
+        powers[1, 0] = x_half
+        powers[1, 1] = x_end
+        powers[2, 0] = x_half * x_half
+        powers[2, 1] = x_end * x_end
+        psi = self._psi2
+        np.dot(self._quad2, powers, out=psi)
+        np.exp(psi, out=psi)
+        np.dot(self._w_aug_t, psi, out=self._acc2)
+        xs = self._xs
+        xs[0] = x_half
+        xs[1] = x_end
+        np.divide(xs, self._acc2_sum, out=xs)
+        np.multiply(self._acc2_head, xs, out=self._pair_views[cur])
+
     # ------------------------------------------------------------------ public
 
     def step(self, y_actual: Any = None) -> np.ndarray:
@@ -1177,9 +1205,10 @@ class DMPRunner:
             x_new = x * math.exp(-self._alpha_x * r)
         nxt = 1 - cur
         if self._end_forcing:
-            self._forcing_into(x_new, blocks[7])
             if self._midpoint:
-                self._forcing_into(x * math.exp(-0.5 * self._alpha_x * r), blocks[6])
+                self._forcing2_into(x * math.exp(-0.5 * self._alpha_x * r), x_new, cur)
+            else:
+                self._forcing_into(x_new, blocks[7])
             np.dot(self._big, self._bufs[cur], out=self._heads[nxt])
             self._blocks[nxt][5][:] = blocks[7]
         else:
