@@ -33,6 +33,16 @@ G1 u(t_k + h)`` with ``s = (y, z)`` and ``u = alpha_z beta_z g + f(x)``:
 A vectorized rollout therefore runs as a second-order IIR filter
 (:func:`scipy.signal.lfilter`) instead of a Python loop; the step-by-step
 :class:`DMPRunner` uses the same matrices, so both agree to round-off.
+
+Fitting (:meth:`DMP.fit`) uses the same recursion backwards: the rollout of the
+chosen integrator at the demonstration's own rate obeys
+``y_{k+2} - tr(A) y_{k+1} + det(A) y_k = (FIR of u)_k``, linear in the weights,
+so the weights are the ridge solution of one equation per sample on the
+recorded positions: no velocity or acceleration is estimated, and the chosen
+integrator reproduces the demonstration to the accuracy of the basis (fit and
+integrate consistently). The demonstration is taken to rest at its goal for
+half a duration more (zero-forcing rows), so nothing pushes the DMP off the
+goal after ``tau``.
 """
 
 from __future__ import annotations
