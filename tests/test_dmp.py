@@ -427,6 +427,11 @@ def test_runner_and_loading_reject_bad_input(tmp_path, dmp_rk4: DMP) -> None:
     runner = dmp_rk4.runner(DT)
     with pytest.raises(DMPError, match="goal must have shape"):
         runner.set_goal([1.0])
+    stopping = dmp_rk4.runner(DT, phase_stop=10.0)
+    with pytest.raises(DMPError, match="y_actual must have shape"):
+        stopping.step(y_actual=[0.0, 0.0])
+    with pytest.raises(DMPError, match="y_actual contains NaN"):
+        stopping.step(y_actual=[np.nan] * 4)
     with pytest.raises(DMPError, match="missing the key 'weights'"):
         DMP.from_dict({"y0": [0.0], "goal": [1.0], "duration": 1.0})
     with pytest.raises(DMPError, match=r"not a gpdmp\.DMP"):

@@ -1207,7 +1207,12 @@ class DMPRunner:
         r = self._r
         if self.phase_stop > 0.0 and y_actual is not None:
             err = np.subtract(y_actual, blocks[0])
-            r = r / (1.0 + self.phase_stop * float(err @ err))
+            if err.shape != (self._n,):
+                raise DMPError(f"y_actual must have shape ({self._n},), got {np.shape(y_actual)}")
+            sq = float(err @ err)
+            if not math.isfinite(sq):
+                raise DMPError("y_actual contains NaN or inf")
+            r = r / (1.0 + self.phase_stop * sq)
         x = self._x
         if self._euler_phase:
             x_new = x * (1.0 - self._alpha_x * r)
