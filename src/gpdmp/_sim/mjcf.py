@@ -122,8 +122,8 @@ class SceneConfig:
     ball_rgba: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 1.0)
     ball_position_m: tuple[float, float, float] | None = None
     chessboard: ChessboardSpec = field(default_factory=ChessboardSpec)
-    view_position_m: tuple[float, float, float] = (0.75, -0.65, 0.45)
-    view_target_m: tuple[float, float, float] = (0.08, -0.08, 0.02)
+    view_position_m: tuple[float, float, float] = (0.58, -0.52, 0.36)
+    view_target_m: tuple[float, float, float] = (0.06, -0.09, 0.04)
     view_size_px: tuple[int, int] = (480, 360)
     antialias_samples: int = 0
 
