@@ -1206,9 +1206,9 @@ class DMPRunner:
         blocks = self._blocks[cur]
         r = self._r
         if self.phase_stop > 0.0 and y_actual is not None:
-            err = np.subtract(y_actual, blocks[0])
-            if err.shape != (self._n,):
+            if np.shape(y_actual) != (self._n,):
                 raise DMPError(f"y_actual must have shape ({self._n},), got {np.shape(y_actual)}")
+            err = np.subtract(y_actual, blocks[0])
             sq = float(err @ err)
             if not math.isfinite(sq):
                 raise DMPError("y_actual contains NaN or inf")
