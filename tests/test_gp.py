@@ -29,6 +29,14 @@ HP = Hyperparameters(signal_std=1.3, noise_std=0.07, lengthscales=(0.08, 0.11, 0
 RAW = {"mean": "zero", "standardize": False, "normalize_x": False, "optimize": False}
 
 
+@pytest.fixture(autouse=True)
+def _single_threaded_blas():
+    """Run BLAS single-threaded (scikit-learn too): the cores are shared in CI."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    with threadpoolctl.threadpool_limits(limits=1, user_api="blas"):
+        yield
+
+
 def _data(n: int = 40, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Targets in a 30 x 30 x 10 cm box (metres) -> 3 outputs of different scales."""
     rng = np.random.default_rng(seed)

@@ -28,6 +28,8 @@ reported in input units, signal and noise deviations relative to each output's s
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import json
 import math
 import os
@@ -44,6 +46,11 @@ from scipy.optimize import minimize
 from scipy.spatial.distance import cdist
 
 from gpdmp.errors import GPError
+
+try:  # optional (installed with scikit-learn): keeps small factorizations single-threaded
+    from threadpoolctl import ThreadpoolController
+except ImportError:  # pragma: no cover - exercised only without threadpoolctl
+    ThreadpoolController = None
 
 __all__ = [
     "MEAN_FUNCTIONS",
@@ -73,6 +80,35 @@ _FORMAT_VERSION = 1
 _JITTERS = (0.0, 1e-12, 1e-11, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4)
 #: Queries are predicted in chunks of this many rows to bound memory in batch mode.
 _CHUNK = 2048
+
+
+#: Below this many training points BLAS runs single-threaded during fits and batch
+#: work: threads cost more than they give on small matrices, and far more when the
+#: cores are shared (measured 30x slower fits at n = 30 with 2 busy cores).
+SMALL_N_SINGLE_THREAD = 1500
+_CONTROLLER: Any = None
+
+
+def _blas_limit(n: int) -> contextlib.AbstractContextManager[Any]:
+    """Context limiting BLAS to one thread for small problems (no-op otherwise)."""
+    global _CONTROLLER
+    if ThreadpoolController is None or n >= SMALL_N_SINGLE_THREAD:
+        return contextlib.nullcontext()
+    if _CONTROLLER is None:
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.limit(limits=1, user_api="blas")
+
+
+def _small_blas(method: Any) -> Any:
+    """Run a GaussianProcess method under :func:`_blas_limit` of its training size."""
+
+    @functools.wraps(method)
+    def wrapper(self: GaussianProcess, *args: Any, **kwargs: Any) -> Any:
+        n = len(self._X) if getattr(self, "_fitted", False) else 0
+        with _blas_limit(n):
+            return method(self, *args, **kwargs)
+
+    return wrapper
 
 
 class GPJitterWarning(RuntimeWarning):
@@ -595,9 +631,11 @@ class GaussianProcess:
             raise GPError("X has no input dimensions")
         single = np.ndim(Y) == 1
         Y = _targets(Y, X.shape[0], None)
-        self._fit(X.copy(), Y.copy(), single, warm=None)
+        with _blas_limit(X.shape[0]):
+            self._fit(X.copy(), Y.copy(), single, warm=None)
         return self
 
+    @_small_blas
     def refit(self) -> GaussianProcess:
         """Re-estimate preprocessing and hyperparameters on all current training data.
 
@@ -642,6 +680,7 @@ class GaussianProcess:
         self._single = single
         self._spread_n = spread / pre_x[1]  # input spread in internal units
         self._groups: list[_Group] = []
+        self._n_iter = 0
         for name, cols in groups.items():
             start = warm.get(name) if warm else None
             theta0 = self._theta_from(start if start is not None else self._init_for(name), D)
@@ -731,12 +770,14 @@ class GaussianProcess:
                 )
             except GPError:
                 continue
+            self._n_iter += int(res.nit)
             if np.isfinite(res.fun) and res.fun < best_f:
                 best_f, best_x = float(res.fun), np.asarray(res.x)
         if not math.isfinite(best_f):
             raise GPError(f"group {name!r}: hyperparameter optimization failed from every start")
         return best_x
 
+    @_small_blas
     def recompute(self) -> GaussianProcess:
         """Recompute every Cholesky factor from scratch at the current hyperparameters.
 
@@ -765,6 +806,7 @@ class GaussianProcess:
 
     # ------------------------------------------------------------------ incremental
 
+    @_small_blas
     def add(self, X: Any, Y: Any) -> GaussianProcess:
         """Add training points, updating the Cholesky factors in O(n^2) per point.
 
@@ -939,6 +981,7 @@ class GaussianProcess:
         std = np.sqrt(self._ys2 * var)
         return (mean[0], std[0]) if self._single else (mean, std)
 
+    @_small_blas
     def predict(
         self,
         Xq: Any,
@@ -1010,6 +1053,7 @@ class GaussianProcess:
             out = [o[0] if i == 0 or return_std else o[0, 0] for i, o in enumerate(out)]
         return out[0] if len(out) == 1 else tuple(out)
 
+    @_small_blas
     def mean_gradient(self, Xq: Any) -> np.ndarray:
         """Gradient of the predictive mean with respect to the query.
 
@@ -1051,6 +1095,7 @@ class GaussianProcess:
 
     # ------------------------------------------------------------------ likelihood, LOO
 
+    @_small_blas
     def log_marginal_likelihood(
         self, hyperparameters: Hyperparameters | Mapping[str, Hyperparameters] | None = None
     ) -> float:
@@ -1074,6 +1119,7 @@ class GaussianProcess:
             total += _lml_grad(self._theta_from(hp, D), Xc, self._Ys[:, g.cols], False)[0]
         return total
 
+    @_small_blas
     def loo(self) -> LOOResult:
         """Leave-one-out predictions in closed form (R&W eq. 5.12), no refitting.
 
@@ -1149,6 +1195,12 @@ class GaussianProcess:
                 math.exp(g.theta[0]), math.exp(g.theta[1]), tuple(ell.tolist())
             )
         return out
+
+    @property
+    def n_iter(self) -> int:
+        """L-BFGS-B iterations of the last hyperparameter fit (all starts and groups)."""
+        self._check_fitted()
+        return getattr(self, "_n_iter", 0)
 
     @property
     def jitter(self) -> dict[str, float]:
