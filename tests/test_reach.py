@@ -64,6 +64,55 @@ class IKSkill:
         return DMP.fit(Q0 + (g - Q0) * mj + bump, DT, integrator="euler")
 
 
+def make_demonstrations(seed: int = 0, joint_noise_rad: float = 0.03) -> list:
+    """A small synthetic demonstration set: 5 cm grid in front of the robot, 120 Hz.
+
+    Each movement is a minimum-jerk joint path with a bump from the initial
+    posture to an IK posture for a grid point, with a random offset of the final
+    joints (placement error and a different redundant posture), a random bump
+    amplitude and a +-10 % duration; the endpoint is the forward kinematics of
+    the recorded final posture, as in the paper. The GP's goal error on this set
+    is a few millimetres.
+    """
+    from gpdmp.database import Demonstration
+
+    rng = np.random.default_rng(seed)
+    grid = np.array(
+        [
+            [x, y, z]
+            for x in np.linspace(0.14, 0.20, 4)
+            for y in np.linspace(-0.22, -0.06, 5)
+            for z in np.linspace(0.0, 0.08, 3)
+        ]
+    )
+    goals = KIN.inverse_kinematics(grid, strict=False)
+    ok = np.linalg.norm(KIN.forward_kinematics(goals) - grid, axis=1) < 1e-4
+    demos = []
+    hand0 = KIN.forward_kinematics(Q0)
+    for g in goals[ok]:
+        g = g + rng.normal(0.0, joint_noise_rad, 4)
+        distance = np.linalg.norm(KIN.forward_kinematics(g) - hand0)
+        duration = (0.8 + 1.5 * distance) * rng.uniform(0.9, 1.1)
+        s = np.linspace(0.0, 1.0, round(duration / DT) + 1)[:, None]
+        mj = 10 * s**3 - 15 * s**4 + 6 * s**5
+        bump = 6.4 * rng.uniform(0.7, 1.3) * (s * (1 - s)) ** 3 * np.array([1.0, -1.0, 0.5, 0.8])
+        q = Q0 + (g - Q0) * mj + bump
+        demos.append(
+            Demonstration(
+                q,
+                rate_hz=120.0,
+                joint_names=KIN.joint_names,
+                endpoint=KIN.forward_kinematics(q[-1]),
+            )
+        )
+    return demos
+
+
+def gp_error_m(skill, target: np.ndarray) -> float:
+    """The skill's own error at ``target``: hand at the predicted goal minus the target."""
+    return float(np.linalg.norm(KIN.forward_kinematics(skill.query(target).dmp.goal) - target))
+
+
 def run(estimator, skill=None, config=None, robot=None):
     robot = robot or KinematicRobot()
     ctl = ReachController(robot, skill or IKSkill(), estimator, config)
@@ -360,8 +409,9 @@ def test_learner_thread_swapping_skills_never_blocks_the_loop():
     def learner():
         i = 0
         while not stop.is_set():
-            ctl.swap_skill(skills[i % 4])
+            ctl.swap_skill(skills[i % 4])  # a new model every few ticks
             i += 1
+            stop.wait(0.02)
 
     thread = threading.Thread(target=learner)
     thread.start()
@@ -438,3 +488,79 @@ def test_timing_is_recorded(static_run):
     assert 0 < t.control_median_s <= t.control_p99_s <= t.control_max_s
     assert np.all(ctl.log.control_s > 0)
     assert "median" in t.table()
+
+
+# --------------------------------------------------------------------------- with the learned skill
+
+
+@pytest.fixture(scope="module")
+def skill():
+    from gpdmp.skill import Skill
+
+    return Skill.from_demonstrations(
+        make_demonstrations(), dmp_options={"integrator": "euler"}, gp_options={"n_restarts": 0}
+    )
+
+
+@pytest.fixture(scope="module")
+def skill_targets(skill):
+    """Held-out targets inside the learned workspace, off the demonstration grid."""
+    rng = np.random.default_rng(7)
+    pts = rng.uniform([0.15, -0.20, 0.01], [0.19, -0.08, 0.07], size=(40, 3))
+    return pts[skill.contains(pts)][:4]
+
+
+def test_static_reaches_with_the_skill_match_the_gp_error(skill, skill_targets):
+    assert len(skill_targets) >= 3
+    errors, gp_errors = [], []
+    for target in skill_targets[:3]:
+        _, out = run(KnownTargetEstimator(target), skill=skill)
+        assert out.success, out.reason
+        errors.append(out.final_error_m)
+        gp_errors.append(gp_error_m(skill, target))
+    errors, gp_errors = np.array(errors), np.array(gp_errors)
+    print(f"static: hand error {errors * 1e3} mm, GP error {gp_errors * 1e3} mm")
+    # the controller adds almost nothing to the skill's own (GP) error
+    assert np.all(np.abs(errors - gp_errors) < 1e-3)
+    assert errors.mean() < 5e-3
+
+
+def test_moving_target_with_the_skill(skill, skill_targets, static_run):
+    start = skill_targets[0]
+    end = start + np.array([0.0, 0.05, 0.02])  # 5.4 cm
+    assert skill.contains_point(end)
+    static_ctl, static_out = run(KnownTargetEstimator(start), skill=skill)
+    t0 = _reach_start_s((static_ctl, static_out)) + 0.3
+    path = TargetPath([t0, t0 + 0.5], [start, end])
+    ctl, out = run(KnownTargetEstimator(path), skill=skill)
+    assert out.success, out.reason
+    assert out.goal_changes >= 5
+    gp_end = gp_error_m(skill, end)
+    print(f"moving: hand error {out.final_error_m * 1e3:.2f} mm, GP error {gp_end * 1e3:.2f} mm")
+    assert abs(out.final_error_m - gp_end) < 1e-3
+    sl = ctl.log.phase_slice(Phase.REACH)
+    ssl = static_ctl.log.phase_slice(Phase.REACH)
+    moving = jerk_max(ctl.log.q_cmd_rad[sl.start - 1 : sl.stop])
+    static = jerk_max(static_ctl.log.q_cmd_rad[ssl.start - 1 : ssl.stop])
+    print(f"max jerk step with the skill: moving {moving:.3f}, static {static:.3f}")
+    assert moving < 3.0 * static
+
+
+def test_skill_refuses_outside_its_workspace(skill):
+    far = np.array([0.23, -0.15, 0.12])
+    assert not skill.contains_point(far)
+    _, out = run(KnownTargetEstimator(far), skill=skill)
+    assert out.stop_kind == "outside_workspace"
+
+
+def test_successful_reach_improves_the_skill(skill, skill_targets):
+    """The paper's "improves with time": add a successful reach as a demonstration."""
+    target = skill_targets[1]
+    ctl, out = run(KnownTargetEstimator(target), skill=skill)
+    assert out.success
+    demo = ctl.log.to_demonstration()
+    learner = skill.copy()
+    learner.add(demo)
+    assert learner.n_demos == skill.n_demos + 1
+    # the new skill knows this target better than the old one
+    assert gp_error_m(learner, demo.endpoint) <= gp_error_m(skill, demo.endpoint) + 1e-9

@@ -516,7 +516,10 @@ class TargetEstimator(Protocol):
     """Where the object is: ``estimate(robot)`` -> position (3,) in metres, base frame, or None.
 
     ``None`` means "not seen this time" (never a wrong point). An estimator may also
-    offer ``truth(robot)`` (the true position, for logs and tests).
+    offer ``truth(robot)`` (the true position, for logs and tests) and
+    ``right_direction(robot)``: the object's ``(x/z, y/z)`` in the right camera
+    from its last image (what eqs. 12-13 servo on); without it the controller
+    projects the 3-D estimate into the right camera through the kinematics.
     """
 
     def estimate(self, robot: Robot) -> np.ndarray | None:
@@ -652,6 +655,11 @@ class StereoEstimator:
     def truth(self, robot: Robot) -> np.ndarray | None:
         """The true target (from the ``truth`` callable), or None."""
         return None if self._truth is None else self._truth(robot)
+
+    def right_direction(self, robot: Robot) -> np.ndarray | None:
+        """``(x/z, y/z)`` of the ball in the right camera (undistorted), from the last images."""
+        det = None if self.last_sighting is None else self.last_sighting.right
+        return None if det is None else self.rig.right.normalize(det.uv)
 
     def estimate(self, robot: Robot) -> np.ndarray | None:
         t0 = time.perf_counter()
@@ -1199,6 +1207,7 @@ class ReachController:
         self._skill = skill
         self._next_skill = skill
         self._truth = truth if truth is not None else getattr(estimator, "truth", None)
+        self._direction = getattr(estimator, "right_direction", None)
         self.kinematics = robot.kinematics
         self.dt = 1.0 / float(robot.control_rate_hz)
         self._camera = HeadCamera(self.kinematics, "right")
@@ -1373,8 +1382,20 @@ class ReachController:
             self._fast = 0
 
     def _servo_head(self, head: np.ndarray, target: np.ndarray) -> float:
+        """Eqs. 12-13 on this tick's observation; returns the angle off the optical axis."""
         cfg = self.config
-        new, off = self._camera.servo(head, target, cfg.k_pitch, cfg.k_yaw, self._head_cmd)
+        xy = self._direction(self.robot) if self._direction is not None else None
+        if xy is None:  # no image direction: project the estimate into the right camera
+            new, off = self._camera.servo(head, target, cfg.k_pitch, cfg.k_yaw, self._head_cmd)
+        else:
+            x, y = float(xy[0]), float(xy[1])
+            off = math.atan(math.hypot(x, y))
+            lim = self.kinematics.head_limits
+            new = np.clip(
+                np.array([self._head_cmd[0] - x * cfg.k_yaw, self._head_cmd[1] - y * cfg.k_pitch]),
+                lim[:, 0],
+                lim[:, 1],
+            )
         self._head_cmd = self._limit_head(self._head_cmd, new)
         return off
 
