@@ -1009,7 +1009,7 @@ def _linear_rollout(
         zi = np.stack([tr * q[1] - det * q[0], -det * q[1]]).reshape(2, 2 * n_dims)
         out = scipy.signal.lfilter([1.0], [1.0, -tr, det], v, axis=0, zi=zi)[0]
         q[2:] = out.reshape(n_steps - 1, 2, n_dims)
-    return q[:, 0], q[:, 1]
+    return np.ascontiguousarray(q[:, 0]), np.ascontiguousarray(q[:, 1])
 
 
 # --------------------------------------------------------------------------- runner
