@@ -279,6 +279,43 @@ def test_detection_of_a_ball_cut_by_the_border(u: float, v: float, r: float, tol
     assert len(det.edge_px) > 12 and det.edge_px.min() >= 0.0
 
 
+@pytest.mark.parametrize(
+    "cut", ["below", "left", "diagonal"], ids=["palm-below", "finger-left", "diagonal-edge"]
+)
+def test_detection_of_a_ball_partly_hidden(cut: str) -> None:
+    """A ball held in the hand: part of it is hidden behind a straight edge."""
+    u, v, r = 150.3, 110.6, 16.0
+    img = disc_image(u, v, r)
+    yy, xx = np.mgrid[0:240, 0:320]
+    hidden = {
+        "below": yy > v + 3.0,
+        "left": xx < u - 8.0,
+        "diagonal": (xx - u) + (yy - v) > 4.0,
+    }[cut]
+    img[hidden] = (40, 40, 45)  # the dark palm
+    det = detect_ball(img)
+    assert det is not None and det.partial
+    assert np.hypot(det.u_px - u, det.v_px - v) < 0.5, det
+    assert det.radius_px == pytest.approx(r, abs=0.5)
+    # the outline used for the centre avoids the hiding edge
+    assert np.all(np.abs(np.hypot(*(det.edge_px - [u, v]).T) - r) < 1.0)
+
+
+def test_detection_rejects_red_shapes_that_are_not_balls() -> None:
+    for corners in (
+        [(100, 80), (140, 80), (140, 120), (100, 120)],
+        [(50, 50), (120, 60), (60, 110)],
+    ):
+        img = np.empty((240, 320, 3), np.uint8)
+        img[:] = BACKGROUND
+        cv2.fillPoly(img, [np.array(corners, np.int32)], RED)
+        assert detect_ball(img) is None, corners
+    # a ball hidden but for a thin crescent is not trusted either
+    img = disc_image(150.0, 110.0, 16.0)
+    img[np.mgrid[0:240, 0:320][0] > 97] = (40, 40, 45)
+    assert detect_ball(img) is None
+
+
 def test_ball_direction_is_exact_under_perspective() -> None:
     """The sphere's image centroid is off the image of its centre; the cone fit is not."""
     rng = np.random.default_rng(3)

@@ -115,7 +115,9 @@ def _gray(image: Any, what: str) -> np.ndarray:
     raise VisionError(f"{what} must be (H, W) grey or (H, W, 3) RGB, got shape {image.shape}")
 
 
-def find_chessboard(image: np.ndarray, board: Chessboard) -> np.ndarray | None:
+def find_chessboard(
+    image: np.ndarray, board: Chessboard, subpix_window: tuple[int, int] = SUBPIX_WINDOW
+) -> np.ndarray | None:
     """Inner corners of the chessboard in an image, refined to sub-pixel accuracy.
 
     Uses the pinned settings of this module (:data:`FIND_FLAGS`,
@@ -127,6 +129,11 @@ def find_chessboard(image: np.ndarray, board: Chessboard) -> np.ndarray | None:
         (H, W) grey or (H, W, 3) RGB, uint8.
     board
         The chessboard.
+    subpix_window
+        ``cornerSubPix``'s ``winSize`` (a half-size). The pinned default (11, 11)
+        suits 640 x 480 images with large squares like OpenCV's samples; it
+        must stay below about half the squares' size in pixels (use (4, 4) for
+        the simulator's 320 x 240 eyes).
 
     Returns
     -------
@@ -139,7 +146,8 @@ def find_chessboard(image: np.ndarray, board: Chessboard) -> np.ndarray | None:
     if not found or corners is None:
         return None
     criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_MAX_ITER, SUBPIX_ITERATIONS, SUBPIX_EPS)
-    corners = cv2.cornerSubPix(gray, corners, SUBPIX_WINDOW, (-1, -1), criteria)
+    win = (int(subpix_window[0]), int(subpix_window[1]))
+    corners = cv2.cornerSubPix(gray, corners, win, (-1, -1), criteria)
     return corners.reshape(-1, 2).astype(np.float64)
 
 
@@ -251,6 +259,8 @@ class StereoCalibration:
         The chessboard used.
     sources
         Names of the image pairs used (for the record).
+    subpix_window
+        The ``cornerSubPix`` window the corners were refined with.
     """
 
     left: CameraCalibration
@@ -261,6 +271,7 @@ class StereoCalibration:
     n_pairs: int
     board: Chessboard
     sources: tuple[str, ...] = ()
+    subpix_window: tuple[int, int] = SUBPIX_WINDOW
 
     def __post_init__(self) -> None:
         rot = np.array(self.rotation, dtype=float).reshape(3, 3)
@@ -320,7 +331,7 @@ class StereoCalibration:
             "sources": list(self.sources),
             "corner_settings": {
                 "find_flags": FIND_FLAGS,
-                "subpix_window": list(SUBPIX_WINDOW),
+                "subpix_window": list(self.subpix_window),
                 "subpix_iterations": SUBPIX_ITERATIONS,
                 "subpix_eps": SUBPIX_EPS,
             },
@@ -342,6 +353,7 @@ class StereoCalibration:
                 int(data["n_pairs"]),
                 Chessboard(**data["board"]),
                 tuple(str(s) for s in data.get("sources", ())),
+                tuple(data.get("corner_settings", {}).get("subpix_window", SUBPIX_WINDOW)),
             )
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, VisionError):
@@ -381,6 +393,7 @@ def calibrate_stereo(
     names: Sequence[str] | None = None,
     max_missing_fraction: float = 0.5,
     flags: int = 0,
+    subpix_window: tuple[int, int] = SUBPIX_WINDOW,
 ) -> StereoCalibration:
     """Calibrate a stereo pair from chessboard image pairs.
 
@@ -400,6 +413,9 @@ def calibrate_stereo(
         Raise if the board is missing in more than this fraction of the pairs.
     flags
         Flags for ``cv2.calibrateCamera``.
+    subpix_window
+        ``cornerSubPix`` window (see :func:`find_chessboard`); the pinned
+        default reproduces the OpenCV sample numbers.
 
     Raises
     ------
@@ -430,7 +446,7 @@ def calibrate_stereo(
                 raise VisionError(
                     f"{eye} image of {names[i]} is {hw[0]}x{hw[1]}, the others are {size[0]}x{size[1]}"
                 )
-            found.append(find_chessboard(gray, board))
+            found.append(find_chessboard(gray, board, subpix_window))
     assert size is not None
     both = [i for i in range(n) if found_l[i] is not None and found_r[i] is not None]
     missing = n - len(both)
@@ -460,7 +476,15 @@ def calibrate_stereo(
     )
     rms, rot, trans = float(out[0]), out[5], out[6]
     return StereoCalibration(
-        left, right, rot, np.ravel(trans), rms, len(both), board, tuple(names[i] for i in both)
+        left,
+        right,
+        rot,
+        np.ravel(trans),
+        rms,
+        len(both),
+        board,
+        tuple(names[i] for i in both),
+        (int(subpix_window[0]), int(subpix_window[1])),
     )
 
 

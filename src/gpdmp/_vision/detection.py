@@ -217,6 +217,72 @@ def fit_circle(points: np.ndarray) -> tuple[float, float, float, float]:
     return float(cu + mean[0]), float(cv + mean[1]), r, float(np.sqrt(np.mean(resid**2)))
 
 
+def _robust_circle(
+    points: np.ndarray, tol_px: float, n_trials: int = 300
+) -> tuple[float, float, float, np.ndarray] | None:
+    """RANSAC circle through 2-D points: ``(u, v, r, inlier mask)``, refined by least squares.
+
+    Deterministic (fixed seed). Straight outline pieces (an occluding edge)
+    end up as outliers.
+    """
+    n = len(points)
+    if n < 6:
+        return None
+    rng = np.random.default_rng(12345)
+    idx = rng.integers(0, n, size=(n_trials, 3))
+    p1, p2, p3 = points[idx[:, 0]], points[idx[:, 1]], points[idx[:, 2]]
+    # circumcentre of each triple
+    ax, ay = p1[:, 0], p1[:, 1]
+    bx, by = p2[:, 0], p2[:, 1]
+    cx, cy = p3[:, 0], p3[:, 1]
+    d = 2.0 * (ax * (by - cy) + bx * (cy - ay) + cx * (ay - by))
+    ok = np.abs(d) > 1e-9
+    if not np.any(ok):
+        return None
+    a2, b2, c2 = ax * ax + ay * ay, bx * bx + by * by, cx * cx + cy * cy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ux = (a2 * (by - cy) + b2 * (cy - ay) + c2 * (ay - by)) / d
+        uy = (a2 * (cx - bx) + b2 * (ax - cx) + c2 * (bx - ax)) / d
+    r = np.hypot(ax - ux, ay - uy)
+    ux, uy, r = ux[ok], uy[ok], r[ok]
+    dist = np.abs(
+        np.hypot(points[None, :, 0] - ux[:, None], points[None, :, 1] - uy[:, None]) - r[:, None]
+    )
+    counts = np.count_nonzero(dist <= tol_px, axis=1)
+    k = int(np.argmax(counts))
+    inliers = dist[k] <= tol_px
+    u, v, rad = float(ux[k]), float(uy[k]), float(r[k])
+    for _ in range(3):  # refine on the inliers, then re-select them
+        if np.count_nonzero(inliers) < 6:
+            return None
+        u, v, rad, _ = fit_circle(points[inliers])
+        inliers = np.abs(np.hypot(points[:, 0] - u, points[:, 1] - v) - rad) <= tol_px
+    return u, v, rad, inliers
+
+
+def _ellipse_misfit_px(points: np.ndarray) -> float:
+    """How far outline points are from their best ellipse: 95th percentile, pixels (approx.)."""
+    if len(points) < 6:
+        return math.inf
+    (cu, cv), (w, h), angle = cv2.fitEllipse(points.astype(np.float32))
+    a, b = 0.5 * w, 0.5 * h
+    if not (a > 0 and b > 0):
+        return math.inf
+    t = math.radians(angle)
+    d = points - (cu, cv)
+    x = d[:, 0] * math.cos(t) + d[:, 1] * math.sin(t)
+    y = -d[:, 0] * math.sin(t) + d[:, 1] * math.cos(t)
+    rho = np.sqrt((x / a) ** 2 + (y / b) ** 2)
+    return float(np.percentile(np.abs(rho - 1.0) * np.hypot(x, y) / np.maximum(rho, 1e-9), 95))
+
+
+def _arc_span_deg(points: np.ndarray, u: float, v: float) -> float:
+    """Angle covered by points around (u, v): 360 minus the largest empty gap, degrees."""
+    ang = np.sort(np.arctan2(points[:, 1] - v, points[:, 0] - u))
+    gaps = np.diff(np.concatenate([ang, ang[:1] + 2 * np.pi]))
+    return float(360.0 - np.degrees(gaps.max()))
+
+
 def detect_ball(
     image: np.ndarray,
     color: BallColor | None = None,
@@ -224,11 +290,19 @@ def detect_ball(
     min_area_px: float = 12.0,
     min_roundness: float = 0.7,
     min_solidity: float = 0.7,
-    min_border_arc_points: int = 12,
+    min_arc_points: int = 12,
+    min_arc_deg: float = 100.0,
+    min_inlier_fraction: float = 0.4,
     max_fit_residual_px: float = 0.6,
     min_visible_fraction: float = 0.15,
 ) -> Detection | None:
     """Find the ball in an RGB image.
+
+    A round blob clear of the image border gives its centroid. A blob cut by
+    the border or partly hidden (the ball held in the hand) is fitted with a
+    circle through its outline by RANSAC, so that the border and straight
+    occluding edges do not count; the circle must cover at least
+    ``min_arc_deg`` of outline.
 
     Parameters
     ----------
@@ -239,19 +313,20 @@ def detect_ball(
     min_area_px
         Smallest visible blob taken for a ball, pixels.
     min_roundness
-        Lowest ratio of the blob's area to its circle's area (inside the image):
-        rejects elongated, hollow or ragged blobs.
+        Lowest ratio of the blob's area to the area of its enclosing circle for
+        an unoccluded ball (whose outline must also fit an ellipse); other
+        blobs are treated as partly hidden.
     min_solidity
         Lowest fraction of the filled blob that has the colour (holes such as a
         highlight are filled; a ring is rejected).
-    min_border_arc_points
-        A ball cut by the border needs at least this many outline points off
-        the border for its circle fit.
+    min_arc_points, min_arc_deg, min_inlier_fraction
+        A partly visible ball needs at least this many outline points on its
+        circle, spanning this angle, and this fraction of the blob's outline.
     max_fit_residual_px
-        Largest RMS distance of those points from the fitted circle (scaled up
-        for big balls: ``max(max_fit_residual_px, 0.08 * radius)``).
+        Largest RMS distance of the outline points from the fitted circle
+        (scaled up for big balls: ``max(max_fit_residual_px, 0.08 * radius)``).
     min_visible_fraction
-        A ball cut by the border must show at least this fraction of its disc.
+        A partly visible ball must show at least this fraction of its disc.
 
     Returns
     -------
@@ -278,19 +353,33 @@ def detect_ball(
     pts = best.reshape(-1, 2)
     on_border = (pts[:, 0] <= 0) | (pts[:, 0] >= w - 1) | (pts[:, 1] <= 0) | (pts[:, 1] >= h - 1)
     if not np.any(on_border):
-        m = cv2.moments(filled, binaryImage=True)
-        u, v = m["m10"] / m["m00"], m["m01"] / m["m00"]
         (_, _), r_enc = cv2.minEnclosingCircle(best)
-        radius = math.sqrt(area / math.pi)
         roundness = area / (math.pi * (r_enc + 0.5) ** 2)
-        if roundness < min_roundness:
-            return None
-        return Detection(float(u), float(v), radius, area, float(roundness), False, edge)
-    # cut by the border: a circle through the visible outline
-    if len(edge) < min_border_arc_points:
+        # a whole ball's outline is an ellipse (a circle seen in perspective);
+        # a ball cut by an occluding edge's is not
+        whole = _ellipse_misfit_px(edge) <= max(0.75, 0.04 * r_enc)
+        if roundness >= min_roundness and whole:
+            m = cv2.moments(filled, binaryImage=True)
+            u, v = m["m10"] / m["m00"], m["m01"] / m["m00"]
+            radius = math.sqrt(area / math.pi)
+            return Detection(float(u), float(v), radius, area, float(roundness), False, edge)
+    # partly visible: a circle through the outline, the border and occluders left out
+    fit = _robust_circle(edge, tol_px=0.8)
+    if fit is None:
         return None
-    u, v, r, resid = fit_circle(edge)
-    if not (2.0 <= r <= 2.0 * max(h, w)) or resid > max(max_fit_residual_px, 0.08 * r):
+    u, v, r, inliers = fit
+    arc = edge[inliers]
+    if len(arc) < min_arc_points or len(arc) < min_inlier_fraction * len(edge):
+        return None
+    if not (2.0 <= r <= 2.0 * max(h, w)):
+        return None
+    resid = float(np.sqrt(np.mean((np.hypot(arc[:, 0] - u, arc[:, 1] - v) - r) ** 2)))
+    if resid > max(max_fit_residual_px, 0.08 * r) or _arc_span_deg(arc, u, v) < min_arc_deg:
+        return None
+    # the blob must lie inside its circle (up to a pixel) and show enough of it
+    ys, xs = np.nonzero(filled)
+    outside = np.hypot(xs - u, ys - v) > r + 1.0
+    if np.count_nonzero(outside) > 0.03 * area or area < min_visible_fraction * math.pi * r * r:
         return None
     disc = np.zeros((h, w), np.uint8)
     shift = 4
@@ -302,13 +391,5 @@ def detect_ball(
         thickness=-1,
         shift=shift,
     )
-    disc_area = float(np.count_nonzero(disc))
-    if disc_area <= 0:
-        return None
-    roundness = float(np.count_nonzero(disc & filled)) / max(disc_area, area)
-    if roundness < min_roundness:
-        return None
-    # too little of the ball in view for a trustworthy centre
-    if area < min_visible_fraction * math.pi * r * r:
-        return None
-    return Detection(u, v, r, area, roundness, True, edge)
+    roundness = area / max(float(np.count_nonzero(disc)), 1.0)
+    return Detection(u, v, r, area, float(roundness), True, arc)

@@ -33,11 +33,13 @@ class ServoGains:
     """Gains of eqs. 12-13 (radians of head motion per unit of ``x/z`` or ``y/z``).
 
     A gain of 1 would centre the object in one step if the camera turned about
-    its own centre; below 1 the head approaches smoothly.
+    its own centre and the head reached its command at once; below 1 the head
+    approaches smoothly. The default 0.6 converges without overshoot in the
+    simulator at 30 updates per second (4 control ticks per image).
     """
 
-    k_pitch: float = 0.8
-    k_yaw: float = 0.8
+    k_pitch: float = 0.6
+    k_yaw: float = 0.6
 
     def __post_init__(self) -> None:
         for name in ("k_pitch", "k_yaw"):
@@ -148,6 +150,13 @@ class HeadServo:
         A search waypoint is reached when the head is this close to it ...
     dwell_updates
         ... or after this many updates on it.
+    reference
+        What "pitch_old, yaw_old" of eqs. 12-13 are while tracking:
+        ``"command"`` (default), the previous command, which makes the law an
+        integrator that centres the object exactly even when the head's servos
+        do not quite reach their targets (gravity sag); ``"measured"``, the
+        angles read from the robot, which leaves a steady error of sag / gain.
+        The first step after a search always starts from the measured angles.
     """
 
     def __init__(
@@ -161,6 +170,7 @@ class HeadServo:
         lost_after: int = 2,
         waypoint_tolerance_rad: float = 0.02,
         dwell_updates: int = 30,
+        reference: str = "command",
     ) -> None:
         if not isinstance(intrinsics, CameraIntrinsics):
             raise VisionError("intrinsics must be CameraIntrinsics")
@@ -175,6 +185,9 @@ class HeadServo:
         self.lost_after = int(lost_after)
         self.waypoint_tolerance_rad = float(waypoint_tolerance_rad)
         self.dwell_updates = int(dwell_updates)
+        if reference not in ("command", "measured"):
+            raise VisionError(f"reference must be 'command' or 'measured', got {reference!r}")
+        self.reference = reference
         self.reset()
 
     def reset(self) -> None:
@@ -183,6 +196,7 @@ class HeadServo:
         self._waypoint = 0
         self._on_waypoint = 0
         self._searching = False
+        self._tracking = False
         self.error_px: float | None = None
         self.command: np.ndarray | None = None
 
@@ -207,13 +221,18 @@ class HeadServo:
         if q.shape != (2,) or not np.all(np.isfinite(q)):
             raise VisionError(f"head_q must be two finite angles, got {head_q!r}")
         if detection is not None:
+            old = q
+            if self.reference == "command" and self._tracking and self.command is not None:
+                old = self.command
             self._missed = 0
             self._searching = False
+            self._tracking = True
             self.error_px = self.pixel_error(detection)
             xy = ball_direction(detection, self.intrinsics)
-            self.command = servo_step(q, xy, self.gains, self.limits)
+            self.command = servo_step(old, xy, self.gains, self.limits)
             return self.command.copy()
         self.error_px = None
+        self._tracking = self._tracking and self._missed + 1 < self.lost_after
         self._missed += 1
         if self._missed < self.lost_after and self.command is not None:
             return self.command.copy()  # hold a moment before searching
