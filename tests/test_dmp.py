@@ -111,6 +111,16 @@ def test_zero_forcing_matches_closed_form() -> None:
     np.testing.assert_allclose(d.rollout(DT / 10, integrator="rk4")[::10], expected, atol=1e-9)
 
 
+def test_many_basis_functions_long_rollout_stays_finite(demo: np.ndarray) -> None:
+    # with 200 narrow basis functions every psi underflows far below x = 0.01
+    d = DMP.fit(demo, DT, n_basis=200)
+    tr = d.trajectory(DT, t_end=4 * d.duration)
+    assert np.all(np.isfinite(tr.y)) and np.abs(tr.y[-1] - d.goal).max() < 1e-6
+    runner = d.runner(DT)
+    tr2 = runner.run(len(tr.t) - 1)
+    np.testing.assert_allclose(tr2.y, tr.y, atol=1e-9)
+
+
 def test_trajectory_derivatives_are_consistent(dmp_rk4: DMP) -> None:
     dt = 1 / 1200
     tr = dmp_rk4.trajectory(dt)

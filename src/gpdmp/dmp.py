@@ -77,6 +77,7 @@ DEFAULT_ALPHA_Z = 25.0
 DEFAULT_ALPHA_X = math.log(100.0)
 DEFAULT_ALPHA_G = 10.0
 FORMAT_VERSION = 1
+_TINY = 1e-300  # keeps sum(psi) > 0 where every basis function underflows
 
 # --------------------------------------------------------------------------- validation
 
@@ -137,7 +138,8 @@ def _basis(n_basis: int, alpha_x: float) -> tuple[np.ndarray, np.ndarray]:
 def _features(x: np.ndarray, centres: np.ndarray, widths: np.ndarray) -> np.ndarray:
     """Normalised features ``psi_i(x) x / sum_j psi_j(x)`` for phases ``x``, shape (K, N)."""
     psi = np.exp(-widths * (x[:, None] - centres) ** 2)
-    psi *= (x / psi.sum(axis=1))[:, None]
+    # + _TINY: far below the last centre every psi may underflow; f -> 0 there
+    psi *= (x / (psi.sum(axis=1) + _TINY))[:, None]
     return psi
 
 
@@ -1175,7 +1177,7 @@ class DMPRunner:
         np.exp(psi, out=psi)
         acc = self._acc
         np.dot(psi, self._w_aug, out=acc)
-        np.multiply(self._acc_head, x / acc[-1], out=out)
+        np.multiply(self._acc_head, x / (acc[-1] + _TINY), out=out)
 
     def _forcing2_into(self, x_half: float, x_end: float, cur: int) -> None:
         """Forcing at two phases in one pass, into the ``fh`` and ``f1`` blocks."""
@@ -1191,7 +1193,7 @@ class DMPRunner:
         xs = self._xs
         xs[0] = x_half
         xs[1] = x_end
-        np.divide(xs, self._acc2_sum, out=xs)
+        xs /= self._acc2_sum + _TINY
         np.multiply(self._acc2_head, xs, out=self._pair_views[cur])
 
     # ------------------------------------------------------------------ public
