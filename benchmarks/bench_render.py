@@ -16,6 +16,11 @@ default EGL through Mesa):
 Ratios are budget / time: how many times per control period (1/120 s) the
 operation fits, so > 1 means it keeps up with 120 Hz.
 
+A second table measures servo tracking (accuracy, not speed): 1.5 s
+minimum-jerk reaches at 120 Hz from the initial posture to inverse-kinematics
+solutions of a 5 cm grid of reachable plate points, for the default servo and
+for two variants (gravity compensation on; reference not interpolated).
+
 Run: ``.venv/bin/python benchmarks/bench_render.py [--repeats 200]``
 """
 
@@ -117,6 +122,51 @@ def main() -> None:
         print(f"| {name:<46} | {t * 1e3:7.2f} | {1 / t:7.0f} | {BUDGET_S / t:11.2f} |")
     sim.close()
     sim_aa.close()
+    tracking_table()
+
+
+def minimum_jerk(q0: np.ndarray, q1: np.ndarray, duration_s: float, rate_hz: float) -> np.ndarray:
+    n = round(duration_s * rate_hz)
+    s = np.arange(1, n + 1) / n
+    return q0 + (q1 - q0) * (10 * s**3 - 15 * s**4 + 6 * s**5)[:, None]
+
+
+def tracking_table() -> None:
+    from gpdmp.errors import RobotError
+    from gpdmp.sim import ServoConfig
+
+    xs, ys = np.meshgrid([0.10, 0.15, 0.20, 0.25], [-0.25, -0.20, -0.15, -0.10, -0.05])
+    grid = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, 0.02)])
+    variants = [
+        ("default (PD + velocity feed-forward)", ServoConfig(), True),
+        ("gravity compensation on", ServoConfig(gravity_compensation=True), True),
+        ("reference not interpolated", ServoConfig(), False),
+    ]
+    print()
+    print("# tracking of 1.5 s minimum-jerk reaches at 120 Hz (+0.25 s hold)")
+    print(
+        f"| {'servo':<38} | {'reaches':>7} | {'max err deg':>11} | {'rms err deg':>11} | {'hand end mm':>11} |"
+    )
+    print(f"|{'-' * 40}|{'-' * 9}|{'-' * 13}|{'-' * 13}|{'-' * 13}|")
+    for name, servo, interp in variants:
+        sim = MujocoRobot(servo=servo, interpolate=interp)
+        errs, ends = [], []
+        for target in grid:
+            try:
+                q1 = sim.kinematics.inverse_kinematics(target)
+            except RobotError:
+                continue
+            sim.reset()
+            reach = minimum_jerk(sim.read_arm(), q1, 1.5, sim.control_rate_hz)
+            traj = np.vstack([reach, np.repeat(q1[None], 30, axis=0)])
+            errs.append(sim.play(traj) - traj)
+            ends.append(np.linalg.norm(sim.hand_position() - target))
+        e = np.degrees(np.concatenate(errs))
+        print(
+            f"| {name:<38} | {len(errs):7d} | {np.abs(e).max():11.3f} | {np.sqrt((e**2).mean()):11.3f} "
+            f"| {1e3 * max(ends):11.2f} |"
+        )
+        sim.close()
 
 
 if __name__ == "__main__":

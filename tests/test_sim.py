@@ -15,6 +15,7 @@ from gpdmp.sim import (
     SimRecording,
     build_mjcf,
     look_at_angles,
+    sphere_image_centre,
 )
 
 BALL = np.array([0.15, -0.12, 0.02])
@@ -207,6 +208,32 @@ def test_both_cameras_see_ball_at_projected_centre(
         assert count > 100, f"{eye} eye does not see the ball"
         expected = project(sim.kinematics, sim.read_head(), eye, ball)
         assert np.linalg.norm(centre - expected) < 1.0, (eye, centre, expected)
+        pose = sim.kinematics.camera_pose(sim.read_head(), eye)
+        ellipse = sphere_image_centre(pose, cam.camera_matrix(), ball, sim.scene.ball_radius_m)
+        assert np.linalg.norm(centre - ellipse) < 0.25
+
+
+def test_ball_centroid_is_the_sphere_image_centre(sim: MujocoRobot) -> None:
+    # the exact image of a sphere (an ellipse) is what is rendered, anywhere in the image
+    rng = np.random.default_rng(3)
+    sim.look_at(BALL, teleport=True)
+    A = sim.kinematics.camera.camera_matrix()
+    checked, off_centre = 0, []
+    for ball in BALL + rng.uniform([-0.06, -0.06, 0.0], [0.06, 0.06, 0.08], size=(8, 3)):
+        sim.set_ball(ball)
+        for image, eye in zip(sim.grab_images(), ("left", "right"), strict=True):
+            pose = sim.kinematics.camera_pose(sim.read_head(), eye)
+            ellipse = sphere_image_centre(pose, A, ball, sim.scene.ball_radius_m)
+            if not (25 < ellipse[0] < 295 and 25 < ellipse[1] < 215):
+                continue  # clipped by the image border
+            centre, _ = red_centroid(image)
+            assert np.linalg.norm(centre - ellipse) < 0.25
+            off_centre.append(
+                np.linalg.norm(ellipse - project(sim.kinematics, sim.read_head(), eye, ball))
+            )
+            checked += 1
+    assert checked >= 8
+    assert max(off_centre) > 0.3  # the perspective offset is real, and modelled
 
 
 def test_no_red_without_ball(sim: MujocoRobot) -> None:

@@ -21,7 +21,7 @@ from gpdmp._sim.mjcf import (
     look_at_rotation,
 )
 from gpdmp._sim.recording import SimRecording, write_gif
-from gpdmp._sim.robot import MujocoRobot, look_at_angles
+from gpdmp._sim.robot import MujocoRobot, look_at_angles, sphere_image_centre
 
 __all__ = [
     "CV_TO_MJ_CAMERA",
@@ -33,5 +33,6 @@ __all__ = [
     "build_mjcf",
     "look_at_angles",
     "look_at_rotation",
+    "sphere_image_centre",
     "write_gif",
 ]

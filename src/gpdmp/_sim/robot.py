@@ -66,6 +66,44 @@ def look_at_angles(kinematics: HOAP3, point_m: object, *, iterations: int = 20) 
     return h
 
 
+def sphere_image_centre(
+    camera_pose: object, camera_matrix: object, centre_m: object, radius_m: float
+) -> np.ndarray:
+    """Centre (u, v) in pixels of the image of a sphere, an ellipse, under a pinhole camera.
+
+    The image of a sphere is not centred on the projection of its centre: the
+    tangent cone of half-angle ``alpha = arcsin(r / d)`` around the viewing
+    direction (angle ``theta`` to the optical axis) cuts the image plane in an
+    ellipse whose centre lies radially at ``f (tan(theta + alpha) + tan(theta - alpha)) / 2``
+    instead of ``f tan(theta)``. For the simulated 1.75 cm ball at 25-35 cm the
+    difference is up to about 1.4 pixels near the image corners. The centroid
+    of the rendered ball agrees with this centre to 0.1 pixel.
+
+    Parameters
+    ----------
+    camera_pose
+        Base <- camera pose (4, 4), OpenCV axes (e.g. ``HOAP3.camera_pose``).
+    camera_matrix
+        Intrinsics A (3, 3), square pixels (paper eq. 18).
+    centre_m, radius_m
+        The sphere in the base frame, metres.
+    """
+    T = np.asarray(camera_pose, dtype=float)
+    A = np.asarray(camera_matrix, dtype=float)
+    p = T[:3, :3].T @ (_as_vec(centre_m, 3, "sphere centre") - T[:3, 3])
+    d = float(np.linalg.norm(p))
+    if not (0 < radius_m < d) or p[2] <= 0:
+        raise SimulationError("the sphere must lie in front of the camera and not contain it")
+    alpha = np.arcsin(radius_m / d)
+    theta = np.arccos(np.clip(p[2] / d, -1.0, 1.0))
+    if theta + alpha >= np.pi / 2:
+        raise SimulationError("the sphere's image is not bounded (it reaches 90 degrees off axis)")
+    lateral = float(np.linalg.norm(p[:2]))
+    radial = p[:2] / lateral if lateral > 0 else np.zeros(2)
+    rho = 0.5 * (np.tan(theta + alpha) + np.tan(theta - alpha))
+    return A[:2, 2] + np.array([A[0, 0], A[1, 1]]) * rho * radial
+
+
 def _as_vec(x: object, n: int, what: str, err: type[Exception] = SimulationError) -> np.ndarray:
     arr = np.asarray(x, dtype=float)
     if arr.shape != (n,):
