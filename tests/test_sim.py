@@ -185,6 +185,17 @@ def test_tracking_bound_rejects_a_worse_servo_mode() -> None:
     assert np.max(err) > np.radians(0.3)
 
 
+def test_head_servo_reaches_command(sim: MujocoRobot) -> None:
+    sim.set_head_joints([0.0, 0.0])
+    sim.command_head([0.3, -0.3])
+    sim.step(0.3)
+    assert np.allclose(sim.read_head(), [0.3, -0.3], atol=np.radians(0.5))
+    sim.command_head([5.0, -5.0])  # clipped into the ranges
+    sim.step(0.6)
+    lim = sim.kinematics.head_limits
+    assert np.allclose(sim.read_head(), [lim[0, 1], lim[1, 0]], atol=np.radians(1.0))
+
+
 # ------------------------------------------------------------------ cameras
 @pytest.mark.parametrize(
     ("ball", "look"),

@@ -217,8 +217,8 @@ class ServoConfig:
     torque_limit_nm: float = 3.0
     link_masses_kg: tuple[float, float, float, float] = (0.20, 0.25, 0.30, 0.35)
     gravity_compensation: bool = False
-    head_kp_nm_per_rad: float = 8.0
-    head_kv_nms_per_rad: float = 0.3
+    head_kp_nm_per_rad: float = 20.0
+    head_kv_nms_per_rad: float = 0.5
     finger_kp_n_per_m: float = 40.0
     finger_kv_ns_per_m: float = 1.5
     finger_open_gap_m: float = 0.07
