@@ -157,7 +157,19 @@ def edge_points(mask: np.ndarray) -> np.ndarray:
     return np.concatenate([horiz, vert]).astype(float)
 
 
-def ball_direction(detection: Detection, intrinsics: Any) -> np.ndarray:
+def _cone_lsq(b: np.ndarray) -> np.ndarray | None:
+    """Least-squares cone axis through unit rays ``b`` (K, 3): ``w`` with ``b . w = 1``."""
+    w, *_ = np.linalg.lstsq(b, np.ones(len(b)), rcond=None)
+    return w if np.all(np.isfinite(w)) and w[2] > 0 else None
+
+
+def _cone_residual(b: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Angle of each ray from the cone's surface, radians."""
+    n = np.linalg.norm(w)
+    return np.abs(np.arccos(np.clip(b @ (w / n), -1.0, 1.0)) - np.arccos(min(1.0 / n, 1.0)))
+
+
+def ball_direction(detection: Detection, intrinsics: Any, tolerance_px: float = 0.7) -> np.ndarray:
     """Normalized coordinates ``(x/z, y/z)`` of the ray through the ball's centre.
 
     The rays grazing a sphere form a circular cone whose axis passes through
@@ -166,7 +178,10 @@ def ball_direction(detection: Detection, intrinsics: Any) -> np.ndarray:
     ``B w = 1`` in least squares gives ``d = w / |w|``: exact under
     perspective and lens distortion (the outline is undistorted first), and it
     uses only the visible outline, so a ball cut by the border works too.
-    Falls back to the undistorted pixel centre with fewer than 6 outline points.
+    Outline points farther than ``tolerance_px`` (as an angle, ``tolerance_px
+    / f``) from the cone, such as the edge of something hiding part of the
+    ball, are left out by a RANSAC step. Falls back to the undistorted pixel
+    centre with fewer than 6 outline points.
 
     Parameters
     ----------
@@ -174,16 +189,42 @@ def ball_direction(detection: Detection, intrinsics: Any) -> np.ndarray:
         A detection with its outline (:attr:`Detection.edge_px`).
     intrinsics
         The camera's :class:`~gpdmp.vision.CameraIntrinsics`.
+    tolerance_px
+        Inlier tolerance of the outline, pixels.
     """
     edge = detection.edge_px
+    fallback = intrinsics.normalize(detection.uv)
     if len(edge) < 6:
-        return intrinsics.normalize(detection.uv)
+        return fallback
     xy = intrinsics.normalize(edge)
     b = np.column_stack([xy, np.ones(len(xy))])
     b /= np.linalg.norm(b, axis=1, keepdims=True)
-    w, *_ = np.linalg.lstsq(b, np.ones(len(b)), rcond=None)
-    if not np.all(np.isfinite(w)) or w[2] <= 0:
-        return intrinsics.normalize(detection.uv)
+    tol = tolerance_px / max(intrinsics.fx, intrinsics.fy)
+    w = _cone_lsq(b)
+    if w is None:
+        return fallback
+    if np.max(_cone_residual(b, w)) > tol:
+        # RANSAC over minimal triples (deterministic), then refine on the inliers
+        rng = np.random.default_rng(54321)
+        idx = rng.integers(0, len(b), size=(200, 3))
+        mats = b[idx]
+        ok = np.abs(np.linalg.det(mats)) > 1e-15
+        if np.any(ok):
+            ws = np.linalg.solve(mats[ok], np.ones((int(ok.sum()), 3, 1)))[..., 0]
+            ws = ws[ws[:, 2] > 0]
+            if len(ws):
+                n = np.linalg.norm(ws, axis=1)
+                ang = np.arccos(np.clip((b @ ws.T) / n, -1.0, 1.0))
+                res = np.abs(ang - np.arccos(np.clip(1.0 / n, -1.0, 1.0)))
+                inliers = res[:, int(np.argmax(np.count_nonzero(res <= tol, axis=0)))] <= tol
+                for _ in range(3):
+                    if np.count_nonzero(inliers) < 6:
+                        break
+                    w_new = _cone_lsq(b[inliers])
+                    if w_new is None:
+                        break
+                    w = w_new
+                    inliers = _cone_residual(b, w) <= tol
     return w[:2] / w[2]
 
 

@@ -1,0 +1,260 @@
+"""gpdmp.vision on images rendered by the MuJoCo simulator (gpdmp.sim).
+
+One simulator is shared by the module (plus one with anti-aliasing for the
+chessboard calibration, as real cameras blur their edges too).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gpdmp.robot import HOAP3
+from gpdmp.sim import MujocoRobot, SceneConfig, look_at_angles
+from gpdmp.vision import (
+    Chessboard,
+    StereoCalibration,
+    StereoRig,
+    VisionErrorModel,
+    calibrate_stereo,
+    camera_endpoints,
+    detect_ball,
+    measure_bias,
+    observe,
+    track_and_locate,
+    triangulate_rig,
+    workspace_grid,
+)
+
+FAR_AWAY = np.array([2.0, 2.0, -2.0])
+
+
+def _rot(axis: str, a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    if axis == "x":
+        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    if axis == "y":
+        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def board_poses(
+    truth: StereoRig,
+    head: np.ndarray,
+    corners_in_board: np.ndarray,
+    n: int,
+    seed: int = 0,
+    max_tilt_deg: float = 45.0,
+) -> list[np.ndarray]:
+    """Chessboard poses 25-40 cm in front of the eyes, tilted up to ``max_tilt_deg``, fully in view."""
+    rng = np.random.default_rng(seed)
+    pl, pr = truth.camera_poses(head)
+    mid = pl.copy()
+    mid[:3, 3] = 0.5 * (pl[:3, 3] + pr[:3, 3])
+    poses: list[np.ndarray] = []
+    for _ in range(50 * n):
+        if len(poses) == n:
+            break
+        azimuth = rng.uniform(0, 2 * np.pi)
+        tilt = np.radians(rng.uniform(0.4, 1.0) * max_tilt_deg)
+        rot = (
+            _rot("z", azimuth)
+            @ _rot("x", tilt)
+            @ _rot("z", -azimuth + rng.uniform(-0.3, 0.3))
+            @ _rot("x", np.pi)  # printed face towards the cameras
+        )
+        t = np.eye(4)
+        t[:3, :3] = rot
+        t[:3, 3] = (rng.uniform(-0.05, 0.05), rng.uniform(-0.04, 0.04), rng.uniform(0.25, 0.40))
+        pose = mid @ t
+        corners = corners_in_board @ pose[:3, :3].T + pose[:3, 3]
+        ul, ur = truth.project(corners, head)
+        if truth.left.contains(ul, 10).all() and truth.right.contains(ur, 10).all():
+            poses.append(pose)
+    assert len(poses) == n
+    return poses
+
+
+@pytest.fixture(scope="module")
+def sim() -> MujocoRobot:
+    robot = MujocoRobot()
+    yield robot
+    robot.close()
+
+
+@pytest.fixture(scope="module")
+def truth(sim: MujocoRobot) -> StereoRig:
+    return StereoRig.perfect(sim.kinematics)
+
+
+@pytest.fixture(scope="module")
+def sim_calibration() -> StereoCalibration:
+    """Stereo calibration from 14 rendered chessboard pairs (the paper: ~45 degree tilts)."""
+    robot = MujocoRobot(scene=SceneConfig(antialias_samples=4))
+    try:
+        robot.set_ball(FAR_AWAY)
+        head = np.array([0.0, -0.3])
+        robot.set_head_joints(head)
+        spec = robot.scene.chessboard
+        board = Chessboard(*spec.inner_corners, spec.square_m)
+        lefts, rights = [], []
+        for pose in board_poses(
+            StereoRig.perfect(robot.kinematics), head, spec.corners_in_board(), 14
+        ):
+            robot.pose_chessboard(pose)
+            left, right = robot.grab_images()
+            lefts.append(left)
+            rights.append(right)
+        # the eyes are 320 x 240: a cornerSubPix window below half a square
+        return calibrate_stereo(lefts, rights, board, subpix_window=(4, 4))
+    finally:
+        robot.close()
+
+
+@pytest.fixture(scope="module")
+def sim_points(truth: StereoRig) -> np.ndarray:
+    """Workspace points the head can look at (10 cm spacing, inside the head's range)."""
+    grid = workspace_grid(spacing_m=0.05)
+    seen = measure_bias(grid, truth).seen
+    return grid[seen][::4]
+
+
+@pytest.fixture(scope="module")
+def sim_sightings(sim: MujocoRobot, sim_points: np.ndarray) -> list[tuple[np.ndarray, tuple]]:
+    """For each point: the head angles and the rendered image pair with the ball there."""
+    out = []
+    for p in sim_points:
+        sim.set_ball(p)
+        head = sim.look_at(p, teleport=True)
+        out.append((sim.read_head(), sim.grab_images()))
+    assert np.allclose(out[-1][0], head, atol=1e-9)
+    return out
+
+
+def _locate_all(sightings, rig: StereoRig) -> np.ndarray:
+    est = []
+    for head, (left, right) in sightings:
+        s = observe(left, right, head, rig)
+        assert s.position_m is not None, s.reason
+        est.append(s.position_m)
+    return np.array(est)
+
+
+# --------------------------------------------------------------------------- calibration
+
+
+@pytest.mark.slow
+def test_rendered_chessboard_calibration_within_1pct_of_the_true_intrinsics(
+    sim_calibration: StereoCalibration,
+) -> None:
+    true = StereoRig.perfect(HOAP3())
+    cal = sim_calibration
+    assert cal.n_pairs == 14
+    for c, k in ((cal.left, true.left), (cal.right, true.right)):
+        e = c.intrinsics
+        assert e.fx == pytest.approx(k.fx, rel=0.01)
+        assert e.fy == pytest.approx(k.fy, rel=0.01)
+        assert e.cx == pytest.approx(k.cx, rel=0.01)
+        assert e.cy == pytest.approx(k.cy, rel=0.01)
+        assert c.rms_px < 0.3
+    assert cal.baseline_m == pytest.approx(true.baseline_m, rel=0.01)
+    assert cal.rotation_deg < 1.0
+    assert cal.rms_px < 0.3
+
+
+# --------------------------------------------------------------------------- triangulation
+
+
+def test_sim_triangulation_with_a_perfect_model_is_within_a_few_mm(
+    sim_sightings, sim_points: np.ndarray, truth: StereoRig
+) -> None:
+    est = _locate_all(sim_sightings, truth)
+    err = np.linalg.norm(est - sim_points, axis=1)
+    assert len(err) >= 6
+    assert err.max() < 0.003, err
+
+
+@pytest.mark.slow
+def test_sim_triangulation_with_the_calibrated_cameras(
+    sim_sightings, sim_points: np.ndarray, sim_calibration: StereoCalibration, sim: MujocoRobot
+) -> None:
+    rig = VisionErrorModel("true", (0.0, 0.0), calibration=sim_calibration).rig(sim.kinematics)
+    err = np.linalg.norm(_locate_all(sim_sightings, rig) - sim_points, axis=1)
+    assert err.max() < 0.005, err
+
+
+def test_sim_bias_of_the_default_imperfect_model(
+    sim_sightings, sim_points: np.ndarray, truth: StereoRig, sim: MujocoRobot
+) -> None:
+    rig = VisionErrorModel().rig(sim.kinematics)
+    est = _locate_all(sim_sightings, rig)
+    err = np.linalg.norm(est - sim_points, axis=1)
+    assert 0.020 < err.mean() < 0.120, err  # the paper: 63 mm on average
+    # the rendered images give what the geometry predicts for the same head angles
+    heads = np.array([h for h, _ in sim_sightings])
+    uv_l, uv_r = truth.project(sim_points, heads)
+    predicted = triangulate_rig(uv_l, uv_r, rig, heads)
+    np.testing.assert_allclose(est, predicted, atol=0.003)
+
+
+# --------------------------------------------------------------------------- servo
+
+
+def test_sim_servo_centres_the_ball(sim: MujocoRobot, truth: StereoRig) -> None:
+    p = np.array([0.20, -0.10, 0.05])
+    sim.set_ball(p)
+    start = look_at_angles(sim.kinematics, p) + np.array([0.25, 0.15])
+    sim.set_head_joints(start)
+    _, right = sim.grab_images()
+    first = detect_ball(right)
+    assert first is not None and np.hypot(first.u_px - 159.5, first.v_px - 119.5) > 40
+    res = track_and_locate(sim, truth, tolerance_px=1.0, max_updates=60)
+    assert res.position_m is not None and res.error_px is not None
+    assert res.error_px <= 1.0
+    assert np.linalg.norm(res.position_m - p) < 0.003
+    assert res.n_updates < 40
+
+
+@pytest.mark.slow
+def test_sim_search_finds_the_ball_out_of_view(sim: MujocoRobot, truth: StereoRig) -> None:
+    p = np.array([0.15, -0.20, 0.02])
+    sim.set_ball(p)
+    sim.set_head_joints([0.9, 0.2])  # looking up and left
+    left, right = sim.grab_images()
+    assert detect_ball(left) is None and detect_ball(right) is None
+    res = track_and_locate(sim, truth, max_updates=400)
+    assert res.position_m is not None
+    assert np.linalg.norm(res.position_m - p) < 0.003
+
+
+# --------------------------------------------------------------------------- Fig. 7
+
+
+def _ball_in_hand(robot: MujocoRobot, q: np.ndarray) -> None:
+    robot.set_ball(robot.hand_position())
+
+
+@pytest.mark.slow
+def test_sim_camera_endpoints_carry_the_same_bias_as_a_target(
+    sim: MujocoRobot, truth: StereoRig
+) -> None:
+    """Fig. 7: the ball in the hand is seen where the cameras will also see a target there."""
+    postures = np.array([[0.5, -0.3, 0.1, -1.2], [0.3, -0.5, 0.0, -1.0]])
+    ends = sim.kinematics.forward_kinematics(postures)
+    seen_true = camera_endpoints(sim, postures, truth, _ball_in_hand, move_time_s=0.5)
+    assert all(s is not None for s in seen_true)
+    np.testing.assert_allclose(np.array(seen_true), ends, atol=0.003)  # partly hidden by the hand
+    rig = VisionErrorModel().rig(sim.kinematics)
+    seen = np.array(camera_endpoints(sim, postures, rig, _ball_in_hand, move_time_s=0.5))
+    shift = np.linalg.norm(seen - ends, axis=1)
+    assert np.all(shift > 0.02), shift
+    # a free ball at the same places, with the arm out of the way, is seen with the same bias
+    sim.set_arm_joints(sim.kinematics.initial_posture_rad)
+    target = []
+    for p in ends:
+        sim.set_ball(p)
+        res = track_and_locate(sim, rig)
+        assert res.position_m is not None
+        target.append(res.position_m)
+    np.testing.assert_allclose(np.array(target), seen, atol=0.003)
+    sim.set_ball(FAR_AWAY)
