@@ -337,6 +337,18 @@ def test_hand_closes_and_carries_ball(sim: MujocoRobot) -> None:
     assert np.allclose(sim.ball_position(), dropped)
 
 
+def test_place_ball_in_hand(sim: MujocoRobot) -> None:
+    kin = sim.kinematics
+    q = kin.inverse_kinematics([0.18, -0.15, 0.05])
+    sim.set_arm_joints(q)
+    sim.place_ball_in_hand()
+    assert sim.ball_held and sim.hand_closed
+    assert np.allclose(sim.ball_position(), kin.forward_kinematics(q), atol=1e-12)
+    sim.step(0.2)  # stays held while the servos hold the posture
+    assert np.allclose(sim.ball_position(), sim.hand_position(), atol=1e-12)
+    assert sim.hand_closure() > 0.8
+
+
 def test_closing_far_from_ball_does_not_grasp(sim: MujocoRobot) -> None:
     sim.set_ball(BALL + np.array([0.0, 0.0, 0.06]))
     sim.set_arm_joints(sim.kinematics.inverse_kinematics(BALL))

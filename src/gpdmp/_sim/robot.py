@@ -494,6 +494,22 @@ class MujocoRobot:
         if self._held_offset is None:
             self._sync()
 
+    def place_ball_in_hand(self) -> None:
+        """Teleport the ball into the hand: centre on the hand site, jaws closed on it, held.
+
+        The paper's way of finding where the cameras see an endpoint: put the
+        ball in the hand at the end of a reach and look at it. No time passes.
+        """
+        d = self.data
+        self._ball_path = None
+        d.qpos[self._finger_qadr] = self._finger_travel
+        d.qvel[self._finger_dadr] = 0.0
+        self._hand_closed = True
+        d.ctrl[self._finger_act] = self._finger_travel
+        self._held_offset = np.zeros(3)
+        self._sync()
+        self._ball_static = self.ball_position()
+
     def ball_position(self) -> np.ndarray:
         """The ball's centre in the base frame, (3,) metres."""
         return self.data.mocap_pos[self._ball_mocap].copy()
