@@ -77,6 +77,8 @@ def test_points_between_training_points_inside(points: np.ndarray, ws: Workspace
     i, j = np.nonzero((dist > 0) & (dist < 0.075))
     mid = 0.5 * (points[i] + points[j])
     assert ws.contains(mid).all()
+    # without bridging, the seams between clusters miss some of them (why bridging exists)
+    assert not Workspace.fit(points, bridge_m=0.0).contains(mid).all()
     # and the centre of the points' box
     assert ws.contains(0.5 * (points.min(axis=0) + points.max(axis=0)))
 

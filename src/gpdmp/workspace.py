@@ -113,6 +113,46 @@ def kmeans(
     return relabelled.reshape(-1)
 
 
+def _bridge(
+    pts: np.ndarray,
+    centers: np.ndarray,
+    rotations: np.ndarray,
+    radii: np.ndarray,
+    bridge_m: float | None,
+) -> None:
+    """Scale ellipsoids (``radii`` in place) so that midpoints of close pairs are covered."""
+    n = len(pts)
+    if n < 2 or bridge_m == 0:
+        return
+    dist = np.sqrt(np.sum((pts[:, None, :] - pts[None, :, :]) ** 2, axis=2))
+    if bridge_m is None:
+        off = dist + np.diag(np.full(n, np.inf))
+        nearest = off.min(axis=1)
+        nearest = nearest[nearest > 0]
+        if not len(nearest):
+            return
+        bridge_m = 1.5 * float(np.median(nearest))
+    i, j = np.nonzero(np.triu((dist > 0) & (dist <= bridge_m), 1))
+    if not len(i):
+        return
+    mids = 0.5 * (pts[i] + pts[j])
+
+    def rho(points: np.ndarray) -> np.ndarray:
+        local = np.einsum("kji,mkj->mki", rotations, points[:, None, :] - centers[None])
+        return np.sqrt(np.sum((local / radii[None]) ** 2, axis=2))  # (m, K)
+
+    r = rho(mids)
+    for _ in range(len(mids)):
+        best = r.min(axis=1)
+        missing = np.nonzero(best > 1.0)[0]
+        if not len(missing):
+            return
+        m = missing[0]
+        k = int(np.argmin(r[m]))
+        radii[k] *= r[m, k] * (1 + 1e-9)
+        r = rho(mids)
+
+
 def _check_points(points: Any, what: str = "points") -> np.ndarray:
     arr = np.asarray(points, dtype=float)
     if arr.ndim == 0 or arr.shape[-1] != 3:
@@ -211,11 +251,12 @@ class Workspace:
         points: Any,
         *,
         n_ellipsoids: int = 4,
-        margin_m: float = 0.02,
+        margin_m: float = 0.01,
         regularization_m: float = 0.01,
         plane_normal: Any | None = None,
         n_planes: int = 2,
         seed: int = 0,
+        bridge_m: float | None = None,
     ) -> Workspace:
         """Fit the region to endpoints (paper Fig. 4: four ellipsoids and two planes).
 
@@ -240,6 +281,12 @@ class Workspace:
             2 (both sides, as the paper), 0 (ellipsoids only).
         seed
             Seed of the k-means initialisation (the fit is deterministic).
+        bridge_m
+            Every midpoint of two points closer than this (metres) is made part of
+            the region: an ellipsoid that misses it is scaled up until it contains it
+            (the smallest scaling among the ellipsoids). This closes the seams
+            between neighbouring clusters. Default 1.5 x the median nearest-neighbour
+            distance of the points; 0 disables it.
 
         Returns
         -------
@@ -257,6 +304,8 @@ class Workspace:
             raise SkillError(f"regularization_m must be > 0 (metres), got {regularization_m}")
         if n_planes not in (0, 2):
             raise SkillError(f"n_planes must be 0 or 2, got {n_planes}")
+        if bridge_m is not None and not (np.isfinite(bridge_m) and bridge_m >= 0):
+            raise SkillError(f"bridge_m must be a finite number >= 0 (metres), got {bridge_m}")
         labels = kmeans(pts, int(n_ellipsoids), seed=seed)
         centers, rotations, radii = [], [], []
         for j in range(int(labels.max()) + 1):
@@ -291,7 +340,10 @@ class Workspace:
             normals = np.stack([normal, -normal])
             # + 1 nm so that rounding never puts an extreme point outside when margin_m = 0
             offsets = np.array([proj.max() + margin_m, -proj.min() + margin_m]) + 1e-9
+        radii_arr = np.array(radii)
+        _bridge(pts, np.array(centers), np.array(rotations), radii_arr, bridge_m)
         settings = {
+            "bridge_m": None if bridge_m is None else float(bridge_m),
             "n_ellipsoids": int(n_ellipsoids),
             "margin_m": float(margin_m),
             "regularization_m": float(regularization_m),
@@ -299,9 +351,7 @@ class Workspace:
             "n_planes": int(n_planes),
             "seed": int(seed),
         }
-        return cls(
-            np.array(centers), np.array(rotations), np.array(radii), normals, offsets, settings
-        )
+        return cls(np.array(centers), np.array(rotations), radii_arr, normals, offsets, settings)
 
     def refit(self, points: Any) -> Workspace:
         """Fit a new region to ``points`` with this region's settings."""

@@ -1,0 +1,1182 @@
+"""The reaching skill: from a database of demonstrations to a DMP for any target.
+
+The paper's generalization (Sec. IV): every demonstration is encoded as a DMP
+(eqs. 6-11, 25 basis functions per joint), its parameters are stacked into a
+*parameter field* (final joint angles = the DMP goal, the forcing-term weights,
+the movement duration) and a Gaussian process (eqs. 1-5) maps the 3-D endpoint of
+the movement to that field. For a new target the GP predicts a goal, weights and a
+duration: a DMP ready to run.
+
+Layout of the parameter vector (``P = D + N D + 1`` columns; 105 for the paper's
+4 joints and 25 basis functions), see :class:`ParameterLayout`::
+
+    [ goal_1 .. goal_D | w_1,1 .. w_N,1 | ... | w_1,D .. w_N,D | duration ]
+       rad                rad (joint 1)          rad (joint D)    s
+
+By default the GP gets one set of hyperparameters per *group* of outputs: the goal
+angles, the weights of each joint, and the duration (``hyperparameters=
+"per_group"``: 2 + D groups), because these quantities vary on different scales
+with the target; ``"shared"`` (one kernel for all, as scikit-learn) and
+``"per_output"`` are available.
+
+A query is checked against the learned :class:`~gpdmp.workspace.Workspace` (the
+paper's ellipsoids and planes, Fig. 4) and against the GP's predictive deviation of
+the goal: outside the workspace, or too uncertain, it is refused with
+:class:`~gpdmp.errors.OutsideWorkspaceError` /
+:class:`~gpdmp.errors.UncertainQueryError` unless ``extrapolate=True``.
+
+Beyond the paper: incremental learning (:meth:`Skill.add`, the paper's
+conclusion), active learning (:meth:`Skill.suggest_targets`: where to demonstrate
+next), closed-form leave-one-out (:meth:`Skill.loo`) and the reaching error helper
+(:func:`reach_error`) that the evaluation uses.
+
+Examples
+--------
+>>> import numpy as np
+>>> from gpdmp.skill import Skill
+>>> t = np.linspace(0.0, 1.0, 121)[:, None]
+>>> mj = 10 * t**3 - 15 * t**4 + 6 * t**5
+>>> targets = np.array([[x, y, 0.1] for x in (0.1, 0.15, 0.2) for y in (-0.1, 0.0, 0.1)])
+>>> goals = np.column_stack([targets[:, 0] * 3, targets[:, 1] * 2])   # toy "inverse kinematics"
+>>> demos = [mj * g for g in goals]                                    # (T, 2) joint paths
+>>> from gpdmp.dmp import DMP
+>>> skill = Skill.from_dmps(targets, [DMP.fit(d, 1 / 120, 10) for d in demos])
+>>> answer = skill.query([0.15, 0.05, 0.1])
+>>> answer.dmp.goal.round(2), answer.goal_std_rad.max() < 0.05
+(array([0.45, 0.1 ]), np.True_)
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import os
+import shutil
+import tempfile
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, Protocol
+
+import numpy as np
+
+from gpdmp.dmp import DMP
+from gpdmp.errors import GpdmpError, OutsideWorkspaceError, SkillError, UncertainQueryError
+from gpdmp.gp import GaussianProcess, Hyperparameters
+from gpdmp.workspace import Workspace
+
+__all__ = [
+    "DEFAULT_MAX_GOAL_STD_RAD",
+    "SKILL_FORMAT_VERSION",
+    "ParameterLayout",
+    "Skill",
+    "SkillBatch",
+    "SkillQuery",
+    "loo_reach_error",
+    "reach_error",
+]
+
+#: Version of the folder layout written by :meth:`Skill.save`.
+SKILL_FORMAT_VERSION = 1
+_MAGIC = "gpdmp-skill"
+#: Default refusal threshold on the predictive deviation of the goal angles (rad).
+DEFAULT_MAX_GOAL_STD_RAD = 0.1
+
+QueryKind = Literal["endpoint", "camera_endpoint"]
+HyperparameterMode = Literal["per_group", "shared", "per_output"]
+
+
+class Kinematics(Protocol):
+    """What :func:`reach_error` needs of a robot model (e.g. :class:`gpdmp.robot.HOAP3`)."""
+
+    def forward_kinematics(self, q: Any) -> np.ndarray:
+        """Hand positions (..., 3) in metres for joint angles (..., D) in radians."""
+        ...
+
+
+# ----------------------------------------------------------------------------- layout
+@dataclass(frozen=True)
+class ParameterLayout:
+    """Where the goal, the weights and the duration sit in a parameter vector.
+
+    Parameters
+    ----------
+    n_joints
+        Number of joints D.
+    n_basis
+        Number of basis functions N per joint.
+    joint_names
+        One name per joint (used to name the weight groups ``weights_<name>``).
+    """
+
+    n_joints: int
+    n_basis: int
+    joint_names: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        names = tuple(str(n) for n in self.joint_names)
+        object.__setattr__(self, "joint_names", names)
+        if int(self.n_joints) < 1 or int(self.n_basis) < 1:
+            raise SkillError(
+                f"need n_joints >= 1 and n_basis >= 1, got {self.n_joints}, {self.n_basis}"
+            )
+        if len(names) != self.n_joints or len(set(names)) != len(names):
+            raise SkillError(f"need {self.n_joints} distinct joint names, got {names}")
+
+    @property
+    def n_params(self) -> int:
+        """Length P of a parameter vector: ``D + N D + 1``."""
+        return self.n_joints * (self.n_basis + 1) + 1
+
+    @property
+    def goal(self) -> slice:
+        """Columns of the goal angles (rad)."""
+        return slice(0, self.n_joints)
+
+    @property
+    def weights(self) -> slice:
+        """Columns of all weights (joint-major: the N weights of joint 1, then joint 2, ...)."""
+        return slice(self.n_joints, self.n_joints * (self.n_basis + 1))
+
+    @property
+    def duration(self) -> int:
+        """Column of the duration (s)."""
+        return self.n_params - 1
+
+    def weight_columns(self, joint: int) -> slice:
+        """Columns of the N weights of joint ``joint`` (0-based)."""
+        start = self.n_joints + joint * self.n_basis
+        return slice(start, start + self.n_basis)
+
+    def groups(self) -> dict[str, list[int]]:
+        """The default hyperparameter groups: goal, weights of each joint, duration."""
+        out = {"goal": list(range(self.n_joints))}
+        for j, name in enumerate(self.joint_names):
+            cols = self.weight_columns(j)
+            out[f"weights_{name}"] = list(range(cols.start, cols.stop))
+        out["duration"] = [self.duration]
+        return out
+
+    def pack(self, dmp: DMP) -> np.ndarray:
+        """The parameter vector (P,) of a DMP."""
+        if dmp.n_dims != self.n_joints or dmp.n_basis != self.n_basis:
+            raise SkillError(
+                f"DMP has {dmp.n_dims} joints and {dmp.n_basis} basis functions, the skill "
+                f"{self.n_joints} and {self.n_basis}"
+            )
+        return np.concatenate([dmp.goal, dmp.weights.T.ravel(), [dmp.duration]])
+
+    def unpack(self, params: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Goal (..., D), weights (..., N, D) and duration (...,) of parameter vectors (..., P)."""
+        p = np.asarray(params, dtype=float)
+        lead = p.shape[:-1]
+        goal = p[..., self.goal]
+        weights = np.swapaxes(
+            p[..., self.weights].reshape(*lead, self.n_joints, self.n_basis), -1, -2
+        )
+        return goal, weights, p[..., self.duration]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready description."""
+        return {
+            "n_joints": self.n_joints,
+            "n_basis": self.n_basis,
+            "joint_names": list(self.joint_names),
+        }
+
+
+# ----------------------------------------------------------------------------- results
+@dataclass(frozen=True, eq=False)
+class SkillQuery:
+    """The skill's answer for one target.
+
+    Attributes
+    ----------
+    target_m
+        The query (3,), metres, base frame.
+    dmp
+        The predicted DMP: goal (D,) rad, weights (N, D) rad, duration s; it
+        starts from the skill's start posture (or the ``start`` of the query).
+    goal_std_rad
+        Predictive standard deviation of each goal angle (D,), rad (latent function,
+        eq. 5).
+    weights_std
+        Predictive standard deviation of each weight (N, D), rad.
+    duration_std_s
+        Predictive standard deviation of the duration, s.
+    inside
+        Whether the target is inside the learned workspace.
+    """
+
+    target_m: np.ndarray
+    dmp: DMP
+    goal_std_rad: np.ndarray
+    weights_std: np.ndarray
+    duration_std_s: float
+    inside: bool
+
+    @property
+    def goal(self) -> np.ndarray:
+        """Predicted final joint angles (D,), rad."""
+        return self.dmp.goal
+
+    @property
+    def duration_s(self) -> float:
+        """Predicted movement duration, s."""
+        return self.dmp.duration
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (what ``gpdmp query --json`` prints)."""
+        return {
+            "target_m": self.target_m.tolist(),
+            "inside_workspace": bool(self.inside),
+            "goal_rad": self.dmp.goal.tolist(),
+            "goal_std_rad": self.goal_std_rad.tolist(),
+            "duration_s": float(self.dmp.duration),
+            "duration_std_s": float(self.duration_std_s),
+            "weights_std_max": float(self.weights_std.max()),
+            "start_rad": self.dmp.y0.tolist(),
+            "dmp": self.dmp.to_dict(),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class SkillBatch:
+    """The skill's answers for a batch of q targets (arrays stacked on the first axis).
+
+    Attributes
+    ----------
+    targets_m : (q, 3) queries, metres.
+    goals_rad : (q, D) predicted goals; ``goal_std_rad`` (q, D) their deviations.
+    weights : (q, N, D) predicted weights; ``weights_std`` (q, N, D).
+    durations_s : (q,) predicted durations; ``duration_std_s`` (q,).
+    inside : (q,) whether each target is in the workspace.
+    signed_distance_m : (q,) signed distance to the workspace boundary (negative inside).
+    start_rad : (D,) the start posture of every DMP.
+    """
+
+    targets_m: np.ndarray
+    goals_rad: np.ndarray
+    goal_std_rad: np.ndarray
+    weights: np.ndarray
+    weights_std: np.ndarray
+    durations_s: np.ndarray
+    duration_std_s: np.ndarray
+    inside: np.ndarray
+    signed_distance_m: np.ndarray
+    start_rad: np.ndarray
+    _template: DMP
+
+    def __len__(self) -> int:
+        return len(self.targets_m)
+
+    def dmp(self, i: int) -> DMP:
+        """The DMP of target ``i``."""
+        return _build_dmp(self._template, self.goals_rad[i], self.weights[i], self.durations_s[i])
+
+    def dmps(self) -> list[DMP]:
+        """All DMPs, in target order."""
+        return [self.dmp(i) for i in range(len(self))]
+
+    def __getitem__(self, i: int) -> SkillQuery:
+        return SkillQuery(
+            self.targets_m[i],
+            self.dmp(i),
+            self.goal_std_rad[i],
+            self.weights_std[i],
+            float(self.duration_std_s[i]),
+            bool(self.inside[i]),
+        )
+
+
+# ----------------------------------------------------------------------------- helpers
+def _build_dmp(template: DMP, goal: np.ndarray, weights: np.ndarray, duration: float) -> DMP:
+    """A DMP like ``template`` with new goal, weights and duration, built without re-validation.
+
+    The skill's predictions are finite arrays of the right shapes by construction,
+    so the validating constructor (tens of microseconds) is skipped: the new object
+    shares the template's gains and basis and gets read-only copies of the arrays.
+    """
+    duration = float(duration)
+    if not duration > 0.0:
+        raise SkillError(
+            f"the predicted duration is {duration:.3g} s (not positive): the target is too far "
+            "from the demonstrations"
+        )
+    g = np.array(goal, dtype=float)
+    w = np.array(weights, dtype=float)
+    g.flags.writeable = False
+    w.flags.writeable = False
+    new = object.__new__(DMP)
+    state = new.__dict__
+    state.update(template.__dict__)
+    state["goal"] = g
+    state["weights"] = w
+    state["duration"] = duration
+    return new
+
+
+def _checked_target(target: Any) -> np.ndarray:
+    x = np.asarray(target, dtype=float)
+    if x.shape != (3,):
+        raise SkillError(f"a target must have shape (3,) in metres, got {x.shape}")
+    if not (math.isfinite(x[0]) and math.isfinite(x[1]) and math.isfinite(x[2])):
+        raise SkillError("the target contains NaN or inf")
+    return x
+
+
+def _checked_targets(targets: Any) -> np.ndarray:
+    x = np.asarray(targets, dtype=float)
+    if x.ndim == 1:
+        x = x[None, :]
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise SkillError(f"targets must have shape (q, 3) in metres, got {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise SkillError("the targets contain NaN or inf")
+    return x
+
+
+def _gp_groups(mode: Any, layout: ParameterLayout) -> Any:
+    if isinstance(mode, Mapping):
+        return {str(k): list(v) for k, v in mode.items()}
+    if mode == "per_group":
+        return layout.groups()
+    if mode in ("shared", "per_output"):
+        return mode
+    raise SkillError(
+        f"hyperparameters must be 'per_group', 'shared', 'per_output' or a mapping, got {mode!r}"
+    )
+
+
+def _demo_query(demo: Any, kind: str) -> np.ndarray:
+    value = getattr(demo, kind, None)
+    if value is None:
+        ident = getattr(demo, "id", None)
+        raise SkillError(
+            f"demonstration {ident if ident is not None else '(unsaved)'} has no {kind}; "
+            + (
+                "run the vision step first or learn from 'endpoint'"
+                if kind == "camera_endpoint"
+                else ""
+            )
+        )
+    return np.asarray(value, dtype=float)
+
+
+# ----------------------------------------------------------------------------- the skill
+class Skill:
+    """A reaching skill: a GP from 3-D targets to DMP parameters, with its workspace.
+
+    Build one with :meth:`from_database`, :meth:`from_demonstrations` or
+    :meth:`from_dmps` (arrays; what an evaluation uses), or :meth:`load` one.
+
+    Attributes
+    ----------
+    layout : ParameterLayout
+        Columns of the parameter field.
+    gp : GaussianProcess
+        The regression from targets (metres) to parameters.
+    workspace : Workspace
+        The region of the training queries.
+    start_rad : (D,) ndarray
+        The start posture of predicted DMPs: the mean start of the demonstrations.
+    max_goal_std_rad : float
+        Default refusal threshold on the goal's predictive deviation (rad).
+    """
+
+    def __init__(
+        self,
+        *,
+        layout: ParameterLayout,
+        gp: GaussianProcess,
+        workspace: Workspace,
+        template: DMP,
+        queries: np.ndarray,
+        parameters: np.ndarray,
+        starts: np.ndarray,
+        endpoints: np.ndarray,
+        query_kind: str = "endpoint",
+        max_goal_std_rad: float = DEFAULT_MAX_GOAL_STD_RAD,
+        demo_ids: Sequence[int | None] | None = None,
+        settings: Mapping[str, Any] | None = None,
+    ) -> None:
+        self.layout = layout
+        self.gp = gp
+        self.workspace = workspace
+        self._template = template
+        self._queries = np.asarray(queries, dtype=float)
+        self._parameters = np.asarray(parameters, dtype=float)
+        self._starts = np.asarray(starts, dtype=float)
+        self._endpoints = np.asarray(endpoints, dtype=float)
+        self.query_kind = str(query_kind)
+        self.max_goal_std_rad = float(max_goal_std_rad)
+        n = len(self._queries)
+        self.demo_ids: list[int | None] = list(demo_ids) if demo_ids is not None else [None] * n
+        self.settings: dict[str, Any] = dict(settings or {})
+        d = layout.n_joints
+        self._g = layout.goal
+        self._wsl = layout.weights
+        self._nd = (d, layout.n_basis)
+        self._dur = layout.duration
+
+    # ------------------------------------------------------------------ building
+    @classmethod
+    def from_dmps(
+        cls,
+        queries: Any,
+        dmps: Sequence[DMP],
+        *,
+        endpoints: Any | None = None,
+        joint_names: Sequence[str] | None = None,
+        hyperparameters: HyperparameterMode | Mapping[str, Sequence[int]] = "per_group",
+        gp_options: Mapping[str, Any] | None = None,
+        workspace_options: Mapping[str, Any] | None = None,
+        max_goal_std_rad: float = DEFAULT_MAX_GOAL_STD_RAD,
+        query_kind: str = "endpoint",
+        demo_ids: Sequence[int | None] | None = None,
+        init: Hyperparameters | Mapping[str, Hyperparameters] | None = None,
+        optimize: bool = True,
+    ) -> Skill:
+        """Fit a skill from queries and already fitted DMPs (the array-level entry point).
+
+        Parameters
+        ----------
+        queries
+            Training queries (n, 3), metres (the endpoint of each movement, or as the
+            cameras saw it), n >= 2.
+        dmps
+            One DMP per query, all with the same joints, basis and gains.
+        endpoints
+            True hand endpoints (n, 3), metres, used by :func:`loo_reach_error`;
+            default the queries.
+        joint_names
+            Names of the D joints; default ``joint_0 ..``.
+        hyperparameters
+            ``"per_group"`` (default: goal, weights of each joint, duration),
+            ``"shared"``, ``"per_output"``, or a mapping group name -> columns.
+        gp_options
+            Extra keyword arguments of :class:`~gpdmp.gp.GaussianProcess`
+            (default ``mean="linear"``, ``n_restarts=2``).
+        workspace_options
+            Keyword arguments of :meth:`Workspace.fit` (``n_ellipsoids``,
+            ``margin_m``, ...).
+        max_goal_std_rad
+            Default refusal threshold of :meth:`query` on the goal's deviation (rad).
+        init, optimize
+            Hyperparameters to start from (or to use as they are when
+            ``optimize=False``), by group name.
+        """
+        q = _checked_targets(queries)
+        dmps = list(dmps)
+        if len(dmps) != len(q):
+            raise SkillError(f"got {len(q)} queries but {len(dmps)} DMPs")
+        if len(q) < 2:
+            raise SkillError(f"a skill needs at least 2 demonstrations, got {len(q)}")
+        first = dmps[0]
+        for i, d in enumerate(dmps):
+            if not isinstance(d, DMP):
+                raise SkillError(f"dmps[{i}] is not a gpdmp DMP")
+            if (d.n_dims, d.n_basis, d.alpha_z, d.beta_z, d.alpha_x, d.integrator) != (
+                first.n_dims,
+                first.n_basis,
+                first.alpha_z,
+                first.beta_z,
+                first.alpha_x,
+                first.integrator,
+            ):
+                raise SkillError(
+                    f"dmps[{i}] differs from dmps[0] in joints, basis functions, gains or integrator"
+                )
+        names = (
+            tuple(joint_names)
+            if joint_names is not None
+            else tuple(f"joint_{j}" for j in range(first.n_dims))
+        )
+        layout = ParameterLayout(first.n_dims, first.n_basis, names)
+        params = np.stack([layout.pack(d) for d in dmps])
+        starts = np.stack([d.y0 for d in dmps])
+        ends = q.copy() if endpoints is None else _checked_targets(endpoints)
+        if ends.shape != q.shape:
+            raise SkillError(f"endpoints must have shape {q.shape}, got {ends.shape}")
+        options = {"mean": "linear", "n_restarts": 2}
+        options.update(gp_options or {})
+        gp = GaussianProcess(
+            groups=_gp_groups(hyperparameters, layout), optimize=optimize, init=init, **options
+        )
+        gp.fit(q, params)
+        ws = Workspace.fit(q, **dict(workspace_options or {}))
+        template = _build_dmp(first, first.goal, first.weights, first.duration)
+        object.__setattr__(template, "y0", _readonly(starts.mean(axis=0)))
+        settings = {
+            "hyperparameters": hyperparameters
+            if isinstance(hyperparameters, str)
+            else {k: list(v) for k, v in hyperparameters.items()},
+            "gp_options": {k: v for k, v in options.items() if _jsonable(v)},
+            "workspace_options": dict(workspace_options or {}),
+        }
+        return cls(
+            layout=layout,
+            gp=gp,
+            workspace=ws,
+            template=template,
+            queries=q,
+            parameters=params,
+            starts=starts,
+            endpoints=ends,
+            query_kind=query_kind,
+            max_goal_std_rad=max_goal_std_rad,
+            demo_ids=demo_ids,
+            settings=settings,
+        )
+
+    @classmethod
+    def from_demonstrations(
+        cls,
+        demos: Iterable[Any],
+        *,
+        query: QueryKind = "endpoint",
+        n_basis: int = 25,
+        hyperparameters: HyperparameterMode | Mapping[str, Sequence[int]] = "per_group",
+        dmp_options: Mapping[str, Any] | None = None,
+        **kwargs: Any,
+    ) -> Skill:
+        """Fit each demonstration's DMP, then the GP and the workspace (paper Sec. IV).
+
+        Parameters
+        ----------
+        demos
+            :class:`~gpdmp.database.Demonstration` objects (positions (T, D) rad at
+            ``rate_hz``, ``endpoint`` and optionally ``camera_endpoint``, metres).
+        query
+            ``"endpoint"`` (the hand endpoint by forward kinematics) or
+            ``"camera_endpoint"`` (the endpoint as the cameras saw it: the paper's
+            way of cancelling the stereo bias).
+        n_basis
+            Basis functions per joint (the paper: 25).
+        hyperparameters
+            See :meth:`from_dmps`.
+        dmp_options
+            Extra keyword arguments of :meth:`gpdmp.dmp.DMP.fit` (``integrator``,
+            ``window``, ...).
+        **kwargs
+            Passed to :meth:`from_dmps` (``gp_options``, ``workspace_options``,
+            ``max_goal_std_rad``, ...).
+        """
+        if query not in ("endpoint", "camera_endpoint"):
+            raise SkillError(f"query must be 'endpoint' or 'camera_endpoint', got {query!r}")
+        demos = list(demos)
+        if len(demos) < 2:
+            raise SkillError(f"a skill needs at least 2 demonstrations, got {len(demos)}")
+        names = demos[0].joint_names
+        for d in demos:
+            if d.joint_names != names:
+                raise SkillError(
+                    f"demonstration {d.id} has joints {d.joint_names}, the first one {names}"
+                )
+        queries = np.stack([_demo_query(d, query) for d in demos])
+        endpoints = np.stack(
+            [
+                _demo_query(d, "endpoint") if getattr(d, "endpoint", None) is not None else q
+                for d, q in zip(demos, queries, strict=True)
+            ]
+        )
+        opts = dict(dmp_options or {})
+        dmps = [DMP.fit(d.positions, 1.0 / d.rate_hz, n_basis, **opts) for d in demos]
+        skill = cls.from_dmps(
+            queries,
+            dmps,
+            endpoints=endpoints,
+            joint_names=names,
+            hyperparameters=hyperparameters,
+            query_kind=query,
+            demo_ids=[d.id for d in demos],
+            **kwargs,
+        )
+        skill.settings["n_basis"] = int(n_basis)
+        skill.settings["dmp_options"] = opts
+        return skill
+
+    @classmethod
+    def from_database(cls, db: Any, *, query: QueryKind = "endpoint", **kwargs: Any) -> Skill:
+        """Learn from every demonstration of a :class:`~gpdmp.database.MovementDatabase`.
+
+        ``db`` is an open database or the path of its file; other arguments as in
+        :meth:`from_demonstrations`.
+        """
+        if isinstance(db, (str, os.PathLike)):
+            from gpdmp.database import MovementDatabase
+
+            if not Path(db).is_file():
+                raise SkillError(f"database file {str(db)!r} does not exist")
+            with MovementDatabase(db) as opened:
+                demos = opened.all()
+        else:
+            demos = db.all()
+        if len(demos) < 2:
+            raise SkillError(f"the database holds {len(demos)} demonstrations; a skill needs 2")
+        return cls.from_demonstrations(demos, query=query, **kwargs)
+
+    # ------------------------------------------------------------------ data
+    @property
+    def queries(self) -> np.ndarray:
+        """The training queries (n, 3), metres (a copy)."""
+        return self._queries.copy()
+
+    @property
+    def endpoints(self) -> np.ndarray:
+        """The true hand endpoints of the demonstrations (n, 3), metres (a copy)."""
+        return self._endpoints.copy()
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """The parameter field (n, P): goal, weights, duration of each demonstration."""
+        return self._parameters.copy()
+
+    @property
+    def starts(self) -> np.ndarray:
+        """Start posture of each demonstration (n, D), rad."""
+        return self._starts.copy()
+
+    @property
+    def start_rad(self) -> np.ndarray:
+        """Start posture of predicted DMPs (D,), rad: the mean demonstrated start."""
+        return self._template.y0.copy()
+
+    @property
+    def n_demos(self) -> int:
+        """Number of demonstrations learned."""
+        return len(self._queries)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Names of the joints, in the order of every joint array."""
+        return self.layout.joint_names
+
+    @property
+    def template(self) -> DMP:
+        """The DMP whose gains, basis and start every prediction shares."""
+        return self._template
+
+    def contains(self, points: Any) -> np.ndarray:
+        """Whether points (..., 3), metres, are inside the learned workspace."""
+        return self.workspace.contains(points)
+
+    def contains_point(self, point: np.ndarray) -> bool:
+        """Fast workspace test of one validated point (3,), metres."""
+        return self.workspace.contains_point(np.asarray(point, dtype=float))
+
+    def dmp_from_parameters(self, params: Any, start: Any | None = None) -> DMP:
+        """The DMP of one parameter vector (P,) (goal, weights, duration)."""
+        p = np.asarray(params, dtype=float)
+        if p.shape != (self.layout.n_params,):
+            raise SkillError(f"parameters must have shape ({self.layout.n_params},), got {p.shape}")
+        goal, weights, duration = self.layout.unpack(p)
+        template = self._template_for(start)
+        return _build_dmp(template, goal, weights, float(duration))
+
+    def _template_for(self, start: Any | None) -> DMP:
+        if start is None:
+            return self._template
+        y0 = np.asarray(start, dtype=float)
+        if y0.shape != (self.layout.n_joints,) or not np.all(np.isfinite(y0)):
+            raise SkillError(f"start must be {self.layout.n_joints} finite joint angles (rad)")
+        t = _build_dmp(self._template, self._template.goal, self._template.weights, 1.0)
+        object.__setattr__(t, "y0", _readonly(y0.copy()))
+        return t
+
+    # ------------------------------------------------------------------ queries
+    def query(
+        self,
+        target: Any,
+        *,
+        extrapolate: bool = False,
+        max_std: float | None = None,
+        start: Any | None = None,
+    ) -> SkillQuery:
+        """Predict the DMP that reaches ``target`` (paper eq. 4), with its deviations (eq. 5).
+
+        Parameters
+        ----------
+        target
+            Target position (3,), metres, base frame (or camera-seen, as learned).
+            An array (q, 3) is passed to :meth:`query_batch`.
+        extrapolate
+            Answer even outside the workspace or above the deviation threshold.
+        max_std
+            Refusal threshold on the largest goal deviation, rad (default
+            :attr:`max_goal_std_rad`).
+        start
+            Start posture of the DMP (D,), rad (default :attr:`start_rad`); e.g.
+            the robot's current posture.
+
+        Returns
+        -------
+        SkillQuery
+
+        Raises
+        ------
+        OutsideWorkspaceError
+            The target is outside the learned workspace.
+        UncertainQueryError
+            The goal's predictive deviation is above ``max_std``.
+        """
+        x = np.asarray(target, dtype=float)
+        if x.ndim == 2:
+            return self.query_batch(x, extrapolate=extrapolate, max_std=max_std, start=start)  # type: ignore[return-value]
+        x = _checked_target(x)
+        inside = self.workspace.contains_point(x)
+        if not inside and not extrapolate:
+            d = float(self.workspace.signed_distance(x))
+            raise OutsideWorkspaceError(
+                f"target ({x[0]:.3f}, {x[1]:.3f}, {x[2]:.3f}) m is {d * 1000:.0f} mm outside the "
+                "learned workspace (pass extrapolate=True to answer anyway)"
+            )
+        mean, std = self.gp.predict_one(x, return_std=True)
+        gstd = std[self._g]
+        limit = self.max_goal_std_rad if max_std is None else float(max_std)
+        if not extrapolate and gstd.max() > limit:
+            raise UncertainQueryError(
+                f"target ({x[0]:.3f}, {x[1]:.3f}, {x[2]:.3f}) m: predictive deviation of the "
+                f"goal {gstd.max():.3g} rad is above the threshold {limit:.3g} rad "
+                "(pass extrapolate=True to answer anyway)"
+            )
+        d, n = self._nd
+        weights = mean[self._wsl].reshape(d, n).T
+        template = self._template if start is None else self._template_for(start)
+        dmp = _build_dmp(template, mean[self._g], weights, mean[self._dur])
+        return SkillQuery(
+            x, dmp, gstd, std[self._wsl].reshape(d, n).T, float(std[self._dur]), inside
+        )
+
+    def query_batch(
+        self,
+        targets: Any,
+        *,
+        extrapolate: bool = False,
+        max_std: float | None = None,
+        start: Any | None = None,
+    ) -> SkillBatch:
+        """Vectorized :meth:`query` for targets (q, 3), metres.
+
+        Without ``extrapolate`` the whole batch is refused when any target is outside
+        the workspace or too uncertain (the error names the first one).
+        """
+        x = _checked_targets(targets)
+        dist = self.workspace.signed_distance(x)
+        inside = dist <= 0.0
+        if not extrapolate and not inside.all():
+            i = int(np.argmax(~inside))
+            raise OutsideWorkspaceError(
+                f"{int((~inside).sum())} of {len(x)} targets are outside the learned workspace, "
+                f"the first (#{i}) by {dist[i] * 1000:.0f} mm (pass extrapolate=True)"
+            )
+        mean, std = self.gp.predict(x, return_std=True)
+        return self._batch(x, mean, std, inside, dist, extrapolate, max_std, start)
+
+    def _batch(
+        self,
+        x: np.ndarray,
+        mean: np.ndarray,
+        std: np.ndarray,
+        inside: np.ndarray,
+        dist: np.ndarray,
+        extrapolate: bool,
+        max_std: float | None,
+        start: Any | None,
+    ) -> SkillBatch:
+        goal, weights, duration = self.layout.unpack(mean)
+        gstd, wstd, dstd = self.layout.unpack(std)
+        limit = self.max_goal_std_rad if max_std is None else float(max_std)
+        worst = gstd.max(axis=1) if len(x) else np.zeros(0)
+        if not extrapolate and np.any(worst > limit):
+            i = int(np.argmax(worst > limit))
+            raise UncertainQueryError(
+                f"target #{i}: predictive deviation of the goal {worst[i]:.3g} rad is above "
+                f"the threshold {limit:.3g} rad (pass extrapolate=True)"
+            )
+        template = self._template_for(start)
+        return SkillBatch(
+            x, goal, gstd, weights, wstd, duration, dstd, inside, dist, template.y0, template
+        )
+
+    def trajectory(
+        self,
+        target: Any,
+        rate: float = 120.0,
+        *,
+        extrapolate: bool = False,
+        max_std: float | None = None,
+        start: Any | None = None,
+        t_end: float | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The joint trajectory that reaches ``target``: times (T,) s and positions (T, D) rad.
+
+        Sampled at ``rate`` Hz (the paper's controller runs at 120 Hz) from the start
+        to the end of the predicted duration (or ``t_end`` seconds), integrated with
+        the DMPs' integrator.
+        """
+        if not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
+            raise SkillError(f"rate must be a positive number of Hz, got {rate!r}")
+        answer = self.query(target, extrapolate=extrapolate, max_std=max_std, start=start)
+        traj = answer.dmp.trajectory(1.0 / rate, t_end=t_end)
+        return traj.t, traj.y
+
+    # ------------------------------------------------------------------ LOO
+    def loo(self) -> SkillBatch:
+        """Leave-one-out predictions at the training queries, closed form (R&W eq. 5.12).
+
+        Hyperparameters and preprocessing are held at their full-data values. The
+        deviations include the noise (those of a held-out observation).
+        """
+        res = self.gp.loo()
+        x = self._queries
+        dist = self.workspace.signed_distance(x)
+        return self._batch(x, res.mean, res.std, dist <= 0, dist, True, None, None)
+
+    # ------------------------------------------------------------------ learning
+    def add(self, demo: Any) -> int:
+        """Learn one more demonstration without refitting hyperparameters (paper's conclusion).
+
+        The demonstration's DMP is fitted with the skill's settings, the GP's Cholesky
+        factors are extended in O(n^2) (:meth:`GaussianProcess.add`) and the workspace
+        is refitted to all queries. Returns the new number of demonstrations.
+        """
+        return self.add_many([demo])
+
+    def add_many(self, demos: Iterable[Any]) -> int:
+        """:meth:`add` for several demonstrations at once (one factor update)."""
+        demos = list(demos)
+        if not demos:
+            return self.n_demos
+        names = self.layout.joint_names
+        opts = dict(self.settings.get("dmp_options", {}))
+        opts.setdefault("integrator", self._template.integrator)
+        opts.setdefault("alpha_z", self._template.alpha_z)
+        opts.setdefault("beta_z", self._template.beta_z)
+        opts.setdefault("alpha_x", self._template.alpha_x)
+        dmps, queries, ends, ids = [], [], [], []
+        for d in demos:
+            if (
+                d.joint_names is not None
+                and tuple(d.joint_names) != names
+                and not all(n.startswith("joint_") for n in names)
+            ):
+                raise SkillError(
+                    f"demonstration {d.id} has joints {d.joint_names}, the skill {names}"
+                )
+            q = _demo_query(d, self.query_kind)
+            queries.append(q)
+            ends.append(
+                _demo_query(d, "endpoint") if getattr(d, "endpoint", None) is not None else q
+            )
+            dmps.append(DMP.fit(d.positions, 1.0 / d.rate_hz, self.layout.n_basis, **opts))
+            ids.append(d.id)
+        return self.add_dmps(np.stack(queries), dmps, endpoints=np.stack(ends), demo_ids=ids)
+
+    def add_dmps(
+        self,
+        queries: Any,
+        dmps: Sequence[DMP],
+        *,
+        endpoints: Any | None = None,
+        demo_ids: Sequence[int | None] | None = None,
+    ) -> int:
+        """:meth:`add` at the array level: queries (p, 3) metres and their fitted DMPs."""
+        q = _checked_targets(queries)
+        dmps = list(dmps)
+        if len(dmps) != len(q):
+            raise SkillError(f"got {len(q)} queries but {len(dmps)} DMPs")
+        t = self._template
+        for i, d in enumerate(dmps):
+            if (d.alpha_z, d.beta_z, d.alpha_x, d.integrator) != (
+                t.alpha_z,
+                t.beta_z,
+                t.alpha_x,
+                t.integrator,
+            ):
+                raise SkillError(f"dmps[{i}] has other gains or integrator than the skill")
+        params = np.stack([self.layout.pack(d) for d in dmps])
+        ends = q.copy() if endpoints is None else _checked_targets(endpoints)
+        self.gp.add(q, params)
+        self._queries = np.vstack([self._queries, q])
+        self._parameters = np.vstack([self._parameters, params])
+        self._starts = np.vstack([self._starts, np.stack([d.y0 for d in dmps])])
+        self._endpoints = np.vstack([self._endpoints, ends])
+        self.demo_ids.extend(demo_ids if demo_ids is not None else [None] * len(q))
+        template = _build_dmp(t, t.goal, t.weights, t.duration)
+        object.__setattr__(template, "y0", _readonly(self._starts.mean(axis=0)))
+        self._template = template
+        self.workspace = self.workspace.refit(self._queries)
+        return self.n_demos
+
+    def refit(self) -> Skill:
+        """Re-optimise the GP's hyperparameters on all demonstrations (explicit, O(n^3))."""
+        self.gp.refit()
+        self.workspace = self.workspace.refit(self._queries)
+        return self
+
+    def recompute(self) -> Skill:
+        """Refactorize the GP from scratch at the current hyperparameters (checks :meth:`add`)."""
+        self.gp.recompute()
+        return self
+
+    def copy(self) -> Skill:
+        """An independent copy (e.g. to fantasize demonstrations)."""
+        new = copy.copy(self)
+        new.gp = copy.deepcopy(self.gp)
+        new._template = _build_dmp(
+            self._template, self._template.goal, self._template.weights, self._template.duration
+        )
+        new.demo_ids = list(self.demo_ids)
+        new.settings = copy.deepcopy(self.settings)
+        return new
+
+    # ------------------------------------------------------------------ active learning
+    def suggest_targets(
+        self,
+        k: int = 1,
+        candidates: Any | None = None,
+        *,
+        spacing_m: float = 0.015,
+        groups: Sequence[str] | None = None,
+        return_indices: bool = False,
+    ) -> Any:
+        """The next ``k`` targets to demonstrate: highest predictive variance (active learning).
+
+        Greedy: pick the candidate of largest score, *fantasize* a demonstration
+        there (the GP variance does not depend on the observed values, so the
+        predicted mean is added as if observed, hyperparameters fixed), recompute the
+        variance, pick again. The score is the posterior variance relative to the
+        prior variance, averaged over the hyperparameter groups (all groups weigh
+        the same, whatever their size).
+
+        Parameters
+        ----------
+        k
+            Number of targets.
+        candidates
+            Candidate targets (c, 3), metres, used as given; default a grid of
+            ``spacing_m`` inside the workspace.
+        spacing_m
+            Spacing of the default grid, metres.
+        groups
+            Restrict the score to these GP groups (e.g. ``["goal"]``).
+        return_indices
+            Also return the indices of the picks in ``candidates``.
+
+        Returns
+        -------
+        targets : (k, 3) ndarray, metres (and indices (k,) when ``return_indices``)
+        """
+        if int(k) < 0:
+            raise SkillError(f"k must be >= 0, got {k}")
+        k = int(k)
+        cand = (
+            self.workspace.grid(spacing_m) if candidates is None else _checked_targets(candidates)
+        )
+        if len(cand) == 0:
+            raise SkillError("no candidate targets")
+        k = min(k, len(cand))
+        cols = self.gp.group_columns
+        names = list(cols) if groups is None else list(groups)
+        unknown = set(names) - set(cols)
+        if unknown:
+            raise SkillError(f"unknown GP groups {sorted(unknown)}; the skill has {sorted(cols)}")
+        rep = np.array([cols[n][0] for n in names])  # one column per group: same variance
+        gp = copy.deepcopy(self.gp)
+        far = self._queries.mean(axis=0) + 1e3 * (self._queries.std(axis=0) + 1.0)
+        prior = gp.predict(far, return_std=True)[1][rep] ** 2
+        prior = np.where(prior > 0, prior, 1.0)
+        chosen: list[int] = []
+        taken = np.zeros(len(cand), dtype=bool)
+        for _ in range(k):
+            mean, std = gp.predict(cand, return_std=True)
+            score = np.mean(std[:, rep] ** 2 / prior, axis=1)
+            score[taken] = -np.inf
+            i = int(np.argmax(score))
+            chosen.append(i)
+            taken[i] = True
+            gp.add(cand[i], mean[i])
+        idx = np.array(chosen, dtype=int)
+        return (cand[idx], idx) if return_indices else cand[idx]
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        """Save to a folder ``path`` (``skill.json``, ``data.npz``, ``gp.npz``); no pickle.
+
+        The folder is written under a temporary name and moved into place, so an
+        existing skill is replaced whole or not at all. A non-empty folder that is
+        not a saved skill is never overwritten.
+        """
+        path = Path(path)
+        if path.exists():
+            if not path.is_dir() or (any(path.iterdir()) and not (path / "skill.json").is_file()):
+                raise SkillError(f"{str(path)!r} exists and is not a saved gpdmp skill")
+        parent = path.parent if str(path.parent) else Path(".")
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{path.name}.", suffix=".tmp"))
+        try:
+            meta = {
+                "format": _MAGIC,
+                "version": SKILL_FORMAT_VERSION,
+                "layout": self.layout.to_dict(),
+                "query_kind": self.query_kind,
+                "max_goal_std_rad": self.max_goal_std_rad,
+                "demo_ids": self.demo_ids,
+                "settings": self.settings,
+                "template": self._template.to_dict(),
+                "workspace": self.workspace.to_dict(),
+            }
+            (tmp / "skill.json").write_text(json.dumps(meta, indent=1))
+            with open(tmp / "data.npz", "wb") as fh:
+                np.savez(
+                    fh,
+                    queries=self._queries,
+                    parameters=self._parameters,
+                    starts=self._starts,
+                    endpoints=self._endpoints,
+                    start=self._template.y0,
+                )
+            self.gp.save(tmp / "gp.npz")
+            old = None
+            if path.exists():
+                old = Path(tempfile.mkdtemp(dir=parent, prefix=f".{path.name}.", suffix=".old"))
+                os.replace(path, old / "skill")
+            os.replace(tmp, path)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> Skill:
+        """Load a skill saved by :meth:`save`; predictions are bit-identical."""
+        path = Path(path)
+        if not (path / "skill.json").is_file():
+            raise SkillError(f"{str(path)!r} is not a saved gpdmp skill (no skill.json)")
+        try:
+            meta = json.loads((path / "skill.json").read_text())
+        except json.JSONDecodeError as exc:
+            raise SkillError(f"{str(path)!r}: skill.json is not JSON ({exc})") from exc
+        if not isinstance(meta, dict) or meta.get("format") != _MAGIC:
+            raise SkillError(f"{str(path)!r} is not a saved gpdmp skill")
+        if int(meta.get("version", -1)) > SKILL_FORMAT_VERSION:
+            raise SkillError(
+                f"skill format version {meta.get('version')} is newer than this gpdmp's "
+                f"({SKILL_FORMAT_VERSION})"
+            )
+        try:
+            with np.load(path / "data.npz", allow_pickle=False) as data:
+                arrays = {k: np.array(data[k]) for k in data.files}
+            gp = GaussianProcess.load(path / "gp.npz")
+            lay = meta["layout"]
+            layout = ParameterLayout(
+                int(lay["n_joints"]), int(lay["n_basis"]), tuple(lay["joint_names"])
+            )
+            base = DMP.from_dict(meta["template"])
+            template = _build_dmp(base, base.goal, base.weights, base.duration)
+            object.__setattr__(template, "y0", _readonly(arrays["start"]))
+            skill = cls(
+                layout=layout,
+                gp=gp,
+                workspace=Workspace.from_dict(meta["workspace"]),
+                template=template,
+                queries=arrays["queries"],
+                parameters=arrays["parameters"],
+                starts=arrays["starts"],
+                endpoints=arrays["endpoints"],
+                query_kind=meta["query_kind"],
+                max_goal_std_rad=float(meta["max_goal_std_rad"]),
+                demo_ids=meta["demo_ids"],
+                settings=meta["settings"],
+            )
+        except (KeyError, TypeError, ValueError, OSError) as exc:
+            if isinstance(exc, GpdmpError):
+                raise SkillError(f"{str(path)!r}: {exc}") from exc
+            raise SkillError(f"{str(path)!r} is an incomplete or damaged skill: {exc}") from exc
+        if gp.n_outputs != layout.n_params or gp.n_train != len(skill._queries):
+            raise SkillError(f"{str(path)!r}: the GP does not match the skill's data")
+        return skill
+
+    def __repr__(self) -> str:
+        return (
+            f"Skill({self.n_demos} demonstrations, {self.layout.n_joints} joints x "
+            f"{self.layout.n_basis} basis functions, query={self.query_kind!r}, {self.workspace!r})"
+        )
+
+
+def _readonly(arr: np.ndarray) -> np.ndarray:
+    arr = np.array(arr, dtype=float)
+    arr.flags.writeable = False
+    return arr
+
+
+def _jsonable(value: Any) -> bool:
+    try:
+        json.dumps(value)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+# ----------------------------------------------------------------------------- evaluation
+def _rollout_ends(batch: SkillBatch, rate_hz: float) -> np.ndarray:
+    return np.stack([batch.dmp(i).rollout(1.0 / rate_hz)[-1] for i in range(len(batch))])
+
+
+def reach_error(
+    skill: Skill,
+    targets: Any,
+    kinematics: Kinematics,
+    *,
+    true_positions: Any | None = None,
+    rate_hz: float = 120.0,
+    extrapolate: bool = True,
+) -> np.ndarray:
+    """Reaching error: distance from target to the hand at the end of the generated movement.
+
+    The hand is the forward kinematics of the DMP's final state (the last sample of
+    the rollout at ``rate_hz``, at the end of the predicted duration).
+
+    Parameters
+    ----------
+    skill
+        The skill to evaluate.
+    targets
+        Queries (q, 3), metres (what the skill is asked).
+    kinematics
+        Anything with ``forward_kinematics(q)`` (e.g. :class:`gpdmp.robot.HOAP3`).
+    true_positions
+        Where the hand should end (q, 3), metres; default the targets (differs
+        when the skill was learned from camera-seen endpoints).
+    rate_hz
+        Rollout rate, Hz.
+    extrapolate
+        Answer targets outside the workspace too (default True).
+
+    Returns
+    -------
+    (q,) ndarray of errors, metres.
+    """
+    batch = skill.query_batch(targets, extrapolate=extrapolate)
+    truth = batch.targets_m if true_positions is None else _checked_targets(true_positions)
+    if truth.shape != batch.targets_m.shape:
+        raise SkillError(
+            f"true_positions must have shape {batch.targets_m.shape}, got {truth.shape}"
+        )
+    hand = np.asarray(kinematics.forward_kinematics(_rollout_ends(batch, rate_hz)))
+    return np.linalg.norm(hand - truth, axis=1)
+
+
+def loo_reach_error(skill: Skill, kinematics: Kinematics, *, rate_hz: float = 120.0) -> np.ndarray:
+    """Leave-one-out reaching error (n,), metres, from the GP's closed form (:meth:`Skill.loo`).
+
+    Each demonstration's parameters are predicted from the others; the error is the
+    distance between its true endpoint and the forward kinematics of the rollout end.
+    """
+    batch = skill.loo()
+    hand = np.asarray(kinematics.forward_kinematics(_rollout_ends(batch, rate_hz)))
+    return np.linalg.norm(hand - skill.endpoints, axis=1)
