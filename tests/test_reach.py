@@ -17,6 +17,7 @@ from gpdmp.reach import (
     ReachConfig,
     ReachController,
     ReachLog,
+    StereoEstimator,
     TargetPath,
 )
 from gpdmp.robot import HOAP3, KinematicRobot
@@ -564,3 +565,125 @@ def test_successful_reach_improves_the_skill(skill, skill_targets):
     assert learner.n_demos == skill.n_demos + 1
     # the new skill knows this target better than the old one
     assert gp_error_m(learner, demo.endpoint) <= gp_error_m(skill, demo.endpoint) + 1e-9
+
+
+# --------------------------------------------------------------------------- simulator and vision
+
+
+def camera_seen(points_m: np.ndarray, rig) -> np.ndarray:
+    """Where cameras with the believed ``rig`` see points once the head has centred them.
+
+    The geometry of the paper's Fig. 7 step without rendering: the head servos
+    (eqs. 12-13) until the point is at the right image's centre, the true
+    cameras project it, the believed rig triangulates the pixels. (The reach
+    itself renders, detects and triangulates for real.)
+    """
+    from gpdmp.vision import StereoRig, triangulate_rig
+
+    true_rig = StereoRig.perfect(KIN)
+    cam = HeadCamera(KIN)
+    out = []
+    for p in np.asarray(points_m, dtype=float):
+        head = np.array([-0.5, -0.6])
+        for _ in range(100):
+            head, _ = cam.servo(head, p, 0.5, 0.5)
+        uv_left, uv_right = true_rig.project(p, head)
+        out.append(triangulate_rig(uv_left, uv_right, rig, head))
+    return np.array(out)
+
+
+def sim_run(skill, target_path, rig, config=None):
+    """A reach in MuJoCo with rendered images and real detection (vision at 40 Hz to save time)."""
+    from gpdmp.sim import MujocoRobot
+
+    config = config or ReachConfig(estimate_every_ticks=3)
+
+    robot = MujocoRobot()
+    try:
+        robot.set_ball_path(target_path.position)
+        est = StereoEstimator(rig, kinematics=robot.kinematics, truth=lambda r: r.ball_position())
+        ctl = ReachController(robot, skill, est, config)
+        out = ctl.run()
+    finally:
+        robot.close()
+    return ctl, out
+
+
+@pytest.fixture(scope="module")
+def paper_rig():
+    from gpdmp.vision import VisionErrorModel
+
+    return VisionErrorModel().rig(KIN)
+
+
+@pytest.fixture(scope="module")
+def camera_skill(paper_rig):
+    """The paper's bias cancellation: the skill learned on camera-seen endpoints (Fig. 7)."""
+    from gpdmp.database import Demonstration
+    from gpdmp.skill import Skill
+
+    demos = make_demonstrations()
+    seen = camera_seen(np.array([d.endpoint for d in demos]), paper_rig)
+    demos = [
+        Demonstration(
+            d.positions,
+            rate_hz=d.rate_hz,
+            joint_names=d.joint_names,
+            endpoint=d.endpoint,
+            camera_endpoint=c,
+        )
+        for d, c in zip(demos, seen, strict=True)
+    ]
+    return Skill.from_demonstrations(
+        demos,
+        query="camera_endpoint",
+        dmp_options={"integrator": "euler"},
+        gp_options={"n_restarts": 0},
+    )
+
+
+@pytest.mark.slow
+def test_sim_vision_static_reach_with_perfect_cameras(skill, skill_targets):
+    from gpdmp.vision import VisionErrorModel
+
+    target = skill_targets[0]
+    ctl, out = sim_run(skill, TargetPath.static(target), VisionErrorModel.perfect().rig(KIN))
+    assert out.success, out.reason
+    gp = gp_error_m(skill, target)
+    print(f"sim + vision (perfect cameras): {out.final_error_m * 1e3:.2f} mm, GP {gp * 1e3:.2f} mm")
+    assert out.final_error_m < gp + 3e-3
+    assert ctl.robot.ball_held  # the hand closed on the ball and brought it back
+    np.testing.assert_allclose(ctl.robot.read_arm(), Q0, atol=0.02)
+    assert out.timing.estimate_median_s > 1e-4  # the vision really ran (images + detection)
+
+
+@pytest.mark.slow
+def test_sim_vision_camera_trained_skill_cancels_the_bias(skill, camera_skill, paper_rig):
+    target = np.array([0.19, -0.15, 0.02])  # its biased estimate is still in the workspace
+    assert skill.contains_point(target)
+    path = TargetPath.static(target)
+    _, biased = sim_run(skill, path, paper_rig)
+    _, cancelled = sim_run(camera_skill, path, paper_rig)
+    assert biased.success, biased.reason
+    assert cancelled.success, cancelled.reason
+    print(
+        f"sim + paper cameras: endpoint-trained {biased.final_error_m * 1e3:.1f} mm, "
+        f"camera-trained {cancelled.final_error_m * 1e3:.1f} mm"
+    )
+    assert biased.success and cancelled.success
+    assert biased.final_error_m > 0.02  # the camera bias, of the order the paper reports
+    assert cancelled.final_error_m < 0.008  # of the order of the GP error again
+
+
+@pytest.mark.slow
+def test_sim_vision_moving_target(camera_skill, paper_rig):
+    start = np.array([0.17, -0.17, 0.03])
+    end = start + np.array([0.0, 0.06, 0.02])
+    path = TargetPath([0.6, 1.2], [start, end])  # moves while the arm is on its way
+    ctl, out = sim_run(camera_skill, path, paper_rig)
+    assert out.success, out.reason
+    reach_start = ctl.log.time_s[ctl.log.phase_slice(Phase.REACH).start]
+    assert reach_start < 0.6 < reach_start + 1.0  # it really moved during the reach
+    assert out.goal_changes >= 3
+    print(f"sim + vision, moving 6.3 cm: final error {out.final_error_m * 1e3:.1f} mm")
+    assert out.final_error_m < 0.008

@@ -1301,7 +1301,8 @@ class ReachController:
         seen = False
         self._estimate_now[:] = np.nan
         cfg = self.config
-        if self.phase not in (Phase.DONE, Phase.STOPPED) and (
+        # the eyes work until the hand has the object (no vision while grasping, returning)
+        if self.phase <= Phase.REACH and (
             self._tick - self._last_estimate_tick >= cfg.estimate_every_ticks
         ):
             self._last_estimate_tick = self._tick
