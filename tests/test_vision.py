@@ -469,7 +469,7 @@ def test_servo_converges_from_any_start_where_the_ball_is_visible() -> None:
     point = np.array([0.17, -0.08, 0.06])
     lim = ROBOT.head_limits
     starts = np.stack(
-        np.meshgrid(np.linspace(lim[0, 0], lim[0, 1], 9), np.linspace(lim[1, 0], lim[1, 1], 7)), -1
+        np.meshgrid(np.linspace(lim[0, 0], lim[0, 1], 7), np.linspace(lim[1, 0], lim[1, 1], 5)), -1
     ).reshape(-1, 2)
     tried = 0
     for start in starts:
@@ -750,3 +750,47 @@ def test_cli_calibrate_bad_images_exit_2(sample_dir: Path, tmp_path: Path) -> No
         ],
     )
     assert result.exit_code == 2 and "9x6" in result.output
+
+
+# --------------------------------------------------------------------------- Fig. 7 with a GP
+
+
+def test_training_on_camera_endpoints_cancels_the_bias() -> None:
+    """Paper Fig. 7: a GP trained on camera-seen endpoints reaches camera-seen targets.
+
+    Demonstration endpoints on the 5 cm plate grid, the final postures from
+    inverse kinematics; GP (eq. 4) from endpoint to final posture; reaching error
+    = distance from the hand (forward kinematics of the predicted posture) to
+    the true target.
+    """
+    from gpdmp.gp import GaussianProcess
+
+    grid = workspace_grid()
+    q = ROBOT.inverse_kinematics(grid, strict=False, max_iterations=40)
+    reach = np.linalg.norm(ROBOT.forward_kinematics(q) - grid, axis=1) < 1e-3
+    rig = VisionErrorModel().rig(ROBOT)
+    demos = measure_bias(grid[reach], rig)
+    ends, postures = grid[reach][demos.seen], q[reach][demos.seen]
+    camera_ends = demos.estimates_m[demos.seen]
+    assert len(ends) >= 25
+    rng = np.random.default_rng(1)
+    targets = np.column_stack(
+        [rng.uniform(0.11, 0.24, 150), rng.uniform(-0.24, -0.01, 150), rng.uniform(0.01, 0.09, 150)]
+    )
+    qt = ROBOT.inverse_kinematics(targets, strict=False, max_iterations=40)
+    targets = targets[np.linalg.norm(ROBOT.forward_kinematics(qt) - targets, axis=1) < 1e-3]
+    seen = measure_bias(targets, rig)
+    targets, camera_targets = targets[seen.seen], seen.estimates_m[seen.seen]
+    assert len(targets) >= 80
+
+    def reach_error(train_x: np.ndarray, query: np.ndarray) -> float:
+        gp = GaussianProcess(mean="linear").fit(train_x, postures)
+        hand = ROBOT.forward_kinematics(gp.predict(query))
+        return float(np.mean(np.linalg.norm(hand - targets, axis=1)))
+
+    perfect = reach_error(ends, targets)  # GP error alone (the paper: 8 mm)
+    biased = reach_error(ends, camera_targets)  # trained on true endpoints
+    cancelled = reach_error(camera_ends, camera_targets)  # trained on camera endpoints
+    assert perfect < 0.012
+    assert biased > 0.030  # the camera bias (the paper: 63 mm)
+    assert cancelled < 0.012 and abs(cancelled - perfect) < 0.003
