@@ -369,6 +369,8 @@ def test_scripted_ball_path(sim: MujocoRobot) -> None:
     assert np.allclose(sim.ball_position(), BALL)
     with pytest.raises(SimulationError):
         sim.set_ball_path(lambda t: [0.0, 1.0])
+    sim.step(0.1)  # a rejected path leaves the ball as it was
+    assert np.allclose(sim.ball_position(), BALL)
 
 
 # ------------------------------------------------------------------ recording, scene, validation

@@ -474,25 +474,30 @@ class MujocoRobot:
 
     # ------------------------------------------------------------ ball
     def set_ball(self, position_m: object) -> None:
-        """Put the ball at ``position_m`` (3,) metres and keep it there (releases a held ball's script)."""
+        """Put the ball at ``position_m`` (3,) metres and keep it there.
+
+        This ends a scripted path and takes the ball out of the hand (a closed
+        hand grasps it again at the next tick if it is within reach).
+        """
         p = _as_vec(position_m, 3, "ball position")
         self._ball_path = None
+        self._held_offset = None
         self._ball_static = p
-        if self._held_offset is None:
-            self._apply_ball(p)
+        self._sync()
 
     def set_ball_path(self, path: BallPath) -> None:
         """Script the ball: ``path(t)`` -> (3,) metres, ``t`` seconds since this call.
 
-        Evaluated at every physics step until :meth:`set_ball` or a grasp.
+        Evaluated at every physics step until :meth:`set_ball`, a grasp or the
+        hand opening. Takes the ball out of the hand.
         """
         if not callable(path):
             raise SimulationError("ball path must be a callable t -> (x, y, z)")
+        _as_vec(path(0.0), 3, "ball path output")
         self._ball_t0 = float(self.data.time)
         self._ball_path = path
-        _as_vec(path(0.0), 3, "ball path output")
-        if self._held_offset is None:
-            self._sync()
+        self._held_offset = None
+        self._sync()
 
     def place_ball_in_hand(self) -> None:
         """Teleport the ball into the hand: centre on the hand site, jaws closed on it, held.
@@ -517,10 +522,6 @@ class MujocoRobot:
     def hand_position(self) -> np.ndarray:
         """The hand site (the kinematic model's hand point) in the base frame, (3,) metres."""
         return self.data.site_xpos[self._hand_site].copy()
-
-    def _apply_ball(self, p: np.ndarray) -> None:
-        self.data.mocap_pos[self._ball_mocap] = p
-        mujoco.mj_kinematics(self.model, self.data)
 
     def _update_ball(self) -> None:
         d = self.data
