@@ -16,7 +16,7 @@ BLAS runs single-threaded for every library (``OPENBLAS_NUM_THREADS=1`` unless
 set): on a shared 2-core machine OpenBLAS threads on tiny matrices only add
 contention (a 25x25 solve took 50 ms instead of 1 ms under load).
 
-Run: ``.venv/bin/python benchmarks/bench_dmp.py [--repeats 200]``
+Run: ``.venv/bin/python benchmarks/bench_dmp.py [--repeats 100]``
 """
 
 from __future__ import annotations
@@ -52,16 +52,50 @@ def reference_demo() -> np.ndarray:
     return y0 + (g - y0) * mj + bump * np.array([1.0, -1.0, 0.5, 0.8])
 
 
-def median_time(fn: Callable[[], object], repeats: int, setup: Callable[[], None] | None = None):
-    """Median wall time (s) of ``fn`` over ``repeats`` calls (``setup`` untimed)."""
-    times = []
-    for _ in range(repeats):
-        if setup is not None:
-            setup()
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+class Case:
+    """The three timed calls of one library, plus its reproduction error."""
+
+    def __init__(
+        self,
+        fit: Callable[[], object],
+        rollout: Callable[[], object],
+        steps: Callable[[], object],
+        rms: float,
+        setup: Callable[[], None] | None = None,
+        weight: int = 1,
+        prime: bool = False,
+    ) -> None:
+        self.calls = {"fit": fit, "rollout": rollout, "step": steps}
+        self.rms = rms
+        self.setup = setup
+        self.weight = weight  # slow peers: time 1 round in `weight`
+        self.prime = prime  # call once untimed first (re-warms caches the cold rows cleared)
+        self.times: dict[str, list[float]] = {k: [] for k in self.calls}
+
+
+def run_interleaved(cases: dict[str, Case], rounds: int) -> dict[str, dict]:
+    """Median wall time (s) of every call, the libraries interleaved round by round.
+
+    Interleaving spreads changes of machine load (shared cores) over all
+    libraries alike; ``setup`` (cache clearing for the cold rows) and the priming
+    call of the warm rows are not timed.
+    """
+    for i in range(rounds):
+        for case in cases.values():
+            if i % case.weight:
+                continue
+            for key, fn in case.calls.items():
+                if case.setup is not None:
+                    case.setup()
+                if case.prime:
+                    fn()
+                t0 = time.perf_counter()
+                fn()
+                case.times[key].append(time.perf_counter() - t0)
+    return {
+        name: {**{k: statistics.median(v) for k, v in c.times.items()}, "rms": c.rms}
+        for name, c in cases.items()
+    }
 
 
 def rms_on_demo_time(t: np.ndarray, y: np.ndarray, demo: np.ndarray) -> float:
@@ -82,25 +116,26 @@ def clear_gpdmp_caches() -> None:
         fn.cache_clear()
 
 
-def bench_gpdmp(demo: np.ndarray, repeats: int, integrator: str, cold: bool) -> dict:
-    setup = clear_gpdmp_caches if cold else None
-    n = repeats // 4 if cold else repeats
-    fit = median_time(lambda: gdmp.DMP.fit(demo, DT, N_BASIS, integrator=integrator), n, setup)
+def case_gpdmp(demo: np.ndarray, integrator: str, cold: bool) -> Case:
     dmp = gdmp.DMP.fit(demo, DT, N_BASIS, integrator=integrator)
-    roll = median_time(lambda: dmp.rollout(DT), n, setup)
 
     def loop() -> None:
         runner = dmp.runner(DT)
         for _ in range(N_SAMPLES - 1):
             runner.step()
 
-    step = median_time(loop, max(n // 4, 5), setup)
     y = dmp.rollout(DT)
-    err = rms_on_demo_time(np.arange(len(y)) * DT, y, demo)
-    return {"fit": fit, "rollout": roll, "step": step, "rms": err}
+    return Case(
+        fit=lambda: gdmp.DMP.fit(demo, DT, N_BASIS, integrator=integrator),
+        rollout=lambda: dmp.rollout(DT),
+        steps=loop,
+        rms=rms_on_demo_time(np.arange(len(y)) * DT, y, demo),
+        setup=clear_gpdmp_caches if cold else None,
+        prime=not cold,
+    )
 
 
-def bench_movement_primitives(demo: np.ndarray, repeats: int, step_function: str) -> dict:
+def case_movement_primitives(demo: np.ndarray, step_function: str, weight: int) -> Case:
     from movement_primitives.dmp import DMP
 
     t = np.arange(N_SAMPLES) * DT
@@ -112,9 +147,7 @@ def bench_movement_primitives(demo: np.ndarray, repeats: int, step_function: str
         d.configure(start_y=demo[0], goal_y=demo[-1])
         return d
 
-    fit = median_time(make, repeats)
     d = make()
-    roll = median_time(lambda: d.open_loop(step_function=step_function), repeats)
 
     def loop() -> None:
         d.reset()
@@ -122,12 +155,17 @@ def bench_movement_primitives(demo: np.ndarray, repeats: int, step_function: str
         for _ in range(N_SAMPLES - 1):
             y, yd = d.step(y, yd, step_function=step_function)
 
-    step = median_time(loop, max(repeats // 4, 5))
     tt, yy = d.open_loop(step_function=step_function)
-    return {"fit": fit, "rollout": roll, "step": step, "rms": rms_on_demo_time(tt, yy, demo)}
+    return Case(
+        fit=make,
+        rollout=lambda: d.open_loop(step_function=step_function),
+        steps=loop,
+        rms=rms_on_demo_time(tt, yy, demo),
+        weight=weight,
+    )
 
 
-def bench_pydmps(demo: np.ndarray, repeats: int) -> dict:
+def case_pydmps(demo: np.ndarray, weight: int) -> Case:
     from pydmps.dmp_discrete import DMPs_discrete
 
     # pydmps runs on a normalised time of 1: dt = 1 / 240 gives 240 steps.
@@ -138,51 +176,53 @@ def bench_pydmps(demo: np.ndarray, repeats: int) -> dict:
         d.imitate_path(y_des=demo.T.copy())
         return d
 
-    fit = median_time(make, max(repeats // 4, 5))
     d = make()
-    roll = median_time(lambda: d.rollout(), max(repeats // 4, 5))
 
     def loop() -> None:
         d.reset_state()
         for _ in range(N_SAMPLES - 1):
             d.step()
 
-    step = median_time(loop, max(repeats // 4, 5))
     y, _, _ = d.rollout()
     # y[k] is the state after k + 1 steps of dt_norm; the demo spans 239 steps.
     y = np.vstack([demo[0], y])
     t = np.arange(len(y)) * dt_norm * (N_SAMPLES - 1) * DT
-    return {"fit": fit, "rollout": roll, "step": step, "rms": rms_on_demo_time(t, y, demo)}
+    return Case(
+        fit=make,
+        rollout=d.rollout,
+        steps=loop,
+        rms=rms_on_demo_time(t, y, demo),
+        weight=weight,
+    )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=200)
+    parser.add_argument("--repeats", type=int, default=100, help="rounds")
     args = parser.parse_args()
     demo = reference_demo()
-    rows = {
-        "gpdmp rk4 (warm)": bench_gpdmp(demo, args.repeats, "rk4", cold=False),
-        "gpdmp rk4 (cold)": bench_gpdmp(demo, args.repeats, "rk4", cold=True),
-        "gpdmp euler (warm)": bench_gpdmp(demo, args.repeats, "euler", cold=False),
-        "gpdmp euler (cold)": bench_gpdmp(demo, args.repeats, "euler", cold=True),
-        "movement_primitives rk4-cython": bench_movement_primitives(
-            demo, args.repeats, "rk4-cython"
-        ),
-        "movement_primitives euler-cython": bench_movement_primitives(
-            demo, args.repeats, "euler-cython"
-        ),
-        "movement_primitives rk4 (python)": bench_movement_primitives(
-            demo, max(args.repeats // 10, 5), "rk4"
-        ),
-        "pydmps": bench_pydmps(demo, args.repeats),
+    cases = {
+        "gpdmp rk4 (warm)": case_gpdmp(demo, "rk4", cold=False),
+        "gpdmp rk4 (cold)": case_gpdmp(demo, "rk4", cold=True),
+        "gpdmp euler (warm)": case_gpdmp(demo, "euler", cold=False),
+        "gpdmp euler (cold)": case_gpdmp(demo, "euler", cold=True),
+        "movement_primitives rk4-cython": case_movement_primitives(demo, "rk4-cython", 1),
+        "movement_primitives euler-cython": case_movement_primitives(demo, "euler-cython", 4),
+        "movement_primitives rk4 (python)": case_movement_primitives(demo, "rk4", 4),
+        "pydmps": case_pydmps(demo, 2),
     }
+    rows = run_interleaved(cases, args.repeats)
     ref = rows["gpdmp rk4 (warm)"]
     ref_cold = rows["gpdmp rk4 (cold)"]
     print(
         f"# bench_dmp  {datetime.now(UTC):%Y-%m-%d %H:%M} UTC  {platform.processor() or ''}"
         f" {platform.machine()}  python {platform.python_version()}  numpy {np.__version__}"
     )
-    print("# demo: 4 joints, 240 samples at 120 Hz, 25 basis functions; times are medians")
+    print(
+        "# demo: 4 joints, 240 samples at 120 Hz, 25 basis functions; medians of "
+        f"{args.repeats} interleaved rounds; load average {os.getloadavg()[0]:.1f} "
+        f"on {os.cpu_count()} cores"
+    )
     header = (
         f"| {'library':34s} | {'fit ms':>8s} | {'rollout ms':>10s} | {'240 steps ms':>12s} "
         f"| {'RMS rad':>9s} | {'fit x':>6s} | {'roll x':>6s} | {'step x':>6s} |"

@@ -295,7 +295,8 @@ _TAIL_FRACTION = 0.5
 class _FitOperator:
     """Everything of a fit that does not depend on the positions."""
 
-    ridge: np.ndarray  # (N, rows): (M^T M + lambda I)^-1 M^T
+    design_t: np.ndarray  # (N, rows): M^T
+    gram: np.ndarray  # (N, N): M^T M + lambda I
     a00: float
     tr: float
     det: float
@@ -367,9 +368,11 @@ def _fit_operator(
     gram = design.T @ design
     lam = regularization * np.trace(gram) / n_basis
     gram[np.diag_indices_from(gram)] += lam
-    ridge = _readonly(np.linalg.solve(gram, design.T))
+    # The solve happens per fit, on D right-hand sides: LAPACK is much slower
+    # on the (N, rows) right-hand side of an explicit ridge operator.
     return _FitOperator(
-        ridge=ridge,
+        design_t=_readonly(np.ascontiguousarray(design.T)),
+        gram=_readonly(gram),
         a00=float(disc.a[0, 0]),
         tr=tr,
         det=det,
@@ -625,7 +628,14 @@ class DMP:
         rhs[1:] = padded[2:] - op.tr * padded[1:-1] + op.det * padded[:-2]
         rhs[1:] -= (ab * op.taps_sum) * goal
         return cls._trusted(
-            y_fit[0].copy(), goal.copy(), steps * dt, op.ridge @ rhs, alpha_z, beta_z, alpha_x, name
+            y_fit[0].copy(),
+            goal.copy(),
+            steps * dt,
+            np.linalg.solve(op.gram, op.design_t @ rhs),
+            alpha_z,
+            beta_z,
+            alpha_x,
+            name,
         )
 
     @classmethod
