@@ -19,6 +19,7 @@ from gpdmp.vision import (
     calibrate_stereo,
     camera_endpoints,
     detect_ball,
+    locate_points,
     measure_bias,
     observe,
     track_and_locate,
@@ -257,4 +258,17 @@ def test_sim_camera_endpoints_carry_the_same_bias_as_a_target(
         assert res.position_m is not None
         target.append(res.position_m)
     np.testing.assert_allclose(np.array(target), seen, atol=0.003)
+    sim.set_ball(FAR_AWAY)
+
+
+@pytest.mark.slow
+def test_sim_bias_measured_with_servoing_matches_the_geometry(sim: MujocoRobot) -> None:
+    """locate_points (servo + triangulate on rendered images) agrees with measure_bias."""
+    rig = VisionErrorModel().rig(sim.kinematics)
+    points = np.array([[0.15, -0.05, 0.03], [0.22, -0.18, 0.06], [0.12, -0.20, 0.02]])
+    measured = locate_points(sim, points, rig, lambda robot, p: robot.set_ball(p))
+    predicted = measure_bias(points, rig)
+    assert measured.n_seen == 3 and predicted.n_seen == 3
+    np.testing.assert_allclose(measured.estimates_m, predicted.estimates_m, atol=0.003)
+    assert 0.020 < measured.mean_error_m < 0.120
     sim.set_ball(FAR_AWAY)

@@ -231,15 +231,16 @@ def measure_bias(
     *,
     gains: ServoGains | None = None,
     margin_px: float = 3.0,
-    centred_px: float = 2.0,
+    centred_px: float | None = None,
 ) -> BiasReport:
     """The systematic error of stereo vision over a set of points, by pure geometry.
 
     For each point the head servos onto it (:func:`servo_onto_points`), the point
     is projected with the TRUE cameras (``truth``, default the perfect rig of
     ``believed.kinematics``) and triangulated with the BELIEVED rig, which also
-    adds its head encoder offset to the head angles. Points the servo cannot
-    centre (outside the head's range) or that leave either image are "not seen".
+    adds its head encoder offset to the head angles. Points that are not in
+    both images once the head has servoed (as far as its range allows) are
+    "not seen".
 
     Parameters
     ----------
@@ -252,17 +253,16 @@ def measure_bias(
     margin_px
         A point closer than this to an image edge is not seen.
     centred_px
-        A point the servo leaves farther than this from the image centre is not seen.
+        If given, a point the servo leaves farther than this from the image
+        centre (at the end of the head's range) is not seen either.
     """
     truth = truth or StereoRig.perfect(believed.kinematics)
     pts = np.asarray(points_m, dtype=float).reshape(-1, 3)
     head, err = servo_onto_points(pts, truth, believed.right, gains=gains)
     uv_l, uv_r = truth.project(pts, head)
-    seen = (
-        (err <= centred_px)
-        & truth.left.contains(uv_l, margin_px)
-        & truth.right.contains(uv_r, margin_px)
-    )
+    seen = truth.left.contains(uv_l, margin_px) & truth.right.contains(uv_r, margin_px)
+    if centred_px is not None:
+        seen &= err <= centred_px
     est = np.full_like(pts, np.nan)
     if np.any(seen):
         est[seen] = triangulate_rig(uv_l[seen], uv_r[seen], believed, head[seen])
@@ -332,7 +332,9 @@ def track_and_locate(
     (:func:`observe`), commands the head (:class:`HeadServo` on the right
     camera) and lets ``ticks_per_update`` control ticks pass. Once the ball has
     been within ``tolerance_px`` of the right image's centre for ``n_average``
-    updates in a row, their triangulated positions are averaged.
+    updates in a row, their triangulated positions are averaged. A ball that
+    cannot be centred because the head is at the end of its range is taken
+    where it is, once the head has settled there.
 
     Parameters
     ----------
@@ -352,13 +354,25 @@ def track_and_locate(
     )
     found: list[np.ndarray] = []
     sighting: Sighting | None = None
+    lim = robot.kinematics.head_limits
+    previous: np.ndarray | None = None
     head = np.asarray(robot.read_head(), dtype=float)
     for k in range(1, max_updates + 1):
         left, right = robot.grab_images()
         head = np.asarray(robot.read_head(), dtype=float)
         sighting = observe(left, right, head, rig, color, **observe_kwargs)
         command = servo.update(head, sighting.right)
-        if servo.centred and sighting.position_m is not None:
+        # the ball cannot be centred beyond the head's range: take it where it is
+        # once the command rests on a limit
+        at_limit = (
+            sighting.right is not None
+            and previous is not None
+            and bool(np.any((command <= lim[:, 0]) | (command >= lim[:, 1])))
+            and float(np.max(np.abs(command - previous))) < 1e-6
+            and float(np.max(np.abs(head - command))) < 0.01
+        )
+        previous = command
+        if (servo.centred or at_limit) and sighting.position_m is not None:
             found.append(sighting.position_m)
             if len(found) >= n_average:
                 pos = np.mean(found, axis=0)

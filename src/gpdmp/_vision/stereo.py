@@ -170,7 +170,7 @@ def observe(
     left_image: np.ndarray,
     right_image: np.ndarray,
     head_q: Any,
-    rig: StereoRig,
+    rig: StereoRig | None = None,
     color: BallColor | None = None,
     *,
     max_ray_gap_m: float = 0.02,
@@ -191,7 +191,8 @@ def observe(
     head_q
         The head's (pan, tilt) read when the images were taken, radians.
     rig
-        What the robot believes about its cameras.
+        What the robot believes about its cameras (default
+        ``StereoRig.perfect()``: the true HOAP-3 cameras, as in the simulator).
     color
         The ball's colour.
     max_ray_gap_m
@@ -202,6 +203,7 @@ def observe(
     **detect_kwargs
         Passed to :func:`detect_ball`.
     """
+    rig = rig if rig is not None else StereoRig.perfect()
     for eye, img, intr in (("left", left_image, rig.left), ("right", right_image, rig.right)):
         check_rgb(img, f"{eye} image")
         if img.shape[:2] != (intr.height, intr.width):
@@ -237,7 +239,7 @@ def locate(
     left_image: np.ndarray,
     right_image: np.ndarray,
     head_q: Any,
-    rig: StereoRig,
+    rig: StereoRig | None = None,
     color: BallColor | None = None,
     **kwargs: Any,
 ) -> np.ndarray | None:
