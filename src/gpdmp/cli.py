@@ -188,3 +188,138 @@ def calibrate(left_glob: str, right_glob: str, board: str, square_m: float, out_
     calibration.save(out_path)
     click.echo(calibration.summary())
     click.echo(f"wrote {out_path}")
+
+
+@main.command()
+@click.option(
+    "--skill",
+    "skill_path",
+    required=True,
+    type=click.Path(exists=True),
+    help="A skill saved by `gpdmp learn` (its folder).",
+)
+@click.option(
+    "--target",
+    nargs=3,
+    type=float,
+    default=None,
+    metavar="X Y Z",
+    help="Static ball position in the robot's base frame, metres.",
+)
+@click.option(
+    "--moving",
+    "moving_path",
+    type=click.Path(exists=True, dir_okay=False),
+    default=None,
+    help="CSV of ball waypoints: header time_s,x_m,y_m,z_m, then one row per waypoint "
+    "(seconds since the start, metres, base frame), linearly interpolated.",
+)
+@click.option(
+    "--video", "video_path", type=click.Path(dir_okay=False), default=None, help="Write a GIF."
+)
+@click.option(
+    "--log", "log_path", type=click.Path(dir_okay=False), default=None, help="Reach log .npz/.json."
+)
+@click.option(
+    "--camera",
+    type=click.Choice(["paper", "perfect", "oracle"]),
+    default="paper",
+    show_default=True,
+    help="paper: the paper's imperfect camera model (pair it with a camera-trained skill); "
+    "perfect: exact camera model; oracle: no images, the true ball position.",
+)
+@click.option(
+    "--integrator",
+    type=click.Choice(["euler", "rk4", "exact", "dmp"]),
+    default="euler",
+    show_default=True,
+    help="DMP integrator at 120 Hz (dmp: the one the weights were fitted for).",
+)
+@click.option(
+    "--vision-every",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Run the vision every N ticks.",
+)
+@click.option("--max-time", "max_time_s", type=float, default=20.0, show_default=True)
+def reach(
+    skill_path: str,
+    target: tuple[float, float, float] | None,
+    moving_path: str | None,
+    video_path: str | None,
+    log_path: str | None,
+    camera: str,
+    integrator: str,
+    vision_every: int,
+    max_time_s: float,
+) -> None:
+    """Reach for a ball in the MuJoCo simulator: look, reach, follow, grasp, return.
+
+    Prints the outcome, the final hand error (mm) and the per-tick timing. Exit
+    code 0 when the reach was done, 1 when the controller stopped safely (the
+    reason is printed), 2 on bad input.
+    """
+    import numpy as np
+
+    from gpdmp.reach import (
+        KnownTargetEstimator,
+        ReachConfig,
+        ReachController,
+        StereoEstimator,
+        TargetPath,
+    )
+    from gpdmp.sim import MujocoRobot
+    from gpdmp.skill import Skill
+
+    if (target is None) == (moving_path is None):
+        raise UserError("give exactly one of --target X Y Z or --moving PATH")
+    if video_path is not None and not video_path.lower().endswith(".gif"):
+        raise UserError(f"--video must end in .gif, got {video_path!r}")
+    path = TargetPath.static(target) if target is not None else TargetPath.from_csv(moving_path)
+    skill = Skill.load(skill_path)
+    config = ReachConfig(
+        integrator=integrator, estimate_every_ticks=vision_every, max_time_s=max_time_s
+    )
+    robot = MujocoRobot(record_view_every=4 if video_path else 0)
+    try:
+        robot.set_ball_path(path.position)
+        truth = lambda r: r.ball_position()  # noqa: E731
+        if camera == "oracle":
+            estimator = KnownTargetEstimator(path)
+        else:
+            rig = None
+            if camera == "perfect":
+                from gpdmp.vision import VisionErrorModel
+
+                rig = VisionErrorModel.perfect().rig(robot.kinematics)
+            estimator = StereoEstimator(rig, kinematics=robot.kinematics, truth=truth)
+        controller = ReachController(robot, skill, estimator, config, truth=truth)
+        outcome = controller.run()
+        if log_path:
+            controller.log.save(log_path)
+        if video_path:
+            robot.recording().write_gif(video_path)
+    finally:
+        robot.close()
+    status = "done" if outcome.success else f"STOPPED ({outcome.stop_kind}): {outcome.reason}"
+    click.echo(f"outcome: {status}")
+    for event in controller.log.events:
+        if "phase" in event:
+            click.echo(f"  {event['time_s']:6.3f} s  {event['phase']}")
+    if outcome.target_m is not None:
+        click.echo("target estimate: ({:.4f}, {:.4f}, {:.4f}) m".format(*outcome.target_m))
+    click.echo(f"goal changes during the reach: {outcome.goal_changes}")
+    if outcome.final_error_m is not None:
+        click.echo(f"final hand error: {outcome.final_error_m * 1e3:.1f} mm (to the true ball)")
+    if outcome.final_error_to_estimate_m is not None:
+        click.echo(
+            f"final hand error to the estimate: {outcome.final_error_to_estimate_m * 1e3:.1f} mm"
+        )
+    click.echo(outcome.timing.table())
+    if log_path:
+        click.echo(f"wrote {log_path}")
+    if video_path:
+        click.echo(f"wrote {video_path}")
+    if not np.isfinite(outcome.timing.control_median_s) or not outcome.success:
+        sys.exit(1)
