@@ -435,7 +435,7 @@ def test_accurate_integrator_also_reaches():
 def _assert_logs_equal(a: ReachLog, b: ReachLog) -> None:
     assert len(a) == len(b)
     for name in ("time_s", "phase", "estimate_m", "filtered_m", "true_target_m", "q_cmd_rad",
-                 "q_meas_rad", "goal_rad", "head_rad", "control_s", "estimate_s"):  # fmt: skip
+                 "q_meas_rad", "goal_rad", "head_rad", "control_s", "control_cpu_s", "estimate_s"):  # fmt: skip
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
     assert a.events == b.events
     assert a.meta == b.meta
@@ -687,3 +687,72 @@ def test_sim_vision_moving_target(camera_skill, paper_rig):
     assert out.goal_changes >= 3
     print(f"sim + vision, moving 6.3 cm: final error {out.final_error_m * 1e3:.1f} mm")
     assert out.final_error_m < 0.008
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+@pytest.fixture(scope="module")
+def saved_skill(skill, tmp_path_factory):
+    path = tmp_path_factory.mktemp("skill") / "reach_skill"
+    skill.save(path)
+    return path
+
+
+def test_cli_reach_static_oracle(saved_skill, tmp_path):
+    from click.testing import CliRunner
+
+    from gpdmp.cli import main
+
+    log = tmp_path / "run.npz"
+    args = ["reach", "--skill", str(saved_skill), "--target", "0.17", "-0.15", "0.04"]
+    res = CliRunner().invoke(main, [*args, "--camera", "oracle", "--log", str(log)])
+    assert res.exit_code == 0, res.output
+    assert "outcome: done" in res.output
+    assert "final hand error:" in res.output and "mm" in res.output
+    assert "controller, CPU time" in res.output
+    back = ReachLog.load(log)
+    assert back.meta["success"] is True
+    assert back.meta["final_error_mm"] < 6.0
+
+
+def test_cli_reach_moving_csv_and_stop_exit_code(saved_skill, tmp_path):
+    from click.testing import CliRunner
+
+    from gpdmp.cli import main
+
+    csv = tmp_path / "moving.csv"
+    csv.write_text("time_s,x_m,y_m,z_m\n0.5,0.17,-0.17,0.03\n1.1,0.17,-0.11,0.05\n")
+    base = ["reach", "--skill", str(saved_skill), "--camera", "oracle"]
+    res = CliRunner().invoke(main, [*base, "--moving", str(csv)])
+    assert res.exit_code == 0, res.output
+    changes = int(res.output.split("goal changes during the reach: ")[1].split()[0])
+    assert changes >= 3
+    # a ball outside the workspace: a safe stop, exit code 1, the reason printed
+    res = CliRunner().invoke(main, [*base, "--target", "0.23", "-0.15", "0.12"])
+    assert res.exit_code == 1, res.output
+    assert "STOPPED (outside_workspace)" in res.output
+
+
+@pytest.mark.parametrize(
+    ("extra", "match"),
+    [
+        ([], "exactly one of --target"),
+        (["--target", "0.17", "-0.15", "0.04", "--moving", "PATH"], "exactly one of --target"),
+        (["--target", "0.17", "-0.15", "0.04", "--video", "out.mp4"], "must end in .gif"),
+        (["--moving", "BAD"], "header"),
+    ],
+)
+def test_cli_reach_bad_input(saved_skill, tmp_path, extra, match):
+    from click.testing import CliRunner
+
+    from gpdmp.cli import main
+
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,x,y,z\n0,0,0,0\n")
+    good = tmp_path / "good.csv"
+    good.write_text("time_s,x_m,y_m,z_m\n0,0.17,-0.15,0.04\n")
+    extra = [str(bad) if a == "BAD" else str(good) if a == "PATH" else a for a in extra]
+    res = CliRunner().invoke(main, ["reach", "--skill", str(saved_skill), *extra])
+    assert res.exit_code == 2, res.output
+    assert match in res.output

@@ -850,6 +850,7 @@ _TICK_FIELDS: dict[str, int] = {
     "head_rad": 2,
     "target_speed_m_s": 0,
     "control_s": 0,
+    "control_cpu_s": 0,
     "estimate_s": 0,
 }
 
@@ -863,8 +864,10 @@ class ReachLog:
     ``goal_target_m`` (the target whose skill query gave the current goal),
     ``q_cmd_rad`` / ``q_meas_rad`` (commanded and measured arm joints), ``goal_rad``
     (the DMP's goal, NaN outside REACH), ``head_rad``, ``target_speed_m_s``,
-    ``control_s`` (controller work in the tick, without the estimator and the
-    robot's wait) and ``estimate_s`` (the estimator's time: images and vision).
+    ``control_s`` (controller work in the tick, wall-clock, without the
+    estimator and the robot's wait), ``control_cpu_s`` (the same in the thread's
+    CPU time: without the time the OS gave to other processes) and
+    ``estimate_s`` (the estimator's wall-clock time: images and vision).
     Hand positions and errors are computed from them by forward kinematics
     (:attr:`hand_m`, :meth:`hand_error_m`). ``events`` lists phase changes, goal
     changes and the stop reason as JSON-ready dicts.
@@ -933,7 +936,7 @@ class ReachLog:
 
     def timing(self) -> TickTiming:
         """Statistics of the per-tick controller and estimator times."""
-        return TickTiming.from_samples(self.control_s, self.estimate_s)
+        return TickTiming.from_samples(self.control_s, self.estimate_s, self.control_cpu_s)
 
     # ---- persistence
     def _arrays(self) -> dict[str, np.ndarray]:
@@ -1066,23 +1069,33 @@ def _shape(v: list[Any], width: int) -> tuple[int, ...]:
 class TickTiming:
     """Per-tick times in seconds: the controller's own work and the estimator's (vision).
 
-    ``control_*`` excludes the estimator call and the robot's ``wait_tick``
-    (physics, sleeping); ``estimate_*`` is the estimator (image grabbing/rendering
-    and vision) alone, over the ticks that called it.
+    ``control_*`` is wall-clock time excluding the estimator call and the
+    robot's ``wait_tick`` (physics, sleeping); ``control_cpu_*`` the same work
+    in thread CPU time (on a loaded machine the wall-clock tail includes time
+    the OS gave to other processes); ``estimate_*`` is the estimator (image
+    grabbing/rendering and vision) alone, over the ticks that called it.
     """
 
     ticks: int
     control_median_s: float
     control_p99_s: float
     control_max_s: float
+    control_cpu_median_s: float
+    control_cpu_p99_s: float
+    control_cpu_max_s: float
     estimate_median_s: float
     estimate_p99_s: float
     estimate_max_s: float
 
     @classmethod
-    def from_samples(cls, control_s: np.ndarray, estimate_s: np.ndarray) -> TickTiming:
+    def from_samples(
+        cls, control_s: np.ndarray, estimate_s: np.ndarray, control_cpu_s: np.ndarray | None = None
+    ) -> TickTiming:
+        """Statistics (median, 99th percentile, max) of per-tick samples (NaN ignored)."""
         c = np.asarray(control_s, dtype=float)
         c = c[np.isfinite(c)]
+        cpu = np.asarray(control_cpu_s if control_cpu_s is not None else [], dtype=float)
+        cpu = cpu[np.isfinite(cpu)]
         e = np.asarray(estimate_s, dtype=float)
         e = e[np.isfinite(e) & (e > 0)]
 
@@ -1091,21 +1104,25 @@ class TickTiming:
                 return (math.nan, math.nan, math.nan)
             return (float(np.median(a)), float(np.percentile(a, 99)), float(a.max()))
 
-        return cls(int(c.size), *stats(c), *stats(e))
+        return cls(int(c.size), *stats(c), *stats(cpu), *stats(e))
 
     def table(self) -> str:
         """A small text table in milliseconds."""
 
         def ms(v: float) -> str:
-            return "   n/a" if not math.isfinite(v) else f"{v * 1e3:6.3f}"
+            return "    n/a" if not math.isfinite(v) else f"{v * 1e3:7.3f}"
 
-        return (
-            f"per-tick timing over {self.ticks} ticks (ms)   median     p99     max\n"
-            f"  controller (no vision, no physics)   {ms(self.control_median_s)}  "
-            f"{ms(self.control_p99_s)}  {ms(self.control_max_s)}\n"
-            f"  estimator (images + vision)          {ms(self.estimate_median_s)}  "
-            f"{ms(self.estimate_p99_s)}  {ms(self.estimate_max_s)}"
-        )
+        rows = [
+            ("controller, wall clock", self.control_median_s, self.control_p99_s,
+             self.control_max_s),
+            ("controller, CPU time", self.control_cpu_median_s, self.control_cpu_p99_s,
+             self.control_cpu_max_s),
+            ("estimator (images + vision)", self.estimate_median_s, self.estimate_p99_s,
+             self.estimate_max_s),
+        ]  # fmt: skip
+        lines = [f"per-tick timing over {self.ticks} ticks (ms)      median      p99      max"]
+        lines += [f"  {name:32s} {ms(a)}  {ms(b)}  {ms(c)}" for name, a, b, c in rows]
+        return "\n".join(lines)
 
 
 @dataclass(frozen=True)
@@ -1286,6 +1303,7 @@ class ReachController:
     def step(self) -> Phase:
         """One control tick: estimate, decide, command the head and the arm. No waiting."""
         t_begin = time.perf_counter()
+        c_begin = time.thread_time()
         skill = self._next_skill
         if skill is not self._skill:
             self._skill = skill
@@ -1297,7 +1315,7 @@ class ReachController:
         head = robot.read_head()
 
         # ---- estimate (timed separately: images and vision)
-        est_time = 0.0
+        est_time = est_cpu = 0.0
         seen = False
         self._estimate_now[:] = np.nan
         cfg = self.config
@@ -1306,9 +1324,9 @@ class ReachController:
             self._tick - self._last_estimate_tick >= cfg.estimate_every_ticks
         ):
             self._last_estimate_tick = self._tick
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             z = self.estimator.estimate(robot)
-            est_time = time.perf_counter() - t0
+            est_time, est_cpu = time.perf_counter() - t0, time.thread_time() - c0
             if z is not None:
                 z = np.asarray(z, dtype=float)
                 if z.shape == (3,) and np.all(np.isfinite(z)):
@@ -1337,11 +1355,11 @@ class ReachController:
 
         robot.command_arm(self._q_cmd)
         robot.command_head(self._head_cmd)
-        truth_time = self._record(phase_at_start, now, q_meas, head, est_time)
+        truth_time, truth_cpu = self._record(phase_at_start, now, q_meas, head, est_time)
         # the controller's own work: everything but the estimator and the truth look-up
-        self.log.__dict__["_control_s"][self.log.n - 1] = (
-            time.perf_counter() - t_begin - est_time - truth_time
-        )
+        d = self.log.__dict__
+        d["_control_s"][self.log.n - 1] = time.perf_counter() - t_begin - est_time - truth_time
+        d["_control_cpu_s"][self.log.n - 1] = time.thread_time() - c_begin - est_cpu - truth_cpu
         self._tick += 1
         if self.finished and self.outcome is None:
             self.outcome = self._make_outcome()
@@ -1588,8 +1606,8 @@ class ReachController:
     # ------------------------------------------------------------------ bookkeeping
     def _record(
         self, phase: Phase, now: float, q_meas: np.ndarray, head: np.ndarray, est: float
-    ) -> float:
-        """Log this tick; return the time spent looking up the true target (not control work)."""
+    ) -> tuple[float, float]:
+        """Log this tick; return the (wall, CPU) time spent looking up the true target."""
         log = self.log
         i = log.n
         if i >= log.capacity:
@@ -1600,13 +1618,13 @@ class ReachController:
         d["_estimate_m"][i] = self._estimate_now
         if self.filter.initialized:
             d["_filtered_m"][i] = self.filter.best
-        truth_time = 0.0
+        truth_time = truth_cpu = 0.0
         if self._truth is not None:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             truth = self._truth(self.robot)
             if truth is not None:
                 d["_true_target_m"][i] = truth
-            truth_time = time.perf_counter() - t0
+            truth_time, truth_cpu = time.perf_counter() - t0, time.thread_time() - c0
         d["_goal_target_m"][i] = self._goal_target
         d["_q_cmd_rad"][i] = self._q_cmd
         d["_q_meas_rad"][i] = q_meas
@@ -1616,7 +1634,7 @@ class ReachController:
         d["_target_speed_m_s"][i] = self.filter.speed_m_s
         d["_estimate_s"][i] = est
         log.n = i + 1
-        return truth_time
+        return truth_time, truth_cpu
 
     def _make_outcome(self) -> ReachOutcome:
         log = self.log
