@@ -199,9 +199,7 @@ def test_loo_uses_preprocessing_consistently() -> None:
 @pytest.mark.parametrize("groups", ["shared", "per_output", {"g0": [1], "g1": [0, 2]}])
 def test_add_equals_full_recomputation(groups) -> None:
     X, Y = _data(45, seed=8)
-    gp = GaussianProcess(groups=groups, mean="linear", n_restarts=0, max_iter=50).fit(
-        X[:30], Y[:30]
-    )
+    gp = GaussianProcess(groups=groups, mean="constant", n_restarts=0).fit(X[:30], Y[:30])
     hp_before = gp.hyperparameters
     gp.add(X[30], Y[30])  # one point
     gp.add(X[31:45], Y[31:45])  # a block

@@ -99,6 +99,11 @@ def _blas_limit(n: int) -> contextlib.AbstractContextManager[Any]:
     return _CONTROLLER.limit(limits=1, user_api="blas")
 
 
+def _batch_limit(n: int, q: int) -> contextlib.AbstractContextManager[Any]:
+    """:func:`_blas_limit` for batches of q queries (a few queries are not worth its cost)."""
+    return _blas_limit(n) if q >= 64 else contextlib.nullcontext()
+
+
 def _small_blas(method: Any) -> Any:
     """Run a GaussianProcess method under :func:`_blas_limit` of its training size."""
 
@@ -272,7 +277,9 @@ def se_kernel(
     return r2
 
 
-def _cholesky(Kf: np.ndarray, diag_add: float) -> tuple[np.ndarray, float]:
+def _cholesky(
+    Kf: np.ndarray, diag_add: float, kscale: float | None = None
+) -> tuple[np.ndarray, float]:
     """Lower Cholesky factor (Fortran order) of ``Kf + diag_add I``, with jitter on failure.
 
     ``Kf`` (symmetric) is not modified. When the factorization fails, jitter of
@@ -280,7 +287,7 @@ def _cholesky(Kf: np.ndarray, diag_add: float) -> tuple[np.ndarray, float]:
     Returns the factor and the jitter added (0.0 when none was needed).
     """
     n = Kf.shape[0]
-    scale = float(np.mean(np.diag(Kf))) + diag_add
+    scale = (float(np.mean(np.diag(Kf))) if kscale is None else kscale) + diag_add
     for rel in _JITTERS:
         jit = rel * scale
         A = np.array(Kf.T, order="F")  # symmetric: same matrix, Fortran layout, no transpose
@@ -301,6 +308,14 @@ def _factor(Xn: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
     Kf = se_kernel(Xn, Xn, sf, np.exp(theta[2:]))
     L, jit = _cholesky(Kf, sn2)
     return Kf, L, jit
+
+
+def _sqdiff(X: np.ndarray) -> np.ndarray:
+    """Per-dimension squared differences, shape (D, n, n): the optimizer's workspace."""
+    Xt = np.ascontiguousarray(X.T)
+    D2 = Xt[:, :, None] - Xt[:, None, :]
+    D2 *= D2
+    return D2
 
 
 def log_marginal_likelihood_and_gradient(
@@ -328,40 +343,43 @@ def log_marginal_likelihood_and_gradient(
         d lml / d log_params: ``1/2 tr((alpha alpha^T - m K^-1) dK/dtheta)``.
     """
     theta = np.asarray(log_params, dtype=float)
-    Y2 = Y.reshape(len(Y), -1)
-    return _lml_grad(theta, X - X.mean(axis=0), Y2, gradient)
+    Y2 = np.ascontiguousarray(np.reshape(Y, (len(Y), -1)), dtype=float)
+    return _lml_grad(theta, _sqdiff(np.asarray(X, dtype=float)), Y2, gradient)
 
 
 def _lml_grad(
-    theta: np.ndarray, Xc: np.ndarray, Y: np.ndarray, gradient: bool
+    theta: np.ndarray, D2: np.ndarray, Y: np.ndarray, gradient: bool
 ) -> tuple[float, np.ndarray]:
+    """LML and gradient from the squared differences ``D2`` (D, n, n); see above."""
     n, m = Y.shape
-    Kf, L, _ = _factor(Xc, theta)
+    sf2 = math.exp(2.0 * theta[0])
+    sn2 = math.exp(2.0 * theta[1])
+    w = -0.5 * np.exp(-2.0 * theta[2:])  # -1 / (2 l_d^2)
+    Kf = np.tensordot(w, D2, axes=1)  # -r^2 / 2
+    np.exp(Kf, out=Kf)
+    Kf *= sf2
+    L, _ = _cholesky(Kf, sn2, sf2)
     alpha, _ = lapack.dpotrs(L, Y, lower=1)
     lml = (
         -0.5 * float(np.vdot(Y, alpha))
-        - m * float(np.sum(np.log(np.diag(L))))
+        - m * float(np.sum(np.log(L.diagonal())))
         - 0.5 * n * m * _LOG_2PI
     )
     if not gradient:
         return lml, np.empty(0)
-    Kinv, _ = lapack.dpotri(L, lower=1, overwrite_c=1)  # lower triangle of K^-1
-    Kinv = np.tril(Kinv)
-    Kinv += np.tril(Kinv, -1).T
+    R, _ = lapack.dpotri(L, lower=1, overwrite_c=1)  # lower triangle of K^-1, upper zero
+    dR = R.diagonal().copy()
     W = alpha @ alpha.T
-    W -= m * Kinv
+    W -= m * R
+    W -= m * R.T  # W = alpha alpha^T - m K^-1, with the diagonal subtracted twice
+    W.flat[:: n + 1] += m * dR
     trW = float(np.trace(W))
-    W *= Kf  # (alpha alpha^T - m K^-1) * Kf, elementwise
-    sn2 = math.exp(2.0 * theta[1])
-    ell = np.exp(theta[2:])
-    Xs = Xc / ell
-    s = W.sum(axis=1)
-    P = W @ Xs
+    W *= Kf  # elementwise: 1/2 tr(W dK/dtheta) for every theta is a weighted sum of W
     grad = np.empty(len(theta))
-    grad[0] = float(s.sum())  # 1/2 tr(W 2 Kf)
-    grad[1] = sn2 * trW  # 1/2 tr(W 2 sn^2 I)
-    # 1/2 sum_ij W_ij Kf_ij (xs_id - xs_jd)^2 = s . xs_d^2 - xs_d . (W xs)_d
-    grad[2:] = s @ (Xs * Xs) - np.sum(Xs * P, axis=0)
+    grad[0] = float(W.sum())  # dK/dlog sf = 2 Kf
+    grad[1] = sn2 * trW  # dK/dlog sn = 2 sn^2 I
+    # dK/dlog l_d = Kf (x_d - x'_d)^2 / l_d^2
+    grad[2:] = (D2.reshape(len(w), -1) @ W.reshape(-1)) * (-w)
     return lml, grad
 
 
@@ -736,11 +754,12 @@ class GaussianProcess:
     def _optimize(self, Ys: np.ndarray, theta0: np.ndarray, name: str) -> np.ndarray:
         D = self._Xn.shape[1]
         bounds = self._log_bounds(D)
-        Xc = self._Xn - self._Xn.mean(axis=0)
+        D2 = _sqdiff(self._Xn)
+        Ys = np.ascontiguousarray(Ys)
         scale = float(Ys.size)  # objective per output value keeps L-BFGS-B tolerances sane
 
         def objective(theta: np.ndarray) -> tuple[float, np.ndarray]:
-            lml, g = _lml_grad(theta, Xc, Ys, True)
+            lml, g = _lml_grad(theta, D2, Ys, True)
             lp, gp = self._log_prior(theta)
             return -(lml + lp) / scale, -(g + gp) / scale
 
@@ -981,7 +1000,6 @@ class GaussianProcess:
         std = np.sqrt(self._ys2 * var)
         return (mean[0], std[0]) if self._single else (mean, std)
 
-    @_small_blas
     def predict(
         self,
         Xq: Any,
@@ -1024,6 +1042,33 @@ class GaussianProcess:
         std = np.empty((q, m)) if return_std else None
         cov = np.empty((q, q, m)) if return_cov else None
         chunk = q if return_cov else _CHUNK
+        with _batch_limit(len(self._Xn), q):
+            self._predict_chunks(Xn, mean, std, cov, chunk, noise)
+        ys = self._pre.y_scale
+        mean = self._pre.prior_mean(Xn) + mean * ys
+        out: list[np.ndarray] = [mean]
+        if return_std:
+            out.append(std * ys)
+        if return_cov:
+            out.append(cov * ys**2)
+        if self._single:
+            out = [o[..., 0] for o in out]
+        if one:
+            out = [o[0] if i == 0 or return_std else o[0, 0] for i, o in enumerate(out)]
+        return out[0] if len(out) == 1 else tuple(out)
+
+    def _predict_chunks(
+        self,
+        Xn: np.ndarray,
+        mean: np.ndarray,
+        std: np.ndarray | None,
+        cov: np.ndarray | None,
+        chunk: int,
+        noise: bool,
+    ) -> None:
+        """Fill ``mean`` and ``std``/``cov`` (standardised units) chunk by chunk."""
+        q = len(Xn)
+        return_std, return_cov = std is not None, cov is not None
         for a in range(0, max(q, 1), chunk):
             b = min(q, a + chunk)
             Xb = Xn[a:b]
@@ -1040,20 +1085,7 @@ class GaussianProcess:
                         C = se_kernel(Xb, Xb, math.sqrt(g.sf2), g.ell) - V.T @ V
                         C.flat[:: len(Xb) + 1] += extra
                         cov[:, :, g.cols] = C[:, :, None]
-        ys = self._pre.y_scale
-        mean = self._pre.prior_mean(Xn) + mean * ys
-        out: list[np.ndarray] = [mean]
-        if return_std:
-            out.append(std * ys)
-        if return_cov:
-            out.append(cov * ys**2)
-        if self._single:
-            out = [o[..., 0] for o in out]
-        if one:
-            out = [o[0] if i == 0 or return_std else o[0, 0] for i, o in enumerate(out)]
-        return out[0] if len(out) == 1 else tuple(out)
 
-    @_small_blas
     def mean_gradient(self, Xq: Any) -> np.ndarray:
         """Gradient of the predictive mean with respect to the query.
 
@@ -1072,6 +1104,10 @@ class GaussianProcess:
         if one:
             Xa = Xa[None, :]
         Xa = _inputs("Xq", Xa, self._D)
+        with _batch_limit(len(self._Xn), len(Xa)):
+            return self._mean_gradient(Xa, one)
+
+    def _mean_gradient(self, Xa: np.ndarray, one: bool) -> np.ndarray:
         Xn = self._pre.xn(Xa)
         q, D, m = len(Xa), self._D, self._m
         grad = np.empty((q, m, D))
@@ -1109,14 +1145,15 @@ class GaussianProcess:
             return float(sum(g.lml() for g in self._groups))
         total = 0.0
         D = self._D
-        Xc = self._Xn - self._Xn.mean(axis=0)
+        D2 = _sqdiff(self._Xn)
         for g in self._groups:
             hp = (
                 hyperparameters
                 if isinstance(hyperparameters, Hyperparameters)
                 else hyperparameters[g.name]
             )
-            total += _lml_grad(self._theta_from(hp, D), Xc, self._Ys[:, g.cols], False)[0]
+            Ys = np.ascontiguousarray(self._Ys[:, g.cols])
+            total += _lml_grad(self._theta_from(hp, D), D2, Ys, False)[0]
         return total
 
     @_small_blas
