@@ -360,7 +360,9 @@ def build_mjcf(
     w('  <statistic extent="1.0" center="0.1 -0.1 0.0"/>')
     w("  <visual>")
     w(f'    <global offwidth="{off_w}" offheight="{off_h}"/>')
-    w(f'    <quality shadowsize="0" offsamples="{scene.antialias_samples}" numslices="16" numstacks="10"/>')
+    w(
+        f'    <quality shadowsize="0" offsamples="{scene.antialias_samples}" numslices="16" numstacks="10"/>'
+    )
     w('    <map znear="0.004" zfar="20"/>')
     w('    <headlight ambient="0.3 0.3 0.3" diffuse="0.3 0.3 0.3" specular="0.05 0.05 0.05"/>')
     w("  </visual>")
