@@ -93,6 +93,25 @@ def test_hand_site_equals_forward_kinematics(sim: MujocoRobot) -> None:
         assert np.allclose(body.xmat.reshape(3, 3), frames[k + 2, :3, :3], atol=1e-12)
 
 
+def test_model_follows_the_kinematic_module() -> None:
+    # one source of truth: other link lengths and eye placement give a matching simulator
+    from gpdmp.robot import HOAP3Dimensions
+
+    kin = HOAP3(
+        dimensions=HOAP3Dimensions(arm_link2_m=0.13, arm_link3_m=0.2, eye_half_baseline_m=0.04)
+    )
+    sim = MujocoRobot(kin)
+    rng = np.random.default_rng(4)
+    lim = kin.joint_limits
+    for q in rng.uniform(lim[:, 0], lim[:, 1], size=(20, 4)):
+        sim.set_arm_joints(q)
+        assert np.allclose(sim.hand_position(), kin.forward_kinematics(q), atol=1e-12)
+    head = np.array([0.2, -0.3])
+    sim.set_head_joints(head)
+    assert np.allclose(sim.camera_pose("right"), kin.camera_pose(head, "right"), atol=1e-12)
+    sim.close()
+
+
 def test_reference_test_vectors(sim: MujocoRobot) -> None:
     # hoap3.md forward-kinematics table, via the simulator
     cases = [
