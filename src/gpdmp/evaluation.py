@@ -1,0 +1,1147 @@
+"""Evaluation of the reaching skill: how far from the target does the hand end?
+
+The paper reports one number for its generalization (Sec. IV): the GP "causes the
+average error of 8 mm". This module measures that error, and the same error for
+the usual alternatives on the same data, so that the claim can be checked:
+
+* the **reaching error** of a movement is the distance between the target and the
+  hand at the end of the generated movement: the forward kinematics of the final
+  state of the DMP (eqs. 10-11) rolled out at 120 Hz for its predicted duration;
+* **leave-one-out** over the demonstrations: each demonstration's movement is
+  predicted from the others and compared with its true endpoint. For the GP the
+  closed form of Rasmussen & Williams (eq. 5.12) gives the held-out parameters
+  (hyperparameters and preprocessing at their full-data values, as R&W 5.4.2);
+  :func:`explicit_gp_loo` refits on a few points to check it;
+* **held-out targets** spread through the learned workspace, not on the
+  demonstration grid: new synthetic demonstrations (:mod:`gpdmp.teach`) at random
+  reachable, visible points of the workspace, whose endpoint is the target;
+* **baselines** on the same data: the nearest demonstration (its own DMP with its
+  own goal), locally weighted regression of the parameters (Ude et al. 2010;
+  bandwidth by leave-one-out) and a GP with one kernel shared by all outputs
+  (scikit-learn's :class:`~sklearn.gaussian_process.GaussianProcessRegressor`
+  when it is installed, else gpdmp's GP with ``groups="shared"``);
+* a **learning curve**: held-out error against the number of demonstrations, with
+  the demonstrations taken in grid order, in random order, and in the order
+  active learning picks them (:meth:`gpdmp.skill.Skill.suggest_targets` on the
+  remaining demonstrations' targets).
+
+Units: metres in every array (``*_m``), millimetres only in the summaries
+(``*_mm``).
+
+Examples
+--------
+>>> from gpdmp.teach import teach_paper_set              # doctest: +SKIP
+>>> from gpdmp.evaluation import evaluate_skill          # doctest: +SKIP
+>>> result = evaluate_skill(teach_paper_set(0).demonstrations, quick=True)  # doctest: +SKIP
+>>> print(result.table())                                # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gpdmp.dmp import DMP
+from gpdmp.errors import RobotError, SkillError
+from gpdmp.gp import GaussianProcess
+from gpdmp.robot import HOAP3
+from gpdmp.skill import Skill
+
+__all__ = [
+    "PAPER_ERROR_MM",
+    "ErrorStats",
+    "EvaluationResult",
+    "LearningCurve",
+    "LocallyWeightedRegression",
+    "MethodResult",
+    "NearestDemonstration",
+    "SharedKernelGP",
+    "evaluate_skill",
+    "explicit_gp_loo",
+    "explicit_gp_loo_gp",
+    "hand_paths",
+    "heldout_demonstrations",
+    "learning_curve",
+    "reach_errors",
+]
+
+#: The paper's mean generalization error (Sec. IV), millimetres.
+PAPER_ERROR_MM = 8.0
+#: Method keys, in table order.
+METHODS = ("gp", "nearest", "lwr", "shared_gp")
+#: Shortest duration a baseline's prediction is clamped to, seconds.
+_MIN_DURATION_S = 0.05
+
+ProgressCallback = Callable[[str, int, int], None]
+
+
+# ----------------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class ErrorStats:
+    """Summary of reaching errors, millimetres."""
+
+    n: int
+    mean_error_mm: float
+    median_error_mm: float
+    p90_error_mm: float
+    max_error_mm: float
+
+    @classmethod
+    def of(cls, errors_m: Any) -> ErrorStats:
+        """Statistics of errors given in metres (NaN for an empty array)."""
+        e = np.asarray(errors_m, dtype=float).ravel() * 1000.0
+        if e.size == 0:
+            return cls(0, math.nan, math.nan, math.nan, math.nan)
+        return cls(
+            int(e.size),
+            float(e.mean()),
+            float(np.median(e)),
+            float(np.percentile(e, 90)),
+            float(e.max()),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready (NaN becomes None)."""
+        return {k: _json_float(v) for k, v in self.__dict__.items()}
+
+
+@dataclass(frozen=True, eq=False)
+class MethodResult:
+    """Reaching errors of one method (GP or a baseline).
+
+    Attributes
+    ----------
+    name
+        Key: ``"gp"``, ``"nearest"``, ``"lwr"`` or ``"shared_gp"``.
+    label
+        Human-readable description (what was used).
+    loo_error_m
+        Leave-one-out error of each demonstration (n,), metres.
+    heldout_error_m
+        Error at each held-out target (h,), metres.
+    fit_time_s
+        Time to fit the method on all demonstrations, seconds.
+    details
+        Method settings (bandwidth, backend, hyperparameters, ...), JSON-ready.
+    """
+
+    name: str
+    label: str
+    loo_error_m: np.ndarray
+    heldout_error_m: np.ndarray
+    fit_time_s: float
+    details: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def loo(self) -> ErrorStats:
+        """Leave-one-out statistics, mm."""
+        return ErrorStats.of(self.loo_error_m)
+
+    @property
+    def heldout(self) -> ErrorStats:
+        """Held-out statistics, mm."""
+        return ErrorStats.of(self.heldout_error_m)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready, errors in mm."""
+        return {
+            "label": self.label,
+            "loo": self.loo.to_dict(),
+            "heldout": self.heldout.to_dict(),
+            "loo_errors_mm": (self.loo_error_m * 1000).round(4).tolist(),
+            "heldout_errors_mm": (self.heldout_error_m * 1000).round(4).tolist(),
+            "fit_time_s": round(self.fit_time_s, 4),
+            "details": self.details,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class LearningCurve:
+    """Held-out reaching error against the number of demonstrations, for one order.
+
+    Attributes
+    ----------
+    order
+        ``"grid"``, ``"random"`` or ``"active"``.
+    n_demos
+        Numbers of demonstrations (k,).
+    mean_error_m, median_error_m, max_error_m
+        Held-out error statistics at each size (k,), metres.
+    picked
+        Indices (into the pool) of the demonstrations, in the order they were used.
+    """
+
+    order: str
+    n_demos: np.ndarray
+    mean_error_m: np.ndarray
+    median_error_m: np.ndarray
+    max_error_m: np.ndarray
+    picked: np.ndarray
+
+    def demos_to_reach(self, threshold_m: float) -> int | None:
+        """Fewest demonstrations at which the mean error is at or below ``threshold_m`` (or None)."""
+        ok = np.flatnonzero(self.mean_error_m <= threshold_m)
+        return int(self.n_demos[ok[0]]) if ok.size else None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready, errors in mm."""
+        return {
+            "n_demos": self.n_demos.tolist(),
+            "mean_error_mm": (self.mean_error_m * 1000).round(4).tolist(),
+            "median_error_mm": (self.median_error_m * 1000).round(4).tolist(),
+            "max_error_mm": (self.max_error_m * 1000).round(4).tolist(),
+            "demos_to_reach_paper_8mm": self.demos_to_reach(PAPER_ERROR_MM / 1000),
+            "picked": self.picked.tolist(),
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class EvaluationResult:
+    """Everything :func:`evaluate_skill` measured.
+
+    Attributes
+    ----------
+    methods
+        Method key -> :class:`MethodResult` (``"gp"`` first).
+    curves
+        Order -> :class:`LearningCurve` (empty when the curve was not asked for).
+    loo_targets_m
+        The demonstrations' true endpoints (n, 3), metres.
+    loo_queries_m
+        What the skill was asked for them (n, 3): the endpoints, or the
+        camera-seen endpoints.
+    heldout_targets_m
+        The held-out targets (h, 3), metres.
+    timing_s
+        Seconds per stage (``fit_dmps``, ``heldout_demos``, ``gp``, ``baselines``,
+        ``learning_curve``, ``total``).
+    settings
+        Seed, quick mode, query kind, sizes, backends, the GP's LOO check.
+    """
+
+    methods: dict[str, MethodResult]
+    curves: dict[str, LearningCurve]
+    loo_targets_m: np.ndarray
+    loo_queries_m: np.ndarray
+    heldout_targets_m: np.ndarray
+    timing_s: dict[str, float]
+    settings: dict[str, Any]
+
+    @property
+    def gp(self) -> MethodResult:
+        """The GP skill's result."""
+        return self.methods["gp"]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (what ``gpdmp evaluate`` writes to ``evaluation.json``)."""
+        return {
+            "settings": self.settings,
+            "paper_error_mm": PAPER_ERROR_MM,
+            "methods": {k: m.to_dict() for k, m in self.methods.items()},
+            "learning_curves": {k: c.to_dict() for k, c in self.curves.items()},
+            "loo_targets_m": self.loo_targets_m.round(6).tolist(),
+            "heldout_targets_m": self.heldout_targets_m.round(6).tolist(),
+            "timing_s": {k: round(v, 3) for k, v in self.timing_s.items()},
+        }
+
+    def table(self) -> str:
+        """The evaluation table (plain text): mean / median / max error per method, mm."""
+        n = len(self.loo_targets_m)
+        h = len(self.heldout_targets_m)
+        lines = [
+            f"Reaching error (mm): {n} demonstrations, {h} held-out targets, "
+            f"query={self.settings.get('query')}, seed {self.settings.get('seed')}"
+            + (" (quick)" if self.settings.get("quick") else ""),
+        ]
+        width = max(len(m.label) for m in self.methods.values())
+        head = f"{'method':<{width}} | {'LOO mean':>8} {'median':>7} {'max':>7} | {'held-out mean':>13} {'median':>7} {'max':>7}"
+        lines += [head, "-" * len(head)]
+        for m in self.methods.values():
+            lo, ho = m.loo, m.heldout
+            lines.append(
+                f"{m.label:<{width}} | {_fmt(lo.mean_error_mm):>8} {_fmt(lo.median_error_mm):>7} "
+                f"{_fmt(lo.max_error_mm):>7} | {_fmt(ho.mean_error_mm):>13} "
+                f"{_fmt(ho.median_error_mm):>7} {_fmt(ho.max_error_mm):>7}"
+            )
+        lines.append(f"(paper: {PAPER_ERROR_MM:.0f} mm mean)")
+        if self.curves:
+            lines.append("")
+            lines.append(
+                "Learning curve: mean held-out error (mm) against the number of demonstrations"
+            )
+            sizes = sorted({int(s) for c in self.curves.values() for s in c.n_demos})
+            lines.append(f"{'order':<8} | " + " ".join(f"{s:>6d}" for s in sizes) + " | to 8 mm")
+            for name, c in self.curves.items():
+                by = {int(s): e for s, e in zip(c.n_demos, c.mean_error_m, strict=True)}
+                cells = " ".join(f"{by[s] * 1000:6.2f}" if s in by else f"{'':>6}" for s in sizes)
+                reach = c.demos_to_reach(PAPER_ERROR_MM / 1000)
+                lines.append(f"{name:<8} | {cells} | {reach if reach is not None else 'never'}")
+        check = self.settings.get("gp_loo_check")
+        if check:
+            lines.append("")
+            lines.append(
+                f"GP LOO: {self.gp.details.get('loo')}; closed form (R&W 5.12) vs explicit refit on "
+                f"{check['n_points']} points: largest difference {check['max_difference_mm']:.3f} mm "
+                f"(mean function {check['mean_function']!r})"
+            )
+        lines.append("time: " + ", ".join(f"{k} {v:.1f} s" for k, v in self.timing_s.items()))
+        return "\n".join(lines)
+
+    def print_table(self, file: Any = None) -> None:
+        """Print :meth:`table` (to ``file``, default standard output)."""
+        print(self.table(), file=file)
+
+
+def _fmt(v: float) -> str:
+    return "-" if not math.isfinite(v) else f"{v:.2f}"
+
+
+def _json_float(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+# ----------------------------------------------------------------------------- rollouts
+def _dmp_from(skill: Skill, params: np.ndarray, start: np.ndarray | None = None) -> DMP:
+    p = np.array(params, dtype=float)
+    dur = skill.layout.duration
+    if not p[dur] > _MIN_DURATION_S:  # a broken prediction: still play it, shortest
+        p[dur] = _MIN_DURATION_S
+    return skill.dmp_from_parameters(p, start=start)
+
+
+def _final_states(dmps: Iterable[DMP], rate_hz: float) -> np.ndarray:
+    return np.stack([d.rollout(1.0 / rate_hz)[-1] for d in dmps])
+
+
+def reach_errors(
+    dmps: Sequence[DMP], truths_m: Any, kinematics: Any, *, rate_hz: float = 120.0
+) -> np.ndarray:
+    """Reaching error of each DMP (q,), metres.
+
+    The distance between ``truths_m[i]`` and the forward kinematics of the final
+    state of ``dmps[i]`` rolled out at ``rate_hz`` for its duration.
+    """
+    truth = np.asarray(truths_m, dtype=float).reshape(-1, 3)
+    if len(dmps) != len(truth):
+        raise SkillError(f"got {len(dmps)} DMPs but {len(truth)} targets")
+    if not len(dmps):
+        return np.zeros(0)
+    hand = np.asarray(kinematics.forward_kinematics(_final_states(dmps, rate_hz)))
+    return np.linalg.norm(hand - truth, axis=1)
+
+
+def _param_errors(
+    skill: Skill, params: np.ndarray, truths: np.ndarray, kinematics: Any, rate_hz: float
+) -> np.ndarray:
+    return reach_errors([_dmp_from(skill, p) for p in params], truths, kinematics, rate_hz=rate_hz)
+
+
+# ----------------------------------------------------------------------------- baselines
+class NearestDemonstration:
+    """Baseline: play the demonstration whose query is nearest the target (its own DMP).
+
+    Parameters
+    ----------
+    queries
+        Training queries (n, 3), metres.
+    dmps
+        Each demonstration's DMP (its own start, goal, weights and duration).
+    """
+
+    def __init__(self, queries: Any, dmps: Sequence[DMP]) -> None:
+        self.queries = np.asarray(queries, dtype=float).reshape(-1, 3)
+        self.dmps = list(dmps)
+        if len(self.dmps) != len(self.queries) or len(self.dmps) < 2:
+            raise SkillError("nearest demonstration needs n >= 2 queries and as many DMPs")
+
+    def nearest(self, targets: Any, *, exclude_self: bool = False) -> np.ndarray:
+        """Index of the nearest demonstration for each target (q,)."""
+        t = np.asarray(targets, dtype=float).reshape(-1, 3)
+        d = np.linalg.norm(t[:, None, :] - self.queries[None, :, :], axis=-1)
+        if exclude_self:
+            np.fill_diagonal(d, np.inf)
+        return np.argmin(d, axis=1)
+
+    def predict(self, targets: Any) -> list[DMP]:
+        """The nearest demonstration's DMP for each target."""
+        return [self.dmps[i] for i in self.nearest(targets)]
+
+    def loo(self) -> list[DMP]:
+        """For each demonstration, the nearest *other* demonstration's DMP."""
+        return [self.dmps[i] for i in self.nearest(self.queries, exclude_self=True)]
+
+
+class LocallyWeightedRegression:
+    """Baseline: locally weighted linear regression of the parameter field (Ude et al. 2010).
+
+    For a query ``x*`` every demonstration gets the weight
+    ``w_i = exp(-|x_i - x*|^2 / (2 h^2))`` and the parameters are fitted by
+    weighted least squares with a model linear in ``x - x*`` (a small ridge on the
+    slopes keeps sparse neighbourhoods stable); the prediction is the intercept.
+
+    Parameters
+    ----------
+    queries, params
+        Training queries (n, 3), metres, and parameter vectors (n, P).
+    bandwidth_m
+        Kernel width h, metres; ``None`` chooses it from ``bandwidths_m`` by
+        leave-one-out (of ``score``, default the mean squared standardised
+        parameter error).
+    bandwidths_m
+        Candidate widths, metres.
+    ridge
+        Ridge factor on the slopes, relative to the weighted spread of the queries.
+    score
+        Function of the leave-one-out parameters (n, P) returning a number to
+        minimise (e.g. the mean reaching error).
+    """
+
+    def __init__(
+        self,
+        queries: Any,
+        params: Any,
+        *,
+        bandwidth_m: float | None = None,
+        bandwidths_m: Sequence[float] | None = None,
+        ridge: float = 1e-3,
+        score: Callable[[np.ndarray], float] | None = None,
+    ) -> None:
+        self.queries = np.asarray(queries, dtype=float).reshape(-1, 3)
+        self.params = np.asarray(params, dtype=float)
+        if self.params.ndim != 2 or len(self.params) != len(self.queries) or len(self.queries) < 2:
+            raise SkillError("LWR needs n >= 2 queries (n, 3) and parameters (n, P)")
+        self.ridge = float(ridge)
+        self.bandwidths_m = np.asarray(
+            bandwidths_m if bandwidths_m is not None else np.geomspace(0.01, 0.3, 16), dtype=float
+        )
+        self.scores: dict[float, float] = {}
+        if bandwidth_m is None:
+            if score is None:
+                scale = self.params.std(axis=0)
+                scale[scale == 0] = 1.0
+
+                def score(p: np.ndarray) -> float:
+                    return float(np.mean(((p - self.params) / scale) ** 2))
+
+            for h in self.bandwidths_m:
+                self.bandwidth_m = float(h)
+                self.scores[float(h)] = float(score(self.loo()))
+            bandwidth_m = min(self.scores, key=lambda k: self.scores[k])
+        if not (math.isfinite(bandwidth_m) and bandwidth_m > 0):
+            raise SkillError(f"bandwidth_m must be positive, got {bandwidth_m}")
+        self.bandwidth_m = float(bandwidth_m)
+
+    def _solve(self, targets: np.ndarray, exclude_self: bool) -> np.ndarray:
+        x = self.queries
+        diff = x[None, :, :] - targets[:, None, :]  # (q, n, 3)
+        w = np.exp(-0.5 * np.sum(diff**2, axis=-1) / self.bandwidth_m**2)
+        if exclude_self:
+            np.fill_diagonal(w, 0.0)
+        w = w + 1e-300
+        h = np.concatenate([np.ones((*diff.shape[:2], 1)), diff], axis=-1)  # (q, n, 4)
+        hw = h * w[..., None]
+        a = np.einsum("qni,qnj->qij", hw, h)
+        reg = (
+            self.ridge * np.einsum("qii->q", a[:, 1:, 1:])[:, None, None] / 3.0
+            + 1e-12 * a[:, :1, :1]
+        )
+        a[:, 1:, 1:] += reg * np.eye(3)
+        b = np.einsum("qni,np->qip", hw, self.params)
+        beta = np.linalg.solve(a, b)
+        return beta[:, 0, :]
+
+    def predict(self, targets: Any) -> np.ndarray:
+        """Predicted parameters (q, P) at targets (q, 3), metres."""
+        t = np.asarray(targets, dtype=float).reshape(-1, 3)
+        return self._solve(t, exclude_self=False)
+
+    def loo(self) -> np.ndarray:
+        """Leave-one-out predictions (n, P): each demonstration from the others."""
+        return self._solve(self.queries, exclude_self=True)
+
+
+def _sklearn_available() -> bool:
+    try:
+        import sklearn.gaussian_process  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+class SharedKernelGP:
+    """Baseline: a GP with one kernel shared by all outputs (what scikit-learn offers).
+
+    With scikit-learn: ``GaussianProcessRegressor(ConstantKernel * RBF(ARD) +
+    WhiteKernel, normalize_y=True)`` with ``n_restarts`` optimizer restarts; its
+    leave-one-out predictions are explicit refits with the fitted kernel held
+    fixed. Without scikit-learn: :class:`gpdmp.gp.GaussianProcess` with
+    ``groups="shared"`` and a constant mean (scikit-learn's ``normalize_y``),
+    closed-form leave-one-out.
+
+    Parameters
+    ----------
+    queries, params
+        Training queries (n, 3), metres, and parameter vectors (n, P).
+    backend
+        ``"auto"`` (scikit-learn if importable), ``"scikit-learn"`` or ``"gpdmp"``.
+    n_restarts, seed
+        Optimizer restarts and their seed.
+    """
+
+    def __init__(
+        self,
+        queries: Any,
+        params: Any,
+        *,
+        backend: str = "auto",
+        n_restarts: int = 2,
+        seed: int = 0,
+    ) -> None:
+        self.queries = np.asarray(queries, dtype=float).reshape(-1, 3)
+        self.params = np.asarray(params, dtype=float)
+        if backend == "auto":
+            backend = "scikit-learn" if _sklearn_available() else "gpdmp"
+        if backend not in ("scikit-learn", "gpdmp"):
+            raise SkillError(f"backend must be 'auto', 'scikit-learn' or 'gpdmp', got {backend!r}")
+        self.backend = backend
+        if backend == "scikit-learn":
+            from sklearn.gaussian_process import GaussianProcessRegressor
+            from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+
+            spread = np.maximum(self.queries.std(axis=0), 1e-3)
+            kernel = ConstantKernel(1.0, (1e-3, 1e3)) * RBF(spread, (1e-3, 10.0)) + WhiteKernel(
+                1e-2, (1e-8, 1.0)
+            )
+            self.model = GaussianProcessRegressor(
+                kernel, normalize_y=True, n_restarts_optimizer=int(n_restarts), random_state=seed
+            )
+            with _single_thread():
+                self.model.fit(self.queries, self.params)
+            self.kernel = self.model.kernel_
+        else:
+            self.model = GaussianProcess(
+                groups="shared", mean="constant", n_restarts=int(n_restarts), seed=seed
+            ).fit(self.queries, self.params)
+            self.kernel = self.model.hyperparameters["all"]
+
+    @property
+    def label(self) -> str:
+        """Which implementation was used."""
+        if self.backend == "scikit-learn":
+            return "GP shared kernel (scikit-learn)"
+        return "GP shared kernel (gpdmp, groups='shared')"
+
+    def predict(self, targets: Any) -> np.ndarray:
+        """Predicted parameters (q, P) at targets (q, 3), metres."""
+        t = np.asarray(targets, dtype=float).reshape(-1, 3)
+        return np.asarray(self.model.predict(t)).reshape(len(t), -1)
+
+    def loo(self) -> np.ndarray:
+        """Leave-one-out predictions (n, P) in closed form (R&W eq. 5.12).
+
+        The kernel and the output normalisation are held at their full-data fit
+        (:meth:`loo_explicit` refits the normalisation).
+        """
+        if self.backend == "gpdmp":
+            return np.asarray(self.model.loo().mean)
+        from scipy.linalg import cho_solve
+
+        m = self.model
+        y = self.params
+        mean = y.mean(axis=0)
+        std = y.std(axis=0)
+        std[std == 0] = 1.0
+        y_n = (y - mean) / std
+        k_inv = cho_solve((m.L_, True), np.eye(len(y)))
+        alpha = k_inv @ y_n
+        mu = y_n - alpha / np.diag(k_inv)[:, None]
+        return mu * std + mean
+
+    def loo_explicit(self, indices: Sequence[int]) -> np.ndarray:
+        """Leave-one-out predictions (k, P) at ``indices`` by refitting (kernel fixed)."""
+        if self.backend == "gpdmp":
+            return explicit_gp_loo_gp(self.model, indices)
+        from sklearn.gaussian_process import GaussianProcessRegressor
+
+        out = []
+        for i in indices:
+            keep = np.arange(len(self.queries)) != int(i)
+            m = GaussianProcessRegressor(self.kernel, normalize_y=True, optimizer=None)
+            m.fit(self.queries[keep], self.params[keep])
+            out.append(m.predict(self.queries[int(i) : int(i) + 1])[0])
+        return np.array(out)
+
+    def describe(self) -> dict[str, Any]:
+        """Backend and fitted kernel, JSON-ready."""
+        return {"backend": self.backend, "kernel": str(self.kernel)}
+
+
+# ----------------------------------------------------------------------------- GP LOO check
+def explicit_gp_loo_gp(gp: GaussianProcess, indices: Iterable[int]) -> np.ndarray:
+    """:func:`explicit_gp_loo` for a bare :class:`~gpdmp.gp.GaussianProcess`, (k, m)."""
+    X, Y = gp.X_train, gp.Y_train
+    out = []
+    for i in indices:
+        keep = np.arange(len(X)) != int(i)
+        refit = GaussianProcess(
+            groups=gp.groups,
+            mean=gp.mean,
+            normalize_x=gp.normalize_x,
+            standardize=gp.standardize,
+            optimize=False,
+            init=gp.hyperparameters,
+        ).fit(X[keep], Y[keep])
+        out.append(np.asarray(refit.predict(X[int(i)][None, :])).reshape(-1))
+    return np.array(out).reshape(-1, Y.shape[1] if Y.ndim == 2 else 1)
+
+
+def explicit_gp_loo(skill: Skill, indices: Iterable[int] | None = None) -> np.ndarray:
+    """Parameters of demonstrations ``indices`` predicted by refitting without them, (k, P).
+
+    The GP is refitted on the other n - 1 demonstrations with the skill's
+    hyperparameters held fixed; the preprocessing (input scaling, the mean
+    function's coefficients, output scales) is refitted. With a zero mean this
+    equals the closed form (R&W eq. 5.12, :meth:`Skill.loo`) to round-off; with a
+    linear or constant mean the closed form keeps the held-out point in the mean's
+    least-squares fit, so both differ a little. Default: every demonstration.
+    """
+    idx = range(skill.n_demos) if indices is None else indices
+    return explicit_gp_loo_gp(skill.gp, idx)
+
+
+def _single_thread() -> Any:
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+# ----------------------------------------------------------------------------- held-out targets
+def heldout_demonstrations(
+    workspace: Any,
+    n: int,
+    *,
+    seed: int = 0,
+    exclude_m: Any | None = None,
+    min_distance_m: float = 0.01,
+    robot: HOAP3 | None = None,
+    config: Any | None = None,
+) -> list[Any]:
+    """New synthetic demonstrations at ``n`` random reachable, visible points of ``workspace``.
+
+    Points are drawn uniformly in the workspace (:meth:`Workspace.sample`), those
+    nearer than ``min_distance_m`` to any of ``exclude_m`` (the training queries:
+    "not on the demonstration grid"), outside the arm's reach or unseen by the
+    cameras are dropped (:func:`gpdmp.teach.select_targets`' tests), and each kept
+    point is demonstrated (:func:`gpdmp.teach.demonstrate_many`). The
+    demonstrations' ``endpoint`` is the target the movement must reach.
+    """
+    from gpdmp import teach
+
+    robot = robot or HOAP3()
+    config = config or teach.TeachingConfig()
+    rng = np.random.default_rng(seed)
+    kept: list[np.ndarray] = []
+    have = 0
+    for _ in range(20):
+        if have >= n:
+            break
+        cand = workspace.sample(max(4 * (n - have), 16), seed=rng)
+        if exclude_m is not None and len(np.asarray(exclude_m)):
+            ex = np.asarray(exclude_m, dtype=float).reshape(-1, 3)
+            d = np.min(np.linalg.norm(cand[:, None, :] - ex[None, :, :], axis=-1), axis=1)
+            cand = cand[d >= min_distance_m]
+        if not len(cand):
+            continue
+        reach = teach.reach_postures(robot, cand, tol_m=config.reach_tolerance_m)
+        head = teach.visible_head_posture(robot, cand, config)
+        ok = np.all(np.isfinite(reach), axis=1) & np.all(np.isfinite(head), axis=1)
+        kept.append(cand[ok])
+        have += int(ok.sum())
+    targets = np.concatenate(kept)[:n] if kept else np.zeros((0, 3))
+    if len(targets) < n:
+        raise SkillError(
+            f"found only {len(targets)} of {n} reachable, visible held-out targets in the workspace"
+        )
+    streams = np.random.SeedSequence([int(seed), 7919]).spawn(len(targets))
+    rngs = [np.random.default_rng(s) for s in streams]
+    meta = [{"source": "evaluation held-out", "heldout_index": i} for i in range(len(targets))]
+    try:
+        return teach.demonstrate_many(robot, targets, rngs, config, metadata=meta)
+    except RobotError:  # one target (with its placement error) out of reach: drop it alone
+        out = []
+        for t, g, m in zip(targets, rngs, meta, strict=True):
+            try:
+                out += teach.demonstrate_many(robot, t[None, :], [g], config, metadata=[m])
+            except RobotError:
+                continue
+        return out
+
+
+def hand_paths(demos: Iterable[Any], kinematics: Any | None = None) -> list[np.ndarray]:
+    """Hand trajectory (T_i, 3), metres, of each demonstration by forward kinematics."""
+    kin = kinematics or HOAP3()
+    return [np.asarray(kin.forward_kinematics(np.asarray(d.positions, dtype=float))) for d in demos]
+
+
+# ----------------------------------------------------------------------------- learning curve
+def _fit_skill(
+    queries: np.ndarray,
+    dmps: Sequence[DMP],
+    endpoints: np.ndarray,
+    names: Sequence[str],
+    **opts: Any,
+) -> Skill:
+    return Skill.from_dmps(queries, dmps, endpoints=endpoints, joint_names=names, **opts)
+
+
+def learning_curve(
+    queries: Any,
+    dmps: Sequence[DMP],
+    test_queries: Any,
+    test_truths: Any,
+    kinematics: Any,
+    *,
+    order: str = "random",
+    sizes: Sequence[int] = (20, 40, 60, 80, 100, 120, 140),
+    seed: int = 0,
+    endpoints: Any | None = None,
+    joint_names: Sequence[str] | None = None,
+    skill_options: Mapping[str, Any] | None = None,
+    rate_hz: float = 120.0,
+    start_order: Sequence[int] | None = None,
+    progress: Callable[[], None] | None = None,
+) -> LearningCurve:
+    """Held-out error of skills learned from the first ``s`` demonstrations of an order.
+
+    Parameters
+    ----------
+    queries, dmps
+        The pool: training queries (n, 3), metres, and their DMPs.
+    test_queries, test_truths
+        Held-out queries (h, 3) and where the hand must end (h, 3), metres.
+    kinematics
+        Forward kinematics of the arm.
+    order
+        ``"grid"`` (the pool's own order: the demonstration grid, plate by plate),
+        ``"random"`` (a seeded permutation) or ``"active"``: the first ``sizes[0]``
+        demonstrations of ``start_order`` (default the random order), then, up to
+        each next size, those the skill's :meth:`~gpdmp.skill.Skill.suggest_targets`
+        picks among the remaining demonstrations' queries (highest predictive
+        variance, greedy with fantasized observations).
+    sizes
+        Numbers of demonstrations (clipped to the pool size; at least 2).
+    skill_options
+        Keyword arguments of :meth:`Skill.from_dmps` (hyperparameters are refitted
+        at every size).
+    """
+    q = np.asarray(queries, dtype=float).reshape(-1, 3)
+    n = len(q)
+    ends = q if endpoints is None else np.asarray(endpoints, dtype=float).reshape(-1, 3)
+    names = (
+        tuple(joint_names)
+        if joint_names is not None
+        else tuple(f"joint_{j}" for j in range(dmps[0].n_dims))
+    )
+    sizes_arr = np.unique(np.clip(np.asarray(sizes, dtype=int), 2, n))
+    opts = dict(skill_options or {})
+    rng = np.random.default_rng(seed)
+    random_order = rng.permutation(n)
+    if order == "grid":
+        perm = np.arange(n)
+    elif order == "random":
+        perm = random_order
+    elif order == "active":
+        perm = np.asarray(start_order if start_order is not None else random_order, dtype=int)
+    else:
+        raise SkillError(f"order must be 'grid', 'random' or 'active', got {order!r}")
+    picked: list[int] = []
+    means, medians, maxes = [], [], []
+    for s in sizes_arr:
+        if order != "active" or not picked:
+            picked = [int(i) for i in perm[:s]]
+        else:
+            skill_now = _fit_skill(
+                q[picked], [dmps[i] for i in picked], ends[picked], names, **opts
+            )
+            rest = np.setdiff1d(np.arange(n), picked)
+            k = int(s) - len(picked)
+            _, idx = skill_now.suggest_targets(k, candidates=q[rest], return_indices=True)
+            picked += [int(rest[i]) for i in idx]
+        skill = _fit_skill(q[picked], [dmps[i] for i in picked], ends[picked], names, **opts)
+        params = skill.gp.predict(np.asarray(test_queries, dtype=float).reshape(-1, 3))
+        err = _param_errors(
+            skill, params, np.asarray(test_truths, dtype=float), kinematics, rate_hz
+        )
+        means.append(err.mean())
+        medians.append(np.median(err))
+        maxes.append(err.max())
+        if progress is not None:
+            progress()
+    return LearningCurve(
+        order,
+        sizes_arr,
+        np.array(means),
+        np.array(medians),
+        np.array(maxes),
+        np.array(picked, dtype=int),
+    )
+
+
+# ----------------------------------------------------------------------------- the evaluation
+def _progress_reporter(progress: bool | ProgressCallback) -> tuple[ProgressCallback | None, Any]:
+    if callable(progress):
+        return progress, None
+    if not progress:
+        return None, None
+    from rich.progress import Progress
+
+    bar = Progress(transient=True)
+    tasks: dict[str, Any] = {}
+
+    def report(stage: str, done: int, total: int) -> None:
+        if stage not in tasks:
+            tasks[stage] = bar.add_task(stage, total=total)
+        bar.update(tasks[stage], completed=done, total=total)
+
+    bar.start()
+    return report, bar
+
+
+def evaluate_skill(
+    demos: Sequence[Any],
+    *,
+    seed: int = 0,
+    quick: bool = False,
+    query: str = "endpoint",
+    n_heldout: int | None = None,
+    heldout: Sequence[Any] | None = None,
+    curve_sizes: Sequence[int] | None = None,
+    curve_orders: Sequence[str] = ("grid", "random", "active"),
+    kinematics: Any | None = None,
+    n_basis: int = 25,
+    hyperparameters: Any = "per_group",
+    gp_options: Mapping[str, Any] | None = None,
+    shared_backend: str = "auto",
+    rate_hz: float = 120.0,
+    n_loo_check: int = 3,
+    gp_loo: str = "auto",
+    progress: bool | ProgressCallback = False,
+) -> EvaluationResult:
+    """Measure the reaching error of the GP skill and of the baselines (issue 5).
+
+    Parameters
+    ----------
+    demos
+        The demonstrations (:class:`~gpdmp.database.Demonstration`), e.g.
+        ``teach_paper_set(seed).demonstrations`` or a database's ``all()``.
+    seed
+        Seeds the held-out targets, the random order and the optimizer restarts.
+    quick
+        Fewer held-out targets (20 instead of 60), a coarser learning curve
+        (sizes 20, 60, 100, all) and one optimizer restart in the curve.
+    query
+        ``"endpoint"`` or ``"camera_endpoint"`` (learn from where the cameras saw
+        the hand; the errors stay against the true endpoints). Held-out targets
+        need a camera view, so with ``"camera_endpoint"`` only LOO is measured
+        unless ``heldout`` demonstrations with camera endpoints are given.
+    n_heldout
+        Number of held-out targets (default 60, quick 20; 0 for none).
+    heldout
+        Held-out demonstrations to use instead of generating them.
+    curve_sizes
+        Learning-curve sizes (default 20, 40, ..., up to all demonstrations;
+        ``()`` for no curve).
+    curve_orders
+        Orders of the learning curve.
+    kinematics
+        Forward kinematics (default :class:`~gpdmp.robot.HOAP3`).
+    n_basis, hyperparameters, gp_options
+        The skill's settings (:meth:`Skill.from_demonstrations`).
+    shared_backend
+        Backend of the shared-kernel baseline (:class:`SharedKernelGP`).
+    rate_hz
+        Rollout rate, Hz (the paper: 120).
+    n_loo_check
+        Points on which the GP's closed-form LOO is compared with explicit refits.
+    gp_loo
+        How the GP's leave-one-out parameters are computed: ``"closed_form"``
+        (R&W eq. 5.12, hyperparameters and preprocessing at their full-data
+        values), ``"explicit"`` (refit without each demonstration, hyperparameters
+        fixed: :func:`explicit_gp_loo`) or ``"auto"``: the closed form where it is
+        exact (zero mean function), else explicit (about 2 s for 140
+        demonstrations).
+    progress
+        ``True`` for rich progress bars, or a callable ``(stage, done, total)``.
+
+    Returns
+    -------
+    EvaluationResult
+    """
+    t_total = time.perf_counter()
+    demos = list(demos)
+    if len(demos) < 4:
+        raise SkillError(f"the evaluation needs at least 4 demonstrations, got {len(demos)}")
+    if query not in ("endpoint", "camera_endpoint"):
+        raise SkillError(f"query must be 'endpoint' or 'camera_endpoint', got {query!r}")
+    if gp_loo not in ("auto", "closed_form", "explicit"):
+        raise SkillError(f"gp_loo must be 'auto', 'closed_form' or 'explicit', got {gp_loo!r}")
+    kin = kinematics or HOAP3()
+    report, bar = _progress_reporter(progress)
+    timing: dict[str, float] = {}
+    try:
+        # --- DMPs of every demonstration (once; every method uses the same)
+        t0 = time.perf_counter()
+        names = tuple(demos[0].joint_names)
+        dmps = []
+        for i, d in enumerate(demos):
+            dmps.append(DMP.fit(d.positions, 1.0 / d.rate_hz, n_basis))
+            if report and (i % 10 == 9 or i == len(demos) - 1):
+                report("fitting DMPs", i + 1, len(demos))
+        queries = np.stack([_attr3(d, query) for d in demos])
+        ends = np.stack([_attr3(d, "endpoint") for d in demos])
+        timing["fit_dmps"] = time.perf_counter() - t0
+
+        # --- the GP skill
+        t0 = time.perf_counter()
+        opts: dict[str, Any] = {"hyperparameters": hyperparameters}
+        gopts = {"seed": int(seed)}
+        gopts.update(gp_options or {})
+        opts["gp_options"] = gopts
+        skill = _fit_skill(queries, dmps, ends, names, query_kind=query, **opts)
+        gp_fit = time.perf_counter() - t0
+
+        # --- held-out targets
+        t0 = time.perf_counter()
+        if heldout is None:
+            h = (20 if quick else 60) if n_heldout is None else int(n_heldout)
+            if h > 0 and query == "endpoint":
+                if report:
+                    report("held-out demonstrations", 0, 1)
+                heldout = heldout_demonstrations(
+                    skill.workspace,
+                    h,
+                    seed=seed,
+                    exclude_m=queries,
+                    robot=kin if isinstance(kin, HOAP3) else None,
+                )
+                if report:
+                    report("held-out demonstrations", 1, 1)
+            else:
+                heldout = []
+        heldout = list(heldout)
+        h_queries = np.stack([_attr3(d, query) for d in heldout]) if heldout else np.zeros((0, 3))
+        h_truth = (
+            np.stack([_attr3(d, "endpoint") for d in heldout]) if heldout else np.zeros((0, 3))
+        )
+        timing["heldout_demos"] = time.perf_counter() - t0
+
+        # --- GP: closed-form LOO, held-out, explicit check
+        t0 = time.perf_counter()
+        methods: dict[str, MethodResult] = {}
+        closed = np.asarray(skill.gp.loo().mean)
+        closed_err = _param_errors(skill, closed, ends, kin, rate_hz)
+        exact_closed = skill.gp.mean == "zero"
+        if gp_loo == "closed_form" or (gp_loo == "auto" and exact_closed):
+            loo_params, loo_kind = closed, "closed form (R&W eq. 5.12)"
+            gp_loo_err = closed_err
+        else:
+            if report:
+                report("GP leave-one-out refits", 0, 1)
+            loo_params = explicit_gp_loo(skill)
+            loo_kind = "explicit refit per demonstration, hyperparameters fixed"
+            gp_loo_err = _param_errors(skill, loo_params, ends, kin, rate_hz)
+            if report:
+                report("GP leave-one-out refits", 1, 1)
+        gp_held = (
+            _param_errors(skill, skill.gp.predict(h_queries), h_truth, kin, rate_hz)
+            if len(h_queries)
+            else np.zeros(0)
+        )
+        check_idx = np.unique(
+            np.linspace(0, len(demos) - 1, max(0, min(n_loo_check, len(demos)))).astype(int)
+        )
+        check = None
+        if len(check_idx):
+            explicit = (
+                loo_params[check_idx]
+                if loo_kind.startswith("explicit")
+                else explicit_gp_loo(skill, check_idx)
+            )
+            e_exp = _param_errors(skill, explicit, ends[check_idx], kin, rate_hz)
+            check = {
+                "n_points": len(check_idx),
+                "indices": check_idx.tolist(),
+                "mean_function": skill.gp.mean,
+                "max_difference_mm": float(np.max(np.abs(e_exp - closed_err[check_idx])) * 1000),
+                "max_parameter_difference": float(np.max(np.abs(explicit - closed[check_idx]))),
+                "closed_form_mean_error_mm": float(closed_err.mean() * 1000),
+            }
+        timing["gp"] = gp_fit + time.perf_counter() - t0
+        hp = skill.gp.hyperparameters
+        methods["gp"] = MethodResult(
+            "gp",
+            "GP per-group hyperparameters (gpdmp)"
+            if hyperparameters == "per_group"
+            else f"GP hyperparameters={hyperparameters!r} (gpdmp)",
+            gp_loo_err,
+            gp_held,
+            gp_fit,
+            {
+                "hyperparameters": {
+                    k: {
+                        "signal_std": v.signal_std,
+                        "noise_std": v.noise_std,
+                        "lengthscales_m": list(v.lengthscales),
+                    }
+                    for k, v in hp.items()
+                },
+                "mean": skill.gp.mean,
+                "loo": loo_kind,
+                "closed_form_loo_mean_error_mm": float(closed_err.mean() * 1000),
+            },
+        )
+        if report:
+            report("baselines", 1, 4)
+
+        # --- baselines
+        t0 = time.perf_counter()
+        params = skill.parameters
+        tb = time.perf_counter()
+        near = NearestDemonstration(queries, dmps)
+        near_fit = time.perf_counter() - tb
+        methods["nearest"] = MethodResult(
+            "nearest",
+            "nearest demonstration",
+            reach_errors(near.loo(), ends, kin, rate_hz=rate_hz),
+            reach_errors(near.predict(h_queries), h_truth, kin, rate_hz=rate_hz)
+            if len(h_queries)
+            else np.zeros(0),
+            near_fit,
+            {"dmp": "the nearest demonstration's own DMP (its start, goal, weights, duration)"},
+        )
+        if report:
+            report("baselines", 2, 4)
+        tb = time.perf_counter()
+        gcols = skill.layout.goal
+
+        def goal_score(p: np.ndarray) -> float:
+            return float(
+                np.mean(np.linalg.norm(kin.forward_kinematics(p[:, gcols]) - ends, axis=1))
+            )
+
+        lwr = LocallyWeightedRegression(queries, params, score=goal_score)
+        lwr_fit = time.perf_counter() - tb
+        methods["lwr"] = MethodResult(
+            "lwr",
+            "locally weighted regression (Ude 2010)",
+            _param_errors(skill, lwr.loo(), ends, kin, rate_hz),
+            _param_errors(skill, lwr.predict(h_queries), h_truth, kin, rate_hz)
+            if len(h_queries)
+            else np.zeros(0),
+            lwr_fit,
+            {
+                "bandwidth_m": lwr.bandwidth_m,
+                "bandwidth_choice": "leave-one-out over "
+                f"{len(lwr.bandwidths_m)} widths {lwr.bandwidths_m[0]:.3f}-{lwr.bandwidths_m[-1]:.3f} m "
+                "(mean hand error of the predicted goal)",
+            },
+        )
+        if report:
+            report("baselines", 3, 4)
+        tb = time.perf_counter()
+        shared = SharedKernelGP(
+            queries, params, backend=shared_backend, seed=seed, n_restarts=0 if quick else 2
+        )
+        shared_fit = time.perf_counter() - tb
+        methods["shared_gp"] = MethodResult(
+            "shared_gp",
+            shared.label,
+            _param_errors(skill, shared.loo(), ends, kin, rate_hz),
+            _param_errors(skill, shared.predict(h_queries), h_truth, kin, rate_hz)
+            if len(h_queries)
+            else np.zeros(0),
+            shared_fit,
+            shared.describe(),
+        )
+        if report:
+            report("baselines", 4, 4)
+        timing["baselines"] = time.perf_counter() - t0
+
+        # --- learning curves
+        t0 = time.perf_counter()
+        curves: dict[str, LearningCurve] = {}
+        n = len(demos)
+        if curve_sizes is None:
+            curve_sizes = [20, 60, 100, n] if quick else [*range(20, n, 20), n]
+        curve_sizes = [int(s) for s in curve_sizes if 2 <= int(s) <= n]
+        if curve_sizes and len(h_queries):
+            copts = dict(opts)
+            if quick:
+                copts["gp_options"] = {**gopts, "n_restarts": 1}
+            total = len(curve_sizes) * len(curve_orders)
+            done = [0]
+
+            def tick() -> None:
+                done[0] += 1
+                if report:
+                    report("learning curves", done[0], total)
+
+            for order in curve_orders:
+                curves[order] = learning_curve(
+                    queries,
+                    dmps,
+                    h_queries,
+                    h_truth,
+                    kin,
+                    order=order,
+                    sizes=curve_sizes,
+                    seed=seed,
+                    endpoints=ends,
+                    joint_names=names,
+                    skill_options=copts,
+                    rate_hz=rate_hz,
+                    progress=tick,
+                )
+        timing["learning_curve"] = time.perf_counter() - t0
+    finally:
+        if bar is not None:
+            bar.stop()
+    timing["total"] = time.perf_counter() - t_total
+    settings = {
+        "seed": int(seed),
+        "quick": bool(quick),
+        "query": query,
+        "n_demos": len(demos),
+        "n_heldout": len(h_queries),
+        "n_basis": int(n_basis),
+        "rate_hz": float(rate_hz),
+        "hyperparameters": hyperparameters if isinstance(hyperparameters, str) else "custom",
+        "shared_gp_backend": shared.backend,
+        "lwr_bandwidth_m": lwr.bandwidth_m,
+        "gp_loo_check": check,
+        "error": "distance from the true endpoint to the forward kinematics of the DMP's "
+        f"final state (rollout at {rate_hz:g} Hz for the predicted duration)",
+    }
+    return EvaluationResult(methods, curves, ends, queries, h_truth, timing, settings)
+
+
+def _attr3(demo: Any, name: str) -> np.ndarray:
+    v = getattr(demo, name, None)
+    if v is None:
+        ident = getattr(demo, "id", None)
+        raise SkillError(
+            f"demonstration {ident if ident is not None else '(unsaved)'} has no {name}"
+            + ("; run the vision step first" if name == "camera_endpoint" else "")
+        )
+    return np.asarray(v, dtype=float).reshape(3)
