@@ -137,6 +137,8 @@ def test_fast_dmp_equals_validated_constructor(skill: Skill) -> None:
 def test_query_at_training_target_reproduces_demonstration(
     skill: Skill, demos: list[Demonstration]
 ) -> None:
+    ends = skill.queries
+    rms_all = []
     for i in (0, 17, 33, 59):
         demo = demos[i]
         answer = skill.query(demo.endpoint)
@@ -145,9 +147,16 @@ def test_query_at_training_target_reproduces_demonstration(
         assert abs(answer.duration_s - demo.duration) < 0.05
         times, traj = skill.trajectory(demo.endpoint, rate=RATE)
         np.testing.assert_allclose(np.diff(times), 1 / RATE, atol=1e-12)
-        rms = np.sqrt(np.mean((resample(traj) - resample(demo.positions)) ** 2))
-        assert rms < 5e-3, f"demo {i}: trajectory RMS {rms:.2e} rad"
         np.testing.assert_allclose(traj[0], skill.start_rad, atol=1e-12)
+        # the shape: the GP smooths the per-demonstration variation (5 % of the bump)
+        rms = np.sqrt(np.mean((resample(traj) - resample(demo.positions)) ** 2))
+        assert rms < 0.03, f"demo {i}: trajectory RMS {rms:.2e} rad"
+        rms_all.append(rms)
+        # ... while the movement to the farthest demonstrated target is far off
+        other = int(np.argmax(np.linalg.norm(ends - demo.endpoint, axis=1)))
+        _, wrong = skill.trajectory(ends[other], rate=RATE)
+        assert np.sqrt(np.mean((resample(wrong) - resample(demo.positions)) ** 2)) > 10 * rms
+    assert np.mean(rms_all) < 0.015
 
 
 def test_query_reports_deviations(skill: Skill) -> None:

@@ -323,3 +323,143 @@ def reach(
         click.echo(f"wrote {video_path}")
     if not np.isfinite(outcome.timing.control_median_s) or not outcome.success:
         sys.exit(1)
+
+
+# ----------------------------------------------------------------------------- skill (issue 5)
+@main.command()
+@click.option(
+    "--db",
+    "db_path",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Movement database (SQLite).",
+)
+@click.option(
+    "--out",
+    "out_path",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Skill folder to write.",
+)
+@click.option(
+    "--camera",
+    is_flag=True,
+    help="Learn from the camera-seen endpoints instead of the kinematic ones.",
+)
+@click.option(
+    "--hyperparameters",
+    type=click.Choice(["per_group", "shared", "per_output"]),
+    default="per_group",
+    show_default=True,
+    help="Which DMP parameters share GP hyperparameters.",
+)
+@click.option(
+    "--n-basis", type=int, default=25, show_default=True, help="Basis functions per joint."
+)
+def learn(db_path: str, out_path: str, camera: bool, hyperparameters: str, n_basis: int) -> None:
+    """Learn a reaching skill from every demonstration of a database (paper Sec. IV)."""
+    import time
+
+    from gpdmp.skill import Skill
+
+    start = time.perf_counter()
+    skill = Skill.from_database(
+        db_path,
+        query="camera_endpoint" if camera else "endpoint",
+        n_basis=n_basis,
+        hyperparameters=hyperparameters,  # type: ignore[arg-type]
+    )
+    skill.save(out_path)
+    took = time.perf_counter() - start
+    lo, hi = skill.workspace.bounds()
+    click.echo(
+        f"learned {skill.n_demos} demonstrations ({skill.layout.n_params} parameters each) "
+        f"in {took:.1f} s; query: {skill.query_kind}"
+    )
+    click.echo(
+        "workspace: {} ellipsoids, {} planes, box ({:.3f}, {:.3f}, {:.3f}) .. ({:.3f}, {:.3f}, {:.3f}) m".format(
+            skill.workspace.n_ellipsoids, skill.workspace.plane_normals.shape[0], *lo, *hi
+        )
+    )
+    click.echo(f"wrote {out_path}")
+
+
+@main.command()
+@click.option(
+    "--skill",
+    "skill_path",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Skill folder (gpdmp learn).",
+)
+@click.option(
+    "--target",
+    required=True,
+    type=float,
+    nargs=3,
+    metavar="X Y Z",
+    help="Target position, metres, base frame.",
+)
+@click.option(
+    "--csv",
+    "csv_path",
+    type=click.Path(dir_okay=False),
+    help="Write the joint trajectory (120 Hz) here.",
+)
+@click.option(
+    "--json", "as_json", is_flag=True, help="Print goal, duration and deviations as JSON."
+)
+@click.option(
+    "--extrapolate",
+    is_flag=True,
+    help="Answer outside the workspace / above the deviation threshold.",
+)
+@click.option("--rate", type=float, default=120.0, show_default=True, help="Trajectory rate, Hz.")
+def query(
+    skill_path: str,
+    target: tuple[float, float, float],
+    csv_path: str | None,
+    as_json: bool,
+    extrapolate: bool,
+    rate: float,
+) -> None:
+    """Predict the movement that reaches a target: goal angles, duration, trajectory."""
+    import json
+
+    import numpy as np
+
+    from gpdmp.skill import Skill
+
+    skill = Skill.load(skill_path)
+    answer = skill.query(np.array(target, dtype=float), extrapolate=extrapolate)
+    if csv_path is not None:
+        if not (np.isfinite(rate) and rate > 0):
+            raise UserError(f"--rate must be positive, got {rate}")
+        traj = answer.dmp.trajectory(1.0 / rate)
+        data = np.column_stack([traj.t, traj.y])
+        header = ",".join(["time_s", *(f"{n}_rad" for n in skill.joint_names)])
+        tmp = f"{csv_path}.tmp"
+        np.savetxt(tmp, data, delimiter=",", header=header, comments="", fmt="%.9g")
+        import os
+
+        os.replace(tmp, csv_path)
+    if as_json:
+        out = answer.to_dict()
+        out.pop("dmp")
+        out["joint_names"] = list(skill.joint_names)
+        click.echo(json.dumps(out, indent=1))
+    else:
+        goal = ", ".join(
+            f"{n}={v:+.4f}" for n, v in zip(skill.joint_names, answer.goal, strict=True)
+        )
+        click.echo(
+            "target ({:.3f}, {:.3f}, {:.3f}) m {}".format(
+                *target,
+                "inside the workspace" if answer.inside else "OUTSIDE the workspace (extrapolated)",
+            )
+        )
+        click.echo(f"goal (rad): {goal}")
+        click.echo(f"goal std (rad): max {answer.goal_std_rad.max():.4f}")
+        click.echo(f"duration: {answer.duration_s:.3f} s (std {answer.duration_std_s:.3f} s)")
+    if csv_path is not None:
+        click.echo(f"wrote {csv_path}", err=as_json)

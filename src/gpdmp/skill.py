@@ -63,10 +63,11 @@ import numpy as np
 
 from gpdmp.dmp import DMP
 from gpdmp.errors import GpdmpError, OutsideWorkspaceError, SkillError, UncertainQueryError
-from gpdmp.gp import GaussianProcess, Hyperparameters
+from gpdmp.gp import GaussianProcess, GPBounds, Hyperparameters
 from gpdmp.workspace import Workspace
 
 __all__ = [
+    "DEFAULT_LENGTHSCALE_BOUNDS",
     "DEFAULT_MAX_GOAL_STD_RAD",
     "SKILL_FORMAT_VERSION",
     "ParameterLayout",
@@ -82,6 +83,12 @@ SKILL_FORMAT_VERSION = 1
 _MAGIC = "gpdmp-skill"
 #: Default refusal threshold on the predictive deviation of the goal angles (rad).
 DEFAULT_MAX_GOAL_STD_RAD = 0.1
+
+#: Lengthscale bounds of the GP, relative to each input's spread (the GP normalises
+#: its inputs): below 0.2 x the spread of the demonstrated targets (a few cm), a
+#: lengthscale only interpolates noise. On the teaching set this halves the
+#: leave-one-out reaching error and the trajectory error (see docs/sections/skill.md).
+DEFAULT_LENGTHSCALE_BOUNDS = (0.2, 1e3)
 
 QueryKind = Literal["endpoint", "camera_endpoint"]
 HyperparameterMode = Literal["per_group", "shared", "per_output"]
@@ -457,7 +464,8 @@ class Skill:
             ``"shared"``, ``"per_output"``, or a mapping group name -> columns.
         gp_options
             Extra keyword arguments of :class:`~gpdmp.gp.GaussianProcess`
-            (default ``mean="linear"``, ``n_restarts=2``).
+            (default ``mean="linear"``, ``n_restarts=2``, lengthscales bounded
+            below by :data:`DEFAULT_LENGTHSCALE_BOUNDS`).
         workspace_options
             Keyword arguments of :meth:`Workspace.fit` (``n_ellipsoids``,
             ``margin_m``, ...).
@@ -499,7 +507,11 @@ class Skill:
         ends = q.copy() if endpoints is None else _checked_targets(endpoints)
         if ends.shape != q.shape:
             raise SkillError(f"endpoints must have shape {q.shape}, got {ends.shape}")
-        options = {"mean": "linear", "n_restarts": 2}
+        options: dict[str, Any] = {
+            "mean": "linear",
+            "n_restarts": 2,
+            "bounds": GPBounds(lengthscale=DEFAULT_LENGTHSCALE_BOUNDS),
+        }
         options.update(gp_options or {})
         gp = GaussianProcess(
             groups=_gp_groups(hyperparameters, layout), optimize=optimize, init=init, **options
