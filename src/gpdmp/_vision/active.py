@@ -62,7 +62,7 @@ class VisionErrorModel:
     Examples
     --------
     >>> rig = VisionErrorModel().rig()          # the paper's imperfect model
-    >>> rig.left_in_head[0, 3]                  # no forward offset
+    >>> float(rig.left_in_head[0, 3])           # no forward offset
     0.0
     >>> VisionErrorModel.perfect().rig().name
     'perfect'

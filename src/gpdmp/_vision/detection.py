@@ -164,9 +164,10 @@ def _cone_lsq(b: np.ndarray) -> np.ndarray | None:
 
 
 def _cone_residual(b: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Angle of each ray from the cone's surface, radians."""
+    """Angle of each ray from the cone's surface, radians (first order: (b.w - 1) / |w| sin a)."""
     n = np.linalg.norm(w)
-    return np.abs(np.arccos(np.clip(b @ (w / n), -1.0, 1.0)) - np.arccos(min(1.0 / n, 1.0)))
+    sin_a = math.sqrt(max(1.0 - 1.0 / (n * n), 1e-12))
+    return np.abs(b @ w - 1.0) / (n * sin_a)
 
 
 def ball_direction(detection: Detection, intrinsics: Any, tolerance_px: float = 0.7) -> np.ndarray:
@@ -203,19 +204,18 @@ def ball_direction(detection: Detection, intrinsics: Any, tolerance_px: float = 
     w = _cone_lsq(b)
     if w is None:
         return fallback
-    if np.max(_cone_residual(b, w)) > tol:
+    if np.percentile(_cone_residual(b, w), 95) > tol:
         # RANSAC over minimal triples (deterministic), then refine on the inliers
         rng = np.random.default_rng(54321)
-        idx = rng.integers(0, len(b), size=(200, 3))
-        mats = b[idx]
+        mats = b[rng.integers(0, len(b), size=(120, 3))]
         ok = np.abs(np.linalg.det(mats)) > 1e-15
         if np.any(ok):
             ws = np.linalg.solve(mats[ok], np.ones((int(ok.sum()), 3, 1)))[..., 0]
-            ws = ws[ws[:, 2] > 0]
+            ws = ws[(ws[:, 2] > 0) & (np.linalg.norm(ws, axis=1) > 1.0 + 1e-12)]
             if len(ws):
                 n = np.linalg.norm(ws, axis=1)
-                ang = np.arccos(np.clip((b @ ws.T) / n, -1.0, 1.0))
-                res = np.abs(ang - np.arccos(np.clip(1.0 / n, -1.0, 1.0)))
+                scale = n * np.sqrt(1.0 - 1.0 / (n * n))
+                res = np.abs(b @ ws.T - 1.0) / scale
                 inliers = res[:, int(np.argmax(np.count_nonzero(res <= tol, axis=0)))] <= tol
                 for _ in range(3):
                     if np.count_nonzero(inliers) < 6:
@@ -382,15 +382,19 @@ def detect_ball(
     if not contours:
         return None
     best = max(contours, key=cv2.contourArea)
-    filled = np.zeros((h, w), np.uint8)
-    cv2.drawContours(filled, [best], -1, 255, thickness=cv2.FILLED)
+    # work in the blob's bounding box (plus a pixel) from here on
+    bx, by, bw, bh = cv2.boundingRect(best)
+    x0, y0 = max(bx - 1, 0), max(by - 1, 0)
+    x1, y1 = min(bx + bw + 1, w), min(by + bh + 1, h)
+    filled = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    cv2.drawContours(filled, [best], -1, 255, thickness=cv2.FILLED, offset=(-x0, -y0))
     area = float(np.count_nonzero(filled))
     if area < min_area_px:
         return None
     # holes (a highlight) are filled, but a hollow blob is no ball
-    if np.count_nonzero(mask & filled) < min_solidity * area:
+    if np.count_nonzero(mask[y0:y1, x0:x1] & filled) < min_solidity * area:
         return None
-    edge = edge_points(filled)
+    edge = edge_points(filled) + np.array([x0, y0], dtype=float)
     pts = best.reshape(-1, 2)
     on_border = (pts[:, 0] <= 0) | (pts[:, 0] >= w - 1) | (pts[:, 1] <= 0) | (pts[:, 1] >= h - 1)
     if not np.any(on_border):
@@ -401,7 +405,7 @@ def detect_ball(
         whole = _ellipse_misfit_px(edge) <= max(0.75, 0.04 * r_enc)
         if roundness >= min_roundness and whole:
             m = cv2.moments(filled, binaryImage=True)
-            u, v = m["m10"] / m["m00"], m["m01"] / m["m00"]
+            u, v = m["m10"] / m["m00"] + x0, m["m01"] / m["m00"] + y0
             radius = math.sqrt(area / math.pi)
             return Detection(float(u), float(v), radius, area, float(roundness), False, edge)
     # partly visible: a circle through the outline, the border and occluders left out
@@ -419,7 +423,7 @@ def detect_ball(
         return None
     # the blob must lie inside its circle (up to a pixel) and show enough of it
     ys, xs = np.nonzero(filled)
-    outside = np.hypot(xs - u, ys - v) > r + 1.0
+    outside = np.hypot(xs + x0 - u, ys + y0 - v) > r + 1.0
     if np.count_nonzero(outside) > 0.03 * area or area < min_visible_fraction * math.pi * r * r:
         return None
     disc = np.zeros((h, w), np.uint8)
