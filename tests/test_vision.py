@@ -794,3 +794,18 @@ def test_training_on_camera_endpoints_cancels_the_bias() -> None:
     assert perfect < 0.012
     assert biased > 0.030  # the camera bias (the paper: 63 mm)
     assert cancelled < 0.012 and abs(cancelled - perfect) < 0.003
+
+
+def test_bias_tools_validate_their_input() -> None:
+    rig = VisionErrorModel().rig(ROBOT)
+    with pytest.raises(VisionError, match=r"\(N, 3\)"):
+        measure_bias(np.zeros((4, 2)), rig)
+    with pytest.raises(VisionError, match="NaN"):
+        measure_bias([[0.2, np.nan, 0.0]], rig)
+    with pytest.raises(VisionError, match="spacing_m"):
+        workspace_grid(spacing_m=0.0)
+    with pytest.raises(VisionError, match="low <= high"):
+        workspace_grid(x_m=(0.3, 0.1))
+    world = _BallWorld()
+    with pytest.raises(VisionError, match="callable"):
+        camera_endpoints(world.robot, np.zeros((1, 4)), rig, None)  # type: ignore[arg-type]

@@ -120,6 +120,17 @@ class VisionErrorModel:
 # --------------------------------------------------------------------------- geometry only
 
 
+def _points_m(points_m: Any, what: str = "points_m") -> np.ndarray:
+    pts = np.asarray(points_m, dtype=float)
+    if pts.ndim == 1 and pts.shape == (3,):
+        pts = pts[None]
+    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0:
+        raise VisionError(f"{what} must have shape (N, 3) (metres), got {np.shape(points_m)}")
+    if not np.all(np.isfinite(pts)):
+        raise VisionError(f"{what} contains NaN or inf")
+    return pts
+
+
 def servo_onto_points(
     points_m: Any,
     truth: StereoRig,
@@ -142,7 +153,7 @@ def servo_onto_points(
     error_px : numpy.ndarray
         Final distance of the object's image from the servo's principal point (N,).
     """
-    pts = np.asarray(points_m, dtype=float).reshape(-1, 3)
+    pts = _points_m(points_m)
     intr = servo_intrinsics or truth.right
     gains = gains or ServoGains()
     lim = truth.kinematics.head_limits
@@ -257,7 +268,7 @@ def measure_bias(
         centre (at the end of the head's range) is not seen either.
     """
     truth = truth or StereoRig.perfect(believed.kinematics)
-    pts = np.asarray(points_m, dtype=float).reshape(-1, 3)
+    pts = _points_m(points_m)
     head, err = servo_onto_points(pts, truth, believed.right, gains=gains)
     uv_l, uv_r = truth.project(pts, head)
     seen = truth.left.contains(uv_l, margin_px) & truth.right.contains(uv_r, margin_px)
@@ -280,6 +291,11 @@ def workspace_grid(
     The default box is in front of the right shoulder, the demonstrations'
     endpoints 5 cm apart (paper Sec. IV, about 30 x 30 x 10 cm in all).
     """
+    if not (math.isfinite(spacing_m) and spacing_m > 0):
+        raise VisionError(f"spacing_m must be a positive length, got {spacing_m}")
+    for name, (lo, hi) in (("x_m", x_m), ("y_m", y_m), ("z_m", z_m)):
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+            raise VisionError(f"{name} must be (low, high) with low <= high, got {(lo, hi)}")
     axes = [np.arange(lo, hi + 1e-9, spacing_m) for lo, hi in (x_m, y_m, z_m)]
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
 
@@ -431,6 +447,10 @@ def camera_endpoints(
     postures = np.asarray(postures_rad, dtype=float)
     if postures.ndim != 2 or postures.shape[1] != 4:
         raise VisionError(f"postures must have shape (N, 4), got {postures.shape}")
+    if not np.all(np.isfinite(postures)):
+        raise VisionError("postures contain NaN or inf")
+    if not callable(place_ball):
+        raise VisionError("place_ball must be a callable place_ball(robot, posture)")
     out: list[np.ndarray | None] = []
     for i, q in enumerate(postures):
         move_arm(robot, q, move_time_s)
@@ -450,7 +470,9 @@ def locate_points(
     **track_kwargs: Any,
 ) -> BiasReport:
     """Put the object at each point (``place_object``), locate it, and compare (the bias, measured on a robot)."""
-    pts = np.asarray(points_m, dtype=float).reshape(-1, 3)
+    pts = _points_m(points_m)
+    if not callable(place_object):
+        raise VisionError("place_object must be a callable place_object(robot, point)")
     est = np.full_like(pts, np.nan)
     heads = np.full((len(pts), 2), np.nan)
     for i, p in enumerate(pts):
