@@ -172,19 +172,30 @@ def db_import(db_path: str, in_path: str) -> None:
     type=click.Path(dir_okay=False),
     help="Calibration file (JSON).",
 )
-def calibrate(left_glob: str, right_glob: str, board: str, square_m: float, out_path: str) -> None:
+@click.option(
+    "--subpix-window",
+    type=click.IntRange(1, 50),
+    default=11,
+    show_default=True,
+    help="cornerSubPix winSize (half-size); keep it below half a square in pixels.",
+)
+def calibrate(
+    left_glob: str, right_glob: str, board: str, square_m: float, out_path: str, subpix_window: int
+) -> None:
     """Calibrate the stereo cameras from chessboard image pairs; print the RMS errors, write JSON.
 
     The images are paired in sorted file-name order. Corner detection uses the
     pinned settings of gpdmp.vision (cornerSubPix window 11x11, 30 iterations,
-    eps 1e-3).
+    eps 1e-3); small images (the simulator's 320 x 240 eyes) need a smaller
+    --subpix-window, e.g. 4.
     """
     from gpdmp.vision import Chessboard, calibrate_stereo_files, expand_glob
 
     chessboard = Chessboard.parse(board, square_m)
     left = expand_glob(left_glob)
     right = expand_glob(right_glob)
-    calibration = calibrate_stereo_files(left, right, chessboard)
+    window = (subpix_window, subpix_window)
+    calibration = calibrate_stereo_files(left, right, chessboard, subpix_window=window)
     calibration.save(out_path)
     click.echo(calibration.summary())
     click.echo(f"wrote {out_path}")
