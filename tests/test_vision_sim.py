@@ -6,9 +6,14 @@ chessboard calibration, as real cameras blur their edges too).
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import imageio.v3 as iio
 import numpy as np
 import pytest
+from click.testing import CliRunner
 
+from gpdmp.cli import main
 from gpdmp.robot import HOAP3
 from gpdmp.sim import MujocoRobot, SceneConfig, look_at_angles
 from gpdmp.vision import (
@@ -89,8 +94,8 @@ def truth(sim: MujocoRobot) -> StereoRig:
 
 
 @pytest.fixture(scope="module")
-def sim_calibration() -> StereoCalibration:
-    """Stereo calibration from 14 rendered chessboard pairs (the paper: ~45 degree tilts)."""
+def chessboard_pairs() -> tuple[list[np.ndarray], list[np.ndarray], Chessboard]:
+    """14 rendered chessboard pairs (the paper: boards at ~45 degree tilts)."""
     robot = MujocoRobot(scene=SceneConfig(antialias_samples=4))
     try:
         robot.set_ball(FAR_AWAY)
@@ -106,10 +111,16 @@ def sim_calibration() -> StereoCalibration:
             left, right = robot.grab_images()
             lefts.append(left)
             rights.append(right)
-        # the eyes are 320 x 240: a cornerSubPix window below half a square
-        return calibrate_stereo(lefts, rights, board, subpix_window=(4, 4))
+        return lefts, rights, board
     finally:
         robot.close()
+
+
+@pytest.fixture(scope="module")
+def sim_calibration(chessboard_pairs) -> StereoCalibration:
+    lefts, rights, board = chessboard_pairs
+    # the eyes are 320 x 240: a cornerSubPix window below half a square
+    return calibrate_stereo(lefts, rights, board, subpix_window=(4, 4))
 
 
 @pytest.fixture(scope="module")
@@ -161,6 +172,29 @@ def test_rendered_chessboard_calibration_within_1pct_of_the_true_intrinsics(
     assert cal.baseline_m == pytest.approx(true.baseline_m, rel=0.01)
     assert cal.rotation_deg < 1.0
     assert cal.rms_px < 0.3
+
+
+@pytest.mark.slow
+def test_cli_calibrate_on_rendered_images(chessboard_pairs, tmp_path: Path) -> None:
+    lefts, rights, board = chessboard_pairs
+    for i, (left, right) in enumerate(zip(lefts, rights, strict=True)):
+        iio.imwrite(tmp_path / f"left{i:02d}.png", left)
+        iio.imwrite(tmp_path / f"right{i:02d}.png", right)
+    out = tmp_path / "sim.json"
+    args = [
+        "calibrate",
+        "--left",
+        str(tmp_path / "left*.png"),
+        "--right",
+        str(tmp_path / "right*.png"),
+    ]
+    args += ["--board", f"{board.columns}x{board.rows}", "--square", str(board.square_m)]
+    result = CliRunner().invoke(main, [*args, "--out", str(out), "--subpix-window", "4"])
+    assert result.exit_code == 0, result.output
+    cal = StereoCalibration.load(out)
+    assert cal.subpix_window == (4, 4)
+    assert cal.left.intrinsics.fx == pytest.approx(StereoRig.perfect().left.fx, rel=0.01)
+    assert cal.baseline_m == pytest.approx(0.06, rel=0.01)
 
 
 # --------------------------------------------------------------------------- triangulation
