@@ -189,3 +189,15 @@ def test_bad_files(tmp_path) -> None:
         Workspace.from_dict(d)
     with pytest.raises(SkillError, match="shape"):
         ws.contains([1.0, 2.0])
+
+
+def test_few_points_get_fewer_ellipsoids() -> None:
+    grid = np.array([(x, y, 0.1) for x in (0.1, 0.15, 0.2) for y in (-0.1, 0.0, 0.1)])
+    ws = Workspace.fit(grid)
+    assert ws.n_ellipsoids == 1  # 9 points < 2 x min_points
+    # the middle of every cell of the sparse grid is inside
+    cells = np.array([(x, y, 0.1) for x in (0.125, 0.175) for y in (-0.05, 0.05)])
+    assert ws.contains(cells).all()
+    assert Workspace.fit(grid, min_points=1).n_ellipsoids == 4
+    with pytest.raises(SkillError, match="min_points"):
+        Workspace.fit(grid, min_points=0)

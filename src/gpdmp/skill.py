@@ -41,9 +41,9 @@ Examples
 >>> demos = [mj * g for g in goals]                                    # (T, 2) joint paths
 >>> from gpdmp.dmp import DMP
 >>> skill = Skill.from_dmps(targets, [DMP.fit(d, 1 / 120, 10) for d in demos])
->>> answer = skill.query([0.15, 0.05, 0.1])
+>>> answer = skill.query([0.16, 0.02, 0.1])
 >>> answer.dmp.goal.round(2), answer.goal_std_rad.max() < 0.05
-(array([0.45, 0.1 ]), np.True_)
+(array([0.48, 0.04]), np.True_)
 """
 
 from __future__ import annotations

@@ -257,6 +257,7 @@ class Workspace:
         n_planes: int = 2,
         seed: int = 0,
         bridge_m: float | None = None,
+        min_points: int = 8,
     ) -> Workspace:
         """Fit the region to endpoints (paper Fig. 4: four ellipsoids and two planes).
 
@@ -288,6 +289,11 @@ class Workspace:
             between neighbouring clusters. Default 1.5 x the median nearest-neighbour
             distance of the points; 0 disables it.
 
+        min_points
+            At least this many points per ellipsoid on average: with few points
+            the number of ellipsoids is ``max(1, min(n_ellipsoids, n // min_points))``
+            (a sparse set is better covered by one ellipsoid than by four slivers).
+
         Returns
         -------
         Workspace
@@ -306,7 +312,10 @@ class Workspace:
             raise SkillError(f"n_planes must be 0 or 2, got {n_planes}")
         if bridge_m is not None and not (np.isfinite(bridge_m) and bridge_m >= 0):
             raise SkillError(f"bridge_m must be a finite number >= 0 (metres), got {bridge_m}")
-        labels = kmeans(pts, int(n_ellipsoids), seed=seed)
+        if int(min_points) < 1:
+            raise SkillError(f"min_points must be >= 1, got {min_points}")
+        k_eff = max(1, min(int(n_ellipsoids), len(pts) // int(min_points)))
+        labels = kmeans(pts, k_eff, seed=seed)
         centers, rotations, radii = [], [], []
         for j in range(int(labels.max()) + 1):
             members = pts[labels == j]
@@ -345,6 +354,7 @@ class Workspace:
         settings = {
             "bridge_m": None if bridge_m is None else float(bridge_m),
             "n_ellipsoids": int(n_ellipsoids),
+            "min_points": int(min_points),
             "margin_m": float(margin_m),
             "regularization_m": float(regularization_m),
             "plane_normal": None if plane_normal is None else [float(v) for v in normal],
