@@ -809,3 +809,38 @@ def test_bias_tools_validate_their_input() -> None:
     world = _BallWorld()
     with pytest.raises(VisionError, match="callable"):
         camera_endpoints(world.robot, np.zeros((1, 4)), rig, None)  # type: ignore[arg-type]
+
+
+def test_record_camera_endpoints_in_a_database(tmp_path: Path) -> None:
+    from gpdmp.database import Demonstration, MovementDatabase
+    from gpdmp.vision import record_camera_endpoints
+
+    world = _BallWorld()
+    finals = np.array([[0.3, -0.3, 0.0, -1.0], [0.5, -0.2, 0.2, -1.3], [-1.5, -0.1, 0.0, -0.1]])
+    start = np.array(ROBOT.initial_posture_rad)
+    with MovementDatabase(tmp_path / "demos.db") as db:
+        ids = [
+            db.add(
+                Demonstration(
+                    np.linspace(start, q, 20),
+                    joint_names=ROBOT.joint_names,
+                    endpoint=ROBOT.forward_kinematics(q),
+                )
+            )
+            for q in finals
+        ]
+        seen = record_camera_endpoints(
+            db, world.robot, TRUTH, world.put_ball_in_hand, move_time_s=0.05, ticks_per_update=1,
+            max_updates=40,
+        )  # fmt: skip
+        assert set(seen) == set(ids)
+        for i, q in zip(ids[:2], finals[:2], strict=True):
+            stored = db.get(i).camera_endpoint
+            assert stored is not None
+            np.testing.assert_allclose(stored, ROBOT.forward_kinematics(q), atol=1.5e-3)
+            np.testing.assert_allclose(stored, seen[i], atol=1e-12)
+        # the arm raised behind and above the head: the cameras cannot see the hand
+        assert seen[ids[2]] is None and db.get(ids[2]).camera_endpoint is None
+        db.add(Demonstration(np.zeros((5, 3))))
+        with pytest.raises(VisionError, match="3 joints"):
+            record_camera_endpoints(db, world.robot, TRUTH, world.put_ball_in_hand)

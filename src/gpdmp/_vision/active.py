@@ -461,6 +461,73 @@ def camera_endpoints(
     return out
 
 
+def record_camera_endpoints(
+    db: Any,
+    robot: Robot,
+    rig: StereoRig,
+    place_ball: Callable[[Robot, np.ndarray], None],
+    color: BallColor | None = None,
+    *,
+    ids: Any = None,
+    progress: bool = False,
+    **kwargs: Any,
+) -> dict[int, np.ndarray | None]:
+    """Fig. 7 on a movement database: camera-seen endpoints of its demonstrations, stored.
+
+    Runs :func:`camera_endpoints` on the final posture (last sample) of each
+    demonstration and stores the results in one transaction with
+    :meth:`~gpdmp.database.MovementDatabase.set_camera_endpoints` (``None``
+    where the cameras did not see the ball; a skill trained on camera
+    endpoints then leaves those demonstrations out, as the paper did).
+
+    Parameters
+    ----------
+    db
+        A :class:`~gpdmp.database.MovementDatabase`.
+    robot, rig, place_ball, color
+        As in :func:`camera_endpoints`.
+    ids
+        Only these demonstration ids (default all).
+    progress
+        Show a progress bar (rich).
+    **kwargs
+        Passed to :func:`camera_endpoints` (``move_time_s``, tracking settings).
+
+    Returns
+    -------
+    dict
+        Demonstration id -> camera-seen endpoint (3,) metres, or ``None``.
+    """
+    demo_ids = list(db.ids()) if ids is None else [int(i) for i in ids]
+    demos = [db.get(i) for i in demo_ids]
+    n_arm = len(robot.kinematics.joint_names)
+    for d in demos:
+        if d.n_joints != n_arm:
+            raise VisionError(
+                f"demonstration {d.id} has {d.n_joints} joints; the robot's arm has {n_arm}"
+            )
+    postures = np.array([d.positions[-1] for d in demos]).reshape(-1, n_arm)
+    if progress:
+        from rich.progress import Progress
+
+        with Progress(transient=True) as bar:
+            task = bar.add_task("locating the hand's ball", total=len(demos))
+            ends = camera_endpoints(
+                robot,
+                postures,
+                rig,
+                place_ball,
+                color,
+                progress=lambda i, n: bar.update(task, completed=i),
+                **kwargs,
+            )
+    else:
+        ends = camera_endpoints(robot, postures, rig, place_ball, color, **kwargs)
+    result = dict(zip(demo_ids, ends, strict=True))
+    db.set_camera_endpoints(result)
+    return result
+
+
 def locate_points(
     robot: Robot,
     points_m: Any,
