@@ -68,6 +68,8 @@ _LAZY: dict[str, str] = {
     "triangulate": "gpdmp.vision",
     "measure_bias": "gpdmp.vision",
     "camera_endpoints": "gpdmp.vision",
+    "record_camera_endpoints": "gpdmp.vision",
+    "track_and_locate": "gpdmp.vision",
     "ReachController": "gpdmp.reach",
     "ReachConfig": "gpdmp.reach",
     "ReachLog": "gpdmp.reach",
