@@ -474,3 +474,61 @@ def query(
         click.echo(f"duration: {answer.duration_s:.3f} s (std {answer.duration_std_s:.3f} s)")
     if csv_path is not None:
         click.echo(f"wrote {csv_path}", err=as_json)
+
+
+# --------------------------------------------------------------------------- gpdmp evaluate
+
+
+@main.command()
+@click.option("--db", "db_path", required=True, type=click.Path(dir_okay=False), help="Movement database (SQLite).")
+@click.option("--out", "out_dir", default="evaluation", show_default=True, type=click.Path(file_okay=False), help="Folder for the figures and evaluation.json.")
+@click.option("--quick", is_flag=True, help="Fewer held-out targets, coarser learning curve.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the held-out targets and the random order.")
+@click.option("--camera", is_flag=True, help="Learn from the camera-seen endpoints (errors stay against the true ones).")
+@click.option("--no-curve", is_flag=True, help="Skip the learning curve.")
+def evaluate(db_path: str, out_dir: str, quick: bool, seed: int, camera: bool, no_curve: bool) -> None:
+    """Reaching error of the GP skill and of baselines (LOO, held-out targets, learning curve).
+
+    Prints the table and writes fig2_demonstrations.png, fig4_workspace.png,
+    learning_curve.png (and fig7_camera_shift.png with --camera) and
+    evaluation.json to --out.
+    """
+    import json
+    import os
+    from pathlib import Path
+
+    from gpdmp import plots
+    from gpdmp.database import MovementDatabase
+    from gpdmp.evaluation import evaluate_skill, hand_paths
+
+    if not Path(db_path).is_file():
+        raise UserError(f"database file {db_path!r} does not exist")
+    with MovementDatabase.open(db_path) as db:
+        demos = db.all()
+    if len(demos) < 4:
+        raise UserError(f"the database holds {len(demos)} demonstrations; the evaluation needs 4")
+    query = "camera_endpoint" if camera else "endpoint"
+    result = evaluate_skill(
+        demos, seed=seed, quick=quick, query=query, curve_sizes=() if no_curve else None, progress=True
+    )
+    click.echo(result.table())
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = [
+        plots.plot_demonstrations_3d(hand_paths(demos), out / "fig2_demonstrations.png"),
+    ]
+    written.append(
+        plots.plot_workspace(result.loo_queries_m, result.skill.workspace, out / "fig4_workspace.png")
+    )
+    if result.curves:
+        written.append(plots.plot_learning_curve(result.curves, out / "learning_curve.png"))
+    if camera:
+        written.append(
+            plots.plot_camera_shift(result.loo_targets_m, result.loo_queries_m, out / "fig7_camera_shift.png")
+        )
+    tmp = out / "evaluation.json.tmp"
+    tmp.write_text(json.dumps(result.to_dict(), indent=1))
+    os.replace(tmp, out / "evaluation.json")
+    written.append(out / "evaluation.json")
+    for p in written:
+        click.echo(f"wrote {p}")

@@ -51,12 +51,17 @@ class ReachError(GpdmpError):
     """The reaching controller cannot start or was given bad settings."""
 
 
+class PlotError(GpdmpError):
+    """Data that cannot be drawn as the figure asked for (shape, NaN, file type)."""
+
+
 __all__ = [
     "DMPError",
     "DatabaseError",
     "GPError",
     "GpdmpError",
     "OutsideWorkspaceError",
+    "PlotError",
     "ReachError",
     "RobotError",
     "SimulationError",

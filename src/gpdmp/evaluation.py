@@ -222,6 +222,8 @@ class EvaluationResult:
         ``learning_curve``, ``total``).
     settings
         Seed, quick mode, query kind, sizes, backends, the GP's LOO check.
+    skill
+        The GP skill fitted on all demonstrations (its workspace for Fig. 4).
     """
 
     methods: dict[str, MethodResult]
@@ -231,6 +233,7 @@ class EvaluationResult:
     heldout_targets_m: np.ndarray
     timing_s: dict[str, float]
     settings: dict[str, Any]
+    skill: Skill | None = None
 
     @property
     def gp(self) -> MethodResult:
@@ -1060,9 +1063,7 @@ def evaluate_skill(
         if report:
             report("baselines", 3, 4)
         tb = time.perf_counter()
-        shared = SharedKernelGP(
-            queries, params, backend=shared_backend, seed=seed, n_restarts=0 if quick else 2
-        )
+        shared = SharedKernelGP(queries, params, backend=shared_backend, seed=seed, n_restarts=2)
         shared_fit = time.perf_counter() - tb
         methods["shared_gp"] = MethodResult(
             "shared_gp",
@@ -1133,7 +1134,7 @@ def evaluate_skill(
         "error": "distance from the true endpoint to the forward kinematics of the DMP's "
         f"final state (rollout at {rate_hz:g} Hz for the predicted duration)",
     }
-    return EvaluationResult(methods, curves, ends, queries, h_truth, timing, settings)
+    return EvaluationResult(methods, curves, ends, queries, h_truth, timing, settings, skill)
 
 
 def _attr3(demo: Any, name: str) -> np.ndarray:
