@@ -355,7 +355,7 @@ def _lml_grad(
     sf2 = math.exp(2.0 * theta[0])
     sn2 = math.exp(2.0 * theta[1])
     w = -0.5 * np.exp(-2.0 * theta[2:])  # -1 / (2 l_d^2)
-    Kf = np.tensordot(w, D2, axes=1)  # -r^2 / 2
+    Kf = (w @ D2.reshape(len(w), -1)).reshape(n, n)  # -r^2 / 2
     np.exp(Kf, out=Kf)
     Kf *= sf2
     L, _ = _cholesky(Kf, sn2, sf2)
@@ -369,7 +369,7 @@ def _lml_grad(
         return lml, np.empty(0)
     R, _ = lapack.dpotri(L, lower=1, overwrite_c=1)  # lower triangle of K^-1, upper zero
     dR = R.diagonal().copy()
-    W = alpha @ alpha.T
+    W = alpha * alpha.T if m == 1 else alpha @ alpha.T  # (outer product: no GEMM for m = 1)
     W -= m * R
     W -= m * R.T  # W = alpha alpha^T - m K^-1, with the diagonal subtracted twice
     W.flat[:: n + 1] += m * dR
@@ -501,11 +501,17 @@ class _Preprocessing:
 class _Group:
     """State of one group of outputs sharing a kernel (one Cholesky factor)."""
 
-    __slots__ = ("L", "alpha", "cols", "jitter", "name", "theta", "z")
+    __slots__ = ("L", "alpha", "alpha_y", "cols", "jitter", "name", "sel", "theta", "z")
 
     def __init__(self, name: str, cols: np.ndarray, theta: np.ndarray) -> None:
         self.name = name
         self.cols = cols
+        # a slice when the columns are contiguous (cheaper indexing in batch prediction)
+        contiguous = cols.size and np.array_equal(cols, np.arange(cols[0], cols[0] + cols.size))
+        self.sel: slice | np.ndarray = (
+            slice(int(cols[0]), int(cols[0]) + cols.size) if contiguous else cols
+        )
+        self.alpha_y = np.empty((0, cols.size))  # sf^2 K^-1 y times the output scales
         self.theta = np.asarray(theta, dtype=float)
         self.L = np.empty((0, 0))
         self.z = np.empty((0, cols.size))  # L^-1 y
@@ -904,9 +910,11 @@ class GaussianProcess:
         for gi, g in enumerate(self._groups):
             ell_raw = g.ell * pre.x_scale
             W[:, gi] = -0.5 / ell_raw**2
-            A[:, g.cols] = g.alpha * (g.sf2 * pre.y_scale[g.cols])
+            g.alpha_y = np.ascontiguousarray(g.alpha * (g.sf2 * pre.y_scale[g.cols]))
+            A[:, g.cols] = g.alpha_y
             gidx[g.cols] = gi
         self._W, self._gidx = W, gidx
+        self._arange_m = np.arange(m)
         self._A = np.asfortranarray(A)
         # mean function in centred raw units: c0 + xc @ B
         if pre.mean == "zero":
@@ -985,6 +993,8 @@ class GaussianProcess:
         E = np.exp((d * d) @ self._W)  # (n, G)
         if len(self._groups) == 1:
             mean = E[:, 0] @ self._A
+        elif len(self._groups) <= 16:  # one small GEMM, then each column's own group
+            mean = (E.T @ self._A)[self._gidx, self._arange_m]
         else:
             mean = np.einsum("ij,ij->j", E[:, self._gidx], self._A)
         mean += self._c0
@@ -1044,13 +1054,11 @@ class GaussianProcess:
         chunk = q if return_cov else _CHUNK
         with _batch_limit(len(self._Xn), q):
             self._predict_chunks(Xn, mean, std, cov, chunk, noise)
-        ys = self._pre.y_scale
-        mean = self._pre.prior_mean(Xn) + mean * ys
         out: list[np.ndarray] = [mean]
         if return_std:
-            out.append(std * ys)
+            out.append(std)
         if return_cov:
-            out.append(cov * ys**2)
+            out.append(cov)
         if self._single:
             out = [o[..., 0] for o in out]
         if one:
@@ -1066,25 +1074,28 @@ class GaussianProcess:
         chunk: int,
         noise: bool,
     ) -> None:
-        """Fill ``mean`` and ``std``/``cov`` (standardised units) chunk by chunk."""
+        """Fill ``mean`` and ``std``/``cov`` (output units) chunk by chunk."""
         q = len(Xn)
         return_std, return_cov = std is not None, cov is not None
+        ys = self._pre.y_scale
         for a in range(0, max(q, 1), chunk):
             b = min(q, a + chunk)
             Xb = Xn[a:b]
+            mean[a:b] = self._pre.prior_mean(Xb)
             for g in self._groups:
-                Ks = se_kernel(Xb, self._Xn, math.sqrt(g.sf2), g.ell)
-                mean[a:b, g.cols] = Ks @ g.alpha
+                sel = g.sel
+                E = se_kernel(Xb, self._Xn, 1.0, g.ell)  # k(x*, X) / sf^2
+                mean[a:b, sel] += E @ g.alpha_y
                 if return_std or return_cov:
-                    V = solve_triangular(g.L, Ks.T, lower=True, check_finite=False)
+                    V = solve_triangular(g.L, E.T, lower=True, check_finite=False)
                     extra = g.sn2 if noise else 0.0
                     if return_std:
-                        var = g.sf2 + extra - np.einsum("ij,ij->j", V, V)
-                        std[a:b, g.cols] = np.sqrt(np.maximum(var, 0.0))[:, None]
+                        var = g.sf2 + extra - (g.sf2 * g.sf2) * np.einsum("ij,ij->j", V, V)
+                        std[a:b, sel] = np.sqrt(np.maximum(var, 0.0))[:, None] * ys[sel]
                     else:
-                        C = se_kernel(Xb, Xb, math.sqrt(g.sf2), g.ell) - V.T @ V
+                        C = g.sf2 * se_kernel(Xb, Xb, 1.0, g.ell) - (g.sf2 * g.sf2) * (V.T @ V)
                         C.flat[:: len(Xb) + 1] += extra
-                        cov[:, :, g.cols] = C[:, :, None]
+                        cov[:, :, sel] = C[:, :, None] * (ys[sel] ** 2)
 
     def mean_gradient(self, Xq: Any) -> np.ndarray:
         """Gradient of the predictive mean with respect to the query.
