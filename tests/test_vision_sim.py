@@ -21,8 +21,10 @@ from gpdmp.vision import (
     StereoCalibration,
     StereoRig,
     VisionErrorModel,
+    calibrate_on_robot,
     calibrate_stereo,
     camera_endpoints,
+    chessboard_poses,
     detect_ball,
     locate_points,
     measure_bias,
@@ -33,52 +35,6 @@ from gpdmp.vision import (
 )
 
 FAR_AWAY = np.array([2.0, 2.0, -2.0])
-
-
-def _rot(axis: str, a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    if axis == "x":
-        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
-    if axis == "y":
-        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-
-
-def board_poses(
-    truth: StereoRig,
-    head: np.ndarray,
-    corners_in_board: np.ndarray,
-    n: int,
-    seed: int = 0,
-    max_tilt_deg: float = 45.0,
-) -> list[np.ndarray]:
-    """Chessboard poses 25-40 cm in front of the eyes, tilted up to ``max_tilt_deg``, fully in view."""
-    rng = np.random.default_rng(seed)
-    pl, pr = truth.camera_poses(head)
-    mid = pl.copy()
-    mid[:3, 3] = 0.5 * (pl[:3, 3] + pr[:3, 3])
-    poses: list[np.ndarray] = []
-    for _ in range(50 * n):
-        if len(poses) == n:
-            break
-        azimuth = rng.uniform(0, 2 * np.pi)
-        tilt = np.radians(rng.uniform(0.4, 1.0) * max_tilt_deg)
-        rot = (
-            _rot("z", azimuth)
-            @ _rot("x", tilt)
-            @ _rot("z", -azimuth + rng.uniform(-0.3, 0.3))
-            @ _rot("x", np.pi)  # printed face towards the cameras
-        )
-        t = np.eye(4)
-        t[:3, :3] = rot
-        t[:3, 3] = (rng.uniform(-0.05, 0.05), rng.uniform(-0.04, 0.04), rng.uniform(0.25, 0.40))
-        pose = mid @ t
-        corners = corners_in_board @ pose[:3, :3].T + pose[:3, 3]
-        ul, ur = truth.project(corners, head)
-        if truth.left.contains(ul, 10).all() and truth.right.contains(ur, 10).all():
-            poses.append(pose)
-    assert len(poses) == n
-    return poses
 
 
 @pytest.fixture(scope="module")
@@ -94,26 +50,38 @@ def truth(sim: MujocoRobot) -> StereoRig:
 
 
 @pytest.fixture(scope="module")
-def chessboard_pairs() -> tuple[list[np.ndarray], list[np.ndarray], Chessboard]:
-    """14 rendered chessboard pairs (the paper: boards at ~45 degree tilts)."""
+def aa_sim() -> MujocoRobot:
+    """A simulator with anti-aliased rendering (chessboard corners twice as precise)."""
     robot = MujocoRobot(scene=SceneConfig(antialias_samples=4))
-    try:
-        robot.set_ball(FAR_AWAY)
-        head = np.array([0.0, -0.3])
-        robot.set_head_joints(head)
-        spec = robot.scene.chessboard
-        board = Chessboard(*spec.inner_corners, spec.square_m)
-        lefts, rights = [], []
-        for pose in board_poses(
-            StereoRig.perfect(robot.kinematics), head, spec.corners_in_board(), 14
-        ):
-            robot.pose_chessboard(pose)
-            left, right = robot.grab_images()
-            lefts.append(left)
-            rights.append(right)
-        return lefts, rights, board
-    finally:
-        robot.close()
+    robot.set_ball(FAR_AWAY)
+    robot.set_head_joints([0.0, -0.3])
+    yield robot
+    robot.close()
+
+
+@pytest.fixture(scope="module")
+def chessboard_pairs(aa_sim: MujocoRobot) -> tuple[list[np.ndarray], list[np.ndarray], Chessboard]:
+    """14 rendered chessboard pairs (the paper: boards at ~45 degree tilts)."""
+    spec = aa_sim.scene.chessboard
+    board = Chessboard(*spec.inner_corners, spec.square_m)
+    head = aa_sim.read_head()
+    poses = chessboard_poses(StereoRig.perfect(aa_sim.kinematics), head, board, 14)
+    # the planner's board frame is the simulator's: the corners land where planned
+    aa_sim.pose_chessboard(poses[0])
+    np.testing.assert_allclose(
+        aa_sim.chessboard_corners()[[0, -1]],
+        (poses[0][:3, :3] @ (board.object_points()[[0, -1]] - board.object_points().mean(0)).T).T
+        + poses[0][:3, 3],
+        atol=1e-6,  # the object points are float32
+    )
+    lefts, rights = [], []
+    for pose in poses:
+        aa_sim.pose_chessboard(pose)
+        left, right = aa_sim.grab_images()
+        lefts.append(left)
+        rights.append(right)
+    aa_sim.hide_chessboard()
+    return lefts, rights, board
 
 
 @pytest.fixture(scope="module")
@@ -193,6 +161,17 @@ def test_cli_calibrate_on_rendered_images(chessboard_pairs, tmp_path: Path) -> N
     assert result.exit_code == 0, result.output
     cal = StereoCalibration.load(out)
     assert cal.subpix_window == (4, 4)
+    assert cal.left.intrinsics.fx == pytest.approx(StereoRig.perfect().left.fx, rel=0.01)
+    assert cal.baseline_m == pytest.approx(0.06, rel=0.01)
+
+
+@pytest.mark.slow
+def test_calibrate_on_robot(aa_sim: MujocoRobot) -> None:
+    spec = aa_sim.scene.chessboard
+    board = Chessboard(*spec.inner_corners, spec.square_m)
+    cal = calibrate_on_robot(aa_sim, aa_sim.pose_chessboard, board, n=8, subpix_window=(4, 4))
+    aa_sim.hide_chessboard()
+    assert cal.n_pairs == 8 and cal.sources[0] == "view 0"
     assert cal.left.intrinsics.fx == pytest.approx(StereoRig.perfect().left.fx, rel=0.01)
     assert cal.baseline_m == pytest.approx(0.06, rel=0.01)
 

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from gpdmp._vision.calibration import StereoCalibration
+from gpdmp._vision.calibration import Chessboard, StereoCalibration, calibrate_stereo
 from gpdmp._vision.camera import CameraIntrinsics, StereoRig, to_camera_frame
 from gpdmp._vision.detection import BallColor
 from gpdmp._vision.servo import HeadServo, ServoGains, servo_step
@@ -301,6 +301,118 @@ def workspace_grid(
 
 
 # --------------------------------------------------------------------------- on a robot
+
+
+def _rot_axis(axis: int, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    r = np.eye(3)
+    r[i, i], r[i, j], r[j, i], r[j, j] = c, -s, s, c
+    return r
+
+
+def chessboard_poses(
+    rig: StereoRig,
+    head_q: Any,
+    board: Chessboard,
+    n: int = 14,
+    *,
+    distance_m: tuple[float, float] = (0.25, 0.40),
+    max_tilt_deg: float = 45.0,
+    margin_px: float = 10.0,
+    seed: int = 0,
+) -> list[np.ndarray]:
+    """Poses (base <- board, 4 x 4) for calibration views, the whole board in both images.
+
+    The board is put ``distance_m`` in front of the point between the eyes,
+    shifted a little sideways, and tilted by 40-100 % of ``max_tilt_deg`` about
+    a random axis in its plane (the paper tilted its board by about 45
+    degrees), plus a small turn about its normal. The board frame is the
+    simulator's (:class:`gpdmp.sim.ChessboardSpec`): origin at the centre of
+    the inner-corner grid, x along the columns, y along the rows, z out of the
+    printed face (towards the cameras).
+
+    Raises
+    ------
+    VisionError
+        If fewer than ``n`` such poses are found (board too big for the view).
+    """
+    if n < 1:
+        raise VisionError(f"n must be at least 1, got {n}")
+    rng = np.random.default_rng(seed)
+    pl, pr = rig.camera_poses(head_q)
+    mid = pl.copy()
+    mid[:3, 3] = 0.5 * (pl[:3, 3] + pr[:3, 3])
+    corners = board.object_points().astype(float)
+    corners[:, :2] -= corners[:, :2].mean(axis=0)
+    flip = _rot_axis(0, math.pi)  # printed face towards the cameras
+    poses: list[np.ndarray] = []
+    for _ in range(100 * n):
+        if len(poses) == n:
+            break
+        azimuth = rng.uniform(0.0, 2.0 * math.pi)
+        tilt = math.radians(rng.uniform(0.4, 1.0) * max_tilt_deg)
+        rot = (
+            _rot_axis(2, azimuth)
+            @ _rot_axis(0, tilt)
+            @ _rot_axis(2, -azimuth + rng.uniform(-0.3, 0.3))
+            @ flip
+        )
+        t = np.eye(4)
+        t[:3, :3] = rot
+        t[:3, 3] = (rng.uniform(-0.05, 0.05), rng.uniform(-0.04, 0.04), rng.uniform(*distance_m))
+        pose = mid @ t
+        world = corners @ pose[:3, :3].T + pose[:3, 3]
+        ul, ur = rig.project(world, head_q)
+        if rig.left.contains(ul, margin_px).all() and rig.right.contains(ur, margin_px).all():
+            poses.append(pose)
+    if len(poses) < n:
+        raise VisionError(
+            f"found only {len(poses)} of {n} board poses fully in view; "
+            "use a smaller board or larger distances"
+        )
+    return poses
+
+
+def calibrate_on_robot(
+    robot: Robot,
+    show_board: Callable[[np.ndarray], None],
+    board: Chessboard,
+    poses: Any = None,
+    *,
+    rig: StereoRig | None = None,
+    n: int = 14,
+    **calibrate_kwargs: Any,
+) -> StereoCalibration:
+    """Calibrate a robot's eyes: show the board at each pose, grab the pair, calibrate.
+
+    Parameters
+    ----------
+    robot
+        A :class:`~gpdmp.robot.Robot` with cameras; its head stays where it is.
+    show_board
+        ``show_board(pose)`` puts the board at ``pose`` (base <- board), e.g.
+        :meth:`gpdmp.sim.MujocoRobot.pose_chessboard`.
+    board
+        The chessboard (inner corners, square size in metres).
+    poses
+        The board poses; default :func:`chessboard_poses` for the robot's
+        current head angles (planned with ``rig``, default the perfect one).
+    **calibrate_kwargs
+        Passed to :func:`calibrate_stereo` (e.g. ``subpix_window=(4, 4)`` for
+        320 x 240 images).
+    """
+    head = np.asarray(robot.read_head(), dtype=float)
+    if poses is None:
+        poses = chessboard_poses(rig or StereoRig.perfect(robot.kinematics), head, board, n)
+    lefts, rights = [], []
+    for pose in poses:
+        show_board(np.asarray(pose, dtype=float))
+        left, right = robot.grab_images()
+        lefts.append(left)
+        rights.append(right)
+    names = [f"view {i}" for i in range(len(lefts))]
+    return calibrate_stereo(lefts, rights, board, names=names, **calibrate_kwargs)
 
 
 @dataclass(frozen=True, eq=False)
