@@ -49,6 +49,9 @@ class VisionErrorModel:
         5 cm forward offset. ``"true"``: the real placement.
     head_offset_rad
         Encoder offsets of (pan, tilt), radians: believed minus true angle.
+        Default (-2, -3) degrees: with the paper's mounting this gives a bias of
+        54 mm on average over the paper's plate area (the paper: 63 mm); the
+        mounting alone gives exactly the missing 50 mm.
     focal_scale
         Factor on both cameras' focal lengths (1 = exact).
     principal_shift_px
