@@ -210,6 +210,17 @@ def test_uncertain_query_is_refused(skill: Skill) -> None:
     with pytest.raises(UncertainQueryError, match="above the threshold"):
         skill.query(x, max_std=0.5 * std)
     assert skill.query(x, max_std=0.5 * std, extrapolate=True).goal_std_rad.max() == std
+    # the default threshold is relative to the prior deviation of each goal angle
+    prior = skill.goal_prior_std_rad
+    assert prior.shape == (4,) and np.all(prior > 5 * skill.query(x).goal_std_rad)
+    strict = skill.copy()
+    strict.max_relative_std = 0.5 * float(np.min(skill.query(x).goal_std_rad / prior))
+    with pytest.raises(UncertainQueryError, match="goal angle"):
+        strict.query(x)
+    with pytest.raises(UncertainQueryError, match="3 of 3"):
+        strict.query_batch(skill.queries[:3])
+    strict.max_goal_std_rad = 10.0  # an absolute threshold wins over the relative one
+    assert strict.query(x).inside
 
 
 def test_start_posture_override(skill: Skill) -> None:
@@ -273,7 +284,8 @@ def test_other_hyperparameter_modes(demos: list[Demonstration], mode: str) -> No
     sk = Skill.from_demonstrations(demos[::2], hyperparameters=mode, gp_options={"n_restarts": 0})
     expected = 1 if mode == "shared" else 105
     assert len(sk.gp.group_columns) == expected
-    assert np.abs(sk.query(sk.queries[3]).goal - demos[6].positions[-1]).max() < 0.1
+    answer = sk.query(sk.queries[3], extrapolate=True)  # a noise-dominated fit may refuse
+    assert np.abs(answer.goal - demos[6].positions[-1]).max() < 0.1
     # one kernel for all 105 outputs (scikit-learn's way) is less accurate than per group
     per_group = Skill.from_demonstrations(demos[::2], gp_options={"n_restarts": 0})
     if mode == "shared":

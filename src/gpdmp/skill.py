@@ -68,7 +68,7 @@ from gpdmp.workspace import Workspace
 
 __all__ = [
     "DEFAULT_LENGTHSCALE_BOUNDS",
-    "DEFAULT_MAX_GOAL_STD_RAD",
+    "DEFAULT_MAX_RELATIVE_STD",
     "SKILL_FORMAT_VERSION",
     "ParameterLayout",
     "Skill",
@@ -81,8 +81,11 @@ __all__ = [
 #: Version of the folder layout written by :meth:`Skill.save`.
 SKILL_FORMAT_VERSION = 1
 _MAGIC = "gpdmp-skill"
-#: Default refusal threshold on the predictive deviation of the goal angles (rad).
-DEFAULT_MAX_GOAL_STD_RAD = 0.1
+#: Default refusal threshold: the goal's predictive deviation relative to the GP's
+#: prior deviation of the same joint (1 = the GP knows nothing there). Measured on the
+#: teaching set: 0.5 refuses 3 % of the workspace, where the reaching error is twice
+#: the rest's; an absolute threshold in radians does not transfer between data sets.
+DEFAULT_MAX_RELATIVE_STD = 0.5
 
 #: Lengthscale bounds of the GP, relative to each input's spread (the GP normalises
 #: its inputs): below 0.2 x the spread of the demonstrated targets (a few cm), a
@@ -388,8 +391,12 @@ class Skill:
         The region of the training queries.
     start_rad : (D,) ndarray
         The start posture of predicted DMPs: the mean start of the demonstrations.
-    max_goal_std_rad : float
-        Default refusal threshold on the goal's predictive deviation (rad).
+    max_goal_std_rad : float or None
+        Absolute refusal threshold on each goal angle's predictive deviation (rad);
+        None (default): the relative threshold ``max_relative_std``.
+    max_relative_std : float
+        Refusal threshold on each goal angle's deviation divided by its prior
+        deviation (:attr:`goal_prior_std_rad`), used when ``max_goal_std_rad`` is None.
     """
 
     def __init__(
@@ -404,7 +411,8 @@ class Skill:
         starts: np.ndarray,
         endpoints: np.ndarray,
         query_kind: str = "endpoint",
-        max_goal_std_rad: float = DEFAULT_MAX_GOAL_STD_RAD,
+        max_goal_std_rad: float | None = None,
+        max_relative_std: float = DEFAULT_MAX_RELATIVE_STD,
         demo_ids: Sequence[int | None] | None = None,
         settings: Mapping[str, Any] | None = None,
     ) -> None:
@@ -417,7 +425,13 @@ class Skill:
         self._starts = np.asarray(starts, dtype=float)
         self._endpoints = np.asarray(endpoints, dtype=float)
         self.query_kind = str(query_kind)
-        self.max_goal_std_rad = float(max_goal_std_rad)
+        self.max_goal_std_rad = None if max_goal_std_rad is None else float(max_goal_std_rad)
+        self.max_relative_std = float(max_relative_std)
+        if not self.max_relative_std > 0 or (
+            self.max_goal_std_rad is not None and not self.max_goal_std_rad > 0
+        ):
+            raise SkillError("the refusal thresholds must be positive")
+        self._update_prior()
         n = len(self._queries)
         self.demo_ids: list[int | None] = list(demo_ids) if demo_ids is not None else [None] * n
         self.settings: dict[str, Any] = dict(settings or {})
@@ -439,7 +453,8 @@ class Skill:
         hyperparameters: HyperparameterMode | Mapping[str, Sequence[int]] = "per_group",
         gp_options: Mapping[str, Any] | None = None,
         workspace_options: Mapping[str, Any] | None = None,
-        max_goal_std_rad: float = DEFAULT_MAX_GOAL_STD_RAD,
+        max_goal_std_rad: float | None = None,
+        max_relative_std: float = DEFAULT_MAX_RELATIVE_STD,
         query_kind: str = "endpoint",
         demo_ids: Sequence[int | None] | None = None,
         init: Hyperparameters | Mapping[str, Hyperparameters] | None = None,
@@ -469,8 +484,8 @@ class Skill:
         workspace_options
             Keyword arguments of :meth:`Workspace.fit` (``n_ellipsoids``,
             ``margin_m``, ...).
-        max_goal_std_rad
-            Default refusal threshold of :meth:`query` on the goal's deviation (rad).
+        max_goal_std_rad, max_relative_std
+            Default refusal thresholds of :meth:`query` (see :class:`Skill`).
         init, optimize
             Hyperparameters to start from (or to use as they are when
             ``optimize=False``), by group name.
@@ -538,6 +553,7 @@ class Skill:
             endpoints=ends,
             query_kind=query_kind,
             max_goal_std_rad=max_goal_std_rad,
+            max_relative_std=max_relative_std,
             demo_ids=demo_ids,
             settings=settings,
         )
@@ -629,6 +645,25 @@ class Skill:
             raise SkillError(f"the database holds {len(demos)} demonstrations; a skill needs 2")
         return cls.from_demonstrations(demos, query=query, **kwargs)
 
+    # ------------------------------------------------------------------ thresholds
+    def _update_prior(self) -> None:
+        """The GP's prior deviation of every output (far from all data), for the thresholds."""
+        q = self._queries
+        far = q.mean(axis=0) + 1e3 * (q.std(axis=0) + 1.0)
+        self._prior_std = np.asarray(self.gp.predict(far, return_std=True)[1], dtype=float)
+
+    @property
+    def goal_prior_std_rad(self) -> np.ndarray:
+        """Prior (no-data) predictive deviation of each goal angle (D,), rad."""
+        return self._prior_std[self._g].copy()
+
+    def _limit(self, max_std: float | None) -> np.ndarray:
+        if max_std is not None:
+            return np.full(self.layout.n_joints, float(max_std))
+        if self.max_goal_std_rad is not None:
+            return np.full(self.layout.n_joints, self.max_goal_std_rad)
+        return self.max_relative_std * self._prior_std[self._g]
+
     # ------------------------------------------------------------------ data
     @property
     def queries(self) -> np.ndarray:
@@ -716,8 +751,9 @@ class Skill:
         extrapolate
             Answer even outside the workspace or above the deviation threshold.
         max_std
-            Refusal threshold on the largest goal deviation, rad (default
-            :attr:`max_goal_std_rad`).
+            Refusal threshold on every goal angle's deviation, rad (default
+            :attr:`max_goal_std_rad`, or if None :attr:`max_relative_std` times
+            the prior deviation of each joint).
         start
             Start posture of the DMP (D,), rad (default :attr:`start_rad`); e.g.
             the robot's current posture.
@@ -746,13 +782,15 @@ class Skill:
             )
         mean, std = self.gp.predict_one(x, return_std=True)
         gstd = std[self._g]
-        limit = self.max_goal_std_rad if max_std is None else float(max_std)
-        if not extrapolate and gstd.max() > limit:
-            raise UncertainQueryError(
-                f"target ({x[0]:.3f}, {x[1]:.3f}, {x[2]:.3f}) m: predictive deviation of the "
-                f"goal {gstd.max():.3g} rad is above the threshold {limit:.3g} rad "
-                "(pass extrapolate=True to answer anyway)"
-            )
+        if not extrapolate:
+            limit = self._limit(max_std)
+            if (gstd > limit).any():
+                j = int(np.argmax(gstd / limit))
+                raise UncertainQueryError(
+                    f"target ({x[0]:.3f}, {x[1]:.3f}, {x[2]:.3f}) m: predictive deviation of "
+                    f"the goal angle {self.layout.joint_names[j]} {gstd[j]:.3g} rad is above the "
+                    f"threshold {limit[j]:.3g} rad (pass extrapolate=True to answer anyway)"
+                )
         d, n = self._nd
         weights = mean[self._wsl].reshape(d, n).T
         template = self._template if start is None else self._template_for(start)
@@ -799,14 +837,17 @@ class Skill:
     ) -> SkillBatch:
         goal, weights, duration = self.layout.unpack(mean)
         gstd, wstd, dstd = self.layout.unpack(std)
-        limit = self.max_goal_std_rad if max_std is None else float(max_std)
-        worst = gstd.max(axis=1) if len(x) else np.zeros(0)
-        if not extrapolate and np.any(worst > limit):
-            i = int(np.argmax(worst > limit))
-            raise UncertainQueryError(
-                f"target #{i}: predictive deviation of the goal {worst[i]:.3g} rad is above "
-                f"the threshold {limit:.3g} rad (pass extrapolate=True)"
-            )
+        if not extrapolate and len(x):
+            limit = self._limit(max_std)
+            bad = np.any(gstd > limit, axis=1)
+            if bad.any():
+                i = int(np.argmax(bad))
+                j = int(np.argmax(gstd[i] / limit))
+                raise UncertainQueryError(
+                    f"{int(bad.sum())} of {len(x)} targets are too uncertain; target #{i}: "
+                    f"deviation of the goal angle {self.layout.joint_names[j]} {gstd[i, j]:.3g} rad "
+                    f"is above the threshold {limit[j]:.3g} rad (pass extrapolate=True)"
+                )
         template = self._template_for(start)
         return SkillBatch(
             x, goal, gstd, weights, wstd, duration, dstd, inside, dist, template.y0, template
@@ -925,6 +966,7 @@ class Skill:
     def refit(self) -> Skill:
         """Re-optimise the GP's hyperparameters on all demonstrations (explicit, O(n^3))."""
         self.gp.refit()
+        self._update_prior()
         self.workspace = self.workspace.refit(self._queries)
         return self
 
@@ -997,8 +1039,7 @@ class Skill:
             raise SkillError(f"unknown GP groups {sorted(unknown)}; the skill has {sorted(cols)}")
         rep = np.array([cols[n][0] for n in names])  # one column per group: same variance
         gp = copy.deepcopy(self.gp)
-        far = self._queries.mean(axis=0) + 1e3 * (self._queries.std(axis=0) + 1.0)
-        prior = gp.predict(far, return_std=True)[1][rep] ** 2
+        prior = self._prior_std[rep] ** 2
         prior = np.where(prior > 0, prior, 1.0)
         chosen: list[int] = []
         taken = np.zeros(len(cand), dtype=bool)
@@ -1035,6 +1076,7 @@ class Skill:
                 "layout": self.layout.to_dict(),
                 "query_kind": self.query_kind,
                 "max_goal_std_rad": self.max_goal_std_rad,
+                "max_relative_std": self.max_relative_std,
                 "demo_ids": self.demo_ids,
                 "settings": self.settings,
                 "template": self._template.to_dict(),
@@ -1101,7 +1143,8 @@ class Skill:
                 starts=arrays["starts"],
                 endpoints=arrays["endpoints"],
                 query_kind=meta["query_kind"],
-                max_goal_std_rad=float(meta["max_goal_std_rad"]),
+                max_goal_std_rad=meta["max_goal_std_rad"],
+                max_relative_std=float(meta.get("max_relative_std", DEFAULT_MAX_RELATIVE_STD)),
                 demo_ids=meta["demo_ids"],
                 settings=meta["settings"],
             )
