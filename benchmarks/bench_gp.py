@@ -237,7 +237,10 @@ def fmt(v: float, spec: str) -> str:
 
 
 def ratio(peer: float, ours: float) -> str:
-    return "" if not (math.isfinite(peer) and math.isfinite(ours)) else f" ({peer / ours:.0f}x)"
+    if not (math.isfinite(peer) and math.isfinite(ours)):
+        return ""
+    r = peer / ours
+    return f" ({r:.0f}x)" if r >= 10 else f" ({r:.1f}x)"
 
 
 def main() -> None:

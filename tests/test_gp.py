@@ -236,7 +236,8 @@ def test_add_equals_fresh_fit_at_same_hyperparameters() -> None:
 def test_add_single_output_and_refit() -> None:
     X, Y = _data(30, seed=12)
     gp = GaussianProcess(n_restarts=0).fit(X[:20], Y[:20, 0])
-    gp.add(X[20:], Y[20:, 0])
+    gp.add(X[20:29], Y[20:29, 0])
+    gp.add(X[29], Y[29, 0])  # one point, scalar output
     assert gp.Y_train.shape == (30,)
     lml_before = gp.log_marginal_likelihood()
     gp.refit()
@@ -496,3 +497,23 @@ def test_import_gpdmp_does_not_import_sklearn() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "True"]
+
+
+def test_docstring_examples_run() -> None:
+    import doctest
+
+    import gpdmp.gp
+    import gpdmp.gp_sklearn
+
+    for mod in (gpdmp.gp, gpdmp.gp_sklearn):
+        result = doctest.testmod(mod, optionflags=doctest.NORMALIZE_WHITESPACE)
+        assert result.failed == 0 and result.attempted > 0, mod.__name__
+
+
+def test_public_names_resolve_lazily() -> None:
+    import gpdmp
+
+    for name in ("GaussianProcess", "Hyperparameters", "GPBounds", "GPPriors"):
+        assert getattr(gpdmp, name) is getattr(__import__("gpdmp.gp").gp, name)
+    for name in ("LogNormalPrior", "LOOResult", "GPJitterWarning"):
+        assert getattr(gpdmp, name) is getattr(__import__("gpdmp.gp").gp, name)

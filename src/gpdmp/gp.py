@@ -850,6 +850,8 @@ class GaussianProcess:
             Xa = Xa[None, :]
         Xa = _inputs("X", Xa, D)
         Ya = _as_array("Y", Y)
+        if Ya.ndim == 0 and self._single:
+            Ya = Ya.reshape(1, 1)
         if Ya.ndim == 1:
             Ya = Ya[:, None] if (self._single and m == 1 and Ya.size == len(Xa)) else Ya[None, :]
         Ya = _targets(Ya, len(Xa), m)
