@@ -312,6 +312,7 @@ class HOAP3:
         position_m: object,
         q_start: object | None = None,
         *,
+        posture_rad: object | None = None,
         posture_gain: float = 0.1,
         damping: float = 1e-3,
         tol_m: float = 1e-6,
@@ -330,7 +331,10 @@ class HOAP3:
         position_m
             Target hand position(s) in the base frame, metres, shape (..., 3).
         q_start
-            Initial guess (..., 4) in radians; default the natural posture.
+            Initial guess (..., 4) in radians; default the preferred posture.
+        posture_rad
+            Preferred posture(s) for the redundant degree of freedom, (4,) or
+            (..., 4) in radians; default :attr:`natural_posture_rad`.
         posture_gain
             Gain of the null-space pull towards the natural posture.
         damping
@@ -354,7 +358,10 @@ class HOAP3:
         if not np.all(np.isfinite(target)):
             raise RobotError("target position contains NaN or inf")
         lead = target.shape[:-1]
-        natural = np.asarray(self.natural_posture_rad)
+        if posture_rad is None:
+            natural = np.asarray(self.natural_posture_rad)
+        else:
+            natural = np.broadcast_to(self.check_joints(posture_rad), (*lead, 4))
         if q_start is None:
             q = np.broadcast_to(natural, (*lead, 4)).copy()
         else:
