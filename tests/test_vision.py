@@ -482,6 +482,7 @@ def test_servo_converges_from_any_start_where_the_ball_is_visible() -> None:
     assert tried >= 5  # the ball is visible from several starts
 
 
+@pytest.mark.slow
 def test_search_finds_a_ball_out_of_view() -> None:
     point = np.array([0.15, -0.20, 0.02])
     start = np.array([0.9, 0.2])  # looking up and left: the ball is not in view
@@ -574,6 +575,7 @@ def test_track_and_locate_on_a_robot() -> None:
     assert res.position_m is None
 
 
+@pytest.mark.slow
 def test_camera_endpoints_see_the_bias_of_the_imperfect_model() -> None:
     world = _BallWorld()
     postures = np.array([[0.3, -0.3, 0.0, -1.0], [0.5, -0.2, 0.2, -1.3], [0.6, -0.5, 0.1, -1.1]])
@@ -755,6 +757,7 @@ def test_cli_calibrate_bad_images_exit_2(sample_dir: Path, tmp_path: Path) -> No
 # --------------------------------------------------------------------------- Fig. 7 with a GP
 
 
+@pytest.mark.slow
 def test_training_on_camera_endpoints_cancels_the_bias() -> None:
     """Paper Fig. 7: a GP trained on camera-seen endpoints reaches camera-seen targets.
 
