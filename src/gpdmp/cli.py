@@ -7,8 +7,14 @@ shows a traceback.
 
 from __future__ import annotations
 
+import os
 import sys
 from typing import Any
+
+# Before numpy is imported: gpdmp's linear algebra is made of many small
+# problems, for which one BLAS thread is fastest (and several are much slower
+# on a busy machine). The user's own setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import click
 
