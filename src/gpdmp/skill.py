@@ -894,6 +894,10 @@ class Skill:
         The demonstration's DMP is fitted with the skill's settings, the GP's Cholesky
         factors are extended in O(n^2) (:meth:`GaussianProcess.add`) and the workspace
         is refitted to all queries. Returns the new number of demonstrations.
+
+        The skill is changed in place and is not safe to query from another thread
+        meanwhile: to learn while a controller runs, add to :meth:`copy` and hand
+        the copy over (e.g. :meth:`gpdmp.reach.ReachController.swap_skill`).
         """
         return self.add_many([demo])
 
