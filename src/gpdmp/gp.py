@@ -370,8 +370,9 @@ def _lml_grad(
     R, _ = lapack.dpotri(L, lower=1, overwrite_c=1)  # lower triangle of K^-1, upper zero
     dR = R.diagonal().copy()
     W = alpha * alpha.T if m == 1 else alpha @ alpha.T  # (outer product: no GEMM for m = 1)
-    W -= m * R
-    W -= m * R.T  # W = alpha alpha^T - m K^-1, with the diagonal subtracted twice
+    R *= m
+    W -= R
+    W -= R.T  # W = alpha alpha^T - m K^-1, with the diagonal subtracted twice
     W.flat[:: n + 1] += m * dR
     trW = float(np.trace(W))
     W *= Kf  # elementwise: 1/2 tr(W dK/dtheta) for every theta is a weighted sum of W
