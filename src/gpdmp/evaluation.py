@@ -311,12 +311,26 @@ def _json_float(v: Any) -> Any:
 
 
 # ----------------------------------------------------------------------------- rollouts
-def _dmp_from(skill: Skill, params: np.ndarray, start: np.ndarray | None = None) -> DMP:
+def _duration_range(skill: Skill) -> tuple[float, float]:
+    known = skill.parameters[:, skill.layout.duration]
+    lo = max(_MIN_DURATION_S, 0.5 * float(known.min()))
+    return lo, max(lo, 2.0 * float(known.max()))
+
+
+def _dmp_from(skill: Skill, params: np.ndarray, limits: tuple[float, float]) -> DMP:
+    """The DMP of a predicted parameter vector, its duration clamped to ``limits`` (s).
+
+    A regressor far from its data can predict a duration that is negative or
+    absurdly long. The DMP's path is invariant to its duration (eqs. 9-11 in
+    ``t / tau``), so the final state, hence the reaching error, does not depend on
+    it: the duration is clamped to ``[0.5 min, 2 max]`` of the demonstrated
+    durations only so that every rollout can be played and stays short.
+    """
     p = np.array(params, dtype=float)
     dur = skill.layout.duration
-    if not p[dur] > _MIN_DURATION_S:  # a broken prediction: still play it, shortest
-        p[dur] = _MIN_DURATION_S
-    return skill.dmp_from_parameters(p, start=start)
+    lo, hi = limits
+    p[dur] = min(max(p[dur], lo), hi) if np.isfinite(p[dur]) else hi
+    return skill.dmp_from_parameters(p)
 
 
 def _final_states(dmps: Iterable[DMP], rate_hz: float) -> np.ndarray:
@@ -343,7 +357,9 @@ def reach_errors(
 def _param_errors(
     skill: Skill, params: np.ndarray, truths: np.ndarray, kinematics: Any, rate_hz: float
 ) -> np.ndarray:
-    return reach_errors([_dmp_from(skill, p) for p in params], truths, kinematics, rate_hz=rate_hz)
+    limits = _duration_range(skill)
+    dmps = [_dmp_from(skill, p, limits) for p in params]
+    return reach_errors(dmps, truths, kinematics, rate_hz=rate_hz)
 
 
 # ----------------------------------------------------------------------------- baselines

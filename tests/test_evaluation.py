@@ -1,0 +1,262 @@
+"""Tests of gpdmp.evaluation: the numbers are computed, only bounds a broken skill fails."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gpdmp.database import Demonstration
+from gpdmp.dmp import DMP
+from gpdmp.errors import SkillError
+from gpdmp.evaluation import (
+    ErrorStats,
+    LocallyWeightedRegression,
+    NearestDemonstration,
+    SharedKernelGP,
+    evaluate_skill,
+    explicit_gp_loo,
+    heldout_demonstrations,
+    learning_curve,
+    reach_errors,
+)
+from gpdmp.robot import HOAP3
+from gpdmp.skill import Skill
+
+ROBOT = HOAP3()
+LO = np.array([0.13, -0.19, 0.02])
+HI = np.array([0.18, -0.07, 0.10])
+
+
+def toy_demos(targets: np.ndarray, seed: int = 0, noise_rad: float = 2e-4) -> list[Demonstration]:
+    """Smooth reaching movements to ``targets``: minimum jerk in joint space plus a bulge.
+
+    The final posture is the robot's inverse kinematics (a smooth function of the
+    target); the endpoint is the forward kinematics of the recorded final angles.
+    """
+    rng = np.random.default_rng(seed)
+    q0 = np.asarray(ROBOT.initial_posture_rad)
+    start = np.broadcast_to(ROBOT.natural_posture_rad, (len(targets), 4))
+    q_end = ROBOT.inverse_kinematics(targets, q_start=start, strict=False)
+    out = []
+    for qe in q_end:
+        duration = 1.0 + 0.2 * rng.random()
+        t = np.linspace(0.0, 1.0, round(duration * 120) + 1)[:, None]
+        s = 10 * t**3 - 15 * t**4 + 6 * t**5
+        q = q0 + (qe - q0) * s + 0.1 * np.sin(np.pi * t) * np.array([0.3, -0.2, 0.1, 0.4])
+        q = q + rng.normal(0.0, noise_rad, q.shape)
+        q[-1] = qe
+        out.append(
+            Demonstration(
+                q,
+                rate_hz=120.0,
+                joint_names=ROBOT.joint_names,
+                endpoint=ROBOT.forward_kinematics(q[-1]),
+            )
+        )
+    return out
+
+
+def grid_targets() -> np.ndarray:
+    axes = [np.linspace(LO[i], HI[i], k) for i, k in enumerate((4, 4, 3))]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+@pytest.fixture(scope="module")
+def demos() -> list[Demonstration]:
+    return toy_demos(grid_targets(), seed=0)
+
+
+@pytest.fixture(scope="module")
+def heldout() -> list[Demonstration]:
+    rng = np.random.default_rng(1)
+    return toy_demos(rng.uniform(LO + 0.005, HI - 0.005, size=(12, 3)), seed=2)
+
+
+@pytest.fixture(scope="module")
+def result(demos, heldout):
+    return evaluate_skill(demos, heldout=heldout, quick=True, curve_sizes=(8, 20, 48), seed=0)
+
+
+def test_evaluation_bounds_that_a_broken_skill_fails(result) -> None:
+    gp, near = result.methods["gp"], result.methods["nearest"]
+    assert set(result.methods) == {"gp", "nearest", "lwr", "shared_gp"}
+    assert gp.loo_error_m.shape == (48,) and gp.heldout_error_m.shape == (12,)
+    assert np.all(np.isfinite(gp.loo_error_m)) and np.all(gp.loo_error_m >= 0)
+    assert gp.loo.mean_error_mm < 15.0
+    assert gp.heldout.mean_error_mm < 15.0
+    # the grid is ~3-4 cm apart: playing the nearest demonstration misses by centimetres
+    assert gp.loo.mean_error_mm < near.loo.mean_error_mm
+    assert gp.heldout.mean_error_mm < near.heldout.mean_error_mm
+    assert near.loo.mean_error_mm > 10.0
+    for name in ("lwr", "shared_gp"):
+        m = result.methods[name]
+        assert np.all(np.isfinite(m.loo_error_m)) and m.loo_error_m.shape == (48,)
+        assert m.loo.mean_error_mm < near.loo.mean_error_mm
+
+
+def test_learning_curves_decrease_overall(result) -> None:
+    assert set(result.curves) == {"grid", "random", "active"}
+    for name, c in result.curves.items():
+        assert c.n_demos.tolist() == [8, 20, 48], name
+        assert c.mean_error_m[-1] < c.mean_error_m[0], name
+        assert len(set(c.picked.tolist())) == 48
+    # all orders end with the same demonstrations, hence the same skill
+    last = {round(float(c.mean_error_m[-1]), 9) for c in result.curves.values()}
+    assert len(last) == 1
+    # the active curve starts from the random order's first demonstrations
+    assert result.curves["active"].mean_error_m[0] == result.curves["random"].mean_error_m[0]
+
+
+def test_to_dict_is_json_with_units_in_keys(result) -> None:
+    d = json.loads(json.dumps(result.to_dict()))
+    gp = d["methods"]["gp"]
+    assert gp["loo"]["mean_error_mm"] == pytest.approx(result.gp.loo.mean_error_mm)
+    assert gp["heldout"]["n"] == 12
+    assert len(gp["loo_errors_mm"]) == 48
+    assert d["learning_curves"]["random"]["n_demos"] == [8, 20, 48]
+    assert "mean_error_mm" in d["learning_curves"]["active"]
+    assert d["settings"]["shared_gp_backend"] in ("scikit-learn", "gpdmp")
+    assert d["settings"]["gp_loo_check"]["n_points"] == 3
+    assert set(d["timing_s"]) >= {"total", "gp", "baselines", "learning_curve"}
+    table = result.table()
+    for word in ("nearest demonstration", "locally weighted", "shared kernel", "active", "LOO"):
+        assert word in table
+    assert f"{result.gp.loo.mean_error_mm:.2f}" in table
+
+
+def test_gp_closed_form_loo_equals_explicit_refit_for_zero_mean(demos) -> None:
+    dmps = [DMP.fit(d.positions, 1 / 120, 25) for d in demos]
+    ends = np.stack([d.endpoint for d in demos])
+    skill = Skill.from_dmps(ends, dmps, gp_options={"mean": "zero", "n_restarts": 0})
+    idx = [0, 17, 47]
+    closed = skill.gp.loo().mean[idx]
+    explicit = explicit_gp_loo(skill, idx)
+    np.testing.assert_allclose(explicit, closed, rtol=1e-7, atol=1e-9)
+    # and the explicit refit really leaves the point out: it is not the fit at that point
+    fitted = skill.gp.predict(ends[idx])
+    assert np.max(np.abs(fitted - explicit)) > 1e-6
+
+
+def test_evaluate_uses_closed_form_only_where_exact(demos, heldout) -> None:
+    r = evaluate_skill(
+        demos[:20], heldout=heldout[:3], curve_sizes=(), gp_options={"mean": "zero"}, n_loo_check=2
+    )
+    assert r.gp.details["loo"].startswith("closed form")
+    assert r.settings["gp_loo_check"]["max_difference_mm"] < 1e-6
+    assert r.curves == {}
+    r = evaluate_skill(demos[:20], heldout=heldout[:3], curve_sizes=(), n_loo_check=2)
+    assert r.gp.details["loo"].startswith("explicit")
+
+
+def test_reach_errors_of_a_demonstration_replay_and_a_wrong_goal(demos) -> None:
+    d = demos[5]
+    dmp = DMP.fit(d.positions, 1 / d.rate_hz, 25)
+    e = reach_errors([dmp], d.endpoint[None], ROBOT)
+    assert e.shape == (1,) and e[0] < 1e-3  # the replay ends on the endpoint (< 1 mm)
+    moved = dmp.with_params(goal=dmp.goal + np.array([0.05, 0.0, 0.0, 0.0]))
+    e2 = reach_errors([moved], d.endpoint[None], ROBOT)[0]
+    expect = np.linalg.norm(ROBOT.forward_kinematics(moved.goal) - d.endpoint)
+    assert e2 == pytest.approx(expect, abs=1e-3)
+    assert e2 > 5e-3
+    with pytest.raises(SkillError):
+        reach_errors([dmp, dmp], d.endpoint[None], ROBOT)
+
+
+def test_nearest_demonstration_leaves_itself_out() -> None:
+    q = np.array([[0.0, 0, 0], [0.01, 0, 0], [0.1, 0, 0]])
+    dmps = [DMP(np.zeros(1), np.array([float(i)]), 1.0, np.zeros((3, 1))) for i in range(3)]
+    near = NearestDemonstration(q, dmps)
+    assert [float(d.goal[0]) for d in near.loo()] == [1.0, 0.0, 1.0]
+    assert [float(d.goal[0]) for d in near.predict([[0.09, 0, 0], [0.0, 0, 0]])] == [2.0, 0.0]
+
+
+def test_lwr_is_exact_on_linear_fields_and_leaves_the_point_out() -> None:
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-0.1, 0.1, size=(40, 3))
+    a = np.array([[1.0, -2.0], [0.5, 0.0], [3.0, 1.0]])
+    p = x @ a + np.array([0.2, -0.1])
+    lwr = LocallyWeightedRegression(x, p, ridge=0.0)
+    assert lwr.bandwidth_m in lwr.scores
+    np.testing.assert_allclose(lwr.loo(), p, atol=1e-8)
+    np.testing.assert_allclose(lwr.predict([[0.0, 0.0, 0.0]]), [[0.2, -0.1]], atol=1e-8)
+    # an outlier at point 3 does not influence its own leave-one-out prediction
+    bad = p.copy()
+    bad[3] += 100.0
+    out = LocallyWeightedRegression(x, bad, bandwidth_m=0.05, ridge=0.0).loo()
+    np.testing.assert_allclose(out[3], p[3], atol=1e-6)
+    assert np.abs(out[4] - p[4]).max() > 1e-6  # ... but its neighbours'
+    with pytest.raises(SkillError):
+        LocallyWeightedRegression(x, p, bandwidth_m=-1.0)
+
+
+def test_shared_kernel_gp_backends_and_loo(demos) -> None:
+    x = np.stack([d.endpoint for d in demos])
+    y = np.stack([d.positions[-1] for d in demos])
+    for backend in ("gpdmp", "scikit-learn"):
+        if backend == "scikit-learn":
+            pytest.importorskip("sklearn")
+        s = SharedKernelGP(x, y, backend=backend, n_restarts=0)
+        assert s.backend == backend and backend.split("-")[0] in s.label
+        pred = s.predict(x[:3])
+        assert pred.shape == (3, 4)
+        loo = s.loo()
+        explicit = s.loo_explicit([0, 20])
+        # the closed form holds the output normalisation at its full-data value
+        np.testing.assert_allclose(loo[[0, 20]], explicit, atol=0.02 * float(y.std()))
+        assert np.abs(loo - y).mean() > np.abs(s.predict(x) - y).mean()
+    with pytest.raises(SkillError):
+        SharedKernelGP(x, y, backend="GPy")
+
+
+def test_learning_curve_active_picks_from_the_pool(demos, heldout) -> None:
+    dmps = [DMP.fit(d.positions, 1 / 120, 25) for d in demos]
+    q = np.stack([d.endpoint for d in demos])
+    hq = np.stack([d.endpoint for d in heldout])
+    c = learning_curve(
+        q,
+        dmps,
+        hq,
+        hq,
+        ROBOT,
+        order="active",
+        sizes=(6, 10),
+        seed=3,
+        skill_options={"gp_options": {"n_restarts": 0}},
+    )
+    assert c.n_demos.tolist() == [6, 10]
+    assert len(c.picked) == 10 and len(set(c.picked.tolist())) == 10
+    start = np.random.default_rng(3).permutation(len(q))[:6]
+    assert c.picked[:6].tolist() == start.tolist()
+    assert np.all(c.mean_error_m > 0) and np.all(c.median_error_m <= c.max_error_m)
+    with pytest.raises(SkillError):
+        learning_curve(q, dmps, hq, hq, ROBOT, order="sideways")
+
+
+def test_heldout_demonstrations_are_inside_reachable_and_off_the_grid(demos) -> None:
+    skill = Skill.from_demonstrations(demos, gp_options={"n_restarts": 0})
+    train = skill.queries
+    held = heldout_demonstrations(skill.workspace, 3, seed=4, exclude_m=train, min_distance_m=0.01)
+    assert 1 <= len(held) <= 3
+    for d in held:
+        target = np.asarray(d.metadata["target_m"])
+        assert skill.workspace.contains(target)
+        assert np.min(np.linalg.norm(train - target, axis=1)) >= 0.01
+        hand = ROBOT.forward_kinematics(d.positions[-1])
+        np.testing.assert_allclose(hand, d.endpoint, atol=1e-9)
+        assert np.linalg.norm(d.endpoint - target) < 0.02  # the teacher's placement error
+
+
+def test_error_stats_and_bad_input(demos) -> None:
+    s = ErrorStats.of([0.001, 0.002, 0.006])
+    assert (s.n, s.mean_error_mm, s.median_error_mm, s.max_error_mm) == (3, 3.0, 2.0, 6.0)
+    assert ErrorStats.of([]).to_dict()["mean_error_mm"] is None
+    with pytest.raises(SkillError, match="at least 4"):
+        evaluate_skill(demos[:3])
+    with pytest.raises(SkillError, match="query"):
+        evaluate_skill(demos, query="elbow")
+    with pytest.raises(SkillError, match="gp_loo"):
+        evaluate_skill(demos, gp_loo="sometimes")
+    with pytest.raises(SkillError, match="camera_endpoint"):
+        evaluate_skill(demos, query="camera_endpoint", n_heldout=0, curve_sizes=())
