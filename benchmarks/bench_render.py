@@ -14,7 +14,9 @@ default EGL through Mesa):
 * one third-person ``render("view")`` at 480 x 360 (for GIFs).
 
 Ratios are budget / time: how many times per control period (1/120 s) the
-operation fits, so > 1 means it keeps up with 120 Hz.
+operation fits, so > 1 means it keeps up with 120 Hz. Wall times depend on
+what else runs on the machine (Mesa's llvmpipe rasterises on every core); the
+CPU-time column (all threads of this process) is steadier.
 
 A second table measures servo tracking (accuracy, not speed): 1.5 s
 minimum-jerk reaches at 120 Hz from the initial posture to inverse-kinematics
@@ -41,16 +43,19 @@ from gpdmp.sim import MujocoRobot, SceneConfig  # sets MUJOCO_GL, then imports m
 BUDGET_S = 1.0 / 120.0
 
 
-def median_time(fn: Callable[[], object], repeats: int, warmup: int = 5) -> float:
-    """Median wall time (s) of ``fn`` over ``repeats`` calls after ``warmup`` calls."""
+def median_time(fn: Callable[[], object], repeats: int, warmup: int = 5) -> tuple[float, float]:
+    """Median wall time (s) of ``fn`` over ``repeats`` calls after ``warmup`` calls, and the
+    mean CPU time (s, all threads of this process, including Mesa's rasteriser threads)."""
     for _ in range(warmup):
         fn()
     times = []
+    cpu0 = time.process_time()
     for _ in range(repeats):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    cpu = (time.process_time() - cpu0) / repeats
+    return statistics.median(times), cpu
 
 
 def bare_scene_pair(defaults: bool) -> Callable[[], object]:
@@ -116,10 +121,17 @@ def main() -> None:
         f"# MUJOCO_GL={os.environ.get('MUJOCO_GL')}  mujoco {mujoco.__version__}  cores={os.cpu_count()}"
     )
     print(f"# repeats={n} (median); budget = 1/120 s = {BUDGET_S * 1e3:.2f} ms")
-    print(f"| {'operation':<46} | {'ms':>7} | {'per s':>7} | {'budget/time':>11} |")
-    print(f"|{'-' * 48}|{'-' * 9}|{'-' * 9}|{'-' * 13}|")
-    for name, t in rows:
-        print(f"| {name:<46} | {t * 1e3:7.2f} | {1 / t:7.0f} | {BUDGET_S / t:11.2f} |")
+    print(
+        f"# load average {os.getloadavg()[0]:.1f}: wall times grow with other jobs, CPU times much less"
+    )
+    print(
+        f"| {'operation':<46} | {'wall ms':>7} | {'per s':>7} | {'budget/time':>11} | {'CPU ms':>7} |"
+    )
+    print(f"|{'-' * 48}|{'-' * 9}|{'-' * 9}|{'-' * 13}|{'-' * 9}|")
+    for name, (t, cpu) in rows:
+        print(
+            f"| {name:<46} | {t * 1e3:7.2f} | {1 / t:7.0f} | {BUDGET_S / t:11.2f} | {cpu * 1e3:7.2f} |"
+        )
     sim.close()
     sim_aa.close()
     tracking_table()
