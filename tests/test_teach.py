@@ -1,0 +1,291 @@
+"""The paper's demonstration set: layout, target selection, the demonstration model, the CLI."""
+
+import itertools
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from gpdmp.errors import RobotError
+from gpdmp.robot import HOAP3
+from gpdmp.teach import (
+    TeachingConfig,
+    demonstrate,
+    demonstrate_many,
+    movement_duration,
+    reach_postures,
+    target_layout,
+    teach_paper_set,
+    visible_head_posture,
+)
+
+ROBOT = HOAP3()
+# a small, fast configuration: one plate of 3 x 3 points, two side points
+SMALL = TeachingConfig(
+    plate_distances_m=(0.14,),
+    plate_rows=3,
+    plate_columns=3,
+    plate_center_yz_m=(-0.186, 0.10),
+    side_x_m=(0.06,),
+    side_y_m=(-0.28,),
+    side_z_m=(0.0, 0.05),
+)
+
+
+@pytest.fixture(scope="module")
+def paper_set():
+    return teach_paper_set(seed=0)
+
+
+def hand_speed(demo, window=9):
+    """Hand speed (m/s) from the recorded angles, averaged over ``window`` samples (encoder noise)."""
+    p = ROBOT.forward_kinematics(demo.positions)
+    speed = np.linalg.norm(np.diff(p, axis=0), axis=1) * demo.rate_hz
+    return np.convolve(speed, np.ones(window) / window, mode="same")
+
+
+# ---------------------------------------------------------------------- layout
+
+
+def test_layout_148_targets_on_a_5cm_plate_at_four_distances_plus_side():
+    layout = target_layout()
+    assert len(layout) == 148
+    labels = np.array(layout.labels)
+    plates = sorted(set(labels) - {"side"})
+    assert plates == ["plate 1", "plate 2", "plate 3", "plate 4"]
+    assert 4 <= np.sum(labels == "side") <= 30
+    distances = []
+    for name in plates:
+        pts = layout.positions_m[labels == name]
+        assert len(pts) >= 20
+        # an upright plate: one x per placement, y and z on a 5 cm grid
+        assert np.ptp(pts[:, 0]) == 0.0
+        distances.append(pts[0, 0])
+        for axis in (1, 2):
+            steps = np.diff(np.unique(np.round(pts[:, axis], 9)))
+            np.testing.assert_allclose(steps, 0.05, atol=1e-9)
+        gaps = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+        np.fill_diagonal(gaps, np.inf)
+        np.testing.assert_allclose(gaps.min(axis=1), 0.05, atol=1e-9)
+    assert np.all(np.diff(distances) > 0)  # the plate moves away from the robot
+    np.testing.assert_array_equal(np.isnan(layout.plate_distance_m), labels == "side")
+    side = layout.positions_m[labels == "side"]
+    assert np.all(side[:, 0] < min(distances))  # beside the robot, not in front of the plate
+    assert np.all(side[:, 1] < -0.2)  # on the right arm's side
+    ext = layout.extent_m
+    assert np.all(ext > 0.1) and np.all(ext < 0.45)
+
+
+def test_layout_follows_its_parameters():
+    cfg = TeachingConfig(plate_distances_m=(0.12, 0.15), side_x_m=(), side_y_m=(), side_z_m=())
+    layout = target_layout(cfg)
+    assert set(layout.labels) == {"plate 1", "plate 2"}
+    shoulder = ROBOT.link_frames(np.zeros(4))[2, :3, 3]
+    np.testing.assert_allclose(shoulder, [-0.035, -0.111, 0.125], atol=1e-12)
+    r = np.linalg.norm(layout.positions_m - shoulder, axis=-1)
+    assert r.min() >= cfg.reach_band_m[0] and r.max() <= cfg.reach_band_m[1]
+
+
+# ---------------------------------------------------------------------- selection
+
+
+def test_visibility_test_on_obvious_points():
+    pts = np.array([[0.4, 0.0, 0.2], [-0.3, 0.0, 0.2], [0.03, 0.0, 0.226]])
+    head = visible_head_posture(ROBOT, pts)
+    assert np.all(np.isfinite(head[0]))  # straight ahead
+    assert np.all(np.isnan(head[1]))  # behind the robot
+    assert np.all(np.isnan(head[2]))  # between the eyes
+
+
+def test_reach_test_on_obvious_points():
+    q = np.array([[0.5, -0.3, 0.2, -1.0], [0.1, -0.6, -0.3, -1.4]])
+    pts = np.vstack(
+        [ROBOT.forward_kinematics(q), [[0.35, -0.11, 0.125]]]
+    )  # 0.385 m from the shoulder
+    sol = reach_postures(ROBOT, pts)
+    np.testing.assert_allclose(ROBOT.forward_kinematics(sol[:2]), pts[:2], atol=5e-4)
+    assert ROBOT.within_limits(sol[:2]).all()
+    assert np.all(np.isnan(sol[2]))
+
+
+def test_selection_keeps_about_140_and_says_why(paper_set):
+    sel = paper_set.selection
+    n_kept = int(sel.kept.sum())
+    assert 130 <= n_kept <= 146
+    assert len(paper_set.demonstrations) == n_kept
+    assert len(sel.dropped) == 148 - n_kept
+    assert {d.reason for d in sel.dropped} <= {"not visible", "not reachable"}
+    assert sum(sel.counts().values()) == 148 - n_kept
+    # every kept target: the head posture found really shows it inside both images
+    a = ROBOT.camera.camera_matrix()
+    pts = sel.layout.positions_m[sel.kept]
+    heads = sel.head_rad[sel.kept]
+    for eye in ("left", "right"):
+        pose = ROBOT.camera_pose(heads, eye)
+        cam = np.einsum("nji,nj->ni", pose[:, :3, :3], pts - pose[:, :3, 3])
+        assert np.all(cam[:, 2] > 0.05)
+        u = a[0, 0] * cam[:, 0] / cam[:, 2] + a[0, 2]
+        v = a[1, 1] * cam[:, 1] / cam[:, 2] + a[1, 2]
+        assert np.all((u >= 10) & (u <= 309) & (v >= 10) & (v <= 229))
+    assert np.all(ROBOT.head_limits[:, 0] - 1e-9 <= heads) and np.all(
+        heads <= ROBOT.head_limits[:, 1] + 1e-9
+    )
+    # and the arm posture found reaches it within the ranges
+    q = sel.posture_rad[sel.kept]
+    assert ROBOT.within_limits(q).all()
+    assert np.max(np.linalg.norm(ROBOT.forward_kinematics(q) - pts, axis=-1)) < 5e-4
+    # dropped ones have no posture for their reason
+    for d in sel.dropped:
+        if d.reason == "not visible":
+            assert np.all(np.isnan(sel.head_rad[d.index]))
+        else:
+            assert np.all(np.isnan(sel.posture_rad[d.index]))
+    assert "kept" in paper_set.summary()
+
+
+# ---------------------------------------------------------------------- demonstrations
+
+
+def test_every_demo_starts_at_the_initial_posture_and_stays_in_range(paper_set):
+    q0 = np.asarray(ROBOT.initial_posture_rad)
+    cfg = paper_set.config
+    tol = cfg.encoder_resolution_rad + 5 * cfg.encoder_noise_rad
+    for demo in paper_set.demonstrations:
+        assert demo.rate_hz == 120.0
+        assert demo.joint_names == ROBOT.joint_names
+        assert np.max(np.abs(demo.positions[0] - q0)) <= tol
+        assert ROBOT.within_limits(demo.positions).all()
+
+
+def test_endpoint_is_fk_of_the_recorded_final_angles_near_the_target(paper_set):
+    ends, targets = [], []
+    for demo in paper_set.demonstrations:
+        np.testing.assert_array_equal(demo.endpoint, ROBOT.forward_kinematics(demo.positions[-1]))
+        ends.append(demo.endpoint)
+        targets.append(demo.metadata["target_m"])
+    err = np.linalg.norm(np.array(ends) - np.array(targets), axis=-1)
+    np.testing.assert_allclose(np.array(targets), paper_set.targets_m)
+    assert err.max() < 0.012  # a few mm of placement error (1.5 mm per axis), not exactly 0
+    assert 0.001 < err.mean() < 0.005
+
+
+def test_speed_profile_is_bell_shaped(paper_set):
+    peaks = []
+    for demo in paper_set.demonstrations:
+        speed = hand_speed(demo)
+        k = int(np.argmax(speed))
+        peaks.append(k / (len(speed) - 1))
+        top = speed[k]
+        assert speed[0] < 0.3 * top and speed[-1] < 0.3 * top  # encoder noise floor
+        assert top > 0.08  # m/s: a real movement
+    peaks = np.array(peaks)
+    assert np.all((peaks > 0.3) & (peaks < 0.7))
+    assert abs(np.median(peaks) - 0.5) < 0.06
+
+
+def test_durations_grow_with_distance(paper_set):
+    p0 = ROBOT.forward_kinematics(np.asarray(ROBOT.initial_posture_rad))
+    travel = np.linalg.norm(paper_set.endpoints_m - p0, axis=-1)
+    dur = np.array([d.duration for d in paper_set.demonstrations])
+    assert 0.8 < dur.min() and dur.max() < 2.5
+    rank = lambda x: np.argsort(np.argsort(x))  # noqa: E731
+    spearman = np.corrcoef(rank(travel), rank(dur))[0, 1]
+    assert spearman > 0.6
+    # without the random stretch the duration is a strictly increasing function
+    d = movement_duration(np.array([0.05, 0.1, 0.2, 0.3]))
+    assert np.all(np.diff(d) > 0)
+
+
+def test_quantization_visible_in_the_recordings(paper_set):
+    q = np.concatenate([d.positions for d in paper_set.demonstrations])
+    steps = q / paper_set.config.encoder_resolution_rad
+    np.testing.assert_allclose(steps, np.rint(steps), atol=1e-6)
+    assert len(np.unique(np.round(q, 9))) > 500  # not a handful of levels either
+    fine = TeachingConfig(encoder_resolution_rad=0.0)
+    demo = demonstrate(ROBOT, [0.14, -0.2, 0.1], np.random.default_rng(1), fine)
+    steps = demo.positions / 0.001
+    assert np.max(np.abs(steps - np.rint(steps))) > 0.1
+
+
+def test_joint_paths_are_smooth_without_sensor_noise():
+    clean = TeachingConfig(encoder_noise_rad=0.0, encoder_resolution_rad=0.0)
+    layout = target_layout(SMALL)
+    rngs = [np.random.default_rng(i) for i in range(len(layout))]
+    demos = demonstrate_many(ROBOT, layout.positions_m, rngs, clean)
+    for demo in demos:
+        speed = hand_speed(demo, window=1)
+        assert max(speed[0], speed[-1]) < 0.05 * speed.max()  # starts and ends at rest
+        acc = np.diff(demo.positions, 2, axis=0) * demo.rate_hz**2
+        assert np.max(np.abs(acc)) < 60.0  # rad/s^2: no jumps
+        assert ROBOT.within_limits(demo.positions).all()
+
+
+def test_demonstrations_vary_in_path_and_in_the_redundant_joint():
+    target = [0.15, -0.196, 0.10]
+    a = demonstrate(ROBOT, target, np.random.default_rng(1))
+    b = demonstrate(ROBOT, target, np.random.default_rng(2))
+    assert a.metadata["swivel_rad"] != b.metadata["swivel_rad"]
+    assert abs(a.positions[-1, 2] - b.positions[-1, 2]) > 0.005  # shoulder yaw at the end
+    pa = ROBOT.forward_kinematics(a.positions[len(a.positions) // 2])
+    pb = ROBOT.forward_kinematics(b.positions[len(b.positions) // 2])
+    assert np.linalg.norm(pa - pb) > 0.002
+
+
+def test_seeded_reproducibility_and_progress():
+    calls = []
+    a = teach_paper_set(seed=3, config=SMALL, progress=lambda d, t: calls.append((d, t)))
+    b = teach_paper_set(seed=3, config=SMALL, chunk=6)
+    c = teach_paper_set(seed=4, config=SMALL)
+    assert calls and calls[-1] == (len(a.demonstrations), len(a.demonstrations))
+    assert all(d1 <= d2 for (d1, _), (d2, _) in itertools.pairwise(calls))
+    assert len(a.demonstrations) == len(b.demonstrations) == len(c.demonstrations) >= 8
+    for x, y in zip(a.demonstrations, b.demonstrations, strict=True):
+        np.testing.assert_array_equal(x.positions, y.positions)
+        assert x.metadata == y.metadata
+    assert any(
+        x.positions.shape != z.positions.shape or not np.array_equal(x.positions, z.positions)
+        for x, z in zip(a.demonstrations, c.demonstrations, strict=True)
+    )
+
+
+def test_bad_input_is_refused():
+    with pytest.raises(RobotError, match="rate_hz"):
+        TeachingConfig(rate_hz=0.0)
+    with pytest.raises(RobotError, match="placement_error_m"):
+        TeachingConfig(placement_error_m=-1.0)
+    with pytest.raises(RobotError, match="reach_band_m"):
+        TeachingConfig(reach_band_m=(0.3, 0.2))
+    with pytest.raises(RobotError, match="shape"):
+        demonstrate(ROBOT, [0.1, 0.2], 0)
+    with pytest.raises(RobotError, match="reached"):
+        demonstrate(ROBOT, [0.6, -0.1, 0.1], 0)
+    with pytest.raises(RobotError, match="seed"):
+        teach_paper_set(seed=1.5)  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------------- CLI
+
+
+def test_cli_teach_fills_the_database_and_refuses_to_overwrite(tmp_path, paper_set):
+    from gpdmp.cli import main
+    from gpdmp.database import MovementDatabase
+
+    db = tmp_path / "demos.sqlite"
+    runner = CliRunner()
+    out = runner.invoke(main, ["teach", "--db", str(db), "--seed", "0"])
+    assert out.exit_code == 0, out.output
+    n_kept = len(paper_set.demonstrations)
+    assert f"{n_kept} of 148 targets kept" in out.output
+    assert out.output.count("dropped #") == 148 - n_kept
+    with MovementDatabase.open(db) as store:
+        assert len(store) == n_kept
+        demos = store.all()
+    for stored, made in zip(demos, paper_set.demonstrations, strict=True):
+        np.testing.assert_array_equal(stored.positions, made.positions)
+        np.testing.assert_array_equal(stored.endpoint, made.endpoint)
+        assert stored.metadata["label"] == made.metadata["label"]
+    again = runner.invoke(main, ["teach", "--db", str(db)])
+    assert again.exit_code == 2
+    assert "--append" in again.output
+    with MovementDatabase.open(db) as store:
+        assert len(store) == n_kept
