@@ -538,3 +538,46 @@ def evaluate(db_path: str, out_dir: str, quick: bool, seed: int, camera: bool, n
     written.append(out / "evaluation.json")
     for p in written:
         click.echo(f"wrote {p}")
+
+
+@main.command(name="teach")
+@click.option(
+    "--db",
+    "db_path",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="The movement database file (SQLite); created if missing.",
+)
+@click.option("--seed", default=0, show_default=True, type=int, help="Seeds every draw.")
+@click.option(
+    "--append",
+    is_flag=True,
+    help="Add to a database that already holds demonstrations (default: refuse).",
+)
+def teach_command(db_path: str, seed: int, append: bool) -> None:
+    """Create the paper's demonstration set (148 targets; the visible, reachable ones taught)."""
+    from rich.progress import Progress
+
+    from gpdmp.database import MovementDatabase
+    from gpdmp.teach import teach_paper_set
+
+    with MovementDatabase(db_path) as db:
+        if len(db) and not append:
+            raise UserError(
+                f"{db_path} already holds {len(db)} demonstrations; pass --append to add to it"
+            )
+        with Progress(transient=True) as bar:
+            task = bar.add_task("teaching", total=None)
+
+            def report(done: int, total: int) -> None:
+                bar.update(task, completed=done, total=total)
+
+            result = teach_paper_set(seed=seed, progress=report)
+        ids = db.add_many(result.demonstrations)
+        total = len(db)
+    click.echo(result.summary())
+    for d in result.dropped:
+        xyz = " ".join(f"{c:+.3f}" for c in d.position_m)
+        click.echo(f"  dropped #{d.index} ({d.label}, {xyz} m): {d.reason}")
+    span = f" (ids {ids[0]}..{ids[-1]})" if ids else ""
+    click.echo(f"stored {len(ids)} demonstrations{span}; {db_path} now holds {total}")
