@@ -46,9 +46,11 @@ __all__ = [
     "demonstrate_many",
     "hand_path",
     "movement_duration",
+    "reach_postures",
     "select_targets",
     "target_layout",
     "teach_paper_set",
+    "visible_head_posture",
 ]
 
 _DEG = np.pi / 180.0
@@ -68,11 +70,12 @@ class TeachingConfig:
         The four placements of the plate: x of its face in the base frame (the
         plate stands upright, facing the robot, and is moved away step by step).
     plate_center_yz_m : (float, float)
-        Centre of the plate's grid (y, z) in the base frame: in front of the
-        right shoulder (y = -0.111 m), a little below it.
+        Centre of the plate's grid (y, z) in the base frame: 8.5 cm right of
+        the right shoulder (y = -0.111 m; the arm cannot reach across the
+        body: shoulder roll <= 1 deg) and 2.5 cm below it.
     plate_rows, plate_columns : int
         The plate carries a grid of this many rows (heights) and columns
-        (sideways positions): 7 x 6 points, 30 cm high and 25 cm wide.
+        (sideways positions): 7 x 7 points, 30 x 30 cm.
     reach_band_m : (float, float)
         The teacher demonstrates the plate points whose distance from the right
         shoulder lies in this band (the arm spans 0.16-0.28 m; points at the
@@ -263,8 +266,9 @@ def target_layout(config: TeachingConfig | None = None, robot: HOAP3 | None = No
     each distance the teacher demonstrates the grid points whose distance from
     the right shoulder lies in ``config.reach_band_m``. The side points are the
     grid of ``side_x_m x side_y_m x side_z_m``. With the defaults: 132 plate
-    points (28, 33, 36, 35 from near to far) + 16 side points = 148, spanning
-    about 25 x 40 x 30 cm (x, y, z).
+    points (29, 37, 38, 28 from near to far) + 16 side points = 148, spanning
+    15 x 30 x 30 cm (x, y, z): the plate is 30 x 30 cm and its four placements
+    span 9 cm in depth (the paper's "about 30 x 30 x 10 cm").
 
     Returns
     -------
