@@ -85,6 +85,9 @@ _LAZY: dict[str, str] = {
     "KnownTargetEstimator": "gpdmp.reach",
     "StereoEstimator": "gpdmp.reach",
     "TargetPath": "gpdmp.reach",
+    "evaluate_skill": "gpdmp.evaluation",
+    "EvaluationResult": "gpdmp.evaluation",
+    "LearningCurve": "gpdmp.evaluation",
 }
 
 
