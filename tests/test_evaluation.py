@@ -260,3 +260,56 @@ def test_error_stats_and_bad_input(demos) -> None:
         evaluate_skill(demos, gp_loo="sometimes")
     with pytest.raises(SkillError, match="camera_endpoint"):
         evaluate_skill(demos, query="camera_endpoint", n_heldout=0, curve_sizes=())
+
+
+@pytest.mark.slow
+def test_cli_evaluate_writes_table_figures_and_json(tmp_path, demos) -> None:
+    from dataclasses import replace
+
+    from click.testing import CliRunner
+
+    from gpdmp.cli import main
+    from gpdmp.database import MovementDatabase
+
+    db_path = tmp_path / "demos.db"
+    shift = np.array([0.03, -0.02, 0.01])  # a camera bias: the skill learns from where it is seen
+    with MovementDatabase.create(db_path) as db:
+        db.add_many([replace(d, camera_endpoint=d.endpoint + shift) for d in demos[:30]])
+    runner = CliRunner()
+    out = tmp_path / "out"
+    res = runner.invoke(
+        main,
+        [
+            "evaluate",
+            "--db",
+            str(db_path),
+            "--out",
+            str(out),
+            "--quick",
+            "--no-curve",
+            "--heldout",
+            "4",
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    assert "nearest demonstration" in res.output and "LOO" in res.output
+    data = json.loads((out / "evaluation.json").read_text())
+    assert data["settings"]["n_demos"] == 30 and data["settings"]["n_heldout"] == 4
+    assert (
+        data["methods"]["gp"]["loo"]["mean_error_mm"]
+        < data["methods"]["nearest"]["loo"]["mean_error_mm"]
+    )
+    for name in ("fig2_demonstrations.png", "fig4_workspace.png"):
+        assert (out / name).stat().st_size > 10_000
+    assert not (out / "learning_curve.png").exists()
+    # --camera: learned from the camera-seen endpoints, errors against the true ones
+    res = runner.invoke(
+        main, ["evaluate", "--db", str(db_path), "--out", str(out), "--camera", "--no-curve"]
+    )
+    assert res.exit_code == 0, res.output
+    data = json.loads((out / "evaluation.json").read_text())
+    assert data["settings"]["query"] == "camera_endpoint"
+    assert data["methods"]["gp"]["loo"]["mean_error_mm"] < 15.0  # the bias cancels out
+    assert (out / "fig7_camera_shift.png").stat().st_size > 10_000
+    res = runner.invoke(main, ["evaluate", "--db", str(tmp_path / "missing.db")])
+    assert res.exit_code == 2 and "error:" in res.output

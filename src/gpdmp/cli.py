@@ -492,7 +492,10 @@ def query(
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the held-out targets and the random order.")
 @click.option("--camera", is_flag=True, help="Learn from the camera-seen endpoints (errors stay against the true ones).")
 @click.option("--no-curve", is_flag=True, help="Skip the learning curve.")
-def evaluate(db_path: str, out_dir: str, quick: bool, seed: int, camera: bool, no_curve: bool) -> None:
+@click.option("--heldout", "n_heldout", type=click.IntRange(min=0), default=None, help="Number of held-out targets [default: 60, 20 with --quick].")
+def evaluate(
+    db_path: str, out_dir: str, quick: bool, seed: int, camera: bool, no_curve: bool, n_heldout: int | None
+) -> None:
     """Reaching error of the GP skill and of baselines (LOO, held-out targets, learning curve).
 
     Prints the table and writes fig2_demonstrations.png, fig4_workspace.png,
@@ -515,7 +518,13 @@ def evaluate(db_path: str, out_dir: str, quick: bool, seed: int, camera: bool, n
         raise UserError(f"the database holds {len(demos)} demonstrations; the evaluation needs 4")
     query = "camera_endpoint" if camera else "endpoint"
     result = evaluate_skill(
-        demos, seed=seed, quick=quick, query=query, curve_sizes=() if no_curve else None, progress=True
+        demos,
+        seed=seed,
+        quick=quick,
+        query=query,
+        n_heldout=n_heldout,
+        curve_sizes=() if no_curve else None,
+        progress=True,
     )
     click.echo(result.table())
     out = Path(out_dir)
