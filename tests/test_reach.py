@@ -329,17 +329,34 @@ def test_out_of_workspace_target_is_refused_before_moving():
     assert out.final_error_m is None
 
 
+def assert_braked_and_held(ctl) -> np.ndarray:
+    """A safe stop: the command brakes without a velocity jump, then holds; returns the hold."""
+    q = ctl.log.q_cmd_rad
+    stop = ctl.log.phase_slice(Phase.STOPPED).start - 1  # the tick that decided to stop
+    tail = q[-ctl.config.tail_ticks :]
+    assert np.all(tail == tail[0])  # held still at the end
+    np.testing.assert_array_equal(ctl.robot.read_arm(), tail[0])
+    v = np.diff(q, axis=0) / DT
+    v_before = v[stop - 1]  # the command velocity when the stop was decided
+    assert np.max(np.abs(v_before)) > 0.01  # it was moving
+    decay = np.exp(-DT / ctl.config.brake_time_constant_s)
+    # no velocity jump: every braking step only removes (1 - decay) of the velocity
+    dv = np.abs(np.diff(v[stop - 1 :], axis=0))
+    assert np.all(dv <= (1 - decay) * np.abs(v_before) + 1e-9)
+    # and the extra travel is about v * T
+    travel = np.abs(tail[0] - q[stop])
+    assert np.all(travel <= 1.01 * np.abs(v_before) * DT * decay / (1 - decay) + 1e-6)
+    return tail[0]
+
+
 def test_target_leaving_the_workspace_stops_and_holds(static_run):
     t0 = _reach_start_s(static_run) + 0.2
     path = TargetPath([t0, t0 + 0.5], [TARGET, TARGET + np.array([0.0, 0.0, 0.10])])
     ctl, out = run(KnownTargetEstimator(path))
     assert out.stop_kind == "outside_workspace", out.reason
-    stop = ctl.log.phase_slice(Phase.STOPPED)
-    held = ctl.log.q_cmd_rad[stop]
-    assert np.all(held == held[0])
-    np.testing.assert_array_equal(ctl.robot.read_arm(), held[0])
+    held = assert_braked_and_held(ctl)
     # it stopped mid-reach, away from the start
-    assert np.max(np.abs(held[0] - Q0)) > 0.05
+    assert np.max(np.abs(held - Q0)) > 0.05
 
 
 def test_lost_target_stops_and_holds(static_run):
@@ -350,9 +367,7 @@ def test_lost_target_stops_and_holds(static_run):
     assert "not seen" in out.reason
     stop = ctl.log.phase_slice(Phase.STOPPED)
     assert ctl.log.time_s[stop.start] == pytest.approx(t0 + 0.25, abs=2 * DT)
-    held = ctl.log.q_cmd_rad[stop]
-    assert np.all(held == held[0])
-    np.testing.assert_array_equal(ctl.robot.read_arm(), held[0])
+    assert_braked_and_held(ctl)
 
 
 def test_short_occlusion_is_tolerated(static_run):
@@ -369,7 +384,17 @@ def test_too_fast_target_stops(static_run):
     ctl, out = run(KnownTargetEstimator(path), config=ReachConfig(max_target_speed_m_s=0.3))
     assert out.stop_kind == "target_too_fast", out.reason
     assert "m/s" in out.reason
-    held = ctl.log.q_cmd_rad[ctl.log.phase_slice(Phase.STOPPED)]
+    assert_braked_and_held(ctl)
+
+
+def test_instant_hold_when_braking_is_off(static_run):
+    t0 = _reach_start_s(static_run) + 0.3
+    est = KnownTargetEstimator(TARGET, hidden_s=(t0, 1e9))
+    cfg = ReachConfig(lost_timeout_s=0.25, brake_time_constant_s=0.0)
+    ctl, out = run(est, config=cfg)
+    assert out.stop_kind == "target_lost"
+    stop = ctl.log.phase_slice(Phase.STOPPED).start - 1
+    held = ctl.log.q_cmd_rad[stop:]
     assert np.all(held == held[0])
 
 
@@ -756,3 +781,34 @@ def test_cli_reach_bad_input(saved_skill, tmp_path, extra, match):
     res = CliRunner().invoke(main, ["reach", "--skill", str(saved_skill), *extra])
     assert res.exit_code == 2, res.output
     assert match in res.output
+
+
+class LaggingRobot(KinematicRobot):
+    """A kinematic robot whose arm covers only a fraction of the commanded step per tick."""
+
+    def __init__(self, fraction: float) -> None:
+        super().__init__()
+        self.fraction = fraction
+
+    def wait_tick(self) -> None:
+        q = self._q.copy()
+        super().wait_tick()
+        self._q = q + self.fraction * (self._q - q)
+
+
+def test_phase_stopping_waits_for_a_lagging_arm():
+    target = TARGET
+    plain, out_plain = run(KnownTargetEstimator(target), robot=LaggingRobot(0.1))
+    stopped, out_stopped = run(
+        KnownTargetEstimator(target), robot=LaggingRobot(0.1), config=ReachConfig(phase_stop=1e3)
+    )
+    assert out_plain.success and out_stopped.success
+    # GRASP waits for the lagging arm to arrive, with or without phase stopping
+    assert out_plain.final_error_m < 1.5e-3 and out_stopped.final_error_m < 1.5e-3
+    lag_plain = np.abs(plain.log.q_cmd_rad - plain.log.q_meas_rad).max()
+    lag_stopped = np.abs(stopped.log.q_cmd_rad - stopped.log.q_meas_rad).max()
+    # the phase waited: the plan stayed closer to the arm and the reach took longer
+    assert lag_stopped < 0.7 * lag_plain
+    n_plain = plain.log.phase_slice(Phase.REACH).stop - plain.log.phase_slice(Phase.REACH).start
+    sl = stopped.log.phase_slice(Phase.REACH)
+    assert sl.stop - sl.start > n_plain

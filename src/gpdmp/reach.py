@@ -178,8 +178,8 @@ class ReachConfig:
         the reach it sends the controller back to SEARCH.
     converge_tolerance_rad
         REACH ends (GRASP) after the DMP's duration once the commanded joints are
-        within this of the goal and the joint speeds below
-        ``converge_speed_rad_s``.
+        within this of the goal and both the commanded and the measured joint
+        speeds are below ``converge_speed_rad_s`` (a lagging arm is waited for).
     converge_speed_rad_s
         See ``converge_tolerance_rad``.
     max_reach_factor
@@ -195,6 +195,15 @@ class ReachConfig:
     tail_ticks
         :meth:`ReachController.run` keeps ticking (holding the arm) this many
         ticks after DONE or STOPPED, so the log shows the final, held state.
+    brake_time_constant_s
+        A safe stop during a movement does not freeze the command (a velocity
+        jump): the commanded joint velocity decays as ``exp(-t / T)`` with this
+        time constant (the arm travels ``v T`` more, about 1 cm at 0.2 m/s), then
+        the posture is held. 0 holds at once.
+    phase_stop
+        Phase stopping gain ``alpha_px`` of the DMP (``tau x' = -alpha_x x / (1 +
+        alpha_px |q_measured - q_planned|^2)``): the movement waits for an arm
+        that lags; 0 (default) disables it.
     """
 
     integrator: str = "euler"
@@ -228,6 +237,8 @@ class ReachConfig:
     return_ticks_factor: float = 1.0
     max_time_s: float = 30.0
     tail_ticks: int = 12
+    brake_time_constant_s: float = 0.03
+    phase_stop: float = 0.0
 
     def __post_init__(self) -> None:
         if self.integrator not in ("euler", "rk4", "exact", "dmp"):
@@ -253,6 +264,10 @@ class ReachConfig:
         tail = self.tail_ticks
         if isinstance(tail, bool) or not isinstance(tail, int | np.integer) or tail < 0:
             raise ReachError(f"tail_ticks must be a non-negative integer, got {tail!r}")
+        for name in ("brake_time_constant_s", "phase_stop"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+                raise ReachError(f"{name} must be >= 0 and finite, got {value!r}")
         positive = (
             "max_head_speed_rad_s",
             "search_speed_rad_s",
@@ -781,12 +796,14 @@ class _Movement:
             integrator=integrator,
             goal_filter=config.goal_filter,
             alpha_g=config.alpha_g,
+            phase_stop=config.phase_stop,
             y0=np.asarray(y0, dtype=float),
         )
         self.duration_s = float(self.runner.tau)
+        self._phase_stop = config.phase_stop > 0
 
-    def step(self) -> np.ndarray:
-        return self.runner.step()
+    def step(self, q_measured: np.ndarray) -> np.ndarray:
+        return self.runner.step(q_measured if self._phase_stop else None)
 
     def set_goal(self, goal: np.ndarray) -> None:
         self.runner.set_goal(goal)
@@ -1257,7 +1274,11 @@ class ReachController:
         self._goal_changes = 0
         self._q_start = np.asarray(robot.read_arm(), dtype=float).copy()
         self._q_cmd = self._q_start.copy()
-        self._q_hold = self._q_start.copy()
+        self._q_sent = self._q_start.copy()
+        self._q_meas_prev = self._q_start.copy()
+        self._cmd_velocity = np.zeros_like(self._q_start)
+        self._brake_v = np.zeros_like(self._q_start)
+        self._braking = False
         self._head_cmd = np.asarray(robot.read_head(), dtype=float).copy()
         self._grasp_ticks = 0
         self._return_path: np.ndarray | None = None
@@ -1291,6 +1312,11 @@ class ReachController:
         while not self.finished:
             if self.robot.time_s - self._start_s >= limit:
                 self._stop("timeout", f"run took longer than {limit:g} s")
+                break
+            self.step()
+            self.robot.wait_tick()
+        for _ in range(10 * self._brake_ticks()):  # a safe stop brakes the arm to rest
+            if not self._braking:
                 break
             self.step()
             self.robot.wait_tick()
@@ -1335,7 +1361,7 @@ class ReachController:
                     self._last_seen_s = now
                     if self.filter.update(z, now):
                         self._check_speed()
-        if self.phase == Phase.STOPPED:  # a too-fast stop from _check_speed
+        if self.phase == Phase.STOPPED:  # (also a too-fast stop from _check_speed just now)
             pass
         elif self.phase == Phase.SEARCH:
             self._do_search(seen, head, now)
@@ -1346,15 +1372,22 @@ class ReachController:
         elif self.phase == Phase.CHECK:
             self._do_check(q_meas)
         elif self.phase == Phase.REACH:
-            self._do_reach(seen, head, now)
+            self._do_reach(seen, head, now, q_meas)
         elif self.phase == Phase.GRASP:
             self._do_grasp()
         elif self.phase == Phase.RETURN:
             self._do_return()
-        # DONE / STOPPED: hold
+        # DONE / STOPPED: hold; a safe stop first brakes (from the tick it happened in)
+        if self._braking and self.phase == Phase.STOPPED:
+            self._brake()
 
         robot.command_arm(self._q_cmd)
         robot.command_head(self._head_cmd)
+        self._q_meas_prev = q_meas
+        # velocity of the command just sent (what a safe stop has to brake)
+        np.subtract(self._q_cmd, self._q_sent, out=self._cmd_velocity)
+        self._cmd_velocity *= 1.0 / self.dt
+        self._q_sent = self._q_cmd
         truth_time, truth_cpu = self._record(phase_at_start, now, q_meas, head, est_time)
         # the controller's own work: everything but the estimator and the truth look-up
         d = self.log.__dict__
@@ -1374,11 +1407,28 @@ class ReachController:
         )
 
     def _stop(self, kind: str, reason: str) -> None:
-        """Safe stop: hold the arm at the last commanded posture, keep the head."""
-        self._q_hold = self._q_cmd.copy()
+        """Safe stop: brake the arm to rest and hold it there, keep the head."""
+        tau = self.config.brake_time_constant_s
+        v = self._cmd_velocity.copy()
+        if tau > 0 and float(np.max(np.abs(v))) > 1e-4:
+            self._brake_v = v
+            self._braking = True
         self.stop_kind = kind
         self.reason = reason
         self._set_phase(Phase.STOPPED, kind=kind, reason=reason)
+
+    def _brake_ticks(self) -> int:
+        """Ticks for the braking velocity to decay by 1e4 (an upper bound of a stop)."""
+        return math.ceil(math.log(1e4) * self.config.brake_time_constant_s / self.dt) + 1
+
+    def _brake(self) -> None:
+        """One tick of the safe stop's braking: the velocity decays exponentially to zero."""
+        decay = math.exp(-self.dt / self.config.brake_time_constant_s)
+        self._brake_v *= decay
+        self._q_cmd = self.kinematics.clip_to_limits(self._q_cmd + self._brake_v * self.dt)
+        if float(np.max(np.abs(self._brake_v))) < 1e-4:
+            self._brake_v[:] = 0.0
+            self._braking = False
 
     def _lost_for(self, now: float) -> float:
         return now - self._last_seen_s
@@ -1534,7 +1584,7 @@ class ReachController:
         if self.phase == Phase.REACH and self._movement is not None:
             self._new_goal(self._goal_target.copy(), "goal_change_new_skill")
 
-    def _do_reach(self, seen: bool, head: np.ndarray, now: float) -> None:
+    def _do_reach(self, seen: bool, head: np.ndarray, now: float, q_meas: np.ndarray) -> None:
         cfg = self.config
         mv = self._movement
         assert mv is not None
@@ -1552,17 +1602,20 @@ class ReachController:
                 self._new_goal(self.filter.best.copy(), "goal_change")
                 if self.phase != Phase.REACH:
                     return
-        self._q_cmd = np.asarray(mv.step(), dtype=float).copy()
+        self._q_cmd = np.asarray(mv.step(q_meas), dtype=float).copy()
         t = mv.t_s
         if t >= mv.duration_s:
             err = np.max(np.abs(self._q_cmd - mv.target_goal))
             speed = np.max(np.abs(mv.velocity))
+            # the measured arm has come to rest too (a lagging arm is waited for)
+            arm_speed = np.max(np.abs(q_meas - self._q_meas_prev)) / self.dt
             d = self.filter.best - self._goal_target
             settled_target = math.sqrt(float(d @ d)) <= cfg.goal_update_threshold_m
             if (
                 err < cfg.converge_tolerance_rad
                 and speed < cfg.converge_speed_rad_s
-                and (settled_target)
+                and arm_speed < cfg.converge_speed_rad_s
+                and settled_target
             ):
                 self._reach_end_q = self._q_cmd.copy()
                 self._reach_end_index = self._tick
