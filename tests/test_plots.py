@@ -123,3 +123,17 @@ def test_moving_target(tmp_path: Path, projections: bool) -> None:
     assert _has_color(img, (0.5, 0.78, 0.97), tol=0.06)  # light blue: the static one
     if projections:
         assert img.shape[1] > 1.8 * img.shape[0]  # three panels side by side
+
+
+def test_moving_target_from_reach_logs(tmp_path: Path) -> None:
+    class Log:  # what gpdmp.reach.ReachLog offers: hand_m and true_target_m per tick
+        def __init__(self, hand: np.ndarray, target: np.ndarray) -> None:
+            self.hand_m, self.true_target_m = hand, target
+
+    t = np.linspace(0, 1, 60)[:, None]
+    hand = np.array([0.15, -0.1, 0.05]) * t
+    target = np.where(t < 0.3, np.nan, np.array([0.15, -0.1, 0.05]) + 0.0 * t)
+    out = plots.plot_moving_target(Log(hand, target), Log(hand * 1.1, target), tmp_path / "log.png")
+    assert _has_color(_image(out), (1.0, 0.0, 0.0))
+    with pytest.raises(PlotError, match="moving_path_m"):
+        plots.plot_moving_target(hand, np.zeros((0, 3)), tmp_path / "bad.png")

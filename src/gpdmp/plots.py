@@ -395,6 +395,11 @@ def plot_camera_shift(
 
 
 # ----------------------------------------------------------------------------- Fig. 5
+def _hand_path(value: Any) -> Any:
+    """A path array, or the ``hand_m`` of a reach log (duck-typed: no import of gpdmp.reach)."""
+    return value.hand_m if hasattr(value, "hand_m") else value
+
+
 def plot_moving_target(
     static_path_m: Any,
     moving_path_m: Any,
@@ -411,18 +416,24 @@ def plot_moving_target(
     Parameters
     ----------
     static_path_m
-        Hand path (T, 3), metres, of the reach if the object did not move.
+        Hand path (T, 3), metres, of the reach if the object did not move, or a
+        :class:`gpdmp.reach.ReachLog` (its ``hand_m``).
     moving_path_m
-        Hand path (T', 3), metres, of the reach that tracks the moving object.
+        Hand path (T', 3), metres, of the reach that tracks the moving object, or
+        its ``ReachLog``.
     path
         Output PNG file.
     target_path_m
-        Where the object was (K, 3), metres (drawn as black dots and a line).
+        Where the object was (K, 3), metres (drawn as black dots); default the
+        known rows of the moving log's ``true_target_m`` when a log is given.
     projections
         Three 2-D projections (x-y, x-z, y-z) instead of one 3-D view.
     """
-    s = _points(static_path_m, "static_path_m", allow_empty=False) * _CM
-    m = _points(moving_path_m, "moving_path_m", allow_empty=False) * _CM
+    if target_path_m is None and hasattr(moving_path_m, "true_target_m"):
+        known = np.asarray(moving_path_m.true_target_m, dtype=float).reshape(-1, 3)
+        target_path_m = known[np.all(np.isfinite(known), axis=1)]
+    s = _points(_hand_path(static_path_m), "static_path_m", allow_empty=False) * _CM
+    m = _points(_hand_path(moving_path_m), "moving_path_m", allow_empty=False) * _CM
     t = None if target_path_m is None else _points(target_path_m, "target_path_m") * _CM
     if projections:
         fig = _figure(12.0, 4.2)
