@@ -196,6 +196,9 @@ class LearningCurve:
             "median_error_mm": (self.median_error_m * 1000).round(4).tolist(),
             "max_error_mm": (self.max_error_m * 1000).round(4).tolist(),
             "demos_to_reach_paper_8mm": self.demos_to_reach(PAPER_ERROR_MM / 1000),
+            "demos_to_reach": {
+                f"{mm:g}_mm": self.demos_to_reach(mm / 1000) for mm in (3.0, 5.0, 8.0, 10.0, 15.0)
+            },
             "picked": self.picked.tolist(),
         }
 
