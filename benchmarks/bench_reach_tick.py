@@ -56,7 +56,7 @@ DT = 1.0 / 120.0
 
 
 def demonstrations(seed: int = 0, joint_noise_rad: float = 0.03) -> list[Demonstration]:
-    """Synthetic demonstrations on a 5 cm grid (as in tests/test_reach.py)."""
+    """Synthetic demonstrations on a 5 cm grid (as in tests/test_reach.py; ``--synthetic``)."""
     rng = np.random.default_rng(seed)
     grid = np.array(
         [
@@ -110,9 +110,26 @@ HEADER = (
 
 
 def targets_in(skill: Skill, n: int, seed: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    pts = rng.uniform([0.15, -0.20, 0.01], [0.19, -0.08, 0.07], size=(20 * n, 3))
-    return pts[skill.contains(pts)][:n]
+    """Targets well inside the learned workspace (at least 2 cm from its surface)."""
+    pts = skill.workspace.sample(50 * n, seed=seed)
+    return pts[skill.workspace.signed_distance(pts) < -0.02][:n]
+
+
+def moved_end(skill: Skill, start: np.ndarray) -> np.ndarray | None:
+    """A point 5.4-5.8 cm from ``start`` that is still well inside the workspace."""
+    for offset in ([0.0, 0.05, 0.02], [0.0, -0.05, 0.02], [0.0, 0.05, -0.02], [0.0, -0.05, -0.02],
+                   [0.02, 0.0, 0.05], [0.02, 0.0, -0.05]):  # fmt: skip
+        end = start + np.array(offset)
+        if float(skill.workspace.signed_distance(end)) < -0.02:
+            return end
+    return None
+
+
+def gp_error_mm(skill: Skill, target: np.ndarray) -> float:
+    """The skill's own error at ``target``: forward kinematics of the predicted goal - target."""
+    return (
+        float(np.linalg.norm(KIN.forward_kinematics(skill.query(target).dmp.goal) - target)) * 1e3
+    )
 
 
 def kinematic_runs(skill: Skill, runs: int) -> dict[str, list[np.ndarray]]:
@@ -120,20 +137,18 @@ def kinematic_runs(skill: Skill, runs: int) -> dict[str, list[np.ndarray]]:
     out: dict[str, list[np.ndarray]] = {
         k: [] for k in ("all", "all_cpu", "reach", "reach_cpu", "goal", "goal_cpu")
     }
-    errors = {"static": [], "moving": []}
+    errors: dict[str, list[tuple[float, float]]] = {"static": [], "moving": []}
     for i, target in enumerate(targets_in(skill, runs, seed=11)):
-        if i % 2 == 0:
-            path, kind = TargetPath.static(target), "static"
-        else:  # 5-8 cm while the arm moves (the reach starts at about 0.2 s)
-            end = target + np.array([0.0, 0.05, 0.03])
-            if not skill.contains_point(end):
-                end = target + np.array([0.0, -0.05, 0.03])
-            path, kind = TargetPath([0.5, 1.1], [target, end]), "moving"
+        end = moved_end(skill, target) if i % 2 else None
+        if end is None:
+            path, kind, final = TargetPath.static(target), "static", target
+        else:  # 5.4-5.8 cm while the arm moves (the reach starts at about 0.2 s)
+            path, kind, final = TargetPath([0.5, 1.1], [target, end]), "moving", end
         robot = KinematicRobot()
         ctl = ReachController(robot, skill, KnownTargetEstimator(path))
         res = ctl.run()
         if res.success:
-            errors[kind].append(res.final_error_m * 1e3)
+            errors[kind].append((res.final_error_m * 1e3, gp_error_mm(skill, final)))
         log = ctl.log
         reach = log.phase == int(Phase.REACH)
         goal_ticks = np.array(
@@ -176,11 +191,11 @@ def sim_runs(skill: Skill) -> dict[str, np.ndarray]:
     }
     errors = []
     target = targets_in(skill, 1, seed=5)[0]
-    end = target + np.array([0.0, 0.05, 0.02])
-    paths = [TargetPath.static(target)]
-    if skill.contains_point(end):
-        paths.append(TargetPath([0.6, 1.2], [target, end]))
-    for path in paths:
+    end = moved_end(skill, target)
+    paths = [(TargetPath.static(target), target)]
+    if end is not None:
+        paths.append((TargetPath([0.6, 1.2], [target, end]), end))
+    for path, final in paths:
         robot = MujocoRobot()
         try:
             robot.set_ball_path(path.position)
@@ -193,7 +208,7 @@ def sim_runs(skill: Skill) -> dict[str, np.ndarray]:
                 samples["physics"].append(time.perf_counter() - t0)
             out = ctl._make_outcome()
             if out.success:
-                errors.append(out.final_error_m * 1e3)
+                errors.append((out.final_error_m * 1e3, gp_error_mm(skill, final)))
         finally:
             robot.close()
         samples["control"].extend(ctl.log.control_s.tolist())
@@ -201,7 +216,7 @@ def sim_runs(skill: Skill) -> dict[str, np.ndarray]:
         samples["images"].extend(est.images)
         samples["vision"].extend(est.vision)
     res = {k: np.array(v) for k, v in samples.items()}
-    res["errors"] = np.array(errors)
+    res["errors"] = errors  # type: ignore[assignment]
     return res
 
 
@@ -301,6 +316,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=6, help="kinematic reaches (half moving)")
     ap.add_argument("--no-sim", action="store_true", help="skip the MuJoCo + vision runs")
+    ap.add_argument(
+        "--synthetic", action="store_true", help="the tests' small demonstration set instead"
+    )
     args = ap.parse_args()
 
     print(f"# bench_reach_tick  {datetime.now(UTC):%Y-%m-%d %H:%M} UTC")
@@ -308,11 +326,14 @@ def main() -> None:
           f"python {platform.python_version()}, numpy {np.__version__}, "
           f"load average {os.getloadavg()[0]:.1f}")  # fmt: skip
     t0 = time.perf_counter()
-    demos = demonstrations()
-    skill = Skill.from_demonstrations(
-        demos, dmp_options={"integrator": "euler"}, gp_options={"n_restarts": 0}
-    )
-    print(f"# skill: {skill.n_demos} synthetic demonstrations, fitted in "
+    if args.synthetic:
+        demos, source = demonstrations(), "synthetic 5 cm grid (tests/test_reach.py)"
+    else:
+        from gpdmp.teach import teach_paper_set
+
+        demos, source = list(teach_paper_set(seed=0).demonstrations), "gpdmp.teach paper set"
+    skill = Skill.from_demonstrations(demos, dmp_options={"integrator": "euler"})
+    print(f"# skill: {skill.n_demos} demonstrations ({source}), taught and fitted in "
           f"{time.perf_counter() - t0:.1f} s; tick budget 8.333 ms\n")  # fmt: skip
 
     kin = kinematic_runs(skill, args.runs)
@@ -326,10 +347,10 @@ def main() -> None:
     print(row("ticks with a goal change (skill query), wall", cat["goal"]))
     print(row("ticks with a goal change (skill query), CPU", cat["goal_cpu"]))
     err = kin["errors"]  # type: ignore[index]
-    print(
-        f"\nfinal hand error (mm): static {np.round(err['static'], 2).tolist()}, "
-        f"moving {np.round(err['moving'], 2).tolist()}"
-    )
+    print("\nfinal hand error vs the skill's own (GP) error at the final target, mm:")
+    for kind in ("static", "moving"):
+        pairs = ", ".join(f"{a:.2f} (GP {b:.2f})" for a, b in err[kind])
+        print(f"  {kind}: {pairs}")
 
     if not args.no_sim:
         sim = sim_runs(skill)
@@ -340,7 +361,8 @@ def main() -> None:
         print(row("grab_images: render 2 x 320x240", sim["images"]))
         print(row("vision: detect + triangulate", sim["vision"]))
         print(row("physics: wait_tick (10 MuJoCo steps)", sim["physics"]))
-        print(f"\nfinal hand error (mm), static then moving: {np.round(sim['errors'], 2).tolist()}")
+        pairs = ", ".join(f"{a:.2f} (GP {b:.2f})" for a, b in sim["errors"])  # type: ignore[union-attr]
+        print(f"\nfinal hand error, static then moving 5.4 cm, mm: {pairs}")
 
     print("\n## 3. The peers' share of a tick\n")
     print(f"| {'call':46s} | {'us':>9s} | {'peer / gpdmp':>12s} |")
