@@ -496,6 +496,15 @@ def test_log_to_demonstration(static_run):
     np.testing.assert_allclose(demo.endpoint, TARGET, atol=1.5e-3)
     np.testing.assert_allclose(demo.camera_endpoint, TARGET, atol=1e-9)
     assert demo.metadata["source"] == "reach"
+    # the settling tail is cut: the movement lasts about the DMP's duration (1.2 s)
+    reach_ticks = ctl.log.phase_slice(Phase.REACH)
+    assert demo.duration < (reach_ticks.stop - reach_ticks.start) * DT
+    assert 1.1 < demo.duration < 1.45
+    cmd = ctl.log.to_demonstration(use="commanded")
+    np.testing.assert_allclose(cmd.positions[0], Q0)
+    np.testing.assert_allclose(cmd.endpoint, demo.endpoint, atol=1e-4)
+    with pytest.raises(ReachError, match="use"):
+        ctl.log.to_demonstration(use="planned")
     # the demonstration can be learned again: its DMP ends where the hand ended
     dmp = DMP.fit(demo.positions, 1 / demo.rate_hz)
     np.testing.assert_allclose(KIN.forward_kinematics(dmp.goal), demo.endpoint, atol=1e-9)

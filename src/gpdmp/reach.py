@@ -35,6 +35,26 @@ true target when known, commanded and measured joints, head, goal, timing),
 savable as ``.npz`` or JSON, and convertible to a
 :class:`gpdmp.database.Demonstration` for successful reaches (the paper's
 "improves with time").
+
+Examples
+--------
+Any object with ``query(target) -> DMP`` is a skill; here one fixed movement:
+
+>>> import numpy as np
+>>> from gpdmp.dmp import DMP
+>>> from gpdmp.robot import KinematicRobot
+>>> from gpdmp.reach import KnownTargetEstimator, ReachController
+>>> robot = KinematicRobot()
+>>> target = np.array([0.2, -0.15, 0.05])                     # metres, base frame
+>>> q0, goal = robot.read_arm(), robot.kinematics.inverse_kinematics(target)
+>>> s = np.linspace(0.0, 1.0, 145)[:, None]                   # 1.2 s at 120 Hz
+>>> dmp = DMP.fit(q0 + (goal - q0) * (10 * s**3 - 15 * s**4 + 6 * s**5), 1 / 120)
+>>> class OneMovement:
+...     def query(self, target_m):
+...         return dmp
+>>> outcome = ReachController(robot, OneMovement(), KnownTargetEstimator(target)).run()
+>>> outcome.success, outcome.final_error_m < 1e-3, outcome.timing.control_median_s < 8.3e-3
+(True, True, True)
 """
 
 from __future__ import annotations
@@ -1024,37 +1044,63 @@ class ReachLog:
         return log
 
     # ---- learning
-    def to_demonstration(self, *, use: str = "measured") -> Any:
+    def to_demonstration(self, *, use: str = "measured", settle_tolerance_rad: float = 1e-4) -> Any:
         """The reach as a :class:`gpdmp.database.Demonstration` (successful runs only).
 
-        The REACH ticks' joint angles (``use="measured"`` or ``"commanded"``) at the
-        control rate; ``endpoint`` is the hand at the end of the reach (forward
-        kinematics, as the paper computed its endpoints) and ``camera_endpoint``
-        the filtered estimate of the object there (where the cameras saw it: the
-        paper's bias-cancelling training query, Fig. 7).
+        Parameters
+        ----------
+        use
+            ``"measured"`` (the joint angles the robot read, as kinesthetic
+            recording does) or ``"commanded"``.
+        settle_tolerance_rad
+            The convergence tail is cut: the movement ends at the last sample
+            farther than this from the final posture (so the learned duration is
+            the movement's, not the settling's).
+
+        Returns
+        -------
+        Demonstration
+            Joint angles from the start posture to the end of the reach at the
+            control rate; ``endpoint`` is the hand at the end (forward kinematics,
+            as the paper computed its endpoints) and ``camera_endpoint`` the
+            filtered estimate of the object there (where the cameras saw it: the
+            paper's bias-cancelling training query, Fig. 7).
         """
         from gpdmp.database import Demonstration
 
+        if use not in ("measured", "commanded"):
+            raise ReachError(f"use must be 'measured' or 'commanded', got {use!r}")
         if not self.meta.get("success", False):
             raise ReachError(
                 "only a successful reach can become a demonstration "
                 f"(this run: {self.meta.get('reason', 'unfinished')})"
             )
         sl = self.phase_slice(Phase.REACH)
-        if sl.stop - sl.start < 2:
+        if sl.stop - sl.start < 2 or sl.start < 1:
             raise ReachError("the log has no reach movement to convert")
-        q = (self.q_meas_rad if use == "measured" else self.q_cmd_rad)[sl]
-        start = max(sl.start - 1, 0)  # the posture the reach started from
-        q = np.vstack([(self.q_meas_rad if use == "measured" else self.q_cmd_rad)[start], q])
+        if use == "measured":  # what the arm read from the start of the reach to its end
+            q = self.q_meas_rad[sl.start : min(sl.stop + 1, self.n)]
+        else:  # the posture before the first command, then the commands
+            q = self.q_cmd_rad[sl.start - 1 : sl.stop]
+        moving = np.flatnonzero(np.max(np.abs(q - q[-1]), axis=1) > settle_tolerance_rad)
+        end = max(int(moving[-1]) + 2, 2) if moving.size else 2
+        q = q[: min(end, len(q))]
         endpoint = self.kinematics.forward_kinematics(q[-1])
         cam = self.filtered_m[sl.stop - 1]
+        truth = self.true_target_m[sl.stop - 1]
         return Demonstration(
             q,
             rate_hz=self.rate_hz,
             joint_names=self.kinematics.joint_names,
             endpoint=endpoint,
             camera_endpoint=cam if np.all(np.isfinite(cam)) else None,
-            metadata={"source": "reach", "final_error_mm": self.meta.get("final_error_mm")},
+            metadata={
+                "source": "reach",
+                "joints": use,
+                "final_error_mm": self.meta.get("final_error_mm"),
+                "goal_changes": self.meta.get("goal_changes"),
+                "true_target_m": truth.tolist() if np.all(np.isfinite(truth)) else None,
+            },
         )
 
 
