@@ -239,11 +239,12 @@ def calibrate(
 )
 @click.option(
     "--camera",
-    type=click.Choice(["paper", "perfect", "oracle"]),
-    default="paper",
+    type=click.Choice(["auto", "paper", "perfect", "oracle"]),
+    default="auto",
     show_default=True,
-    help="paper: the paper's imperfect camera model (pair it with a camera-trained skill); "
-    "perfect: exact camera model; oracle: no images, the true ball position.",
+    help="paper: the paper's imperfect camera model (pair it with a camera-trained skill, "
+    "`gpdmp learn --camera`); perfect: exact camera model; oracle: no images, the true ball "
+    "position; auto: paper for a camera-trained skill, else perfect.",
 )
 @click.option(
     "--integrator",
@@ -295,6 +296,18 @@ def reach(
         raise UserError(f"--video must end in .gif, got {video_path!r}")
     path = TargetPath.static(target) if target is not None else TargetPath.from_csv(moving_path)
     skill = Skill.load(skill_path)
+    camera_trained = getattr(skill, "query_kind", "endpoint") == "camera_endpoint"
+    if camera == "auto":
+        camera = "paper" if camera_trained else "perfect"
+    click.echo(
+        f"skill: {skill_path} ({'camera-seen' if camera_trained else 'kinematic'} endpoints); "
+        f"camera model: {camera}"
+    )
+    if camera == "paper" and not camera_trained:
+        click.echo(
+            "note: the paper's imperfect cameras with a skill learned on kinematic endpoints: "
+            "expect the camera bias (several cm) in the hand error"
+        )
     config = ReachConfig(
         integrator=integrator, estimate_every_ticks=vision_every, max_time_s=max_time_s
     )
