@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -821,3 +822,44 @@ def test_phase_stopping_waits_for_a_lagging_arm():
     n_plain = plain.log.phase_slice(Phase.REACH).stop - plain.log.phase_slice(Phase.REACH).start
     sl = stopped.log.phase_slice(Phase.REACH)
     assert sl.stop - sl.start > n_plain
+
+
+class PacedRobot(KinematicRobot):
+    """A kinematic robot whose ticks take real time (2 ms), like a robot running 4x fast."""
+
+    def wait_tick(self) -> None:
+        time.sleep(0.002)
+        super().wait_tick()
+
+
+def test_learner_adding_demonstrations_in_a_thread(skill, skill_targets):
+    """The paper's "improves with time" online: a learner retrains while the arm moves."""
+    target = skill_targets[2]
+    demos = make_demonstrations(seed=5)[:3]
+    robot = PacedRobot()
+    ctl = ReachController(robot, skill, KnownTargetEstimator(target))
+    done = threading.Event()
+    swapped: list[int] = []
+    n_before = skill.n_demos
+
+    def learner():
+        model = skill.copy()
+        for demo in demos:  # O(n^2) incremental updates, no hyperparameter refit
+            if done.is_set():
+                return
+            model.add(demo)
+            ctl.swap_skill(model.copy())
+            swapped.append(model.n_demos)
+
+    thread = threading.Thread(target=learner)
+    thread.start()
+    try:
+        out = ctl.run()
+    finally:
+        done.set()
+        thread.join()
+    assert out.success, out.reason
+    assert swapped and swapped[-1] > skill.n_demos
+    assert skill.n_demos == n_before  # the controller's first skill was not touched
+    assert any(e.get("event") == "skill_swap" for e in ctl.log.events)
+    assert out.final_error_m < 6e-3
