@@ -863,3 +863,13 @@ def test_learner_adding_demonstrations_in_a_thread(skill, skill_targets):
     assert skill.n_demos == n_before  # the controller's first skill was not touched
     assert any(e.get("event") == "skill_swap" for e in ctl.log.events)
     assert out.final_error_m < 6e-3
+
+
+def test_run_time_limit_stops_and_the_log_grows():
+    behind = np.array([-0.3, 0.0, 0.1])  # never in view
+    cfg = ReachConfig(max_time_s=0.5, tail_ticks=30)
+    ctl, out = run(KnownTargetEstimator(behind), config=cfg)
+    assert out.stop_kind == "timeout" and "0.5 s" in out.reason
+    assert len(ctl.log) == 60 + 30  # 0.5 s of ticks, then the held tail beyond the capacity
+    assert ctl.log.capacity >= len(ctl.log)
+    assert np.all(np.diff(ctl.log.time_s) > 0)
