@@ -13,7 +13,10 @@ from gpdmp.teach import (
     demonstrate,
     demonstrate_many,
     movement_duration,
+    preferred_swivel,
     reach_postures,
+    swivel_angle,
+    swivel_postures,
     target_layout,
     teach_paper_set,
     visible_head_posture,
@@ -289,3 +292,36 @@ def test_cli_teach_fills_the_database_and_refuses_to_overwrite(tmp_path, paper_s
     assert "--append" in again.output
     with MovementDatabase.open(db) as store:
         assert len(store) == n_kept
+
+
+def test_teacher_postures_hit_the_target_at_the_asked_swivel():
+    pts = target_layout().positions_m[::7]
+    q = swivel_postures(ROBOT, pts, preferred_swivel(pts))
+    phi, hand = swivel_angle(ROBOT, q)
+    ok = np.linalg.norm(hand - pts, axis=1) < 5e-4
+    assert ok.mean() > 0.8  # the rest are at the edge of the reach
+    np.testing.assert_allclose(phi[ok], preferred_swivel(pts[ok]), atol=1e-6)
+    assert ROBOT.within_limits(q).all()
+
+
+def test_teacher_postures_are_smooth_in_the_target():
+    # a line of targets 5 mm apart across the plate: neighbouring postures are close
+    # and the change from one to the next varies slowly (no branch jumps)
+    y = np.linspace(-0.30, -0.10, 41)
+    pts = np.column_stack([np.full_like(y, 0.14), y, np.full_like(y, 0.10)])
+    q = swivel_postures(ROBOT, pts, preferred_swivel(pts))
+    np.testing.assert_allclose(ROBOT.forward_kinematics(q), pts, atol=5e-4)
+    step = np.linalg.norm(np.diff(q, axis=0), axis=1)
+    assert step.max() < 0.1  # rad per 5 mm
+    assert np.abs(np.diff(q, n=2, axis=0)).max() < 0.02
+    # the old posture-nearest multi-start solution jumps between branches on the same line
+    old = reach_postures(ROBOT, pts)
+    assert np.linalg.norm(np.diff(old, axis=0), axis=1).max() > step.max()
+
+
+def test_swivel_jitter_moves_only_the_redundancy():
+    pts = np.array([[0.14, -0.2, 0.1]])
+    a = swivel_postures(ROBOT, pts, preferred_swivel(pts))
+    b = swivel_postures(ROBOT, pts, preferred_swivel(pts) + 0.05)
+    np.testing.assert_allclose(ROBOT.forward_kinematics(b), pts, atol=1e-6)
+    assert 0.02 < np.abs(a - b).max() < 0.3

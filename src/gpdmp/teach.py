@@ -46,8 +46,11 @@ __all__ = [
     "demonstrate_many",
     "hand_path",
     "movement_duration",
+    "preferred_swivel",
     "reach_postures",
     "select_targets",
+    "swivel_angle",
+    "swivel_postures",
     "target_layout",
     "teach_paper_set",
     "visible_head_posture",
@@ -122,10 +125,28 @@ class TeachingConfig:
         Standard deviation (seconds) of the Gaussian smoothing of the
         inverse-kinematics correction of the joint path (a human-guided arm
         never jerks where the path grazes a joint stop); 0 disables it.
+    swivel_rad : float
+        The teacher's elbow swivel at the reference point ``swivel_reference_m``:
+        the angle of the elbow about the shoulder-hand axis, 0 with the elbow
+        straight below that axis, positive turning it about the axis
+        counter-clockwise (for a hand straight ahead: the elbow inwards, towards
+        the body; see :func:`swivel_angle`). A person guiding the arm by the elbow keeps it in
+        a steady, comfortable place, so the swivel -- the arm's one redundant
+        degree of freedom -- varies smoothly with the target:
+        ``phi(p) = swivel_rad + swivel_gradient_rad_per_m . (p - swivel_reference_m)``.
+        The defaults are the least-squares plane through the swivels of the
+        posture-optimal solutions (nearest the natural posture) over the 148
+        targets: the same average postures, without their jumps.
+    swivel_gradient_rad_per_m : (float, float, float)
+        How the swivel changes with the target (x, y, z), rad per metre.
+    swivel_reference_m : (float, float, float)
+        Where ``swivel_rad`` applies: the centre of the plate placements.
     swivel_jitter_rad : float
-        Standard deviation of the shoulder-yaw entry of each demonstration's
-        preferred posture: how the teacher holds the elbow (the redundant
-        degree of freedom) varies from one movement to the next.
+        Standard deviation of the swivel of each demonstration around that law:
+        how the teacher holds the elbow varies a little from one movement to the
+        next. 0.05 rad (3 degrees, i.e. the elbow about 5 mm off its usual
+        place on a 10 cm upper arm) is our estimate of a careful teacher
+        repeating a guided reach; the paper gives no number.
     placement_error_m : float
         Standard deviation, per axis, of where the hand ends relative to the
         intended target (the teacher's placement error).
@@ -168,7 +189,10 @@ class TeachingConfig:
     curvature_jitter: float = 0.04
     path_clearance_m: float = 0.19
     smoothing_s: float = 0.03
-    swivel_jitter_rad: float = 0.15
+    swivel_rad: float = -0.19
+    swivel_gradient_rad_per_m: tuple[float, float, float] = (-0.94, -2.18, 1.54)
+    swivel_reference_m: tuple[float, float, float] = (0.135, -0.196, 0.10)
+    swivel_jitter_rad: float = 0.05
     placement_error_m: float = 0.0015
     encoder_noise_rad: float = 0.0005
     encoder_resolution_rad: float = 0.001
@@ -205,6 +229,12 @@ class TeachingConfig:
         for name, value in non_negative.items():
             if not (np.isfinite(value) and value >= 0):
                 raise RobotError(f"TeachingConfig.{name} must be >= 0, got {value}")
+        if len(self.swivel_gradient_rad_per_m) != 3 or len(self.swivel_reference_m) != 3:
+            raise RobotError(
+                "TeachingConfig.swivel_gradient_rad_per_m and swivel_reference_m need 3 numbers"
+            )
+        if not np.isfinite(self.swivel_rad):
+            raise RobotError(f"TeachingConfig.swivel_rad must be finite, got {self.swivel_rad}")
         if not np.isfinite(self.curvature):
             raise RobotError(f"TeachingConfig.curvature must be finite, got {self.curvature}")
         if self.plate_rows < 1 or self.plate_columns < 1:
@@ -216,7 +246,15 @@ class TeachingConfig:
             raise RobotError(
                 f"TeachingConfig.reach_band_m must be (lo, hi) with 0 <= lo < hi, got {self.reach_band_m}"
             )
-        for name in ("plate_distances_m", "side_x_m", "side_y_m", "side_z_m", "plate_center_yz_m"):
+        for name in (
+            "plate_distances_m",
+            "side_x_m",
+            "side_y_m",
+            "side_z_m",
+            "plate_center_yz_m",
+            "swivel_gradient_rad_per_m",
+            "swivel_reference_m",
+        ):
             values = np.asarray(getattr(self, name), dtype=float)
             if not np.all(np.isfinite(values)):
                 raise RobotError(f"TeachingConfig.{name} must be finite numbers")
@@ -450,6 +488,116 @@ def reach_postures(
     else:
         out[unreached] = np.nan
     return out
+
+
+def swivel_angle(robot: HOAP3, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The elbow swivel angle of postures ``q`` (..., 4) and their hand positions.
+
+    The elbow lies on a circle about the shoulder-hand axis ``a``; the swivel is
+    its angle on that circle, measured about ``a`` (right-handed) from the
+    downward direction projected on the circle's plane: 0 with the elbow
+    straight below the axis. Undefined (arbitrary) for a hand straight above or
+    below the shoulder, which the layout never asks for.
+
+    Returns
+    -------
+    (swivel (...,) radians in (-pi, pi], hand (..., 3) metres)
+    """
+    f = robot.link_frames(q)
+    shoulder = f[..., 2, :3, 3]
+    elbow = f[..., 5, :3, 3]
+    hand = f[..., -1, :3, 3] + f[..., -1, :3, :3] @ robot.hand_offset_m
+    a = hand - shoulder
+    a = a / np.maximum(np.linalg.norm(a, axis=-1, keepdims=True), 1e-12)
+    e = elbow - shoulder
+    e = e - np.sum(e * a, axis=-1, keepdims=True) * a
+    down = np.array([0.0, 0.0, -1.0])
+    ref = down - (a @ down)[..., None] * a
+    phi = np.arctan2(np.sum(np.cross(ref, e) * a, axis=-1), np.sum(ref * e, axis=-1))
+    return phi, hand
+
+
+def preferred_swivel(points_m: np.ndarray, config: TeachingConfig | None = None) -> np.ndarray:
+    """The teacher's elbow swivel for each target (P, 3): a smooth (affine) law, radians.
+
+    ``phi(p) = config.swivel_rad + config.swivel_gradient_rad_per_m . (p - config.swivel_reference_m)``.
+    """
+    config = config or TeachingConfig()
+    pts = np.asarray(points_m, dtype=float)
+    grad = np.asarray(config.swivel_gradient_rad_per_m, dtype=float)
+    return config.swivel_rad + (pts - np.asarray(config.swivel_reference_m, dtype=float)) @ grad
+
+
+def swivel_postures(
+    robot: HOAP3,
+    points_m: np.ndarray,
+    swivel_rad: np.ndarray,
+    *,
+    iterations: int = 20,
+    tol_m: float = 5e-4,
+) -> np.ndarray:
+    """Joint angles putting the hand at each point with the elbow at the given swivel.
+
+    Four equations (hand position, swivel angle :func:`swivel_angle`) in the
+    four joints, solved by Gauss-Newton with steps limited to 0.3 rad and
+    clipped into the ranges, from the natural posture (batched, deterministic).
+    The solution is a smooth function of the point and the swivel. Where the
+    ranges do not allow that swivel (the edge of the reach), the hand position
+    wins: damped least squares from there, the posture pulled towards it
+    (:meth:`HOAP3.inverse_kinematics`), as a teacher pushing the arm against its
+    stops gets it.
+
+    Parameters
+    ----------
+    robot
+        The kinematic model.
+    points_m
+        (P, 3) hand positions, metres.
+    swivel_rad
+        (P,) or scalar elbow swivel angles, radians.
+    iterations
+        Gauss-Newton iterations (15 converge to 1e-9 on the layout).
+    tol_m
+        Position tolerance after which the fallback is used, metres.
+
+    Returns
+    -------
+    numpy.ndarray
+        (P, 4) joint angles in radians.
+    """
+    pts = np.atleast_2d(np.asarray(points_m, dtype=float))
+    n = len(pts)
+    phi = np.broadcast_to(np.asarray(swivel_rad, dtype=float), (n,))
+    lim = robot.joint_limits
+    q = np.broadcast_to(np.asarray(robot.natural_posture_rad, dtype=float), (n, 4)).copy()
+    eye4 = np.eye(4)
+    eps = 1e-6
+    for _ in range(iterations):
+        ph, hand = swivel_angle(robot, q)
+        dphi = (phi - ph + np.pi) % (2.0 * np.pi) - np.pi
+        res = np.concatenate([pts - hand, dphi[:, None]], axis=-1)
+        jac = robot.jacobian(q)
+        dsw = np.stack(
+            [
+                ((swivel_angle(robot, q + eps * eye4[k])[0] - ph + np.pi) % (2 * np.pi) - np.pi)
+                / eps
+                for k in range(4)
+            ],
+            axis=-1,
+        )
+        a = np.concatenate([jac, dsw[:, None, :]], axis=-2)
+        at = np.swapaxes(a, -1, -2)
+        step = np.linalg.solve(at @ a + 1e-8 * eye4, at @ res[..., None])[..., 0]
+        size = np.linalg.norm(step, axis=-1, keepdims=True)
+        step = step * np.minimum(1.0, 0.3 / np.maximum(size, 1e-12))
+        q = np.clip(q + step, lim[:, 0], lim[:, 1])
+    miss = np.linalg.norm(robot.forward_kinematics(q) - pts, axis=-1)
+    bad = miss > tol_m
+    if np.any(bad):
+        q[bad] = robot.inverse_kinematics(
+            pts[bad], q_start=q[bad], posture_rad=q[bad], strict=False, max_iterations=200
+        )
+    return q
 
 
 @dataclass(frozen=True)
@@ -733,13 +881,10 @@ def demonstrate_many(
     shoulder = _right_shoulder(robot)
     draws = [_draw(g, p0, t, config, shoulder) for g, t in zip(rngs, targets, strict=True)]
     ends = targets + np.array([d.placement_error_m for d in draws])
-    # the final posture: the teacher's way of holding the elbow varies (swivel)
-    pref = np.broadcast_to(np.asarray(robot.natural_posture_rad, dtype=float), (n, 4)).copy()
-    pref[:, 2] += np.array([d.swivel_rad for d in draws])
-    pref = robot.clip_to_limits(pref)
-    q_end = reach_postures(
-        robot, ends, posture_rad=pref, tol_m=config.reach_tolerance_m, best_effort=True
-    )
+    # the final posture: the teacher holds the elbow at a swivel that varies
+    # smoothly with the target, plus a little from one movement to the next
+    swivel = preferred_swivel(ends, config) + np.array([d.swivel_rad for d in draws])
+    q_end = swivel_postures(robot, ends, swivel, tol_m=config.reach_tolerance_m)
     # at the edge of the reach the teacher pushes the arm against its stops: the
     # hand ends where the joint ranges let it, as near the aimed point as it gets
     reached = robot.forward_kinematics(q_end)
