@@ -18,6 +18,8 @@ REPO = Path(__file__).resolve().parent.parent
 EXAMPLES: list[tuple[str, list[str], str]] = [
     ("dmp_playback.py", ["{tmp}/dmp_playback.png"], "reproduction RMS"),
     ("sim_reach_gif.py", ["--out", "{tmp}/sim_reach.gif"], "ball held: True"),
+    ("quickstart.py", ["{tmp}/quickstart"], "reaching error:"),
+    ("own_robot.py", ["{tmp}/own_robot"], "outcome: done"),
 ]
 
 
