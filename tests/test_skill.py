@@ -13,7 +13,14 @@ from gpdmp.database import Demonstration, MovementDatabase
 from gpdmp.dmp import DMP
 from gpdmp.errors import OutsideWorkspaceError, SkillError, UncertainQueryError
 from gpdmp.robot import HOAP3
-from gpdmp.skill import ParameterLayout, Skill, _build_dmp, loo_reach_error, reach_error
+from gpdmp.skill import (
+    ParameterLayout,
+    Skill,
+    _build_dmp,
+    loo_reach_error,
+    reach_error,
+    refine_goals,
+)
 
 RATE = 120.0
 ROBOT = HOAP3()
@@ -473,3 +480,122 @@ def test_cli_learn_and_query(tmp_path, demos: list[Demonstration]) -> None:
         main, ["learn", "--db", str(tmp_path / "missing.sqlite"), "--out", str(out)]
     )
     assert res.exit_code == 2 and "error:" in res.output
+
+
+# ----------------------------------------------------------------------------- refinement
+def jittered_demos(seed: int = 1, jitter_rad: float = 0.05, bias=None) -> list[Demonstration]:
+    """Demonstrations whose redundancy (shoulder yaw) varies randomly from one to the next."""
+    goals = goal_postures()
+    goals[:, 2] += np.random.default_rng(seed).normal(0.0, jitter_rad, len(goals))
+    demos = make_demos(goals, seed=seed)
+    if bias is not None:
+        demos = [
+            Demonstration(
+                d.positions,
+                rate_hz=d.rate_hz,
+                joint_names=d.joint_names,
+                endpoint=d.endpoint,
+                camera_endpoint=bias(d.endpoint),
+            )
+            for d in demos
+        ]
+    return demos
+
+
+def test_fast_kinematics_path_matches() -> None:
+    rng = np.random.default_rng(3)
+    for q in rng.uniform(-1.5, 0.5, (10, 4)):
+        hand, jac = ROBOT.forward_kinematics_and_jacobian(q)
+        np.testing.assert_allclose(hand, ROBOT.forward_kinematics(q), atol=1e-14)
+        np.testing.assert_allclose(jac, ROBOT.jacobian(q), atol=1e-14)
+
+
+def test_refine_goals_minimal_norm_hits_target() -> None:
+    g = np.array([0.9, -0.3, 0.1, -1.5])
+    target = ROBOT.forward_kinematics(g) + np.array([0.004, -0.003, 0.002])
+    new = refine_goals(ROBOT, g, target)
+    assert np.linalg.norm(ROBOT.forward_kinematics(new) - target) < 1e-6
+    # the correction lies in the row space of J: no motion along the redundancy
+    jac = ROBOT.jacobian(g)
+    null = np.eye(4) - np.linalg.pinv(jac) @ jac
+    assert np.linalg.norm(null @ (new - g)) < 0.05 * np.linalg.norm(new - g)
+    batch = refine_goals(ROBOT, np.stack([g, g]), np.stack([target, target]))
+    np.testing.assert_allclose(batch[0], new, atol=1e-12)
+
+
+def test_refinement_reduces_the_reaching_error() -> None:
+    demos = jittered_demos()
+    pure = Skill.from_demonstrations(demos)
+    refined = Skill.from_demonstrations(demos, kinematics=ROBOT)
+    assert not pure.refine and refined.refine and refined.endpoint_outputs
+    e_pure = loo_reach_error(pure, ROBOT) * 1000
+    e_ref = loo_reach_error(refined, ROBOT) * 1000
+    np.testing.assert_allclose(
+        loo_reach_error(refined, ROBOT, refine=False) * 1000, e_pure, atol=0.5
+    )
+    assert np.mean(e_pure) > 1.0  # the jitter hurts the pure GP ...
+    assert np.mean(e_ref) < 0.2 * np.mean(e_pure)  # ... the refinement removes it
+    # held-out targets (between the grid postures), and the single-query path agrees
+    rng = np.random.default_rng(7)
+    held = ROBOT.forward_kinematics(
+        goal_postures()[rng.choice(60, 8)] + rng.normal(0, 0.05, (8, 4))
+    )
+    held = held[refined.contains(held)]
+    assert len(held) >= 3
+    assert np.mean(reach_error(refined, held, ROBOT)) < 0.3 * np.mean(
+        reach_error(pure, held, ROBOT)
+    )
+    one = refined.query(held[0])
+    assert one.refined
+    np.testing.assert_allclose(one.goal, refined.query_batch(held[:1]).goals_rad[0], atol=1e-9)
+    # asking a skill without kinematics to refine is a clear error
+    with pytest.raises(SkillError, match="kinematic"):
+        pure.query(held[0], refine=True)
+
+
+def test_camera_trained_refinement_cancels_the_bias() -> None:
+    # the cameras see every point scaled by 4 % about a point ahead and shifted 2 cm
+    centre = np.array([0.1, -0.2, 0.1])
+
+    def seen(p):
+        return centre + 1.04 * (np.asarray(p) - centre) + np.array([0.02, -0.01, 0.015])
+
+    demos = jittered_demos(seed=2, bias=seen)
+    pure = Skill.from_demonstrations(demos, query="camera_endpoint")
+    refined = Skill.from_demonstrations(demos, query="camera_endpoint", kinematics=ROBOT)
+    rng = np.random.default_rng(8)
+    truth = ROBOT.forward_kinematics(
+        goal_postures()[rng.choice(60, 10)] + rng.normal(0, 0.04, (10, 4))
+    )
+    cams = seen(truth)
+    keep = refined.contains(cams)
+    truth, cams = truth[keep], cams[keep]
+    assert len(truth) >= 4
+    e_pure = reach_error(pure, cams, ROBOT, true_positions=truth)
+    e_ref = reach_error(refined, cams, ROBOT, true_positions=truth)
+    assert np.mean(e_ref) < 0.5 * np.mean(e_pure)
+    assert np.mean(e_ref) < 1.5e-3
+    # refining towards the camera-seen point instead would miss by the bias
+    batch = refined.query_batch(cams)
+    np.testing.assert_allclose(batch.endpoints_m, truth, atol=5e-3)
+    assert np.min(np.linalg.norm(ROBOT.forward_kinematics(batch.goals_rad) - cams, axis=1)) > 0.015
+    # a camera skill without the endpoint outputs cannot refine
+    pure.kinematics = ROBOT
+    with pytest.raises(SkillError, match="true endpoint"):
+        pure.query_batch(cams, refine=True)
+
+
+def test_refining_skill_save_load_and_add(tmp_path) -> None:
+    demos = jittered_demos(seed=3)
+    sk = Skill.from_demonstrations(demos[:-5], kinematics=ROBOT)
+    target = sk.queries[3] + 0.002
+    sk.save(tmp_path / "s")
+    back = Skill.load(tmp_path / "s", kinematics=ROBOT)
+    np.testing.assert_array_equal(back.query(target).goal, sk.query(target).goal)
+    blind = Skill.load(tmp_path / "s")
+    assert not blind.refine
+    np.testing.assert_array_equal(blind.query(target).goal, sk.query(target, refine=False).goal)
+    # incremental learning keeps the endpoint outputs in step
+    n = sk.add_many(demos[-5:])
+    assert n == len(demos) and sk.gp.n_outputs == sk.layout.n_params + 3
+    assert np.linalg.norm(ROBOT.forward_kinematics(sk.query(target).goal) - target) < 1e-5

@@ -17,6 +17,8 @@ real users implement the protocol for their own robot.
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -175,6 +177,35 @@ def _as_joints(q: object, n: int, what: str) -> np.ndarray:
     return arr
 
 
+@functools.lru_cache(maxsize=16)
+def _arm_rows(
+    robot: HOAP3,
+) -> tuple[np.ndarray, tuple[tuple[float, float, float, float, float, int, float], ...]]:
+    """The arm's DH chain as numbers: the product of the leading fixed rows (4, 4), then
+    each later row as (cos alpha, sin alpha, a, d, theta offset, joint index or -1, sign)."""
+    dh = robot.arm_dh
+    k = 0
+    while k < len(dh) and dh[k].joint is None:
+        k += 1
+    base = np.eye(4)
+    for r in dh[:k]:
+        base = base @ dh_transform(r.a_m, r.alpha_rad, r.d_m, r.theta_offset_rad)
+    base.flags.writeable = False
+    rows = tuple(
+        (
+            math.cos(r.alpha_rad),
+            math.sin(r.alpha_rad),
+            float(r.a_m),
+            float(r.d_m),
+            float(r.theta_offset_rad),
+            -1 if r.joint is None else ARM_JOINT_NAMES.index(r.joint),
+            float(r.sign),
+        )
+        for r in dh[k:]
+    )
+    return base, rows
+
+
 @dataclass(frozen=True)
 class HOAP3:
     """Kinematic model of the HOAP-3's right arm and pan-tilt head.
@@ -294,6 +325,41 @@ class HOAP3:
             origin = frames[..., k, :3, 3]
             cols.append(np.cross(axis, hand - origin))
         return np.stack(cols, axis=-1)
+
+    def forward_kinematics_and_jacobian(self, q: object) -> tuple[np.ndarray, np.ndarray]:
+        """Hand position (..., 3) metres and positional Jacobian (..., 3, 4) m/rad together.
+
+        The same values as :meth:`forward_kinematics` and :meth:`jacobian`; for one
+        posture (shape (4,)) a lean scalar path (a few tens of microseconds instead
+        of hundreds), for the skill's kinematic refinement in the control loop.
+        """
+        qa = np.asarray(q, dtype=float)
+        if qa.shape != (4,) or not np.all(np.isfinite(qa)):
+            return self.forward_kinematics(q), self.jacobian(q)
+        values = qa.tolist()
+        base, rows = _arm_rows(self)
+        frame = base
+        axes, origins = [], []
+        for ca, sa, a, d, offset, joint, sign in rows:
+            theta = offset if joint < 0 else offset + sign * values[joint]
+            ct, st = math.cos(theta), math.sin(theta)
+            frame = frame @ np.array(
+                [
+                    [ct, -st, 0.0, a],
+                    [ca * st, ca * ct, -sa, -sa * d],
+                    [sa * st, sa * ct, ca, ca * d],
+                    [0.0, 0.0, 0.0, 1.0],
+                ]
+            )
+            if joint >= 0:
+                axes.append(frame[:3, 2])
+                origins.append(frame[:3, 3])
+        hand = frame[:3, 3] + frame[:3, :3] @ np.array([0.0, self.dimensions.arm_link3_m, 0.0])
+        u = np.array(axes)
+        v = hand - np.array(origins)
+        # the cross products u x v by hand (np.cross costs tens of microseconds)
+        jac = (u[:, [1, 2, 0]] * v[:, [2, 0, 1]] - u[:, [2, 0, 1]] * v[:, [1, 2, 0]]).T
+        return hand, jac
 
     def within_limits(self, q: object, tol_rad: float = 1e-9) -> np.ndarray:
         """Whether each posture ``q`` (..., 4) is inside the arm's ranges."""

@@ -69,13 +69,16 @@ from gpdmp.workspace import Workspace
 __all__ = [
     "DEFAULT_LENGTHSCALE_BOUNDS",
     "DEFAULT_MAX_RELATIVE_STD",
+    "DEFAULT_REFINE_STEPS",
     "SKILL_FORMAT_VERSION",
     "ParameterLayout",
+    "RefiningKinematics",
     "Skill",
     "SkillBatch",
     "SkillQuery",
     "loo_reach_error",
     "reach_error",
+    "refine_goals",
 ]
 
 #: Version of the folder layout written by :meth:`Skill.save`.
@@ -93,6 +96,14 @@ DEFAULT_MAX_RELATIVE_STD = 0.5
 #: leave-one-out reaching error and the trajectory error (see docs/sections/skill.md).
 DEFAULT_LENGTHSCALE_BOUNDS = (0.2, 1e3)
 
+#: Gauss-Newton steps of the kinematic refinement (:meth:`Skill.query` with
+#: ``refine=True``); the GP's goal is within a few mm, two steps bring the hand to
+#: within a micrometre.
+DEFAULT_REFINE_STEPS = 2
+_REFINE_DAMPING2 = 1e-6  # (1 mm)^2: damping of the refinement's least-squares step
+#: Name of the GP group of the three extra outputs "true endpoint" (metres).
+ENDPOINT_GROUP = "endpoint"
+
 QueryKind = Literal["endpoint", "camera_endpoint"]
 HyperparameterMode = Literal["per_group", "shared", "per_output"]
 
@@ -102,6 +113,19 @@ class Kinematics(Protocol):
 
     def forward_kinematics(self, q: Any) -> np.ndarray:
         """Hand positions (..., 3) in metres for joint angles (..., D) in radians."""
+        ...
+
+
+class RefiningKinematics(Kinematics, Protocol):
+    """What the kinematic refinement needs (e.g. :class:`gpdmp.robot.HOAP3`).
+
+    ``clip_to_limits(q)``, if the object has it, keeps refined goals in the joint ranges;
+    ``forward_kinematics_and_jacobian(q)``, if it has it, is used for single queries
+    (one call instead of two: the refinement runs in the control loop).
+    """
+
+    def jacobian(self, q: Any) -> np.ndarray:
+        """Positional Jacobians (..., 3, D), metres per radian, for joint angles (..., D)."""
         ...
 
 
@@ -217,6 +241,11 @@ class SkillQuery:
         Predictive standard deviation of the duration, s.
     inside
         Whether the target is inside the learned workspace.
+    endpoint_m
+        Where the hand is predicted to end (3,), metres: the GP's prediction of the
+        true endpoint (skills built with ``kinematics``), else None.
+    refined
+        Whether the goal was moved by the kinematic refinement.
     """
 
     target_m: np.ndarray
@@ -225,6 +254,8 @@ class SkillQuery:
     weights_std: np.ndarray
     duration_std_s: float
     inside: bool
+    endpoint_m: np.ndarray | None = None
+    refined: bool = False
 
     @property
     def goal(self) -> np.ndarray:
@@ -243,6 +274,8 @@ class SkillQuery:
             "inside_workspace": bool(self.inside),
             "goal_rad": self.dmp.goal.tolist(),
             "goal_std_rad": self.goal_std_rad.tolist(),
+            "refined": bool(self.refined),
+            "endpoint_m": None if self.endpoint_m is None else self.endpoint_m.tolist(),
             "duration_s": float(self.dmp.duration),
             "duration_std_s": float(self.duration_std_s),
             "weights_std_max": float(self.weights_std.max()),
@@ -264,6 +297,8 @@ class SkillBatch:
     inside : (q,) whether each target is in the workspace.
     signed_distance_m : (q,) signed distance to the workspace boundary (negative inside).
     start_rad : (D,) the start posture of every DMP.
+    endpoints_m : (q, 3) predicted true endpoints (skills built with ``kinematics``) or None.
+    refined : whether the goals were moved by the kinematic refinement.
     """
 
     targets_m: np.ndarray
@@ -277,6 +312,8 @@ class SkillBatch:
     signed_distance_m: np.ndarray
     start_rad: np.ndarray
     _template: DMP
+    endpoints_m: np.ndarray | None = None
+    refined: bool = False
 
     def __len__(self) -> int:
         return len(self.targets_m)
@@ -297,6 +334,8 @@ class SkillBatch:
             self.weights_std[i],
             float(self.duration_std_s[i]),
             bool(self.inside[i]),
+            None if self.endpoints_m is None else self.endpoints_m[i],
+            self.refined,
         )
 
 
@@ -325,6 +364,81 @@ def _build_dmp(template: DMP, goal: np.ndarray, weights: np.ndarray, duration: f
     state["weights"] = w
     state["duration"] = duration
     return new
+
+
+def refine_goals(
+    kinematics: RefiningKinematics,
+    goals: Any,
+    targets: Any,
+    steps: int = DEFAULT_REFINE_STEPS,
+) -> np.ndarray:
+    """Move goal angles so that their forward kinematics hits the targets (minimal change).
+
+    ``steps`` Gauss-Newton steps ``g <- g + J^T (J J^T + lambda^2 I)^-1 (t - FK(g))``
+    (``lambda`` = 1 mm): the minimal-norm correction, so the redundant degree of
+    freedom the GP predicted (the elbow swivel) is kept. The result is clipped
+    into the joint ranges when the kinematics has ``clip_to_limits``.
+
+    Parameters
+    ----------
+    kinematics
+        Anything with ``forward_kinematics(q)`` and ``jacobian(q)``.
+    goals
+        Joint angles (..., D), rad.
+    targets
+        Hand positions (..., 3), metres.
+    steps
+        Number of Gauss-Newton steps.
+
+    Returns
+    -------
+    Refined joint angles (..., D), rad.
+    """
+    g = np.array(goals, dtype=float)
+    t = np.asarray(targets, dtype=float)
+    clip = getattr(kinematics, "clip_to_limits", None)
+    both = getattr(kinematics, "forward_kinematics_and_jacobian", None)
+    if g.ndim == 1 and both is not None:
+        return _refine_one(both, clip, g, t, int(steps))
+    eye3 = np.eye(3)
+    for _ in range(int(steps)):
+        hand = np.asarray(kinematics.forward_kinematics(g), dtype=float)
+        jac = np.asarray(kinematics.jacobian(g), dtype=float)
+        jt = np.swapaxes(jac, -1, -2)
+        a = jac @ jt + _REFINE_DAMPING2 * eye3
+        g = g + (jt @ np.linalg.solve(a, (t - hand)[..., None]))[..., 0]
+        if clip is not None:
+            g = np.asarray(clip(g), dtype=float)
+    return g
+
+
+def _refine_one(both: Any, clip: Any, g: np.ndarray, t: np.ndarray, steps: int) -> np.ndarray:
+    """:func:`refine_goals` for one posture: the 3 x 3 solve by hand (the control-loop path)."""
+    for _ in range(steps):
+        hand, jac = both(g)
+        e0, e1, e2 = (t - hand).tolist()
+        (a, b, c), (_, d, e), (_, _, f) = (jac @ jac.T).tolist()
+        a += _REFINE_DAMPING2
+        d += _REFINE_DAMPING2
+        f += _REFINE_DAMPING2
+        # symmetric 3 x 3 system A y = e by the adjugate
+        c00, c01, c02 = d * f - e * e, c * e - b * f, b * e - c * d
+        det = a * c00 + b * c01 + c * c02
+        c11, c12, c22 = a * f - c * c, b * c - a * e, a * d - b * b
+        y = (
+            np.array(
+                [
+                    c00 * e0 + c01 * e1 + c02 * e2,
+                    c01 * e0 + c11 * e1 + c12 * e2,
+                    c02 * e0 + c12 * e1 + c22 * e2,
+                ]
+            )
+            / det
+        )
+        g = g + y @ jac
+        if clip is not None:
+            g = np.asarray(clip(g), dtype=float)
+    return g
 
 
 def _checked_target(target: Any) -> np.ndarray:
@@ -397,6 +511,13 @@ class Skill:
     max_relative_std : float
         Refusal threshold on each goal angle's deviation divided by its prior
         deviation (:attr:`goal_prior_std_rad`), used when ``max_goal_std_rad`` is None.
+    kinematics : RefiningKinematics or None
+        The kinematic model of the opt-in refinement (not saved; pass it to :meth:`load`).
+    refine : bool
+        Default of :meth:`query`'s ``refine`` (True when built with ``kinematics``).
+    endpoint_outputs : bool
+        Whether the GP also predicts the true endpoint (3 outputs after the P
+        parameters, group ``"endpoint"``).
     """
 
     def __init__(
@@ -415,8 +536,20 @@ class Skill:
         max_relative_std: float = DEFAULT_MAX_RELATIVE_STD,
         demo_ids: Sequence[int | None] | None = None,
         settings: Mapping[str, Any] | None = None,
+        kinematics: RefiningKinematics | None = None,
+        endpoint_outputs: bool = False,
+        refine: bool | None = None,
+        refine_steps: int = DEFAULT_REFINE_STEPS,
     ) -> None:
         self.layout = layout
+        self.kinematics = kinematics
+        self.endpoint_outputs = bool(endpoint_outputs)
+        self.refine = (kinematics is not None) if refine is None else bool(refine)
+        self.refine_steps = int(refine_steps)
+        if self.refine_steps < 1:
+            raise SkillError(f"refine_steps must be >= 1, got {refine_steps}")
+        p = layout.n_params
+        self._ecols = slice(p, p + 3)
         self.gp = gp
         self.workspace = workspace
         self._template = template
@@ -459,6 +592,8 @@ class Skill:
         demo_ids: Sequence[int | None] | None = None,
         init: Hyperparameters | Mapping[str, Hyperparameters] | None = None,
         optimize: bool = True,
+        kinematics: RefiningKinematics | None = None,
+        refine_steps: int = DEFAULT_REFINE_STEPS,
     ) -> Skill:
         """Fit a skill from queries and already fitted DMPs (the array-level entry point).
 
@@ -489,6 +624,19 @@ class Skill:
         init, optimize
             Hyperparameters to start from (or to use as they are when
             ``optimize=False``), by group name.
+        kinematics
+            Opt-in kinematic refinement (beyond the paper): any object with
+            ``forward_kinematics(q)`` and ``jacobian(q)`` (e.g. ``gpdmp.robot.HOAP3()``).
+            The GP then also predicts the true endpoint (3 extra outputs, the
+            forward kinematics of each DMP's goal, in their own group
+            ``"endpoint"``), and queries refine the predicted goal by
+            ``refine_steps`` minimal-norm Gauss-Newton steps (:func:`refine_goals`)
+            until its forward kinematics hits the target (a skill learned from
+            endpoints) or the predicted true endpoint (a skill learned from
+            camera-seen endpoints: this cancels the cameras' bias). Default None:
+            the paper's pure GP.
+        refine_steps
+            Gauss-Newton steps of the refinement.
         """
         q = _checked_targets(queries)
         dmps = list(dmps)
@@ -528,10 +676,24 @@ class Skill:
             "bounds": GPBounds(lengthscale=DEFAULT_LENGTHSCALE_BOUNDS),
         }
         options.update(gp_options or {})
-        gp = GaussianProcess(
-            groups=_gp_groups(hyperparameters, layout), optimize=optimize, init=init, **options
-        )
-        gp.fit(q, params)
+        groups = _gp_groups(hyperparameters, layout)
+        outputs = params
+        if kinematics is not None:
+            fk = np.asarray(kinematics.forward_kinematics(params[:, layout.goal]), dtype=float)
+            if fk.shape != q.shape:
+                raise SkillError(
+                    f"kinematics.forward_kinematics returned shape {fk.shape}, expected {q.shape}"
+                )
+            outputs = np.hstack([params, fk])
+            extra = list(range(layout.n_params, layout.n_params + 3))
+            if groups == "shared":
+                groups = {"shared": list(range(layout.n_params)), ENDPOINT_GROUP: extra}
+            elif isinstance(groups, dict):
+                if ENDPOINT_GROUP in groups:
+                    raise SkillError(f"the group name {ENDPOINT_GROUP!r} is reserved")
+                groups = {**groups, ENDPOINT_GROUP: extra}
+        gp = GaussianProcess(groups=groups, optimize=optimize, init=init, **options)
+        gp.fit(q, outputs)
         ws = Workspace.fit(q, **dict(workspace_options or {}))
         template = _build_dmp(first, first.goal, first.weights, first.duration)
         object.__setattr__(template, "y0", _readonly(starts.mean(axis=0)))
@@ -556,6 +718,9 @@ class Skill:
             max_relative_std=max_relative_std,
             demo_ids=demo_ids,
             settings=settings,
+            kinematics=kinematics,
+            endpoint_outputs=kinematics is not None,
+            refine_steps=refine_steps,
         )
 
     @classmethod
@@ -589,7 +754,7 @@ class Skill:
             ``window``, ...).
         **kwargs
             Passed to :meth:`from_dmps` (``gp_options``, ``workspace_options``,
-            ``max_goal_std_rad``, ...).
+            ``max_goal_std_rad``, ``kinematics`` (the opt-in refinement), ...).
         """
         if query not in ("endpoint", "camera_endpoint"):
             raise SkillError(f"query must be 'endpoint' or 'camera_endpoint', got {query!r}")
@@ -740,6 +905,7 @@ class Skill:
         extrapolate: bool = False,
         max_std: float | None = None,
         start: Any | None = None,
+        refine: bool | None = None,
     ) -> SkillQuery:
         """Predict the DMP that reaches ``target`` (paper eq. 4), with its deviations (eq. 5).
 
@@ -757,6 +923,10 @@ class Skill:
         start
             Start posture of the DMP (D,), rad (default :attr:`start_rad`); e.g.
             the robot's current posture.
+        refine
+            Apply the kinematic refinement to the goal (see :meth:`from_dmps`,
+            ``kinematics``); default :attr:`refine` (True for a skill built with
+            ``kinematics``, else False: the paper's pure GP).
 
         Returns
         -------
@@ -771,7 +941,9 @@ class Skill:
         """
         x = np.asarray(target, dtype=float)
         if x.ndim == 2:
-            return self.query_batch(x, extrapolate=extrapolate, max_std=max_std, start=start)  # type: ignore[return-value]
+            return self.query_batch(  # type: ignore[return-value]
+                x, extrapolate=extrapolate, max_std=max_std, start=start, refine=refine
+            )
         x = _checked_target(x)
         inside = self.workspace.contains_point(x)
         if not inside and not extrapolate:
@@ -793,11 +965,39 @@ class Skill:
                 )
         d, n = self._nd
         weights = mean[self._wsl].reshape(d, n).T
+        goal = mean[self._g]
+        endpoint = mean[self._ecols] if self.endpoint_outputs else None
+        refined = self._refining(refine)
+        if refined:
+            aim = endpoint if self.query_kind != "endpoint" and endpoint is not None else x
+            goal = refine_goals(self.kinematics, goal, aim, self.refine_steps)  # type: ignore[arg-type]
         template = self._template if start is None else self._template_for(start)
-        dmp = _build_dmp(template, mean[self._g], weights, mean[self._dur])
+        dmp = _build_dmp(template, goal, weights, mean[self._dur])
         return SkillQuery(
-            x, dmp, gstd, std[self._wsl].reshape(d, n).T, float(std[self._dur]), inside
+            x,
+            dmp,
+            gstd,
+            std[self._wsl].reshape(d, n).T,
+            float(std[self._dur]),
+            inside,
+            endpoint,
+            refined,
         )
+
+    def _refining(self, refine: bool | None) -> bool:
+        """Whether to refine, checking that the skill can."""
+        do = self.refine if refine is None else bool(refine)
+        if do and self.kinematics is None:
+            raise SkillError(
+                "the kinematic refinement needs a kinematic model: build the skill with "
+                "kinematics=... (e.g. gpdmp.robot.HOAP3()) or set skill.kinematics"
+            )
+        if do and self.query_kind != "endpoint" and not self.endpoint_outputs:
+            raise SkillError(
+                "refining a skill learned from camera-seen endpoints needs its GP to predict "
+                "the true endpoint: build it with kinematics=..."
+            )
+        return do
 
     def query_batch(
         self,
@@ -806,6 +1006,7 @@ class Skill:
         extrapolate: bool = False,
         max_std: float | None = None,
         start: Any | None = None,
+        refine: bool | None = None,
     ) -> SkillBatch:
         """Vectorized :meth:`query` for targets (q, 3), metres.
 
@@ -822,7 +1023,7 @@ class Skill:
                 f"the first (#{i}) by {dist[i] * 1000:.0f} mm (pass extrapolate=True)"
             )
         mean, std = self.gp.predict(x, return_std=True)
-        return self._batch(x, mean, std, inside, dist, extrapolate, max_std, start)
+        return self._batch(x, mean, std, inside, dist, extrapolate, max_std, start, refine)
 
     def _batch(
         self,
@@ -834,6 +1035,7 @@ class Skill:
         extrapolate: bool,
         max_std: float | None,
         start: Any | None,
+        refine: bool | None = None,
     ) -> SkillBatch:
         goal, weights, duration = self.layout.unpack(mean)
         gstd, wstd, dstd = self.layout.unpack(std)
@@ -848,9 +1050,26 @@ class Skill:
                     f"deviation of the goal angle {self.layout.joint_names[j]} {gstd[i, j]:.3g} rad "
                     f"is above the threshold {limit[j]:.3g} rad (pass extrapolate=True)"
                 )
+        endpoints = mean[:, self._ecols] if self.endpoint_outputs else None
+        refined = self._refining(refine)
+        if refined and len(x):
+            aim = endpoints if self.query_kind != "endpoint" and endpoints is not None else x
+            goal = refine_goals(self.kinematics, goal, aim, self.refine_steps)  # type: ignore[arg-type]
         template = self._template_for(start)
         return SkillBatch(
-            x, goal, gstd, weights, wstd, duration, dstd, inside, dist, template.y0, template
+            x,
+            goal,
+            gstd,
+            weights,
+            wstd,
+            duration,
+            dstd,
+            inside,
+            dist,
+            template.y0,
+            template,
+            endpoints,
+            refined,
         )
 
     def trajectory(
@@ -876,16 +1095,18 @@ class Skill:
         return traj.t, traj.y
 
     # ------------------------------------------------------------------ LOO
-    def loo(self) -> SkillBatch:
+    def loo(self, *, refine: bool | None = None) -> SkillBatch:
         """Leave-one-out predictions at the training queries, closed form (R&W eq. 5.12).
 
         Hyperparameters and preprocessing are held at their full-data values. The
-        deviations include the noise (those of a held-out observation).
+        deviations include the noise (those of a held-out observation). ``refine``
+        as in :meth:`query` (the refinement aims at the left-out query, or at the
+        left-out prediction of the true endpoint for a camera-trained skill).
         """
         res = self.gp.loo()
         x = self._queries
         dist = self.workspace.signed_distance(x)
-        return self._batch(x, res.mean, res.std, dist <= 0, dist, True, None, None)
+        return self._batch(x, res.mean, res.std, dist <= 0, dist, True, None, None, refine)
 
     # ------------------------------------------------------------------ learning
     def add(self, demo: Any) -> int:
@@ -955,7 +1176,15 @@ class Skill:
                 raise SkillError(f"dmps[{i}] has other gains or integrator than the skill")
         params = np.stack([self.layout.pack(d) for d in dmps])
         ends = q.copy() if endpoints is None else _checked_targets(endpoints)
-        self.gp.add(q, params)
+        outputs = params
+        if self.endpoint_outputs:
+            fk = (
+                np.asarray(self.kinematics.forward_kinematics(params[:, self._g]), dtype=float)
+                if self.kinematics is not None
+                else ends
+            )
+            outputs = np.hstack([params, fk])
+        self.gp.add(q, outputs)
         self._queries = np.vstack([self._queries, q])
         self._parameters = np.vstack([self._parameters, params])
         self._starts = np.vstack([self._starts, np.stack([d.y0 for d in dmps])])
@@ -1081,6 +1310,9 @@ class Skill:
                 "query_kind": self.query_kind,
                 "max_goal_std_rad": self.max_goal_std_rad,
                 "max_relative_std": self.max_relative_std,
+                "endpoint_outputs": self.endpoint_outputs,
+                "refine": self.refine,
+                "refine_steps": self.refine_steps,
                 "demo_ids": self.demo_ids,
                 "settings": self.settings,
                 "template": self._template.to_dict(),
@@ -1110,8 +1342,14 @@ class Skill:
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> Skill:
-        """Load a skill saved by :meth:`save`; predictions are bit-identical."""
+    def load(
+        cls, path: str | os.PathLike[str], *, kinematics: RefiningKinematics | None = None
+    ) -> Skill:
+        """Load a skill saved by :meth:`save`; predictions are bit-identical.
+
+        The kinematic model is not saved: pass ``kinematics`` to refine queries
+        (a skill saved with the refinement on refines again only with it).
+        """
         path = Path(path)
         if not (path / "skill.json").is_file():
             raise SkillError(f"{str(path)!r} is not a saved gpdmp skill (no skill.json)")
@@ -1151,12 +1389,17 @@ class Skill:
                 max_relative_std=float(meta.get("max_relative_std", DEFAULT_MAX_RELATIVE_STD)),
                 demo_ids=meta["demo_ids"],
                 settings=meta["settings"],
+                kinematics=kinematics,
+                endpoint_outputs=bool(meta.get("endpoint_outputs", False)),
+                refine=bool(meta.get("refine", False)) and kinematics is not None,
+                refine_steps=int(meta.get("refine_steps", DEFAULT_REFINE_STEPS)),
             )
         except (KeyError, TypeError, ValueError, OSError) as exc:
             if isinstance(exc, GpdmpError):
                 raise SkillError(f"{str(path)!r}: {exc}") from exc
             raise SkillError(f"{str(path)!r} is an incomplete or damaged skill: {exc}") from exc
-        if gp.n_outputs != layout.n_params or gp.n_train != len(skill._queries):
+        n_out = layout.n_params + (3 if skill.endpoint_outputs else 0)
+        if gp.n_outputs != n_out or gp.n_train != len(skill._queries):
             raise SkillError(f"{str(path)!r}: the GP does not match the skill's data")
         return skill
 
@@ -1194,6 +1437,7 @@ def reach_error(
     true_positions: Any | None = None,
     rate_hz: float = 120.0,
     extrapolate: bool = True,
+    refine: bool | None = None,
 ) -> np.ndarray:
     """Reaching error: distance from target to the hand at the end of the generated movement.
 
@@ -1215,12 +1459,14 @@ def reach_error(
         Rollout rate, Hz.
     extrapolate
         Answer targets outside the workspace too (default True).
+    refine
+        Kinematic refinement of the goals (default: the skill's :attr:`Skill.refine`).
 
     Returns
     -------
     (q,) ndarray of errors, metres.
     """
-    batch = skill.query_batch(targets, extrapolate=extrapolate)
+    batch = skill.query_batch(targets, extrapolate=extrapolate, refine=refine)
     truth = batch.targets_m if true_positions is None else _checked_targets(true_positions)
     if truth.shape != batch.targets_m.shape:
         raise SkillError(
@@ -1230,12 +1476,15 @@ def reach_error(
     return np.linalg.norm(hand - truth, axis=1)
 
 
-def loo_reach_error(skill: Skill, kinematics: Kinematics, *, rate_hz: float = 120.0) -> np.ndarray:
+def loo_reach_error(
+    skill: Skill, kinematics: Kinematics, *, rate_hz: float = 120.0, refine: bool | None = None
+) -> np.ndarray:
     """Leave-one-out reaching error (n,), metres, from the GP's closed form (:meth:`Skill.loo`).
 
     Each demonstration's parameters are predicted from the others; the error is the
     distance between its true endpoint and the forward kinematics of the rollout end.
+    ``refine``: kinematic refinement (default: the skill's :attr:`Skill.refine`).
     """
-    batch = skill.loo()
+    batch = skill.loo(refine=refine)
     hand = np.asarray(kinematics.forward_kinematics(_rollout_ends(batch, rate_hz)))
     return np.linalg.norm(hand - skill.endpoints, axis=1)
