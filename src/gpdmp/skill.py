@@ -101,6 +101,10 @@ DEFAULT_LENGTHSCALE_BOUNDS = (0.2, 1e3)
 #: within a micrometre.
 DEFAULT_REFINE_STEPS = 2
 _REFINE_DAMPING2 = 1e-6  # (1 mm)^2: damping of the refinement's least-squares step
+#: Largest refinement step (norm over the joints), rad: the GP's goal is a few mm
+#: (hundredths of a radian, 0.1 rad at the worst) off; a larger step means an
+#: unreachable target.
+_REFINE_MAX_STEP_RAD = 0.25
 #: Name of the GP group of the three extra outputs "true endpoint" (metres).
 ENDPOINT_GROUP = "endpoint"
 
@@ -401,22 +405,44 @@ def refine_goals(
     if g.ndim == 1 and both is not None:
         return _refine_one(both, clip, g, t, int(steps))
     eye3 = np.eye(3)
+    best_g, best_err = g, np.full(g.shape[:-1], np.inf)
+    active = np.ones(g.shape[:-1], dtype=bool)
     for _ in range(int(steps)):
         hand = np.asarray(kinematics.forward_kinematics(g), dtype=float)
+        err = np.linalg.norm(t - hand, axis=-1)
+        worse = err > best_err  # that step did not help (an unreachable target): undo it
+        g = np.where(worse[..., None], best_g, g)
+        active = active & ~worse
+        if not np.any(active):
+            break
+        best_g = np.where(active[..., None], g, best_g)
+        best_err = np.where(active, err, best_err)
         jac = np.asarray(kinematics.jacobian(g), dtype=float)
         jt = np.swapaxes(jac, -1, -2)
         a = jac @ jt + _REFINE_DAMPING2 * eye3
-        g = g + (jt @ np.linalg.solve(a, (t - hand)[..., None]))[..., 0]
+        step = (jt @ np.linalg.solve(a, (t - hand)[..., None]))[..., 0]
+        size = np.linalg.norm(step, axis=-1, keepdims=True)
+        step = step * np.minimum(1.0, _REFINE_MAX_STEP_RAD / np.maximum(size, 1e-300))
+        g = g + np.where(active[..., None], step, 0.0)
         if clip is not None:
             g = np.asarray(clip(g), dtype=float)
+    if np.any(active):  # the last step, checked
+        err = np.linalg.norm(t - np.asarray(kinematics.forward_kinematics(g), dtype=float), axis=-1)
+        g = np.where((err > best_err)[..., None], best_g, g)
     return g
 
 
 def _refine_one(both: Any, clip: Any, g: np.ndarray, t: np.ndarray, steps: int) -> np.ndarray:
     """:func:`refine_goals` for one posture: the 3 x 3 solve by hand (the control-loop path)."""
+    prev_g, prev_err = g, math.inf
+    doubt = False  # a limited or clipped step: check that it helped
     for _ in range(steps):
         hand, jac = both(g)
         e0, e1, e2 = (t - hand).tolist()
+        err = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        if err > prev_err:  # that step did not help (an unreachable target): undo it
+            return prev_g
+        prev_g, prev_err = g, err
         (a, b, c), (_, d, e), (_, _, f) = (jac @ jac.T).tolist()
         a += _REFINE_DAMPING2
         d += _REFINE_DAMPING2
@@ -435,9 +461,18 @@ def _refine_one(both: Any, clip: Any, g: np.ndarray, t: np.ndarray, steps: int) 
             )
             / det
         )
-        g = g + y @ jac
+        step = y @ jac
+        size = math.sqrt(float(step @ step))
+        doubt = size > _REFINE_MAX_STEP_RAD
+        if doubt:
+            step = step * (_REFINE_MAX_STEP_RAD / size)
+        g = g + step
         if clip is not None:
-            g = np.asarray(clip(g), dtype=float)
+            clipped = np.asarray(clip(g), dtype=float)
+            doubt = doubt or not np.array_equal(clipped, g)
+            g = clipped
+    if doubt and np.linalg.norm(t - both(g)[0]) > prev_err:
+        return prev_g
     return g
 
 
