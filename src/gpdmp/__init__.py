@@ -88,6 +88,9 @@ _LAZY: dict[str, str] = {
     "evaluate_skill": "gpdmp.evaluation",
     "EvaluationResult": "gpdmp.evaluation",
     "LearningCurve": "gpdmp.evaluation",
+    "run_experiment": "gpdmp.experiment",
+    "ExperimentConfig": "gpdmp.experiment",
+    "ExperimentResult": "gpdmp.experiment",
 }
 
 

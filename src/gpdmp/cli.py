@@ -603,3 +603,53 @@ def teach_command(db_path: str, seed: int, append: bool) -> None:
         click.echo(f"  dropped #{d.index} ({d.label}, {xyz} m): {d.reason}")
     span = f" (ids {ids[0]}..{ids[-1]})" if ids else ""
     click.echo(f"stored {len(ids)} demonstrations{span}; {db_path} now holds {total}")
+
+
+# --------------------------------------------------------------------------- gpdmp experiment (issue 9)
+@main.command(name="experiment")
+@click.option(
+    "--out",
+    "out_dir",
+    default="gpdmp-results",
+    show_default=True,
+    help="Output folder: database, calibration, skills, figures, GIF, results.json, report.md.",
+)
+@click.option("--quick", is_flag=True, help="The same pipeline, smaller (well under a minute).")
+@click.option("--seed", default="0", show_default=True, help="Seeds every draw (integer >= 0).")
+@click.option("--no-progress", is_flag=True, help="No progress bars.")
+def experiment_command(out_dir: str, quick: bool, seed: str, no_progress: bool) -> None:
+    """Reproduce the paper's experiment in simulation and print it beside the paper.
+
+    Teaches the 148 demonstrations, calibrates the cameras on rendered
+    chessboards, locates every endpoint with the cameras (Fig. 7), learns the
+    skill on true and on camera-seen endpoints, evaluates it (LOO, held-out
+    targets, learning curve), reaches for static and moving targets with the
+    vision in the loop, grasps and returns, and writes everything to --out.
+    """
+    try:
+        seed_value = int(seed)
+    except ValueError:
+        raise UserError(f"--seed must be an integer >= 0, got {seed!r}") from None
+    if seed_value < 0:
+        raise UserError(f"--seed must be an integer >= 0, got {seed_value}")
+    from rich.console import Console
+    from rich.table import Table
+
+    from gpdmp.experiment import paper_table_rows, run_experiment
+
+    result = run_experiment(out_dir, quick=quick, seed=seed_value, progress=not no_progress)
+    r = result.results
+    table = Table(
+        title=f"gpdmp experiment ({'quick' if quick else 'full'}, seed {seed_value}) beside the paper"
+    )
+    table.add_column("quantity")
+    table.add_column("paper", justify="right")
+    table.add_column("gpdmp (simulation)", justify="right")
+    for row in paper_table_rows(r):
+        table.add_row(*row)
+    console = Console(width=max(100, Console().width))
+    console.print(table)
+    console.print(
+        f"wall time {r['total_wall_time_s']:.1f} s; "
+        f"wrote {result.results_path} and {result.report_path}"
+    )
