@@ -521,6 +521,16 @@ def test_refine_goals_minimal_norm_hits_target() -> None:
     assert np.linalg.norm(null @ (new - g)) < 0.05 * np.linalg.norm(new - g)
     batch = refine_goals(ROBOT, np.stack([g, g]), np.stack([target, target]))
     np.testing.assert_allclose(batch[0], new, atol=1e-12)
+    # an unreachable target (beyond the joint ranges): never worse than where it started
+    far = np.array([[0.05, 0.10, 0.10], [0.45, -0.1, 0.1], [0.0, -0.4, -0.1]])
+    for one in far:
+        before = np.linalg.norm(ROBOT.forward_kinematics(g) - one)
+        single = refine_goals(ROBOT, g, one, steps=3)
+        assert np.linalg.norm(ROBOT.forward_kinematics(single) - one) <= before + 1e-12
+        assert ROBOT.within_limits(single)
+    many = refine_goals(ROBOT, np.broadcast_to(g, (3, 4)), far, steps=3)
+    before = np.linalg.norm(ROBOT.forward_kinematics(g) - far, axis=1)
+    assert np.all(np.linalg.norm(ROBOT.forward_kinematics(many) - far, axis=1) <= before + 1e-12)
 
 
 def test_refinement_reduces_the_reaching_error() -> None:

@@ -955,7 +955,8 @@ def demonstrate_many(
             "planned_duration_s": float(duration[i]),
             "path_bulge_m": [float(c) for c in draws[i].bulge_m],
             "time_warp": draws[i].warp,
-            "swivel_rad": draws[i].swivel_rad,
+            "swivel_rad": float(swivel[i]),
+            "swivel_jitter_rad": draws[i].swivel_rad,
             "encoder_resolution_rad": config.encoder_resolution_rad,
         }
         if metadata is not None:
