@@ -27,8 +27,12 @@ the goal: outside the workspace, or too uncertain, it is refused with
 
 Beyond the paper: incremental learning (:meth:`Skill.add`, the paper's
 conclusion), active learning (:meth:`Skill.suggest_targets`: where to demonstrate
-next), closed-form leave-one-out (:meth:`Skill.loo`) and the reaching error helper
-(:func:`reach_error`) that the evaluation uses.
+next), closed-form leave-one-out (:meth:`Skill.loo`), the reaching error helper
+(:func:`reach_error`) that the evaluation uses, and an opt-in kinematic refinement
+(``kinematics=`` / ``refine=``; :func:`refine_goals`): the GP also predicts the true
+endpoint and a few minimal-norm Gauss-Newton steps put the goal's forward
+kinematics on it, keeping the predicted redundancy. Off by default: the paper's
+pure GP.
 
 Examples
 --------
