@@ -123,3 +123,11 @@ def test_camera_spec_is_consistent(robot):
     assert a[0, 0] == a[1, 1] == pytest.approx(cam.focal_px)
     assert 2 * np.degrees(np.arctan(0.5 * cam.height_px / a[1, 1])) == pytest.approx(cam.fovy_deg)
     assert cam.fovx_deg > cam.fovy_deg
+
+
+def test_ik_strict_tolerance_is_in_metres(robot):
+    # a loose convergence tolerance must not loosen the reachability check
+    with pytest.raises(RobotError, match="out of reach"):
+        robot.inverse_kinematics([0.5, 0.0, 0.0], tol_m=1e-3)
+    q = robot.inverse_kinematics([0.15, -0.15, 0.05], tol_m=1e-3)
+    assert np.linalg.norm(robot.forward_kinematics(q) - [0.15, -0.15, 0.05]) < 1e-3

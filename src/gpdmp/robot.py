@@ -384,6 +384,7 @@ class HOAP3:
         tol_m: float = 1e-6,
         max_iterations: int = 300,
         strict: bool = True,
+        strict_tol_m: float = 1e-3,
     ) -> np.ndarray:
         """Joint angles that put the hand at ``position_m``, within the joint ranges.
 
@@ -411,7 +412,9 @@ class HOAP3:
             Iteration cap.
         strict
             If True, raise :class:`RobotError` when some target is not reached
-            within ``tol_m * 1000`` (it is outside the arm's reach or ranges).
+            by more than ``strict_tol_m`` (it is outside the arm's reach or ranges).
+        strict_tol_m
+            The miss, in metres, above which ``strict`` raises (default 1 mm).
 
         Returns
         -------
@@ -449,7 +452,7 @@ class HOAP3:
             q = np.clip(q + step, lim[:, 0], lim[:, 1])
         if strict:
             miss = np.linalg.norm(target - self.forward_kinematics(q), axis=-1)
-            if np.any(miss > tol_m * 1000):
+            if np.any(miss > strict_tol_m):
                 worst = float(np.max(miss))
                 raise RobotError(
                     f"target out of reach: inverse kinematics misses by {worst * 1000:.1f} mm "
