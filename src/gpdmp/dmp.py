@@ -58,7 +58,6 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 import scipy.ndimage
-import scipy.signal
 
 from gpdmp.errors import DMPError
 
@@ -1019,7 +1018,10 @@ def _linear_rollout(
         )
         v = (taps @ windows).reshape(n_steps - 1, 2 * n_dims)
         zi = np.stack([tr * q[1] - det * q[0], -det * q[1]]).reshape(2, 2 * n_dims)
-        out = scipy.signal.lfilter([1.0], [1.0, -tr, det], v, axis=0, zi=zi)[0]
+        # imported here: `import scipy.signal` costs ~0.8 s (it pulls scipy.stats)
+        from scipy.signal import lfilter
+
+        out = lfilter([1.0], [1.0, -tr, det], v, axis=0, zi=zi)[0]
         q[2:] = out.reshape(n_steps - 1, 2, n_dims)
     return np.ascontiguousarray(q[:, 0]), np.ascontiguousarray(q[:, 1])
 
