@@ -9,6 +9,9 @@ import warnings
 
 import numpy as np
 import pytest
+import sklearn.gaussian_process as sk_gp
+import sklearn.gaussian_process.kernels as sk_kernels
+import threadpoolctl
 
 from gpdmp.errors import GPError
 from gpdmp.gp import (
@@ -22,9 +25,6 @@ from gpdmp.gp import (
     se_kernel,
 )
 
-sk_gp = pytest.importorskip("sklearn.gaussian_process")
-sk_kernels = pytest.importorskip("sklearn.gaussian_process.kernels")
-
 HP = Hyperparameters(signal_std=1.3, noise_std=0.07, lengthscales=(0.08, 0.11, 0.05))
 RAW = {"mean": "zero", "standardize": False, "normalize_x": False, "optimize": False}
 
@@ -32,7 +32,6 @@ RAW = {"mean": "zero", "standardize": False, "normalize_x": False, "optimize": F
 @pytest.fixture(autouse=True)
 def _single_threaded_blas():
     """Run BLAS single-threaded (scikit-learn too): the cores are shared in CI."""
-    threadpoolctl = pytest.importorskip("threadpoolctl")
     with threadpoolctl.threadpool_limits(limits=1, user_api="blas"):
         yield
 
