@@ -55,9 +55,14 @@ class PlotError(GpdmpError):
     """Data that cannot be drawn as the figure asked for (shape, NaN, file type)."""
 
 
+class ExperimentError(GpdmpError):
+    """The experiment cannot run (bad settings, unwritable output folder)."""
+
+
 __all__ = [
     "DMPError",
     "DatabaseError",
+    "ExperimentError",
     "GPError",
     "GpdmpError",
     "OutsideWorkspaceError",
