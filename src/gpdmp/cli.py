@@ -647,7 +647,7 @@ def experiment_command(out_dir: str, quick: bool, seed: str, no_progress: bool) 
     table.add_column("gpdmp (simulation)", justify="right")
     for row in paper_table_rows(r):
         table.add_row(*row)
-    console = Console(width=max(100, Console().width))
+    console = Console(width=max(96, Console().width))
     console.print(table)
     console.print(
         f"wall time {r['total_wall_time_s']:.1f} s; "

@@ -239,48 +239,49 @@ def paper_table_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
             f"{r['demonstrations_kept']} of {r['demonstrations_total']}",
         ),
         (
-            "GP generalization error, leave-one-out (mean)",
+            "GP generalization error, leave-one-out",
             "8 mm",
             _fmt(r.get("gp_loo_mean_error_mm"), 1, " mm"),
         ),
         (
-            "GP generalization error, held-out targets (mean)",
+            "GP generalization error, held-out",
             "8 mm",
             _fmt(r.get("gp_heldout_mean_error_mm"), 1, " mm"),
         ),
         (
-            "stereo error before correction (mean)",
+            "stereo error before correction",
             "63 mm",
             _fmt(r.get("stereo_error_mean_mm"), 1, " mm"),
         ),
         (
-            "reaching error, camera-trained skill (mean)",
-            "GP error + camera noise",
+            "reach error, camera-trained skill",
+            "GP + camera noise",
             _fmt(r.get("reach_error_camera_skill_mean_mm"), 1, " mm"),
         ),
         (
-            "reaching error, endpoint-trained skill (mean)",
+            "reach error, endpoint-trained skill",
             "~ stereo error",
             _fmt(r.get("reach_error_true_skill_mean_mm"), 1, " mm"),
         ),
         (
-            "moving-target reaching error",
+            "reach error, moving target",
             "reached (Fig. 5)",
             _fmt(r.get("moving_target_error_mm"), 1, " mm"),
         ),
         (
             "grasped and returned",
             "yes (Fig. 6)",
-            f"{r.get('grasps_camera_skill', 0)} of {r.get('reaches_camera_skill', 0)} (camera-trained)",
+            f"{r.get('grasps_camera_skill', 0)} of {r.get('reaches_camera_skill', 0)} static, moving: "
+            f"{'yes' if r.get('moving_target_grasped') else 'no'}",
         ),
         ("control rate", "120 Hz", _fmt(r.get("control_rate_hz"), 0, " Hz")),
         (
-            "controller time per tick, median / p99",
+            "controller time per tick, median/p99",
             "< 8.3 ms",
             f"{_fmt(r.get('tick_time_median_ms'), 3)} / {_fmt(r.get('tick_time_p99_ms'), 3)} ms",
         ),
         (
-            "stereo vision per image pair, median",
+            "stereo vision per image pair",
             "-",
             _fmt(r.get("vision_time_median_ms"), 1, " ms"),
         ),
@@ -510,7 +511,7 @@ def _locate_endpoints(
     sim: Any, demos: list[Any], rig: Any, cfg: ExperimentConfig, update: Callable[..., None]
 ) -> tuple[dict[int, np.ndarray | None], dict[int, dict[str, Any]]]:
     """Fig. 7: the ball in the hand at each final posture, located by the cameras."""
-    from gpdmp.vision import track_and_locate
+    from gpdmp.vision import observe, track_and_locate
 
     seen: dict[int, np.ndarray | None] = {}
     info: dict[int, dict[str, Any]] = {}
@@ -519,18 +520,36 @@ def _locate_endpoints(
         q = np.asarray(d.positions[-1], dtype=float)
         sim.set_arm_joints(q)
         sim.place_ball_in_hand()
+        hand = sim.kinematics.forward_kinematics(q)
         # start the head servo from where the kinematics say the hand is
         with contextlib.suppress(GpdmpError):  # a point the head cannot face: servo from here
-            sim.look_at(sim.kinematics.forward_kinematics(q), teleport=True)
+            sim.look_at(hand, teleport=True)
         res = track_and_locate(sim, rig, max_updates=cfg.locate_max_updates)
         pos = res.position_m
         centred = pos is not None
+        how = "centred in the right camera"
         if pos is None and res.last is not None and res.last.position_m is not None:
             # seen by both cameras but not centred (head at the end of its range)
             pos = res.last.position_m
+            how = "head at the end of its range"
+        if pos is None:
+            # close to the eyes, centring the ball in the right camera pushes it out of
+            # the left image: look at the hand between the eyes instead and triangulate
+            with contextlib.suppress(GpdmpError):
+                sim.look_at(hand, teleport=False)
+                for _ in range(3):
+                    for _ in range(6):
+                        sim.wait_tick()
+                    left, right = sim.grab_images()
+                    sighting = observe(left, right, sim.read_head(), rig)
+                    if sighting.position_m is not None:
+                        pos = sighting.position_m
+                        how = "between the eyes"
+                        break
         seen[int(d.id)] = None if pos is None else np.asarray(pos, dtype=float)
         info[int(d.id)] = {
             "centred": centred,
+            "how": how if pos is not None else "not seen",
             "updates": int(res.n_updates),
             "error_px": res.error_px,
             "ball_m": sim.ball_position(),
@@ -803,7 +822,7 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
         rig = error_model.rig(sim.kinematics)
         r["vision_error_model"] = {
             "mounting": error_model.mounting,
-            "head_offset_deg": [math.degrees(v) for v in error_model.head_offset_rad],
+            "head_offset_deg": [round(math.degrees(v), 3) for v in error_model.head_offset_rad],
             "calibrated_intrinsics": True,
         }
 
@@ -1003,7 +1022,9 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
         figs["fig5_moving_target"] = plots.plot_moving_target(
             _reach_part(static_log, ReachPhase.REACH), _reach_part(moving_log, ReachPhase.REACH),
             out / "fig5_moving_target.png",
-            target_path_m=_known(moving_log.true_target_m),
+            target_path_m=_known(
+                np.asarray(moving_log.true_target_m)[moving_log.phase <= int(ReachPhase.REACH)]
+            ),
         )  # fmt: skip
         update(3)
         figs["fig7_camera_shift"] = plots.plot_camera_shift(
