@@ -14,7 +14,14 @@ the usual alternatives on the same data, so that the claim can be checked:
   :func:`explicit_gp_loo` refits on a few points to check it;
 * **held-out targets** spread through the learned workspace, not on the
   demonstration grid: new synthetic demonstrations (:mod:`gpdmp.teach`) at random
-  reachable, visible points of the workspace, whose endpoint is the target;
+  points of the workspace that the arm can reach within its joint ranges and the
+  cameras can see (:func:`draw_heldout_targets` counts the rejected candidates);
+  their endpoint (the forward kinematics of the recorded final angles, so always
+  reachable) is the target;
+* the **GP with kinematic refinement** (opt-in, beyond the paper:
+  ``Skill.from_dmps(..., kinematics=HOAP3())``) next to the pure GP, which stays
+  the paper's method; the GP rows go through :func:`gpdmp.skill.reach_error` and
+  :func:`gpdmp.skill.loo_reach_error`;
 * **baselines** on the same data: the nearest demonstration (its own DMP with its
   own goal), locally weighted regression of the parameters (Ude et al. 2010;
   bandwidth by leave-one-out) and a GP with one kernel shared by all outputs
@@ -50,17 +57,19 @@ from gpdmp.dmp import DMP
 from gpdmp.errors import RobotError, SkillError
 from gpdmp.gp import GaussianProcess
 from gpdmp.robot import HOAP3
-from gpdmp.skill import Skill
+from gpdmp.skill import Skill, loo_reach_error, reach_error, refine_goals
 
 __all__ = [
     "PAPER_ERROR_MM",
     "ErrorStats",
     "EvaluationResult",
+    "HeldoutDraw",
     "LearningCurve",
     "LocallyWeightedRegression",
     "MethodResult",
     "NearestDemonstration",
     "SharedKernelGP",
+    "draw_heldout_targets",
     "evaluate_skill",
     "explicit_gp_loo",
     "explicit_gp_loo_gp",
@@ -73,7 +82,7 @@ __all__ = [
 #: The paper's mean generalization error (Sec. IV), millimetres.
 PAPER_ERROR_MM = 8.0
 #: Method keys, in table order.
-METHODS = ("gp", "nearest", "lwr", "shared_gp")
+METHODS = ("gp", "gp_refined", "nearest", "lwr", "shared_gp")
 #: Shortest duration a baseline's prediction is clamped to, seconds.
 _MIN_DURATION_S = 0.05
 
@@ -117,7 +126,8 @@ class MethodResult:
     Attributes
     ----------
     name
-        Key: ``"gp"``, ``"nearest"``, ``"lwr"`` or ``"shared_gp"``.
+        Key: ``"gp"`` (the paper's pure GP), ``"gp_refined"`` (the GP with the
+        opt-in kinematic refinement), ``"nearest"``, ``"lwr"`` or ``"shared_gp"``.
     label
         Human-readable description (what was used).
     loo_error_m
@@ -275,6 +285,15 @@ class EvaluationResult:
                 f"{_fmt(ho.median_error_mm):>7} {_fmt(ho.max_error_mm):>7}"
             )
         lines.append(f"(paper: {PAPER_ERROR_MM:.0f} mm mean)")
+        sel = self.settings.get("heldout_selection") or {}
+        if "candidates" in sel:
+            lines.append(
+                f"held-out targets: {sel['candidates']} candidates drawn in the workspace, "
+                f"{sel['near_training']} within 1 cm of a training query, "
+                f"{sel['unreachable']} unreachable (inside the envelope, beyond the arm's "
+                f"reach or joint ranges), {sel['not_visible']} not visible; "
+                f"{sel.get('demonstrated', sel['kept'])} demonstrated"
+            )
         if self.curves:
             lines.append("")
             lines.append(
@@ -336,24 +355,24 @@ def _dmp_from(skill: Skill, params: np.ndarray, limits: tuple[float, float]) -> 
     return skill.dmp_from_parameters(p)
 
 
-def _final_states(dmps: Iterable[DMP], rate_hz: float) -> np.ndarray:
-    return np.stack([d.rollout(1.0 / rate_hz)[-1] for d in dmps])
-
-
 def reach_errors(
     dmps: Sequence[DMP], truths_m: Any, kinematics: Any, *, rate_hz: float = 120.0
 ) -> np.ndarray:
-    """Reaching error of each DMP (q,), metres.
+    """Reaching error of each DMP (q,), metres, for DMPs that are not a skill's answer.
 
     The distance between ``truths_m[i]`` and the forward kinematics of the final
-    state of ``dmps[i]`` rolled out at ``rate_hz`` for its duration.
+    state of ``dmps[i]`` rolled out at ``rate_hz`` for its duration: the error of
+    :func:`gpdmp.skill.reach_error`, for a list of DMPs (the baselines, explicit
+    leave-one-out refits). A skill's own answers are measured with
+    :func:`gpdmp.skill.reach_error` / :func:`gpdmp.skill.loo_reach_error`.
     """
     truth = np.asarray(truths_m, dtype=float).reshape(-1, 3)
     if len(dmps) != len(truth):
         raise SkillError(f"got {len(dmps)} DMPs but {len(truth)} targets")
     if not len(dmps):
         return np.zeros(0)
-    hand = np.asarray(kinematics.forward_kinematics(_final_states(dmps, rate_hz)))
+    ends = np.stack([d.rollout(1.0 / rate_hz)[-1] for d in dmps])
+    hand = np.asarray(kinematics.forward_kinematics(ends))
     return np.linalg.norm(hand - truth, axis=1)
 
 
@@ -528,8 +547,10 @@ class SharedKernelGP:
     ) -> None:
         self.queries = np.asarray(queries, dtype=float).reshape(-1, 3)
         self.params = np.asarray(params, dtype=float)
+        self.fallback = False
         if backend == "auto":
             backend = "scikit-learn" if _sklearn_available() else "gpdmp"
+            self.fallback = backend == "gpdmp"
         if backend not in ("scikit-learn", "gpdmp"):
             raise SkillError(f"backend must be 'auto', 'scikit-learn' or 'gpdmp', got {backend!r}")
         self.backend = backend
@@ -558,6 +579,8 @@ class SharedKernelGP:
         """Which implementation was used."""
         if self.backend == "scikit-learn":
             return "GP shared kernel (scikit-learn)"
+        if self.fallback:
+            return "GP shared kernel (gpdmp groups='shared'; scikit-learn not installed)"
         return "GP shared kernel (gpdmp, groups='shared')"
 
     def predict(self, targets: Any) -> np.ndarray:
@@ -602,7 +625,13 @@ class SharedKernelGP:
 
     def describe(self) -> dict[str, Any]:
         """Backend and fitted kernel, JSON-ready."""
-        return {"backend": self.backend, "kernel": str(self.kernel)}
+        out = {"backend": self.backend, "kernel": str(self.kernel)}
+        if self.fallback:
+            out["note"] = (
+                "scikit-learn is not installed: gpdmp's GP with one kernel shared by all "
+                "outputs (groups='shared', constant mean) stands in for it"
+            )
+        return out
 
 
 # ----------------------------------------------------------------------------- GP LOO check
@@ -649,6 +678,118 @@ def _single_thread() -> Any:
 
 
 # ----------------------------------------------------------------------------- held-out targets
+@dataclass(frozen=True, eq=False)
+class HeldoutDraw:
+    """Held-out targets drawn in the workspace, and how many candidates were rejected.
+
+    Attributes
+    ----------
+    targets_m
+        The kept targets (h, 3), metres: inside the workspace, at least
+        ``min_distance_m`` from every training query, reachable, visible.
+    n_candidates
+        Points drawn uniformly inside the workspace.
+    n_near_training
+        Rejected: nearer than ``min_distance_m`` to a training query.
+    n_unreachable
+        Rejected: no posture within the joint ranges puts the hand there
+        (:func:`gpdmp.teach.reach_postures`), though inside the fitted envelope.
+    n_not_visible
+        Rejected: reachable, but no head posture lets both cameras see it.
+    n_surplus
+        Acceptable candidates beyond the ``n`` asked for (not used).
+    """
+
+    targets_m: np.ndarray
+    n_candidates: int
+    n_near_training: int
+    n_unreachable: int
+    n_not_visible: int
+    n_surplus: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """Counts, JSON-ready."""
+        judged = self.n_candidates - self.n_near_training
+        return {
+            "candidates": self.n_candidates,
+            "near_training": self.n_near_training,
+            "unreachable": self.n_unreachable,
+            "not_visible": self.n_not_visible,
+            "kept": len(self.targets_m),
+            "surplus": self.n_surplus,
+            "unreachable_fraction": self.n_unreachable / judged if judged else None,
+        }
+
+
+def draw_heldout_targets(
+    workspace: Any,
+    n: int,
+    *,
+    seed: int | np.random.Generator = 0,
+    exclude_m: Any | None = None,
+    min_distance_m: float = 0.01,
+    robot: HOAP3 | None = None,
+    config: Any | None = None,
+) -> HeldoutDraw:
+    """``n`` random points of ``workspace`` that the arm can reach and the cameras can see.
+
+    Candidates are drawn uniformly in the workspace (:meth:`Workspace.sample`);
+    those nearer than ``min_distance_m`` to any of ``exclude_m`` (the training
+    queries: "not on the demonstration grid"), those no posture within the joint
+    ranges reaches (:func:`gpdmp.teach.reach_postures`, the teacher's tolerance)
+    and those the cameras cannot see (:func:`gpdmp.teach.visible_head_posture`)
+    are rejected and counted: the fitted envelope (ellipsoids and planes) is
+    larger than the arm's reach near its edges.
+
+    Raises
+    ------
+    SkillError
+        Fewer than ``n`` acceptable points after 20 rounds of drawing.
+    """
+    from gpdmp import teach
+
+    robot = robot or HOAP3()
+    config = config or teach.TeachingConfig()
+    rng = np.random.default_rng(seed)
+    ex = None if exclude_m is None else np.asarray(exclude_m, dtype=float).reshape(-1, 3)
+    kept: list[np.ndarray] = []
+    counts = {"cand": 0, "near": 0, "unreach": 0, "unseen": 0}
+    have = 0
+    for _ in range(20):
+        if have >= n:
+            break
+        cand = workspace.sample(max(4 * (n - have), 16), seed=rng)
+        counts["cand"] += len(cand)
+        if ex is not None and len(ex):
+            d = np.min(np.linalg.norm(cand[:, None, :] - ex[None, :, :], axis=-1), axis=1)
+            counts["near"] += int(np.sum(d < min_distance_m))
+            cand = cand[d >= min_distance_m]
+        if not len(cand):
+            continue
+        reach = np.all(
+            np.isfinite(teach.reach_postures(robot, cand, tol_m=config.reach_tolerance_m)), axis=1
+        )
+        seen = np.all(np.isfinite(teach.visible_head_posture(robot, cand, config)), axis=1)
+        counts["unreach"] += int(np.sum(~reach))
+        counts["unseen"] += int(np.sum(reach & ~seen))
+        kept.append(cand[reach & seen])
+        have += int(np.sum(reach & seen))
+    pool = np.concatenate(kept) if kept else np.zeros((0, 3))
+    if len(pool) < n:
+        raise SkillError(
+            f"found only {len(pool)} of {n} reachable, visible held-out targets in the workspace "
+            f"({counts['unreach']} of {counts['cand']} candidates unreachable)"
+        )
+    return HeldoutDraw(
+        pool[:n],
+        counts["cand"],
+        counts["near"],
+        counts["unreach"],
+        counts["unseen"],
+        len(pool) - n,
+    )
+
+
 def heldout_demonstrations(
     workspace: Any,
     n: int,
@@ -658,43 +799,32 @@ def heldout_demonstrations(
     min_distance_m: float = 0.01,
     robot: HOAP3 | None = None,
     config: Any | None = None,
+    draw: HeldoutDraw | None = None,
 ) -> list[Any]:
     """New synthetic demonstrations at ``n`` random reachable, visible points of ``workspace``.
 
-    Points are drawn uniformly in the workspace (:meth:`Workspace.sample`), those
-    nearer than ``min_distance_m`` to any of ``exclude_m`` (the training queries:
-    "not on the demonstration grid"), outside the arm's reach or unseen by the
-    cameras are dropped (:func:`gpdmp.teach.select_targets`' tests), and each kept
-    point is demonstrated (:func:`gpdmp.teach.demonstrate_many`). The
-    demonstrations' ``endpoint`` is the target the movement must reach.
+    The targets come from :func:`draw_heldout_targets` (or ``draw``); each is
+    demonstrated by the teacher (:func:`gpdmp.teach.demonstrate_many`, with its
+    placement error and elbow-swivel law). A demonstration's ``endpoint`` (the
+    forward kinematics of its recorded final angles, hence reachable) is the
+    target the generated movement must reach. A target the teacher cannot
+    demonstrate (its placement error pushed it out of reach) is dropped alone.
     """
     from gpdmp import teach
 
     robot = robot or HOAP3()
     config = config or teach.TeachingConfig()
-    rng = np.random.default_rng(seed)
-    kept: list[np.ndarray] = []
-    have = 0
-    for _ in range(20):
-        if have >= n:
-            break
-        cand = workspace.sample(max(4 * (n - have), 16), seed=rng)
-        if exclude_m is not None and len(np.asarray(exclude_m)):
-            ex = np.asarray(exclude_m, dtype=float).reshape(-1, 3)
-            d = np.min(np.linalg.norm(cand[:, None, :] - ex[None, :, :], axis=-1), axis=1)
-            cand = cand[d >= min_distance_m]
-        if not len(cand):
-            continue
-        reach = teach.reach_postures(robot, cand, tol_m=config.reach_tolerance_m)
-        head = teach.visible_head_posture(robot, cand, config)
-        ok = np.all(np.isfinite(reach), axis=1) & np.all(np.isfinite(head), axis=1)
-        kept.append(cand[ok])
-        have += int(ok.sum())
-    targets = np.concatenate(kept)[:n] if kept else np.zeros((0, 3))
-    if len(targets) < n:
-        raise SkillError(
-            f"found only {len(targets)} of {n} reachable, visible held-out targets in the workspace"
+    if draw is None:
+        draw = draw_heldout_targets(
+            workspace,
+            n,
+            seed=seed,
+            exclude_m=exclude_m,
+            min_distance_m=min_distance_m,
+            robot=robot,
+            config=config,
         )
+    targets = draw.targets_m
     streams = np.random.SeedSequence([int(seed), 7919]).spawn(len(targets))
     rngs = [np.random.default_rng(s) for s in streams]
     meta = [{"source": "evaluation held-out", "heldout_index": i} for i in range(len(targets))]
@@ -801,9 +931,8 @@ def learning_curve(
             _, idx = skill_now.suggest_targets(k, candidates=q[rest], return_indices=True)
             picked += [int(rest[i]) for i in idx]
         skill = _fit_skill(q[picked], [dmps[i] for i in picked], ends[picked], names, **opts)
-        params = skill.gp.predict(np.asarray(test_queries, dtype=float).reshape(-1, 3))
-        err = _param_errors(
-            skill, params, np.asarray(test_truths, dtype=float), kinematics, rate_hz
+        err = reach_error(
+            skill, test_queries, kinematics, true_positions=test_truths, rate_hz=rate_hz
         )
         means.append(err.mean())
         medians.append(np.median(err))
@@ -858,6 +987,7 @@ def evaluate_skill(
     rate_hz: float = 120.0,
     n_loo_check: int = 3,
     gp_loo: str = "auto",
+    refined: bool = True,
     progress: bool | ProgressCallback = False,
 ) -> EvaluationResult:
     """Measure the reaching error of the GP skill and of the baselines (issue 5).
@@ -903,6 +1033,10 @@ def evaluate_skill(
         fixed: :func:`explicit_gp_loo`) or ``"auto"``: the closed form where it is
         exact (zero mean function), else explicit (about 2 s for 140
         demonstrations).
+    refined
+        Also measure the GP with the opt-in kinematic refinement (method
+        ``"gp_refined"``, :meth:`Skill.from_dmps` with ``kinematics``); needs a
+        kinematic model with ``jacobian`` (skipped otherwise).
     progress
         ``True`` for rich progress bars, or a callable ``(stage, done, total)``.
 
@@ -945,18 +1079,25 @@ def evaluate_skill(
 
         # --- held-out targets
         t0 = time.perf_counter()
+        heldout_info: dict[str, Any] = {"source": "given" if heldout is not None else "none"}
         if heldout is None:
             h = (20 if quick else 60) if n_heldout is None else int(n_heldout)
             if h > 0 and query == "endpoint":
                 if report:
                     report("held-out demonstrations", 0, 1)
-                heldout = heldout_demonstrations(
-                    skill.workspace,
-                    h,
-                    seed=seed,
-                    exclude_m=queries,
-                    robot=kin if isinstance(kin, HOAP3) else None,
+                robot = kin if isinstance(kin, HOAP3) else None
+                draw = draw_heldout_targets(
+                    skill.workspace, h, seed=seed, exclude_m=queries, robot=robot
                 )
+                heldout = heldout_demonstrations(
+                    skill.workspace, h, seed=seed, robot=robot, draw=draw
+                )
+                heldout_info = {
+                    **draw.to_dict(),
+                    "demonstrated": len(heldout),
+                    "source": "gpdmp.teach demonstrations at random reachable, visible "
+                    "workspace points, >= 1 cm from every training query",
+                }
                 if report:
                     report("held-out demonstrations", 1, 1)
             else:
@@ -972,7 +1113,7 @@ def evaluate_skill(
         t0 = time.perf_counter()
         methods: dict[str, MethodResult] = {}
         closed = np.asarray(skill.gp.loo().mean)
-        closed_err = _param_errors(skill, closed, ends, kin, rate_hz)
+        closed_err = loo_reach_error(skill, kin, rate_hz=rate_hz)
         exact_closed = skill.gp.mean == "zero"
         if gp_loo == "closed_form" or (gp_loo == "auto" and exact_closed):
             loo_params, loo_kind = closed, "closed form (R&W eq. 5.12)"
@@ -986,7 +1127,7 @@ def evaluate_skill(
             if report:
                 report("GP leave-one-out refits", 1, 1)
         gp_held = (
-            _param_errors(skill, skill.gp.predict(h_queries), h_truth, kin, rate_hz)
+            reach_error(skill, h_queries, kin, true_positions=h_truth, rate_hz=rate_hz)
             if len(h_queries)
             else np.zeros(0)
         )
@@ -1033,6 +1174,51 @@ def evaluate_skill(
                 "closed_form_loo_mean_error_mm": float(closed_err.mean() * 1000),
             },
         )
+
+        # --- GP + kinematic refinement (opt-in, beyond the paper), same data and GP settings
+        if refined and hasattr(kin, "jacobian"):
+            t0 = time.perf_counter()
+            fine = _fit_skill(queries, dmps, ends, names, query_kind=query, kinematics=kin, **opts)
+            fine_fit = time.perf_counter() - t0
+            if loo_kind.startswith("closed"):
+                fine_loo = loo_reach_error(fine, kin, rate_hz=rate_hz, refine=True)
+            else:
+                if report:
+                    report("GP leave-one-out refits (refined)", 0, 1)
+                out = explicit_gp_loo(fine)
+                p_loo = out[:, : fine.layout.n_params].copy()
+                # the refinement aims at the left-out query, or at the left-out
+                # prediction of the true endpoint (camera-trained skill), as Skill.loo
+                aim = queries if query == "endpoint" else out[:, fine.layout.n_params :]
+                p_loo[:, fine.layout.goal] = refine_goals(
+                    kin, p_loo[:, fine.layout.goal], aim, fine.refine_steps
+                )
+                fine_loo = reach_errors(
+                    [fine.dmp_from_parameters(p) for p in p_loo], ends, kin, rate_hz=rate_hz
+                )
+                if report:
+                    report("GP leave-one-out refits (refined)", 1, 1)
+            fine_held = (
+                reach_error(
+                    fine, h_queries, kin, true_positions=h_truth, rate_hz=rate_hz, refine=True
+                )
+                if len(h_queries)
+                else np.zeros(0)
+            )
+            methods["gp_refined"] = MethodResult(
+                "gp_refined",
+                "GP + kinematic refinement (gpdmp, opt-in)",
+                fine_loo,
+                fine_held,
+                fine_fit,
+                {
+                    "refine_steps": int(fine.refine_steps),
+                    "loo": loo_kind + "; goals refined towards the left-out query",
+                    "outputs": "the parameter field + the true endpoint (group 'endpoint')",
+                    "beyond_the_paper": True,
+                },
+            )
+            timing["gp_refined"] = time.perf_counter() - t0
         if report:
             report("baselines", 1, 4)
 
@@ -1150,6 +1336,7 @@ def evaluate_skill(
         "shared_gp_backend": shared.backend,
         "lwr_bandwidth_m": lwr.bandwidth_m,
         "gp_loo_check": check,
+        "heldout_selection": heldout_info,
         "error": "distance from the true endpoint to the forward kinematics of the DMP's "
         f"final state (rollout at {rate_hz:g} Hz for the predicted duration)",
     }
