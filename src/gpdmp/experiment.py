@@ -56,7 +56,7 @@ from typing import Any
 
 import numpy as np
 
-from gpdmp.errors import GpdmpError
+from gpdmp.errors import ExperimentError, GpdmpError
 
 __all__ = [
     "PAPER",
@@ -66,10 +66,6 @@ __all__ = [
     "paper_table_rows",
     "run_experiment",
 ]
-
-
-class ExperimentError(GpdmpError):
-    """The experiment cannot run (bad settings, unwritable output folder)."""
 
 
 #: The paper's figures (Sec. IV) that the experiment reproduces.
