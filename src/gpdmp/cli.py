@@ -468,11 +468,10 @@ def query(
         traj = answer.dmp.trajectory(1.0 / rate)
         data = np.column_stack([traj.t, traj.y])
         header = ",".join(["time_s", *(f"{n}_rad" for n in skill.joint_names)])
-        tmp = f"{csv_path}.tmp"
-        np.savetxt(tmp, data, delimiter=",", header=header, comments="", fmt="%.9g")
-        import os
+        from gpdmp._io import atomic_write
 
-        os.replace(tmp, csv_path)
+        with atomic_write(csv_path, "w", encoding="utf-8", newline="") as fh:
+            np.savetxt(fh, data, delimiter=",", header=header, comments="", fmt="%.9g")
     if as_json:
         out = answer.to_dict()
         out.pop("dmp")
@@ -516,10 +515,10 @@ def evaluate(
     evaluation.json to --out.
     """
     import json
-    import os
     from pathlib import Path
 
     from gpdmp import plots
+    from gpdmp._io import atomic_write_text
     from gpdmp.database import MovementDatabase
     from gpdmp.evaluation import evaluate_skill, hand_paths
 
@@ -554,9 +553,7 @@ def evaluate(
         written.append(
             plots.plot_camera_shift(result.loo_targets_m, result.loo_queries_m, out / "fig7_camera_shift.png")
         )
-    tmp = out / "evaluation.json.tmp"
-    tmp.write_text(json.dumps(result.to_dict(), indent=1))
-    os.replace(tmp, out / "evaluation.json")
+    atomic_write_text(out / "evaluation.json", json.dumps(result.to_dict(), indent=1))
     written.append(out / "evaluation.json")
     for p in written:
         click.echo(f"wrote {p}")

@@ -41,7 +41,6 @@ import math
 import operator
 import os
 import sqlite3
-import tempfile
 import threading
 import zlib
 from collections.abc import Iterable, Iterator, Mapping, Sequence
@@ -51,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from gpdmp._io import atomic_write
 from gpdmp.errors import DatabaseError
 
 __all__ = [
@@ -981,21 +981,9 @@ def _common_joints(demos: Sequence[Demonstration], fmt: str) -> tuple[str, ...]:
     return names  # type: ignore[return-value]
 
 
-@contextlib.contextmanager
-def _atomic_output(path: Path, mode: str, **kwargs: Any) -> Iterator[Any]:
-    if path.is_dir():
-        raise DatabaseError(f"{path} is a directory")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, mode, **kwargs) as f:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+def _atomic_output(path: Path, mode: str, **kwargs: Any) -> contextlib.AbstractContextManager[Any]:
+    """Temporary file, fsync, rename (shared :func:`gpdmp._io.atomic_write`)."""
+    return atomic_write(path, mode, error_cls=DatabaseError, **kwargs)
 
 
 def _demo_label(demo: Demonstration, i: int) -> int:

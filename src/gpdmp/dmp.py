@@ -59,6 +59,7 @@ import numpy as np
 import scipy.linalg
 import scipy.ndimage
 
+from gpdmp._io import atomic_write, atomic_write_text, load_npz
 from gpdmp.errors import DMPError
 
 __all__ = [
@@ -848,25 +849,20 @@ class DMP:
         suffix = path.suffix.lower()
         if suffix not in (".json", ".npz"):
             raise DMPError(f"DMP files end in .json or .npz, got {path.name!r}")
-        tmp = path.with_name(path.name + ".tmp")
-        try:
-            if suffix == ".json":
-                tmp.write_text(self.to_json(), encoding="utf-8")
-            else:
-                d = self.to_dict()
-                with tmp.open("wb") as fh:
-                    np.savez(
-                        fh,
-                        y0=self.y0,
-                        goal=self.goal,
-                        weights=self.weights,
-                        scalars=np.array([d["duration"], d["alpha_z"], d["beta_z"], d["alpha_x"]]),
-                        integrator=np.array(self.integrator),
-                        version=np.array(FORMAT_VERSION),
-                    )
-            tmp.replace(path)
-        finally:
-            tmp.unlink(missing_ok=True)
+        if suffix == ".json":
+            atomic_write_text(path, self.to_json(), error_cls=DMPError)
+        else:
+            d = self.to_dict()
+            with atomic_write(path, "wb", error_cls=DMPError) as fh:
+                np.savez(
+                    fh,
+                    y0=self.y0,
+                    goal=self.goal,
+                    weights=self.weights,
+                    scalars=np.array([d["duration"], d["alpha_z"], d["beta_z"], d["alpha_x"]]),
+                    integrator=np.array(self.integrator),
+                    version=np.array(FORMAT_VERSION),
+                )
         return path
 
     @classmethod
@@ -875,26 +871,35 @@ class DMP:
         path = Path(path)
         suffix = path.suffix.lower()
         if suffix == ".json":
-            return cls.from_json(path.read_text(encoding="utf-8"))
+            try:
+                text = path.read_text(encoding="utf-8")
+            except UnicodeDecodeError as exc:
+                raise DMPError(f"{path.name} is not a gpdmp DMP file (not UTF-8 text)") from exc
+            return cls.from_json(text)
         if suffix != ".npz":
             raise DMPError(f"DMP files end in .json or .npz, got {path.name!r}")
+        npz = load_npz(
+            path,
+            DMPError,
+            "gpdmp DMP file",
+            required=("y0", "goal", "weights", "scalars", "integrator", "version"),
+        )
         try:
-            with np.load(path, allow_pickle=False) as npz:
-                scalars = npz["scalars"]
-                return cls.from_dict(
-                    {
-                        "version": int(npz["version"]),
-                        "y0": npz["y0"],
-                        "goal": npz["goal"],
-                        "weights": npz["weights"],
-                        "duration": float(scalars[0]),
-                        "alpha_z": float(scalars[1]),
-                        "beta_z": float(scalars[2]),
-                        "alpha_x": float(scalars[3]),
-                        "integrator": str(npz["integrator"]),
-                    }
-                )
-        except (KeyError, IndexError, ValueError) as exc:
+            scalars = npz["scalars"]
+            return cls.from_dict(
+                {
+                    "version": int(npz["version"]),
+                    "y0": npz["y0"],
+                    "goal": npz["goal"],
+                    "weights": npz["weights"],
+                    "duration": float(scalars[0]),
+                    "alpha_z": float(scalars[1]),
+                    "beta_z": float(scalars[2]),
+                    "alpha_x": float(scalars[3]),
+                    "integrator": str(npz["integrator"]),
+                }
+            )
+        except (KeyError, IndexError, ValueError, TypeError) as exc:
             if isinstance(exc, DMPError):
                 raise
             raise DMPError(f"{path.name} is not a gpdmp DMP file: {exc}") from exc

@@ -33,7 +33,6 @@ import functools
 import json
 import math
 import os
-import tempfile
 import warnings
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
@@ -45,6 +44,7 @@ from scipy.linalg import blas, lapack, solve_triangular
 from scipy.optimize import minimize
 from scipy.spatial.distance import cdist
 
+from gpdmp._io import atomic_write, load_npz
 from gpdmp.errors import GPError
 
 try:  # optional (installed with scikit-learn): keeps small factorizations single-threaded
@@ -1315,22 +1315,16 @@ class GaussianProcess:
         if suffix not in (".npz", ".json"):
             raise GPError(f"save path must end in .npz or .json, got {path.name!r}")
         meta, arrays = self._state()
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                if suffix == ".npz":
-                    np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
-                else:
-                    doc = dict(meta)
-                    doc["arrays"] = {
-                        k: {"shape": list(v.shape), "data": v.ravel().tolist()}
-                        for k, v in arrays.items()
-                    }
-                    fh.write(json.dumps(doc).encode())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_write(path, "wb", error_cls=GPError) as fh:
+            if suffix == ".npz":
+                np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
+            else:
+                doc = dict(meta)
+                doc["arrays"] = {
+                    k: {"shape": list(v.shape), "data": v.ravel().tolist()}
+                    for k, v in arrays.items()
+                }
+                fh.write(json.dumps(doc).encode())
         return path
 
     @classmethod
@@ -1339,13 +1333,12 @@ class GaussianProcess:
         path = Path(path)
         try:
             if path.suffix.lower() == ".npz":
-                with np.load(path, allow_pickle=False) as data:
-                    meta = json.loads(str(data["meta"]))
-                    arrays = {k: np.array(data[k]) for k in data.files if k != "meta"}
+                arrays = load_npz(path, GPError, "saved gpdmp Gaussian process", required=("meta",))
+                meta = json.loads(str(arrays.pop("meta")))
             else:
-                meta = json.loads(path.read_text())
+                meta = json.loads(path.read_text(encoding="utf-8"))
                 arrays = None
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+        except (OSError, ValueError, KeyError, TypeError) as exc:  # GPError from load_npz too
             raise GPError(f"cannot read Gaussian process file {str(path)!r}: {exc}") from None
         if not isinstance(meta, dict) or meta.get("format") != _FORMAT:
             raise GPError(f"{str(path)!r} is not a saved gpdmp Gaussian process")

@@ -22,13 +22,13 @@ figures.
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from gpdmp._io import atomic_write
 from gpdmp.errors import PlotError
 
 __all__ = [
@@ -60,14 +60,8 @@ def _save(fig: Any, path: str | os.PathLike[str]) -> Path:
         raise PlotError(f"figures are written as PNG: {str(out)!r} does not end in .png")
     parent = out.parent if str(out.parent) else Path(".")
     parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=parent, prefix=f".{out.name}.", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, format="png", bbox_inches="tight")
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_write(out, "wb", error_cls=PlotError) as fh:
+        fig.savefig(fh, format="png", bbox_inches="tight")
     return out
 
 

@@ -71,6 +71,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from gpdmp._io import atomic_write, atomic_write_text, load_npz
 from gpdmp.errors import (
     GpdmpError,
     OutsideWorkspaceError,
@@ -423,7 +424,7 @@ class TargetPath:
             f"{t!r},{p[0]!r},{p[1]!r},{p[2]!r}"
             for t, p in zip(self.times_s.tolist(), self.points_m.tolist(), strict=True)
         ]
-        Path(path).write_text("\n".join(lines) + "\n")
+        atomic_write_text(path, "\n".join(lines) + "\n", error_cls=ReachError)
 
     def position(self, t_s: float) -> np.ndarray:
         """The target position (3,) in metres at time ``t_s`` seconds."""
@@ -995,20 +996,14 @@ class ReachLog:
         suffix = path.suffix.lower()
         if suffix not in (".npz", ".json"):
             raise ReachError(f"a reach log is saved as .npz or .json, got {path.name!r}")
-        tmp = path.with_name(path.name + ".tmp")
-        try:
-            if suffix == ".npz":
-                header = np.array(json.dumps(self._header(), allow_nan=False))
-                with open(tmp, "wb") as fh:
-                    np.savez_compressed(fh, header_json=header, **self._arrays())
-            else:
-                doc = self._header()
-                doc["ticks"] = {k: _nan_to_none(v) for k, v in self._arrays().items()}
-                tmp.write_text(json.dumps(doc, allow_nan=False))
-            os.replace(tmp, path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
+        if suffix == ".npz":
+            header = np.array(json.dumps(self._header(), allow_nan=False))
+            with atomic_write(path, "wb", error_cls=ReachError) as fh:
+                np.savez_compressed(fh, header_json=header, **self._arrays())
+        else:
+            doc = self._header()
+            doc["ticks"] = {k: _nan_to_none(v) for k, v in self._arrays().items()}
+            atomic_write_text(path, json.dumps(doc, allow_nan=False), error_cls=ReachError)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], kinematics: HOAP3 | None = None) -> ReachLog:
@@ -1016,11 +1011,11 @@ class ReachLog:
         path = Path(path)
         try:
             if path.suffix.lower() == ".npz":
-                with np.load(path, allow_pickle=False) as z:
-                    header = json.loads(str(z["header_json"]))
-                    arrays = {k: np.array(z[k]) for k in _TICK_FIELDS}
+                z = load_npz(path, ReachError, "gpdmp reach log", required=("header_json",))
+                header = json.loads(str(z["header_json"]))
+                arrays = {k: z[k] for k in _TICK_FIELDS}
             else:
-                doc = json.loads(path.read_text())
+                doc = json.loads(path.read_text(encoding="utf-8"))
                 header = doc
                 arrays = {
                     k: np.array(
@@ -1028,7 +1023,9 @@ class ReachLog:
                     ).reshape(_shape(doc["ticks"][k], w))
                     for k, w in _TICK_FIELDS.items()
                 }
-        except (KeyError, ValueError, OSError, json.JSONDecodeError) as exc:
+        except ReachError:
+            raise
+        except (KeyError, ValueError, OSError, TypeError, json.JSONDecodeError) as exc:
             raise ReachError(f"{path}: not a readable gpdmp reach log ({exc})") from exc
         if header.get("format") != _LOG_MAGIC:
             raise ReachError(f"{path}: not a gpdmp reach log")

@@ -52,12 +52,12 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import math
 import os
 import shutil
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -65,6 +65,7 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
+from gpdmp._io import atomic_write, atomic_write_text, load_npz, make_temp_dir
 from gpdmp.dmp import DMP
 from gpdmp.errors import GpdmpError, OutsideWorkspaceError, SkillError, UncertainQueryError
 from gpdmp.gp import GaussianProcess, GPBounds, Hyperparameters
@@ -1340,7 +1341,8 @@ class Skill:
                 raise SkillError(f"{str(path)!r} exists and is not a saved gpdmp skill")
         parent = path.parent if str(path.parent) else Path(".")
         parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{path.name}.", suffix=".tmp"))
+        tmp = make_temp_dir(parent, path.name)
+        old: Path | None = None
         try:
             meta = {
                 "format": _MAGIC,
@@ -1357,8 +1359,8 @@ class Skill:
                 "template": self._template.to_dict(),
                 "workspace": self.workspace.to_dict(),
             }
-            (tmp / "skill.json").write_text(json.dumps(meta, indent=1))
-            with open(tmp / "data.npz", "wb") as fh:
+            atomic_write_text(tmp / "skill.json", json.dumps(meta, indent=1), error_cls=SkillError)
+            with atomic_write(tmp / "data.npz", "wb", error_cls=SkillError) as fh:
                 np.savez(
                     fh,
                     queries=self._queries,
@@ -1368,16 +1370,22 @@ class Skill:
                     start=self._template.y0,
                 )
             self.gp.save(tmp / "gp.npz")
-            old = None
             if path.exists():
-                old = Path(tempfile.mkdtemp(dir=parent, prefix=f".{path.name}.", suffix=".old"))
+                old = make_temp_dir(parent, path.name, ".old")
                 os.replace(path, old / "skill")
             os.replace(tmp, path)
-            if old is not None:
-                shutil.rmtree(old, ignore_errors=True)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
+            if old is not None:
+                # the final rename failed: put the previous skill back where it was
+                if (old / "skill").exists() and not path.exists():
+                    with contextlib.suppress(OSError):
+                        os.replace(old / "skill", path)
+                if not (old / "skill").exists():
+                    shutil.rmtree(old, ignore_errors=True)
             raise
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
         return path
 
     @classmethod
@@ -1393,8 +1401,8 @@ class Skill:
         if not (path / "skill.json").is_file():
             raise SkillError(f"{str(path)!r} is not a saved gpdmp skill (no skill.json)")
         try:
-            meta = json.loads((path / "skill.json").read_text())
-        except json.JSONDecodeError as exc:
+            meta = json.loads((path / "skill.json").read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise SkillError(f"{str(path)!r}: skill.json is not JSON ({exc})") from exc
         if not isinstance(meta, dict) or meta.get("format") != _MAGIC:
             raise SkillError(f"{str(path)!r} is not a saved gpdmp skill")
@@ -1404,8 +1412,12 @@ class Skill:
                 f"({SKILL_FORMAT_VERSION})"
             )
         try:
-            with np.load(path / "data.npz", allow_pickle=False) as data:
-                arrays = {k: np.array(data[k]) for k in data.files}
+            arrays = load_npz(
+                path / "data.npz",
+                SkillError,
+                "gpdmp skill data file",
+                required=("queries", "parameters", "starts", "endpoints", "start"),
+            )
             gp = GaussianProcess.load(path / "gp.npz")
             lay = meta["layout"]
             layout = ParameterLayout(

@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from gpdmp._io import atomic_write_text
 from gpdmp.errors import SkillError
 
 __all__ = ["WORKSPACE_FORMAT_VERSION", "Workspace", "kmeans"]
@@ -496,17 +497,15 @@ class Workspace:
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the region as JSON (atomically: a temporary file then a rename)."""
         path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=1))
-        os.replace(tmp, path)
+        atomic_write_text(path, json.dumps(self.to_dict(), indent=1), error_cls=SkillError)
         return path
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Workspace:
         """Read a region written by :meth:`save`."""
         try:
-            data = json.loads(Path(path).read_text())
-        except json.JSONDecodeError as exc:
+            data = json.loads(Path(path).read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise SkillError(f"{path}: not a JSON workspace file ({exc})") from exc
         return cls.from_dict(data)
 

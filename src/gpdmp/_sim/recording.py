@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gpdmp._io import atomic_write, load_npz
 from gpdmp.errors import SimulationError
 
 _ARRAYS = (
@@ -83,12 +84,8 @@ class SimRecording:
         arrays = {
             f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None
         }
-        tmp = path.with_name(path.name + ".tmp.npz")
-        try:
-            np.savez_compressed(tmp, **arrays)
-            tmp.replace(path)
-        finally:
-            tmp.unlink(missing_ok=True)
+        with atomic_write(path, "wb", error_cls=SimulationError) as fh:
+            np.savez_compressed(fh, **arrays)
         return path
 
     @classmethod
@@ -96,16 +93,10 @@ class SimRecording:
         """Read a recording written by :meth:`save`."""
         path = Path(path)
         try:
-            with np.load(path, allow_pickle=False) as data:
-                missing = [k for k in _ARRAYS if k not in data]
-                if missing:
-                    raise SimulationError(f"{path} is not a gpdmp recording: missing {missing}")
-                kw = {k: np.array(data[k]) for k in (*_ARRAYS, *_OPTIONAL) if k in data}
-        except (OSError, ValueError) as err:
-            if isinstance(err, SimulationError):
-                raise
+            data = load_npz(path, SimulationError, "gpdmp recording", required=_ARRAYS)
+        except OSError as err:
             raise SimulationError(f"cannot read recording {path}: {err}") from err
-        return cls(**kw)
+        return cls(**{k: data[k] for k in (*_ARRAYS, *_OPTIONAL) if k in data})
 
     def write_gif(
         self, path: str | Path, *, source: str = "view", fps: float | None = None

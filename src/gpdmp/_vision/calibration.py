@@ -18,7 +18,6 @@ import glob as _glob
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +26,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from gpdmp._io import atomic_write_text
 from gpdmp._vision.camera import CameraIntrinsics
 from gpdmp.errors import VisionError
 
@@ -364,15 +364,7 @@ class StereoCalibration:
         """Write as JSON, atomically (a temporary file renamed over ``path``)."""
         path = Path(path)
         text = json.dumps(self.to_dict(), indent=2)
-        directory = path.parent if str(path.parent) else Path(".")
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=directory)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(text + "\n")
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        atomic_write_text(path, text + "\n", error_cls=VisionError)
         return path
 
     @classmethod
@@ -382,6 +374,8 @@ class StereoCalibration:
             data = json.loads(Path(path).read_text(encoding="utf-8"))
         except json.JSONDecodeError as exc:
             raise VisionError(f"{path}: not valid JSON ({exc})") from exc
+        except UnicodeDecodeError as exc:
+            raise VisionError(f"{path}: not a stereo calibration (not UTF-8 JSON text)") from exc
         return cls.from_dict(data)
 
 

@@ -1,0 +1,283 @@
+"""Damaged files raise our errors; saved files have normal permissions (gpdmp._io users)."""
+
+from __future__ import annotations
+
+import os
+import stat
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gpdmp import _io
+from gpdmp._sim.recording import SimRecording
+from gpdmp.database import read_npz, write_npz
+from gpdmp.dmp import DMP
+from gpdmp.errors import (
+    DatabaseError,
+    DMPError,
+    GpdmpError,
+    GPError,
+    ReachError,
+    SimulationError,
+    SkillError,
+    VisionError,
+)
+from gpdmp.gp import GaussianProcess
+from gpdmp.reach import ReachLog, TargetPath
+from gpdmp.skill import Skill
+from gpdmp.vision import StereoCalibration
+from gpdmp.workspace import Workspace
+
+
+def _toy_skill() -> Skill:
+    t = np.linspace(0.0, 1.0, 61)[:, None]
+    mj = 10 * t**3 - 15 * t**4 + 6 * t**5
+    targets = np.array([[x, y, 0.1] for x in (0.1, 0.15, 0.2) for y in (-0.1, 0.0, 0.1)])
+    goals = np.column_stack([targets[:, 0] * 3, targets[:, 1] * 2])
+    return Skill.from_dmps(targets, [DMP.fit(mj * g, 1 / 60, 6) for g in goals])
+
+
+@pytest.fixture(scope="module")
+def skill() -> Skill:
+    return _toy_skill()
+
+
+def _dmp() -> DMP:
+    t = np.linspace(0.0, 1.0, 61)[:, None]
+    return DMP.fit(np.hstack([t**2, np.sin(t)]), 1 / 60, 8)
+
+
+def _gp() -> GaussianProcess:
+    rng = np.random.default_rng(0)
+    x = rng.uniform(size=(12, 3))
+    return GaussianProcess(optimize=False).fit(x, np.sin(x.sum(axis=1)))
+
+
+def _recording() -> SimRecording:
+    n = 5
+    return SimRecording(
+        time_s=np.arange(n) / 120.0,
+        q_command_rad=np.zeros((n, 4)),
+        q_measured_rad=np.zeros((n, 4)),
+        head_command_rad=np.zeros((n, 2)),
+        head_measured_rad=np.zeros((n, 2)),
+        ball_m=np.zeros((n, 3)),
+        hand_m=np.zeros((n, 3)),
+        hand_closed=np.zeros(n, dtype=bool),
+        ball_held=np.zeros(n, dtype=bool),
+    )
+
+
+def _demo_npz(path: Path) -> None:
+    from gpdmp.database import Demonstration
+
+    q = np.linspace(0.0, 1.0, 20)[:, None] * np.ones((1, 4))
+    write_npz([Demonstration(q, rate_hz=120.0, joint_names=("a", "b", "c", "d"))], path)
+
+
+# name -> (write a good file at the path, read it back, the error type we promise)
+_NPZ_LOADERS: dict[str, tuple[Callable[[Path], object], Callable[[Path], object], type]] = {
+    "dmp": (lambda p: _dmp().save(p), DMP.load, DMPError),
+    "gp": (lambda p: _gp().save(p), GaussianProcess.load, GPError),
+    "reach_log": (lambda p: ReachLog(4, 120.0).save(p), ReachLog.load, ReachError),
+    "recording": (lambda p: _recording().save(p), SimRecording.load, SimulationError),
+    "movements": (_demo_npz, read_npz, DatabaseError),
+}
+
+
+def _damage(path: Path, how: str) -> None:
+    data = path.read_bytes()
+    if how == "truncated":
+        path.write_bytes(data[: len(data) // 2])
+    elif how == "empty":
+        path.write_bytes(b"")
+    elif how == "garbage":
+        path.write_bytes(np.random.default_rng(1).bytes(400))
+    elif how == "zip_header_only":
+        path.write_bytes(data[:40])
+    elif how == "npy":
+        with path.open("wb") as fh:
+            np.save(fh, np.ones(3))
+    elif how == "corrupt_member":
+        # a valid zip directory whose first member's bytes are overwritten
+        with zipfile.ZipFile(path) as z:
+            info = z.infolist()[0]
+        start = info.header_offset + 30 + len(info.filename.encode()) + len(info.extra)
+        buf = bytearray(data)
+        buf[start : start + 64] = bytes(range(64))[: len(buf[start : start + 64])]
+        path.write_bytes(bytes(buf))
+    else:  # pragma: no cover
+        raise AssertionError(how)
+
+
+DAMAGE = ["truncated", "empty", "garbage", "zip_header_only", "npy", "corrupt_member"]
+
+
+@pytest.mark.parametrize("how", DAMAGE)
+@pytest.mark.parametrize("name", sorted(_NPZ_LOADERS))
+def test_damaged_npz_raises_our_error(tmp_path, name, how):
+    write, load, error = _NPZ_LOADERS[name]
+    path = tmp_path / "file.npz"
+    write(path)
+    load(path)  # the good file reads
+    _damage(path, how)
+    with pytest.raises(error) as info:
+        load(path)
+    assert isinstance(info.value, GpdmpError)
+    message = str(info.value)
+    assert "file.npz" in message
+    assert len(message.splitlines()) == 1
+
+
+@pytest.mark.parametrize("member", ["data.npz", "gp.npz"])
+@pytest.mark.parametrize("how", ["truncated", "empty", "garbage", "corrupt_member"])
+def test_damaged_skill_folder_raises_skill_error(tmp_path, skill, member, how):
+    folder = skill.save(tmp_path / "skill")
+    Skill.load(folder)
+    _damage(folder / member, how)
+    with pytest.raises(SkillError, match=member.replace(".", r"\.")):
+        Skill.load(folder)
+
+
+@pytest.mark.parametrize(
+    ("load", "error", "suffix"),
+    [
+        (Skill.load, SkillError, None),
+        (Workspace.load, SkillError, ".json"),
+        (StereoCalibration.load, VisionError, ".json"),
+        (DMP.load, DMPError, ".json"),
+        (GaussianProcess.load, GPError, ".json"),
+        (ReachLog.load, ReachError, ".json"),
+    ],
+)
+def test_binary_json_raises_our_error(tmp_path, load, error, suffix):
+    binary = b"\xff\xfe\x00\x81garbage\x00"
+    if suffix is None:  # a skill folder whose skill.json is binary
+        path = tmp_path / "skill"
+        path.mkdir()
+        (path / "skill.json").write_bytes(binary)
+    else:
+        path = tmp_path / f"file{suffix}"
+        path.write_bytes(binary)
+    with pytest.raises(error):
+        load(path)
+
+
+def test_load_npz_reports_missing_arrays(tmp_path):
+    path = tmp_path / "a.npz"
+    np.savez(path, x=np.ones(2))
+    assert set(_io.load_npz(path, SkillError, "thing", required=("x",))) == {"x"}
+    with pytest.raises(SkillError, match=r"missing arrays \['y'\]"):
+        _io.load_npz(path, SkillError, "thing", required=("x", "y"))
+    with pytest.raises(FileNotFoundError):
+        _io.load_npz(tmp_path / "nope.npz", SkillError, "thing")
+
+
+def test_load_npz_refuses_pickles(tmp_path):
+    path = tmp_path / "p.npz"
+    np.savez(path, x=np.array([{"a": 1}], dtype=object))
+    with pytest.raises(SkillError, match="not a readable thing"):
+        _io.load_npz(path, SkillError, "thing")
+
+
+# ----------------------------------------------------------------------------- atomic writes
+@pytest.fixture
+def umask_027():
+    old = os.umask(0o027)
+    try:
+        yield 0o027
+    finally:
+        os.umask(old)
+
+
+def _mode(path: Path) -> int:
+    return stat.S_IMODE(path.stat().st_mode)
+
+
+def _save_figure(path: Path) -> None:
+    from gpdmp import plots
+
+    plots._save(plots._figure(1.0, 1.0), path)
+
+
+_SAVERS: dict[str, tuple[str, Callable[[Path], object]]] = {
+    "dmp_npz": (".npz", lambda p: _dmp().save(p)),
+    "dmp_json": (".json", lambda p: _dmp().save(p)),
+    "gp": (".npz", lambda p: _gp().save(p)),
+    "reach_log": (".npz", lambda p: ReachLog(4, 120.0).save(p)),
+    "recording": (".npz", lambda p: _recording().save(p)),
+    "target_path": (".csv", lambda p: TargetPath.static([0.1, 0.0, 0.1]).to_csv(p)),
+    "movements": (".npz", _demo_npz),
+    "figure": (".png", _save_figure),
+}
+
+
+@pytest.mark.parametrize("name", sorted(_SAVERS))
+def test_saved_files_have_normal_permissions(tmp_path, umask_027, name):
+    suffix, save = _SAVERS[name]
+    path = tmp_path / f"out{suffix}"
+    save(path)
+    assert _mode(path) == 0o666 & ~umask_027
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]  # no temporary left
+
+
+def test_overwrite_keeps_the_existing_mode(tmp_path):
+    path = tmp_path / "w.json"
+    path.write_text("{}")
+    path.chmod(0o600)
+    _dmp().save(path)
+    assert _mode(path) == 0o600
+    assert DMP.load(path) == _dmp()
+
+
+def test_skill_folder_has_normal_permissions(tmp_path, skill, umask_027):
+    folder = skill.save(tmp_path / "skill")
+    assert _mode(folder) == 0o777 & ~umask_027
+    for name in ("skill.json", "data.npz", "gp.npz"):
+        assert _mode(folder / name) == 0o666 & ~umask_027
+    skill.workspace.save(tmp_path / "ws.json")
+    assert _mode(tmp_path / "ws.json") == 0o666 & ~umask_027
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["skill", "ws.json"]
+
+
+def test_failed_write_leaves_nothing_and_keeps_the_old_file(tmp_path):
+    path = tmp_path / "keep.txt"
+    path.write_text("old")
+    with pytest.raises(RuntimeError), _io.atomic_write(path, "w") as fh:
+        fh.write("new, half")
+        raise RuntimeError("disk full")
+    assert path.read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["keep.txt"]
+
+
+def test_atomic_write_refuses_a_directory(tmp_path):
+    with pytest.raises(ReachError, match="directory"):
+        _io.atomic_write_text(tmp_path, "x", error_cls=ReachError)
+
+
+def test_skill_save_restores_the_old_skill_when_the_final_rename_fails(
+    tmp_path, skill, monkeypatch
+):
+    folder = skill.save(tmp_path / "skill")
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    real_replace = os.replace
+
+    def failing_replace(src, dst):
+        if Path(src).name.endswith(".tmp") and Path(dst) == folder:
+            raise OSError("simulated failure of the final rename")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", failing_replace)
+    with pytest.raises(OSError, match="simulated"):
+        skill.save(folder)
+    monkeypatch.setattr(os, "replace", real_replace)
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+    assert [p.name for p in tmp_path.iterdir()] == ["skill"]
+    Skill.load(folder)
+
+
+def test_current_umask_matches_the_process(umask_027):
+    assert _io.current_umask() == 0o027
