@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from gpdmp import _io
-from gpdmp._sim.recording import SimRecording
+from gpdmp._sim.recording import SimRecording, write_gif
 from gpdmp.database import read_npz, write_npz
 from gpdmp.dmp import DMP
 from gpdmp.errors import (
@@ -212,6 +212,7 @@ _SAVERS: dict[str, tuple[str, Callable[[Path], object]]] = {
     "target_path": (".csv", lambda p: TargetPath.static([0.1, 0.0, 0.1]).to_csv(p)),
     "movements": (".npz", _demo_npz),
     "figure": (".png", _save_figure),
+    "gif": (".gif", lambda p: write_gif(p, np.zeros((2, 8, 8, 3), dtype=np.uint8))),
 }
 
 

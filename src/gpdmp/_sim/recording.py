@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gpdmp._io import atomic_write, load_npz
+from gpdmp._io import atomic_write, atomic_write_bytes, load_npz
 from gpdmp.errors import SimulationError
 
 _ARRAYS = (
@@ -152,10 +152,5 @@ def write_gif(path: str | Path, frames: np.ndarray | list[np.ndarray], fps: floa
         raise SimulationError(f"frames must be (K, H, W, 3) uint8, got {arr.shape} {arr.dtype}")
     if not (np.isfinite(fps) and fps > 0):
         raise SimulationError(f"fps must be positive, got {fps}")
-    tmp = path.with_name(path.name + ".tmp.gif")
-    try:
-        iio.imwrite(tmp, arr, extension=".gif", duration=1000.0 / fps, loop=0)
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    data = iio.imwrite("<bytes>", arr, extension=".gif", duration=1000.0 / fps, loop=0)
+    return atomic_write_bytes(path, data, error_cls=SimulationError)
