@@ -254,9 +254,12 @@ def test_failed_write_leaves_nothing_and_keeps_the_old_file(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["keep.txt"]
 
 
-def test_atomic_write_refuses_a_directory(tmp_path):
+def test_atomic_write_refuses_a_directory_or_a_missing_folder(tmp_path):
     with pytest.raises(ReachError, match="directory"):
         _io.atomic_write_text(tmp_path, "x", error_cls=ReachError)
+    with pytest.raises(DMPError, match=r"folder .*nope.* does not exist"):
+        _dmp().save(tmp_path / "nope" / "d.json")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_skill_save_restores_the_old_skill_when_the_final_rename_fails(

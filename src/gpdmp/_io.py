@@ -140,7 +140,7 @@ def atomic_write(
 
     The data is flushed and ``fsync``-ed before the rename; on any exception the
     temporary file is removed and ``path`` is untouched. The parent folder must
-    exist.
+    exist (else ``error_cls``, naming it).
 
     Parameters
     ----------
@@ -149,7 +149,7 @@ def atomic_write(
     mode
         ``"w"``/``"wb"`` (any :func:`open` write mode without ``"a"``/``"+"``).
     error_cls
-        Raised if ``path`` is an existing folder.
+        Raised if ``path`` is an existing folder or its folder does not exist.
     **open_kwargs
         Passed to :func:`os.fdopen` (``encoding``, ``newline``).
     """
@@ -159,6 +159,8 @@ def atomic_write(
     if path.is_dir():
         raise error_cls(f"{str(path)!r} is a directory, expected a file name")
     parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise error_cls(f"cannot write {str(path)!r}: the folder {str(parent)!r} does not exist")
     file_mode = _target_mode(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent)
     try:
