@@ -33,15 +33,86 @@ class UserError(click.ClickException):
         click.echo(f"error: {self.format_message()}", err=True, file=file)
 
 
+# `gpdmp` / `gpdmp db` without arguments show the help (click >= 8.2 raises this)
+_SHOWS_HELP: tuple[type[BaseException], ...] = tuple(
+    c for c in (getattr(click.exceptions, "NoArgsIsHelpError", None),) if c is not None
+)
+
+
+def _usage_error(exc: click.UsageError) -> UserError:
+    """Click's usage error (4 lines: usage, hint, blank, error) as one line."""
+    message = " ".join(exc.format_message().split())
+    hint = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
+    return UserError(f"{message}{hint}")
+
+
 class _Group(click.Group):
-    """A click group that turns our errors and file errors into :class:`UserError`."""
+    """A click group that turns usage errors, our errors and file errors into :class:`UserError`.
+
+    Usage errors of the group's own options come from :meth:`make_context`, those
+    of a sub-command (and unknown verbs) from :meth:`invoke`.
+    """
+
+    def make_context(
+        self,
+        info_name: str | None,
+        args: list[str],
+        parent: click.Context | None = None,
+        **extra: Any,
+    ) -> click.Context:
+        try:
+            return super().make_context(info_name, args, parent=parent, **extra)
+        except click.UsageError as exc:
+            if isinstance(exc, _SHOWS_HELP):
+                raise
+            raise _usage_error(exc) from exc
 
     def invoke(self, ctx: click.Context) -> Any:
         try:
             return super().invoke(ctx)
+        except click.UsageError as exc:
+            if isinstance(exc, _SHOWS_HELP):
+                raise
+            raise _usage_error(exc) from exc
         except (GpdmpError, OSError) as exc:
             message = str(exc) or type(exc).__name__
             raise UserError(message.splitlines()[0]) from exc
+
+
+def _check_output_folder(path: str, option: str) -> Any:
+    """Create the output folder and prove it writable, before any long computation."""
+    import tempfile
+    from pathlib import Path
+
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise UserError(f"{option} {path!r} exists and is not a folder") from None
+    except OSError as exc:
+        raise UserError(f"{option} {path!r}: cannot create the folder ({exc})") from None
+    try:
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as exc:
+        raise UserError(f"{option} {path!r}: cannot write in the folder ({exc})") from None
+    return out
+
+
+def _check_output_file(path: str, option: str, suffixes: tuple[str, ...]) -> None:
+    """Check an output file's suffix and folder, before any long computation."""
+    from pathlib import Path
+
+    p = Path(path)
+    if p.suffix.lower() not in suffixes:
+        raise UserError(f"{option} must end in {' or '.join(suffixes)}, got {path!r}")
+    if p.is_dir():
+        raise UserError(f"{option} {path!r} is a folder, expected a file name")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise UserError(f"{option} {path!r}: the folder {str(parent)!r} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UserError(f"{option} {path!r}: the folder {str(parent)!r} is not writable")
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -152,8 +223,14 @@ def db_export(db_path: str, out_path: str) -> None:
 )
 def db_import(db_path: str, in_path: str) -> None:
     """Add every demonstration of a file (all or nothing); creates the database if needed."""
+    from pathlib import Path
+
     from gpdmp.database import MovementDatabase, read_movements
 
+    if Path(in_path).resolve() == Path(db_path).resolve() or (
+        Path(in_path).exists() and Path(db_path).exists() and os.path.samefile(in_path, db_path)
+    ):
+        raise UserError(f"--in and --db are the same file ({db_path!r}): nothing to import")
     demos = read_movements(in_path)  # validate the whole file before touching the database
     with MovementDatabase(db_path) as db:
         ids = db.add_many(demos)
@@ -260,7 +337,14 @@ def calibrate(
     show_default=True,
     help="Run the vision every N ticks.",
 )
-@click.option("--max-time", "max_time_s", type=float, default=20.0, show_default=True)
+@click.option(
+    "--max-time",
+    "max_time_s",
+    type=float,
+    default=None,
+    show_default="ReachConfig.max_time_s",
+    help="Stop the run after this many seconds.",
+)
 def reach(
     skill_path: str,
     target: tuple[float, float, float] | None,
@@ -270,7 +354,7 @@ def reach(
     camera: str,
     integrator: str,
     vision_every: int,
-    max_time_s: float,
+    max_time_s: float | None,
 ) -> None:
     """Reach for a ball in the MuJoCo simulator: look, reach, follow, grasp, return.
 
@@ -287,15 +371,22 @@ def reach(
         StereoEstimator,
         TargetPath,
     )
+    from gpdmp.robot import HOAP3
     from gpdmp.sim import MujocoRobot
     from gpdmp.skill import Skill
 
     if (target is None) == (moving_path is None):
         raise UserError("give exactly one of --target X Y Z or --moving PATH")
-    if video_path is not None and not video_path.lower().endswith(".gif"):
-        raise UserError(f"--video must end in .gif, got {video_path!r}")
+    # check the outputs before the run, not after it
+    if video_path is not None:
+        _check_output_file(video_path, "--video", (".gif",))
+    if log_path is not None:
+        _check_output_file(log_path, "--log", (".npz", ".json"))
+    if max_time_s is None:
+        max_time_s = ReachConfig.max_time_s
     path = TargetPath.static(target) if target is not None else TargetPath.from_csv(moving_path)
-    skill = Skill.load(skill_path)
+    # a skill learned with --refine refines again through the HOAP-3 kinematics
+    skill = Skill.load(skill_path, kinematics=HOAP3())
     camera_trained = getattr(skill, "query_kind", "endpoint") == "camera_endpoint"
     if camera == "auto":
         camera = "paper" if camera_trained else "perfect"
@@ -386,18 +477,33 @@ def reach(
 @click.option(
     "--n-basis", type=int, default=25, show_default=True, help="Basis functions per joint."
 )
-def learn(db_path: str, out_path: str, camera: bool, hyperparameters: str, n_basis: int) -> None:
+@click.option(
+    "--refine",
+    is_flag=True,
+    help="Opt-in kinematic refinement: the GP also predicts the hand endpoint and each query "
+    "corrects the goal by Gauss-Newton steps through the HOAP-3 kinematics (`gpdmp query` "
+    "and `gpdmp reach` then refine too).",
+)
+def learn(
+    db_path: str, out_path: str, camera: bool, hyperparameters: str, n_basis: int, refine: bool
+) -> None:
     """Learn a reaching skill from every demonstration of a database (paper Sec. IV)."""
     import time
 
     from gpdmp.skill import Skill
 
+    kwargs: dict[str, Any] = {}
+    if refine:
+        from gpdmp.robot import HOAP3
+
+        kwargs["kinematics"] = HOAP3()
     start = time.perf_counter()
     skill = Skill.from_database(
         db_path,
         query="camera_endpoint" if camera else "endpoint",
         n_basis=n_basis,
         hyperparameters=hyperparameters,  # type: ignore[arg-type]
+        **kwargs,
     )
     skill.save(out_path)
     took = time.perf_counter() - start
@@ -405,6 +511,7 @@ def learn(db_path: str, out_path: str, camera: bool, hyperparameters: str, n_bas
     click.echo(
         f"learned {skill.n_demos} demonstrations ({skill.layout.n_params} parameters each) "
         f"in {took:.1f} s; query: {skill.query_kind}"
+        + ("; kinematic refinement on" if skill.refine else "")
     )
     click.echo(
         "workspace: {} ellipsoids, {} planes, box ({:.3f}, {:.3f}, {:.3f}) .. ({:.3f}, {:.3f}, {:.3f}) m".format(
@@ -458,10 +565,16 @@ def query(
 
     import numpy as np
 
+    from gpdmp.errors import OutsideWorkspaceError, UncertainQueryError
+    from gpdmp.robot import HOAP3
     from gpdmp.skill import Skill
 
-    skill = Skill.load(skill_path)
-    answer = skill.query(np.array(target, dtype=float), extrapolate=extrapolate)
+    # a skill learned with --refine refines again through the HOAP-3 kinematics
+    skill = Skill.load(skill_path, kinematics=HOAP3())
+    try:
+        answer = skill.query(np.array(target, dtype=float), extrapolate=extrapolate)
+    except (OutsideWorkspaceError, UncertainQueryError) as exc:
+        raise UserError(str(exc).replace("extrapolate=True", "--extrapolate")) from exc
     if csv_path is not None:
         if not (np.isfinite(rate) and rate > 0):
             raise UserError(f"--rate must be positive, got {rate}")
@@ -498,15 +611,50 @@ def query(
 
 
 @main.command()
-@click.option("--db", "db_path", required=True, type=click.Path(dir_okay=False), help="Movement database (SQLite).")
-@click.option("--out", "out_dir", default="evaluation", show_default=True, type=click.Path(file_okay=False), help="Folder for the figures and evaluation.json.")
+@click.option(
+    "--db",
+    "db_path",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Movement database (SQLite).",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    default="evaluation",
+    show_default=True,
+    type=click.Path(file_okay=False),
+    help="Folder for the figures and evaluation.json.",
+)
 @click.option("--quick", is_flag=True, help="Fewer held-out targets, coarser learning curve.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the held-out targets and the random order.")
-@click.option("--camera", is_flag=True, help="Learn from the camera-seen endpoints (errors stay against the true ones).")
+@click.option(
+    "--seed",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Seed of the held-out targets and the random order.",
+)
+@click.option(
+    "--camera",
+    is_flag=True,
+    help="Learn from the camera-seen endpoints (errors stay against the true ones).",
+)
 @click.option("--no-curve", is_flag=True, help="Skip the learning curve.")
-@click.option("--heldout", "n_heldout", type=click.IntRange(min=0), default=None, help="Number of held-out targets [default: 60, 20 with --quick].")
+@click.option(
+    "--heldout",
+    "n_heldout",
+    type=click.IntRange(min=0),
+    default=None,
+    help="Number of held-out targets [default: 60, 20 with --quick].",
+)
 def evaluate(
-    db_path: str, out_dir: str, quick: bool, seed: int, camera: bool, no_curve: bool, n_heldout: int | None
+    db_path: str,
+    out_dir: str,
+    quick: bool,
+    seed: int,
+    camera: bool,
+    no_curve: bool,
+    n_heldout: int | None,
 ) -> None:
     """Reaching error of the GP skill and of baselines (LOO, held-out targets, learning curve).
 
@@ -528,6 +676,7 @@ def evaluate(
         demos = db.all()
     if len(demos) < 4:
         raise UserError(f"the database holds {len(demos)} demonstrations; the evaluation needs 4")
+    out = _check_output_folder(out_dir, "--out")  # before the long computation
     query = "camera_endpoint" if camera else "endpoint"
     result = evaluate_skill(
         demos,
@@ -539,19 +688,21 @@ def evaluate(
         progress=True,
     )
     click.echo(result.table())
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     written = [
         plots.plot_demonstrations_3d(hand_paths(demos), out / "fig2_demonstrations.png"),
     ]
     written.append(
-        plots.plot_workspace(result.loo_queries_m, result.skill.workspace, out / "fig4_workspace.png")
+        plots.plot_workspace(
+            result.loo_queries_m, result.skill.workspace, out / "fig4_workspace.png"
+        )
     )
     if result.curves:
         written.append(plots.plot_learning_curve(result.curves, out / "learning_curve.png"))
     if camera:
         written.append(
-            plots.plot_camera_shift(result.loo_targets_m, result.loo_queries_m, out / "fig7_camera_shift.png")
+            plots.plot_camera_shift(
+                result.loo_targets_m, result.loo_queries_m, out / "fig7_camera_shift.png"
+            )
         )
     atomic_write_text(out / "evaluation.json", json.dumps(result.to_dict(), indent=1))
     written.append(out / "evaluation.json")
@@ -575,23 +726,36 @@ def evaluate(
 )
 def teach_command(db_path: str, seed: int, append: bool) -> None:
     """Create the paper's demonstration set (148 targets; the visible, reachable ones taught)."""
+    from pathlib import Path
+
     from rich.progress import Progress
 
     from gpdmp.database import MovementDatabase
     from gpdmp.teach import teach_paper_set
 
-    with MovementDatabase(db_path) as db:
+    def refuse_if_full(db: MovementDatabase) -> None:
         if len(db) and not append:
             raise UserError(
                 f"{db_path} already holds {len(db)} demonstrations; pass --append to add to it"
             )
-        with Progress(transient=True) as bar:
-            task = bar.add_task("teaching", total=None)
 
-            def report(done: int, total: int) -> None:
-                bar.update(task, completed=done, total=total)
+    if Path(db_path).exists():  # check an existing database before the long teaching
+        with MovementDatabase.open(db_path) as db:
+            refuse_if_full(db)
+    elif not Path(db_path).parent.is_dir() and str(Path(db_path).parent):
+        raise UserError(
+            f"--db {db_path!r}: the folder {str(Path(db_path).parent)!r} does not exist"
+        )
+    with Progress(transient=True) as bar:
+        task = bar.add_task("teaching", total=None)
 
-            result = teach_paper_set(seed=seed, progress=report)
+        def report(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        result = teach_paper_set(seed=seed, progress=report)
+    # the database file is created only now, so a failed teaching leaves none behind
+    with MovementDatabase(db_path) as db:
+        refuse_if_full(db)
         ids = db.add_many(result.demonstrations)
         total = len(db)
     click.echo(result.summary())
@@ -644,7 +808,7 @@ def experiment_command(out_dir: str, quick: bool, seed: str, no_progress: bool) 
     table.add_column("gpdmp (simulation)", justify="right")
     for row in paper_table_rows(r):
         table.add_row(*row)
-    console = Console(width=max(96, Console().width))
+    console = Console(width=max(100, Console().width))
     console.print(table)
     console.print(
         f"wall time {r['total_wall_time_s']:.1f} s; "

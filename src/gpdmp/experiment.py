@@ -277,6 +277,11 @@ def paper_table_rows(r: dict[str, Any]) -> list[tuple[str, str, str]]:
             f"{_fmt(r.get('tick_time_median_ms'), 3)} / {_fmt(r.get('tick_time_p99_ms'), 3)} ms",
         ),
         (
+            "controller CPU time per tick, p99",
+            "-",
+            _fmt(r.get("tick_cpu_time_p99_ms"), 3, " ms"),
+        ),
+        (
             "stereo vision per image pair",
             "-",
             _fmt(r.get("vision_time_median_ms"), 1, " ms"),
@@ -844,6 +849,9 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
         r["camera_endpoints_not_centred"] = sum(
             1 for i, v in info.items() if seen[i] is not None and not v["centred"]
         )
+        hows = [v["how"] for v in info.values()]
+        r["camera_endpoints_by_method"] = {h: hows.count(h) for h in sorted(set(hows))}
+        r["camera_endpoints_not_seen_m"] = [info[i]["ball_m"] for i in not_seen]
         r["demonstrations_kept"] = len(demos)
         r["stereo_error_mean_mm"] = float(shift.mean() * 1e3)
         r["stereo_error_median_mm"] = float(np.median(shift) * 1e3)
@@ -1085,7 +1093,17 @@ def _report(r: dict[str, Any], files: dict[str, Path], out: Path) -> str:
         f"{r['camera_endpoints_not_seen']} were not seen and were removed "
         f"({r['camera_endpoints_not_centred']} seen without being centred, head at the end of its range): "
         f"**{r['demonstrations_kept']} kept** (the paper: 140 of 148). "
-        f"Mean duration {num('demonstration_duration_mean_s', 2)} s.",
+        f"Mean duration {num('demonstration_duration_mean_s', 2)} s. How the endpoints were "
+        "located: "
+        + ", ".join(f"{k}: {v}" for k, v in r["camera_endpoints_by_method"].items())
+        + ". Not seen (ball position, m): "
+        + (
+            ", ".join(
+                "({:.3f}, {:.3f}, {:.3f})".format(*p) for p in r["camera_endpoints_not_seen_m"]
+            )
+            or "none"
+        )
+        + ".",
         "",
         f"![Fig. 2]({r['figures']['fig2_demonstrations']})",
         "",
@@ -1150,8 +1168,10 @@ def _report(r: dict[str, Any], files: dict[str, Path], out: Path) -> str:
         f"Rendered 320 x 240 stereo images, the believed (imperfect) rig, vision every "
         f"{r['config']['vision_every_ticks']} ticks ({num('vision_rate_hz', 0)} Hz), control at "
         f"{num('control_rate_hz', 0)} Hz. Each reach: search, servo, estimate, reach, grasp, return. "
-        "The endpoint-trained skill is asked to extrapolate (the biased estimates often fall outside "
-        "its workspace).",
+        "The targets are held-out points whose ball stays whole in both images and lies, both where "
+        "it is and where the biased cameras see it, inside both skills' workspaces; the "
+        "endpoint-trained skill may extrapolate (a filtered estimate near the workspace's edge is "
+        "answered, not refused), so that its miss is measured.",
         "",
         "| target (m) | camera-trained skill: error (mm) | grasped | endpoint-trained skill: error (mm) | grasped |",
         "|---|---|---|---|---|",
