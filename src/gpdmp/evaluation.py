@@ -75,6 +75,7 @@ __all__ = [
     "explicit_gp_loo_gp",
     "hand_paths",
     "heldout_demonstrations",
+    "integrated_variance_picks",
     "learning_curve",
     "reach_errors",
 ]
@@ -83,6 +84,9 @@ __all__ = [
 PAPER_ERROR_MM = 8.0
 #: Method keys, in table order.
 METHODS = ("gp", "gp_refined", "nearest", "lwr", "shared_gp")
+#: Learning-curve orders; the active ones start from the random order's first picks.
+ORDERS = ("grid", "random", "active", "active_ivr")
+ACTIVE_ORDERS = ("active", "active_ivr")
 #: Shortest duration a baseline's prediction is clamped to, seconds.
 _MIN_DURATION_S = 0.05
 
@@ -177,7 +181,7 @@ class LearningCurve:
     Attributes
     ----------
     order
-        ``"grid"``, ``"random"`` or ``"active"``.
+        ``"grid"``, ``"random"``, ``"active"`` or ``"active_ivr"``.
     n_demos
         Numbers of demonstrations (k,).
     mean_error_m, median_error_m, max_error_m
@@ -826,18 +830,26 @@ def heldout_demonstrations(
         )
     targets = draw.targets_m
     streams = np.random.SeedSequence([int(seed), 7919]).spawn(len(targets))
-    rngs = [np.random.default_rng(s) for s in streams]
     meta = [{"source": "evaluation held-out", "heldout_index": i} for i in range(len(targets))]
-    try:
-        return teach.demonstrate_many(robot, targets, rngs, config, metadata=meta)
-    except RobotError:  # one target (with its placement error) out of reach: drop it alone
-        out = []
-        for t, g, m in zip(targets, rngs, meta, strict=True):
-            try:
-                out += teach.demonstrate_many(robot, t[None, :], [g], config, metadata=[m])
-            except RobotError:
-                continue
-        return out
+
+    def demonstrate(idx: np.ndarray) -> list[Any]:
+        # a target whose placement error puts it out of reach fails its whole batch:
+        # halve the batch until the failing targets are alone, and drop only those
+        try:
+            return teach.demonstrate_many(
+                robot,
+                targets[idx],
+                [np.random.default_rng(streams[i]) for i in idx],  # fresh: same draws
+                config,
+                metadata=[meta[i] for i in idx],
+            )
+        except RobotError:
+            if len(idx) == 1:
+                return []
+            half = len(idx) // 2
+            return demonstrate(idx[:half]) + demonstrate(idx[half:])
+
+    return demonstrate(np.arange(len(targets))) if len(targets) else []
 
 
 def hand_paths(demos: Iterable[Any], kinematics: Any | None = None) -> list[np.ndarray]:
@@ -855,6 +867,88 @@ def _fit_skill(
     **opts: Any,
 ) -> Skill:
     return Skill.from_dmps(queries, dmps, endpoints=endpoints, joint_names=names, **opts)
+
+
+def integrated_variance_picks(
+    skill: Skill,
+    candidates_m: Any,
+    reference_m: Any,
+    k: int,
+    *,
+    groups: Sequence[str] | None = None,
+) -> np.ndarray:
+    """Active learning by integrated variance reduction: indices of ``k`` candidates, greedy.
+
+    Where :meth:`Skill.suggest_targets` picks the candidate of largest predictive
+    variance (which favours the edges of the region), this picks the candidate
+    whose demonstration would most reduce the predictive variance *summed over
+    the reference points* (the targets the skill will be asked for: e.g. the
+    whole pool). For each GP group ``g`` (hyperparameters fixed) with posterior
+    covariance ``S_g``, adding candidate ``c`` reduces the variance at ``r`` by
+    ``S_g(r, c)^2 / (S_g(c, c) + sn_g^2)`` (the variance does not depend on the
+    observed values); the score is that reduction summed over the reference,
+    relative to the prior variance ``sf_g^2`` and averaged over the groups. After
+    each pick the covariances are updated by the rank-one downdate of that
+    observation.
+
+    Parameters
+    ----------
+    skill
+        The current skill (its GP's training inputs and hyperparameters).
+    candidates_m
+        Candidate targets (c, 3), metres.
+    reference_m
+        Points (r, 3), metres, over which the variance is integrated.
+    k
+        Number of picks (at most c).
+    groups
+        GP groups to score (default all).
+
+    Returns
+    -------
+    (k,) int ndarray of indices into ``candidates_m``.
+    """
+    from scipy.linalg import cho_factor, cho_solve
+
+    from gpdmp.gp import se_kernel
+
+    cand = np.asarray(candidates_m, dtype=float).reshape(-1, 3)
+    ref = np.asarray(reference_m, dtype=float).reshape(-1, 3)
+    k = min(int(k), len(cand))
+    if k <= 0:
+        return np.zeros(0, dtype=int)
+    X = np.asarray(skill.gp.X_train, dtype=float)
+    hps = skill.gp.hyperparameters
+    names = list(hps) if groups is None else list(groups)
+    state = []
+    for name in names:
+        hp = hps[name]
+        ell = np.asarray(hp.lengthscales)
+        sn2 = hp.noise_std**2
+        kxx = se_kernel(X, X, hp.signal_std, ell) + sn2 * np.eye(len(X))
+        fac = cho_factor(kxx, lower=True)
+        kxc = se_kernel(X, cand, hp.signal_std, ell)
+        kxr = se_kernel(X, ref, hp.signal_std, ell)
+        s_cc = se_kernel(cand, cand, hp.signal_std, ell) - kxc.T @ cho_solve(fac, kxc)
+        s_rc = se_kernel(ref, cand, hp.signal_std, ell) - kxr.T @ cho_solve(fac, kxc)
+        state.append([s_rc, s_cc, sn2, hp.signal_std**2])
+    chosen: list[int] = []
+    taken = np.zeros(len(cand), dtype=bool)
+    for _ in range(k):
+        score = np.zeros(len(cand))
+        for s_rc, s_cc, sn2, sf2 in state:
+            denom = np.maximum(np.diag(s_cc), 0.0) + sn2
+            score += np.sum(s_rc**2, axis=0) / denom / (len(ref) * sf2)
+        score[taken] = -np.inf
+        i = int(np.argmax(score))
+        chosen.append(i)
+        taken[i] = True
+        for st in state:
+            s_rc, s_cc, sn2, _ = st
+            d = s_cc[i, i] + sn2
+            st[0] = s_rc - np.outer(s_rc[:, i], s_cc[i]) / d
+            st[1] = s_cc - np.outer(s_cc[:, i], s_cc[i]) / d
+    return np.array(chosen, dtype=int)
 
 
 def learning_curve(
@@ -886,11 +980,13 @@ def learning_curve(
         Forward kinematics of the arm.
     order
         ``"grid"`` (the pool's own order: the demonstration grid, plate by plate),
-        ``"random"`` (a seeded permutation) or ``"active"``: the first ``sizes[0]``
+        ``"random"`` (a seeded permutation), ``"active"``: the first ``sizes[0]``
         demonstrations of ``start_order`` (default the random order), then, up to
         each next size, those the skill's :meth:`~gpdmp.skill.Skill.suggest_targets`
         picks among the remaining demonstrations' queries (highest predictive
-        variance, greedy with fantasized observations).
+        variance, greedy with fantasized observations), or ``"active_ivr"``: the
+        same start, then the picks of :func:`integrated_variance_picks` (largest
+        reduction of the predictive variance integrated over the whole pool).
     sizes
         Numbers of demonstrations (clipped to the pool size; at least 2).
     skill_options
@@ -913,14 +1009,14 @@ def learning_curve(
         perm = np.arange(n)
     elif order == "random":
         perm = random_order
-    elif order == "active":
+    elif order in ACTIVE_ORDERS:
         perm = np.asarray(start_order if start_order is not None else random_order, dtype=int)
     else:
-        raise SkillError(f"order must be 'grid', 'random' or 'active', got {order!r}")
+        raise SkillError(f"order must be one of {ORDERS}, got {order!r}")
     picked: list[int] = []
     means, medians, maxes = [], [], []
     for s in sizes_arr:
-        if order != "active" or not picked:
+        if order not in ACTIVE_ORDERS or not picked:
             picked = [int(i) for i in perm[:s]]
         else:
             skill_now = _fit_skill(
@@ -928,11 +1024,22 @@ def learning_curve(
             )
             rest = np.setdiff1d(np.arange(n), picked)
             k = int(s) - len(picked)
-            _, idx = skill_now.suggest_targets(k, candidates=q[rest], return_indices=True)
+            if order == "active":
+                _, idx = skill_now.suggest_targets(k, candidates=q[rest], return_indices=True)
+            else:
+                idx = integrated_variance_picks(skill_now, q[rest], q, k)
             picked += [int(rest[i]) for i in idx]
         skill = _fit_skill(q[picked], [dmps[i] for i in picked], ends[picked], names, **opts)
-        err = reach_error(
-            skill, test_queries, kinematics, true_positions=test_truths, rate_hz=rate_hz
+        # a skill on a few demonstrations (one plate of the grid) extrapolates: its
+        # predicted durations can be absurd, so they are clamped (_dmp_from) as for
+        # the baselines; skill.reach_error would roll out a 100 s movement
+        params = skill.gp.predict(np.asarray(test_queries, dtype=float).reshape(-1, 3))
+        err = _param_errors(
+            skill,
+            params[:, : skill.layout.n_params],
+            np.asarray(test_truths, dtype=float),
+            kinematics,
+            rate_hz,
         )
         means.append(err.mean())
         medians.append(np.median(err))
@@ -1012,10 +1119,11 @@ def evaluate_skill(
     heldout
         Held-out demonstrations to use instead of generating them.
     curve_sizes
-        Learning-curve sizes (default 20, 40, ..., up to all demonstrations;
-        ``()`` for no curve).
+        Learning-curve sizes (default 20, 30, ..., 80, then 100, 120, ... and all
+        demonstrations; ``()`` for no curve).
     curve_orders
-        Orders of the learning curve.
+        Orders of the learning curve (:data:`ORDERS`; ``"active_ivr"``, integrated
+        variance reduction, is measured on request).
     kinematics
         Forward kinematics (default :class:`~gpdmp.robot.HOAP3`).
     n_basis, hyperparameters, gp_options
@@ -1289,7 +1397,9 @@ def evaluate_skill(
         curves: dict[str, LearningCurve] = {}
         n = len(demos)
         if curve_sizes is None:
-            curve_sizes = [20, 60, 100, n] if quick else [*range(20, n, 20), n]
+            curve_sizes = (
+                [20, 60, 100, n] if quick else [*range(20, min(n, 81), 10), *range(100, n, 20), n]
+            )
         curve_sizes = [int(s) for s in curve_sizes if 2 <= int(s) <= n]
         if curve_sizes and len(h_queries):
             copts = dict(opts)
