@@ -454,3 +454,17 @@ def test_runner_and_loading_reject_bad_input(tmp_path, dmp_rk4: DMP) -> None:
     np.savez(other, a=np.zeros(3))
     with pytest.raises(DMPError, match="not a gpdmp DMP file"):
         DMP.load(other)
+
+
+def test_minimum_jerk_profile():
+    from gpdmp.dmp import minimum_jerk
+    from gpdmp.teach import minimum_jerk as teach_minimum_jerk
+
+    assert teach_minimum_jerk is minimum_jerk  # one definition, re-exported
+    u = np.linspace(0.0, 1.0, 1001)
+    s = minimum_jerk(u)
+    np.testing.assert_allclose(s, 10 * u**3 - 15 * u**4 + 6 * u**5, atol=1e-15)
+    assert s[0] == 0.0 and s[-1] == 1.0 and s[500] == pytest.approx(0.5)
+    ds = np.gradient(s, u)
+    assert abs(ds[0]) < 1e-5 and abs(ds[-1]) < 1e-5 and ds.max() == pytest.approx(1.875, rel=1e-4)
+    np.testing.assert_array_equal(minimum_jerk([-1.0, 2.0]), [0.0, 1.0])  # clipped

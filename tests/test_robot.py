@@ -131,3 +131,24 @@ def test_ik_strict_tolerance_is_in_metres(robot):
         robot.inverse_kinematics([0.5, 0.0, 0.0], tol_m=1e-3)
     q = robot.inverse_kinematics([0.15, -0.15, 0.05], tol_m=1e-3)
     assert np.linalg.norm(robot.forward_kinematics(q) - [0.15, -0.15, 0.05]) < 1e-3
+
+
+def test_camera_spec_project_matches_the_vision_pinhole():
+    from gpdmp.robot import CameraSpec
+    from gpdmp.vision import CameraIntrinsics
+
+    spec = CameraSpec()
+    rng = np.random.default_rng(3)
+    pts = np.column_stack([rng.uniform(-0.2, 0.2, (50, 2)), rng.uniform(0.1, 1.0, 50)])
+    pixels, depth = spec.project(pts.reshape(5, 10, 3))
+    assert pixels.shape == (5, 10, 2) and depth.shape == (5, 10)
+    np.testing.assert_array_equal(depth.ravel(), pts[:, 2])
+    expected = CameraIntrinsics.from_spec(spec).project(pts)
+    np.testing.assert_allclose(pixels.reshape(-1, 2), expected, rtol=0, atol=1e-9)
+    # the optical axis hits the image centre; a point 1 m ahead, 1 focal-length-pixel right
+    centre, _ = spec.project([0.0, 0.0, 2.0])
+    np.testing.assert_allclose(centre, [(spec.width_px - 1) / 2, (spec.height_px - 1) / 2])
+    right, _ = spec.project([1.0 / spec.focal_px, 0.0, 1.0])
+    assert right[0] == pytest.approx(centre[0] + 1.0)
+    with pytest.raises(RobotError, match=r"\(\.\.\., 3\)"):
+        spec.project(np.zeros((4, 2)))

@@ -70,6 +70,7 @@ __all__ = [
     "DMPRunner",
     "DMPState",
     "Trajectory",
+    "minimum_jerk",
 ]
 
 DEFAULT_ALPHA_Z = 25.0
@@ -78,6 +79,21 @@ DEFAULT_ALPHA_X = math.log(100.0)
 DEFAULT_ALPHA_G = 10.0
 FORMAT_VERSION = 1
 _TINY = 1e-300  # keeps sum(psi) > 0 where every basis function underflows
+
+# --------------------------------------------------------------------------- profiles
+
+
+def minimum_jerk(u: Any) -> np.ndarray:
+    """The minimum-jerk phase ``s(u) = 10 u^3 - 15 u^4 + 6 u^5`` (Flash and Hogan 1985).
+
+    ``u`` is normalized time (any shape; clipped to [0, 1]); ``s`` rises from 0
+    to 1 with zero velocity and acceleration at both ends and a bell-shaped
+    speed profile, the smooth point-to-point movement the teacher and the
+    calibration/vision moves use.
+    """
+    u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+    return u**3 * (10.0 + u * (-15.0 + 6.0 * u))
+
 
 # --------------------------------------------------------------------------- validation
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -106,6 +106,33 @@ class CameraSpec:
                 [0.0, 0.0, 1.0],
             ]
         )
+
+    def project(self, points_cam_m: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Ideal pinhole projection (paper eq. 18, no distortion) of camera-frame points.
+
+        Parameters
+        ----------
+        points_cam_m
+            (..., 3) metres in the camera frame (x right, y down, z along the
+            optical axis).
+
+        Returns
+        -------
+        pixels : numpy.ndarray
+            (..., 2) pixel coordinates (u, v), pixel centres at integers.
+        depth_m : numpy.ndarray
+            (...,) the z coordinate, metres. Points at or behind the camera
+            (z <= 1e-9 m) are projected as if at z = 1e-9 m: check the depth.
+        """
+        p = np.asarray(points_cam_m, dtype=float)
+        if p.ndim < 1 or p.shape[-1] != 3:
+            raise RobotError(f"camera-frame points must have shape (..., 3), got {p.shape}")
+        a = self.camera_matrix()
+        depth = p[..., 2]
+        safe = np.where(depth > 1e-9, depth, 1e-9)
+        u = a[0, 0] * p[..., 0] / safe + a[0, 2]
+        v = a[1, 1] * p[..., 1] / safe + a[1, 2]
+        return np.stack([u, v], axis=-1), depth
 
 
 def _deg(lo: float, hi: float) -> tuple[float, float]:

@@ -33,8 +33,9 @@ from typing import Any
 import numpy as np
 
 from gpdmp.database import Demonstration
+from gpdmp.dmp import minimum_jerk  # defined in the engine layer; re-exported here
 from gpdmp.errors import RobotError
-from gpdmp.robot import HOAP3
+from gpdmp.robot import HOAP3, CameraSpec
 
 __all__ = [
     "DroppedTarget",
@@ -45,6 +46,7 @@ __all__ = [
     "demonstrate",
     "demonstrate_many",
     "hand_path",
+    "minimum_jerk",
     "movement_duration",
     "preferred_swivel",
     "reach_postures",
@@ -356,17 +358,12 @@ def head_postures(robot: HOAP3, step_rad: float) -> np.ndarray:
     return np.stack(np.meshgrid(pans, tilts, indexing="ij"), axis=-1).reshape(-1, 2)
 
 
-def _project(
-    poses: np.ndarray, points: np.ndarray, camera_matrix: np.ndarray
-) -> tuple[np.ndarray, ...]:
+def _project(poses: np.ndarray, points: np.ndarray, camera: CameraSpec) -> tuple[np.ndarray, ...]:
     """Pixel coordinates (u, v) and depth of ``points`` (P, 3) in cameras ``poses`` (M, 4, 4): (M, P) each."""
     rot = poses[:, :3, :3]
     pc = np.einsum("mji,mpj->mpi", rot, points[None, :, :] - poses[:, None, :3, 3])
-    depth = pc[..., 2]
-    safe = np.where(depth > 1e-9, depth, 1e-9)
-    u = camera_matrix[0, 0] * pc[..., 0] / safe + camera_matrix[0, 2]
-    v = camera_matrix[1, 1] * pc[..., 1] / safe + camera_matrix[1, 2]
-    return u, v, depth
+    uv, depth = camera.project(pc)
+    return uv[..., 0], uv[..., 1], depth
 
 
 def visible_head_posture(
@@ -394,7 +391,7 @@ def visible_head_posture(
     ok = np.ones((len(heads), len(pts)), dtype=bool)
     cost = None
     for pose in robot.camera_poses(heads):
-        u, v, depth = _project(pose, pts, a)
+        u, v, depth = _project(pose, pts, robot.camera)
         ok &= (depth >= max(config.min_depth_m, 1e-6)) & (u >= m) & (u <= w - 1 - m)
         ok &= (v >= m) & (v <= h - 1 - m)
         cost = (u - a[0, 2]) ** 2 + (v - a[1, 2]) ** 2  # the right camera comes last
@@ -698,12 +695,6 @@ def movement_duration(distance_m: object, config: TeachingConfig | None = None) 
     return config.duration_intercept_s + config.duration_slope_s * np.log2(
         1.0 + d / config.fitts_width_m
     )
-
-
-def minimum_jerk(u: np.ndarray) -> np.ndarray:
-    """The minimum-jerk phase ``10 u^3 - 15 u^4 + 6 u^5`` for u in [0, 1]."""
-    u = np.clip(u, 0.0, 1.0)
-    return u**3 * (10.0 + u * (-15.0 + 6.0 * u))
 
 
 def hand_path(

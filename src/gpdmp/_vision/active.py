@@ -28,6 +28,7 @@ from gpdmp._vision.camera import CameraIntrinsics, StereoRig, to_camera_frame
 from gpdmp._vision.detection import BallColor
 from gpdmp._vision.servo import HeadServo, ServoGains, servo_step
 from gpdmp._vision.stereo import Sighting, observe, triangulate_rig
+from gpdmp.dmp import minimum_jerk
 from gpdmp.errors import VisionError
 from gpdmp.robot import HOAP3, Robot
 
@@ -521,10 +522,9 @@ def move_arm(robot: Robot, q_rad: Any, duration_s: float = 1.0, settle_s: float 
     target = robot.kinematics.check_joints(q_rad)
     start = np.asarray(robot.read_arm(), dtype=float)
     n = max(1, round(duration_s * robot.control_rate_hz))
-    for i in range(1, n + 1):
-        s = i / n
-        blend = s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
-        robot.command_arm(start + blend * (target - start))
+    path = start + minimum_jerk(np.arange(1, n + 1) / n)[:, None] * (target - start)
+    for q in path:
+        robot.command_arm(q)
         robot.wait_tick()
     for _ in range(round(settle_s * robot.control_rate_hz)):
         robot.command_arm(target)
