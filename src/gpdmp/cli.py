@@ -773,10 +773,13 @@ def teach_command(db_path: str, seed: int, append: bool) -> None:
     "out_dir",
     default="gpdmp-results",
     show_default=True,
+    metavar="DIR",
     help="Output folder: database, calibration, skills, figures, GIF, results.json, report.md.",
 )
 @click.option("--quick", is_flag=True, help="The same pipeline, smaller (well under a minute).")
-@click.option("--seed", default="0", show_default=True, help="Seeds every draw (integer >= 0).")
+@click.option(
+    "--seed", default="0", show_default=True, metavar="N", help="Seeds every draw (integer >= 0)."
+)
 @click.option("--no-progress", is_flag=True, help="No progress bars.")
 def experiment_command(out_dir: str, quick: bool, seed: str, no_progress: bool) -> None:
     """Reproduce the paper's experiment in simulation and print it beside the paper.
