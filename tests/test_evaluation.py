@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 
 import numpy as np
@@ -15,9 +16,11 @@ from gpdmp.evaluation import (
     LocallyWeightedRegression,
     NearestDemonstration,
     SharedKernelGP,
+    draw_heldout_targets,
     evaluate_skill,
     explicit_gp_loo,
     heldout_demonstrations,
+    integrated_variance_picks,
     learning_curve,
     reach_errors,
 )
@@ -81,7 +84,7 @@ def result(demos, heldout):
 
 def test_evaluation_bounds_that_a_broken_skill_fails(result) -> None:
     gp, near = result.methods["gp"], result.methods["nearest"]
-    assert set(result.methods) == {"gp", "nearest", "lwr", "shared_gp"}
+    assert list(result.methods) == ["gp", "gp_refined", "nearest", "lwr", "shared_gp"]
     assert gp.loo_error_m.shape == (48,) and gp.heldout_error_m.shape == (12,)
     assert np.all(np.isfinite(gp.loo_error_m)) and np.all(gp.loo_error_m >= 0)
     assert gp.loo.mean_error_mm < 15.0
@@ -94,6 +97,31 @@ def test_evaluation_bounds_that_a_broken_skill_fails(result) -> None:
         m = result.methods[name]
         assert np.all(np.isfinite(m.loo_error_m)) and m.loo_error_m.shape == (48,)
         assert m.loo.mean_error_mm < near.loo.mean_error_mm
+
+
+def test_refined_row_hits_the_targets_and_the_pure_gp_stays_the_paper_method(result) -> None:
+    gp, fine = result.methods["gp"], result.methods["gp_refined"]
+    assert fine.loo_error_m.shape == (48,) and fine.heldout_error_m.shape == (12,)
+    assert "refinement" in fine.label and "opt-in" in fine.label
+    # the refinement moves the goal until its forward kinematics hits the target:
+    # what is left is the DMP's unfinished convergence at the end of its duration
+    assert fine.heldout.mean_error_mm < 0.5 * gp.heldout.mean_error_mm
+    assert fine.loo.mean_error_mm < 0.5 * gp.loo.mean_error_mm
+    assert fine.heldout.max_error_mm < 5.0
+    assert not gp.details.get("beyond_the_paper") and fine.details["beyond_the_paper"]
+
+
+def test_a_broken_skill_fails_the_bounds(demos, heldout) -> None:
+    """Shuffled parameters (each query paired with another demonstration's movement)."""
+    rng = np.random.default_rng(0)
+    perm = rng.permutation(len(demos))
+    broken = [
+        Demonstration(d.positions, rate_hz=120.0, joint_names=d.joint_names, endpoint=e.endpoint)
+        for d, e in zip([demos[i] for i in perm], demos, strict=True)
+    ]
+    r = evaluate_skill(broken, heldout=heldout, curve_sizes=(), refined=False, n_loo_check=0)
+    assert "gp_refined" not in r.methods
+    assert r.gp.loo.mean_error_mm > 15.0 and r.gp.heldout.mean_error_mm > 15.0
 
 
 def test_learning_curves_decrease_overall(result) -> None:
@@ -119,9 +147,18 @@ def test_to_dict_is_json_with_units_in_keys(result) -> None:
     assert "mean_error_mm" in d["learning_curves"]["active"]
     assert d["settings"]["shared_gp_backend"] in ("scikit-learn", "gpdmp")
     assert d["settings"]["gp_loo_check"]["n_points"] == 3
+    assert d["settings"]["heldout_selection"] == {"source": "given"}
+    assert d["methods"]["gp_refined"]["heldout"]["n"] == 12
     assert set(d["timing_s"]) >= {"total", "gp", "baselines", "learning_curve"}
     table = result.table()
-    for word in ("nearest demonstration", "locally weighted", "shared kernel", "active", "LOO"):
+    for word in (
+        "nearest demonstration",
+        "locally weighted",
+        "shared kernel",
+        "kinematic refinement",
+        "active",
+        "LOO",
+    ):
         assert word in table
     assert f"{result.gp.loo.mean_error_mm:.2f}" in table
 
@@ -195,8 +232,6 @@ def test_shared_kernel_gp_backends_and_loo(demos) -> None:
     x = np.stack([d.endpoint for d in demos])
     y = np.stack([d.positions[-1] for d in demos])
     for backend in ("gpdmp", "scikit-learn"):
-        if backend == "scikit-learn":
-            pytest.importorskip("sklearn")
         s = SharedKernelGP(x, y, backend=backend, n_restarts=0)
         assert s.backend == backend and backend.split("-")[0] in s.label
         pred = s.predict(x[:3])
@@ -208,6 +243,18 @@ def test_shared_kernel_gp_backends_and_loo(demos) -> None:
         assert np.abs(loo - y).mean() > np.abs(s.predict(x) - y).mean()
     with pytest.raises(SkillError):
         SharedKernelGP(x, y, backend="GPy")
+
+
+def test_shared_kernel_gp_falls_back_to_gpdmp_and_says_so(demos, monkeypatch) -> None:
+    import gpdmp.evaluation as ev
+
+    monkeypatch.setattr(ev, "_sklearn_available", lambda: False)
+    x = np.stack([d.endpoint for d in demos])
+    y = np.stack([d.positions[-1] for d in demos])
+    s = SharedKernelGP(x, y, n_restarts=0)
+    assert s.backend == "gpdmp" and s.fallback
+    assert "not installed" in s.label and "not installed" in s.describe()["note"]
+    assert s.predict(x[:2]).shape == (2, 4)
 
 
 def test_learning_curve_active_picks_from_the_pool(demos, heldout) -> None:
@@ -230,8 +277,72 @@ def test_learning_curve_active_picks_from_the_pool(demos, heldout) -> None:
     start = np.random.default_rng(3).permutation(len(q))[:6]
     assert c.picked[:6].tolist() == start.tolist()
     assert np.all(c.mean_error_m > 0) and np.all(c.median_error_m <= c.max_error_m)
-    with pytest.raises(SkillError):
+    ivr = learning_curve(
+        q,
+        dmps,
+        hq,
+        hq,
+        ROBOT,
+        order="active_ivr",
+        sizes=(6, 10),
+        seed=3,
+        skill_options={"gp_options": {"n_restarts": 0}},
+    )
+    assert ivr.picked[:6].tolist() == start.tolist() and len(set(ivr.picked.tolist())) == 10
+    assert ivr.mean_error_m[0] == c.mean_error_m[0]
+    with pytest.raises(SkillError, match="order"):
         learning_curve(q, dmps, hq, hq, ROBOT, order="sideways")
+
+
+def test_integrated_variance_picks_where_the_reference_is(demos) -> None:
+    skill = Skill.from_demonstrations(demos[:12], gp_options={"n_restarts": 0})
+    rng = np.random.default_rng(5)
+    cand = rng.uniform(LO - 0.03, HI + 0.03, size=(30, 3))
+    far = np.argmax(np.min(np.linalg.norm(cand[:, None] - skill.queries[None], axis=-1), axis=1))
+    # all the reference mass next to one candidate: that candidate reduces it most
+    ref = cand[far] + rng.normal(0.0, 0.002, size=(30, 3))
+    idx = integrated_variance_picks(skill, cand, ref, 3)
+    assert idx[0] == far and len(set(idx.tolist())) == 3
+    # the greedy picks are those of the brute force: fantasize each candidate in a
+    # copy of the GP and measure the drop of the variance summed over the reference
+    # (here the candidates themselves, close enough to be correlated)
+    cand = HI + rng.uniform(-0.02, 0.01, size=(25, 3))
+    gp = copy.deepcopy(skill.gp)
+    cols = [c[0] for c in gp.group_columns.values()]
+    prior = gp.predict(np.full((1, 3), 100.0), return_std=True)[1][0, cols] ** 2
+    picks = []
+    for _ in range(3):
+        before = gp.predict(cand, return_std=True)[1][:, cols] ** 2
+        drop = []
+        for c in cand:
+            trial = copy.deepcopy(gp).add(c[None], gp.predict(c[None]))
+            after = trial.predict(cand, return_std=True)[1][:, cols] ** 2
+            drop.append(np.mean(np.sum(before - after, axis=0) / prior))
+        drop = np.array(drop)
+        drop[picks] = -np.inf
+        picks.append(int(np.argmax(drop)))
+        gp.add(cand[picks[-1]][None], gp.predict(cand[picks[-1]][None]))
+    assert integrated_variance_picks(skill, cand, cand, 3).tolist() == picks
+    assert integrated_variance_picks(skill, cand, ref, 0).shape == (0,)
+
+
+def test_heldout_draw_rejects_and_counts_unreachable_points() -> None:
+    from gpdmp.teach import reach_postures
+    from gpdmp.workspace import Workspace
+
+    # an envelope reaching beyond the arm (upper arm + forearm + hand are about 0.3 m):
+    # a cloud from the body out to 40 cm in front
+    rng = np.random.default_rng(0)
+    pts = rng.uniform([0.0, -0.35, -0.1], [0.40, 0.05, 0.3], size=(200, 3))
+    ws = Workspace.fit(pts, n_ellipsoids=1)
+    draw = draw_heldout_targets(ws, 10, seed=1)
+    assert draw.targets_m.shape == (10, 3)
+    assert draw.n_unreachable > 0  # this envelope holds points beyond the arm's reach
+    q = reach_postures(ROBOT, draw.targets_m)
+    assert np.all(np.isfinite(q))  # every kept target is reachable within the joint ranges
+    d = draw.to_dict()
+    assert d["kept"] == 10 and d["candidates"] >= 10 + d["unreachable"] + d["not_visible"]
+    assert 0 < d["unreachable_fraction"] < 1
 
 
 def test_heldout_demonstrations_are_inside_reachable_and_off_the_grid(demos) -> None:
