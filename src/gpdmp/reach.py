@@ -394,7 +394,7 @@ class TargetPath:
         """
         path = Path(path)
         try:
-            lines = path.read_text().splitlines()
+            lines = path.read_text(encoding="utf-8").splitlines()
         except UnicodeDecodeError as exc:
             raise ReachError(f"{path}: not a text CSV file") from exc
         rows = [ln.strip() for ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
