@@ -1032,7 +1032,7 @@ def learning_curve(
         skill = _fit_skill(q[picked], [dmps[i] for i in picked], ends[picked], names, **opts)
         # a skill on a few demonstrations (one plate of the grid) extrapolates: its
         # predicted durations can be absurd, so they are clamped (_dmp_from) as for
-        # the baselines; skill.reach_error would roll out a 100 s movement
+        # the baselines (skill.reach_error would roll those out at 120 Hz)
         params = skill.gp.predict(np.asarray(test_queries, dtype=float).reshape(-1, 3))
         err = _param_errors(
             skill,

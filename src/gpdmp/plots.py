@@ -315,7 +315,12 @@ def plot_learning_curve(
         raise PlotError("no learning curves to plot")
     fig = _figure(7.0, 4.5)
     ax = fig.add_subplot(111)
-    colors = {"grid": "tab:gray", "random": "tab:blue", "active": "tab:red"}
+    colors = {
+        "grid": "tab:gray",
+        "random": "tab:blue",
+        "active": "tab:red",
+        "active_ivr": "tab:purple",
+    }
     for i, (name, curve) in enumerate(curves.items()):
         n, e, med = _curve_arrays(name, curve)
         color = colors.get(name, f"C{i}")
