@@ -137,3 +137,12 @@ def test_moving_target_from_reach_logs(tmp_path: Path) -> None:
     assert _has_color(_image(out), (1.0, 0.0, 0.0))
     with pytest.raises(PlotError, match="moving_path_m"):
         plots.plot_moving_target(hand, np.zeros((0, 3)), tmp_path / "bad.png")
+
+
+def test_learning_curve_axis_is_logarithmic_when_the_errors_span_decades() -> None:
+    from gpdmp.plots import wants_log_axis
+
+    assert wants_log_axis([0.19, 0.03, 0.0042])  # grid order from one plate, 200 mm -> 4 mm
+    assert not wants_log_axis([0.0176, 0.0084, 0.0042])
+    assert not wants_log_axis([])
+    assert not wants_log_axis([0.0, np.nan, 0.005])  # only positive, finite values count

@@ -37,6 +37,7 @@ __all__ = [
     "plot_learning_curve",
     "plot_moving_target",
     "plot_workspace",
+    "wants_log_axis",
 ]
 
 _CM = 100.0
@@ -283,6 +284,13 @@ def _curve_arrays(name: str, curve: Any) -> tuple[np.ndarray, np.ndarray, np.nda
     return n, e, med
 
 
+def wants_log_axis(values: Any, ratio: float = 20.0) -> bool:
+    """Whether positive ``values`` span more than ``ratio`` (a log axis shows them better)."""
+    v = np.asarray(values, dtype=float).ravel()
+    v = v[np.isfinite(v) & (v > 0)]
+    return bool(v.size) and float(v.max() / v.min()) > ratio
+
+
 def plot_learning_curve(
     curves: Mapping[str, Any],
     path: str | os.PathLike[str],
@@ -290,7 +298,7 @@ def plot_learning_curve(
     threshold_mm: float | None = 8.0,
     goal_mm: float | None = 3.0,
     show_median: bool = True,
-    log_y: bool = False,
+    log_y: bool | None = None,
     title: str | None = "Reaching error against the number of demonstrations",
 ) -> Path:
     """Mean reaching error (mm) against the number of demonstrations, one line per order.
@@ -309,7 +317,9 @@ def plot_learning_curve(
     show_median
         Also draw the medians (dashed) when the curves have them.
     log_y
-        Logarithmic error axis.
+        Logarithmic error axis; ``None`` (default): when the mean errors span more
+        than a factor 20 (:func:`wants_log_axis`), e.g. a grid order that starts on
+        one plate at 200 mm next to curves that end at 4 mm.
     """
     if not curves:
         raise PlotError("no learning curves to plot")
@@ -321,8 +331,10 @@ def plot_learning_curve(
         "active": "tab:red",
         "active_ivr": "tab:purple",
     }
-    for i, (name, curve) in enumerate(curves.items()):
-        n, e, med = _curve_arrays(name, curve)
+    arrays = {name: _curve_arrays(name, curve) for name, curve in curves.items()}
+    if log_y is None:
+        log_y = wants_log_axis(np.concatenate([a[1] for a in arrays.values()]))
+    for i, (name, (n, e, med)) in enumerate(arrays.items()):
         color = colors.get(name, f"C{i}")
         ax.plot(n, e * 1000, "o-", color=color, label=f"{name} order (mean)")
         if show_median and med is not None and med.shape == n.shape:
