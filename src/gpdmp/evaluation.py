@@ -224,7 +224,8 @@ class EvaluationResult:
     Attributes
     ----------
     methods
-        Method key -> :class:`MethodResult` (``"gp"`` first).
+        Method key -> :class:`MethodResult` (``"gp"`` first, then ``"gp_refined"``
+        when measured, then the baselines).
     curves
         Order -> :class:`LearningCurve` (empty when the curve was not asked for).
     loo_targets_m
@@ -235,10 +236,12 @@ class EvaluationResult:
     heldout_targets_m
         The held-out targets (h, 3), metres.
     timing_s
-        Seconds per stage (``fit_dmps``, ``heldout_demos``, ``gp``, ``baselines``,
-        ``learning_curve``, ``total``).
+        Seconds per stage (``fit_dmps``, ``heldout_demos``, ``gp``, ``gp_refined``,
+        ``baselines``, ``learning_curve``, ``total``).
     settings
-        Seed, quick mode, query kind, sizes, backends, the GP's LOO check.
+        Seed, quick mode, query kind, sizes, backends, the GP's LOO check, and
+        ``heldout_selection``: how many workspace candidates were drawn and
+        rejected (near a training query, unreachable, not visible).
     skill
         The GP skill fitted on all demonstrations (its workspace for Fig. 4).
     """
