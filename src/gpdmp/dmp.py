@@ -142,21 +142,57 @@ def _basis(n_basis: int, alpha_x: float) -> tuple[np.ndarray, np.ndarray]:
     (N - 1))``; widths ``h_i = 1 / (c_{i+1} - c_i)^2``, the last copying the one
     before, so neighbouring functions cross at ``exp(-1/4)`` of their peak.
     """
-    centres = np.exp(-alpha_x * np.linspace(0.0, 1.0, n_basis))
+    # the samples of np.linspace(0, 1, N), without its overhead
+    u = np.arange(n_basis, dtype=float)
+    if n_basis > 1:
+        u *= 1.0 / (n_basis - 1)
+        u[-1] = 1.0
+    u *= -alpha_x
+    centres = np.exp(u, out=u)
+    widths = np.empty(n_basis)
     if n_basis == 1:
-        widths = np.ones(1)
+        widths[0] = 1.0
     else:
-        widths = 1.0 / np.diff(centres) ** 2
-        widths = np.append(widths, widths[-1])
+        gaps = centres[1:] - centres[:-1]
+        np.multiply(gaps, gaps, out=gaps)
+        np.divide(1.0, gaps, out=widths[:-1])
+        widths[-1] = widths[-2]
     return _readonly(centres), _readonly(widths)
 
 
-def _features(x: np.ndarray, centres: np.ndarray, widths: np.ndarray) -> np.ndarray:
-    """Normalised features ``psi_i(x) x / sum_j psi_j(x)`` for phases ``x``, shape (K, N)."""
-    psi = np.exp(-widths * (x[:, None] - centres) ** 2)
+#: exp(e) rounds to exactly 0.0 below this; numpy's exp takes a slow path there
+_EXP_ZERO = -746.0
+#: design entries below this are dropped (their products would underflow)
+_NEGLIGIBLE = 1e-150
+
+
+def _features_t(x: np.ndarray, centres: np.ndarray, widths: np.ndarray) -> np.ndarray:
+    """Normalised features ``psi_i(x) x / sum_j psi_j(x)`` (eq. 8), transposed: (N, K).
+
+    Computed in place in one (N, K) buffer (rows of length K vectorize; a fresh
+    array per step costs page faults on this size), exponents under
+    :data:`_EXP_ZERO` set to 0 directly (the value ``exp`` rounds them to).
+    """
+    e = np.subtract.outer(centres, x)
+    np.multiply(e, e, out=e)
+    np.multiply(e, -widths[:, None], out=e)
+    low = e < _EXP_ZERO
+    np.exp(e, out=e, where=~low)
+    np.copyto(e, 0.0, where=low)
     # + _TINY: far below the last centre every psi may underflow; f -> 0 there
-    psi *= (x / (psi.sum(axis=1) + _TINY))[:, None]
-    return psi
+    total = e.sum(axis=0)
+    total += _TINY
+    np.divide(x, total, out=total)
+    e *= total
+    return e
+
+
+def _features(x: np.ndarray, centres: np.ndarray, widths: np.ndarray) -> np.ndarray:
+    """Normalised features ``psi_i(x) x / sum_j psi_j(x)`` for phases ``x``, shape (K, N).
+
+    A transposed (Fortran-ordered) view of :func:`_features_t`.
+    """
+    return _features_t(x, centres, widths).T
 
 
 # --------------------------------------------------------------------------- integrators
@@ -164,7 +200,12 @@ def _features(x: np.ndarray, centres: np.ndarray, widths: np.ndarray) -> np.ndar
 
 @dataclass(frozen=True)
 class _Discretization:
-    """One step of the linear part: ``s' = A s + G0 u0 + Gh uh + G1 u1`` (s = (y, z))."""
+    """One step of the linear part: ``s' = A s + G0 u0 + Gh uh + G1 u1`` (s = (y, z)).
+
+    ``taps`` (2, n_taps): the recursion ``q_{k+2} - tr q_{k+1} + det q_k`` of each
+    row q of s on ``u_k, [u_{k+1/2},] u_{k+1}, [u_{k+3/2},] u_{k+2}``; ``first``
+    (2, n_first): ``s_1 - A s_0`` on ``u_0, [u_{1/2},] u_1`` (see :func:`_filter_taps`).
+    """
 
     a: np.ndarray  # (2, 2)
     g0: np.ndarray  # (2,)
@@ -172,6 +213,66 @@ class _Discretization:
     g1: np.ndarray  # (2,)
     euler_phase: bool  # phase by eq. 14 (x *= 1 - alpha_x r) instead of exactly
     uses_midpoint: bool
+    taps: np.ndarray  # (2, n_taps)
+    first: np.ndarray  # (2, n_first)
+    tr: float
+    det: float
+
+
+_Vec2 = tuple[float, float]
+_Mat2 = tuple[float, float, float, float]  # row-major (m00, m01, m10, m11)
+
+
+def _mm2(p: _Mat2, q: _Mat2) -> _Mat2:
+    return (
+        p[0] * q[0] + p[1] * q[2],
+        p[0] * q[1] + p[1] * q[3],
+        p[2] * q[0] + p[3] * q[2],
+        p[2] * q[1] + p[3] * q[3],
+    )
+
+
+def _mv2(p: _Mat2, v: _Vec2) -> _Vec2:
+    return (p[0] * v[0] + p[1] * v[1], p[2] * v[0] + p[3] * v[1])
+
+
+def _make_discretization(
+    a: _Mat2, g0: _Vec2, gh: _Vec2, g1: _Vec2, euler_phase: bool, uses_midpoint: bool
+) -> _Discretization:
+    """Assemble a discretization and the taps of its second-order recursion.
+
+    By Cayley-Hamilton, ``A^2 - tr A + det I = 0``, so each row q of
+    ``s_{k+1} = A s_k + w_k`` obeys ``q_{k+2} - tr q_{k+1} + det q_k = e^T w_{k+1}
+    + e^T (A - tr I) w_k``: a short FIR of the input samples. Plain float
+    arithmetic (2x2 numpy products cost more than the maths).
+    """
+    tr = a[0] + a[3]
+    det = a[0] * a[3] - a[1] * a[2]
+    b = (a[0] - tr, a[1], a[2], a[3] - tr)
+    bg0, bg1 = _mv2(b, g0), _mv2(b, g1)
+    if uses_midpoint:
+        bgh = _mv2(b, gh)
+        taps = [(bg0[i], bgh[i], g0[i] + bg1[i], gh[i], g1[i]) for i in (0, 1)]
+        first = [(g0[i], gh[i], g1[i]) for i in (0, 1)]
+    else:
+        taps = [(bg0[i], g0[i] + bg1[i], g1[i]) for i in (0, 1)]
+        first = [(g0[i], g1[i]) for i in (0, 1)]
+    n_taps, n_first = len(taps[0]), len(first[0])
+    # one read-only buffer, everything else views of it (numpy calls dominate here)
+    buf = _readonly(np.array([*a, *g0, *gh, *g1, *taps[0], *taps[1], *first[0], *first[1]]))
+    k = 10 + 2 * n_taps
+    return _Discretization(
+        a=buf[:4].reshape(2, 2),
+        g0=buf[4:6],
+        gh=buf[6:8],
+        g1=buf[8:10],
+        euler_phase=euler_phase,
+        uses_midpoint=uses_midpoint,
+        taps=buf[10:k].reshape(2, n_taps),
+        first=buf[k : k + 2 * n_first].reshape(2, n_first),
+        tr=float(tr),
+        det=float(det),
+    )
 
 
 def _system(alpha_z: float, beta_z: float) -> tuple[np.ndarray, np.ndarray]:
@@ -184,26 +285,38 @@ def _system(alpha_z: float, beta_z: float) -> tuple[np.ndarray, np.ndarray]:
 def _euler(r: float, alpha_z: float, beta_z: float) -> _Discretization:
     # z' = z + r (-ab y - a z + u0);  y' = y + r z'   (eqs. 15-16 in order)
     ab = alpha_z * beta_z
-    a = np.array([[1.0 - r * r * ab, r * (1.0 - r * alpha_z)], [-r * ab, 1.0 - r * alpha_z]])
-    zero = np.zeros(2)
-    return _Discretization(a, np.array([r * r, r]), zero, zero, True, False)
+    a = (1.0 - r * r * ab, r * (1.0 - r * alpha_z), -r * ab, 1.0 - r * alpha_z)
+    zero = (0.0, 0.0)
+    return _make_discretization(a, (r * r, r), zero, zero, True, False)
 
 
 def _rk4(r: float, alpha_z: float, beta_z: float) -> _Discretization:
-    m, b = _system(alpha_z, beta_z)
-    rm = r * m
-    eye = np.eye(2)
-    a = eye + rm @ (eye + rm @ (eye / 2 + rm @ (eye / 6 + rm / 24)))
+    # M = [[0, 1], [-ab, -alpha_z]], B = (0, 1); A = sum_{k<=4} (r M)^k / k! (Horner)
+    ab = alpha_z * beta_z
+    m = (0.0, 1.0, -ab, -alpha_z)
+    rm = (0.0, r, r * -ab, r * -alpha_z)
+    p = (1.0 / 6 + rm[0] / 24, rm[1] / 24, rm[2] / 24, 1.0 / 6 + rm[3] / 24)
+    p = _mm2(rm, p)
+    p = (0.5 + p[0], p[1], p[2], 0.5 + p[3])
+    p = _mm2(rm, p)
+    p = (1.0 + p[0], p[1], p[2], 1.0 + p[3])
+    p = _mm2(rm, p)
+    a = (1.0 + p[0], p[1], p[2], 1.0 + p[3])
     # Contribution of each input sample, by linearity of the four stages.
-    k2 = m @ (r / 2 * b)
-    k3 = m @ (r / 2 * k2)
-    k4 = m @ (r * k3)
-    g0 = r / 6 * (b + 2 * k2 + 2 * k3 + k4)
-    k3h = m @ (r / 2 * b) + b
-    k4h = m @ (r * k3h)
-    gh = r / 6 * (2 * b + 2 * k3h + k4h)
-    g1 = r / 6 * b
-    return _Discretization(a, g0, gh, g1, False, True)
+    h = r / 2
+    k2 = _mv2(m, (0.0, h))
+    k3 = _mv2(m, (h * k2[0], h * k2[1]))
+    k4 = _mv2(m, (r * k3[0], r * k3[1]))
+    c = r / 6
+    g0 = (
+        c * (0.0 + 2 * k2[0] + 2 * k3[0] + k4[0]),
+        c * (1.0 + 2 * k2[1] + 2 * k3[1] + k4[1]),
+    )
+    k3h = (k2[0], k2[1] + 1.0)
+    k4h = _mv2(m, (r * k3h[0], r * k3h[1]))
+    gh = (c * (0.0 + 2 * k3h[0] + k4h[0]), c * (2.0 + 2 * k3h[1] + k4h[1]))
+    g1 = (0.0, c)
+    return _make_discretization(a, g0, gh, g1, False, True)
 
 
 def _exact(r: float, alpha_z: float, beta_z: float) -> _Discretization:
@@ -218,7 +331,15 @@ def _exact(r: float, alpha_z: float, beta_z: float) -> _Discretization:
     a = e[:2, :2]
     gamma0 = e[:2, 2]  # int_0^r e^{M(r-s)} B ds
     gamma1 = e[:2, 3]  # int_0^r e^{M(r-s)} B s/r ds
-    return _Discretization(a, gamma0 - gamma1, np.zeros(2), gamma1, False, False)
+    g0 = gamma0 - gamma1
+    return _make_discretization(
+        (float(a[0, 0]), float(a[0, 1]), float(a[1, 0]), float(a[1, 1])),
+        (float(g0[0]), float(g0[1])),
+        (0.0, 0.0),
+        (float(gamma1[0]), float(gamma1[1])),
+        False,
+        False,
+    )
 
 
 #: Integrator name -> function ``(r = dt / tau, alpha_z, beta_z) -> discretization``.
@@ -307,6 +428,14 @@ def _savgol(y: np.ndarray, window: int, order: int, combo: np.ndarray) -> np.nda
 _TAIL_FRACTION = 0.5
 
 
+def _solve(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``gram^-1 rhs`` by LAPACK ``gesv`` (LU), without numpy.linalg's wrapper cost."""
+    _, _, out, info = scipy.linalg.lapack.dgesv(gram, rhs)
+    if info != 0:  # only with regularization=0 and a rank-deficient design
+        raise DMPError("the fit's least-squares system is singular; use regularization > 0")
+    return out
+
+
 @dataclass(frozen=True)
 class _FitOperator:
     """Everything of a fit that does not depend on the positions."""
@@ -325,20 +454,10 @@ def _filter_taps(disc: _Discretization) -> tuple[np.ndarray, np.ndarray, float, 
     """Taps of ``y_{k+2} - tr y_{k+1} + det y_k`` (and the z row) on the input samples.
 
     Returns ``taps`` (2, n_taps) on ``u_k, [u_{k+1/2},] u_{k+1}, [u_{k+3/2},] u_{k+2}``,
-    ``first`` (2, n_first): ``s_1 - A s_0`` on ``u_0, [u_{1/2},] u_1``, and tr, det of A.
+    ``first`` (2, n_first): ``s_1 - A s_0`` on ``u_0, [u_{1/2},] u_1``, and tr, det of A
+    (computed once with the discretization, :func:`_make_discretization`).
     """
-    a = disc.a
-    tr = float(a[0, 0] + a[1, 1])
-    det = float(a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0])
-    b = a - tr * np.eye(2)
-    g0, gh, g1 = disc.g0, disc.gh, disc.g1
-    if disc.uses_midpoint:
-        taps = np.stack([b @ g0, b @ gh, g0 + b @ g1, gh, g1], axis=1)
-        first = np.stack([g0, gh, g1], axis=1)
-    else:
-        taps = np.stack([b @ g0, g0 + b @ g1, g1], axis=1)
-        first = np.stack([g0, g1], axis=1)
-    return taps, first, tr, det
+    return disc.taps, disc.first, disc.tr, disc.det
 
 
 @lru_cache(maxsize=64)
@@ -371,23 +490,41 @@ def _fit_operator(
     sub = 2 if disc.uses_midpoint else 1
     j = np.arange(sub * (n_total - 1) + 1)
     x = (1.0 - alpha_x * r) ** j if disc.euler_phase else np.exp(-alpha_x * r * j / sub)
+    n_rows = n_total - 1
+    if sub == 2:
+        # features at the whole steps first, then at the half steps: every tap
+        # below reads a contiguous slice (strided slices cost ~3x here)
+        x = np.concatenate([x[0::2], x[1::2]])
     centres, widths = _basis(n_basis, alpha_x)
-    phi = _features(x, centres, widths)
-    n_taps = taps.shape[1]
-    s0, s1 = phi.strides
-    windows = np.lib.stride_tricks.as_strided(
-        phi, shape=(n_total - 2, n_taps, n_basis), strides=(sub * s0, s0, s1), writeable=False
-    )
-    design = np.empty((n_total - 1, n_basis))
-    design[0] = first[0] @ phi[: first.shape[1]]
-    design[1:] = taps[0] @ windows
-    gram = design.T @ design
-    lam = regularization * np.trace(gram) / n_basis
-    gram[np.diag_indices_from(gram)] += lam
+    phi_t = _features_t(x, centres, widths)  # (N, input samples)
+    # design^T (N, rows): row 0 is the first step, row 1 + i the recursion at
+    # sample i, sum_k taps_k phi(input sample sub i + k); no (rows, taps, N) stack.
+    design_t = np.empty((n_basis, n_rows))
+    coefs = taps[0].tolist()
+    if sub == 2:
+        whole, half = phi_t[:, : n_rows + 1], phi_t[:, n_rows + 1 :]
+        design_t[:, 0] = np.stack([whole[:, 0], half[:, 0], whole[:, 1]], axis=1) @ first[0]
+        # input samples k, k + 1/2, k + 1, k + 3/2, k + 2 for k = 0 .. rows - 2
+        sources = [whole[:, :-2], half[:, :-1], whole[:, 1:-1], half[:, 1:], whole[:, 2:]]
+    else:
+        design_t[:, 0] = phi_t[:, :2] @ first[0]
+        sources = [phi_t[:, k : k + n_rows - 1] for k in range(3)]
+    body = design_t[:, 1:]
+    np.multiply(sources[0], coefs[0], out=body)
+    scratch = np.empty_like(body)
+    for src, coef in zip(sources[1:], coefs[1:], strict=True):
+        np.multiply(src, coef, out=scratch)
+        body += scratch
+    # Entries under 1e-150 (far tails of the basis) only make the products
+    # below underflow, which x86 runs ~4x slower; they change no sum.
+    np.copyto(design_t, 0.0, where=np.abs(design_t) < _NEGLIGIBLE)
+    gram = design_t @ design_t.T
+    diagonal = gram.reshape(-1)[:: n_basis + 1]  # a view
+    diagonal += regularization * np.trace(gram) / n_basis
     # The solve happens per fit, on D right-hand sides: LAPACK is much slower
     # on the (N, rows) right-hand side of an explicit ridge operator.
     return _FitOperator(
-        design_t=_readonly(np.ascontiguousarray(design.T)),
+        design_t=_readonly(design_t),
         gram=_readonly(gram),
         a00=float(disc.a[0, 0]),
         tr=tr,
@@ -647,7 +784,7 @@ class DMP:
             y_fit[0].copy(),
             goal.copy(),
             steps * dt,
-            np.linalg.solve(op.gram, op.design_t @ rhs),
+            _solve(op.gram, op.design_t @ rhs),
             alpha_z,
             beta_z,
             alpha_x,
@@ -1010,21 +1147,16 @@ def _linear_rollout(
     :func:`scipy.signal.lfilter` runs the recursion in C. Returns y and z, (K+1, D),
     starting at rest at ``y0``.
     """
-    a = disc.a
-    tr = a[0, 0] + a[1, 1]
-    det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
-    b = a - tr * np.eye(2)
+    a, tr, det, taps = disc.a, disc.tr, disc.det, disc.taps
     g0, gh, g1 = disc.g0, disc.gh, disc.g1
     n_dims = u.shape[1]
     if disc.uses_midpoint:
         n_steps = (u.shape[0] - 1) // 2
         # taps on u_k, u_{k+1/2}, u_{k+1}, u_{k+3/2}, u_{k+2}
-        taps = np.stack([b @ g0, b @ gh, g0 + b @ g1, gh, g1], axis=1)
         stride = 2
         w0 = np.outer(g0, u[0]) + np.outer(gh, u[1]) + np.outer(g1, u[2])
     else:
         n_steps = u.shape[0] - 1
-        taps = np.stack([b @ g0, g0 + b @ g1, g1], axis=1)
         stride = 1
         w0 = np.outer(g0, u[0]) + np.outer(g1, u[1])
     q = np.empty((n_steps + 1, 2, n_dims))
