@@ -223,15 +223,6 @@ _Vec2 = tuple[float, float]
 _Mat2 = tuple[float, float, float, float]  # row-major (m00, m01, m10, m11)
 
 
-def _mm2(p: _Mat2, q: _Mat2) -> _Mat2:
-    return (
-        p[0] * q[0] + p[1] * q[2],
-        p[0] * q[1] + p[1] * q[3],
-        p[2] * q[0] + p[3] * q[2],
-        p[2] * q[1] + p[3] * q[3],
-    )
-
-
 def _mv2(p: _Mat2, v: _Vec2) -> _Vec2:
     return (p[0] * v[0] + p[1] * v[1], p[2] * v[0] + p[3] * v[1])
 
@@ -252,14 +243,21 @@ def _make_discretization(
     bg0, bg1 = _mv2(b, g0), _mv2(b, g1)
     if uses_midpoint:
         bgh = _mv2(b, gh)
-        taps = [(bg0[i], bgh[i], g0[i] + bg1[i], gh[i], g1[i]) for i in (0, 1)]
-        first = [(g0[i], gh[i], g1[i]) for i in (0, 1)]
+        n_taps, n_first = 5, 3
+        rows = (
+            (bg0[0], bgh[0], g0[0] + bg1[0], gh[0], g1[0]),
+            (bg0[1], bgh[1], g0[1] + bg1[1], gh[1], g1[1]),
+            (g0[0], gh[0], g1[0], g0[1], gh[1], g1[1]),
+        )
     else:
-        taps = [(bg0[i], g0[i] + bg1[i], g1[i]) for i in (0, 1)]
-        first = [(g0[i], g1[i]) for i in (0, 1)]
-    n_taps, n_first = len(taps[0]), len(first[0])
+        n_taps, n_first = 3, 2
+        rows = (
+            (bg0[0], g0[0] + bg1[0], g1[0]),
+            (bg0[1], g0[1] + bg1[1], g1[1]),
+            (g0[0], g1[0], g0[1], g1[1]),
+        )
     # one read-only buffer, everything else views of it (numpy calls dominate here)
-    buf = _readonly(np.array([*a, *g0, *gh, *g1, *taps[0], *taps[1], *first[0], *first[1]]))
+    buf = _readonly(np.array(a + g0 + gh + g1 + rows[0] + rows[1] + rows[2]))
     k = 10 + 2 * n_taps
     return _Discretization(
         a=buf[:4].reshape(2, 2),
@@ -291,32 +289,31 @@ def _euler(r: float, alpha_z: float, beta_z: float) -> _Discretization:
 
 
 def _rk4(r: float, alpha_z: float, beta_z: float) -> _Discretization:
-    # M = [[0, 1], [-ab, -alpha_z]], B = (0, 1); A = sum_{k<=4} (r M)^k / k! (Horner)
+    # M = [[0, 1], [-ab, -alpha_z]], B = (0, 1); A = sum_{k<=4} (r M)^k / k!
+    # by Horner, P <- c I + (r M) P, written out (r M has a zero corner).
     ab = alpha_z * beta_z
-    m = (0.0, 1.0, -ab, -alpha_z)
-    rm = (0.0, r, r * -ab, r * -alpha_z)
-    p = (1.0 / 6 + rm[0] / 24, rm[1] / 24, rm[2] / 24, 1.0 / 6 + rm[3] / 24)
-    p = _mm2(rm, p)
-    p = (0.5 + p[0], p[1], p[2], 0.5 + p[3])
-    p = _mm2(rm, p)
-    p = (1.0 + p[0], p[1], p[2], 1.0 + p[3])
-    p = _mm2(rm, p)
-    a = (1.0 + p[0], p[1], p[2], 1.0 + p[3])
-    # Contribution of each input sample, by linearity of the four stages.
+    q10, q11 = r * -ab, r * -alpha_z  # second row of r M; first row (0, r)
+    p00, p01, p10, p11 = 1.0 / 6, r / 24, q10 / 24, 1.0 / 6 + q11 / 24
+    for c in (0.5, 1.0, 1.0):
+        p00, p01, p10, p11 = (
+            c + r * p10,
+            r * p11,
+            q10 * p00 + q11 * p10,
+            c + (q10 * p01 + q11 * p11),
+        )
+    a = (p00, p01, p10, p11)
+    # Contribution of each input sample, by linearity of the four stages;
+    # M (v0, v1) = (v1, -ab v0 - alpha_z v1).
     h = r / 2
-    k2 = _mv2(m, (0.0, h))
-    k3 = _mv2(m, (h * k2[0], h * k2[1]))
-    k4 = _mv2(m, (r * k3[0], r * k3[1]))
+    k2 = (h, -alpha_z * h)
+    k3 = (h * k2[1], -ab * (h * k2[0]) - alpha_z * (h * k2[1]))
+    k4 = (r * k3[1], -ab * (r * k3[0]) - alpha_z * (r * k3[1]))
     c = r / 6
-    g0 = (
-        c * (0.0 + 2 * k2[0] + 2 * k3[0] + k4[0]),
-        c * (1.0 + 2 * k2[1] + 2 * k3[1] + k4[1]),
-    )
-    k3h = (k2[0], k2[1] + 1.0)
-    k4h = _mv2(m, (r * k3h[0], r * k3h[1]))
-    gh = (c * (0.0 + 2 * k3h[0] + k4h[0]), c * (2.0 + 2 * k3h[1] + k4h[1]))
-    g1 = (0.0, c)
-    return _make_discretization(a, g0, gh, g1, False, True)
+    g0 = (c * (2 * k2[0] + 2 * k3[0] + k4[0]), c * (1.0 + 2 * k2[1] + 2 * k3[1] + k4[1]))
+    k3h0, k3h1 = k2[0], k2[1] + 1.0
+    k4h = (r * k3h1, -ab * (r * k3h0) - alpha_z * (r * k3h1))
+    gh = (c * (2 * k3h0 + k4h[0]), c * (2.0 + 2 * k3h1 + k4h[1]))
+    return _make_discretization(a, g0, gh, (0.0, c), False, True)
 
 
 def _exact(r: float, alpha_z: float, beta_z: float) -> _Discretization:
@@ -488,33 +485,34 @@ def _fit_operator(
     n_tail = round(_TAIL_FRACTION * steps)
     n_total = n_samples + n_tail
     sub = 2 if disc.uses_midpoint else 1
-    j = np.arange(sub * (n_total - 1) + 1)
-    x = (1.0 - alpha_x * r) ** j if disc.euler_phase else np.exp(-alpha_x * r * j / sub)
     n_rows = n_total - 1
-    if sub == 2:
-        # features at the whole steps first, then at the half steps: every tap
-        # below reads a contiguous slice (strided slices cost ~3x here)
-        x = np.concatenate([x[0::2], x[1::2]])
+    # input samples 0, 1/2, 1, ... (sub = 2), one more with a midpoint so that
+    # the (whole, half) pairs reshape without a copy
+    j = np.arange(sub * n_rows + sub)
+    x = (1.0 - alpha_x * r) ** j if disc.euler_phase else np.exp(-alpha_x * r * j / sub)
     centres, widths = _basis(n_basis, alpha_x)
     phi_t = _features_t(x, centres, widths)  # (N, input samples)
     # design^T (N, rows): row 0 is the first step, row 1 + i the recursion at
     # sample i, sum_k taps_k phi(input sample sub i + k); no (rows, taps, N) stack.
     design_t = np.empty((n_basis, n_rows))
-    coefs = taps[0].tolist()
-    if sub == 2:
-        whole, half = phi_t[:, : n_rows + 1], phi_t[:, n_rows + 1 :]
-        design_t[:, 0] = np.stack([whole[:, 0], half[:, 0], whole[:, 1]], axis=1) @ first[0]
-        # input samples k, k + 1/2, k + 1, k + 3/2, k + 2 for k = 0 .. rows - 2
-        sources = [whole[:, :-2], half[:, :-1], whole[:, 1:-1], half[:, 1:], whole[:, 2:]]
-    else:
-        design_t[:, 0] = phi_t[:, :2] @ first[0]
-        sources = [phi_t[:, k : k + n_rows - 1] for k in range(3)]
+    design_t[:, 0] = phi_t[:, : first.shape[1]] @ first[0]
     body = design_t[:, 1:]
-    np.multiply(sources[0], coefs[0], out=body)
-    scratch = np.empty_like(body)
-    for src, coef in zip(sources[1:], coefs[1:], strict=True):
-        np.multiply(src, coef, out=scratch)
-        body += scratch
+    t = taps[0]
+    if sub == 2:
+        # taps on samples i, i + 1/2 | i + 1, i + 3/2 | i + 2: one product with
+        # the (whole, half) pairs, then two shifted sums
+        pairs = phi_t.reshape(n_basis, n_rows + 1, 2)
+        both = (phi_t.reshape(-1, 2) @ np.array([[t[0], t[2]], [t[1], t[3]]])).reshape(pairs.shape)
+        np.add(both[:, :-2, 0], both[:, 1:-1, 1], out=body)
+        if t[4] != 0.0:  # the y row of RK4 has no end-of-step input
+            body += t[4] * pairs[:, 2:, 0]
+    else:
+        coefs = t.tolist()
+        np.multiply(phi_t[:, : n_rows - 1], coefs[0], out=body)
+        scratch = np.empty_like(body)
+        for k in (1, 2):
+            np.multiply(phi_t[:, k : k + n_rows - 1], coefs[k], out=scratch)
+            body += scratch
     # Entries under 1e-150 (far tails of the basis) only make the products
     # below underflow, which x86 runs ~4x slower; they change no sum.
     np.copyto(design_t, 0.0, where=np.abs(design_t) < _NEGLIGIBLE)
