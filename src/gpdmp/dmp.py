@@ -53,7 +53,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import scipy.linalg
@@ -198,8 +198,7 @@ def _features(x: np.ndarray, centres: np.ndarray, widths: np.ndarray) -> np.ndar
 # --------------------------------------------------------------------------- integrators
 
 
-@dataclass(frozen=True)
-class _Discretization:
+class _Discretization(NamedTuple):
     """One step of the linear part: ``s' = A s + G0 u0 + Gh uh + G1 u1`` (s = (y, z)).
 
     ``taps`` (2, n_taps): the recursion ``q_{k+2} - tr q_{k+1} + det q_k`` of each
@@ -518,7 +517,7 @@ def _fit_operator(
     np.copyto(design_t, 0.0, where=np.abs(design_t) < _NEGLIGIBLE)
     gram = design_t @ design_t.T
     diagonal = gram.reshape(-1)[:: n_basis + 1]  # a view
-    diagonal += regularization * np.trace(gram) / n_basis
+    diagonal += regularization * float(diagonal.sum()) / n_basis  # trace
     # The solve happens per fit, on D right-hand sides: LAPACK is much slower
     # on the (N, rows) right-hand side of an explicit ridge operator.
     return _FitOperator(
