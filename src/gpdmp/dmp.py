@@ -47,6 +47,7 @@ goal after ``tau``.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from collections.abc import Callable, Mapping
@@ -142,22 +143,16 @@ def _basis(n_basis: int, alpha_x: float) -> tuple[np.ndarray, np.ndarray]:
     (N - 1))``; widths ``h_i = 1 / (c_{i+1} - c_i)^2``, the last copying the one
     before, so neighbouring functions cross at ``exp(-1/4)`` of their peak.
     """
-    # the samples of np.linspace(0, 1, N), without its overhead
-    u = np.arange(n_basis, dtype=float)
-    if n_basis > 1:
-        u *= 1.0 / (n_basis - 1)
-        u[-1] = 1.0
-    u *= -alpha_x
-    centres = np.exp(u, out=u)
-    widths = np.empty(n_basis)
+    # plain floats: a handful of numpy calls on N numbers costs more
     if n_basis == 1:
-        widths[0] = 1.0
+        centres, widths = [1.0], [1.0]
     else:
-        gaps = centres[1:] - centres[:-1]
-        np.multiply(gaps, gaps, out=gaps)
-        np.divide(1.0, gaps, out=widths[:-1])
-        widths[-1] = widths[-2]
-    return _readonly(centres), _readonly(widths)
+        step = 1.0 / (n_basis - 1)  # np.linspace(0, 1, N) samples, 1.0 exact at the end
+        centres = [math.exp(i * step * -alpha_x) for i in range(n_basis - 1)]
+        centres.append(math.exp(-alpha_x))
+        widths = [1.0 / (c1 - c0) ** 2 for c0, c1 in itertools.pairwise(centres)]
+        widths.append(widths[-1])
+    return _readonly(np.array(centres)), _readonly(np.array(widths))
 
 
 #: exp(e) rounds to exactly 0.0 below this; numpy's exp takes a slow path there
@@ -432,8 +427,7 @@ def _solve(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return out
 
 
-@dataclass(frozen=True)
-class _FitOperator:
+class _FitOperator(NamedTuple):
     """Everything of a fit that does not depend on the positions."""
 
     design_t: np.ndarray  # (N, rows): M^T
@@ -1081,8 +1075,8 @@ def _check_positions(positions: Any) -> np.ndarray:
         raise DMPError(f"positions must have shape (T, D), got shape {y.shape}{hint}")
     if y.shape[1] < 1:
         raise DMPError(f"positions must have at least one joint, got shape {y.shape}")
-    bad = ~np.isfinite(y)
-    if bad.any():
+    if not np.isfinite(y).all():
+        bad = ~np.isfinite(y)
         row = int(np.argwhere(bad)[0, 0])
         raise DMPError(
             f"positions contain NaN or inf ({int(bad.sum())} values, first at row {row})"
