@@ -50,6 +50,8 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import threading
+from collections import OrderedDict
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -482,9 +484,18 @@ def _fit_operator(
     # input samples 0, 1/2, 1, ... (sub = 2), one more with a midpoint so that
     # the (whole, half) pairs reshape without a copy
     j = np.arange(sub * n_rows + sub)
-    x = (1.0 - alpha_x * r) ** j if disc.euler_phase else np.exp(-alpha_x * r * j / sub)
+    # same expression as the rollout's (:func:`_compute_rollout_features`)
+    r_sub = r / sub
+    x = (1.0 - alpha_x * r_sub) ** j if disc.euler_phase else np.exp(-alpha_x * r_sub * j)
     centres, widths = _basis(n_basis, alpha_x)
-    phi_t = _features_t(x, centres, widths)  # (N, input samples)
+    phi_t = _readonly(_features_t(x, centres, widths))  # (N, input samples)
+    # the first rollout at the demo's rate and duration uses the same features
+    n_points = sub * steps + 1
+    if n_points <= _MAX_CACHED_POINTS:
+        _rollout_features_cached.seed(
+            (n_points, r_sub, alpha_x, n_basis, disc.euler_phase),
+            (phi_t[:, :n_points].T, _readonly(x)[:n_points]),
+        )
     # design^T (N, rows): row 0 is the first step, row 1 + i the recursion at
     # sample i, sum_k taps_k phi(input sample sub i + k); no (rows, taps, N) stack.
     design_t = np.empty((n_basis, n_rows))
@@ -1101,16 +1112,55 @@ def _check_window(window: int | None, order: int, n_samples: int) -> tuple[int |
 
 
 _MAX_STEPS = 10_000_000
+_MAX_CACHED_POINTS = 5000  # rollout features cached up to this many samples
 
 
-@lru_cache(maxsize=16)
-def _rollout_features_cached(
+class _SeedableCache:
+    """An LRU cache like :func:`functools.lru_cache` that can also be given values.
+
+    :func:`_fit_operator` computes the features of the demonstration's own time
+    grid anyway; it hands them to the rollout cache, so the first rollout after
+    a fit at the demo's rate and duration does not compute them again.
+    """
+
+    def __init__(self, fn: Callable[..., Any], maxsize: int) -> None:
+        self.__wrapped__ = fn
+        self.__doc__ = fn.__doc__
+        self._maxsize = maxsize
+        self._data: OrderedDict[tuple, Any] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def __call__(self, *key: Any) -> Any:
+        with self._lock:
+            if key in self._data:
+                self._data.move_to_end(key)
+                return self._data[key]
+        value = self.__wrapped__(*key)
+        self.seed(key, value)
+        return value
+
+    def seed(self, key: tuple, value: Any) -> None:
+        with self._lock:
+            self._data[key] = value
+            self._data.move_to_end(key)
+            while len(self._data) > self._maxsize:
+                self._data.popitem(last=False)
+
+    def cache_clear(self) -> None:
+        with self._lock:
+            self._data.clear()
+
+
+def _compute_rollout_features(
     n_points: int, r: float, alpha_x: float, n_basis: int, euler: bool
 ) -> tuple[np.ndarray, np.ndarray]:
     k = np.arange(n_points)
     x = (1.0 - alpha_x * r) ** k if euler else np.exp(-alpha_x * r * k)
     centres, widths = _basis(n_basis, alpha_x)
     return _readonly(_features(x, centres, widths)), _readonly(x)
+
+
+_rollout_features_cached = _SeedableCache(_compute_rollout_features, maxsize=16)
 
 
 def _rollout_features(
@@ -1121,7 +1171,7 @@ def _rollout_features(
     Cached for rollouts up to 5000 samples (same rate and duration again: only a
     matrix product is left).
     """
-    if n_points <= 5000:
+    if n_points <= _MAX_CACHED_POINTS:
         return _rollout_features_cached(n_points, r, alpha_x, n_basis, euler)
     return _rollout_features_cached.__wrapped__(n_points, r, alpha_x, n_basis, euler)
 
