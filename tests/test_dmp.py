@@ -247,6 +247,25 @@ def test_runner_matches_vectorized_rollout(dmp_rk4: DMP, integrator: str) -> Non
     np.testing.assert_allclose(tr.x, ref.x, rtol=1e-12)
 
 
+@pytest.mark.parametrize("integrator", sorted(INTEGRATORS))
+def test_first_rollout_after_fit_reuses_fit_features_bit_identically(
+    demo: np.ndarray, integrator: str
+) -> None:
+    from gpdmp import dmp as dmp_module
+
+    cache = dmp_module._rollout_features_cached
+    dmp_module._fit_operator.cache_clear()
+    cache.cache_clear()
+    d = DMP.fit(demo, DT, integrator=integrator)
+    assert len(cache._data) == 1  # the fit handed its features on
+    seeded = d.trajectory(DT)
+    assert len(cache._data) == 1  # and the rollout used them
+    cache.cache_clear()
+    fresh = d.trajectory(DT)
+    for name in ("y", "yd", "ydd", "x"):
+        np.testing.assert_array_equal(getattr(seeded, name), getattr(fresh, name))
+
+
 def test_runner_state_snapshot_resumes_exactly(dmp_rk4: DMP) -> None:
     a = dmp_rk4.runner(DT, goal_filter="second", alpha_g=20.0)
     for _ in range(100):
