@@ -780,8 +780,11 @@ class DMP:
         padded[n_samples:] = goal
         rhs = np.empty((padded.shape[0] - 1, y.shape[1]))
         rhs[0] = y_fit[1] - op.a00 * y_fit[0] - (ab * op.first_sum) * goal
-        rhs[1:] = padded[2:] - op.tr * padded[1:-1] + op.det * padded[:-2]
-        rhs[1:] -= (ab * op.taps_sum) * goal
+        body = rhs[1:]  # (p2 - tr p1) + det p0 - c g, written in place
+        np.multiply(padded[1:-1], op.tr, out=body)
+        np.subtract(padded[2:], body, out=body)
+        body += op.det * padded[:-2]
+        body -= (ab * op.taps_sum) * goal
         return cls._trusted(
             y_fit[0].copy(),
             goal.copy(),
