@@ -56,6 +56,7 @@ from typing import Any
 
 import numpy as np
 
+from gpdmp._io import atomic_write_text
 from gpdmp.errors import ExperimentError, GpdmpError
 
 __all__ = [
@@ -311,10 +312,7 @@ def _json_ready(v: Any) -> Any:
 
 
 def _write_text(path: Path, text: str) -> Path:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
-    return path
+    return atomic_write_text(path, text, error_cls=ExperimentError)
 
 
 def _versions() -> dict[str, str]:
