@@ -933,6 +933,11 @@ class GaussianProcess:
             self._Gx = np.asfortranarray(-2.0 * Xc * w)
             self._g0 = (Xc * Xc) @ w
             self._wl = w.tolist()
+            g = self._groups[0]
+            self._sf2_1, self._L1 = g.sf2, g.L
+        self._shape1 = (D,)
+        self._WT = np.ascontiguousarray(W.T)  # (G, D)
+        self._Lsf2 = [(g.L, g.sf2) for g in self._groups]
         self._offl = pre.x_offset.tolist()
         self._ys2 = pre.y_scale**2
         self._ys = pre.y_scale.copy()
@@ -959,58 +964,62 @@ class GaussianProcess:
         if not self._fitted:
             self._check_fitted()
         xa = np.asarray(x, dtype=float)
-        if xa.shape != (self._D,):
+        if xa.shape != self._shape1:
             raise GPError(f"query must have shape ({self._D},), got {xa.shape}")
-        groups = self._groups
-        if len(groups) == 1:
-            xl = xa.tolist()
-            xc = [a - b for a, b in zip(xl, self._offl, strict=True)]
-            s = 0.0
-            for a, w in zip(xc, self._wl, strict=True):
-                s += w * a * a
-            if s != s or s < -700.0:  # NaN query, or far away: overflow-safe route
-                return self._predict_one_safe(xa, return_std)
-            u = np.array(xc)
-            # exponent minus the query-only term: g0_i - 2 sum_d w_d x_d X_id
-            e = np.exp(blas.dgemv(1.0, self._Gx, u, beta=1.0, y=self._g0))
-            es = math.exp(s)
-            if self._B is None:
-                mean = blas.dgemv(es, self._A, e, beta=1.0, y=self._c0, trans=1)
-            else:
-                c = blas.dgemv(1.0, self._B, u, beta=1.0, y=self._c0, trans=1)
-                mean = blas.dgemv(es, self._A, e, beta=1.0, y=c, trans=1, overwrite_y=1)
-            if not return_std:
-                return mean[0] if self._single else mean
-            g = groups[0]
-            v = blas.dtrsv(g.L, e, lower=1)
-            k2 = g.sf2 * es
-            var = g.sf2 - k2 * k2 * float(blas.ddot(v, v))
-            std = np.sqrt(self._ys2 * (var if var > 0.0 else 0.0))
-            return (mean[0], std[0]) if self._single else (mean, std)
-        return self._predict_one_safe(xa, return_std)
-
-    def _predict_one_safe(self, xa: np.ndarray, return_std: bool) -> Any:
-        if not np.all(np.isfinite(xa)):
-            raise GPError("query contains NaN or infinite values")
-        d = xa - self._xoff - self._Xc
-        E = np.exp((d * d) @ self._W)  # (n, G)
-        if len(self._groups) == 1:
-            mean = E[:, 0] @ self._A
-        elif len(self._groups) <= 16:  # one small GEMM, then each column's own group
-            mean = (E.T @ self._A)[self._gidx, self._arange_m]
+        if len(self._groups) != 1:
+            return self._predict_one_safe(xa, return_std)
+        u = xa - self._xoff  # centred query, raw units
+        s = 0.0
+        for a, w in zip(u.tolist(), self._wl, strict=True):
+            s += w * a * a
+        if s != s or s < -700.0:  # NaN query, or far away: overflow-safe route
+            return self._predict_one_safe(xa, return_std)
+        # exponent minus the query-only term s: g0_i - 2 sum_d w_d x_d X_id, exp in place
+        e = blas.dgemv(1.0, self._Gx, u, beta=1.0, y=self._g0)
+        np.exp(e, out=e)
+        es = math.exp(s)
+        if self._B is None:
+            mean = blas.dgemv(es, self._A, e, beta=1.0, y=self._c0, trans=1)
         else:
-            mean = np.einsum("ij,ij->j", E[:, self._gidx], self._A)
-        mean += self._c0
-        if self._B is not None:
-            mean += (xa - self._xoff) @ self._B
+            c = blas.dgemv(1.0, self._B, u, beta=1.0, y=self._c0, trans=1)
+            mean = blas.dgemv(es, self._A, e, beta=1.0, y=c, trans=1, overwrite_y=1)
         if not return_std:
             return mean[0] if self._single else mean
-        var = np.empty(self._m)
-        for gi, g in enumerate(self._groups):
-            v = blas.dtrsv(g.L, E[:, gi], lower=1)
-            vg = g.sf2 - g.sf2 * g.sf2 * float(blas.ddot(v, v))
-            var[g.cols] = vg if vg > 0.0 else 0.0
-        std = np.sqrt(self._ys2 * var)
+        v = blas.dtrsv(self._L1, e, lower=1, overwrite_x=1)  # e is not needed any more
+        sf2 = self._sf2_1
+        k2 = sf2 * es
+        var = sf2 - k2 * k2 * float(blas.ddot(v, v))
+        std = self._ys * math.sqrt(var if var > 0.0 else 0.0)
+        return (mean[0], std[0]) if self._single else (mean, std)
+
+    def _predict_one_safe(self, xa: np.ndarray, return_std: bool) -> Any:
+        """One query for any number of groups, overflow-safe (differences, then exp)."""
+        if not np.all(np.isfinite(xa)):
+            raise GPError("query contains NaN or infinite values")
+        u = xa - self._xoff
+        d = u - self._Xc
+        d *= d
+        E = self._WT @ d.T  # (G, n): one contiguous row of exponents per group
+        np.exp(E, out=E)
+        G = len(E)
+        if G == 1:
+            mean = E[0] @ self._A
+        elif G <= 16:  # one small GEMM, then each column's own group
+            mean = (E @ self._A)[self._gidx, self._arange_m]
+        else:
+            mean = np.einsum("ij,ji->i", E[self._gidx], self._A)
+        mean += self._c0
+        if self._B is not None:
+            mean += u @ self._B
+        if not return_std:
+            return mean[0] if self._single else mean
+        var = np.empty(G)
+        for gi, (L, sf2) in enumerate(self._Lsf2):
+            v = blas.dtrsv(L, E[gi], lower=1, overwrite_x=1)  # the row is not needed again
+            vg = sf2 - sf2 * sf2 * float(blas.ddot(v, v))
+            var[gi] = vg if vg > 0.0 else 0.0
+        np.sqrt(var, out=var)
+        std = self._ys * var[self._gidx]
         return (mean[0], std[0]) if self._single else (mean, std)
 
     def predict(
