@@ -368,13 +368,14 @@ def _lml_grad(
     if not gradient:
         return lml, np.empty(0)
     R, _ = lapack.dpotri(L, lower=1, overwrite_c=1)  # lower triangle of K^-1, upper zero
-    dR = R.diagonal().copy()
+    dR = R.diagonal()
+    trW = float(np.vdot(alpha, alpha)) - m * float(dR.sum())  # tr(alpha alpha^T - m K^-1)
     W = alpha * alpha.T if m == 1 else alpha @ alpha.T  # (outer product: no GEMM for m = 1)
-    R *= m
-    W -= R
-    W -= R.T  # W = alpha alpha^T - m K^-1, with the diagonal subtracted twice
+    # Only sums of W times symmetric matrices are needed, in which K^-1 weighs like twice
+    # its lower triangle minus its diagonal: one contiguous pass over the transposed
+    # (C-ordered) view of the factor, no explicit full inverse.
+    W = blas.daxpy(R.T.reshape(-1), W.reshape(-1), a=-2.0 * m).reshape(n, n)
     W.flat[:: n + 1] += m * dR
-    trW = float(np.trace(W))
     W *= Kf  # elementwise: 1/2 tr(W dK/dtheta) for every theta is a weighted sum of W
     grad = np.empty(len(theta))
     grad[0] = float(W.sum())  # dK/dlog sf = 2 Kf
@@ -706,11 +707,12 @@ class GaussianProcess:
         self._spread_n = spread / pre_x[1]  # input spread in internal units
         self._groups: list[_Group] = []
         self._n_iter = 0
+        D2 = _sqdiff(Xn) if self.optimize else None  # shared by every group's optimizer
         for name, cols in groups.items():
             start = warm.get(name) if warm else None
             theta0 = self._theta_from(start if start is not None else self._init_for(name), D)
             if self.optimize:
-                theta = self._optimize(self._Ys[:, cols], theta0, name)
+                theta = self._optimize(self._Ys[:, cols], theta0, name, D2)
             else:
                 theta = theta0
             self._groups.append(_Group(name, cols, theta))
@@ -758,10 +760,13 @@ class GaussianProcess:
                 g[sl] = d
         return lp, g
 
-    def _optimize(self, Ys: np.ndarray, theta0: np.ndarray, name: str) -> np.ndarray:
+    def _optimize(
+        self, Ys: np.ndarray, theta0: np.ndarray, name: str, D2: np.ndarray | None = None
+    ) -> np.ndarray:
         D = self._Xn.shape[1]
         bounds = self._log_bounds(D)
-        D2 = _sqdiff(self._Xn)
+        if D2 is None:
+            D2 = _sqdiff(self._Xn)
         Ys = np.ascontiguousarray(Ys)
         scale = float(Ys.size)  # objective per output value keeps L-BFGS-B tolerances sane
 
