@@ -183,7 +183,7 @@ def test_minimum_jerk_reach_tracked_at_120hz(sim: MujocoRobot) -> None:
     assert sim.time_s == pytest.approx(len(traj) / 120.0)
     assert sim.data.time == pytest.approx(sim.time_s, abs=1e-9)
     err = np.abs(measured - traj)
-    # measured on this model: 0.22 deg worst joint (docs/sections/sim.md)
+    # measured on this model: 0.22 deg worst joint (README, "The simulated HOAP-3")
     assert np.max(err) < np.radians(0.3)
     assert np.max(err) > np.radians(0.01)  # it is a physical servo, not a teleport
     assert np.linalg.norm(sim.hand_position() - BALL) < 2e-3

@@ -15,7 +15,7 @@ half-writes a demonstration:
   checked on every read, so a corrupted row is reported, never returned.
 
 Import and export move data to a documented CSV long format and to ``.npz``
-(see :func:`write_csv`, :func:`write_npz`, and ``docs/sections/database.md``).
+(see :func:`write_csv`, :func:`write_npz`, and the README section "The CSV long format").
 
 Examples
 --------
@@ -993,7 +993,7 @@ def _demo_label(demo: Demonstration, i: int) -> int:
 def write_csv(demos: Sequence[Demonstration], path: str | os.PathLike[str]) -> None:
     """Write demonstrations to the CSV long format (one row per sample).
 
-    Layout (``docs/sections/database.md``): line 1 ``# gpdmp-movements-csv 1``;
+    Layout (README, "The CSV long format"): line 1 ``# gpdmp-movements-csv 1``;
     line 2 the header ``demo_id, time_s, <joint>_rad..., endpoint_x_m,
     endpoint_y_m, endpoint_z_m, camera_endpoint_x_m, camera_endpoint_y_m,
     camera_endpoint_z_m, rate_hz, metadata_json``; then one row per sample.

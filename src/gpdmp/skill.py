@@ -98,7 +98,7 @@ DEFAULT_MAX_RELATIVE_STD = 0.5
 #: Lengthscale bounds of the GP, relative to each input's spread (the GP normalises
 #: its inputs): below 0.2 x the spread of the demonstrated targets (a few cm), a
 #: lengthscale only interpolates noise. On the teaching set this halves the
-#: leave-one-out reaching error and the trajectory error (see docs/sections/skill.md).
+#: leave-one-out reaching error and the trajectory error (see the README, "The reaching skill").
 DEFAULT_LENGTHSCALE_BOUNDS = (0.2, 1e3)
 
 #: Gauss-Newton steps of the kinematic refinement (:meth:`Skill.query` with
