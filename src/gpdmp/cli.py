@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Callable
 from typing import Any
 
 # Before numpy is imported: gpdmp's linear algebra is made of many small
@@ -125,15 +126,56 @@ def run() -> None:  # pragma: no cover - thin wrapper for `python -m gpdmp`
     sys.exit(main())
 
 
-# --------------------------------------------------------------------------- gpdmp db
+# --------------------------------------------------------------------------- shared options
 
-_DB_OPTION = click.option(
-    "--db",
-    "db_path",
-    required=True,
-    type=click.Path(dir_okay=False),
-    help="The movement database file (SQLite).",
-)
+_Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
+
+
+def _db_option(help: str = "The movement database file (SQLite).") -> _Decorator:
+    """``--db PATH`` (required) into ``db_path``."""
+    return click.option(
+        "--db", "db_path", required=True, type=click.Path(dir_okay=False), help=help
+    )
+
+
+def _out_option(dest: str, help: str, **kwargs: Any) -> _Decorator:
+    """``--out`` into ``dest``; ``kwargs`` (type, required, default...) go to click.option."""
+    return click.option("--out", dest, help=help, **kwargs)
+
+
+def _skill_option(path_type: click.Path, help: str) -> _Decorator:
+    """``--skill FOLDER`` (required) into ``skill_path``."""
+    return click.option("--skill", "skill_path", required=True, type=path_type, help=help)
+
+
+def _target_option(help: str, required: bool = False) -> _Decorator:
+    """``--target X Y Z`` (metres) into ``target``; None when optional and not given."""
+    return click.option(
+        "--target",
+        required=required,
+        type=float,
+        nargs=3,
+        default=None,
+        metavar="X Y Z",
+        help=help,
+    )
+
+
+def _seed_option(help: str, **kwargs: Any) -> _Decorator:
+    """``--seed`` (default 0, shown); ``kwargs`` override the type, default or metavar."""
+    settings: dict[str, Any] = {"type": int, "default": 0, "show_default": True, **kwargs}
+    return click.option("--seed", help=help, **settings)
+
+
+def _flag_option(name: str, help: str) -> _Decorator:
+    """A boolean flag such as ``--quick`` or ``--camera``."""
+    return click.option(name, is_flag=True, help=help)
+
+
+_DB_OPTION = _db_option()
+
+
+# --------------------------------------------------------------------------- gpdmp db
 
 
 @main.group(name="db", cls=_Group)
@@ -196,12 +238,11 @@ def db_list(db_path: str, limit: int | None) -> None:
 
 @db_group.command(name="export")
 @_DB_OPTION
-@click.option(
-    "--out",
+@_out_option(
     "out_path",
+    "Output file: .csv (long format) or .npz.",
     required=True,
     type=click.Path(dir_okay=False),
-    help="Output file: .csv (long format) or .npz.",
 )
 def db_export(db_path: str, out_path: str) -> None:
     """Write every demonstration to a .csv (long format) or .npz file."""
@@ -248,13 +289,7 @@ def db_import(db_path: str, in_path: str) -> None:
 )
 @click.option("--board", default="9x6", show_default=True, help="Inner corners, columns x rows.")
 @click.option("--square", "square_m", type=float, required=True, help="Side of one square, metres.")
-@click.option(
-    "--out",
-    "out_path",
-    required=True,
-    type=click.Path(dir_okay=False),
-    help="Calibration file (JSON).",
-)
+@_out_option("out_path", "Calibration file (JSON).", required=True, type=click.Path(dir_okay=False))
 @click.option(
     "--subpix-window",
     type=click.IntRange(1, 50),
@@ -285,21 +320,8 @@ def calibrate(
 
 
 @main.command()
-@click.option(
-    "--skill",
-    "skill_path",
-    required=True,
-    type=click.Path(exists=True),
-    help="A skill saved by `gpdmp learn` (its folder).",
-)
-@click.option(
-    "--target",
-    nargs=3,
-    type=float,
-    default=None,
-    metavar="X Y Z",
-    help="Static ball position in the robot's base frame, metres.",
-)
+@_skill_option(click.Path(exists=True), "A skill saved by `gpdmp learn` (its folder).")
+@_target_option("Static ball position in the robot's base frame, metres.")
 @click.option(
     "--moving",
     "moving_path",
@@ -448,25 +470,9 @@ def reach(
 
 # ----------------------------------------------------------------------------- skill (issue 5)
 @main.command()
-@click.option(
-    "--db",
-    "db_path",
-    required=True,
-    type=click.Path(dir_okay=False),
-    help="Movement database (SQLite).",
-)
-@click.option(
-    "--out",
-    "out_path",
-    required=True,
-    type=click.Path(file_okay=False),
-    help="Skill folder to write.",
-)
-@click.option(
-    "--camera",
-    is_flag=True,
-    help="Learn from the camera-seen endpoints instead of the kinematic ones.",
-)
+@_db_option("Movement database (SQLite).")
+@_out_option("out_path", "Skill folder to write.", required=True, type=click.Path(file_okay=False))
+@_flag_option("--camera", "Learn from the camera-seen endpoints instead of the kinematic ones.")
 @click.option(
     "--hyperparameters",
     type=click.Choice(["per_group", "shared", "per_output"]),
@@ -522,21 +528,8 @@ def learn(
 
 
 @main.command()
-@click.option(
-    "--skill",
-    "skill_path",
-    required=True,
-    type=click.Path(file_okay=False),
-    help="Skill folder (gpdmp learn).",
-)
-@click.option(
-    "--target",
-    required=True,
-    type=float,
-    nargs=3,
-    metavar="X Y Z",
-    help="Target position, metres, base frame.",
-)
+@_skill_option(click.Path(file_okay=False), "Skill folder (gpdmp learn).")
+@_target_option("Target position, metres, base frame.", required=True)
 @click.option(
     "--csv",
     "csv_path",
@@ -611,33 +604,18 @@ def query(
 
 
 @main.command()
-@click.option(
-    "--db",
-    "db_path",
-    required=True,
-    type=click.Path(dir_okay=False),
-    help="Movement database (SQLite).",
-)
-@click.option(
-    "--out",
+@_db_option("Movement database (SQLite).")
+@_out_option(
     "out_dir",
+    "Folder for the figures and evaluation.json.",
     default="evaluation",
     show_default=True,
     type=click.Path(file_okay=False),
-    help="Folder for the figures and evaluation.json.",
 )
-@click.option("--quick", is_flag=True, help="Fewer held-out targets, coarser learning curve.")
-@click.option(
-    "--seed",
-    type=int,
-    default=0,
-    show_default=True,
-    help="Seed of the held-out targets and the random order.",
-)
-@click.option(
-    "--camera",
-    is_flag=True,
-    help="Learn from the camera-seen endpoints (errors stay against the true ones).",
+@_flag_option("--quick", "Fewer held-out targets, coarser learning curve.")
+@_seed_option("Seed of the held-out targets and the random order.")
+@_flag_option(
+    "--camera", "Learn from the camera-seen endpoints (errors stay against the true ones)."
 )
 @click.option("--no-curve", is_flag=True, help="Skip the learning curve.")
 @click.option(
@@ -711,14 +689,8 @@ def evaluate(
 
 
 @main.command(name="teach")
-@click.option(
-    "--db",
-    "db_path",
-    required=True,
-    type=click.Path(dir_okay=False),
-    help="The movement database file (SQLite); created if missing.",
-)
-@click.option("--seed", default=0, show_default=True, type=int, help="Seeds every draw.")
+@_db_option("The movement database file (SQLite); created if missing.")
+@_seed_option("Seeds every draw.")
 @click.option(
     "--append",
     is_flag=True,
@@ -768,18 +740,15 @@ def teach_command(db_path: str, seed: int, append: bool) -> None:
 
 # --------------------------------------------------------------------------- gpdmp experiment (issue 9)
 @main.command(name="experiment")
-@click.option(
-    "--out",
+@_out_option(
     "out_dir",
+    "Output folder: database, calibration, skills, figures, GIF, results.json, report.md.",
     default="gpdmp-results",
     show_default=True,
     metavar="DIR",
-    help="Output folder: database, calibration, skills, figures, GIF, results.json, report.md.",
 )
-@click.option("--quick", is_flag=True, help="The same pipeline, smaller (well under a minute).")
-@click.option(
-    "--seed", default="0", show_default=True, metavar="N", help="Seeds every draw (integer >= 0)."
-)
+@_flag_option("--quick", "The same pipeline, smaller (well under a minute).")
+@_seed_option("Seeds every draw (integer >= 0).", type=None, default="0", metavar="N")
 @click.option("--no-progress", is_flag=True, help="No progress bars.")
 def experiment_command(out_dir: str, quick: bool, seed: str, no_progress: bool) -> None:
     """Reproduce the paper's experiment in simulation and print it beside the paper.
