@@ -18,6 +18,7 @@ from gpdmp.vision import (
     BallColor,
     CameraIntrinsics,
     Chessboard,
+    Detection,
     HeadServo,
     ServoGains,
     StereoCalibration,
@@ -573,6 +574,57 @@ def test_track_and_locate_on_a_robot() -> None:
     world.ball = None
     res = track_and_locate(world.robot, TRUTH, ticks_per_update=1, max_updates=20)
     assert res.position_m is None
+
+
+class _JitteryBallWorld(_BallWorld):
+    """A ball that trembles by 0.1 mm from image to image (like a detector's sub-pixel noise)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.rng = np.random.default_rng(0)
+
+    def render(self, robot: KinematicRobot) -> tuple[np.ndarray, np.ndarray]:
+        ball = None if self.ball is None else self.ball + self.rng.normal(0.0, 1e-4, 3)
+        return render_pair(TRUTH, robot.read_head(), ball)
+
+
+def test_track_and_locate_takes_the_ball_where_it_is_at_the_end_of_the_heads_range() -> None:
+    """A ball below the lowest tilt: seen by both cameras, never centred; accepted once settled.
+
+    The detection's noise makes the command tremble: the old settle test (command
+    unchanged to 1e-6 rad) never fired and the loop ran all its updates.
+    """
+    world = _JitteryBallWorld()
+    world.ball = np.array([0.10, -0.15, 0.0])
+    head, err = servo_onto_points(world.ball[None], TRUTH, TRUTH.right)
+    assert head[0, 1] == ROBOT.head_limits[1, 0] and err[0] > 10  # tilt at its lowest
+    world.robot.command_head(head[0] + np.array([0.1, 0.1]))
+    world.robot.wait_tick()
+    res = track_and_locate(world.robot, TRUTH, ticks_per_update=1, max_updates=60)
+    assert res.position_m is not None and not res.centred
+    assert res.n_updates <= 15, res.n_updates  # the old settle test ran all 60
+    assert res.head_q[1] == pytest.approx(ROBOT.head_limits[1, 0], abs=1e-6)
+    assert res.error_px is not None and res.error_px > 10
+    assert np.linalg.norm(res.position_m - world.ball) < 3e-3
+    # a ball that can be centred is reported as centred
+    world.ball = np.array([0.2, -0.1, 0.04])
+    res = track_and_locate(world.robot, TRUTH, ticks_per_update=1)
+    assert res.position_m is not None and res.centred
+    with pytest.raises(VisionError, match="settle_rad"):
+        track_and_locate(world.robot, TRUTH, settle_rad=0.0)
+
+
+def test_servo_at_limit_only_when_the_step_is_clipped() -> None:
+    servo = HeadServo(TRUTH.right, ROBOT.head_limits)
+    cx, cy = TRUTH.right.cx, TRUTH.right.cy
+    below = Detection(cx, cy + 60.0, 5.0, 80, 1.0)
+    lowest = ROBOT.head_limits[1, 0]
+    servo.update([0.0, lowest], below)  # wants to tilt further down
+    assert servo.at_limit and servo.command[1] == lowest
+    servo.update([0.0, lowest], Detection(cx, cy - 60.0, 5.0, 80, 1.0))  # wants up
+    assert not servo.at_limit
+    servo.update([0.0, lowest], None)
+    assert not servo.at_limit
 
 
 @pytest.mark.slow

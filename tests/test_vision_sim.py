@@ -229,6 +229,26 @@ def test_sim_servo_centres_the_ball(sim: MujocoRobot, truth: StereoRig) -> None:
     assert res.n_updates < 40
 
 
+def test_sim_ball_beyond_the_heads_range_is_taken_where_it_is(
+    sim: MujocoRobot, truth: StereoRig
+) -> None:
+    """A ball below the lowest tilt: the head rests on its limit (sagging a little under
+    gravity, the command trembling with the detection's noise) and the ball is taken
+    where it is, not centred, in a few updates (the old settle test ran all of them)."""
+    p = np.array([0.10, -0.15, 0.0])
+    sim.set_ball(p)
+    sim.look_at(p, teleport=True)
+    lowest = sim.kinematics.head_limits[1, 0]
+    assert sim.read_head()[1] == pytest.approx(lowest)
+    res = track_and_locate(sim, truth, max_updates=40)
+    assert res.position_m is not None and not res.centred
+    assert res.n_updates <= 12, res.n_updates
+    assert res.error_px is not None and res.error_px > 10
+    assert abs(res.head_q[1] - lowest) < 0.01
+    assert np.linalg.norm(res.position_m - p) < 0.003
+    sim.set_ball(FAR_AWAY)
+
+
 @pytest.mark.slow
 def test_sim_search_finds_the_ball_out_of_view(sim: MujocoRobot, truth: StereoRig) -> None:
     p = np.array([0.15, -0.20, 0.02])

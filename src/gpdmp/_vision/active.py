@@ -436,6 +436,10 @@ class TrackResult:
         Images processed.
     last
         The last :class:`Sighting`.
+    centred
+        Whether the ball was centred (within the tolerance) in the right
+        image; ``False`` when it was taken where it is because the head rests
+        at the end of its range (or when it was not located).
     """
 
     position_m: np.ndarray | None
@@ -443,6 +447,7 @@ class TrackResult:
     error_px: float | None
     n_updates: int
     last: Sighting | None
+    centred: bool = False
 
 
 def track_and_locate(
@@ -456,6 +461,7 @@ def track_and_locate(
     max_updates: int = 120,
     ticks_per_update: int = 4,
     n_average: int = 3,
+    settle_rad: float = 1e-3,
     **observe_kwargs: Any,
 ) -> TrackResult:
     """Servo the head onto the ball (eqs. 12-13, searching if needed) and triangulate it.
@@ -466,7 +472,10 @@ def track_and_locate(
     been within ``tolerance_px`` of the right image's centre for ``n_average``
     updates in a row, their triangulated positions are averaged. A ball that
     cannot be centred because the head is at the end of its range is taken
-    where it is, once the head has settled there.
+    where it is (``centred=False`` in the result), once the head has settled
+    there: eqs. 12-13 push against a limit and the measured head moved by at
+    most ``settle_rad`` since the previous image, for ``n_average`` images in
+    a row.
 
     Parameters
     ----------
@@ -478,15 +487,20 @@ def track_and_locate(
         The ball's colour.
     max_updates
         Give up (``position_m = None``) after this many images.
+    settle_rad
+        The head counts as settled at its limit when no measured angle moved
+        by more than this since the previous image, radians.
     """
     if n_average < 1 or max_updates < 1 or ticks_per_update < 1:
         raise VisionError("n_average, max_updates and ticks_per_update must be at least 1")
+    if not (math.isfinite(settle_rad) and settle_rad > 0):
+        raise VisionError(f"settle_rad must be a positive angle, got {settle_rad}")
     servo = HeadServo(
         rig.right, robot.kinematics.head_limits, gains, search, tolerance_px=tolerance_px
     )
     found: list[np.ndarray] = []
+    found_centred = True
     sighting: Sighting | None = None
-    lim = robot.kinematics.head_limits
     previous: np.ndarray | None = None
     head = np.asarray(robot.read_head(), dtype=float)
     for k in range(1, max_updates + 1):
@@ -495,26 +509,30 @@ def track_and_locate(
         sighting = observe(left, right, head, rig, color, **observe_kwargs)
         command = servo.update(head, sighting.right)
         # the ball cannot be centred beyond the head's range: take it where it is
-        # once the command rests on a limit
+        # once eqs. 12-13 push against a limit and the measured head has stopped
+        # moving (compared with the last reading, not with the command: the
+        # measured head sags under gravity and the command jitters with the
+        # detection's sub-pixel noise)
         at_limit = (
-            sighting.right is not None
+            servo.at_limit
             and previous is not None
-            and bool(np.any((command <= lim[:, 0]) | (command >= lim[:, 1])))
-            and float(np.max(np.abs(command - previous))) < 1e-6
-            and float(np.max(np.abs(head - command))) < 0.01
+            and float(np.max(np.abs(head - previous))) <= settle_rad
         )
-        previous = command
-        if (servo.centred or at_limit) and sighting.position_m is not None:
+        previous = head
+        centred = servo.centred
+        if (centred or at_limit) and sighting.position_m is not None:
             found.append(sighting.position_m)
+            found_centred = found_centred and centred
             if len(found) >= n_average:
                 pos = np.mean(found, axis=0)
-                return TrackResult(pos, head, servo.error_px, k, sighting)
+                return TrackResult(pos, head, servo.error_px, k, sighting, found_centred)
         else:
             found.clear()
+            found_centred = True
         robot.command_head(command)
         for _ in range(ticks_per_update):
             robot.wait_tick()
-    return TrackResult(None, head, servo.error_px, max_updates, sighting)
+    return TrackResult(None, head, servo.error_px, max_updates, sighting, False)
 
 
 def move_arm(robot: Robot, q_rad: Any, duration_s: float = 1.0, settle_s: float = 0.2) -> None:

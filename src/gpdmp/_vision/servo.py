@@ -199,6 +199,7 @@ class HeadServo:
         self._tracking = False
         self.error_px: float | None = None
         self.command: np.ndarray | None = None
+        self._clipped = False
 
     @property
     def searching(self) -> bool:
@@ -209,6 +210,16 @@ class HeadServo:
     def centred(self) -> bool:
         """Whether the last detection was within :attr:`tolerance_px` of the centre."""
         return self.error_px is not None and self.error_px <= self.tolerance_px
+
+    @property
+    def at_limit(self) -> bool:
+        """Whether the last tracking step was stopped by the end of the head's range.
+
+        True when the object was seen and eqs. 12-13 asked for a pan or tilt
+        beyond its range (the command was clipped onto the limit): the object
+        cannot be centred from here.
+        """
+        return self._clipped and self.error_px is not None
 
     def pixel_error(self, detection: Detection) -> float:
         """Distance of the ball's centre (:func:`ball_direction`) from the principal point, pixels."""
@@ -229,9 +240,12 @@ class HeadServo:
             self._tracking = True
             self.error_px = self.pixel_error(detection)
             xy = ball_direction(detection, self.intrinsics)
-            self.command = servo_step(old, xy, self.gains, self.limits)
+            wanted = servo_step(old, xy, self.gains, np.array([[-np.inf, np.inf]] * 2))
+            self.command = np.clip(wanted, self.limits[:, 0], self.limits[:, 1])
+            self._clipped = bool(np.any(wanted != self.command))
             return self.command.copy()
         self.error_px = None
+        self._clipped = False
         self._tracking = self._tracking and self._missed + 1 < self.lost_after
         self._missed += 1
         if self._missed < self.lost_after and self.command is not None:
