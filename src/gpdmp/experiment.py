@@ -525,8 +525,8 @@ def _locate_endpoints(
             sim.look_at(hand, teleport=True)
         res = track_and_locate(sim, rig, max_updates=cfg.locate_max_updates)
         pos = res.position_m
-        centred = pos is not None
-        how = "centred in the right camera"
+        centred = pos is not None and res.centred
+        how = "centred in the right camera" if centred else "head at the end of its range"
         if pos is None and res.last is not None and res.last.position_m is not None:
             # seen by both cameras but not centred (head at the end of its range)
             pos = res.last.position_m
