@@ -17,7 +17,7 @@ from gpdmp._sim.mjcf import (
     ServoConfig,
     build_mjcf,
 )
-from gpdmp._sim.recording import SimRecording
+from gpdmp._sim.recording import _ARRAYS, _OPTIONAL, SimRecording
 from gpdmp.errors import RobotError, SimulationError
 from gpdmp.robot import HOAP3
 
@@ -681,25 +681,10 @@ class MujocoRobot:
     def recording(self) -> SimRecording:
         """Everything recorded since :meth:`reset` (one row per tick, plus the start)."""
         rec = self._rec
-        kw: dict[str, Any] = {k: np.asarray(rec[k]) for k in _REC_KEYS[:9]}
-        for k in _REC_KEYS[9:]:
+        kw: dict[str, Any] = {k: np.asarray(rec[k]) for k in _ARRAYS}
+        for k in _OPTIONAL:
             kw[k] = np.asarray(rec[k]) if rec[k] else None
         return SimRecording(**kw)
 
 
-_REC_KEYS = (
-    "time_s",
-    "q_command_rad",
-    "q_measured_rad",
-    "head_command_rad",
-    "head_measured_rad",
-    "ball_m",
-    "hand_m",
-    "hand_closed",
-    "ball_held",
-    "frame_time_s",
-    "frames_left",
-    "frames_right",
-    "view_time_s",
-    "view_frames",
-)
+_REC_KEYS = _ARRAYS + _OPTIONAL  # every field of a SimRecording, required ones first
