@@ -12,12 +12,10 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-SHARED = REPO_ROOT.parent / "shared"
+DATA = Path(__file__).resolve().parent / "data"
 
 
 @pytest.fixture(scope="session")
-def shared_dir() -> Path:
-    """The project's ``../shared`` folder (paper, reference notes, OpenCV images)."""
-    if not SHARED.is_dir():
-        raise RuntimeError(f"../shared not found next to the repository ({SHARED})")
-    return SHARED
+def data_dir() -> Path:
+    """The tests' own data (``tests/data``, each folder with its license and provenance)."""
+    return DATA

@@ -1,7 +1,7 @@
 """Tests of the DMP engine (issue 2) on the reference demonstration of the notes.
 
 4 joints, 240 samples at 120 Hz, minimum-jerk curve plus a bump
-(``../shared/reference/dmp-gp-notes.md``), 25 basis functions.
+(the formulation notes of the project), 25 basis functions.
 """
 
 from __future__ import annotations

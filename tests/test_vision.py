@@ -53,7 +53,7 @@ BALL_R = 0.0175
 RED = (230, 20, 15)
 BACKGROUND = (110, 112, 118)
 
-# Published / measured numbers of ../shared/data/opencv-stereo/PROVENANCE.md
+# Published / measured numbers of tests/data/opencv-stereo/PROVENANCE.md
 PUBLISHED_LEFT_F = 535.9157  # CALIB_FIX_ASPECT_RATIO, OpenCV's left_intrinsics.yml
 PUBLISHED_LEFT_RMS = 0.392591
 MEASURED = {
@@ -653,8 +653,8 @@ def test_camera_endpoints_see_the_bias_of_the_imperfect_model() -> None:
 
 
 @pytest.fixture(scope="module")
-def sample_dir(shared_dir: Path) -> Path:
-    return shared_dir / "data" / "opencv-stereo"
+def sample_dir(data_dir: Path) -> Path:
+    return data_dir / "opencv-stereo"
 
 
 @pytest.fixture(scope="module")
