@@ -343,7 +343,22 @@ def _tamper(path: Path, sql: str, params=()) -> None:
     conn.close()
 
 
-@pytest.mark.parametrize("damage", ["truncate", "flip", "nan"])
+def _reseal_checksum(path: Path, ident: int) -> None:
+    """Recompute a row's whole-row checksum as gpdmp would (a deliberate forgery)."""
+    import gpdmp.database as m
+
+    conn = sqlite3.connect(path)
+    cols = m._V2_COLUMNS
+    values = conn.execute(f"{m._select(2)} WHERE id = ?", (ident,)).fetchone()
+    row = dict(zip(cols, values, strict=True))
+    conn.execute(
+        "UPDATE demonstrations SET row_checksum = ? WHERE id = ?", (m._row_checksum(row), ident)
+    )
+    conn.commit()
+    conn.close()
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip", "nan-crc", "nan"])
 def test_corrupted_rows_raise(tmp_path, damage):
     path = tmp_path / "bad.sqlite"
     with MovementDatabase(path) as db:
@@ -360,13 +375,22 @@ def test_corrupted_rows_raise(tmp_path, damage):
         blob[17] ^= 0x40
         _tamper(path, "UPDATE demonstrations SET positions = ? WHERE id = 2", (bytes(blob),))
         message = "CRC-32"
-    else:  # a NaN with a matching checksum: caught by the record's validation
+    elif damage == "nan-crc":  # a NaN with a matching CRC-32: the row checksum catches it
         blob[0:8] = np.array([np.nan], dtype="<f8").tobytes()
         _tamper(
             path,
             "UPDATE demonstrations SET positions = ?, crc32 = ? WHERE id = 2",
             (bytes(blob), zlib.crc32(bytes(blob))),
         )
+        message = "fails its checksum"
+    else:  # a NaN with matching checksums: caught by the record's validation
+        blob[0:8] = np.array([np.nan], dtype="<f8").tobytes()
+        _tamper(
+            path,
+            "UPDATE demonstrations SET positions = ?, crc32 = ? WHERE id = 2",
+            (bytes(blob), zlib.crc32(bytes(blob))),
+        )
+        _reseal_checksum(path, 2)
         message = "finite"
     with MovementDatabase.open(path) as db:
         assert_same(db.get(1), make_demo(1))  # the healthy row is still readable
@@ -396,7 +420,7 @@ _KILLED_WRITER = textwrap.dedent(
 
     m._insert_demos = insert_and_hang
     db = m.MovementDatabase.open(sys.argv[1])
-    big = m.Demonstration(np.ones((200_000, 4)), metadata={"partial": True})  # 6.4 MB
+    big = m.Demonstration(np.ones((200_000, 4)), rate_hz=1000.0, metadata={"partial": True})  # 6.4 MB
     db.add_many([big, m.Demonstration(np.zeros((3, 4)), metadata={"partial": True})])
     print("committed", flush=True)
     """

@@ -36,11 +36,14 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
+import hashlib
 import json
 import math
 import operator
 import os
 import sqlite3
+import struct
 import threading
 import zlib
 from collections.abc import Iterable, Iterator, Mapping, Sequence
@@ -55,12 +58,15 @@ from gpdmp.errors import DatabaseError
 
 __all__ = [
     "CSV_FORMAT_VERSION",
+    "DEFAULT_LIMITS",
     "NPZ_FORMAT_VERSION",
     "SCHEMA_VERSION",
+    "AddResult",
     "DatabaseInfo",
     "DemoSummary",
     "Demonstration",
     "MovementDatabase",
+    "PlausibilityLimits",
     "read_csv",
     "read_movements",
     "read_npz",
@@ -70,7 +76,7 @@ __all__ = [
 ]
 
 #: Version of the SQLite schema (``PRAGMA user_version``); checked on open.
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 #: ``PRAGMA application_id`` of our files: ASCII "GPDM".
 APPLICATION_ID = 0x4750444D
 #: Version of the CSV long format (first line ``# gpdmp-movements-csv 1``).
@@ -88,10 +94,81 @@ _RESERVED = frozenset(("demo_id", "time_s", *_TAIL_COLUMNS))
 _DTYPE = np.dtype("<f8")
 
 
+# --------------------------------------------------------------------------- plausibility
+
+
+@dataclass(frozen=True)
+class PlausibilityLimits:
+    """Bounds outside which a finite number is treated as a mistake, not as data.
+
+    A demonstration whose values break one of these bounds is refused with a
+    :class:`~gpdmp.errors.DatabaseError` naming the field (and the file, line or
+    demonstration when it comes from a file), so a wrong unit or a typo never
+    becomes a motion. The defaults (:data:`DEFAULT_LIMITS`) are far outside what a
+    real arm produces; pass your own instance as ``limits=`` to
+    :class:`Demonstration`, the readers, :class:`MovementDatabase` and
+    :meth:`MovementDatabase.import_from` to tighten or widen them.
+
+    Parameters
+    ----------
+    max_abs_joint_rad : float
+        Largest allowed ``|q|`` of a joint angle, radians (default ``4 pi``: two turns).
+    min_rate_hz, max_rate_hz : float
+        Allowed sampling rate range, Hz (default 1 .. 10000).
+    max_duration_s : float
+        Longest allowed demonstration, seconds (default 600).
+    max_abs_position_m : float
+        Largest allowed ``|x|``, ``|y|``, ``|z|`` of an endpoint or camera
+        endpoint in the base frame, metres (default 10).
+
+    Raises
+    ------
+    DatabaseError
+        If a bound is not a positive finite number or ``min_rate_hz > max_rate_hz``.
+    """
+
+    max_abs_joint_rad: float = 4.0 * math.pi
+    min_rate_hz: float = 1.0
+    max_rate_hz: float = 10000.0
+    max_duration_s: float = 600.0
+    max_abs_position_m: float = 10.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+                raise DatabaseError(f"PlausibilityLimits.{f.name} must be a number, got {value!r}")
+            value = float(value)
+            if not math.isfinite(value) or value <= 0.0:
+                raise DatabaseError(
+                    f"PlausibilityLimits.{f.name} must be positive and finite, got {value}"
+                )
+            object.__setattr__(self, f.name, value)
+        if self.min_rate_hz > self.max_rate_hz:
+            raise DatabaseError(
+                f"PlausibilityLimits: min_rate_hz {self.min_rate_hz} > max_rate_hz "
+                f"{self.max_rate_hz}"
+            )
+
+
+#: The limits every reader and :class:`Demonstration` use unless given ``limits=``.
+DEFAULT_LIMITS = PlausibilityLimits()
+
+
+def _clean_limits(limits: Any) -> PlausibilityLimits:
+    if limits is None:
+        return DEFAULT_LIMITS
+    if not isinstance(limits, PlausibilityLimits):
+        raise DatabaseError(f"limits must be a PlausibilityLimits, got {type(limits).__name__}")
+    return limits
+
+
 # --------------------------------------------------------------------------- validation
 
 
-def _vector3(value: Any, what: str) -> np.ndarray | None:
+def _vector3(
+    value: Any, what: str, limits: PlausibilityLimits = DEFAULT_LIMITS
+) -> np.ndarray | None:
     if value is None:
         return None
     try:
@@ -102,8 +179,32 @@ def _vector3(value: Any, what: str) -> np.ndarray | None:
         raise DatabaseError(f"{what} must have shape (3,) (x, y, z in metres), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise DatabaseError(f"{what} must be finite, got {arr.tolist()}")
+    bound = limits.max_abs_position_m
+    for axis, v in zip("xyz", arr.tolist(), strict=True):
+        if abs(v) > bound:
+            raise DatabaseError(
+                f"{what} {axis} = {v!r} m is implausible: more than {bound:g} m from the base "
+                "(PlausibilityLimits.max_abs_position_m; a value in mm or cm?)"
+            )
     arr.setflags(write=False)
     return arr
+
+
+def _check_joint_range(
+    q: np.ndarray, names: Sequence[str], limits: PlausibilityLimits
+) -> tuple[int, int] | None:
+    """(sample, joint) of the first angle beyond ``max_abs_joint_rad``, or ``None``."""
+    bad = np.argwhere(np.abs(q) > limits.max_abs_joint_rad)
+    if bad.size == 0:
+        return None
+    return int(bad[0][0]), int(bad[0][1])
+
+
+def _joint_range_message(q: np.ndarray, names: Sequence[str], k: int, j: int, bound: float) -> str:
+    return (
+        f"positions: sample {k}, joint {names[j]} is {float(q[k, j])!r} rad, implausible "
+        f"(|q| <= {bound:.6g} rad, PlausibilityLimits.max_abs_joint_rad; degrees?)"
+    )
 
 
 def _clean_metadata(metadata: Any) -> dict[str, Any]:
@@ -163,6 +264,25 @@ def _clean_id(value: Any) -> int:
 # --------------------------------------------------------------------------- records
 
 
+def _content_hash(
+    names: Sequence[str],
+    rate_hz: float,
+    n_samples: int,
+    n_joints: int,
+    blob: bytes,
+    endpoint: Sequence[float] | None,
+    camera_endpoint: Sequence[float] | None,
+) -> str:
+    """sha256 (hex) of a demonstration's content; ids, metadata and times excluded."""
+    h = hashlib.sha256(b"gpdmp-demonstration-content-1\0")
+    h.update(json.dumps(list(names), ensure_ascii=True, separators=(",", ":")).encode("ascii"))
+    h.update(struct.pack("<dqq", float(rate_hz), int(n_samples), int(n_joints)))
+    h.update(blob)
+    for v in (endpoint, camera_endpoint):
+        h.update(b"\0" if v is None else b"\1" + struct.pack("<3d", *(float(c) for c in v)))
+    return h.hexdigest()
+
+
 @dataclass(frozen=True, eq=False)
 class Demonstration:
     """One demonstrated movement: a joint trajectory sampled at a fixed rate.
@@ -187,13 +307,16 @@ class Demonstration:
         Free-form JSON-serializable data (stored as JSON; tuples come back as lists).
     id : int, optional
         The database id; ``None`` until the demonstration is stored.
+    limits : PlausibilityLimits, optional
+        The plausibility bounds checked here (default :data:`DEFAULT_LIMITS`:
+        ``|q| <= 4 pi`` rad, 1 .. 10000 Hz, at most 600 s, endpoints within 10 m).
 
     Raises
     ------
     DatabaseError
-        If an array has the wrong shape or a non-finite value, ``rate_hz <= 0``,
-        there are fewer than 2 samples, the names do not match the columns, or the
-        metadata is not JSON.
+        If an array has the wrong shape or a non-finite value, there are fewer
+        than 2 samples, a value breaks ``limits`` (joint angle, rate, duration,
+        endpoint), the names do not match the columns, or the metadata is not JSON.
     """
 
     positions: np.ndarray
@@ -204,8 +327,10 @@ class Demonstration:
     camera_endpoint: np.ndarray | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
     id: int | None = None
+    limits: PlausibilityLimits = field(default=DEFAULT_LIMITS, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        limits = _clean_limits(self.limits)
         try:
             q = np.array(self.positions, dtype=np.float64)
         except (TypeError, ValueError) as exc:
@@ -225,6 +350,12 @@ class Demonstration:
                 f"positions must be finite; sample {bad[0]}, joint {bad[1]} is {q[tuple(bad)]}"
             )
         q.setflags(write=False)
+        names = _clean_joint_names(self.joint_names, q.shape[1])
+        bad_joint = _check_joint_range(q, names, limits)
+        if bad_joint is not None:
+            raise DatabaseError(
+                _joint_range_message(q, names, *bad_joint, limits.max_abs_joint_rad)
+            )
         if isinstance(self.rate_hz, bool):
             raise DatabaseError(f"rate_hz must be a number in Hz, got {self.rate_hz!r}")
         try:
@@ -233,12 +364,24 @@ class Demonstration:
             raise DatabaseError(f"rate_hz must be a number in Hz, got {self.rate_hz!r}") from exc
         if not math.isfinite(rate) or rate <= 0.0:
             raise DatabaseError(f"rate_hz must be positive and finite, got {rate}")
+        if not limits.min_rate_hz <= rate <= limits.max_rate_hz:
+            raise DatabaseError(
+                f"rate_hz = {rate!r} Hz is implausible (PlausibilityLimits: "
+                f"{limits.min_rate_hz:g} .. {limits.max_rate_hz:g} Hz)"
+            )
+        duration = (q.shape[0] - 1) / rate
+        if duration > limits.max_duration_s:
+            raise DatabaseError(
+                f"duration {duration:.6g} s ({q.shape[0]} samples at {rate:g} Hz) is implausible "
+                f"(PlausibilityLimits.max_duration_s = {limits.max_duration_s:g} s)"
+            )
         set_ = object.__setattr__
+        set_(self, "limits", limits)
         set_(self, "positions", q)
         set_(self, "rate_hz", rate)
-        set_(self, "joint_names", _clean_joint_names(self.joint_names, q.shape[1]))
-        set_(self, "endpoint", _vector3(self.endpoint, "endpoint"))
-        set_(self, "camera_endpoint", _vector3(self.camera_endpoint, "camera_endpoint"))
+        set_(self, "joint_names", names)
+        set_(self, "endpoint", _vector3(self.endpoint, "endpoint", limits))
+        set_(self, "camera_endpoint", _vector3(self.camera_endpoint, "camera_endpoint", limits))
         set_(self, "metadata", _clean_metadata(self.metadata))
         if self.id is not None:
             set_(self, "id", _clean_id(self.id))
@@ -262,6 +405,23 @@ class Demonstration:
     def times(self) -> np.ndarray:
         """Sample times in seconds, shape (T,): ``arange(T) / rate_hz``."""
         return np.arange(self.n_samples) / self.rate_hz
+
+    @property
+    def content_hash(self) -> str:
+        """sha256 (hex) of the content: joint names, rate, positions, endpoint, camera endpoint.
+
+        Not the id nor the metadata: two recordings of the same movement have the
+        same hash. :meth:`MovementDatabase.add_many` uses it to skip duplicates.
+        """
+        return _content_hash(
+            self.joint_names or (),
+            self.rate_hz,
+            self.n_samples,
+            self.n_joints,
+            np.ascontiguousarray(self.positions, dtype=_DTYPE).tobytes(),
+            None if self.endpoint is None else self.endpoint.tolist(),
+            None if self.camera_endpoint is None else self.camera_endpoint.tolist(),
+        )
 
     def __repr__(self) -> str:
         end = None if self.endpoint is None else np.round(self.endpoint, 4).tolist()
@@ -308,40 +468,131 @@ class DatabaseInfo:
     n_with_camera_endpoint: int
 
 
+class AddResult(list):  # type: ignore[type-arg]
+    """The ids of newly stored demonstrations (a ``list[int]``), plus the skipped duplicates.
+
+    Returned by :meth:`MovementDatabase.add_many` and
+    :meth:`MovementDatabase.import_from`; it *is* the list of new ids in input
+    order (``len(result)``, ``result[0]`` work as before).
+
+    Attributes
+    ----------
+    duplicates : tuple of (int, int)
+        ``(input index, id of the stored demonstration with the same content)``
+        for every input that was not stored because its content was already in
+        the database or earlier in the same batch.
+    """
+
+    def __init__(self, ids: Iterable[int] = (), duplicates: Iterable[tuple[int, int]] = ()):
+        super().__init__(ids)
+        self.duplicates: tuple[tuple[int, int], ...] = tuple(duplicates)
+
+    @property
+    def ids(self) -> list[int]:
+        """The new ids as a plain list."""
+        return list(self)
+
+    @property
+    def skipped_duplicates(self) -> int:
+        """How many inputs were skipped as duplicates."""
+        return len(self.duplicates)
+
+    def __repr__(self) -> str:
+        return f"AddResult(ids={list(self)!r}, skipped_duplicates={self.skipped_duplicates})"
+
+
 # --------------------------------------------------------------------------- SQLite
 
+# Schema version 2 (new files): STRICT tables, so SQLite itself refuses text in a
+# number column; every row carries a content hash (duplicate detection, indexed)
+# and a checksum over every other stored field. Version-1 files are migrated on
+# their first write (:meth:`MovementDatabase._migrate`).
 _SCHEMA = """
 CREATE TABLE meta (
     key   TEXT PRIMARY KEY,
     value TEXT NOT NULL
-);
+) STRICT;
 CREATE TABLE demonstrations (
-    id          INTEGER PRIMARY KEY AUTOINCREMENT,
-    n_samples   INTEGER NOT NULL CHECK (n_samples >= 2),
-    n_joints    INTEGER NOT NULL CHECK (n_joints >= 1),
-    rate_hz     REAL    NOT NULL CHECK (rate_hz > 0),
-    duration_s  REAL    NOT NULL,
-    joint_names TEXT    NOT NULL CHECK (json_valid(joint_names)),
-    positions   BLOB    NOT NULL,
-    crc32       INTEGER NOT NULL,
-    endpoint_x  REAL, endpoint_y REAL, endpoint_z REAL,
-    camera_x    REAL, camera_y   REAL, camera_z   REAL,
-    metadata    TEXT    NOT NULL DEFAULT '{}' CHECK (json_valid(metadata)),
-    created_utc TEXT    NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))
-);
+    id           INTEGER PRIMARY KEY AUTOINCREMENT,
+    n_samples    INTEGER NOT NULL CHECK (n_samples >= 2),
+    n_joints     INTEGER NOT NULL CHECK (n_joints >= 1),
+    rate_hz      REAL    NOT NULL CHECK (rate_hz > 0),
+    duration_s   REAL    NOT NULL,
+    joint_names  TEXT    NOT NULL CHECK (json_valid(joint_names)),
+    positions    BLOB    NOT NULL,
+    crc32        INTEGER NOT NULL,
+    endpoint_x   REAL, endpoint_y REAL, endpoint_z REAL,
+    camera_x     REAL, camera_y   REAL, camera_z   REAL,
+    metadata     TEXT    NOT NULL DEFAULT '{}' CHECK (json_valid(metadata)),
+    created_utc  TEXT    NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%fZ', 'now')),
+    content_hash TEXT    NOT NULL DEFAULT '',
+    row_checksum TEXT    NOT NULL DEFAULT ''
+) STRICT;
+CREATE INDEX demonstrations_content_hash ON demonstrations (content_hash);
 """
 
-_SUMMARY_COLUMNS = (
-    "id, n_samples, n_joints, rate_hz, duration_s, joint_names, "
-    "endpoint_x, endpoint_y, endpoint_z, camera_x, camera_y, camera_z, metadata"
+_MIGRATE_1_TO_2 = (
+    "ALTER TABLE demonstrations ADD COLUMN content_hash TEXT NOT NULL DEFAULT ''",
+    "ALTER TABLE demonstrations ADD COLUMN row_checksum TEXT NOT NULL DEFAULT ''",
+    "CREATE INDEX demonstrations_content_hash ON demonstrations (content_hash)",
 )
-_FULL_COLUMNS = _SUMMARY_COLUMNS + ", positions, crc32"
+
+# column -> SQL type; the trailing "?" marks a nullable column
+_COLUMN_TYPES: dict[str, str] = {
+    "id": "INTEGER",
+    "n_samples": "INTEGER",
+    "n_joints": "INTEGER",
+    "rate_hz": "REAL",
+    "duration_s": "REAL",
+    "joint_names": "TEXT",
+    "positions": "BLOB",
+    "crc32": "INTEGER",
+    "endpoint_x": "REAL?",
+    "endpoint_y": "REAL?",
+    "endpoint_z": "REAL?",
+    "camera_x": "REAL?",
+    "camera_y": "REAL?",
+    "camera_z": "REAL?",
+    "metadata": "TEXT",
+    "created_utc": "TEXT",
+    "content_hash": "TEXT",
+    "row_checksum": "TEXT",
+}
+_V1_COLUMNS = tuple(c for c in _COLUMN_TYPES if c not in ("content_hash", "row_checksum"))
+_V2_COLUMNS = tuple(_COLUMN_TYPES)
+_SEALED_COLUMNS = _V2_COLUMNS[:-1]  # what row_checksum covers: every other column
+_PY_TYPES: dict[str, tuple[type, ...]] = {
+    "INTEGER": (int,),
+    "REAL": (float, int),
+    "TEXT": (str,),
+    "BLOB": (bytes,),
+}
+_SQL_TYPEOF = {
+    "INTEGER": "'integer'",
+    "REAL": "'real', 'integer'",
+    "TEXT": "'text'",
+    "BLOB": "'blob'",
+}
 
 _INSERT = (
     "INSERT INTO demonstrations (n_samples, n_joints, rate_hz, duration_s, joint_names, "
     "positions, crc32, endpoint_x, endpoint_y, endpoint_z, camera_x, camera_y, camera_z, "
-    "metadata) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
+    "metadata, content_hash) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
 )
+
+#: bounds so wide that only the structural checks act (used to migrate old rows as they are)
+_NO_LIMITS = PlausibilityLimits(1e300, 1e-300, 1e300, 1e300, 1e300)
+
+
+def _columns(version: int, *, with_positions: bool = True) -> tuple[str, ...]:
+    cols = _V1_COLUMNS if version < 2 else _V2_COLUMNS
+    return cols if with_positions else tuple(c for c in cols if c != "positions")
+
+
+def _select(version: int, *, with_positions: bool = True) -> str:
+    return (
+        f"SELECT {', '.join(_columns(version, with_positions=with_positions))} FROM demonstrations"
+    )
 
 
 def _xyz_or_nones(v: np.ndarray | None) -> tuple[float | None, float | None, float | None]:
@@ -363,16 +614,82 @@ def _row_params(demo: Demonstration) -> tuple[Any, ...]:
         *_xyz_or_nones(demo.endpoint),
         *_xyz_or_nones(demo.camera_endpoint),
         json.dumps(demo.metadata, allow_nan=False, sort_keys=True),
+        demo.content_hash,
+    )
+
+
+def _row_checksum(row: Mapping[str, Any]) -> str:
+    """sha256 (hex) over every stored column but ``row_checksum``, typed and length-prefixed."""
+    h = hashlib.sha256(b"gpdmp-row-2\0")
+    for col in _SEALED_COLUMNS:
+        v = row[col]
+        if v is None:
+            h.update(b"n")
+        elif _COLUMN_TYPES[col].startswith("REAL"):
+            h.update(b"r" + struct.pack("<d", float(v)))
+        elif isinstance(v, int):
+            h.update(b"i" + struct.pack("<q", v))
+        else:
+            data = v.encode("utf-8", "surrogatepass") if isinstance(v, str) else bytes(v)
+            h.update((b"t" if isinstance(v, str) else b"b") + struct.pack("<q", len(data)) + data)
+    return h.hexdigest()
+
+
+def _fetch_row(conn: sqlite3.Connection, version: int, ident: int) -> dict[str, Any] | None:
+    cols = _columns(version)
+    row = conn.execute(f"{_select(version)} WHERE id = ?", (ident,)).fetchone()
+    return None if row is None else dict(zip(cols, row, strict=True))
+
+
+def _seal(conn: sqlite3.Connection, ident: int) -> None:
+    """Recompute the content hash and the row checksum of a row (inside a write)."""
+    row = _fetch_row(conn, 2, ident)
+    if row is None:  # pragma: no cover - callers pass ids they just wrote
+        raise DatabaseError(f"no demonstration with id {ident}")
+    demo = _decode_row("", row, 1, _NO_LIMITS)  # v1 rules: types, CRC-32 and structure
+    row["content_hash"] = demo.content_hash
+    conn.execute(
+        "UPDATE demonstrations SET content_hash = ?, row_checksum = ? WHERE id = ?",
+        (row["content_hash"], _row_checksum(row), ident),
     )
 
 
 def _insert_demos(conn: sqlite3.Connection, rows: Sequence[tuple[Any, ...]]) -> list[int]:
-    """Insert prepared rows inside the caller's transaction; return the new ids."""
+    """Insert prepared rows inside the caller's transaction and seal them; return the new ids."""
     ids = []
     for row in rows:
         cur = conn.execute(_INSERT, row)
-        ids.append(int(cur.lastrowid))
+        ident = int(cur.lastrowid)
+        _seal(conn, ident)
+        ids.append(ident)
     return ids
+
+
+def _describe(value: Any) -> str:
+    if isinstance(value, bytes):
+        return f"a BLOB of {len(value)} bytes"
+    kind = {str: "text", int: "an integer", float: "a real"}.get(type(value), type(value).__name__)
+    text = repr(value)
+    return f"{kind} {text[:40]}{'...' if len(text) > 40 else ''}"
+
+
+def _check_types(where: str, row: Mapping[str, Any]) -> int:
+    """The row's id, after checking every column holds its SQL type (hand-edited files)."""
+    ident = row["id"]
+    if not isinstance(ident, int) or isinstance(ident, bool):
+        raise DatabaseError(f"{where}corrupted row: id is {_describe(ident)}")
+    for col, value in row.items():
+        kind = _COLUMN_TYPES[col]
+        if value is None and kind.endswith("?"):
+            continue
+        expected = kind.rstrip("?")
+        if value is None or isinstance(value, bool) or not isinstance(value, _PY_TYPES[expected]):
+            shown = "NULL" if value is None else _describe(value)
+            raise DatabaseError(
+                f"{where}corrupted row (id {ident}): column {col} holds {shown}, "
+                f"expected {expected}"
+            )
+    return ident
 
 
 def _xyz_from_row(x: Any, y: Any, z: Any, ident: int, what: str) -> np.ndarray | None:
@@ -384,56 +701,94 @@ def _xyz_from_row(x: Any, y: Any, z: Any, ident: int, what: str) -> np.ndarray |
     return np.array(vals, dtype=np.float64)
 
 
-def _summary_from_row(row: Sequence[Any]) -> DemoSummary:
-    ident = int(row[0])
+def _json_fields(where: str, row: Mapping[str, Any], ident: int) -> tuple[Any, Any]:
     try:
-        names = tuple(json.loads(row[5]))
-        metadata = json.loads(row[12])
-    except (TypeError, ValueError) as exc:
-        raise DatabaseError(f"corrupted row (id {ident}): bad JSON ({exc})") from exc
-    end = _xyz_from_row(row[6], row[7], row[8], ident, "endpoint")
-    cam = _xyz_from_row(row[9], row[10], row[11], ident, "camera endpoint")
+        return json.loads(row["joint_names"]), json.loads(row["metadata"])
+    except ValueError as exc:
+        raise DatabaseError(f"{where}corrupted row (id {ident}): bad JSON ({exc})") from exc
+
+
+def _summary_from_row(where: str, row: Mapping[str, Any]) -> DemoSummary:
+    ident = _check_types(where, row)
+    names, metadata = _json_fields(where, row, ident)
+    if not isinstance(names, list) or not isinstance(metadata, dict):
+        raise DatabaseError(f"{where}corrupted row (id {ident}): joint_names or metadata JSON")
+    end = _xyz_from_row(row["endpoint_x"], row["endpoint_y"], row["endpoint_z"], ident, "endpoint")
+    cam = _xyz_from_row(row["camera_x"], row["camera_y"], row["camera_z"], ident, "camera endpoint")
     return DemoSummary(
         id=ident,
-        n_samples=int(row[1]),
-        n_joints=int(row[2]),
-        rate_hz=float(row[3]),
-        duration=float(row[4]),
-        joint_names=names,
+        n_samples=row["n_samples"],
+        n_joints=row["n_joints"],
+        rate_hz=float(row["rate_hz"]),
+        duration=float(row["duration_s"]),
+        joint_names=tuple(names),
         endpoint=None if end is None else (float(end[0]), float(end[1]), float(end[2])),
         camera_endpoint=None if cam is None else (float(cam[0]), float(cam[1]), float(cam[2])),
         metadata=metadata,
     )
 
 
-def _demo_from_row(row: Sequence[Any]) -> Demonstration:
-    ident = int(row[0])
-    n, d = int(row[1]), int(row[2])
-    blob = row[13]
-    if not isinstance(blob, bytes | memoryview):
-        raise DatabaseError(f"corrupted row (id {ident}): positions are not a BLOB")
-    blob = bytes(blob)
-    if len(blob) != n * d * _DTYPE.itemsize:
+def _decode_row(
+    where: str, row: Mapping[str, Any], version: int, limits: PlausibilityLimits
+) -> Demonstration:
+    """A stored row as a validated Demonstration; DatabaseError naming the id if damaged.
+
+    Version 2 rows must match their whole-row checksum; every row's positions BLOB
+    must match its length and CRC-32 (the only check of a version-1 file).
+    """
+    ident = _check_types(where, row)
+    n, d = row["n_samples"], row["n_joints"]
+    blob = row["positions"]
+    if n < 2 or d < 1 or len(blob) != n * d * _DTYPE.itemsize:
         raise DatabaseError(
-            f"corrupted row (id {ident}): positions BLOB has {len(blob)} bytes, "
+            f"{where}corrupted row (id {ident}): positions BLOB has {len(blob)} bytes, "
             f"expected {n} x {d} x 8 = {n * d * 8}"
         )
-    if zlib.crc32(blob) != int(row[14]):
-        raise DatabaseError(f"corrupted row (id {ident}): positions fail their CRC-32 check")
+    if zlib.crc32(blob) != row["crc32"]:
+        raise DatabaseError(f"{where}corrupted row (id {ident}): positions fail their CRC-32 check")
+    if version >= 2 and row["row_checksum"] != _row_checksum(row):
+        raise DatabaseError(
+            f"{where}corrupted row (id {ident}): the row fails its checksum (a stored field "
+            "- positions, endpoint, camera endpoint, rate, joint names, metadata, ... - "
+            "was changed or damaged)"
+        )
+    names, metadata = _json_fields(where, row, ident)
     try:
-        names = json.loads(row[5])
-        metadata = json.loads(row[12])
         return Demonstration(
             np.frombuffer(blob, dtype=_DTYPE).reshape(n, d),
-            rate_hz=row[3],
+            rate_hz=row["rate_hz"],
             joint_names=names,
-            endpoint=_xyz_from_row(row[6], row[7], row[8], ident, "endpoint"),
-            camera_endpoint=_xyz_from_row(row[9], row[10], row[11], ident, "camera endpoint"),
+            endpoint=_xyz_from_row(
+                row["endpoint_x"], row["endpoint_y"], row["endpoint_z"], ident, "endpoint"
+            ),
+            camera_endpoint=_xyz_from_row(
+                row["camera_x"], row["camera_y"], row["camera_z"], ident, "camera endpoint"
+            ),
             metadata=metadata,
             id=ident,
+            limits=limits,
         )
     except (TypeError, ValueError) as exc:  # DatabaseError is a ValueError
-        raise DatabaseError(f"corrupted row (id {ident}): {exc}") from exc
+        if str(exc).startswith("corrupted row"):
+            raise DatabaseError(f"{where}{exc}") from exc
+        raise DatabaseError(f"{where}corrupted row (id {ident}): {exc}") from exc
+
+
+def _type_check_sql() -> str:
+    """SQL finding the first row with a value of the wrong type (works on v1 and v2)."""
+    tests = []
+    for col in _V1_COLUMNS:
+        kind = _COLUMN_TYPES[col]
+        allowed = _SQL_TYPEOF[kind.rstrip("?")] + (", 'null'" if kind.endswith("?") else "")
+        tests.append((col, f"typeof({col}) NOT IN ({allowed})"))
+    case = " ".join(f"WHEN {t} THEN '{c}'" for c, t in tests)
+    return (
+        f"SELECT id, CASE {case} END FROM demonstrations "
+        f"WHERE {' OR '.join(t for _, t in tests)} ORDER BY id LIMIT 1"
+    )
+
+
+_TYPE_CHECK_SQL = _type_check_sql()
 
 
 def _metadata_filter(
@@ -489,13 +844,22 @@ class MovementDatabase:
         Allow creating a new database. :meth:`open` passes ``False``.
     timeout_s : float
         How long a connection waits for a lock held by another writer (busy timeout).
+    readonly : bool or None
+        ``True``: open an existing database for reading only (SQLite ``mode=ro``;
+        ``immutable=1`` when the folder is read-only and no write-ahead log is
+        left); nothing is ever created or written, every write method raises
+        DatabaseError "read-only". ``None`` (default): read-only if the file or its
+        folder is not writable (``os.access``), else read-write. ``False``: read-write.
+    limits : PlausibilityLimits, optional
+        The plausibility bounds applied to demonstrations read from this database
+        and to files imported by :meth:`import_from` (default :data:`DEFAULT_LIMITS`).
 
     Raises
     ------
     DatabaseError
         If the file is not a SQLite database, is a SQLite file that is not ours,
-        has a newer schema than this gpdmp understands, or does not exist and
-        ``create`` is false.
+        has a newer schema than this gpdmp understands, or does not exist (or is
+        empty) and ``create`` is false or ``readonly`` is true.
 
     Notes
     -----
@@ -504,27 +868,43 @@ class MovementDatabase:
     ``synchronous=FULL``; every read runs in a read transaction, so it sees a
     consistent snapshot even while another process appends. Use
     :meth:`snapshot` to make several reads see the same state.
+
+    A schema-version-1 file is read as it is (its positions CRC-32 checked) and
+    migrated to version 2 by the first write (or :meth:`upgrade`): content hashes
+    and whole-row checksums are computed for every existing row in the same
+    transaction as that write. Opening never writes.
     """
 
     def __init__(
-        self, path: str | os.PathLike[str], *, create: bool = True, timeout_s: float = 30.0
+        self,
+        path: str | os.PathLike[str],
+        *,
+        create: bool = True,
+        timeout_s: float = 30.0,
+        readonly: bool | None = None,
+        limits: PlausibilityLimits | None = None,
     ):
         self._path = Path(path)
         self._timeout_s = float(timeout_s)
+        self._limits = _clean_limits(limits)
         self._local = threading.local()
         self._lock = threading.Lock()
         # (owner thread, process id, connection): one connection per thread and process
         self._connections: list[tuple[threading.Thread, int, sqlite3.Connection]] = []
         self._closed = False
+        self._immutable = False
         if self._path.is_dir():
             raise DatabaseError(f"{self._path} is a directory, not a database file")
         exists = self._path.exists()
-        if not exists and not create:
+        if readonly is None:
+            readonly = exists and not _writable(self._path)
+        self._readonly = bool(readonly)
+        if not exists and (not create or self._readonly):
             raise DatabaseError(f"no database at {self._path}")
         if not exists and not self._path.parent.is_dir():
             raise DatabaseError(f"cannot create {self._path}: folder {self._path.parent} missing")
         try:
-            self._initialise(create)
+            self._initialise(create and not self._readonly)
         except BaseException:
             self.close()
             raise
@@ -541,16 +921,28 @@ class MovementDatabase:
 
     @classmethod
     def open(cls, path: str | os.PathLike[str], **kwargs: Any) -> MovementDatabase:
-        """Open an existing database; fails if it does not exist or is not ours."""
+        """Open an existing database; fails if it does not exist, is empty or is not ours.
+
+        Never creates or changes a file by opening. Pass ``readonly=True`` for
+        read-only access (what ``info``, ``list``, ``export`` and learning need).
+        """
         return cls(path, create=False, **kwargs)
 
     def _connect(self) -> sqlite3.Connection:
         try:
+            if self._readonly:
+                uri = Path(os.path.abspath(self._path)).as_uri() + "?mode=ro"
+                if self._immutable:
+                    uri += "&immutable=1"
+                target: Any = uri
+            else:
+                target = self._path
             conn = sqlite3.connect(
-                self._path,
+                target,
                 timeout=self._timeout_s,
                 isolation_level=None,  # we issue BEGIN/COMMIT ourselves
                 check_same_thread=False,  # one connection per thread; close() may run elsewhere
+                uri=self._readonly,
             )
         except sqlite3.Error as exc:
             raise DatabaseError(f"cannot open {self._path}: {exc}") from exc
@@ -575,7 +967,21 @@ class MovementDatabase:
         conn = self._connect()
         try:
             self._configure(conn)
-            app_id, version, n_objects = self._header(conn)
+            try:
+                app_id, version, n_objects = self._header(conn)
+            except sqlite3.OperationalError:
+                # a read-only folder without the -shm file: SQLite cannot open the WAL
+                # index; with no log left (a cleanly closed file) the file alone is
+                # complete, so read it as immutable
+                wal = Path(str(self._path) + "-wal")
+                has_log = wal.exists() and wal.stat().st_size > 0
+                if not self._readonly or self._immutable or has_log:
+                    raise
+                conn.close()
+                self._immutable = True
+                conn = self._connect()
+                self._configure(conn)
+                app_id, version, n_objects = self._header(conn)
             if app_id == 0 and version == 0 and n_objects == 0:
                 if not create:
                     raise DatabaseError(f"{self._path} is an empty file, not a movement database")
@@ -600,9 +1006,10 @@ class MovementDatabase:
                     raise
                 app_id, version, n_objects = self._header(conn)
             self._check_header(app_id, version)
-            mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
-            if str(mode).lower() != "wal":
-                raise DatabaseError(f"{self._path}: cannot enable WAL mode (got {mode!r})")
+            if not self._readonly:
+                mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+                if str(mode).lower() != "wal":
+                    raise DatabaseError(f"{self._path}: cannot enable WAL mode (got {mode!r})")
             tables = {
                 r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type = 'table'")
             }
@@ -612,7 +1019,6 @@ class MovementDatabase:
             raise DatabaseError(f"{self._path} is not a usable SQLite database: {exc}") from exc
         self._local.conn = conn
         self._local.pid = os.getpid()
-        self._schema_version = version
 
     @staticmethod
     def _header(conn: sqlite3.Connection) -> tuple[int, int, int]:
@@ -633,6 +1039,10 @@ class MovementDatabase:
             )
         if version < 1:
             raise DatabaseError(f"{self._path} has an invalid schema version {version}")
+
+    @staticmethod
+    def _version(conn: sqlite3.Connection) -> int:
+        return int(conn.execute("PRAGMA user_version").fetchone()[0])
 
     def _conn(self) -> sqlite3.Connection:
         if self._closed:
@@ -667,7 +1077,12 @@ class MovementDatabase:
                 conn.execute("COMMIT")
 
     @contextlib.contextmanager
-    def _write(self) -> Iterator[sqlite3.Connection]:
+    def _write(self, what: str = "write") -> Iterator[sqlite3.Connection]:
+        if self._readonly:
+            raise DatabaseError(
+                f"cannot {what}: {self._path} is open read-only (readonly=True, or the file "
+                "or its folder is not writable)"
+            )
         conn = self._conn()
         if conn.in_transaction:
             raise DatabaseError("cannot write inside snapshot(); leave the snapshot first")
@@ -676,6 +1091,8 @@ class MovementDatabase:
         except sqlite3.Error as exc:
             raise DatabaseError(f"cannot write {self._path}: {exc}") from exc
         try:
+            if self._version(conn) < 2:
+                self._migrate(conn)
             yield conn
             conn.execute("COMMIT")
         except BaseException as exc:
@@ -684,6 +1101,35 @@ class MovementDatabase:
             if isinstance(exc, sqlite3.Error):
                 raise DatabaseError(f"cannot write {self._path}: {exc}") from exc
             raise
+
+    def _migrate(self, conn: sqlite3.Connection) -> None:
+        """Schema 1 -> 2 inside the caller's write transaction: hash and seal every row.
+
+        Every old row is checked first (types, positions CRC-32, finite values);
+        a damaged one stops the migration (and the write) with nothing changed.
+        Plausibility limits are not applied here: old rows are kept as they are.
+        """
+        where = f"{self._path}: cannot upgrade to schema version 2: "
+        rows = conn.execute(_select(1)).fetchall()
+        for values in rows:
+            _decode_row(where, dict(zip(_V1_COLUMNS, values, strict=True)), 1, _NO_LIMITS)
+        for statement in _MIGRATE_1_TO_2:
+            conn.execute(statement)
+        for values in rows:
+            _seal(conn, int(values[0]))
+        conn.execute(
+            "INSERT OR REPLACE INTO meta (key, value) VALUES ('migrated_from_schema', '1')"
+        )
+        conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+
+    def upgrade(self) -> int:
+        """Migrate an old-schema file to the current schema now (one transaction).
+
+        Returns the schema version afterwards. Any write does this implicitly.
+        """
+        with self._write("upgrade the schema"):
+            pass
+        return self.schema_version
 
     @contextlib.contextmanager
     def snapshot(self) -> Iterator[MovementDatabase]:
@@ -724,7 +1170,8 @@ class MovementDatabase:
 
     def __repr__(self) -> str:
         state = "closed" if self._closed else f"{len(self)} demonstrations"
-        return f"MovementDatabase({str(self._path)!r}, {state})"
+        mode = ", read-only" if self._readonly and not self._closed else ""
+        return f"MovementDatabase({str(self._path)!r}, {state}{mode})"
 
     # -- properties
 
@@ -734,25 +1181,50 @@ class MovementDatabase:
         return self._path
 
     @property
+    def readonly(self) -> bool:
+        """Whether this object was opened read-only (asked for, or the file is not writable)."""
+        return self._readonly
+
+    @property
+    def limits(self) -> PlausibilityLimits:
+        """The plausibility bounds applied when reading and importing."""
+        return self._limits
+
+    @property
     def schema_version(self) -> int:
-        """The file's schema version (``PRAGMA user_version``)."""
-        return self._schema_version
+        """The file's schema version (``PRAGMA user_version``): 1 until an old file's first write."""
+        with self._read() as conn:
+            return self._version(conn)
 
     # -- writing
 
-    def add(self, demo: Demonstration) -> int:
-        """Store one demonstration in one transaction; return its new id.
+    def add(self, demo: Demonstration, *, allow_duplicates: bool = False) -> int:
+        """Store one demonstration in one transaction; return its id.
 
         ``demo.id`` is ignored: the database assigns ids (never reused after
-        :meth:`delete`).
+        :meth:`delete`). If a demonstration with the same content
+        (:attr:`Demonstration.content_hash`) is already stored, nothing is added
+        and the id of the stored one is returned, unless ``allow_duplicates``.
         """
-        return self.add_many([demo])[0]
+        result = self.add_many([demo], allow_duplicates=allow_duplicates)
+        return result[0] if result else result.duplicates[0][1]
 
-    def add_many(self, demos: Iterable[Demonstration]) -> list[int]:
-        """Store several demonstrations in ONE transaction; return their ids in order.
+    def add_many(
+        self, demos: Iterable[Demonstration], *, allow_duplicates: bool = False
+    ) -> AddResult:
+        """Store several demonstrations in ONE transaction; return the new ids in order.
 
         Every demonstration is validated and encoded before anything is written:
-        if one is bad, or the process dies mid-way, none is stored.
+        if one is bad, or the process dies mid-way, none is stored. A
+        demonstration whose content (:attr:`Demonstration.content_hash`) is
+        already stored, or repeats an earlier one of the batch, is skipped and
+        listed in the result's ``duplicates`` (``allow_duplicates=True`` stores it
+        anyway).
+
+        Returns
+        -------
+        AddResult
+            A ``list`` of the new ids, with ``skipped_duplicates`` and ``duplicates``.
         """
         demos = list(demos)
         for i, demo in enumerate(demos):
@@ -762,28 +1234,50 @@ class MovementDatabase:
                 )
         rows = [_row_params(d) for d in demos]
         if not rows:
-            return []
+            return AddResult()
         with self._write() as conn:
-            return _insert_demos(conn, rows)
+            keep: list[tuple[Any, ...]] = []
+            stored: list[tuple[int, int]] = []  # (input index, id already in the file)
+            in_batch: list[tuple[int, int]] = []  # (input index, index in keep)
+            first_of: dict[str, int] = {}  # content hash -> index in keep
+            for i, row in enumerate(rows):
+                digest = row[-1]  # _row_params ends with the content hash
+                if not allow_duplicates:
+                    if digest in first_of:
+                        in_batch.append((i, first_of[digest]))
+                        continue
+                    found = conn.execute(
+                        "SELECT min(id) FROM demonstrations WHERE content_hash = ?", (digest,)
+                    ).fetchone()[0]
+                    if found is not None:
+                        stored.append((i, int(found)))
+                        continue
+                first_of.setdefault(digest, len(keep))
+                keep.append(row)
+            ids = _insert_demos(conn, keep) if keep else []
+        duplicates = sorted(stored + [(i, ids[k]) for i, k in in_batch])
+        return AddResult(ids, duplicates)
 
     def delete(self, demo_id: int) -> None:
         """Remove a demonstration; raises DatabaseError if there is no such id."""
         ident = _clean_id(demo_id)
-        with self._write() as conn:
+        with self._write("delete") as conn:
             if conn.execute("DELETE FROM demonstrations WHERE id = ?", (ident,)).rowcount == 0:
                 raise DatabaseError(f"no demonstration with id {ident}")
+
+    def _verified(self, conn: sqlite3.Connection, ident: int, nothing: str) -> dict[str, Any]:
+        """The current row (inside a write), checked so an update never seals damage."""
+        row = _fetch_row(conn, 2, ident)
+        if row is None:
+            raise DatabaseError(f"no demonstration with id {ident}{nothing}")
+        _decode_row(f"{self._path}: ", row, 2, _NO_LIMITS)
+        return row
 
     def set_camera_endpoint(self, demo_id: int, xyz: Any) -> None:
         """Record the endpoint as the cameras saw it (metres, base frame); ``None`` clears it."""
         ident = _clean_id(demo_id)
-        params = _xyz_or_nones(_vector3(xyz, "camera_endpoint"))
-        with self._write() as conn:
-            cur = conn.execute(
-                "UPDATE demonstrations SET camera_x = ?, camera_y = ?, camera_z = ? WHERE id = ?",
-                (*params, ident),
-            )
-            if cur.rowcount == 0:
-                raise DatabaseError(f"no demonstration with id {ident}")
+        row = (*_xyz_or_nones(_vector3(xyz, "camera_endpoint", self._limits)), ident)
+        self._set_cameras([row], "")
 
     def set_camera_endpoints(self, endpoints: Mapping[int, Any]) -> None:
         """Set many camera endpoints (id -> xyz metres or ``None``) in ONE transaction.
@@ -793,34 +1287,37 @@ class MovementDatabase:
         if not isinstance(endpoints, Mapping):
             raise DatabaseError("endpoints must be a dict of demonstration id -> (x, y, z)")
         rows = [
-            (*_xyz_or_nones(_vector3(xyz, f"camera_endpoint of id {i}")), _clean_id(i))
+            (
+                *_xyz_or_nones(_vector3(xyz, f"camera_endpoint of id {i}", self._limits)),
+                _clean_id(i),
+            )
             for i, xyz in endpoints.items()
         ]
-        with self._write() as conn:
+        self._set_cameras(rows, "; nothing was updated")
+
+    def _set_cameras(self, rows: Sequence[tuple[Any, ...]], nothing: str) -> None:
+        with self._write("set camera endpoints") as conn:
             for row in rows:
-                cur = conn.execute(
+                self._verified(conn, row[3], nothing)
+                conn.execute(
                     "UPDATE demonstrations SET camera_x = ?, camera_y = ?, camera_z = ? "
                     "WHERE id = ?",
                     row,
                 )
-                if cur.rowcount == 0:
-                    raise DatabaseError(f"no demonstration with id {row[3]}; nothing was updated")
+                _seal(conn, row[3])
 
     def update_metadata(self, demo_id: int, changes: Mapping[str, Any]) -> dict[str, Any]:
         """Merge ``changes`` into a demonstration's metadata (one transaction); return the result."""
         ident = _clean_id(demo_id)
         changes = _clean_metadata(changes)
-        with self._write() as conn:
-            row = conn.execute(
-                "SELECT metadata FROM demonstrations WHERE id = ?", (ident,)
-            ).fetchone()
-            if row is None:
-                raise DatabaseError(f"no demonstration with id {ident}")
-            merged = {**json.loads(row[0]), **changes}
+        with self._write("update metadata") as conn:
+            row = self._verified(conn, ident, "")
+            merged = {**json.loads(row["metadata"]), **changes}
             conn.execute(
                 "UPDATE demonstrations SET metadata = ? WHERE id = ?",
                 (json.dumps(merged, allow_nan=False, sort_keys=True), ident),
             )
+            _seal(conn, ident)
         return merged
 
     # -- reading
@@ -842,15 +1339,19 @@ class MovementDatabase:
         """Iterate over lightweight summaries (no trajectories), in id order."""
         return iter(self.list())
 
+    def _decode(self, version: int, values: Sequence[Any]) -> Demonstration:
+        row = dict(zip(_columns(version), values, strict=True))
+        return _decode_row(f"{self._path}: ", row, version, self._limits)
+
     def get(self, demo_id: int) -> Demonstration:
         """The demonstration with this id; DatabaseError if absent or corrupted."""
         ident = _clean_id(demo_id)
         with self._read() as conn:
-            sql = f"SELECT {_FULL_COLUMNS} FROM demonstrations WHERE id = ?"
-            row = conn.execute(sql, (ident,)).fetchone()
+            version = self._version(conn)
+            row = conn.execute(f"{_select(version)} WHERE id = ?", (ident,)).fetchone()
         if row is None:
             raise DatabaseError(f"no demonstration with id {ident}")
-        return _demo_from_row(row)
+        return self._decode(version, row)
 
     def ids(self, where: Mapping[str, Any] | None = None, **metadata_equals: Any) -> list[int]:
         """Ids in increasing order, optionally only those whose metadata match (see :meth:`query`)."""
@@ -867,14 +1368,17 @@ class MovementDatabase:
     ) -> list[DemoSummary]:
         """Summaries (id, n_samples, duration, endpoints, metadata) in id order, no trajectories."""
         clause, params = _metadata_filter(where, metadata_equals)
-        sql = f"SELECT {_SUMMARY_COLUMNS} FROM demonstrations{clause} ORDER BY id"
+        suffix = f"{clause} ORDER BY id"
         if limit is not None:
             if isinstance(limit, bool) or operator.index(limit) < 0:
                 raise DatabaseError(f"limit must be a non-negative integer, got {limit!r}")
-            sql += f" LIMIT {operator.index(limit)}"
+            suffix += f" LIMIT {operator.index(limit)}"
         with self._read() as conn:
-            rows = conn.execute(sql, params).fetchall()
-        return [_summary_from_row(r) for r in rows]
+            version = self._version(conn)
+            cols = _columns(version, with_positions=False)
+            rows = conn.execute(_select(version, with_positions=False) + suffix, params).fetchall()
+        where_ = f"{self._path}: "
+        return [_summary_from_row(where_, dict(zip(cols, r, strict=True))) for r in rows]
 
     def query(
         self, where: Mapping[str, Any] | None = None, **metadata_equals: Any
@@ -887,29 +1391,50 @@ class MovementDatabase:
         """
         clause, params = _metadata_filter(where, metadata_equals)
         with self._read() as conn:
-            sql = f"SELECT {_FULL_COLUMNS} FROM demonstrations{clause} ORDER BY id"
-            rows = conn.execute(sql, params).fetchall()
-        return [_demo_from_row(r) for r in rows]
+            version = self._version(conn)
+            rows = conn.execute(f"{_select(version)}{clause} ORDER BY id", params).fetchall()
+        return [self._decode(version, r) for r in rows]
 
     def all(self) -> list[Demonstration]:
         """Every demonstration, in id order, read in one query (one consistent snapshot)."""
         return self.query()
 
+    def _check_column_types(self, conn: sqlite3.Connection) -> None:
+        bad = conn.execute(_TYPE_CHECK_SQL).fetchone()
+        if bad is not None:
+            ident, col = bad
+            value = conn.execute(
+                f"SELECT {col} FROM demonstrations WHERE id = ?", (ident,)
+            ).fetchone()[0]
+            shown = "NULL" if value is None else _describe(value)
+            expected = _COLUMN_TYPES[col].rstrip("?")
+            raise DatabaseError(
+                f"{self._path}: corrupted row (id {ident}): column {col} holds {shown}, "
+                f"expected {expected}"
+            )
+
     def info(self) -> DatabaseInfo:
         """Counts, joint sets, rates, duration range and endpoint bounding box."""
         with self._read() as conn:
+            version = self._version(conn)
+            self._check_column_types(conn)
             agg = conn.execute(
                 "SELECT count(*), min(duration_s), max(duration_s), min(n_samples), "
                 "max(n_samples), min(endpoint_x), min(endpoint_y), min(endpoint_z), "
                 "max(endpoint_x), max(endpoint_y), max(endpoint_z), count(endpoint_x), "
                 "count(camera_x) FROM demonstrations"
             ).fetchone()
-            joint_sets = tuple(
-                tuple(json.loads(r[0]))
-                for r in conn.execute(
-                    "SELECT joint_names FROM demonstrations GROUP BY joint_names ORDER BY min(id)"
-                )
-            )
+            joint_sets = []
+            for ident, names in conn.execute(
+                "SELECT min(id), joint_names FROM demonstrations GROUP BY joint_names "
+                "ORDER BY min(id)"
+            ):
+                try:
+                    joint_sets.append(tuple(json.loads(names)))
+                except (TypeError, ValueError) as exc:
+                    raise DatabaseError(
+                        f"{self._path}: corrupted row (id {ident}): bad joint_names JSON ({exc})"
+                    ) from exc
             rates = tuple(
                 float(r[0])
                 for r in conn.execute("SELECT DISTINCT rate_hz FROM demonstrations ORDER BY 1")
@@ -918,9 +1443,9 @@ class MovementDatabase:
         has_end = int(agg[11]) > 0
         return DatabaseInfo(
             path=str(self._path),
-            schema_version=self._schema_version,
+            schema_version=version,
             count=count,
-            joint_sets=joint_sets,
+            joint_sets=tuple(joint_sets),
             rates_hz=rates,
             duration_range=(float(agg[1]), float(agg[2])) if count else None,
             samples_range=(int(agg[3]), int(agg[4])) if count else None,
@@ -931,21 +1456,54 @@ class MovementDatabase:
         )
 
     def integrity_check(self) -> None:
-        """Run SQLite's integrity check and decode every row; DatabaseError on any damage."""
+        """Run SQLite's integrity check and decode every row; DatabaseError on any damage.
+
+        Checks value types, every row's checksum (schema 2; the positions CRC-32
+        on schema 1) and the plausibility limits.
+        """
         with self._read() as conn:
             result = [r[0] for r in conn.execute("PRAGMA integrity_check")]
             if result != ["ok"]:
                 raise DatabaseError(f"{self._path} is damaged: {'; '.join(result[:3])}")
+            self._check_column_types(conn)
         self.all()
 
     # -- import / export
 
+    def _own_files(self) -> list[Path]:
+        return [Path(str(self._path) + s) for s in ("", "-wal", "-shm", "-journal")]
+
+    def _is_own_file(self, other: str | os.PathLike[str]) -> bool:
+        """Whether ``other`` is this database file or one of its SQLite side files."""
+        target = Path(other)
+        for own in self._own_files():
+            if os.path.abspath(target) == os.path.abspath(own):
+                return True
+            with contextlib.suppress(OSError):
+                if target.resolve() == own.resolve():
+                    return True
+                if target.exists() and own.exists() and os.path.samefile(target, own):
+                    return True
+        return False
+
     def export(self, path: str | os.PathLike[str], ids: Iterable[int] | None = None) -> int:
         """Write demonstrations to ``.csv`` or ``.npz`` (chosen by suffix); return how many.
 
-        The file is written to a temporary name and renamed, so an interrupted
-        export never leaves a partial file.
+        The file is written to a temporary name and renamed (shared
+        :func:`gpdmp._io.atomic_write`), so an interrupted export never leaves a
+        partial file. Every row is verified first (checksum, types, limits).
+
+        Raises
+        ------
+        DatabaseError
+            If ``path`` is this database file (or its ``-wal``/``-shm``/``-journal``),
+            a row is damaged, or the demonstrations have different joints.
         """
+        if self._is_own_file(path):
+            raise DatabaseError(
+                f"cannot export to {str(path)!r}: it is the database file {str(self._path)!r} "
+                "itself (or one of its -wal/-shm files); choose another file name"
+            )
         if ids is None:
             demos = self.all()
         else:
@@ -954,15 +1512,38 @@ class MovementDatabase:
         write_movements(demos, path)
         return len(demos)
 
-    def import_from(self, path: str | os.PathLike[str]) -> list[int]:
+    def import_from(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        limits: PlausibilityLimits | None = None,
+        allow_duplicates: bool = False,
+    ) -> AddResult:
         """Add every demonstration of a ``.csv``, ``.npz`` or another movement database.
 
-        The whole file is read and validated first, then inserted in one
-        transaction: a bad file raises DatabaseError and stores nothing. Ids are
-        reassigned; the new ids are returned in file order.
+        The whole file is read and validated first (against ``limits``, default
+        this database's :attr:`limits`), then inserted in one transaction: a bad
+        file raises DatabaseError and stores nothing. Ids are reassigned; the new
+        ids are returned in file order. Demonstrations already stored (same
+        content) are skipped and counted in ``skipped_duplicates``, so importing a
+        file twice adds nothing the second time (unless ``allow_duplicates``).
         """
-        demos = read_movements(path)
-        return self.add_many(demos)
+        if self._readonly:
+            with self._write("import"):
+                pass  # raises the read-only error
+        if self._is_own_file(path):
+            raise DatabaseError(
+                f"cannot import {str(path)!r} into itself: it is the database file "
+                f"{str(self._path)!r}"
+            )
+        demos = read_movements(path, limits=self._limits if limits is None else limits)
+        return self.add_many(demos, allow_duplicates=allow_duplicates)
+
+
+def _writable(path: Path) -> bool:
+    """Whether SQLite can write ``path``: the file and its folder (for -wal/-shm)."""
+    parent = path.parent if str(path.parent) else Path(".")
+    return os.access(path, os.W_OK) and os.access(parent, os.W_OK)
 
 
 # --------------------------------------------------------------------------- files
@@ -1025,38 +1606,57 @@ def write_csv(demos: Sequence[Demonstration], path: str | os.PathLike[str]) -> N
                 )
 
 
-def _parse_float(text: str, line: int, column: str) -> float:
+def _parse_float(path: Path, text: str, line: int, column: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise DatabaseError(f"line {line}: column {column} is not a number: {text!r}") from None
+        raise DatabaseError(
+            f"{path}: line {line}: column {column} is not a number: {text!r}"
+        ) from None
     if not math.isfinite(value):
-        raise DatabaseError(f"line {line}: column {column} is not finite: {text!r}")
+        raise DatabaseError(f"{path}: line {line}: column {column} is not finite: {text!r}")
     return value
 
 
-def _parse_xyz(fields: Sequence[str], line: int, columns: Sequence[str]) -> tuple | None:
+def _parse_xyz(
+    path: Path, fields: Sequence[str], line: int, columns: Sequence[str]
+) -> tuple | None:
     if all(f == "" for f in fields):
         return None
     if any(f == "" for f in fields):
-        raise DatabaseError(f"line {line}: {', '.join(columns)} must be all empty or all numbers")
-    return tuple(_parse_float(f, line, c) for f, c in zip(fields, columns, strict=True))
+        raise DatabaseError(
+            f"{path}: line {line}: {', '.join(columns)} must be all empty or all numbers"
+        )
+    return tuple(_parse_float(path, f, line, c) for f, c in zip(fields, columns, strict=True))
 
 
-def read_csv(path: str | os.PathLike[str]) -> list[Demonstration]:
+def read_csv(
+    path: str | os.PathLike[str], *, limits: PlausibilityLimits | None = None
+) -> list[Demonstration]:
     """Read the CSV long format written by :func:`write_csv`; validate every row.
+
+    A UTF-8 byte-order mark at the start (as Excel writes) is accepted.
+
+    Parameters
+    ----------
+    path
+        The ``.csv`` file.
+    limits
+        Plausibility bounds (default :data:`DEFAULT_LIMITS`).
 
     Raises
     ------
     DatabaseError
         If the file is not ours, has a newer format version, or any row is bad
-        (wrong field count, non-numbers, times that do not follow ``rate_hz``,
-        endpoints that change within a demonstration, rows of one demonstration
-        that are not contiguous). The message names the line.
+        (wrong field count, non-numbers, NaN/inf, implausible values, times that
+        do not follow ``rate_hz``, endpoints that change within a demonstration,
+        rows of one demonstration that are not contiguous). The message names
+        the file, the line and the column.
     """
     path = Path(path)
+    limits = _clean_limits(limits)
     try:
-        with open(path, newline="", encoding="utf-8") as f:
+        with open(path, newline="", encoding="utf-8-sig") as f:
             first = f.readline().rstrip("\r\n")
             if not first.startswith(_CSV_MAGIC):
                 raise DatabaseError(
@@ -1075,7 +1675,7 @@ def read_csv(path: str | os.PathLike[str]) -> list[Demonstration]:
                 raise DatabaseError(f"{path}: bad CSV format version {version}")
             rows = csv.reader(f)
             header = next(rows, None)
-            return _parse_csv_rows(path, header, rows)
+            return _parse_csv_rows(path, header, rows, limits)
     except UnicodeDecodeError as exc:
         raise DatabaseError(f"{path} is not a UTF-8 text CSV: {exc}") from exc
     except csv.Error as exc:
@@ -1083,7 +1683,7 @@ def read_csv(path: str | os.PathLike[str]) -> list[Demonstration]:
 
 
 def _parse_csv_rows(
-    path: Path, header: list[str] | None, rows: Iterator[list[str]]
+    path: Path, header: list[str] | None, rows: Iterator[list[str]], limits: PlausibilityLimits
 ) -> list[Demonstration]:
     if header is None:
         raise DatabaseError(f"{path}: the header line is missing")
@@ -1134,6 +1734,7 @@ def _parse_csv_rows(
                 "tail": tail[:7],
                 "times": [],
                 "q": [],
+                "lines": [],
                 "metadata": metadata,
             }
             groups.append(current)
@@ -1147,10 +1748,11 @@ def _parse_csv_rows(
                 raise DatabaseError(
                     f"{path}: line {line_no}: metadata_json belongs on the first row of a demo only"
                 )
-        current["times"].append(_parse_float(fields[1], line_no, "time_s"))
+        current["lines"].append(line_no)
+        current["times"].append(_parse_float(path, fields[1], line_no, "time_s"))
         current["q"].append(
             [
-                _parse_float(v, line_no, c)
+                _parse_float(path, v, line_no, c)
                 for v, c in zip(fields[2 : 2 + d], joint_cols, strict=True)
             ]
         )
@@ -1159,15 +1761,24 @@ def _parse_csv_rows(
     demos = []
     for g in groups:
         line, tail = g["line"], g["tail"]
-        rate = _parse_float(tail[6], line, "rate_hz")
+        rate = _parse_float(path, tail[6], line, "rate_hz")
+        q = np.array(g["q"], dtype=np.float64)
+        bad = _check_joint_range(q, names, limits)
+        if bad is not None:
+            k, j = bad
+            raise DatabaseError(
+                f"{path}: line {g['lines'][k]}: column {joint_cols[j]}: demo_id {g['label']} "
+                + _joint_range_message(q, names, k, j, limits.max_abs_joint_rad)
+            )
         try:
             demo = Demonstration(
-                np.array(g["q"], dtype=np.float64),
+                q,
                 rate_hz=rate,
                 joint_names=names,
-                endpoint=_parse_xyz(tail[0:3], line, _ENDPOINT_COLUMNS),
-                camera_endpoint=_parse_xyz(tail[3:6], line, _CAMERA_COLUMNS),
+                endpoint=_parse_xyz(path, tail[0:3], line, _ENDPOINT_COLUMNS),
+                camera_endpoint=_parse_xyz(path, tail[3:6], line, _CAMERA_COLUMNS),
                 metadata=g["metadata"],
+                limits=limits,
             )
         except DatabaseError as exc:
             raise DatabaseError(f"{path}: demo_id {g['label']} (line {line}): {exc}") from exc
@@ -1176,7 +1787,7 @@ def _parse_csv_rows(
         if worst > 1e-3 / rate:
             k = int(np.argmax(np.abs(times - demo.times)))
             raise DatabaseError(
-                f"{path}: line {line + k}: time_s {float(times[k])!r} does not match sample {k} "
+                f"{path}: line {g['lines'][k]}: time_s {float(times[k])!r} does not match sample {k} "
                 f"at {rate:g} Hz ({float(demo.times[k])!r} s)"
             )
         demos.append(demo)
@@ -1234,9 +1845,17 @@ _NPZ_KEYS = (
 )
 
 
-def read_npz(path: str | os.PathLike[str]) -> list[Demonstration]:
-    """Read a ``.npz`` written by :func:`write_npz` (``allow_pickle=False``); validate all."""
+def read_npz(
+    path: str | os.PathLike[str], *, limits: PlausibilityLimits | None = None
+) -> list[Demonstration]:
+    """Read a ``.npz`` written by :func:`write_npz` (``allow_pickle=False``); validate all.
+
+    Every demonstration is checked against ``limits`` (default
+    :data:`DEFAULT_LIMITS`); a bad one raises DatabaseError naming the file, the
+    demonstration and the field.
+    """
     path = Path(path)
+    limits = _clean_limits(limits)
     try:
         with np.load(path, allow_pickle=False) as data:
             if not hasattr(data, "files"):
@@ -1261,10 +1880,12 @@ def read_npz(path: str | os.PathLike[str]) -> list[Demonstration]:
         raise DatabaseError(f"{path} is not a readable .npz file: {exc}") from exc
     except Exception as exc:  # zipfile.BadZipFile and friends from a damaged archive
         raise DatabaseError(f"{path} is a damaged .npz file: {exc}") from exc
-    return _demos_from_npz(path, arrays)
+    return _demos_from_npz(path, arrays, limits)
 
 
-def _demos_from_npz(path: Path, a: Mapping[str, np.ndarray]) -> list[Demonstration]:
+def _demos_from_npz(
+    path: Path, a: Mapping[str, np.ndarray], limits: PlausibilityLimits
+) -> list[Demonstration]:
     names = a["joint_names"]
     positions, offsets = a["positions"], a["offsets"]
     n = a["rate_hz"].shape[0] if a["rate_hz"].ndim == 1 else -1
@@ -1309,6 +1930,7 @@ def _demos_from_npz(path: Path, a: Mapping[str, np.ndarray]) -> list[Demonstrati
                     endpoint=xyz(a["endpoint_m"][i], "endpoint"),
                     camera_endpoint=xyz(a["camera_endpoint_m"][i], "camera endpoint"),
                     metadata=metadata,
+                    limits=limits,
                 )
             )
         except ValueError as exc:  # includes DatabaseError and JSON errors
@@ -1329,20 +1951,23 @@ def write_movements(demos: Sequence[Demonstration], path: str | os.PathLike[str]
         raise DatabaseError(f"unknown export format {suffix!r}: use a .csv or .npz file name")
 
 
-def read_movements(path: str | os.PathLike[str]) -> list[Demonstration]:
+def read_movements(
+    path: str | os.PathLike[str], *, limits: PlausibilityLimits | None = None
+) -> list[Demonstration]:
     """Read every demonstration of a ``.csv``, ``.npz`` or movement database file.
 
     The format is chosen by suffix (``.csv``, ``.npz``; anything else is opened
-    as a movement database, read-only use).
+    as a movement database, ``readonly=True``: the file is never changed).
+    ``limits`` as in :func:`read_csv` (default :data:`DEFAULT_LIMITS`).
     """
     p = Path(path)
     if not p.is_file():
         raise DatabaseError(f"no such file: {p}")
     suffix = p.suffix.lower()
     if suffix == ".csv":
-        return read_csv(p)
+        return read_csv(p, limits=limits)
     if suffix == ".npz":
-        return read_npz(p)
-    with MovementDatabase.open(p) as other:
+        return read_npz(p, limits=limits)
+    with MovementDatabase.open(p, readonly=True, limits=limits) as other:
         demos = other.all()
     return demos
