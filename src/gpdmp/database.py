@@ -1412,6 +1412,16 @@ class MovementDatabase:
                 f"{self._path}: corrupted row (id {ident}): column {col} holds {shown}, "
                 f"expected {expected}"
             )
+        for what, cols in (("endpoint", "endpoint_"), ("camera endpoint", "camera_")):
+            x, y, z = (f"{cols}{a}" for a in "xyz")
+            partial = conn.execute(
+                f"SELECT min(id) FROM demonstrations WHERE NOT (({x} IS NULL AND {y} IS NULL "
+                f"AND {z} IS NULL) OR ({x} IS NOT NULL AND {y} IS NOT NULL AND {z} IS NOT NULL))"
+            ).fetchone()[0]
+            if partial is not None:
+                raise DatabaseError(
+                    f"{self._path}: corrupted row (id {partial}): {what} is partly missing"
+                )
 
     def info(self) -> DatabaseInfo:
         """Counts, joint sets, rates, duration range and endpoint bounding box."""
