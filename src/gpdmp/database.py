@@ -12,7 +12,16 @@ half-writes a demonstration:
 * readers in other threads or processes see a consistent snapshot while a writer
   appends (WAL; every read runs inside a read transaction);
 * arrays are stored as little-endian float64 BLOBs with their shape and a CRC-32,
-  checked on every read, so a corrupted row is reported, never returned.
+  and every row carries a sha256 checksum over all its stored fields (schema 2),
+  checked on every read, so a corrupted or hand-edited row is reported (naming
+  its id and, for a wrong type, the column), never returned;
+* numbers must be plausible, not just finite (:class:`PlausibilityLimits`:
+  ``|q| <= 4 pi`` rad, 1 .. 10000 Hz, at most 600 s, endpoints within 10 m), in
+  :class:`Demonstration` and in every reader;
+* a demonstration whose content is already stored is skipped (content hash,
+  indexed), so importing a file twice adds nothing the second time;
+* ``readonly=True`` (automatic on an unwritable file or folder) reads without
+  ever writing; opening never creates a file, only a write or :meth:`create` does.
 
 Import and export move data to a documented CSV long format and to ``.npz``
 (see :func:`write_csv`, :func:`write_npz`, and the README section "The CSV long format").
