@@ -27,6 +27,10 @@ class RobotError(GpdmpError):
     """Bad joint values, unreachable positions or a robot that cannot do what is asked."""
 
 
+class ArmDescriptionError(RobotError):
+    """An arm description file (MJCF or URDF) that cannot be loaded as asked."""
+
+
 class SkillError(GpdmpError):
     """A skill that cannot be built, loaded or queried as asked."""
 
@@ -60,6 +64,7 @@ class ExperimentError(GpdmpError):
 
 
 __all__ = [
+    "ArmDescriptionError",
     "DMPError",
     "DatabaseError",
     "ExperimentError",
