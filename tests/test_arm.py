@@ -291,7 +291,7 @@ def test_hoap3_adapter_matches_hoap3():
 def test_hoap3_adapter_ik_and_hash():
     arm = HOAP3Arm()
     targets = arm.forward_kinematics(_postures(arm, 30, 10))
-    q = arm.inverse_kinematics(targets)  # one batched HOAP3 solve, then refinement
+    q = arm.inverse_kinematics(targets)  # a batch of targets, one after the other
     assert q.shape == (30, 4)
     assert np.all(arm.within_limits(q))
     assert np.linalg.norm(arm.forward_kinematics(q) - targets, axis=-1).max() < 1e-5

@@ -38,11 +38,11 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from gpdmp._arm.common import JointLimitsMixin, as_targets, description_hash
+from gpdmp._arm.common import JointLimitsMixin, description_hash
 from gpdmp._arm.description import VELOCITY_NUMERIC_PREFIX, compile_description
-from gpdmp._arm.ik import IKSettings, solve_position_ik
+from gpdmp._arm.ik import IKSettings, solve_ik
 from gpdmp._arm.mujoco_arm import MujocoArm
-from gpdmp.errors import ArmDescriptionError, RobotError
+from gpdmp.errors import ArmDescriptionError
 from gpdmp.robot import HOAP3
 
 __all__ = [
@@ -216,43 +216,32 @@ class HOAP3Arm(JointLimitsMixin):
         return np.concatenate([self._robot.jacobian(q), angular], axis=-2)
 
     def inverse_kinematics(
-        self, target_m: object, q0: object | None = None, *, tol_m: float = 1e-5
+        self,
+        target_m: object,
+        q0: object | None = None,
+        *,
+        tol_m: float = 1e-5,
+        settings: IKSettings | None = None,
     ) -> np.ndarray:
         """Joint angles (..., 4) within the ranges putting the hand at ``target_m`` (..., 3).
 
-        First :meth:`HOAP3.inverse_kinematics` from ``q0`` (default its natural
-        posture; the null space pulls towards the natural posture); a target it
-        misses by more than ``tol_m`` is refined, then retried from random
-        postures, by the damped least squares of :class:`MujocoArm`.
+        The solver of :meth:`MujocoArm.inverse_kinematics` (damped least squares
+        within the limits, from ``q0``, then seeded random restarts; the converged
+        solution nearest ``q0``) on the HOAP-3's kinematics. ``q0`` defaults to
+        :attr:`HOAP3.natural_posture_rad`. This is *not* :meth:`HOAP3.inverse_kinematics`
+        (whose null-space term pulls the redundant degree of freedom towards the
+        natural posture, as the HOAP-3 experiment uses it): call
+        ``arm.robot.inverse_kinematics`` for that one.
 
         Raises
         ------
         RobotError
             Bad input, or a target not reached within ``tol_m`` metres.
         """
-        target = as_targets(target_m)
-        if not (math.isfinite(tol_m) and tol_m > 0):
-            raise RobotError(f"tol_m must be positive, got {tol_m}")
-        q = self._robot.inverse_kinematics(target, q0, tol_m=0.5 * tol_m, strict=False)
-        flat_q = q.reshape(-1, self.n_joints).copy()
-        flat_t = target.reshape(-1, 3)
-        miss = np.linalg.norm(self._robot.forward_kinematics(flat_q) - flat_t, axis=-1)
-        settings = IKSettings(tol_m=float(tol_m))
-        for i in np.flatnonzero(miss >= tol_m):
-            solution, best = solve_position_ik(
-                self._robot.forward_kinematics_and_jacobian,
-                flat_t[i],
-                flat_q[i],
-                self.joint_limits_rad,
-                settings,
-            )
-            if solution is None:
-                raise RobotError(
-                    f"target {np.round(flat_t[i], 4).tolist()} m out of reach of hoap3: inverse "
-                    f"kinematics misses by {best * 1000:.2f} mm at best within the joint ranges"
-                )
-            flat_q[i] = solution
-        return flat_q.reshape(q.shape)
+        start = self._robot.natural_posture_rad if q0 is None else q0
+        return solve_ik(
+            self, self._robot.forward_kinematics_and_jacobian, target_m, start, tol_m, settings
+        )
 
 
 @dataclass(frozen=True)

@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
+
+from gpdmp._arm.common import as_targets
+from gpdmp.errors import RobotError
 
 # a descent that gains less than this over this many iterations has stalled
 _STALL_WINDOW = 20
@@ -121,8 +126,7 @@ def solve_position_ik(
         The solution's miss, or the smallest miss of all starts when none converged.
     """
     lo, hi = limits[:, 0], limits[:, 1]
-    start = np.clip(q0, lo, hi)
-    q, miss = _descend(fk_jac, target, start, limits, settings)
+    q, miss = _descend(fk_jac, target, np.clip(q0, lo, hi), limits, settings)
     if miss < settings.tol_m:
         return q, miss
     best_miss = miss
@@ -140,3 +144,37 @@ def solve_position_ik(
     distances = [float(np.linalg.norm(f - q0)) for f in found]
     q = found[int(np.argmin(distances))]
     return q, float(np.linalg.norm(target - fk_jac(q)[0]))
+
+
+def solve_ik(
+    arm: Any,
+    fk_jac: FkJac,
+    target_m: object,
+    q0: object,
+    tol_m: float,
+    settings: IKSettings | None,
+) -> np.ndarray:
+    """The ``inverse_kinematics`` of an arm: validation, batching, the error.
+
+    ``arm`` gives ``name``, ``n_joints``, ``joint_limits_rad`` and ``check_joints``;
+    ``fk_jac(q)`` the tip position (3,) and Jacobian (3, n) of one posture (n,).
+    Targets (..., 3) are solved one after the other; ``q0`` (n,) or (..., n).
+    """
+    target = as_targets(target_m)
+    if not (math.isfinite(tol_m) and tol_m > 0):
+        raise RobotError(f"tol_m must be positive, got {tol_m}")
+    s = replace(settings or IKSettings(), tol_m=float(tol_m))
+    n = arm.n_joints
+    lead = target.shape[:-1]
+    starts = np.broadcast_to(arm.check_joints(q0), (*lead, n)).reshape(-1, n)
+    out = np.empty((len(starts), n))
+    for i, (t, start) in enumerate(zip(target.reshape(-1, 3), starts, strict=True)):
+        q, miss = solve_position_ik(fk_jac, t, np.array(start), arm.joint_limits_rad, s)
+        if q is None:
+            raise RobotError(
+                f"target {np.round(t, 4).tolist()} m out of reach of {arm.name}: inverse "
+                f"kinematics misses by {miss * 1000:.2f} mm at best within the joint limits "
+                f"({s.restarts + 1} starts)"
+            )
+        out[i] = q
+    return out.reshape(*lead, n)

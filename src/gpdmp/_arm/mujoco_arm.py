@@ -9,9 +9,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from gpdmp._arm.common import JointLimitsMixin, as_targets, description_hash
-from gpdmp._arm.ik import IKSettings, solve_position_ik
-from gpdmp.errors import ArmDescriptionError, RobotError
+from gpdmp._arm.common import JointLimitsMixin, description_hash
+from gpdmp._arm.ik import IKSettings, solve_ik
+from gpdmp.errors import ArmDescriptionError
 
 _MOVABLE = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
 _JOINT_TYPES = {0: "free", 1: "ball", 2: "slide", 3: "hinge"}
@@ -423,7 +423,7 @@ class MujocoArm(JointLimitsMixin):
         Damped least squares (Levenberg-Marquardt with adaptive damping) with the
         joint limits as bounds, started from ``q0`` and, if that fails, from seeded
         random postures inside the limits; the converged solution nearest ``q0`` is
-        returned (see :func:`gpdmp._arm.ik.solve_position_ik`). Deterministic.
+        returned (see :func:`gpdmp._arm.ik.solve_position_ik`). Deterministic (seeded).
 
         Parameters
         ----------
@@ -448,22 +448,5 @@ class MujocoArm(JointLimitsMixin):
         RobotError
             A bad target or ``q0``, or a target that no start reaches within ``tol_m``.
         """
-        target = as_targets(target_m)
-        start = self.initial_posture_rad if q0 is None else self.check_joints(q0)
-        lead = target.shape[:-1]
-        starts = np.broadcast_to(start, (*lead, self.n_joints)).reshape(-1, self.n_joints)
-        s = settings or IKSettings()
-        if not (math.isfinite(tol_m) and tol_m > 0):
-            raise RobotError(f"tol_m must be positive, got {tol_m}")
-        s = IKSettings(**{**s.__dict__, "tol_m": float(tol_m)})
-        out = np.empty((len(starts), self.n_joints))
-        for i, (t, q_start) in enumerate(zip(target.reshape(-1, 3), starts, strict=True)):
-            q, miss = solve_position_ik(self._fk_jac_one, t, q_start, self.joint_limits_rad, s)
-            if q is None:
-                raise RobotError(
-                    f"target {np.round(t, 4).tolist()} m out of reach of {self.name}: inverse "
-                    f"kinematics misses by {miss * 1000:.2f} mm at best within the joint limits "
-                    f"({s.restarts + 1} starts)"
-                )
-            out[i] = q
-        return out.reshape(*lead, self.n_joints)
+        start = self.initial_posture_rad if q0 is None else q0
+        return solve_ik(self, self._fk_jac_one, target_m, start, tol_m, settings)
