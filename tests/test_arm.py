@@ -499,3 +499,35 @@ def test_meshes_resolved_from_mesh_dirs(tmp_path, arm6):
     q = _postures(arm6, 20, 14)
     np.testing.assert_array_equal(with_mesh.forward_kinematics(q), arm6.forward_kinematics(q))
     assert with_mesh.description_hash == arm6.description_hash
+
+
+def test_hash_ignores_form_but_not_kinematics(tmp_path, arm6):
+    text = ARM6_URDF.read_text()
+    cosmetic = tmp_path / "cosmetic.urdf"
+    cosmetic.write_text(text.replace('<robot name="arm6">', '<robot name="renamed">\n  <!-- x -->'))
+    assert load_arm(cosmetic, tip="tool0").description_hash == arm6.description_hash
+    for old, new in (
+        ('lower="-1.9" upper="1.9"', 'lower="-1.9" upper="1.8"'),  # a limit
+        ('velocity="2.5"', 'velocity="2.4"'),  # a speed limit
+        ('xyz="0 -0.02 0.35"', 'xyz="0 -0.02 0.36"'),  # a link length
+        ('rpy="0.1 0.2 0.3"', 'rpy="0.1 0.2 0.31"'),  # the tool's orientation
+    ):
+        assert old in text
+        changed = tmp_path / "changed.urdf"
+        changed.write_text(text.replace(old, new))
+        assert load_arm(changed, tip="tool0").description_hash != arm6.description_hash, new
+
+
+def test_bad_velocity_in_urdf(tmp_path):
+    bad = tmp_path / "bad_velocity.urdf"
+    bad.write_text(ARM6_URDF.read_text().replace('velocity="2.5"', 'velocity="fast"'))
+    with pytest.raises(
+        ArmDescriptionError, match=r"bad_velocity\.urdf: joint 'joint3' has velocity limit 'fast'"
+    ):
+        load_arm(bad, tip="tool0")
+    zero = tmp_path / "zero_velocity.urdf"
+    zero.write_text(ARM6_URDF.read_text().replace('velocity="2.5"', 'velocity="0"'))
+    with pytest.raises(
+        ArmDescriptionError, match=r"zero_velocity\.urdf: joint 'joint3' has velocity limit 0"
+    ):
+        load_arm(zero, tip="tool0")

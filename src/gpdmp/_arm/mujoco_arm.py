@@ -93,8 +93,6 @@ class MujocoArm(JointLimitsMixin):
         self._model = model
         self._data = mujoco.MjData(model)
         self._continuous_range = continuous_range_rad
-        self._velocity_arg = velocity_limits_rad_s
-        self._initial_arg = initial_posture_rad
 
         self.tip, self.tip_kind, self._tip_id = self._find_tip(tip)
         body = model.site_bodyid[self._tip_id] if self.tip_kind == "site" else self._tip_id
