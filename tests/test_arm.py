@@ -531,3 +531,37 @@ def test_bad_velocity_in_urdf(tmp_path):
         ArmDescriptionError, match=r"zero_velocity\.urdf: joint 'joint3' has velocity limit 0"
     ):
         load_arm(zero, tip="tool0")
+
+
+def test_reversed_or_missing_limits_are_errors(tmp_path):
+    reversed_range = tmp_path / "reversed.xml"
+    reversed_range.write_text(
+        '<mujoco><worldbody><body name="a"><joint name="j" type="hinge" range="1 0.5"/>'
+        '<geom size="0.1"/></body></worldbody></mujoco>'
+    )
+    with pytest.raises(
+        ArmDescriptionError, match=r"reversed\.xml: joint 'j' has limits \[1\.0, 0\.5\]"
+    ):
+        load_arm(reversed_range)
+    text = ARM6_URDF.read_text()
+    no_limit = tmp_path / "no_limit.urdf"
+    no_limit.write_text(
+        text.replace('<limit lower="-2.5" upper="2.5" effort="30" velocity="2.5"/>', "")
+    )
+    with pytest.raises(
+        ArmDescriptionError, match=r"revolute joint 'joint3' has limits \[0\.0, 0\.0\]"
+    ):
+        load_arm(no_limit, tip="tool0")
+    load_arm(no_limit, tip="tool0", joints=["joint1", "joint2"])  # joint3 not an arm joint: fine
+    ball = tmp_path / "ball.xml"
+    ball.write_text(
+        '<mujoco><worldbody><body name="a"><joint name="j" type="hinge" range="-1 1"/><geom size="0.1"/>'
+        '<body name="b" pos="0.2 0 0"><joint name="wrist" type="ball"/><geom size="0.1"/>'
+        "</body></body></worldbody></mujoco>"
+    )
+    arm = load_arm(ball)  # the ball joint is held
+    assert arm.joint_names == ("j",)
+    with pytest.raises(ArmDescriptionError, match="'wrist' is a ball joint"):
+        load_arm(ball, joints=["j", "wrist"])
+    with pytest.raises(ArmDescriptionError, match="got the string"):
+        load_arm(ball, joints="j")  # type: ignore[arg-type]

@@ -39,7 +39,11 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from gpdmp._arm.common import JointLimitsMixin, description_hash
-from gpdmp._arm.description import VELOCITY_NUMERIC_PREFIX, compile_description
+from gpdmp._arm.description import (
+    VELOCITY_NUMERIC_PREFIX,
+    check_urdf_limits,
+    compile_description,
+)
 from gpdmp._arm.ik import IKSettings, solve_ik
 from gpdmp._arm.mujoco_arm import MujocoArm
 from gpdmp.errors import ArmDescriptionError
@@ -328,7 +332,7 @@ def _load_file(
     unknown = sorted(set(options) - {"initial_posture_rad", "continuous_range_rad"})
     if unknown:
         raise ArmDescriptionError(f"load_arm: unknown option(s) {', '.join(unknown)}")
-    return MujocoArm(
+    arm = MujocoArm(
         compiled.model,
         tip,
         joints=joints,
@@ -337,6 +341,9 @@ def _load_file(
         source=path,
         **options,  # type: ignore[arg-type]
     )
+    if compiled.urdf is not None:
+        check_urdf_limits(path, compiled.urdf, arm.joint_names)
+    return arm
 
 
 def load_arm(

@@ -52,6 +52,8 @@ class CompiledDescription:
         Joint name -> velocity limit as written in the file (rad/s, m/s for slides).
     stripped_meshes
         Number of mesh geoms removed (0 when meshes were resolved).
+    urdf
+        The parsed URDF (None for MJCF), for :func:`check_urdf_limits`.
     """
 
     path: Path
@@ -60,6 +62,7 @@ class CompiledDescription:
     model_name: str
     velocity_limits_rad_s: dict[str, float] = field(default_factory=dict)
     stripped_meshes: int = 0
+    urdf: ET.Element | None = None
 
 
 def _read_xml(path: Path) -> ET.Element:
@@ -90,6 +93,33 @@ def _urdf_velocity_limits(path: Path, root: ET.Element) -> dict[str, float]:
                 f"arm description {path}: joint {name!r} has velocity limit {text!r}, not a number"
             ) from None
     return limits
+
+
+def check_urdf_limits(path: Path, root: ET.Element, joints: tuple[str, ...]) -> None:
+    """A URDF ``revolute`` or ``prismatic`` arm joint must have ``lower < upper``.
+
+    MuJoCo reads a missing or empty ``<limit>`` as "no limits"; the URDF
+    specification requires them for these types (only ``continuous`` joints are
+    unbounded), and ``lower = upper`` would lock the joint.
+    """
+    for joint in root.iter("joint"):
+        name = joint.get("name")
+        if name not in joints or joint.get("type") not in ("revolute", "prismatic"):
+            continue
+        limit = joint.find("limit")
+        text = (None, None) if limit is None else (limit.get("lower"), limit.get("upper"))
+        try:
+            lo, hi = (float(v) if v is not None else 0.0 for v in text)
+        except ValueError:
+            raise ArmDescriptionError(
+                f"arm description {path}: joint {name!r} has limits {text}, not numbers"
+            ) from None
+        if not lo < hi:
+            raise ArmDescriptionError(
+                f"arm description {path}: {joint.get('type')} joint {name!r} has limits "
+                f"[{lo}, {hi}]: need lower < upper (an unbounded revolute joint is type "
+                "'continuous')"
+            )
 
 
 def _mjcf_velocity_limits(path: Path, model: mujoco.MjModel) -> dict[str, float]:
@@ -242,7 +272,8 @@ def compile_description(path: Path, mesh_dirs: tuple[Path, ...] = ()) -> Compile
             raise ArmDescriptionError(
                 f"arm description {path}: joint {joint!r} has velocity limit {value}, not finite"
             )
-    return CompiledDescription(path, kind, model, model_name, velocity, stripped)
+    urdf = root if kind == "urdf" else None
+    return CompiledDescription(path, kind, model, model_name, velocity, stripped, urdf)
 
 
 def _one_line(exc: BaseException) -> str:

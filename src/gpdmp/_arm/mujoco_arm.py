@@ -209,8 +209,9 @@ class MujocoArm(JointLimitsMixin):
         for k, j in enumerate(self._jnt):
             name = self.joint_names[k]
             kind = _MOVABLE[int(m.jnt_type[j])]
-            if m.jnt_limited[j]:
-                lo, hi = (float(v) for v in m.jnt_range[j])
+            lo, hi = (float(v) for v in m.jnt_range[j])
+            written = (lo, hi) != (0.0, 0.0)  # MuJoCo leaves a reversed range unlimited
+            if m.jnt_limited[j] or (written and not lo < hi):
                 if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
                     raise self._error(f"joint {name!r} has limits [{lo}, {hi}]: need lower < upper")
             elif kind == "hinge" and self._continuous_range is not None:
