@@ -1,3 +1,11 @@
-from gpdmp.cli import main
+"""``python -m gpdmp``: the ``gpdmp`` command line (see :mod:`gpdmp.cli`)."""
 
-main()
+import sys
+
+try:
+    from gpdmp.cli import INTERRUPTED_EXIT_CODE, main
+except KeyboardInterrupt:  # Ctrl-C while the command line is still being imported
+    sys.stderr.write("interrupted\n")
+    sys.exit(130)
+
+main(prog_name="gpdmp")

@@ -1,16 +1,23 @@
 """The ``gpdmp`` command line.
 
-Every verb has ``--help``. A user error (bad argument, bad file, impossible
-request) prints one line ``error: ...`` on stderr and exits with code 2; it never
-shows a traceback.
+Every verb has ``--help``. An error never shows a traceback: a user error (bad
+argument, bad file, impossible request) prints one line ``error: ...`` on stderr
+and exits with code 2; an unexpected exception prints one line ``error: internal
+error: ...`` with exit code 2 too. ``gpdmp --debug VERB ...`` (or the
+environment variable ``GPDMP_DEBUG=1``) prints the full traceback before that
+line. Ctrl-C prints ``interrupted`` and exits with 130; a closed pipe
+(``gpdmp db list ... | head``) ends the command quietly with 141.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import sys
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, NoReturn
 
 # Before numpy is imported: gpdmp's linear algebra is made of many small
 # problems, for which one BLAS thread is fastest (and several are much slower
@@ -23,6 +30,31 @@ from gpdmp import __version__
 from gpdmp.errors import GpdmpError
 
 USER_ERROR_EXIT_CODE = 2
+"""Exit code of every error (user error or internal error)."""
+INTERRUPTED_EXIT_CODE = 130
+"""Exit code after Ctrl-C (128 + SIGINT, the shell convention)."""
+BROKEN_PIPE_EXIT_CODE = 141
+"""Exit code when the reader of stdout went away (128 + SIGPIPE, the shell convention)."""
+DEBUG_ENV = "GPDMP_DEBUG"
+"""Environment variable that turns on ``--debug`` (``1``, ``true``, ``yes`` or ``on``)."""
+MAX_MESSAGE_CHARS = 400
+"""An error line longer than this is cut (a message is one readable line)."""
+MAX_TARGET_M = 100.0
+"""Largest magnitude of a ``--target`` component, metres (far beyond any arm's reach)."""
+
+_REPORT_HINT = (
+    "please report it at the project's issue tracker; "
+    f"run with --debug or {DEBUG_ENV}=1 for the traceback"
+)
+
+
+def _one_line(message: str) -> str:
+    """The first line of ``message``, cut to :data:`MAX_MESSAGE_CHARS`."""
+    lines = message.strip().splitlines()
+    line = lines[0].strip() if lines else ""
+    if len(line) > MAX_MESSAGE_CHARS:
+        line = line[: MAX_MESSAGE_CHARS - 3] + "..."
+    return line
 
 
 class UserError(click.ClickException):
@@ -30,8 +62,29 @@ class UserError(click.ClickException):
 
     exit_code = USER_ERROR_EXIT_CODE
 
+    def __init__(self, message: str) -> None:
+        super().__init__(_one_line(message))
+
     def show(self, file: Any = None) -> None:
-        click.echo(f"error: {self.format_message()}", err=True, file=file)
+        try:
+            click.echo(f"error: {self.format_message()}", err=True, file=file)
+        except OSError:  # stderr itself is gone: nothing left to tell
+            pass
+
+
+class Interrupted(UserError):
+    """Ctrl-C: one line ``interrupted`` on stderr, exit code 130."""
+
+    exit_code = INTERRUPTED_EXIT_CODE
+
+    def __init__(self) -> None:
+        super().__init__("interrupted")
+
+    def show(self, file: Any = None) -> None:
+        try:
+            click.echo("interrupted", err=True, file=file)
+        except OSError:
+            pass
 
 
 # `gpdmp` / `gpdmp db` without arguments show the help (click >= 8.2 raises this)
@@ -47,11 +100,70 @@ def _usage_error(exc: click.UsageError) -> UserError:
     return UserError(f"{message}{hint}")
 
 
+def debug_requested(ctx: click.Context | None = None) -> bool:
+    """Whether ``--debug`` was given (on ``ctx``'s root) or ``GPDMP_DEBUG`` is set to a true value."""
+    if os.environ.get(DEBUG_ENV, "").strip().lower() in ("1", "true", "yes", "on"):
+        return True
+    if ctx is not None:
+        return bool(ctx.find_root().params.get("debug", False))
+    return False
+
+
+def _quiet_broken_pipe() -> NoReturn:
+    """The reader of stdout went away (``| head``): end quietly, as a pipeline expects.
+
+    The Python documentation's recipe: stdout is pointed at the null device so
+    that the interpreter's final flush does not fail a second time.
+    """
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # not a real file (tests), already closed
+        pass
+    raise click.exceptions.Exit(BROKEN_PIPE_EXIT_CODE)
+
+
+def _as_click_exception(exc: BaseException, ctx: click.Context | None) -> BaseException:
+    """The exception to raise instead of ``exc``: one line on stderr and the right exit code.
+
+    Click's own exceptions (help, exit, usage errors already converted) pass
+    unchanged; ``SystemExit`` too (a verb's own exit code).
+    """
+    if isinstance(exc, click.UsageError):
+        return exc if isinstance(exc, _SHOWS_HELP) else _usage_error(exc)
+    if isinstance(exc, click.ClickException | click.exceptions.Exit | click.Abort | SystemExit):
+        return exc
+    if isinstance(exc, BrokenPipeError):
+        _quiet_broken_pipe()
+    if isinstance(exc, KeyboardInterrupt):
+        return Interrupted()
+    if not isinstance(exc, Exception):  # GeneratorExit and other interpreter signals
+        return exc
+    if debug_requested(ctx):
+        import traceback
+
+        try:
+            traceback.print_exception(exc, file=sys.stderr)
+        except OSError:
+            pass
+    detail = _one_line(str(exc))
+    if isinstance(exc, GpdmpError | OSError):
+        return UserError(detail or type(exc).__name__)
+    if isinstance(exc, MemoryError):
+        what = f" ({detail})" if detail else ""
+        return UserError(f"out of memory{what}: the request needs more memory than is available")
+    if isinstance(exc, RecursionError):
+        return UserError(f"the input is nested too deeply ({type(exc).__name__}: {detail})")
+    what = f"{type(exc).__name__}: {detail}" if detail else type(exc).__name__
+    return UserError(f"internal error: {what} ({_REPORT_HINT})")
+
+
 class _Group(click.Group):
-    """A click group that turns usage errors, our errors and file errors into :class:`UserError`.
+    """A click group that turns every exception into one line on stderr and an exit code.
 
     Usage errors of the group's own options come from :meth:`make_context`, those
-    of a sub-command (and unknown verbs) from :meth:`invoke`.
+    of a sub-command (and unknown verbs) and every error of a verb from
+    :meth:`invoke`: see :func:`_as_click_exception`.
     """
 
     def make_context(
@@ -63,62 +175,147 @@ class _Group(click.Group):
     ) -> click.Context:
         try:
             return super().make_context(info_name, args, parent=parent, **extra)
-        except click.UsageError as exc:
-            if isinstance(exc, _SHOWS_HELP):
+        except BaseException as exc:
+            new = _as_click_exception(exc, parent)
+            if new is exc:
                 raise
-            raise _usage_error(exc) from exc
+            raise new from exc
 
     def invoke(self, ctx: click.Context) -> Any:
         try:
             return super().invoke(ctx)
-        except click.UsageError as exc:
-            if isinstance(exc, _SHOWS_HELP):
+        except BaseException as exc:
+            new = _as_click_exception(exc, ctx)
+            if new is exc:
                 raise
-            raise _usage_error(exc) from exc
-        except (GpdmpError, OSError) as exc:
-            message = str(exc) or type(exc).__name__
-            raise UserError(message.splitlines()[0]) from exc
+            raise new from exc
 
 
-def _check_output_folder(path: str, option: str) -> Any:
-    """Create the output folder and prove it writable, before any long computation."""
+def _parent_folder(p: Path) -> Path:
+    return p.parent if str(p.parent) else Path(".")
+
+
+def _check_writable_folder(folder: Path, option: str, path: str) -> None:
+    """Prove ``folder`` writable by creating (and removing) a temporary file in it."""
     import tempfile
-    from pathlib import Path
 
-    out = Path(path)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except FileExistsError:
-        raise UserError(f"{option} {path!r} exists and is not a folder") from None
-    except OSError as exc:
-        raise UserError(f"{option} {path!r}: cannot create the folder ({exc})") from None
-    try:
-        with tempfile.TemporaryFile(dir=out):
+        with tempfile.TemporaryFile(dir=folder):
             pass
     except OSError as exc:
-        raise UserError(f"{option} {path!r}: cannot write in the folder ({exc})") from None
+        raise UserError(
+            f"{option} {path!r}: cannot write in the folder {str(folder)!r} ({exc.strerror or exc})"
+        ) from None
+
+
+def _check_output_folder(path: str, option: str) -> Path:
+    """Check an output folder before any long computation; create nothing.
+
+    The folder may exist (then it must be a writable folder) or not (then its
+    parent folder must exist and be writable: parent folders are never created).
+    Create it with :func:`_created_folder` when the results are ready.
+    """
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"{option} {path!r} exists and is not a folder")
+    if out.is_dir():
+        _check_writable_folder(out, option, path)
+        return out
+    parent = _parent_folder(out)
+    if not parent.is_dir():
+        raise UserError(f"{option} {path!r}: the folder {str(parent)!r} does not exist")
+    _check_writable_folder(parent, option, path)
     return out
 
 
-def _check_output_file(path: str, option: str, suffixes: tuple[str, ...]) -> None:
-    """Check an output file's suffix and folder, before any long computation."""
-    from pathlib import Path
+@contextmanager
+def _created_folder(out: Path, create: bool = True) -> Iterator[Path]:
+    """Create the output folder ``out`` (not its parents); remove it again on error if empty.
 
+    With ``create=False`` the code inside creates it; it is still removed on error
+    if it did not exist before and is empty.
+    """
+    created = not out.exists()
+    if create:
+        out.mkdir(exist_ok=True)
+    try:
+        yield out
+    except BaseException:
+        if created:
+            try:
+                out.rmdir()  # only if empty: complete files written so far stay
+            except OSError:
+                pass
+        raise
+
+
+def _check_output_file(path: str, option: str, suffixes: tuple[str, ...] | None = None) -> None:
+    """Check an output file's suffix and folder, before any long computation; create nothing."""
     p = Path(path)
-    if p.suffix.lower() not in suffixes:
+    if suffixes is not None and p.suffix.lower() not in suffixes:
         raise UserError(f"{option} must end in {' or '.join(suffixes)}, got {path!r}")
     if p.is_dir():
         raise UserError(f"{option} {path!r} is a folder, expected a file name")
-    parent = p.parent if str(p.parent) else Path(".")
+    if p.exists() and not p.is_file():
+        raise UserError(f"{option} {path!r} exists and is not a regular file")
+    parent = _parent_folder(p)
     if not parent.is_dir():
         raise UserError(f"{option} {path!r}: the folder {str(parent)!r} does not exist")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise UserError(f"{option} {path!r}: the folder {str(parent)!r} is not writable")
 
 
+def _same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
+    """Whether two path spellings name one file (resolved paths, or the same inode)."""
+    pa, pb = Path(a), Path(b)
+    try:
+        if pa.resolve() == pb.resolve():
+            return True
+        return pa.exists() and pb.exists() and os.path.samefile(pa, pb)
+    except OSError:
+        return False
+
+
+class _BoundedFloat(click.ParamType):
+    """A finite float in ``[lo, hi]`` (``(lo, hi]`` when ``lo_open``); numbers shown with %g."""
+
+    name = "float"
+
+    def __init__(self, lo: float, hi: float, *, lo_open: bool = False, unit: str = "") -> None:
+        self.lo, self.hi, self.lo_open, self.unit = lo, hi, lo_open, unit
+
+    def _interval(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}]{unit}"
+
+    def get_metavar(self, param: click.Parameter, ctx: click.Context | None = None) -> str:
+        return "FLOAT"
+
+    def convert(
+        self, value: Any, param: click.Parameter | None, ctx: click.Context | None
+    ) -> float:
+        try:
+            v = float(value)
+        except (TypeError, ValueError, OverflowError):
+            self.fail(f"{_one_line(str(value))!r} is not a number", param, ctx)
+        if not math.isfinite(v):
+            self.fail(f"{v:g} is not a finite number (expected {self._interval()})", param, ctx)
+        if v < self.lo or v > self.hi or (self.lo_open and v == self.lo):
+            self.fail(f"{v:g} is not in {self._interval()}", param, ctx)
+        return v
+
+
+TARGET_M = _BoundedFloat(-MAX_TARGET_M, MAX_TARGET_M, unit="m")
+
+
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="gpdmp")
-def main() -> None:
+@click.option(
+    "--debug",
+    is_flag=True,
+    help=f"On an error, print the full traceback (also: environment variable {DEBUG_ENV}=1).",
+)
+def main(debug: bool) -> None:
     """gpdmp: teach a robot arm to reach by generalizing demonstrated movements."""
 
 
@@ -131,10 +328,12 @@ def run() -> None:  # pragma: no cover - thin wrapper for `python -m gpdmp`
 _Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
 
 
-def _db_option(help: str = "The movement database file (SQLite).") -> _Decorator:
-    """``--db PATH`` (required) into ``db_path``."""
+def _db_option(
+    help: str = "The movement database file (SQLite).", exists: bool = True
+) -> _Decorator:
+    """``--db PATH`` (required) into ``db_path``; ``exists``: the file must exist."""
     return click.option(
-        "--db", "db_path", required=True, type=click.Path(dir_okay=False), help=help
+        "--db", "db_path", required=True, type=click.Path(exists=exists, dir_okay=False), help=help
     )
 
 
@@ -153,7 +352,7 @@ def _target_option(help: str, required: bool = False) -> _Decorator:
     return click.option(
         "--target",
         required=required,
-        type=float,
+        type=TARGET_M,
         nargs=3,
         default=None,
         metavar="X Y Z",
@@ -163,7 +362,12 @@ def _target_option(help: str, required: bool = False) -> _Decorator:
 
 def _seed_option(help: str, **kwargs: Any) -> _Decorator:
     """``--seed`` (default 0, shown); ``kwargs`` override the type, default or metavar."""
-    settings: dict[str, Any] = {"type": int, "default": 0, "show_default": True, **kwargs}
+    settings: dict[str, Any] = {
+        "type": click.IntRange(min=0),
+        "default": 0,
+        "show_default": True,
+        **kwargs,
+    }
     return click.option("--seed", help=help, **settings)
 
 
@@ -248,6 +452,9 @@ def db_export(db_path: str, out_path: str) -> None:
     """Write every demonstration to a .csv (long format) or .npz file."""
     from gpdmp.database import MovementDatabase
 
+    if _same_file(out_path, db_path):
+        raise UserError(f"--out is the database itself ({db_path!r}): nothing was written")
+    _check_output_file(out_path, "--out", (".csv", ".npz"))
     with MovementDatabase.open(db_path) as db:
         n = db.export(out_path)
     click.echo(f"exported {n} demonstrations to {out_path}")
@@ -259,25 +466,35 @@ def db_export(db_path: str, out_path: str) -> None:
     "--in",
     "in_path",
     required=True,
-    type=click.Path(dir_okay=False),
+    type=click.Path(exists=True, dir_okay=False),
     help="Input file: .csv, .npz or another movement database.",
 )
-def db_import(db_path: str, in_path: str) -> None:
+@click.option(
+    "--allow-duplicates",
+    is_flag=True,
+    help="Also add demonstrations the database already holds (default: skip them).",
+)
+def db_import(db_path: str, in_path: str, allow_duplicates: bool) -> None:
     """Add every demonstration of a file (all or nothing); creates the database if needed."""
-    from pathlib import Path
-
     from gpdmp.database import MovementDatabase, read_movements
 
-    if Path(in_path).resolve() == Path(db_path).resolve() or (
-        Path(in_path).exists() and Path(db_path).exists() and os.path.samefile(in_path, db_path)
-    ):
+    if _same_file(in_path, db_path):
         raise UserError(f"--in and --db are the same file ({db_path!r}): nothing to import")
+    if not Path(db_path).exists():
+        _check_output_file(db_path, "--db")
+    elif not Path(db_path).is_file():
+        raise UserError(f"--db {db_path!r} is not a regular file")
     demos = read_movements(in_path)  # validate the whole file before touching the database
+    # the library skips duplicates by default; the keyword is passed only when asked for
+    kwargs: dict[str, Any] = {"allow_duplicates": True} if allow_duplicates else {}
     with MovementDatabase(db_path) as db:
-        ids = db.add_many(demos)
+        added = db.add_many(demos, **kwargs)
         total = len(db)
+    ids = list(getattr(added, "ids", added))
+    skipped = int(getattr(added, "skipped", 0) or 0)
     span = f" (ids {ids[0]}..{ids[-1]})" if ids else ""
-    click.echo(f"imported {len(ids)} demonstrations{span}; {db_path} now holds {total}")
+    dup = f", skipped {skipped} already in the database" if skipped else ""
+    click.echo(f"imported {len(ids)} demonstrations{span}{dup}; {db_path} now holds {total}")
 
 
 @main.command()
@@ -288,7 +505,13 @@ def db_import(db_path: str, in_path: str) -> None:
     "--right", "right_glob", required=True, help="Glob of the right camera's images (quote it)."
 )
 @click.option("--board", default="9x6", show_default=True, help="Inner corners, columns x rows.")
-@click.option("--square", "square_m", type=float, required=True, help="Side of one square, metres.")
+@click.option(
+    "--square",
+    "square_m",
+    type=_BoundedFloat(0.0, 10.0, lo_open=True, unit="m"),
+    required=True,
+    help="Side of one square, metres.",
+)
 @_out_option("out_path", "Calibration file (JSON).", required=True, type=click.Path(dir_okay=False))
 @click.option(
     "--subpix-window",
@@ -309,10 +532,14 @@ def calibrate(
     """
     from gpdmp.vision import Chessboard, calibrate_stereo_files, expand_glob
 
+    _check_output_file(out_path, "--out", (".json",))
     chessboard = Chessboard.parse(board, square_m)
     left = expand_glob(left_glob)
     right = expand_glob(right_glob)
     window = (subpix_window, subpix_window)
+    for p in (*left, *right):
+        if _same_file(p, out_path):
+            raise UserError(f"--out {out_path!r} is one of the calibration images")
     calibration = calibrate_stereo_files(left, right, chessboard, subpix_window=window)
     calibration.save(out_path)
     click.echo(calibration.summary())
@@ -362,10 +589,10 @@ def calibrate(
 @click.option(
     "--max-time",
     "max_time_s",
-    type=float,
+    type=_BoundedFloat(0.0, 3600.0, lo_open=True, unit="s"),
     default=None,
     show_default="ReachConfig.max_time_s",
-    help="Stop the run after this many seconds.",
+    help="Stop the run after this many seconds (at most 3600).",
 )
 def reach(
     skill_path: str,
@@ -404,6 +631,8 @@ def reach(
         _check_output_file(video_path, "--video", (".gif",))
     if log_path is not None:
         _check_output_file(log_path, "--log", (".npz", ".json"))
+    if video_path is not None and log_path is not None and _same_file(video_path, log_path):
+        raise UserError("--video and --log are the same file")
     if max_time_s is None:
         max_time_s = ReachConfig.max_time_s
     path = TargetPath.static(target) if target is not None else TargetPath.from_csv(moving_path)
@@ -481,7 +710,11 @@ def reach(
     help="Which DMP parameters share GP hyperparameters.",
 )
 @click.option(
-    "--n-basis", type=int, default=25, show_default=True, help="Basis functions per joint."
+    "--n-basis",
+    type=click.IntRange(1, 1000),
+    default=25,
+    show_default=True,
+    help="Basis functions per joint.",
 )
 @click.option(
     "--refine",
@@ -498,6 +731,10 @@ def learn(
 
     from gpdmp.skill import Skill
 
+    _check_output_folder(out_path, "--out")  # before the learning, and creating nothing
+    if Path(out_path).is_dir() and any(Path(out_path).iterdir()):
+        if not (Path(out_path) / "skill.json").is_file():
+            raise UserError(f"--out {out_path!r} is a folder that is not a saved gpdmp skill")
     kwargs: dict[str, Any] = {}
     if refine:
         from gpdmp.robot import HOAP3
@@ -528,7 +765,7 @@ def learn(
 
 
 @main.command()
-@_skill_option(click.Path(file_okay=False), "Skill folder (gpdmp learn).")
+@_skill_option(click.Path(exists=True, file_okay=False), "Skill folder (gpdmp learn).")
 @_target_option("Target position, metres, base frame.", required=True)
 @click.option(
     "--csv",
@@ -544,7 +781,13 @@ def learn(
     is_flag=True,
     help="Answer outside the workspace / above the deviation threshold.",
 )
-@click.option("--rate", type=float, default=120.0, show_default=True, help="Trajectory rate, Hz.")
+@click.option(
+    "--rate",
+    type=_BoundedFloat(1.0, 10_000.0, unit="Hz"),
+    default=120.0,
+    show_default=True,
+    help="Trajectory rate of --csv, Hz (1 to 10000).",
+)
 def query(
     skill_path: str,
     target: tuple[float, float, float],
@@ -562,17 +805,32 @@ def query(
     from gpdmp.robot import HOAP3
     from gpdmp.skill import Skill
 
+    if csv_path is not None:
+        _check_output_file(csv_path, "--csv")
     # a skill learned with --refine refines again through the HOAP-3 kinematics
     skill = Skill.load(skill_path, kinematics=HOAP3())
     try:
         answer = skill.query(np.array(target, dtype=float), extrapolate=extrapolate)
     except (OutsideWorkspaceError, UncertainQueryError) as exc:
         raise UserError(str(exc).replace("extrapolate=True", "--extrapolate")) from exc
+    n_joints = len(skill.joint_names)
+    goal = np.asarray(answer.goal, dtype=float)
+    if goal.shape != (n_joints,) or not np.all(np.isfinite(goal)):
+        raise UserError(
+            f"{skill_path!r}: the predicted goal has shape {goal.shape} for {n_joints} "
+            "joints or is not finite: the skill's files are inconsistent"
+        )
     if csv_path is not None:
-        if not (np.isfinite(rate) and rate > 0):
-            raise UserError(f"--rate must be positive, got {rate}")
         traj = answer.dmp.trajectory(1.0 / rate)
-        data = np.column_stack([traj.t, traj.y])
+        t, y = np.asarray(traj.t, dtype=float), np.asarray(traj.y, dtype=float)
+        if y.ndim != 2 or y.shape != (t.shape[0], n_joints):
+            raise UserError(
+                f"{skill_path!r}: the trajectory has shape {y.shape} but the skill names "
+                f"{n_joints} joints (its start or goal was edited?); nothing was written"
+            )
+        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(t))):
+            raise UserError(f"{skill_path!r}: the trajectory is not finite; nothing was written")
+        data = np.column_stack([t, y])
         header = ",".join(["time_s", *(f"{n}_rad" for n in skill.joint_names)])
         from gpdmp._io import atomic_write
 
@@ -641,20 +899,17 @@ def evaluate(
     evaluation.json to --out.
     """
     import json
-    from pathlib import Path
 
     from gpdmp import plots
     from gpdmp._io import atomic_write_text
     from gpdmp.database import MovementDatabase
     from gpdmp.evaluation import evaluate_skill, hand_paths
 
-    if not Path(db_path).is_file():
-        raise UserError(f"database file {db_path!r} does not exist")
+    out = _check_output_folder(out_dir, "--out")  # before the long computation
     with MovementDatabase.open(db_path) as db:
         demos = db.all()
     if len(demos) < 4:
         raise UserError(f"the database holds {len(demos)} demonstrations; the evaluation needs 4")
-    out = _check_output_folder(out_dir, "--out")  # before the long computation
     query = "camera_endpoint" if camera else "endpoint"
     result = evaluate_skill(
         demos,
@@ -666,30 +921,31 @@ def evaluate(
         progress=True,
     )
     click.echo(result.table())
-    written = [
-        plots.plot_demonstrations_3d(hand_paths(demos), out / "fig2_demonstrations.png"),
-    ]
-    written.append(
-        plots.plot_workspace(
-            result.loo_queries_m, result.skill.workspace, out / "fig4_workspace.png"
-        )
-    )
-    if result.curves:
-        written.append(plots.plot_learning_curve(result.curves, out / "learning_curve.png"))
-    if camera:
+    with _created_folder(out):  # removed again if nothing could be written
+        written = [
+            plots.plot_demonstrations_3d(hand_paths(demos), out / "fig2_demonstrations.png"),
+        ]
         written.append(
-            plots.plot_camera_shift(
-                result.loo_targets_m, result.loo_queries_m, out / "fig7_camera_shift.png"
+            plots.plot_workspace(
+                result.loo_queries_m, result.skill.workspace, out / "fig4_workspace.png"
             )
         )
-    atomic_write_text(out / "evaluation.json", json.dumps(result.to_dict(), indent=1))
-    written.append(out / "evaluation.json")
+        if result.curves:
+            written.append(plots.plot_learning_curve(result.curves, out / "learning_curve.png"))
+        if camera:
+            written.append(
+                plots.plot_camera_shift(
+                    result.loo_targets_m, result.loo_queries_m, out / "fig7_camera_shift.png"
+                )
+            )
+        atomic_write_text(out / "evaluation.json", json.dumps(result.to_dict(), indent=1))
+        written.append(out / "evaluation.json")
     for p in written:
         click.echo(f"wrote {p}")
 
 
 @main.command(name="teach")
-@_db_option("The movement database file (SQLite); created if missing.")
+@_db_option("The movement database file (SQLite); created if missing.", exists=False)
 @_seed_option("Seeds every draw.")
 @click.option(
     "--append",
@@ -698,8 +954,6 @@ def evaluate(
 )
 def teach_command(db_path: str, seed: int, append: bool) -> None:
     """Create the paper's demonstration set (148 targets; the visible, reachable ones taught)."""
-    from pathlib import Path
-
     from rich.progress import Progress
 
     from gpdmp.database import MovementDatabase
@@ -714,10 +968,8 @@ def teach_command(db_path: str, seed: int, append: bool) -> None:
     if Path(db_path).exists():  # check an existing database before the long teaching
         with MovementDatabase.open(db_path) as db:
             refuse_if_full(db)
-    elif not Path(db_path).parent.is_dir() and str(Path(db_path).parent):
-        raise UserError(
-            f"--db {db_path!r}: the folder {str(Path(db_path).parent)!r} does not exist"
-        )
+    else:
+        _check_output_file(db_path, "--db")
     with Progress(transient=True) as bar:
         task = bar.add_task("teaching", total=None)
 
@@ -770,7 +1022,9 @@ def experiment_command(out_dir: str, quick: bool, seed: str, no_progress: bool) 
 
     from gpdmp.experiment import paper_table_rows, run_experiment
 
-    result = run_experiment(out_dir, quick=quick, seed=seed_value, progress=not no_progress)
+    out = _check_output_folder(out_dir, "--out")  # before the long run, creating nothing
+    with _created_folder(out, create=False):  # an empty folder is not left behind on error
+        result = run_experiment(out_dir, quick=quick, seed=seed_value, progress=not no_progress)
     r = result.results
     table = Table(
         title=f"gpdmp experiment ({'quick' if quick else 'full'}, seed {seed_value}) beside the paper"
