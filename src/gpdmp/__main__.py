@@ -3,7 +3,7 @@
 import sys
 
 try:
-    from gpdmp.cli import INTERRUPTED_EXIT_CODE, main
+    from gpdmp.cli import main
 except KeyboardInterrupt:  # Ctrl-C while the command line is still being imported
     sys.stderr.write("interrupted\n")
     sys.exit(130)
