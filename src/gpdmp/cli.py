@@ -461,7 +461,7 @@ def db_export(db_path: str, out_path: str) -> None:
 
 
 @db_group.command(name="import")
-@_DB_OPTION
+@_db_option("The movement database file (SQLite); created if missing.", exists=False)
 @click.option(
     "--in",
     "in_path",
