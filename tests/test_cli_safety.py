@@ -728,3 +728,28 @@ def test_calibrate_refuses_a_non_regular_image(tmp_path):
     args = ["calibrate", "--left", str(fifo), "--right", str(tmp_path / "r0.png")]
     line = _one_error_line(_run([*args, "--square", "0.02", "--out", str(tmp_path / "c.json")]))
     assert "regular file" in line or "no files match" in line
+
+
+def test_subprocess_ctrl_c_exits_130_with_one_line(tmp_path):
+    import signal
+    import time
+
+    db = tmp_path / "t.sqlite"
+    env = {**os.environ, "PYTHONPATH": SRC}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gpdmp", "teach", "--db", str(db)],  # a long run
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        time.sleep(3.0)
+        proc.send_signal(signal.SIGINT)
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, (proc.returncode, stderr)
+    assert stderr == "interrupted\n"
+    assert not db.exists()  # the teaching was interrupted before the database was created

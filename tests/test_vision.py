@@ -899,3 +899,110 @@ def test_record_camera_endpoints_in_a_database(tmp_path: Path) -> None:
         db.add(Demonstration(np.zeros((5, 3))))
         with pytest.raises(VisionError, match="3 joints"):
             record_camera_endpoints(db, world.robot, TRUTH, world.put_ball_in_hand)
+
+
+# ----------------------------------------------------------------------------- image size from the header
+def _png_with_header(width: int, height: int) -> bytes:
+    import struct
+    import zlib
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    crc = struct.pack(">I", zlib.crc32(b"IHDR" + ihdr))
+    return b"\x89PNG\r\n\x1a\n" + struct.pack(">I", len(ihdr)) + b"IHDR" + ihdr + crc
+
+
+@pytest.mark.parametrize(
+    ("suffix", "params", "channels"),
+    [
+        (".png", [], 1),
+        (".png", [], 3),
+        (".jpg", [], 1),
+        (".jpg", [], 3),
+        (".jpg", [cv2.IMWRITE_JPEG_PROGRESSIVE, 1], 3),
+        (".bmp", [], 1),
+        (".bmp", [], 3),
+        (".pgm", [], 1),
+        (".ppm", [], 3),
+    ],
+)
+def test_header_size_matches_the_decoded_image(tmp_path, suffix, params, channels):
+    from gpdmp._vision.calibration import image_size_from_header
+
+    rng = np.random.default_rng(len(suffix) + channels)
+    shape = (37, 53) if channels == 1 else (37, 53, 3)
+    path = tmp_path / f"img{suffix}"
+    assert cv2.imwrite(str(path), rng.integers(0, 255, shape, dtype=np.uint8), params)
+    width, height = image_size_from_header(path)
+    assert (width, height) == (53, 37)
+    assert read_image(path).shape[:2] == (37, 53)
+
+
+def test_read_image_refuses_a_huge_png_header_before_decoding(tmp_path, monkeypatch):
+    path = tmp_path / "huge.png"
+    path.write_bytes(_png_with_header(60000, 60000) + b"\x00" * 100)
+
+    def must_not_decode(*_args, **_kwargs):
+        raise AssertionError("decoded although the header is too large")
+
+    monkeypatch.setattr(cv2, "imread", must_not_decode)
+    with pytest.raises(VisionError, match="60000 x 60000"):
+        read_image(path)
+
+
+def test_read_image_refuses_a_huge_jpeg_header(tmp_path, monkeypatch):
+    ok, data = cv2.imencode(".jpg", np.zeros((8, 8), np.uint8))
+    assert ok
+    data = bytearray(data.tobytes())
+    sof = data.index(b"\xff\xc0")  # baseline frame header: length, precision, height, width
+    data[sof + 5 : sof + 9] = (50000).to_bytes(2, "big") + (40000).to_bytes(2, "big")
+    path = tmp_path / "huge.jpg"
+    path.write_bytes(bytes(data))
+    monkeypatch.setattr(cv2, "imread", lambda *a, **k: pytest.fail("decoded"))
+    with pytest.raises(VisionError, match="40000 x 50000"):
+        read_image(path)
+
+
+def test_check_image_file_limits(tmp_path):
+    from gpdmp._vision.calibration import MAX_IMAGE_SIDE_PX, check_image_file
+
+    edge = tmp_path / "edge.png"
+    edge.write_bytes(_png_with_header(MAX_IMAGE_SIDE_PX, MAX_IMAGE_SIDE_PX))
+    assert check_image_file(edge) == (MAX_IMAGE_SIDE_PX, MAX_IMAGE_SIDE_PX)
+    wide = tmp_path / "wide.png"
+    wide.write_bytes(_png_with_header(MAX_IMAGE_SIDE_PX + 1, 1))
+    with pytest.raises(VisionError, match="larger than"):
+        check_image_file(wide)
+    zero = tmp_path / "zero.png"
+    zero.write_bytes(_png_with_header(0, 10))
+    with pytest.raises(VisionError, match="0 x 10"):
+        check_image_file(zero)
+
+
+@pytest.mark.parametrize(
+    ("content", "needle"),
+    [
+        (b"\xff\xd8", "frame header"),  # a JPEG cut after its first marker
+        (b"\xff\xd8\xff\xe0\x00\x10JFIF", "frame header"),
+        (b"\x89PNG\r\n\x1a\n\x00\x00", "PNG"),
+        (b"P5\n# only a comment\n", "PNM"),
+        (b"II*\x00\x08\x00\x00\x00", "not a readable image"),  # TIFF: not supported
+    ],
+)
+def test_damaged_headers_are_vision_errors(tmp_path, content, needle):
+    path = tmp_path / "bad.img"
+    path.write_bytes(content)
+    with pytest.raises(VisionError, match=needle):
+        read_image(path)
+
+
+def test_read_image_refuses_non_regular_files(tmp_path):
+    import os
+
+    with pytest.raises(VisionError, match="not a regular file"):
+        read_image(tmp_path)
+    fifo = tmp_path / "fifo.png"
+    os.mkfifo(fifo)  # opening it for reading would block forever
+    with pytest.raises(VisionError, match="not a regular file"):
+        read_image(fifo)
+    with pytest.raises(VisionError, match="no such image file"):
+        read_image(tmp_path / "missing.png")
