@@ -753,3 +753,53 @@ def test_subprocess_ctrl_c_exits_130_with_one_line(tmp_path):
     assert proc.returncode == 130, (proc.returncode, stderr)
     assert stderr == "interrupted\n"
     assert not db.exists()  # the teaching was interrupted before the database was created
+
+
+@pytest.mark.parametrize("verb", ["db import", "teach"])
+def test_a_failed_store_leaves_no_new_database(db_file, tmp_path, monkeypatch, verb):
+    import gpdmp.teach
+
+    def failing_add(self, demos, **_kwargs):
+        raise GpdmpError("the disk said no")
+
+    class Taught:
+        demonstrations = _demos(2)
+
+    monkeypatch.setattr(MovementDatabase, "add_many", failing_add)
+    monkeypatch.setattr(gpdmp.teach, "teach_paper_set", lambda **_k: Taught())
+    db = tmp_path / "new.sqlite"
+    args = ["--in", str(db_file)] if verb == "db import" else []
+    line = _one_error_line(_run([*verb.split(), "--db", str(db), *args]))
+    assert "the disk said no" in line
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_import_keeps_an_existing_database(db_copy, db_file, monkeypatch):
+    def failing_add(self, demos, **_kwargs):
+        raise GpdmpError("the disk said no")
+
+    monkeypatch.setattr(MovementDatabase, "add_many", failing_add)
+    _one_error_line(_run(["db", "import", "--db", str(db_copy), "--in", str(db_file)]))
+    with MovementDatabase.open(db_copy) as d:
+        assert len(d) == len(_demos())
+
+
+def test_learn_refuses_a_folder_that_is_not_a_skill_before_learning(db_file, tmp_path, monkeypatch):
+    _no_long_work(monkeypatch)
+    out = tmp_path / "photos"
+    out.mkdir()
+    (out / "holiday.jpg").write_bytes(b"precious")
+    line = _one_error_line(_run(["learn", "--db", str(db_file), "--out", str(out)]))
+    assert "not a saved gpdmp skill" in line
+    assert (out / "holiday.jpg").read_bytes() == b"precious"
+
+
+def test_learn_replaces_an_existing_skill(db_file, skill_dir, tmp_path):
+    out = tmp_path / "again"
+    out.mkdir()
+    for f in skill_dir.iterdir():
+        (out / f.name).write_bytes(f.read_bytes())
+    args = ["learn", "--db", str(db_file), "--out", str(out), "--n-basis", "6"]
+    result = _run([*args, "--hyperparameters", "shared"])
+    assert result.exit_code == 0, result.output
+    assert json.loads((out / "skill.json").read_text())["layout"]["n_basis"] == 6

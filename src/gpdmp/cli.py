@@ -265,6 +265,22 @@ def _check_output_file(path: str, option: str, suffixes: tuple[str, ...] | None 
         raise UserError(f"{option} {path!r}: the folder {str(parent)!r} is not writable")
 
 
+@contextmanager
+def _new_database(path: str) -> Iterator[None]:
+    """Remove the database file (and SQLite's side files) on error if it did not exist before."""
+    created = not os.path.lexists(path)
+    try:
+        yield
+    except BaseException:
+        if created:
+            for suffix in ("", "-journal", "-wal", "-shm"):
+                try:
+                    os.unlink(path + suffix)
+                except OSError:
+                    pass
+        raise
+
+
 def _same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
     """Whether two path spellings name one file (resolved paths, or the same inode)."""
     pa, pb = Path(a), Path(b)
@@ -348,7 +364,7 @@ def _skill_option(path_type: click.Path, help: str) -> _Decorator:
 
 
 def _target_option(help: str, required: bool = False) -> _Decorator:
-    """``--target X Y Z`` (metres) into ``target``; None when optional and not given."""
+    """``--target X Y Z`` (metres, each within ±100 m) into ``target``; None when not given."""
     return click.option(
         "--target",
         required=required,
@@ -356,7 +372,7 @@ def _target_option(help: str, required: bool = False) -> _Decorator:
         nargs=3,
         default=None,
         metavar="X Y Z",
-        help=help,
+        help=f"{help} Each within ±{MAX_TARGET_M:g} m.",
     )
 
 
@@ -487,7 +503,7 @@ def db_import(db_path: str, in_path: str, allow_duplicates: bool) -> None:
     demos = read_movements(in_path)  # validate the whole file before touching the database
     # the library skips duplicates by default; the keyword is passed only when asked for
     kwargs: dict[str, Any] = {"allow_duplicates": True} if allow_duplicates else {}
-    with MovementDatabase(db_path) as db:
+    with _new_database(db_path), MovementDatabase(db_path) as db:
         added = db.add_many(demos, **kwargs)
         total = len(db)
     ids = list(getattr(added, "ids", added))
@@ -537,9 +553,6 @@ def calibrate(
     left = expand_glob(left_glob)
     right = expand_glob(right_glob)
     window = (subpix_window, subpix_window)
-    for p in (*left, *right):
-        if _same_file(p, out_path):
-            raise UserError(f"--out {out_path!r} is one of the calibration images")
     calibration = calibrate_stereo_files(left, right, chessboard, subpix_window=window)
     calibration.save(out_path)
     click.echo(calibration.summary())
@@ -978,7 +991,7 @@ def teach_command(db_path: str, seed: int, append: bool) -> None:
 
         result = teach_paper_set(seed=seed, progress=report)
     # the database file is created only now, so a failed teaching leaves none behind
-    with MovementDatabase(db_path) as db:
+    with _new_database(db_path), MovementDatabase(db_path) as db:
         refuse_if_full(db)
         ids = db.add_many(result.demonstrations)
         total = len(db)
