@@ -217,13 +217,18 @@ def _check_output_folder(path: str, option: str) -> Path:
     """
     out = Path(path)
     if out.exists() and not out.is_dir():
-        raise UserError(f"{option} {path!r} exists and is not a folder")
+        raise UserError(
+            f"{option} {path!r} exists and is not a folder (an output folder is needed)"
+        )
     if out.is_dir():
         _check_writable_folder(out, option, path)
         return out
     parent = _parent_folder(out)
     if not parent.is_dir():
-        raise UserError(f"{option} {path!r}: the folder {str(parent)!r} does not exist")
+        raise UserError(
+            f"{option} {path!r}: cannot create the output folder: "
+            f"the folder {str(parent)!r} does not exist"
+        )
     _check_writable_folder(parent, option, path)
     return out
 
