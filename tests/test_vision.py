@@ -1006,3 +1006,15 @@ def test_read_image_refuses_non_regular_files(tmp_path):
         read_image(fifo)
     with pytest.raises(VisionError, match="no such image file"):
         read_image(tmp_path / "missing.png")
+
+
+@pytest.mark.parametrize("text", ["100000x100000", "1001x6", "1x6", "9x" + "9" * 5000])
+def test_chessboard_size_is_bounded(text):
+    with pytest.raises(VisionError, match=r"chessboard|board must look like"):
+        Chessboard.parse(text, 0.025)
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), 2.5, True, "9"])
+def test_chessboard_corners_must_be_whole_numbers(value):
+    with pytest.raises(VisionError, match="whole number"):
+        Chessboard(value, 6, 0.025)

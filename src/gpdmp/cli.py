@@ -649,8 +649,6 @@ def reach(
         _check_output_file(video_path, "--video", (".gif",))
     if log_path is not None:
         _check_output_file(log_path, "--log", (".npz", ".json"))
-    if video_path is not None and log_path is not None and _same_file(video_path, log_path):
-        raise UserError("--video and --log are the same file")
     if max_time_s is None:
         max_time_s = ReachConfig.max_time_s
     path = TargetPath.static(target) if target is not None else TargetPath.from_csv(moving_path)
@@ -897,7 +895,7 @@ def query(
 @click.option(
     "--heldout",
     "n_heldout",
-    type=click.IntRange(min=0),
+    type=click.IntRange(0, 10_000),
     default=None,
     help="Number of held-out targets [default: 60, 20 with --quick].",
 )

@@ -30,6 +30,8 @@ from gpdmp._io import atomic_write_text
 from gpdmp._vision.camera import CameraIntrinsics
 from gpdmp.errors import VisionError
 
+#: Largest number of inner corners per side of a chessboard.
+MAX_BOARD_CORNERS: int = 1000
 #: ``cornerSubPix`` window (passed as ``winSize``), pinned.
 SUBPIX_WINDOW: tuple[int, int] = (11, 11)
 #: ``cornerSubPix`` stop: at most this many iterations ...
@@ -62,8 +64,15 @@ class Chessboard:
     def __post_init__(self) -> None:
         for name in ("columns", "rows"):
             v = getattr(self, name)
-            if isinstance(v, bool) or int(v) != v or int(v) < 2:
-                raise VisionError(f"chessboard {name} must be a whole number >= 2, got {v!r}")
+            try:
+                ok = not isinstance(v, bool) and int(v) == v and 2 <= int(v) <= MAX_BOARD_CORNERS
+            except (TypeError, ValueError, OverflowError):
+                ok = False
+            if not ok:
+                raise VisionError(
+                    f"chessboard {name} must be a whole number from 2 to {MAX_BOARD_CORNERS}, "
+                    f"got {v!r}"
+                )
             object.__setattr__(self, name, int(v))
         s = float(self.square_m)
         if not math.isfinite(s) or s <= 0:
@@ -76,7 +85,7 @@ class Chessboard:
     def parse(cls, text: str, square_m: float) -> Chessboard:
         """From ``"9x6"`` (inner corners, columns x rows) and the square size in metres."""
         parts = str(text).lower().replace(" ", "").split("x")
-        if len(parts) != 2 or not all(p.isdigit() for p in parts):
+        if len(parts) != 2 or not all(p.isdigit() and len(p) <= 6 for p in parts):
             raise VisionError(f"board must look like 9x6 (inner corners), got {text!r}")
         return cls(int(parts[0]), int(parts[1]), square_m)
 
