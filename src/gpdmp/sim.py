@@ -8,10 +8,25 @@ Headless rendering: ``MUJOCO_GL`` is read by MuJoCo when it is first imported.
 If it is unset, importing this module sets it to ``egl`` (Mesa EGL) when
 libEGL is installed and to ``osmesa`` otherwise; set ``MUJOCO_GL=osmesa``
 yourself, before importing, if EGL fails on your machine.
+
+Any arm: :class:`MujocoArmRobot` simulates an arm loaded from its MJCF/URDF
+description (:func:`gpdmp.arm.load_arm`) in a scene built by
+:func:`build_arm_scene` (servos, a two-jaw hand, ball, plate, chessboard and a
+fixed stereo pair placed in front of the arm's workspace).
 """
 
 from __future__ import annotations
 
+from gpdmp._sim.arm_robot import MujocoArmRobot
+from gpdmp._sim.arm_scene import (
+    ArmScene,
+    ArmSceneConfig,
+    ArmServoConfig,
+    ArmWorkspace,
+    arm_workspace,
+    build_arm_scene,
+    description_spec,
+)
 from gpdmp._sim.mjcf import (
     CV_TO_MJ_CAMERA,
     ChessboardSpec,
@@ -25,12 +40,20 @@ from gpdmp._sim.robot import MujocoRobot, look_at_angles, sphere_image_centre
 
 __all__ = [
     "CV_TO_MJ_CAMERA",
+    "ArmScene",
+    "ArmSceneConfig",
+    "ArmServoConfig",
+    "ArmWorkspace",
     "ChessboardSpec",
+    "MujocoArmRobot",
     "MujocoRobot",
     "SceneConfig",
     "ServoConfig",
     "SimRecording",
+    "arm_workspace",
+    "build_arm_scene",
     "build_mjcf",
+    "description_spec",
     "look_at_angles",
     "look_at_rotation",
     "sphere_image_centre",

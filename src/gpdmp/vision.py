@@ -9,6 +9,10 @@ encoders; :class:`VisionErrorModel`) and their systematic bias, the paper's
 63 mm, can be reproduced and measured (:func:`measure_bias`), and cancelled as
 in the paper's Fig. 7 (:func:`camera_endpoints`).
 
+A fixed stereo pair (an arm without a head): :class:`FixedStereoRig`,
+:func:`calibrate_fixed_pair`, :class:`FixedStereoEstimator`,
+:func:`locate_endpoints`, :func:`measure_fixed_accuracy`.
+
 Layers: this module uses :mod:`gpdmp.robot` (kinematics, the ``Robot``
 protocol) and OpenCV; it does not know the simulator.
 
@@ -72,6 +76,14 @@ from gpdmp._vision.detection import (
     edge_points,
     fit_circle,
 )
+from gpdmp._vision.fixed_rig import (
+    FixedStereoEstimator,
+    FixedStereoRig,
+    calibrate_fixed_pair,
+    kabsch,
+    locate_endpoints,
+    measure_fixed_accuracy,
+)
 from gpdmp._vision.servo import (
     HeadServo,
     ServoGains,
@@ -101,6 +113,8 @@ __all__ = [
     "CameraIntrinsics",
     "Chessboard",
     "Detection",
+    "FixedStereoEstimator",
+    "FixedStereoRig",
     "HeadServo",
     "ServoGains",
     "Sighting",
@@ -110,6 +124,7 @@ __all__ = [
     "VisionErrorModel",
     "ball_direction",
     "calibrate_camera_from_corners",
+    "calibrate_fixed_pair",
     "calibrate_on_robot",
     "calibrate_stereo",
     "calibrate_stereo_files",
@@ -121,9 +136,12 @@ __all__ = [
     "find_chessboard",
     "fit_circle",
     "invert_pose",
+    "kabsch",
     "locate",
+    "locate_endpoints",
     "locate_points",
     "measure_bias",
+    "measure_fixed_accuracy",
     "move_arm",
     "normalized_from_point",
     "observe",

@@ -202,7 +202,9 @@ class ArmSceneConfig:
             if getattr(self, name) is not None:
                 set_(self, name, _vec(getattr(self, name), 3, name))
         if not (math.isfinite(self.ball_radius_m) and 0.005 <= self.ball_radius_m <= 0.1):
-            raise SimulationError(f"ball_radius_m must be in [0.005, 0.1] m, got {self.ball_radius_m}")
+            raise SimulationError(
+                f"ball_radius_m must be in [0.005, 0.1] m, got {self.ball_radius_m}"
+            )
         rgba = _vec(self.ball_rgba, 4, "ball_rgba")
         if any(not 0 <= c <= 1 for c in rgba):
             raise SimulationError(f"ball_rgba must lie in [0, 1], got {self.ball_rgba}")
@@ -536,7 +538,9 @@ def _per_joint(value: float | tuple[float, ...] | None, n: int, what: str) -> np
     if arr.size == 1:
         return np.full(n, float(arr[0]))
     if arr.shape != (n,):
-        raise SimulationError(f"{what} must be one value or {n} (one per arm joint), got {arr.size}")
+        raise SimulationError(
+            f"{what} must be one value or {n} (one per arm joint), got {arr.size}"
+        )
     return arr
 
 
@@ -855,7 +859,10 @@ def build_arm_scene(
     _geom(
         world,
         type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-        fromto=[*(back - 0.5 * scene.baseline_m * right_vec), *(back + 0.5 * scene.baseline_m * right_vec)],
+        fromto=[
+            *(back - 0.5 * scene.baseline_m * right_vec),
+            *(back + 0.5 * scene.baseline_m * right_vec),
+        ],
         size=[0.01, 0, 0],
         rgba=[0.3, 0.3, 0.33, 1.0],
     )
