@@ -16,7 +16,8 @@ bodies kept), so that the simulated joints are exactly the arm model's, and adds
   placed in front of the arm's reachable workspace, found by sampling random
   postures with forward kinematics (:func:`arm_workspace`);
 * a fixed stereo pair (cameras ``gpdmp_left``, ``gpdmp_right``, a baseline of
-  0.12 m by default) in front of and above that workspace, looking at its centre,
+  0.12 m by default, parallel optical axes, the pair's midpoint looking at the
+  workspace's centre) in front of and above that workspace, on a mast,
   and a third-person camera ``gpdmp_view`` for GIFs.
 
 Contacts are disabled: the ball is scripted and grasped by attachment, as in the
