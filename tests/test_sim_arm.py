@@ -212,5 +212,5 @@ def test_bad_settings_and_arms_are_simulation_errors(panda, tmp_path):
         MujocoArmRobot(panda, control_rate_hz=7.0)
     bad = tmp_path / "bad.xml"
     bad.write_text("<mujoco><worldbody><body><joint/></body></worldbody>")
-    with pytest.raises(SimulationError, match="bad.xml"):
+    with pytest.raises(SimulationError, match=r"bad\.xml"):
         description_spec(bad)

@@ -312,6 +312,19 @@ def _spread(points: np.ndarray, k: int, seed: int) -> np.ndarray:
     return np.array(chosen)
 
 
+def _natural_postures(arm: Any, points_m: np.ndarray) -> np.ndarray:
+    """Postures reaching ``points_m`` by inverse kinematics from the initial posture (unreachable skipped)."""
+    out = []
+    for p in points_m:
+        try:
+            out.append(arm.inverse_kinematics(p, arm.initial_posture_rad))
+        except ValueError:
+            continue
+    if not out:
+        raise VisionError("none of the hand positions for the calibration is reachable")
+    return np.array(out)
+
+
 def kabsch(source: Any, target: Any) -> tuple[np.ndarray, float]:
     """The rigid transform (4, 4) minimising ``sum |T source_i - target_i|^2``, and its RMS residual (m)."""
     a = np.asarray(source, dtype=float)
@@ -356,9 +369,9 @@ def calibrate_fixed_pair(
        both images) and each image pair is grabbed; :func:`gpdmp.vision.calibrate_stereo`
        gives both cameras' intrinsics (OpenCV's 5-coefficient model) and the
        right camera relative to the left one.
-    2. The arm goes to each of ``hand_postures_rad`` (default: ``n_hand`` postures
-       of the robot's sampled workspace whose tip the planning rig sees, spread
-       out), the ball is put in the hand, the cameras triangulate it in the left
+    2. The arm goes to each of ``hand_postures_rad`` (default: inverse kinematics,
+       from the initial posture, of ``n_hand`` points of the robot's sampled task
+       region that the planning rig sees, spread out), the ball is put in the hand, the cameras triangulate it in the left
        camera's frame, and forward kinematics of the measured joints give the
        hand in the base frame; the rigid transform between the two point sets
        is the left camera's pose (:func:`kabsch`).
@@ -437,8 +450,8 @@ def calibrate_fixed_pair(
         seen = plan.sees(ws.task_points_m, margin_px=25.0)
         if np.count_nonzero(seen) < 4:
             raise VisionError("the cameras see fewer than 4 sampled hand positions")
-        pts, qs = ws.task_points_m[seen], ws.task_postures_rad[seen]
-        hand_postures_rad = qs[_spread(pts, n_hand, seed)]
+        pts = ws.task_points_m[seen]
+        hand_postures_rad = _natural_postures(robot.kinematics, pts[_spread(pts, n_hand, seed)])
     postures = np.asarray(robot.kinematics.check_joints(hand_postures_rad), dtype=float)
     if postures.ndim != 2:
         raise VisionError(f"hand_postures_rad must have shape (N, n), got {postures.shape}")
