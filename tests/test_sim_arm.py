@@ -108,6 +108,19 @@ def test_hand_grasps_carries_and_releases_the_ball(sim, panda):
     assert sim.ball_position() == pytest.approx(released)
 
 
+def test_attached_ball_follows_the_tip_at_its_offset(sim, panda):
+    sim.reset()
+    sim.attach_ball([0.0, 0.0, 0.04])
+    assert sim.ball_held and not sim.hand_closed
+    q = sim.read_arm() + 0.2
+    sim.set_arm_joints(q)
+    tip = panda.tip_pose(q)
+    assert sim.ball_position() == pytest.approx(tip[:3, :3] @ [0, 0, 0.04] + tip[:3, 3], abs=1e-9)
+    sim.set_hand(False)
+    assert not sim.ball_held
+    sim.reset()
+
+
 def test_open_hand_does_not_grasp_a_far_ball(sim):
     sim.reset()
     sim.set_hand(True)
@@ -185,6 +198,8 @@ def test_six_joint_urdf_builds_a_scene_and_holds_a_posture():
         robot.step(0.5)
         assert np.degrees(np.abs(robot.read_arm() - q)).max() < 0.2
         assert robot.render("view").shape == (48, 64, 3)
+        left, right = robot.grab_images()  # the fixed pair sees the ball in front of this arm
+        assert detect_ball(left) is not None and detect_ball(right) is not None
 
 
 def test_mjcf_and_urdf_descriptions_read_as_specs():

@@ -143,8 +143,8 @@ def test_calibration_recovers_focal_length_and_pose(sim, calibrated):
         assert got.fx == pytest.approx(want.fx, rel=0.01)
         assert got.fy == pytest.approx(want.fy, rel=0.01)
     assert calibrated.stereo_rms_px < 0.5
-    assert calibrated.n_views >= 6 and calibrated.n_points >= 4
-    assert calibrated.hand_eye_rms_m < 5e-3
+    assert calibrated.n_views >= 12 and calibrated.n_points >= 6
+    assert calibrated.hand_eye_rms_m < 4e-3
     assert calibrated.baseline_m == pytest.approx(0.12, abs=2e-3)
     assert np.linalg.norm(calibrated.left_pose[:3, 3] - truth.left_pose[:3, 3]) < 0.01
 

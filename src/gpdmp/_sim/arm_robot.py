@@ -195,7 +195,7 @@ class MujocoArmRobot:
             )
 
     def set_hand(self, closed: bool) -> None:
-        """Close (True) or open (False) the hand; opening releases a held ball."""
+        """Close (True) or open (False) the hand; opening releases a held (or attached) ball."""
         self._hand_closed = bool(closed)
         if self._travel > 0:
             self.data.ctrl[self._jaw_act] = self._travel if self._hand_closed else 0.0
@@ -350,6 +350,18 @@ class MujocoArmRobot:
             d.ctrl[self._jaw_act] = self._travel
         self._hand_closed = True
         self._held_offset = np.zeros(3)
+        self._sync()
+        self._ball_static = self.ball_position()
+
+    def attach_ball(self, offset_m: object = (0.0, 0.0, 0.0)) -> None:
+        """Fix the ball to the tip at ``offset_m`` (3,) metres in the tip frame; the jaws stay as they are.
+
+        A calibration marker on the tool: the ball then follows the tip until
+        :meth:`set_ball`, :meth:`set_ball_path` or :meth:`set_hand` (False). No time passes.
+        """
+        offset = _as_vec(offset_m, 3, "ball offset")
+        self._ball_path = None
+        self._held_offset = offset
         self._sync()
         self._ball_static = self.ball_position()
 

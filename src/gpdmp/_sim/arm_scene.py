@@ -512,6 +512,9 @@ def description_spec(path: str | Path, mesh_dirs: Sequence[str | Path] = ()) -> 
     except ValueError as err:
         raise SimulationError(f"arm description {file}: MuJoCo cannot parse it: {err}") from None
     _drop_image_textures(spec)
+    # MuJoCo's URDF reader discards geoms that do not collide ("visual" geoms) unless
+    # told otherwise: every geom the scene adds is one
+    spec.compiler.discardvisual = False
     spec.compiler.fusestatic = False
     spec.compiler.boundmass = max(spec.compiler.boundmass, 1e-6)
     spec.compiler.boundinertia = max(spec.compiler.boundinertia, 1e-9)

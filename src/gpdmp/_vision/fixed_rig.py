@@ -349,13 +349,14 @@ def calibrate_fixed_pair(
     board: Chessboard | None = None,
     *,
     board_poses: Sequence[np.ndarray] | None = None,
-    n_views: int = 14,
-    distance_m: tuple[float, float] = (0.28, 0.42),
+    n_views: int = 24,
+    distance_m: tuple[float, float] = (0.25, 0.36),
     hand_postures_rad: Any = None,
-    n_hand: int = 10,
+    n_hand: int = 14,
     show_board: Callable[[np.ndarray], None] | None = None,
     hide_board: Callable[[], None] | None = None,
     place_ball: Callable[[Any], None] | None = None,
+    marker_offset_m: Sequence[float] = (0.0, 0.0, 0.04),
     planning_rig: FixedStereoRig | None = None,
     move_time_s: float = 0.8,
     color: BallColor | None = None,
@@ -371,10 +372,15 @@ def calibrate_fixed_pair(
        right camera relative to the left one.
     2. The arm goes to each of ``hand_postures_rad`` (default: inverse kinematics,
        from the initial posture, of ``n_hand`` points of the robot's sampled task
-       region that the planning rig sees, spread out), the ball is put in the hand, the cameras triangulate it in the left
-       camera's frame, and forward kinematics of the measured joints give the
-       hand in the base frame; the rigid transform between the two point sets
-       is the left camera's pose (:func:`kabsch`).
+       region that the planning rig sees, spread out), the ball is fixed to the
+       tool at ``marker_offset_m`` in the tip frame (``place_ball(robot)``,
+       default ``robot.attach_ball(marker_offset_m)``: a calibration marker on
+       the tool, clear of the fingers that would hide part of a ball held
+       between them), the cameras triangulate it in the left camera's frame,
+       and the tip pose from forward kinematics of the measured joints gives it
+       in the base frame; the rigid transform between the two point sets is the
+       left camera's pose (:func:`kabsch`; points off by more than three times
+       the median residual, and 2 mm, are dropped once and the fit repeated).
 
     Parameters
     ----------
@@ -385,6 +391,10 @@ def calibrate_fixed_pair(
         ``set_hand``, ``scene`` (:class:`gpdmp.sim.MujocoArmRobot`).
     board
         The chessboard (default the simulated scene's).
+    marker_offset_m
+        Where the ball sits on the tool for step 2, metres in the tip frame
+        (default 4 cm beyond the tip along its z axis; zeros: the tip itself,
+        for arms without :meth:`tip_pose`).
     planning_rig
         Where the cameras roughly are, to plan board poses and hand postures
         (default :meth:`FixedStereoRig.from_robot`, the simulated truth; on a
@@ -409,7 +419,12 @@ def calibrate_fixed_pair(
     board = board or _board_of(robot)
     show = show_board or getattr(robot, "pose_chessboard", None)
     hide = hide_board or getattr(robot, "hide_chessboard", None)
-    place = place_ball or (lambda r: r.place_ball_in_hand())
+    offset = np.asarray(marker_offset_m, dtype=float)
+    if offset.shape != (3,) or not np.all(np.isfinite(offset)):
+        raise VisionError(f"marker_offset_m must be 3 finite numbers, got {marker_offset_m!r}")
+    if np.any(offset != 0) and not hasattr(robot.kinematics, "tip_pose"):
+        raise VisionError("marker_offset_m needs an arm model with tip_pose (orientation)")
+    place = place_ball or (lambda r: r.attach_ball(offset))
     if show is None:
         raise VisionError("give show_board= (the robot cannot pose a chessboard)")
     if not callable(place):
@@ -461,15 +476,27 @@ def calibrate_fixed_pair(
         place(robot)
         p = estimator.estimate(robot)
         if p is not None:
+            q_now = robot.read_arm()
+            if np.any(offset != 0):
+                tip = np.asarray(robot.kinematics.tip_pose(q_now), dtype=float)
+                base_pts.append(tip[:3, :3] @ offset + tip[:3, 3])
+            else:
+                base_pts.append(robot.kinematics.forward_kinematics(q_now))
             cam_pts.append(p)
-            base_pts.append(robot.kinematics.forward_kinematics(robot.read_arm()))
         robot.set_hand(False)
     if len(cam_pts) < 4:
         raise VisionError(
-            f"the cameras saw the ball in the hand at only {len(cam_pts)} of {len(postures)} "
+            f"the cameras saw the ball on the tool at only {len(cam_pts)} of {len(postures)} "
             "postures (need 4); choose postures in view"
         )
-    T, rms = kabsch(np.array(cam_pts), np.array(base_pts))
+    a, b = np.array(cam_pts), np.array(base_pts)
+    T, rms = kabsch(a, b)
+    residual = np.linalg.norm(a @ T[:3, :3].T + T[:3, 3] - b, axis=1)
+    keep = residual <= max(3.0 * float(np.median(residual)), 2e-3)
+    if not np.all(keep) and np.count_nonzero(keep) >= 4:
+        a, b = a[keep], b[keep]
+        T, rms = kabsch(a, b)
+    cam_pts = list(a)
     return FixedStereoRig.from_calibration(
         stereo, T, name="calibrated", hand_eye_rms_m=rms, n_points=len(cam_pts)
     )
