@@ -229,3 +229,14 @@ def test_bad_settings_and_arms_are_simulation_errors(panda, tmp_path):
     bad.write_text("<mujoco><worldbody><body><joint/></body></worldbody>")
     with pytest.raises(SimulationError, match=r"bad\.xml"):
         description_spec(bad)
+
+
+def test_recorded_view_frames_make_a_gif(panda, tmp_path):
+    with MujocoArmRobot(panda, ArmSceneConfig(view_size_px=(64, 48)), record_view_every=6) as r:
+        r.step(0.2)
+        rec = r.recording()
+    assert rec.view_frames.shape == (5, 48, 64, 3)  # ticks 0, 6, ..., 24
+    gif = rec.write_gif(tmp_path / "arm.gif")
+    assert gif.stat().st_size > 0
+    back = SimRecording.load(rec.save(tmp_path / "rec.npz"))
+    assert np.array_equal(back.q_measured_rad, rec.q_measured_rad)
