@@ -240,3 +240,15 @@ def test_recorded_view_frames_make_a_gif(panda, tmp_path):
     assert gif.stat().st_size > 0
     back = SimRecording.load(rec.save(tmp_path / "rec.npz"))
     assert np.array_equal(back.q_measured_rad, rec.q_measured_rad)
+
+
+def test_marked_points_are_drawn_on_a_plate_that_covers_them(panda):
+    marks = [(0.40, -0.05, 0.25), (0.50, 0.05, 0.25), (0.45, 0.0, 0.25)]
+    scene = build_arm_scene(panda, ArmSceneConfig(marked_points_m=marks, plate_top_z_m=0.25))
+    m = scene.model
+    for k, p in enumerate(marks):
+        assert m.geom(f"gpdmp_mark{k}").pos[:2] == pytest.approx(p[:2])
+    lo = scene.plate_centre_m[:2] - scene.plate_size_m / 2
+    hi = scene.plate_centre_m[:2] + scene.plate_size_m / 2
+    assert np.all(np.asarray(marks)[:, :2] > lo) and np.all(np.asarray(marks)[:, :2] < hi)
+    assert scene.ball_start_m[2] == pytest.approx(0.25 + scene.config.ball_radius_m)

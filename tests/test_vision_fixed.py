@@ -117,6 +117,16 @@ def test_bad_rigs_and_files_are_vision_errors(sim, tmp_path):
         FixedStereoRig.from_robot(object())
 
 
+def test_calibration_without_visible_boards_is_a_vision_error(sim):
+    far = np.eye(4)
+    far[:3, 3] = [-3.0, 0.0, 0.5]  # behind the arm, out of view
+    with pytest.raises(VisionError, match="not found"):
+        calibrate_fixed_pair(sim, board_poses=[far] * 4)
+    with pytest.raises(VisionError, match="marker_offset_m"):
+        calibrate_fixed_pair(sim, board_poses=[far] * 4, marker_offset_m=(0.0, 0.0))
+    sim.reset()
+
+
 def test_camera_seen_endpoints_with_the_true_rig(sim):
     ws = sim.scene.workspace
     rig = FixedStereoRig.from_robot(sim)
