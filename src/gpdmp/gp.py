@@ -44,7 +44,7 @@ from scipy.linalg import blas, lapack, solve_triangular
 from scipy.optimize import minimize
 from scipy.spatial.distance import cdist
 
-from gpdmp._io import atomic_write, load_npz
+from gpdmp._io import atomic_write, load_json, load_npz
 from gpdmp.errors import GPError
 
 try:  # optional (installed with scikit-learn): keeps small factorizations single-threaded
@@ -61,6 +61,7 @@ __all__ = [
     "Hyperparameters",
     "LOOResult",
     "LogNormalPrior",
+    "kernel_memory_bytes",
     "log_marginal_likelihood_and_gradient",
     "se_kernel",
 ]
@@ -86,13 +87,40 @@ _CHUNK = 2048
 #: work: threads cost more than they give on small matrices, and far more when the
 #: cores are shared (measured 30x slower fits at n = 30 with 2 busy cores).
 SMALL_N_SINGLE_THREAD = 1500
+#: From this many training points BLAS and LAPACK run single-threaded again: the
+#: OpenBLAS bundled with scipy crashes (segmentation fault) in its multi-threaded
+#: Cholesky ``dpotrf`` for n >= 16000 (n = 20000 crashes on every fit); one thread
+#: is safe. Between the two thresholds BLAS uses its default threads.
+LARGE_N_SINGLE_THREAD = 12000
+#: Memory the kernel matrices of a fit may use, bytes; None: what the system has
+#: available (``MemAvailable`` of /proc/meminfo, the cgroup limit, ``os.sysconf``).
+MEMORY_LIMIT_BYTES: int | None = None
+#: Inputs and outputs larger than this in magnitude are refused as absurd: their
+#: squares and variances would overflow.
+MAX_ABS_VALUE = 1e100
 _CONTROLLER: Any = None
 
 
+def _single_thread(n: int) -> bool:
+    """Whether a problem of n training points runs BLAS single-threaded."""
+    return n < SMALL_N_SINGLE_THREAD or n >= LARGE_N_SINGLE_THREAD
+
+
 def _blas_limit(n: int) -> contextlib.AbstractContextManager[Any]:
-    """Context limiting BLAS to one thread for small problems (no-op otherwise)."""
+    """Context limiting BLAS to one thread for small and very large problems.
+
+    Small: threads cost more than they give. Very large (``n >=
+    LARGE_N_SINGLE_THREAD``): scipy's bundled OpenBLAS crashes in threaded ``dpotrf``.
+    """
     global _CONTROLLER
-    if ThreadpoolController is None or n >= SMALL_N_SINGLE_THREAD:
+    if not _single_thread(n):
+        return contextlib.nullcontext()
+    if ThreadpoolController is None:
+        if n >= LARGE_N_SINGLE_THREAD:
+            raise GPError(
+                f"n = {n} training points need threadpoolctl (pip install threadpoolctl): "
+                "the multi-threaded OpenBLAS Cholesky crashes at this size"
+            )
         return contextlib.nullcontext()
     if _CONTROLLER is None:
         _CONTROLLER = ThreadpoolController()
@@ -102,6 +130,50 @@ def _blas_limit(n: int) -> contextlib.AbstractContextManager[Any]:
 def _batch_limit(n: int, q: int) -> contextlib.AbstractContextManager[Any]:
     """:func:`_blas_limit` for batches of q queries (a few queries are not worth its cost)."""
     return _blas_limit(n) if q >= 64 else contextlib.nullcontext()
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to this process (None if unknown)."""
+    found: list[int] = []
+    with contextlib.suppress(OSError, ValueError, IndexError):
+        with open("/proc/meminfo", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    found.append(int(line.split()[1]) * 1024)
+    with contextlib.suppress(OSError, ValueError):
+        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        if limit != "max":
+            used = int(Path("/sys/fs/cgroup/memory.current").read_text().strip())
+            found.append(max(0, int(limit) - used))
+    if not found:
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            found.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    return min(found) if found else None
+
+
+def kernel_memory_bytes(n: int, n_inputs: int, n_groups: int, optimize: bool) -> int:
+    """Estimated peak memory (bytes) of a fit: the n x n matrices it holds at once.
+
+    ``n_groups`` stored Cholesky factors plus the kernel matrix being factorized;
+    the optimizer holds ``n_inputs`` squared-difference matrices plus four working ones.
+    """
+    per = 8 * int(n) * int(n)
+    return per * max(int(n_groups) + 1, (int(n_inputs) + 4) if optimize else 0)
+
+
+def _check_memory(n: int, n_inputs: int, n_groups: int, optimize: bool) -> None:
+    """GPError (not a MemoryError halfway through) when the kernel matrices cannot fit."""
+    need = kernel_memory_bytes(n, n_inputs, n_groups, optimize)
+    if need < 2**28:  # 256 MiB: never worth asking
+        return
+    cap = MEMORY_LIMIT_BYTES if MEMORY_LIMIT_BYTES is not None else _available_memory()
+    if cap is not None and need > cap:
+        raise GPError(
+            f"n = {n} training points need ~{need / 2**30:.1f} GiB for the kernel matrices "
+            f"({n_groups} group(s){', optimizing' if optimize else ''}), more than the "
+            f"{cap / 2**30:.1f} GiB available (gpdmp.gp.MEMORY_LIMIT_BYTES): use fewer "
+            "points or fewer groups"
+        )
 
 
 def _small_blas(method: Any) -> Any:
@@ -114,6 +186,13 @@ def _small_blas(method: Any) -> Any:
             return method(self, *args, **kwargs)
 
     return wrapper
+
+
+def _nonfinite_prediction(what: str) -> GPError:
+    return GPError(
+        f"the Gaussian process predicted a non-finite {what} (NaN or inf): its state is "
+        "damaged or overflowed; refusing to return it"
+    )
 
 
 class GPJitterWarning(RuntimeWarning):
@@ -400,6 +479,17 @@ def _as_array(name: str, value: Any) -> np.ndarray:
     return arr
 
 
+def _not_absurd(name: str, arr: np.ndarray) -> None:
+    """GPError when values are too large to square (|v| > :data:`MAX_ABS_VALUE`)."""
+    if arr.size:
+        big = float(np.max(np.abs(arr)))
+        if big > MAX_ABS_VALUE:
+            raise GPError(
+                f"{name} contains a value of magnitude {big:.3g}, above {MAX_ABS_VALUE:.0e}: "
+                "absurd for a regression (wrong units or a damaged value?)"
+            )
+
+
 def _inputs(name: str, value: Any, n_inputs: int | None) -> np.ndarray:
     X = _as_array(name, value)
     if X.ndim != 2:
@@ -657,9 +747,48 @@ class GaussianProcess:
             raise GPError("X has no input dimensions")
         single = np.ndim(Y) == 1
         Y = _targets(Y, X.shape[0], None)
+        _not_absurd("X", X)
+        _not_absurd("Y", Y)
+        n_groups = len(_resolve_groups(self.groups, Y.shape[1]))
+        _check_memory(X.shape[0], X.shape[1], n_groups, self.optimize)
         with _blas_limit(X.shape[0]):
-            self._fit(X.copy(), Y.copy(), single, warm=None)
+            self._fit_checked(X.copy(), Y.copy(), single, warm=None)
         return self
+
+    def _fit_checked(
+        self, X: np.ndarray, Y: np.ndarray, single: bool, warm: dict[str, Hyperparameters] | None
+    ) -> None:
+        """:meth:`_fit`, with an overflow anywhere and a non-finite result as GPError."""
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):
+                self._fit(X, Y, single, warm)
+        except (OverflowError, FloatingPointError, np.linalg.LinAlgError) as exc:
+            self._fitted = False
+            raise GPError(f"the fit overflowed ({type(exc).__name__}: {exc})") from None
+        bad = self._nonfinite_state()
+        if bad:
+            self._fitted = False
+            raise GPError(
+                f"the fit produced non-finite {bad} (overflow: inputs or outputs too large "
+                "or degenerate)"
+            )
+
+    def _nonfinite_state(self) -> str:
+        """Name of the first non-finite part of the fitted state ('' if all finite)."""
+        pre = self._pre
+        for name, arr in (
+            ("x_scale", pre.x_scale),
+            ("coef", pre.coef),
+            ("y_scale", pre.y_scale),
+            ("Ys", self._Ys),
+        ):
+            if not np.all(np.isfinite(arr)):
+                return name
+        for g in self._groups:
+            for name, arr in (("theta", g.theta), ("L", g.L), ("alpha", g.alpha)):
+                if not np.all(np.isfinite(arr)):
+                    return f"{name} of group {g.name!r}"
+        return ""
 
     @_small_blas
     def refit(self) -> GaussianProcess:
@@ -670,7 +799,7 @@ class GaussianProcess:
         """
         self._check_fitted()
         warm = self.hyperparameters
-        self._fit(self._X.copy(), self._Y.copy(), self._single, warm=warm)
+        self._fit_checked(self._X.copy(), self._Y.copy(), self._single, warm=warm)
         return self
 
     def _fit(
@@ -863,6 +992,9 @@ class GaussianProcess:
         Ya = _targets(Ya, len(Xa), m)
         if len(Xa) == 0:
             return self
+        _not_absurd("X", Xa)
+        _not_absurd("Y", Ya)
+        _check_memory(len(self._X) + len(Xa), D, len(self._groups), False)
         Xn_new = self._pre.xn(Xa)
         Ys_new = self._pre.ys(Xn_new, Ya)
         n, p = len(self._X), len(Xa)
@@ -988,13 +1120,19 @@ class GaussianProcess:
         else:
             c = blas.dgemv(1.0, self._B, u, beta=1.0, y=self._c0, trans=1)
             mean = blas.dgemv(es, self._A, e, beta=1.0, y=c, trans=1, overwrite_y=1)
+        if not math.isfinite(float(mean.sum())):
+            raise _nonfinite_prediction("mean")
         if not return_std:
             return mean[0] if self._single else mean
         v = blas.dtrsv(self._L1, e, lower=1, overwrite_x=1)  # e is not needed any more
         sf2 = self._sf2_1
         k2 = sf2 * es
         var = sf2 - k2 * k2 * float(blas.ddot(v, v))
-        std = self._ys * math.sqrt(var if var > 0.0 else 0.0)
+        if not var > 0.0:
+            if var != var:
+                raise _nonfinite_prediction("deviation")
+            var = 0.0
+        std = self._ys * math.sqrt(var)
         return (mean[0], std[0]) if self._single else (mean, std)
 
     def _predict_one_safe(self, xa: np.ndarray, return_std: bool) -> Any:
@@ -1016,13 +1154,19 @@ class GaussianProcess:
         mean += self._c0
         if self._B is not None:
             mean += u @ self._B
+        if not math.isfinite(float(mean.sum())):
+            raise _nonfinite_prediction("mean")
         if not return_std:
             return mean[0] if self._single else mean
         var = np.empty(G)
         for gi, (L, sf2) in enumerate(self._Lsf2):
             v = blas.dtrsv(L, E[gi], lower=1, overwrite_x=1)  # the row is not needed again
             vg = sf2 - sf2 * sf2 * float(blas.ddot(v, v))
-            var[gi] = vg if vg > 0.0 else 0.0
+            if not vg > 0.0:
+                if vg != vg:
+                    raise _nonfinite_prediction("deviation")
+                vg = 0.0
+            var[gi] = vg
         np.sqrt(var, out=var)
         std = self._ys * var[self._gidx]
         return (mean[0], std[0]) if self._single else (mean, std)
@@ -1071,6 +1215,9 @@ class GaussianProcess:
         chunk = q if return_cov else _CHUNK
         with _batch_limit(len(self._Xn), q):
             self._predict_chunks(Xn, mean, std, cov, chunk, noise)
+        for what, arr in (("mean", mean), ("deviation", std), ("covariance", cov)):
+            if arr is not None and not np.all(np.isfinite(arr)):
+                raise _nonfinite_prediction(what)
         out: list[np.ndarray] = [mean]
         if return_std:
             out.append(std)
@@ -1200,6 +1347,8 @@ class GaussianProcess:
             d = np.diag(Kinv).copy()
             mu[:, g.cols] = self._Ys[:, g.cols] - g.alpha / d[:, None]
             var[:, g.cols] = (1.0 / d)[:, None]
+        if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(var))):
+            raise _nonfinite_prediction("leave-one-out prediction")
         ys = self._pre.y_scale
         r_s = self._Ys - mu
         lpd = float(np.sum(-0.5 * np.log(var) - 0.5 * r_s**2 / var - 0.5 * _LOG_2PI))
@@ -1318,6 +1467,14 @@ class GaussianProcess:
             arrays[f"g{i}_alpha"] = g.alpha
         return meta, arrays
 
+    def npz_arrays(self) -> dict[str, np.ndarray]:
+        """Every array :meth:`save` writes to an ``.npz`` file (``meta`` is the JSON header).
+
+        Used by :meth:`gpdmp.skill.Skill.save` to hash exactly what is written.
+        """
+        meta, arrays = self._state()
+        return {"meta": np.array(json.dumps(meta)), **arrays}
+
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Save to ``.npz`` or ``.json`` (chosen by the suffix); loading is exact.
 
@@ -1328,36 +1485,68 @@ class GaussianProcess:
         suffix = path.suffix.lower()
         if suffix not in (".npz", ".json"):
             raise GPError(f"save path must end in .npz or .json, got {path.name!r}")
+        if suffix == ".npz":
+            return self._save_npz(path, self.npz_arrays())
         meta, arrays = self._state()
         with atomic_write(path, "wb", error_cls=GPError) as fh:
-            if suffix == ".npz":
-                np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
-            else:
-                doc = dict(meta)
-                doc["arrays"] = {
-                    k: {"shape": list(v.shape), "data": v.ravel().tolist()}
-                    for k, v in arrays.items()
-                }
-                fh.write(json.dumps(doc).encode())
+            doc = dict(meta)
+            doc["arrays"] = {
+                k: {"shape": list(v.shape), "data": v.ravel().tolist()} for k, v in arrays.items()
+            }
+            fh.write(json.dumps(doc).encode())
+        return path
+
+    @staticmethod
+    def _save_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> Path:
+        with atomic_write(path, "wb", error_cls=GPError) as fh:
+            np.savez(fh, **arrays)
         return path
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> GaussianProcess:
-        """Load a process written by :meth:`save` (``.npz`` or ``.json``)."""
+        """Load a process written by :meth:`save` (``.npz`` or ``.json``).
+
+        Every array is validated (finite, consistent shapes, positive scales, a
+        lower-triangular factor with a positive diagonal that matches the kernel,
+        ``alpha`` and ``z`` that solve the factor's systems), so a damaged or edited
+        file raises :class:`~gpdmp.errors.GPError` instead of giving NaN or
+        over-confident predictions.
+        """
         path = Path(path)
         try:
             if path.suffix.lower() == ".npz":
                 arrays = load_npz(path, GPError, "saved gpdmp Gaussian process", required=("meta",))
-                meta = json.loads(str(arrays.pop("meta")))
             else:
-                meta = json.loads(path.read_text(encoding="utf-8"))
                 arrays = None
+                meta = load_json(path, error_cls=GPError, what="Gaussian process file")
         except (OSError, ValueError, KeyError, TypeError) as exc:  # GPError from load_npz too
             raise GPError(f"cannot read Gaussian process file {str(path)!r}: {exc}") from None
+        if arrays is not None:
+            return cls.from_npz_arrays(arrays, str(path))
+        return cls._from_meta(meta, None, str(path))
+
+    @classmethod
+    def from_npz_arrays(cls, arrays: Mapping[str, np.ndarray], where: str) -> GaussianProcess:
+        """Rebuild a process from :meth:`npz_arrays` (validated as in :meth:`load`)."""
+        arrays = dict(arrays)
+        try:
+            meta_text = arrays.pop("meta")
+            if meta_text.ndim != 0 or meta_text.dtype.kind != "U":
+                raise GPError("its 'meta' array is not a JSON text")
+            meta = load_json(str(meta_text), error_cls=GPError, what="Gaussian process header")
+        except (KeyError, ValueError) as exc:
+            raise GPError(f"cannot read Gaussian process file {where!r}: {exc}") from None
+        return cls._from_meta(meta, arrays, where)
+
+    @classmethod
+    def _from_meta(
+        cls, meta: Any, arrays: dict[str, np.ndarray] | None, where: str
+    ) -> GaussianProcess:
+        path = where
         if not isinstance(meta, dict) or meta.get("format") != _FORMAT:
-            raise GPError(f"{str(path)!r} is not a saved gpdmp Gaussian process")
-        if meta.get("version") != _FORMAT_VERSION:
-            raise GPError(f"{str(path)!r} has format version {meta.get('version')}, expected 1")
+            raise GPError(f"{path!r} is not a saved gpdmp Gaussian process")
+        if meta.get("version") != _FORMAT_VERSION or isinstance(meta.get("version"), bool):
+            raise GPError(f"{path!r} has format version {meta.get('version')!r}, expected 1")
         try:
             if arrays is None:
                 arrays = {
@@ -1371,6 +1560,14 @@ class GaussianProcess:
                 priors = GPPriors(
                     **{k: (None if v is None else LogNormalPrior(**v)) for k, v in pri.items()}
                 )
+            for key in ("normalize_x", "standardize", "optimize"):
+                if not isinstance(cfg[key], bool):
+                    raise GPError(f"config {key!r} must be true or false, got {cfg[key]!r}")
+            for key in ("n_restarts", "seed", "max_iter"):
+                if not isinstance(cfg[key], int) or isinstance(cfg[key], bool):
+                    raise GPError(f"config {key!r} must be an integer, got {cfg[key]!r}")
+            if not isinstance(cfg["groups"], dict) or not isinstance(cfg["mean"], str):
+                raise GPError("config 'groups' must be a mapping and 'mean' a name")
             gp = cls(
                 groups={k: list(v) for k, v in cfg["groups"].items()},
                 mean=cfg["mean"],
@@ -1383,6 +1580,7 @@ class GaussianProcess:
                 priors=priors,
                 max_iter=cfg["max_iter"],
             )
+            _validate_arrays(arrays, meta, cfg)
             gp._X, gp._Y = arrays["X"], arrays["Y"]
             gp._X, gp._Y = np.ascontiguousarray(gp._X), np.ascontiguousarray(gp._Y)
             gp._Xn, gp._Ys = np.ascontiguousarray(arrays["Xn"]), np.ascontiguousarray(arrays["Ys"])
@@ -1405,8 +1603,110 @@ class GaussianProcess:
                 g.alpha = np.ascontiguousarray(arrays[f"g{i}_alpha"].reshape(len(gp._X), -1))
                 g.jitter = float(meta["jitter"][i])
                 gp._groups.append(g)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise GPError(f"{str(path)!r} is an incomplete Gaussian process file: {exc}") from None
+            _validate_consistency(gp)
+        except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
+            if isinstance(exc, GPError):
+                raise GPError(f"{path!r} is a damaged Gaussian process file: {exc}") from None
+            raise GPError(f"{path!r} is an incomplete Gaussian process file: {exc}") from None
         gp._fitted = True
         gp._build_fast()
         return gp
+
+
+def _validate_arrays(arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any], cfg: Any) -> None:
+    """Shapes, finiteness and signs of a saved process's arrays (GPError naming the first fault)."""
+    for k, v in arrays.items():
+        if not isinstance(v, np.ndarray) or v.dtype.kind not in "fiu":
+            raise GPError(f"array {k!r} is not numeric")
+        if not np.all(np.isfinite(v)):
+            raise GPError(f"array {k!r} contains NaN or inf")
+    X, Y = arrays["X"], arrays["Y"]
+    if X.ndim != 2 or Y.ndim != 2 or len(X) != len(Y) or len(X) < 1 or X.shape[1] < 1:
+        raise GPError(f"X {X.shape} and Y {Y.shape} must be (n, D) and (n, m)")
+    n, D = X.shape
+    m = Y.shape[1]
+    if m < 1:
+        raise GPError("Y has no outputs")
+    p = MEAN_FUNCTIONS[cfg["mean"]](D) if cfg["mean"] in MEAN_FUNCTIONS else -1
+    expect = {
+        "Xn": (n, D),
+        "Ys": (n, m),
+        "spread_n": (D,),
+        "x_offset": (D,),
+        "x_scale": (D,),
+        "coef": (p, m),
+        "y_scale": (m,),
+    }
+    for k, shape in expect.items():
+        if arrays[k].shape != shape:
+            raise GPError(f"array {k!r} has shape {arrays[k].shape}, expected {shape}")
+    for k in ("x_scale", "y_scale", "spread_n"):
+        if not np.all(arrays[k] > 0):
+            raise GPError(f"array {k!r} must be positive, got {arrays[k].tolist()}")
+    names = meta["group_names"]
+    jit = meta["jitter"]
+    if not isinstance(names, list) or not isinstance(jit, list) or len(names) != len(jit):
+        raise GPError("group_names and jitter must be lists of the same length")
+    if not isinstance(meta["single"], bool):
+        raise GPError(f"'single' must be true or false, got {meta['single']!r}")
+    cols = _resolve_groups({k: list(v) for k, v in cfg["groups"].items()}, m)
+    if sorted(names) != sorted(cols) or len(set(names)) != len(names):
+        raise GPError(f"group_names {names} do not match the groups {sorted(cols)}")
+    for i, name in enumerate(names):
+        j = jit[i]
+        if not isinstance(j, (int, float)) or isinstance(j, bool) or not (0.0 <= j < math.inf):
+            raise GPError(f"jitter of group {name!r} must be a finite number >= 0, got {j!r}")
+        mg = cols[name].size
+        theta = arrays[f"g{i}_theta"]
+        if theta.shape != (D + 2,) or not np.all(np.abs(theta) < 300.0):
+            raise GPError(
+                f"g{i}_theta must be {D + 2} log-hyperparameters of moderate size, got {theta}"
+            )
+        L = arrays[f"g{i}_L"]
+        if L.shape != (n, n):
+            raise GPError(f"g{i}_L has shape {L.shape}, expected ({n}, {n})")
+        if np.any(np.triu(L, 1)):
+            raise GPError(f"g{i}_L is not lower-triangular")
+        if not np.all(np.diagonal(L) > 0):
+            raise GPError(f"g{i}_L does not have a positive diagonal")
+        for k in ("z", "alpha"):
+            if arrays[f"g{i}_{k}"].size != n * mg:
+                raise GPError(f"g{i}_{k} has {arrays[f'g{i}_{k}'].size} values, expected {n * mg}")
+
+
+#: Relative tolerance of the load-time consistency checks (rounding is ~1e-13).
+_CONSISTENCY_RTOL = 1e-6
+
+
+def _validate_consistency(gp: GaussianProcess) -> None:
+    """The saved arrays must agree with each other (an edited file is refused).
+
+    Checked: the normalised inputs and scaled outputs against the raw data; for every
+    group, the factor against the kernel (the diagonal, and a few rows, of L L^T =
+    K + (sn^2 + jitter) I) and ``z``/``alpha`` against the factor (residuals of
+    ``L z = Ys`` and ``L^T alpha = z``). O(n^2) per group and output.
+    """
+    pre = gp._pre
+    tol = _CONSISTENCY_RTOL
+
+    def close(name: str, a: np.ndarray, b: np.ndarray, scale: np.ndarray | float) -> None:
+        if not np.all(np.abs(a - b) <= tol * (np.abs(scale) + 1e-300) + 1e-12):
+            raise GPError(f"{name} does not match the rest of the file (edited or damaged)")
+
+    Xn = pre.xn(gp._X)
+    close("Xn", gp._Xn, Xn, np.abs(gp._X).max(axis=0) / pre.x_scale + np.abs(Xn))
+    Ys = pre.ys(gp._Xn, gp._Y)
+    close("Ys", gp._Ys, Ys, (np.abs(gp._Y).max(axis=0) + 1.0) / pre.y_scale)
+    n = len(gp._X)
+    rows = np.unique(np.linspace(0, n - 1, min(n, 4)).astype(int))
+    for g in gp._groups:
+        L = g.L
+        diag = g.sf2 + g.sn2 + g.jitter
+        close(f"the factor of group {g.name!r}", np.einsum("ij,ij->i", L, L), diag, diag)
+        K = se_kernel(gp._Xn[rows], gp._Xn, math.sqrt(g.sf2), g.ell)
+        K[np.arange(len(rows)), rows] += g.sn2 + g.jitter
+        close(f"the factor of group {g.name!r}", L[rows] @ L.T, K, diag)
+        Yg = gp._Ys[:, g.cols]
+        absL = np.abs(L)
+        close(f"z of group {g.name!r}", L @ g.z, Yg, absL @ np.abs(g.z) + np.abs(Yg))
+        close(f"alpha of group {g.name!r}", L.T @ g.alpha, g.z, absL.T @ np.abs(g.alpha))

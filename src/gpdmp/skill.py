@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import hashlib
 import json
 import math
 import os
@@ -65,9 +66,15 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
-from gpdmp._io import atomic_write, atomic_write_text, load_npz, make_temp_dir
+from gpdmp._io import atomic_write, atomic_write_text, load_json, load_npz, make_temp_dir
 from gpdmp.dmp import DMP
-from gpdmp.errors import GpdmpError, OutsideWorkspaceError, SkillError, UncertainQueryError
+from gpdmp.errors import (
+    GpdmpError,
+    GPError,
+    OutsideWorkspaceError,
+    SkillError,
+    UncertainQueryError,
+)
 from gpdmp.gp import GaussianProcess, GPBounds, Hyperparameters
 from gpdmp.workspace import Workspace
 
@@ -75,12 +82,18 @@ __all__ = [
     "DEFAULT_LENGTHSCALE_BOUNDS",
     "DEFAULT_MAX_RELATIVE_STD",
     "DEFAULT_REFINE_STEPS",
+    "HASH_KEY",
+    "MAX_ANGLE_RAD",
+    "MAX_DURATION_S",
+    "MAX_POSITION_M",
+    "MAX_WEIGHT",
     "SKILL_FORMAT_VERSION",
     "ParameterLayout",
     "RefiningKinematics",
     "Skill",
     "SkillBatch",
     "SkillQuery",
+    "content_hash",
     "loo_reach_error",
     "reach_error",
     "refine_goals",
@@ -112,6 +125,17 @@ _REFINE_DAMPING2 = 1e-6  # (1 mm)^2: damping of the refinement's least-squares s
 _REFINE_MAX_STEP_RAD = 0.25
 #: Name of the GP group of the three extra outputs "true endpoint" (metres).
 ENDPOINT_GROUP = "endpoint"
+
+#: Plausibility bounds of a skill's data, checked when it is built and loaded:
+#: joint angles (goals and starts) within +-MAX_ANGLE_RAD, durations in
+#: (0, MAX_DURATION_S], forcing-term weights within +-MAX_WEIGHT, positions
+#: (queries, endpoints) within +-MAX_POSITION_M of the base.
+MAX_ANGLE_RAD = 100.0
+MAX_DURATION_S = 1e4
+MAX_WEIGHT = 1e12
+MAX_POSITION_M = 100.0
+#: Key of the content hash in skill.json (sha256 over skill.json and every array).
+HASH_KEY = "content_sha256"
 
 QueryKind = Literal["endpoint", "camera_endpoint"]
 HyperparameterMode = Literal["per_group", "shared", "per_output"]
@@ -357,7 +381,7 @@ def _build_dmp(template: DMP, goal: np.ndarray, weights: np.ndarray, duration: f
     shares the template's gains and basis and gets read-only copies of the arrays.
     """
     duration = float(duration)
-    if not duration > 0.0:
+    if not 0.0 < duration < math.inf:
         raise SkillError(
             f"the predicted duration is {duration:.3g} s (not positive): the target is too far "
             "from the demonstrations"
@@ -501,6 +525,45 @@ def _checked_targets(targets: Any) -> np.ndarray:
     return x
 
 
+def _check_parameters(
+    params: np.ndarray, starts: np.ndarray, layout: ParameterLayout, what: str = "dmps"
+) -> None:
+    """SkillError naming the first demonstration whose DMP is non-finite or implausible."""
+    goal, weights, duration = layout.unpack(params)
+    checks = (
+        ("goal", goal.reshape(len(params), -1), MAX_ANGLE_RAD, "rad"),
+        ("start", starts.reshape(len(params), -1), MAX_ANGLE_RAD, "rad"),
+        ("weights", weights.reshape(len(params), -1), MAX_WEIGHT, ""),
+    )
+    for name, arr, bound, unit in checks:
+        with np.errstate(invalid="ignore"):
+            bad = ~np.all(np.isfinite(arr) & (np.abs(arr) <= bound), axis=1)
+        if bad.any():
+            i = int(np.argmax(bad))
+            worst = arr[i][np.argmax(np.where(np.isfinite(arr[i]), np.abs(arr[i]), np.inf))]
+            raise SkillError(
+                f"{what}[{i}]: the {name} holds {worst:.3g} {unit}".rstrip()
+                + f", not a finite value within +-{bound:g} (wrong units or a damaged "
+                "demonstration?)"
+            )
+    with np.errstate(invalid="ignore"):
+        bad = ~((duration > 0.0) & (duration <= MAX_DURATION_S))
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise SkillError(
+            f"{what}[{i}]: the duration is {duration[i]:.3g} s, not in (0, {MAX_DURATION_S:g}] s "
+            "(a wrong sampling rate?)"
+        )
+
+
+def _check_positions(x: np.ndarray, what: str) -> None:
+    if x.size and not float(np.max(np.abs(x))) <= MAX_POSITION_M:
+        raise SkillError(
+            f"{what} hold {float(np.max(np.abs(x))):.3g} m, beyond the plausible "
+            f"+-{MAX_POSITION_M:g} m (wrong units?)"
+        )
+
+
 def _gp_groups(mode: Any, layout: ParameterLayout) -> Any:
     if isinstance(mode, Mapping):
         return {str(k): list(v) for k, v in mode.items()}
@@ -511,6 +574,27 @@ def _gp_groups(mode: Any, layout: ParameterLayout) -> Any:
     raise SkillError(
         f"hyperparameters must be 'per_group', 'shared', 'per_output' or a mapping, got {mode!r}"
     )
+
+
+def _fit_demo(demo: Any, n_basis: int, opts: Mapping[str, Any]) -> DMP:
+    """The DMP of one demonstration, its joint values and rate checked first."""
+    ident = getattr(demo, "id", None)
+    name = f"demonstration {ident if ident is not None else '(unsaved)'}"
+    try:
+        rate = float(demo.rate_hz)
+    except (TypeError, ValueError):
+        raise SkillError(f"{name}: the rate {demo.rate_hz!r} is not a number (Hz)") from None
+    if not 1e-3 <= rate <= 1e6:
+        raise SkillError(f"{name}: the rate {rate:.3g} Hz is not in [0.001, 1e6] Hz")
+    pos = np.asarray(demo.positions, dtype=float)
+    with np.errstate(invalid="ignore"):
+        ok = bool(np.all(np.isfinite(pos) & (np.abs(pos) <= MAX_ANGLE_RAD)))
+    if not ok:
+        raise SkillError(
+            f"{name}: the joint values must be finite and within +-{MAX_ANGLE_RAD:g} rad "
+            f"(largest magnitude {float(np.nanmax(np.abs(pos))) if pos.size else 0:.3g})"
+        )
+    return DMP.fit(pos, 1.0 / rate, n_basis, **opts)
 
 
 def _demo_query(demo: Any, kind: str) -> np.ndarray:
@@ -600,10 +684,10 @@ class Skill:
         self.query_kind = str(query_kind)
         self.max_goal_std_rad = None if max_goal_std_rad is None else float(max_goal_std_rad)
         self.max_relative_std = float(max_relative_std)
-        if not self.max_relative_std > 0 or (
-            self.max_goal_std_rad is not None and not self.max_goal_std_rad > 0
+        if not 0 < self.max_relative_std < math.inf or (
+            self.max_goal_std_rad is not None and not 0 < self.max_goal_std_rad < math.inf
         ):
-            raise SkillError("the refusal thresholds must be positive")
+            raise SkillError("the refusal thresholds must be positive and finite")
         self._update_prior()
         n = len(self._queries)
         self.demo_ids: list[int | None] = list(demo_ids) if demo_ids is not None else [None] * n
@@ -707,9 +791,12 @@ class Skill:
         layout = ParameterLayout(first.n_dims, first.n_basis, names)
         params = np.stack([layout.pack(d) for d in dmps])
         starts = np.stack([d.y0 for d in dmps])
+        _check_parameters(params, starts, layout)
         ends = q.copy() if endpoints is None else _checked_targets(endpoints)
         if ends.shape != q.shape:
             raise SkillError(f"endpoints must have shape {q.shape}, got {ends.shape}")
+        _check_positions(q, "the queries")
+        _check_positions(ends, "the endpoints")
         options: dict[str, Any] = {
             "mean": "linear",
             "n_restarts": 2,
@@ -733,7 +820,10 @@ class Skill:
                     raise SkillError(f"the group name {ENDPOINT_GROUP!r} is reserved")
                 groups = {**groups, ENDPOINT_GROUP: extra}
         gp = GaussianProcess(groups=groups, optimize=optimize, init=init, **options)
-        gp.fit(q, outputs)
+        try:
+            gp.fit(q, outputs)
+        except GPError as exc:
+            raise SkillError(f"cannot fit the skill's Gaussian process: {exc}") from exc
         ws = Workspace.fit(q, **dict(workspace_options or {}))
         template = _build_dmp(first, first.goal, first.weights, first.duration)
         object.__setattr__(template, "y0", _readonly(starts.mean(axis=0)))
@@ -815,7 +905,7 @@ class Skill:
             ]
         )
         opts = dict(dmp_options or {})
-        dmps = [DMP.fit(d.positions, 1.0 / d.rate_hz, n_basis, **opts) for d in demos]
+        dmps = [_fit_demo(d, n_basis, opts) for d in demos]
         skill = cls.from_dmps(
             queries,
             dmps,
@@ -855,7 +945,13 @@ class Skill:
         """The GP's prior deviation of every output (far from all data), for the thresholds."""
         q = self._queries
         far = q.mean(axis=0) + 1e3 * (q.std(axis=0) + 1.0)
-        self._prior_std = np.asarray(self.gp.predict(far, return_std=True)[1], dtype=float)
+        try:
+            self._prior_std = np.asarray(self.gp.predict(far, return_std=True)[1], dtype=float)
+        except GPError:
+            self._prior_std = np.full(self.gp.n_outputs, np.nan)
+        prior = self._prior_std[self.layout.goal]
+        # the relative refusal needs finite, positive limits; else every query is refused
+        self._prior_ok = bool(np.all(np.isfinite(prior)) and np.all(prior > 0.0))
 
     @property
     def goal_prior_std_rad(self) -> np.ndarray:
@@ -863,10 +959,20 @@ class Skill:
         return self._prior_std[self._g].copy()
 
     def _limit(self, max_std: float | None) -> np.ndarray:
+        """The refusal limits (D,), rad: always finite and positive, else the query is refused."""
         if max_std is not None:
-            return np.full(self.layout.n_joints, float(max_std))
+            limit = float(max_std)
+            if not 0.0 < limit < math.inf:
+                raise SkillError(f"max_std must be a positive number of radians, got {max_std!r}")
+            return np.full(self.layout.n_joints, limit)
         if self.max_goal_std_rad is not None:
             return np.full(self.layout.n_joints, self.max_goal_std_rad)
+        if not self._prior_ok:
+            raise UncertainQueryError(
+                "the refusal limit cannot be computed: the GP's prior deviation of the goal "
+                f"({self._prior_std[self._g].tolist()} rad) is not finite and positive "
+                "(a damaged skill?); refusing the query (pass extrapolate=True to answer anyway)"
+            )
         return self.max_relative_std * self._prior_std[self._g]
 
     # ------------------------------------------------------------------ data
@@ -992,7 +1098,10 @@ class Skill:
                 f"target ({x[0]:.3f}, {x[1]:.3f}, {x[2]:.3f}) m is {d * 1000:.0f} mm outside the "
                 "learned workspace (pass extrapolate=True to answer anyway)"
             )
-        mean, std = self.gp.predict_one(x, return_std=True)
+        try:
+            mean, std = self.gp.predict_one(x, return_std=True)
+        except GPError as exc:
+            raise SkillError(f"the skill cannot answer this target: {exc}") from exc
         gstd = std[self._g]
         if not extrapolate:
             limit = self._limit(max_std)
@@ -1011,6 +1120,8 @@ class Skill:
         if refined:
             aim = endpoint if self.query_kind != "endpoint" and endpoint is not None else x
             goal = refine_goals(self.kinematics, goal, aim, self.refine_steps)  # type: ignore[arg-type]
+            if not np.all(np.isfinite(goal)):
+                raise SkillError("the kinematic refinement gave a non-finite goal")
         template = self._template if start is None else self._template_for(start)
         dmp = _build_dmp(template, goal, weights, mean[self._dur])
         return SkillQuery(
@@ -1062,7 +1173,10 @@ class Skill:
                 f"{int((~inside).sum())} of {len(x)} targets are outside the learned workspace, "
                 f"the first (#{i}) by {dist[i] * 1000:.0f} mm (pass extrapolate=True)"
             )
-        mean, std = self.gp.predict(x, return_std=True)
+        try:
+            mean, std = self.gp.predict(x, return_std=True)
+        except GPError as exc:
+            raise SkillError(f"the skill cannot answer these targets: {exc}") from exc
         return self._batch(x, mean, std, inside, dist, extrapolate, max_std, start, refine)
 
     def _batch(
@@ -1095,6 +1209,8 @@ class Skill:
         if refined and len(x):
             aim = endpoints if self.query_kind != "endpoint" and endpoints is not None else x
             goal = refine_goals(self.kinematics, goal, aim, self.refine_steps)  # type: ignore[arg-type]
+            if not np.all(np.isfinite(goal)):
+                raise SkillError("the kinematic refinement gave a non-finite goal")
         template = self._template_for(start)
         return SkillBatch(
             x,
@@ -1132,6 +1248,8 @@ class Skill:
             raise SkillError(f"rate must be a positive number of Hz, got {rate!r}")
         answer = self.query(target, extrapolate=extrapolate, max_std=max_std, start=start)
         traj = answer.dmp.trajectory(1.0 / rate, t_end=t_end)
+        if not np.all(np.isfinite(traj.y)):
+            raise SkillError("the predicted DMP gives a non-finite trajectory (overflow)")
         return traj.t, traj.y
 
     # ------------------------------------------------------------------ LOO
@@ -1143,7 +1261,10 @@ class Skill:
         as in :meth:`query` (the refinement aims at the left-out query, or at the
         left-out prediction of the true endpoint for a camera-trained skill).
         """
-        res = self.gp.loo()
+        try:
+            res = self.gp.loo()
+        except GPError as exc:
+            raise SkillError(f"leave-one-out failed: {exc}") from exc
         x = self._queries
         dist = self.workspace.signed_distance(x)
         return self._batch(x, res.mean, res.std, dist <= 0, dist, True, None, None, refine)
@@ -1188,7 +1309,7 @@ class Skill:
             ends.append(
                 _demo_query(d, "endpoint") if getattr(d, "endpoint", None) is not None else q
             )
-            dmps.append(DMP.fit(d.positions, 1.0 / d.rate_hz, self.layout.n_basis, **opts))
+            dmps.append(_fit_demo(d, self.layout.n_basis, opts))
             ids.append(d.id)
         return self.add_dmps(np.stack(queries), dmps, endpoints=np.stack(ends), demo_ids=ids)
 
@@ -1215,7 +1336,10 @@ class Skill:
             ):
                 raise SkillError(f"dmps[{i}] has other gains or integrator than the skill")
         params = np.stack([self.layout.pack(d) for d in dmps])
+        _check_parameters(params, np.stack([d.y0 for d in dmps]), self.layout)
         ends = q.copy() if endpoints is None else _checked_targets(endpoints)
+        _check_positions(q, "the queries")
+        _check_positions(ends, "the endpoints")
         outputs = params
         if self.endpoint_outputs:
             fk = (
@@ -1224,7 +1348,10 @@ class Skill:
                 else ends
             )
             outputs = np.hstack([params, fk])
-        self.gp.add(q, outputs)
+        try:
+            self.gp.add(q, outputs)
+        except GPError as exc:
+            raise SkillError(f"cannot add to the skill's Gaussian process: {exc}") from exc
         self._queries = np.vstack([self._queries, q])
         self._parameters = np.vstack([self._parameters, params])
         self._starts = np.vstack([self._starts, np.stack([d.y0 for d in dmps])])
@@ -1359,17 +1486,20 @@ class Skill:
                 "template": self._template.to_dict(),
                 "workspace": self.workspace.to_dict(),
             }
-            atomic_write_text(tmp / "skill.json", json.dumps(meta, indent=1), error_cls=SkillError)
+            data = {
+                "queries": self._queries,
+                "parameters": self._parameters,
+                "starts": self._starts,
+                "endpoints": self._endpoints,
+                "start": self._template.y0,
+            }
+            gp_arrays = self.gp.npz_arrays()
+            meta = json.loads(json.dumps(meta))  # the form it has when read back
+            meta[HASH_KEY] = content_hash(meta, data, gp_arrays)
             with atomic_write(tmp / "data.npz", "wb", error_cls=SkillError) as fh:
-                np.savez(
-                    fh,
-                    queries=self._queries,
-                    parameters=self._parameters,
-                    starts=self._starts,
-                    endpoints=self._endpoints,
-                    start=self._template.y0,
-                )
-            self.gp.save(tmp / "gp.npz")
+                np.savez(fh, **data)
+            GaussianProcess._save_npz(tmp / "gp.npz", gp_arrays)
+            atomic_write_text(tmp / "skill.json", json.dumps(meta, indent=1), error_cls=SkillError)
             if path.exists():
                 old = make_temp_dir(parent, path.name, ".old")
                 os.replace(path, old / "skill")
@@ -1396,19 +1526,31 @@ class Skill:
 
         The kinematic model is not saved: pass ``kinematics`` to refine queries
         (a skill saved with the refinement on refines again only with it).
+
+        The content hash in ``skill.json`` (sha256 over it and every array of
+        ``data.npz`` and ``gp.npz``) must match: any change to a file raises
+        :class:`~gpdmp.errors.SkillError` ("... was modified or damaged (hash
+        mismatch)"). Independently of the hash, every field is validated (types,
+        finite values, consistent shapes, plausible ranges, a GP whose arrays agree
+        with each other and with the skill's data, a finite positive prior deviation
+        for the refusal). Skills saved before the hash existed load with the same
+        validation.
         """
         path = Path(path)
+        where = str(path)
         if not (path / "skill.json").is_file():
-            raise SkillError(f"{str(path)!r} is not a saved gpdmp skill (no skill.json)")
-        try:
-            meta = json.loads((path / "skill.json").read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise SkillError(f"{str(path)!r}: skill.json is not JSON ({exc})") from exc
+            raise SkillError(f"{where!r} is not a saved gpdmp skill (no skill.json)")
+        meta = load_json(
+            path / "skill.json", error_cls=SkillError, what="skill.json", allow_nan=True
+        )
         if not isinstance(meta, dict) or meta.get("format") != _MAGIC:
-            raise SkillError(f"{str(path)!r} is not a saved gpdmp skill")
-        if int(meta.get("version", -1)) > SKILL_FORMAT_VERSION:
+            raise SkillError(f"{where!r} is not a saved gpdmp skill")
+        version = meta.get("version")
+        if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+            raise SkillError(f"{where!r}: skill.json has an invalid version {version!r}")
+        if version > SKILL_FORMAT_VERSION:
             raise SkillError(
-                f"skill format version {meta.get('version')} is newer than this gpdmp's "
+                f"skill format version {version} is newer than this gpdmp's "
                 f"({SKILL_FORMAT_VERSION})"
             )
         try:
@@ -1418,12 +1560,27 @@ class Skill:
                 "gpdmp skill data file",
                 required=("queries", "parameters", "starts", "endpoints", "start"),
             )
-            gp = GaussianProcess.load(path / "gp.npz")
-            lay = meta["layout"]
-            layout = ParameterLayout(
-                int(lay["n_joints"]), int(lay["n_basis"]), tuple(lay["joint_names"])
+            gp_arrays = load_npz(
+                path / "gp.npz", SkillError, "saved gpdmp Gaussian process", required=("meta",)
             )
+        except OSError as exc:
+            raise SkillError(f"{where!r} is an incomplete or damaged skill: {exc}") from exc
+        stored = meta.get(HASH_KEY)
+        if stored is not None:
+            if not isinstance(stored, str) or stored != content_hash(meta, arrays, gp_arrays):
+                raise SkillError(
+                    f"skill file {where!r} was modified or damaged (hash mismatch): "
+                    "skill.json, data.npz or gp.npz changed after it was saved"
+                )
+        try:
+            _validate_meta(meta)
+            lay = meta["layout"]
+            layout = ParameterLayout(lay["n_joints"], lay["n_basis"], tuple(lay["joint_names"]))
+            _validate_data(arrays, layout, meta)
+            gp = GaussianProcess.from_npz_arrays(gp_arrays, str(path / "gp.npz"))
             base = DMP.from_dict(meta["template"])
+            if (base.n_dims, base.n_basis) != (layout.n_joints, layout.n_basis):
+                raise SkillError("the template DMP does not match the layout")
             template = _build_dmp(base, base.goal, base.weights, base.duration)
             object.__setattr__(template, "y0", _readonly(arrays["start"]))
             skill = cls(
@@ -1445,13 +1602,25 @@ class Skill:
                 refine=bool(meta.get("refine", False)) and kinematics is not None,
                 refine_steps=int(meta.get("refine_steps", DEFAULT_REFINE_STEPS)),
             )
-        except (KeyError, TypeError, ValueError, OSError) as exc:
+        except (KeyError, TypeError, ValueError, OSError, AttributeError) as exc:
             if isinstance(exc, GpdmpError):
-                raise SkillError(f"{str(path)!r}: {exc}") from exc
-            raise SkillError(f"{str(path)!r} is an incomplete or damaged skill: {exc}") from exc
+                raise SkillError(f"{where!r}: {exc}") from exc
+            raise SkillError(f"{where!r} is an incomplete or damaged skill: {exc}") from exc
         n_out = layout.n_params + (3 if skill.endpoint_outputs else 0)
         if gp.n_outputs != n_out or gp.n_train != len(skill._queries):
-            raise SkillError(f"{str(path)!r}: the GP does not match the skill's data")
+            raise SkillError(f"{where!r}: the GP does not match the skill's data")
+        Y = gp._Y
+        if not (
+            np.array_equal(gp._X, skill._queries)
+            and np.array_equal(Y[:, : layout.n_params], skill._parameters)
+        ):
+            raise SkillError(f"{where!r}: the GP's training data differ from the skill's data")
+        if not skill._prior_ok:
+            raise SkillError(
+                f"{where!r}: the GP's prior deviation of the goal "
+                f"{skill._prior_std[layout.goal].tolist()} rad is not finite and positive, "
+                "so the uncertainty refusal cannot work (a damaged skill)"
+            )
         return skill
 
     def __repr__(self) -> str:
@@ -1459,6 +1628,105 @@ class Skill:
             f"Skill({self.n_demos} demonstrations, {self.layout.n_joints} joints x "
             f"{self.layout.n_basis} basis functions, query={self.query_kind!r}, {self.workspace!r})"
         )
+
+
+def content_hash(
+    meta: Mapping[str, Any], data: Mapping[str, np.ndarray], gp_arrays: Mapping[str, np.ndarray]
+) -> str:
+    """The sha256 (hex) of a saved skill: skill.json without its hash, then every array.
+
+    Canonical order: skill.json as ``json.dumps(sort_keys=True)`` without
+    :data:`HASH_KEY`, then the arrays of ``data.npz`` and of ``gp.npz``, each sorted by
+    name, each as its name, dtype, shape and C-order bytes.
+    """
+    h = hashlib.sha256(b"gpdmp-skill-hash-v1\0skill.json\0")
+    body = {k: v for k, v in meta.items() if k != HASH_KEY}
+    h.update(json.dumps(body, sort_keys=True, separators=(",", ":")).encode("utf-8"))
+    for fname, arrs in (("data.npz", data), ("gp.npz", gp_arrays)):
+        h.update(f"\0{fname}\0{len(arrs)}\0".encode())
+        for name in sorted(arrs):
+            a = np.asarray(arrs[name])
+            h.update(f"{name}\0{a.dtype.str}\0{a.shape}\0".encode())
+            flat = np.ascontiguousarray(a).reshape(-1)
+            h.update(memoryview(flat.view(np.uint8)))
+    return h.hexdigest()
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_pos(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < math.inf
+
+
+def _validate_meta(meta: Mapping[str, Any]) -> None:
+    """Types and ranges of skill.json's fields (SkillError naming the first bad one)."""
+
+    def bad(key: str, value: Any, want: str) -> SkillError:
+        return SkillError(f"skill.json: {key!r} must be {want}, got {value!r}"[:300])
+
+    lay = meta["layout"]
+    if not isinstance(lay, dict):
+        raise bad("layout", lay, "an object")
+    for key in ("n_joints", "n_basis"):
+        if not _is_int(lay.get(key)) or not 1 <= lay[key] <= 10_000:
+            raise bad(f"layout.{key}", lay.get(key), "an integer in 1..10000")
+    names = lay.get("joint_names")
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise bad("layout.joint_names", names, "a list of names")
+    if meta["query_kind"] not in ("endpoint", "camera_endpoint"):
+        raise bad("query_kind", meta["query_kind"], "'endpoint' or 'camera_endpoint'")
+    v = meta["max_goal_std_rad"]
+    if v is not None and not _is_pos(v):
+        raise bad("max_goal_std_rad", v, "null or a positive finite number (rad)")
+    v = meta.get("max_relative_std", DEFAULT_MAX_RELATIVE_STD)
+    if not _is_pos(v):
+        raise bad("max_relative_std", v, "a positive finite number")
+    for key in ("endpoint_outputs", "refine"):
+        if not isinstance(meta.get(key, False), bool):
+            raise bad(key, meta.get(key), "true or false")
+    v = meta.get("refine_steps", DEFAULT_REFINE_STEPS)
+    if not _is_int(v) or not 1 <= v <= 1000:
+        raise bad("refine_steps", v, "an integer in 1..1000")
+    ids = meta["demo_ids"]
+    if not isinstance(ids, list) or not all(i is None or _is_int(i) for i in ids):
+        raise bad("demo_ids", ids, "a list of integers or nulls")
+    for key in ("settings", "template", "workspace"):
+        if not isinstance(meta[key], dict):
+            raise bad(key, meta[key], "an object")
+
+
+def _validate_data(
+    arrays: Mapping[str, np.ndarray], layout: ParameterLayout, meta: Mapping[str, Any]
+) -> None:
+    """Shapes, finiteness and plausibility of data.npz (SkillError naming the fault)."""
+    q = arrays["queries"]
+    n = q.shape[0] if q.ndim == 2 else -1
+    d, p = layout.n_joints, layout.n_params
+    shapes = {
+        "queries": (n, 3),
+        "parameters": (n, p),
+        "starts": (n, d),
+        "endpoints": (n, 3),
+        "start": (d,),
+    }
+    for key, shape in shapes.items():
+        a = arrays[key]
+        if a.dtype.kind != "f" or a.shape != shape or n < 2:
+            raise SkillError(
+                f"data.npz: {key!r} must be a float array of shape {shape} (n >= 2), "
+                f"got {a.dtype} {a.shape}"
+            )
+        if not np.all(np.isfinite(a)):
+            raise SkillError(f"data.npz: {key!r} contains NaN or inf")
+    if len(meta["demo_ids"]) != n:
+        raise SkillError(f"skill.json: {len(meta['demo_ids'])} demo_ids for {n} demonstrations")
+    _check_positions(q, "data.npz: the queries")
+    _check_positions(arrays["endpoints"], "data.npz: the endpoints")
+    _check_parameters(arrays["parameters"], arrays["starts"], layout, "data.npz: demonstration")
+    if not np.all(np.abs(arrays["start"]) <= MAX_ANGLE_RAD):
+        raise SkillError(f"data.npz: the start posture is beyond +-{MAX_ANGLE_RAD:g} rad")
 
 
 def _readonly(arr: np.ndarray) -> np.ndarray:

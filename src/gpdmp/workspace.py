@@ -38,6 +38,7 @@ Examples
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,13 +46,21 @@ from typing import Any
 
 import numpy as np
 
-from gpdmp._io import atomic_write_text
+from gpdmp._io import atomic_write_text, load_json
 from gpdmp.errors import SkillError
 
-__all__ = ["WORKSPACE_FORMAT_VERSION", "Workspace", "kmeans"]
+__all__ = ["MAX_CENTER_M", "MAX_RADIUS_M", "WORKSPACE_FORMAT_VERSION", "Workspace", "kmeans"]
 
 #: Version of the JSON layout written by :meth:`Workspace.save`.
 WORKSPACE_FORMAT_VERSION = 1
+#: Largest ellipsoid semi-axis, metres: an arm's workspace is well below this, and a
+#: radius of 1e6 m (a damaged or edited file) would put every target inside.
+MAX_RADIUS_M = 10.0
+#: Largest distance of an ellipsoid centre or a bounding plane from the origin, metres.
+MAX_CENTER_M = 100.0
+#: Tolerance of the orthonormality of the rotations (a scaled "rotation" would
+#: shrink or grow the region as a large radius does).
+_ORTHO_TOL = 1e-6
 _MAGIC = "gpdmp-workspace"
 
 
@@ -163,6 +172,13 @@ def _check_points(points: Any, what: str = "points") -> np.ndarray:
     return arr
 
 
+def _all_numbers(value: Any, depth: int = 0) -> bool:
+    """Whether ``value`` is (nested lists of) real numbers, not bools or strings."""
+    if isinstance(value, list):
+        return depth < 4 and all(_all_numbers(v, depth + 1) for v in value)
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
 # ----------------------------------------------------------------------------- region
 @dataclass(frozen=True, eq=False)
 class Workspace:
@@ -221,6 +237,18 @@ class Workspace:
                 raise SkillError(f"workspace {name} contain NaN or inf")
         if np.any(a <= 0):
             raise SkillError("workspace radii must be positive (metres)")
+        if np.any(a > MAX_RADIUS_M):
+            raise SkillError(
+                f"workspace radius {float(a.max()):.3g} m is above the plausible "
+                f"{MAX_RADIUS_M:g} m (gpdmp.workspace.MAX_RADIUS_M): a damaged file or wrong units"
+            )
+        if np.any(np.abs(c) > MAX_CENTER_M) or np.any(np.abs(b) > MAX_CENTER_M):
+            raise SkillError(
+                f"workspace centres and plane offsets must lie within {MAX_CENTER_M:g} m of the "
+                "origin (gpdmp.workspace.MAX_CENTER_M)"
+            )
+        if np.any(np.abs(np.swapaxes(r, 1, 2) @ r - np.eye(3)) > _ORTHO_TOL):
+            raise SkillError("workspace rotations must be orthonormal matrices")
         norms = np.linalg.norm(n, axis=1)
         if np.any(norms < 1e-12):
             raise SkillError("workspace plane normals must be non-zero")
@@ -475,19 +503,31 @@ class Workspace:
         """Rebuild a region from :meth:`to_dict` output."""
         if not isinstance(data, dict) or data.get("format") != _MAGIC:
             raise SkillError("not a gpdmp workspace description")
-        if int(data.get("version", -1)) > WORKSPACE_FORMAT_VERSION:
+        version = data.get("version", 1)
+        if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+            raise SkillError(f"workspace description: invalid version {version!r}")
+        if version > WORKSPACE_FORMAT_VERSION:
             raise SkillError(
-                f"workspace format version {data.get('version')} is newer than this gpdmp "
+                f"workspace format version {version} is newer than this gpdmp "
                 f"({WORKSPACE_FORMAT_VERSION})"
             )
+        settings = data.get("settings", {})
+        if not isinstance(settings, dict):
+            raise SkillError(f"workspace settings must be an object, got {settings!r}"[:200])
         try:
+            arrays = []
+            for key in ("centers_m", "rotations", "radii_m", "plane_normals", "plane_offsets_m"):
+                value = data[key]
+                if not isinstance(value, list) or not _all_numbers(value):
+                    raise SkillError(f"workspace {key!r} must be nested lists of numbers")
+                arrays.append(np.array(value, dtype=float))
             return cls(
-                np.array(data["centers_m"], dtype=float),
-                np.array(data["rotations"], dtype=float),
-                np.array(data["radii_m"], dtype=float),
-                np.array(data["plane_normals"], dtype=float).reshape(-1, 3),
-                np.array(data["plane_offsets_m"], dtype=float).reshape(-1),
-                dict(data.get("settings", {})),
+                arrays[0],
+                arrays[1],
+                arrays[2],
+                arrays[3].reshape(-1, 3),
+                arrays[4].reshape(-1),
+                dict(settings),
             )
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, SkillError):
@@ -503,10 +543,7 @@ class Workspace:
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Workspace:
         """Read a region written by :meth:`save`."""
-        try:
-            data = json.loads(Path(path).read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise SkillError(f"{path}: not a JSON workspace file ({exc})") from exc
+        data = load_json(Path(path), error_cls=SkillError, what="workspace file")
         return cls.from_dict(data)
 
     def __repr__(self) -> str:
