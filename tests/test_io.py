@@ -285,3 +285,170 @@ def test_skill_save_restores_the_old_skill_when_the_final_rename_fails(
 
 def test_current_umask_matches_the_process(umask_027):
     assert _io.current_umask() == 0o027
+
+
+# ----------------------------------------------------------------------------- bounded reading
+def _in_thread(fn: Callable[[], object], timeout_s: float = 20.0) -> BaseException | None:
+    """Run ``fn`` in a daemon thread; the exception it raised (fails if it never returns)."""
+    import threading
+
+    box: list[BaseException | None] = []
+
+    def run() -> None:
+        try:
+            fn()
+            box.append(None)
+        except BaseException as exc:
+            box.append(exc)
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    t.join(timeout_s)
+    assert not t.is_alive(), "the call blocked (a FIFO must never be waited on)"
+    return box[0]
+
+
+def test_load_npz_refuses_a_fifo_without_blocking(tmp_path) -> None:
+    fifo = tmp_path / "data.npz"
+    os.mkfifo(fifo)
+    exc = _in_thread(lambda: _io.load_npz(fifo, SkillError, "gpdmp skill data file"))
+    assert isinstance(exc, SkillError) and "not a regular file" in str(exc)
+
+
+def test_load_npz_and_load_json_refuse_a_device() -> None:
+    with pytest.raises(DatabaseError, match="not a regular file"):
+        _io.load_npz("/dev/zero", DatabaseError, "data file")
+    with pytest.raises(DatabaseError, match="not a regular file"):
+        _io.load_json(Path("/dev/zero"), error_cls=DatabaseError)
+
+
+def test_load_json_refuses_a_fifo_without_blocking(tmp_path) -> None:
+    fifo = tmp_path / "skill.json"
+    os.mkfifo(fifo)
+    exc = _in_thread(lambda: _io.load_json(fifo, error_cls=SkillError))
+    assert isinstance(exc, SkillError) and "not a regular file" in str(exc)
+
+
+def _forged_npz(path: Path, shape: tuple[int, ...], payload: bytes = b"\0" * 64) -> None:
+    """An .npz whose single member's .npy header declares ``shape`` (float64) over ``payload``."""
+    import io
+
+    head = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        head, {"descr": "<f8", "fortran_order": False, "shape": shape}
+    )
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("a.npy", head.getvalue() + payload)
+
+
+@pytest.mark.parametrize("shape", [(1_600_000_000,), (2**48, 2**3)], ids=["12.8GB", "2PiB"])
+def test_load_npz_refuses_forged_sizes_before_allocating(tmp_path, shape) -> None:
+    p = tmp_path / "forged.npz"
+    _forged_npz(p, shape)
+    with pytest.raises(DatabaseError, match=r"declares .* bytes of data but the archive"):
+        _io.load_npz(p, DatabaseError, "data file")
+
+
+def test_load_npz_refuses_a_consistent_archive_above_the_limit(tmp_path) -> None:
+    # a real zip bomb in small: 40 MB of zeros in a ~40 kB file, declared honestly
+    p = tmp_path / "bomb.npz"
+    np.savez_compressed(p, a=np.zeros(5_000_000))
+    assert p.stat().st_size < 1_000_000
+    with pytest.raises(DatabaseError, match=r"declare .* above the limit"):
+        _io.load_npz(p, DatabaseError, "data file", max_bytes=10_000_000)
+    assert _io.load_npz(p, DatabaseError, "data file", max_bytes=40_000_000)["a"].shape == (
+        5_000_000,
+    )
+    sizes = _io.npz_declared_sizes(zipfile.ZipFile(p))
+    assert sizes["a"][0] == (5_000_000,) and sizes["a"][2] == 40_000_000
+
+
+def test_load_npz_refuses_object_arrays_without_unpickling(tmp_path) -> None:
+    p = tmp_path / "obj.npz"
+    np.savez(p, a=np.array([{"x": 1}], dtype=object))
+    with pytest.raises(DatabaseError, match="Python objects"):
+        _io.load_npz(p, DatabaseError, "data file")
+
+
+def test_require_ndim_names_the_array() -> None:
+    arrays = {"t": np.array(3.0)}
+    with pytest.raises(DatabaseError, match=r"'t' must have 1 dimension.*shape \(\)"):
+        _io.require_ndim(arrays, "t", 1, DatabaseError, "x.npz")
+    assert _io.require_ndim({"t": np.zeros(2)}, "t", 1, DatabaseError, "x.npz").shape == (2,)
+
+
+def test_load_json_bounds_depth_and_size(tmp_path) -> None:
+    deep = "[" * 30_000 + "]" * 30_000  # 60 kB: RecursionError in json.loads
+    with pytest.raises(SkillError, match="nested too deeply"):
+        _io.load_json(deep, error_cls=SkillError)
+    with pytest.raises(SkillError, match="nested too deeply"):
+        _io.load_json("[" * 65 + "]" * 65, error_cls=SkillError)
+    assert _io.load_json("[" * 64 + "]" * 64, error_cls=SkillError) is not None
+    assert _io.load_json('{"a": [1, 2, {"b": null}]}') == {"a": [1, 2, {"b": None}]}
+    assert _io.load_json(b"[1, 2]", max_depth=1) == [1, 2]
+    with pytest.raises(GpdmpError, match="above the limit"):
+        _io.load_json("[1, 2, 3]", max_bytes=4)
+    p = tmp_path / "x.json"
+    p.write_text('{"a": ' * 100 + "1" + "}" * 100)
+    with pytest.raises(SkillError, match=r"x\.json.*nested too deeply"):
+        _io.load_json(p, error_cls=SkillError)
+    p.write_text("[1]" + " " * 100)
+    with pytest.raises(SkillError, match="above the limit"):
+        _io.load_json(p, error_cls=SkillError, max_bytes=50)
+    with pytest.raises(SkillError, match="NaN"):
+        _io.load_json("[NaN]", error_cls=SkillError)
+    assert np.isnan(_io.load_json("[NaN]", allow_nan=True)[0])
+    with pytest.raises(SkillError, match=r"not a JSON .*pathlib\.Path"):
+        _io.load_json(str(p), error_cls=SkillError)  # a str is text, not a path
+    with pytest.raises(SkillError, match="UTF-8"):
+        _io.load_json(b"\xff\xfe", error_cls=SkillError)
+
+
+def test_atomic_write_removes_stale_temp_files_of_dead_writers(tmp_path) -> None:
+    import subprocess
+    import sys
+    import time
+
+    # a writer killed mid-write (SIGKILL) leaves its temp file; its PID is in the name
+    code = (
+        "import os, sys, time\n"
+        "from gpdmp import _io\n"
+        "with _io.atomic_write(sys.argv[1], 'wb') as f:\n"
+        "    f.write(b'x' * 1000); f.flush(); print('ready', flush=True); time.sleep(60)\n"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, str(tmp_path / "out.bin")], stdout=subprocess.PIPE, env=env
+    )
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == b"ready"
+    finally:
+        proc.kill()
+        proc.wait()
+    stale = [p for p in tmp_path.iterdir() if p.name.startswith(".out.bin.")]
+    assert len(stale) == 1 and f".gpdmp-{proc.pid}-" in stale[0].name
+    # a live writer's temp file, an old one of a live PID, and other hidden files
+    live = tmp_path / f".other.gpdmp-{os.getpid()}-abc.tmp"
+    live.write_bytes(b"y")
+    old = tmp_path / f".old.gpdmp-{os.getppid()}-abc.tmp"
+    old.write_bytes(b"z")
+    os.utime(old, (time.time() - 2 * _io.STALE_TEMP_AGE_S,) * 2)
+    foreign = tmp_path / ".out.bin.keep.tmp"
+    foreign.write_bytes(b"mine")
+    _io.atomic_write_bytes(tmp_path / "next.bin", b"data")
+    names = {p.name for p in tmp_path.iterdir()}
+    assert stale[0].name not in names and old.name not in names
+    assert {live.name, foreign.name, "next.bin"} <= names
+    assert not (tmp_path / "out.bin").exists()
+
+
+def test_stale_old_folder_is_kept_while_it_holds_the_only_copy(tmp_path) -> None:
+    dead = 2**22 + 12345  # above the default pid_max: no such process
+    old = tmp_path / f".skill.gpdmp-{dead}-abc.old"
+    (old / "skill").mkdir(parents=True)
+    tmp = tmp_path / f".skill.gpdmp-{dead}-def.tmp"
+    tmp.mkdir()
+    removed = _io.clean_stale_temps(tmp_path)
+    assert removed == [tmp] and old.is_dir()  # "skill" is missing: keep the previous copy
+    (tmp_path / "skill").mkdir()
+    assert _io.clean_stale_temps(tmp_path) == [old]
