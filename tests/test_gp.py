@@ -516,3 +516,159 @@ def test_public_names_resolve_lazily() -> None:
         assert getattr(gpdmp, name) is getattr(__import__("gpdmp.gp").gp, name)
     for name in ("LogNormalPrior", "LOOResult", "GPJitterWarning"):
         assert getattr(gpdmp, name) is getattr(__import__("gpdmp.gp").gp, name)
+
+
+# ----------------------------------------------------------------------------- finite boundaries
+def test_fit_refuses_absurd_values_and_names_them() -> None:
+    X, Y = _data(12)
+    with pytest.raises(GPError, match=r"^X contains a value of magnitude 1\.\d+e\+299"):
+        GaussianProcess(optimize=False).fit(X * 1e300, Y)
+    with pytest.raises(GPError, match=r"^Y contains a value of magnitude"):
+        GaussianProcess(optimize=False).fit(X, Y * 1e200)
+    with pytest.raises(GPError, match="NaN"):
+        GaussianProcess(optimize=False).fit(X, np.where(Y > 0, np.nan, Y))
+    gp = GaussianProcess(optimize=False).fit(X, Y)
+    with pytest.raises(GPError, match="magnitude"):
+        gp.add(X[0] * 1e300, Y[0])
+
+
+def test_an_overflow_during_the_fit_is_a_gperror() -> None:
+    X, Y = _data(12)
+    huge = Hyperparameters(signal_std=1e200, noise_std=0.1, lengthscales=(0.1, 0.1, 0.1))
+    with pytest.raises(GPError, match="overflow"):
+        GaussianProcess(optimize=False, init=huge).fit(X, Y)
+
+
+def _broken(groups: str, part: str) -> GaussianProcess:
+    X, Y = _data(15)
+    gp = GaussianProcess(groups=groups, optimize=False).fit(X, Y)
+    g = gp._groups[0]
+    if part == "alpha":
+        gp._A[3, 0] = np.nan  # the fast path's copy of alpha
+        g.alpha_y[3, 0] = np.nan
+    else:
+        g.L[4, 2] = np.nan
+    return gp
+
+
+@pytest.mark.parametrize("groups", ["shared", "per_output"])
+@pytest.mark.parametrize("part", ["alpha", "L"])
+def test_a_nonfinite_prediction_is_never_returned(groups: str, part: str) -> None:
+    gp = _broken(groups, part)
+    x = np.array([0.01, 0.02, 0.0])
+    with pytest.raises(GPError, match="non-finite"):
+        gp.predict_one(x, return_std=True)
+    with pytest.raises(GPError, match="non-finite"):
+        gp.predict(np.stack([x, x + 0.01]), return_std=True)
+
+
+def test_memory_is_estimated_before_the_kernel_matrices_are_allocated(monkeypatch) -> None:
+    from gpdmp import gp as gp_mod
+
+    X = np.random.default_rng(0).uniform(size=(200_000, 3))
+    with pytest.raises(GPError, match=r"n = 200000 training points need ~\d+\.\d GiB"):
+        GaussianProcess(optimize=False).fit(X, X[:, 0])
+    monkeypatch.setattr(gp_mod, "MEMORY_LIMIT_BYTES", 300 * 2**20, raising=False)
+    with pytest.raises(GPError, match=r"n = 6000 .* more than the 0\.3 GiB available"):
+        GaussianProcess(optimize=False).fit(X[:6000], X[:6000, 0])
+    assert gp_mod.kernel_memory_bytes(6000, 3, 1, False) == 2 * 8 * 6000**2
+    assert gp_mod.kernel_memory_bytes(6000, 3, 6, True) == 7 * 8 * 6000**2
+
+
+def test_large_problems_factorize_single_threaded(monkeypatch) -> None:
+    """scipy's bundled OpenBLAS crashes in threaded dpotrf at n >= 16000: one thread there."""
+    from gpdmp import gp as gp_mod
+
+    seen: list[int] = []
+    real = gp_mod._cholesky
+
+    def spy(*args, **kwargs):
+        info = threadpoolctl.threadpool_info()
+        seen.append(max(i["num_threads"] for i in info if i["user_api"] == "blas"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(gp_mod, "_cholesky", spy)
+    monkeypatch.setattr(gp_mod, "SMALL_N_SINGLE_THREAD", 10)
+    X, Y = _data(60)
+    with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+        monkeypatch.setattr(gp_mod, "LARGE_N_SINGLE_THREAD", 1000, raising=False)
+        GaussianProcess(optimize=False).fit(X, Y)
+        assert seen == [2]  # between the thresholds: BLAS's own threads
+        monkeypatch.setattr(gp_mod, "LARGE_N_SINGLE_THREAD", 50)
+        GaussianProcess(optimize=False).fit(X, Y)
+        assert seen == [2, 1]  # n = 60 >= the large threshold: one thread
+    assert gp_mod.LARGE_N_SINGLE_THREAD <= 16000
+
+
+def _tampered(tmp_path, edit) -> str:
+    X, Y = _data(20)
+    gp = GaussianProcess(groups="per_output", optimize=False).fit(X, Y)
+    path = tmp_path / "gp.npz"
+    gp.save(path)
+    arrays = dict(np.load(path, allow_pickle=False))
+    edit(arrays)
+    np.savez(path, **arrays)
+    return str(path)
+
+
+def _scale_diag(a: dict) -> None:
+    a["g0_L"] = a["g0_L"] * 0.5
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda a: a["g0_alpha"].__setitem__(0, np.nan), "'g0_alpha' contains NaN"),
+        (lambda a: a["g0_theta"].__setitem__(0, np.nan), "'g0_theta' contains NaN"),
+        (lambda a: a["g0_L"].__setitem__((3, 3), np.nan), "'g0_L' contains NaN"),
+        (lambda a: a["y_scale"].__setitem__(0, 0.0), "'y_scale' must be positive"),
+        (lambda a: a["g1_L"].__setitem__((0, 5), 1.0), "g1_L is not lower-triangular"),
+        (lambda a: a["g1_L"].__setitem__((2, 2), -a["g1_L"][2, 2]), "positive diagonal"),
+        (_scale_diag, "factor of group 'y0' does not match"),
+        (lambda a: a["g2_alpha"].__setitem__(1, 5.0), "alpha of group 'y2' does not match"),
+        (lambda a: a["y_scale"].__setitem__(1, 10 * a["y_scale"][1]), "Ys does not match"),
+        (lambda a: a.__setitem__("g0_theta", np.zeros(3)), "g0_theta must be 5"),
+        (lambda a: a.__setitem__("X", a["X"][:5]), "X .* and Y .* must be"),
+    ],
+)
+def test_load_validates_every_array(tmp_path, edit, message) -> None:
+    path = _tampered(tmp_path, edit)
+    with pytest.raises(GPError, match=message):
+        GaussianProcess.load(path)
+
+
+def test_load_refuses_wrong_typed_header_fields(tmp_path) -> None:
+    def edit(a: dict) -> None:
+        meta = json.loads(str(a["meta"]))
+        meta["version"] = "abc"
+        a["meta"] = np.array(json.dumps(meta))
+
+    with pytest.raises(GPError, match="format version 'abc'"):
+        GaussianProcess.load(_tampered(tmp_path, edit))
+
+    def edit2(a: dict) -> None:
+        meta = json.loads(str(a["meta"]))
+        meta["config"]["n_restarts"] = "2"
+        a["meta"] = np.array(json.dumps(meta))
+
+    with pytest.raises(GPError, match="'n_restarts' must be an integer"):
+        GaussianProcess.load(_tampered(tmp_path, edit2))
+
+    def edit3(a: dict) -> None:
+        a["meta"] = np.array("[" * 5000 + "]" * 5000)
+
+    with pytest.raises(GPError, match="nested too deeply"):
+        GaussianProcess.load(_tampered(tmp_path, edit3))
+
+
+def test_a_valid_saved_process_loads_bit_identical(tmp_path) -> None:
+    X, Y = _data(25)
+    gp = GaussianProcess(groups="per_output").fit(X, Y)
+    gp.add(X[:3] + 0.01, Y[:3])
+    gp.save(tmp_path / "gp.npz")
+    back = GaussianProcess.load(tmp_path / "gp.npz")
+    Xq = X[:7] + 0.003
+    for a, b in zip(
+        gp.predict(Xq, return_std=True), back.predict(Xq, return_std=True), strict=True
+    ):
+        assert np.array_equal(a, b)
