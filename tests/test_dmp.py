@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -487,3 +488,16 @@ def test_minimum_jerk_profile():
     ds = np.gradient(s, u)
     assert abs(ds[0]) < 1e-5 and abs(ds[-1]) < 1e-5 and ds.max() == pytest.approx(1.875, rel=1e-4)
     np.testing.assert_array_equal(minimum_jerk([-1.0, 2.0]), [0.0, 1.0])  # clipped
+
+
+def test_dmp_json_is_read_bounded(tmp_path):
+    with pytest.raises(DMPError, match=r"invalid DMP JSON.*nested too deeply"):
+        DMP.from_json("[" * 30_000 + "]" * 30_000)
+    p = tmp_path / "deep.json"
+    p.write_text("[" * 30_000 + "]" * 30_000)
+    with pytest.raises(DMPError, match=r"not a gpdmp DMP file.*nested too deeply"):
+        DMP.load(p)
+    fifo = tmp_path / "fifo.json"
+    os.mkfifo(fifo)
+    with pytest.raises(DMPError, match="not a regular file"):
+        DMP.load(fifo)

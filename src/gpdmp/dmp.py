@@ -62,7 +62,7 @@ import numpy as np
 import scipy.linalg
 import scipy.ndimage
 
-from gpdmp._io import atomic_write, atomic_write_text, load_npz
+from gpdmp._io import atomic_write, atomic_write_text, load_json, load_npz
 from gpdmp.errors import DMPError
 
 __all__ = [
@@ -995,10 +995,10 @@ class DMP:
     @classmethod
     def from_json(cls, text: str) -> DMP:
         """Inverse of :meth:`to_json`."""
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise DMPError(f"invalid DMP JSON: {exc}") from exc
+        try:  # bounded: deeply nested JSON is an error, not a RecursionError
+            data = load_json(text, error_cls=DMPError, what="DMP", allow_nan=True)
+        except DMPError as exc:
+            raise DMPError(f"invalid DMP JSON: {exc}") from None
         return cls.from_dict(data)
 
     def save(self, path: str | Path) -> Path:
@@ -1028,12 +1028,12 @@ class DMP:
         """Read a file written by :meth:`save` (no pickle)."""
         path = Path(path)
         suffix = path.suffix.lower()
-        if suffix == ".json":
+        if suffix == ".json":  # a regular file only, bounded size and depth
             try:
-                text = path.read_text(encoding="utf-8")
-            except UnicodeDecodeError as exc:
-                raise DMPError(f"{path.name} is not a gpdmp DMP file (not UTF-8 text)") from exc
-            return cls.from_json(text)
+                data = load_json(path, error_cls=DMPError, what="gpdmp DMP file", allow_nan=True)
+            except DMPError as exc:
+                raise DMPError(f"{path.name} is not a gpdmp DMP file: {exc}") from None
+            return cls.from_dict(data)
         if suffix != ".npz":
             raise DMPError(f"DMP files end in .json or .npz, got {path.name!r}")
         npz = load_npz(
