@@ -499,5 +499,25 @@ def test_dmp_json_is_read_bounded(tmp_path):
         DMP.load(p)
     fifo = tmp_path / "fifo.json"
     os.mkfifo(fifo)
-    with pytest.raises(DMPError, match="not a regular file"):
-        DMP.load(fifo)
+    exc = _call_in_thread(lambda: DMP.load(fifo))
+    assert isinstance(exc, DMPError) and "not a regular file" in str(exc)
+
+
+def _call_in_thread(fn, timeout_s: float = 20.0) -> BaseException | None:
+    """Run ``fn`` in a daemon thread: the exception it raised; fails the test if it blocks."""
+    import threading
+
+    box: list[BaseException | None] = []
+
+    def run() -> None:
+        try:
+            fn()
+            box.append(None)
+        except BaseException as exc:
+            box.append(exc)
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    t.join(timeout_s)
+    assert not t.is_alive(), "the call blocked on a FIFO"
+    return box[0]

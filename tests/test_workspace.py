@@ -201,3 +201,77 @@ def test_few_points_get_fewer_ellipsoids() -> None:
     assert Workspace.fit(grid, min_points=1).n_ellipsoids == 4
     with pytest.raises(SkillError, match="min_points"):
         Workspace.fit(grid, min_points=0)
+
+
+def _edited(**change) -> dict:
+    d = Workspace.fit(plate_points()).to_dict()
+    d.update(change)
+    return d
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"radii_m": [[1e6, 1e6, 1e6]] * 4}, "radius 1e\\+06 m is above the plausible 10 m"),
+        ({"centers_m": [[1e4, 0.0, 0.0]] * 4}, "within 100 m of the origin"),
+        ({"plane_offsets_m": [1e9, 1e9]}, "within 100 m of the origin"),
+        ({"version": "abc"}, "invalid version 'abc'"),
+        ({"version": [1]}, "invalid version"),
+        ({"radii_m": "big"}, "'radii_m' must be nested lists of numbers"),
+        ({"radii_m": [[True, 0.1, 0.1]] * 4}, "'radii_m' must be nested lists of numbers"),
+        ({"centers_m": [["0.1", 0.0, 0.0]] * 4}, "'centers_m' must be nested lists"),
+        ({"settings": 3}, "settings must be an object"),
+    ],
+)
+def test_a_damaged_description_is_refused(change: dict, message: str) -> None:
+    with pytest.raises(SkillError, match=message):
+        Workspace.from_dict(_edited(**change))
+
+
+def test_a_scaled_rotation_is_refused() -> None:
+    """A rotation scaled by 1e-6 would make every ellipsoid huge, like a large radius."""
+    d = _edited()
+    d["rotations"] = (np.array(d["rotations"]) * 1e-6).tolist()
+    with pytest.raises(SkillError, match="orthonormal"):
+        Workspace.from_dict(d)
+
+
+def test_fit_refuses_a_workspace_of_kilometres() -> None:
+    with pytest.raises(SkillError, match="above the plausible"):
+        Workspace.fit(plate_points() * 1e3)
+
+
+def test_load_is_bounded(tmp_path) -> None:
+    import os
+
+    p = tmp_path / "ws.json"
+    p.write_text("[" * 30_000 + "]" * 30_000)
+    with pytest.raises(SkillError, match="nested too deeply"):
+        Workspace.load(p)
+    fifo = tmp_path / "fifo.json"
+    os.mkfifo(fifo)
+    exc = _call_in_thread(lambda: Workspace.load(fifo))
+    assert isinstance(exc, SkillError) and "not a regular file" in str(exc)
+    ws = Workspace.fit(plate_points())
+    ws.save(p)
+    assert np.array_equal(Workspace.load(p).radii_m, ws.radii_m)
+
+
+def _call_in_thread(fn, timeout_s: float = 20.0) -> BaseException | None:
+    """Run ``fn`` in a daemon thread: the exception it raised; fails the test if it blocks."""
+    import threading
+
+    box: list[BaseException | None] = []
+
+    def run() -> None:
+        try:
+            fn()
+            box.append(None)
+        except BaseException as exc:
+            box.append(exc)
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    t.join(timeout_s)
+    assert not t.is_alive(), "the call blocked on a FIFO"
+    return box[0]
