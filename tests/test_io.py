@@ -356,7 +356,7 @@ def test_load_npz_refuses_a_consistent_archive_above_the_limit(tmp_path) -> None
     assert p.stat().st_size < 1_000_000
     with pytest.raises(DatabaseError, match=r"declare .* above the limit"):
         _io.load_npz(p, DatabaseError, "data file", max_bytes=10_000_000)
-    assert _io.load_npz(p, DatabaseError, "data file", max_bytes=40_000_000)["a"].shape == (
+    assert _io.load_npz(p, DatabaseError, "data file", max_bytes=40_001_000)["a"].shape == (
         5_000_000,
     )
     sizes = _io.npz_declared_sizes(zipfile.ZipFile(p))

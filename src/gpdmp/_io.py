@@ -167,6 +167,48 @@ def npz_declared_sizes(
     return out
 
 
+def _read_members(
+    zf: zipfile.ZipFile, limit: int, path: Path, error_cls: type[GpdmpError], what: str
+) -> dict[str, np.ndarray]:
+    """Every ``.npy`` member, sizes checked before anything is decompressed or allocated.
+
+    The zip's declared sizes (central directory) are summed first; each member's
+    ``.npy`` header must then agree with its declared size before its data is read.
+    """
+    members = [i for i in zf.infolist() if i.filename.endswith(".npy")]
+    total = sum(i.file_size for i in members)
+    if total > limit:
+        big = max(members, key=lambda i: i.file_size)
+        raise error_cls(
+            f"{str(path)!r}: the arrays of this {what} declare {_gib(total)} "
+            f"(largest {big.filename[:-4]!r}, {_gib(big.file_size)}), above the limit of "
+            f"{_gib(limit)}: refused before reading (damaged or forged file?)"
+        )
+    arrays: dict[str, np.ndarray] = {}
+    for info in members:
+        with zf.open(info) as fp:
+            shape, fortran, dtype = _npy_header(fp)
+            if dtype.hasobject:
+                raise ValueError(f"member {info.filename!r} holds Python objects (pickle)")
+            nbytes = math.prod(int(v) for v in shape) * int(dtype.itemsize)
+            if fp.tell() + nbytes != info.file_size:
+                raise ValueError(
+                    f"member {info.filename!r} declares {nbytes} bytes of data but the "
+                    f"archive {info.file_size - fp.tell()}"
+                )
+            buf = bytearray(nbytes)
+            view = memoryview(buf)
+            got = 0
+            while got < nbytes:
+                k = fp.readinto(view[got:])
+                if not k:
+                    raise EOFError(f"member {info.filename!r} is truncated")
+                got += k
+            arr = np.frombuffer(buf, dtype=dtype)
+            arrays[info.filename[:-4]] = arr.reshape(shape, order="F" if fortran else "C")
+    return arrays
+
+
 def _gib(n: int) -> str:
     return f"{n / 2**30:.3g} GiB"
 
@@ -192,8 +234,10 @@ def load_npz(
     required
         Array names that must be present.
     max_bytes
-        Limit of the total size of the arrays (bytes, as declared by the archive,
-        checked before anything is decompressed); default :data:`MAX_NPZ_BYTES`.
+        Limit of the total size of the ``.npy`` members (bytes, as the archive declares
+        them, headers included; checked before anything is decompressed, and every
+        member's header must agree with its declared size); default
+        :data:`MAX_NPZ_BYTES`.
 
     Returns
     -------
@@ -217,19 +261,7 @@ def load_npz(
                 raise error_cls(f"{str(path)!r} is a single .npy array, not a {what}")
             fh.seek(0)
             with zipfile.ZipFile(fh) as zf:
-                sizes = npz_declared_sizes(zf)
-                total = sum(v[2] for v in sizes.values())
-                if total > limit:
-                    big = max(sizes, key=lambda k: sizes[k][2])
-                    raise error_cls(
-                        f"{str(path)!r}: the arrays of this {what} declare {_gib(total)} "
-                        f"(largest {big!r}, shape {sizes[big][0]}), above the limit of "
-                        f"{_gib(limit)}: refused before reading (damaged or forged file?)"
-                    )
-                arrays = {}
-                for name in sizes:
-                    with zf.open(name + ".npy") as fp:
-                        arrays[name] = np.lib.format.read_array(fp, allow_pickle=False)
+                arrays = _read_members(zf, limit, path, error_cls, what)
     except GpdmpError:
         raise
     except _FILESYSTEM:
