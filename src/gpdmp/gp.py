@@ -79,6 +79,9 @@ _FORMAT = "gpdmp.GaussianProcess"
 _FORMAT_VERSION = 1
 #: Jitter tried, relative to the mean diagonal of K, when a factorization fails.
 _JITTERS = (0.0, 1e-12, 1e-11, 1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4)
+#: Largest Gaussian-process .json file read by :meth:`GaussianProcess.load`, bytes (the
+#: factors are stored as text there: about 20 bytes per value).
+_MAX_JSON_FILE = 2**30
 #: Queries are predicted in chunks of this many rows to bound memory in batch mode.
 _CHUNK = 2048
 
@@ -1518,7 +1521,9 @@ class GaussianProcess:
                 arrays = load_npz(path, GPError, "saved gpdmp Gaussian process", required=("meta",))
             else:
                 arrays = None
-                meta = load_json(path, error_cls=GPError, what="Gaussian process file")
+                meta = load_json(
+                    path, error_cls=GPError, what="Gaussian process file", max_bytes=_MAX_JSON_FILE
+                )
         except (OSError, ValueError, KeyError, TypeError) as exc:  # GPError from load_npz too
             raise GPError(f"cannot read Gaussian process file {str(path)!r}: {exc}") from None
         if arrays is not None:
