@@ -1670,8 +1670,9 @@ def _validate_arrays(arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any], 
         L = arrays[f"g{i}_L"]
         if L.shape != (n, n):
             raise GPError(f"g{i}_L has shape {L.shape}, expected ({n}, {n})")
-        if np.any(np.triu(L, 1)):
-            raise GPError(f"g{i}_L is not lower-triangular")
+        for r in range(0, n, 1024):  # in row blocks: no n x n temporary
+            if np.any(np.triu(L[r : r + 1024], r + 1)):
+                raise GPError(f"g{i}_L is not lower-triangular")
         if not np.all(np.diagonal(L) > 0):
             raise GPError(f"g{i}_L does not have a positive diagonal")
         for k in ("z", "alpha"):
@@ -1707,11 +1708,15 @@ def _validate_consistency(gp: GaussianProcess) -> None:
     for g in gp._groups:
         L = g.L
         diag = g.sf2 + g.sn2 + g.jitter
-        close(f"the factor of group {g.name!r}", np.einsum("ij,ij->i", L, L), diag, diag)
+        row2 = np.einsum("ij,ij->i", L, L)
+        close(f"the factor of group {g.name!r}", row2, diag, diag)
         K = se_kernel(gp._Xn[rows], gp._Xn, math.sqrt(g.sf2), g.ell)
         K[np.arange(len(rows)), rows] += g.sn2 + g.jitter
         close(f"the factor of group {g.name!r}", L[rows] @ L.T, K, diag)
         Yg = gp._Ys[:, g.cols]
-        absL = np.abs(L)
-        close(f"z of group {g.name!r}", L @ g.z, Yg, absL @ np.abs(g.z) + np.abs(Yg))
-        close(f"alpha of group {g.name!r}", L.T @ g.alpha, g.z, absL.T @ np.abs(g.alpha))
+        # residual bounds by Cauchy-Schwarz (|L_i . z| <= |L_i| |z|): no |L| temporary
+        zn = np.sqrt(np.einsum("ij,ij->j", g.z, g.z))
+        an = np.sqrt(np.einsum("ij,ij->j", g.alpha, g.alpha))
+        col = np.sqrt(np.einsum("ij,ij->j", L, L))
+        close(f"z of group {g.name!r}", L @ g.z, Yg, np.sqrt(row2)[:, None] * zn + np.abs(Yg))
+        close(f"alpha of group {g.name!r}", L.T @ g.alpha, g.z, col[:, None] * an)
