@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -487,3 +488,36 @@ def test_minimum_jerk_profile():
     ds = np.gradient(s, u)
     assert abs(ds[0]) < 1e-5 and abs(ds[-1]) < 1e-5 and ds.max() == pytest.approx(1.875, rel=1e-4)
     np.testing.assert_array_equal(minimum_jerk([-1.0, 2.0]), [0.0, 1.0])  # clipped
+
+
+def test_dmp_json_is_read_bounded(tmp_path):
+    with pytest.raises(DMPError, match=r"invalid DMP JSON.*nested too deeply"):
+        DMP.from_json("[" * 30_000 + "]" * 30_000)
+    p = tmp_path / "deep.json"
+    p.write_text("[" * 30_000 + "]" * 30_000)
+    with pytest.raises(DMPError, match=r"not a gpdmp DMP file.*nested too deeply"):
+        DMP.load(p)
+    fifo = tmp_path / "fifo.json"
+    os.mkfifo(fifo)
+    exc = _call_in_thread(lambda: DMP.load(fifo))
+    assert isinstance(exc, DMPError) and "not a regular file" in str(exc)
+
+
+def _call_in_thread(fn, timeout_s: float = 20.0) -> BaseException | None:
+    """Run ``fn`` in a daemon thread: the exception it raised; fails the test if it blocks."""
+    import threading
+
+    box: list[BaseException | None] = []
+
+    def run() -> None:
+        try:
+            fn()
+            box.append(None)
+        except BaseException as exc:
+            box.append(exc)
+
+    t = threading.Thread(target=run, daemon=True)
+    t.start()
+    t.join(timeout_s)
+    assert not t.is_alive(), "the call blocked on a FIFO"
+    return box[0]
