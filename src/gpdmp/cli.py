@@ -922,7 +922,7 @@ def evaluate(
     from gpdmp.evaluation import evaluate_skill, hand_paths
 
     out = _check_output_folder(out_dir, "--out")  # before the long computation
-    with MovementDatabase.open(db_path) as db:
+    with MovementDatabase.open(db_path, readonly=True) as db:
         demos = db.all()
     if len(demos) < 4:
         raise UserError(f"the database holds {len(demos)} demonstrations; the evaluation needs 4")

@@ -932,7 +932,7 @@ class Skill:
 
             if not Path(db).is_file():
                 raise SkillError(f"database file {str(db)!r} does not exist")
-            with MovementDatabase(db) as opened:
+            with MovementDatabase.open(db, readonly=True) as opened:
                 demos = opened.all()
         else:
             demos = db.all()
