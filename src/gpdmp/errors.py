@@ -27,6 +27,45 @@ class RobotError(GpdmpError):
     """Bad joint values, unreachable positions or a robot that cannot do what is asked."""
 
 
+class SafetyViolation(RobotError):
+    """A command the safety guard (:class:`gpdmp.safety.GuardedRobot`) refused to send.
+
+    The command was not sent. The message names the joint, its value and the
+    limit; the same facts are kept as attributes.
+
+    Attributes
+    ----------
+    part
+        ``"arm"`` or ``"head"``.
+    check
+        What failed: ``"shape"``, ``"finite"``, ``"position"``, ``"velocity"``,
+        ``"acceleration"`` or ``"stopping"`` (the joint could not stop before its
+        limit at the allowed deceleration).
+    joint
+        The joint's name, or None when the whole command is wrong (shape).
+    value, limit
+        The offending value and the limit it broke (SI units: rad, rad/s,
+        rad/s^2), or None.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        part: str = "arm",
+        check: str = "position",
+        joint: str | None = None,
+        value: float | None = None,
+        limit: float | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.part = part
+        self.check = check
+        self.joint = joint
+        self.value = value
+        self.limit = limit
+
+
 class SkillError(GpdmpError):
     """A skill that cannot be built, loaded or queried as asked."""
 
@@ -69,6 +108,7 @@ __all__ = [
     "PlotError",
     "ReachError",
     "RobotError",
+    "SafetyViolation",
     "SimulationError",
     "SkillError",
     "UncertainQueryError",

@@ -28,7 +28,18 @@ Phases (:class:`Phase`): SEARCH (head scan until the object is seen), SERVO
 estimates), CHECK (workspace), REACH (play the DMP, follow the object), GRASP
 (close the hand), RETURN (back to the initial posture), DONE, and STOPPED with a
 reason (object outside the workspace, lost for too long, moving too fast, not
-found, query refused): a safe stop that holds the arm where it is.
+found, query refused, safety, fault): a safe stop that brakes the arm to rest
+and holds it there.
+
+Safety: the controller always talks to the robot through a
+:class:`gpdmp.safety.GuardedRobot` (it wraps the robot it is given unless it is
+already guarded): no command that is not finite, outside the joint ranges, too
+fast or accelerating too hard is ever sent. A refused command (stop kind
+``"safety"``) and any exception during a tick (``"fault"``: the estimator, the
+robot's readings, images or commands, the skill) end in the same braking stop;
+:meth:`ReachController.step` and :meth:`ReachController.run` do not raise for
+them: the outcome reports the reason and keeps the exception
+(:attr:`ReachOutcome.error`).
 
 Every run is logged in a :class:`ReachLog` (per tick: time, phase, estimates,
 true target when known, commanded and measured joints, head, goal, timing),
@@ -76,9 +87,11 @@ from gpdmp.errors import (
     GpdmpError,
     OutsideWorkspaceError,
     ReachError,
+    SafetyViolation,
     UncertainQueryError,
 )
 from gpdmp.robot import HOAP3, Robot
+from gpdmp.safety import GuardedRobot, guarded
 
 __all__ = [
     "AlphaBetaFilter",
@@ -98,6 +111,13 @@ __all__ = [
 
 LOG_FORMAT_VERSION = 1
 _LOG_MAGIC = "gpdmp-reach-log"
+
+#: The longest run :class:`ReachConfig` accepts (``max_time_s``), seconds.
+MAX_RUN_TIME_S = 3600.0
+#: Rows a run's :class:`ReachLog` starts with (8.5 s at 120 Hz); it doubles when full.
+LOG_INITIAL_ROWS = 1024
+#: The most rows a :class:`ReachLog` may be created with at once.
+LOG_MAX_INITIAL_ROWS = 10_000_000
 
 
 # --------------------------------------------------------------------------- phases
@@ -128,6 +148,9 @@ STOP_KINDS = (
     "query_refused",
     "not_converged",
     "timeout",
+    "safety",
+    "fault",
+    "interrupted",
 )
 
 
@@ -212,7 +235,8 @@ class ReachConfig:
         The return replays the reach's commanded path backwards, this many times
         slower (1.0: as fast as the reach).
     max_time_s
-        Hard limit of a run (STOPPED, ``timeout``); also sizes the log.
+        Hard limit of a run (STOPPED, ``timeout``), at most :data:`MAX_RUN_TIME_S`
+        (one hour). The log is not sized by it: it starts small and grows.
     tail_ticks
         :meth:`ReachController.run` keeps ticking (holding the arm) this many
         ticks after DONE or STOPPED, so the log shows the final, held state.
@@ -220,11 +244,18 @@ class ReachConfig:
         A safe stop during a movement does not freeze the command (a velocity
         jump): the commanded joint velocity decays as ``exp(-t / T)`` with this
         time constant (the arm travels ``v T`` more, about 1 cm at 0.2 m/s), then
-        the posture is held. 0 holds at once.
+        the posture is held. The braking never decelerates harder than the
+        guard's acceleration limit and slows down earlier near a joint limit
+        (:meth:`gpdmp.safety.GuardedRobot.brake_command`). 0 brakes at the
+        acceleration limit.
     phase_stop
         Phase stopping gain ``alpha_px`` of the DMP (``tau x' = -alpha_x x / (1 +
         alpha_px |q_measured - q_planned|^2)``): the movement waits for an arm
         that lags; 0 (default) disables it.
+    max_command_failures
+        After this many ticks in a row in which the robot raised on the arm
+        command (or on ``wait_tick``), the controller stops commanding it and
+        ends the run (the outcome says so): it never retries forever.
     """
 
     integrator: str = "euler"
@@ -260,6 +291,7 @@ class ReachConfig:
     tail_ticks: int = 12
     brake_time_constant_s: float = 0.03
     phase_stop: float = 0.0
+    max_command_failures: int = 5
 
     def __post_init__(self) -> None:
         if self.integrator not in ("euler", "rk4", "exact", "dmp"):
@@ -277,6 +309,7 @@ class ReachConfig:
             "gate_reset_count",
             "speed_ticks",
             "grasp_ticks",
+            "max_command_failures",
         )
         for name in ints:
             value = getattr(self, name)
@@ -316,6 +349,11 @@ class ReachConfig:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and 0 < value <= 1):
                 raise ReachError(f"{name} must be in (0, 1], got {value!r}")
+        if self.max_time_s > MAX_RUN_TIME_S:
+            raise ReachError(
+                f"max_time_s must be at most {MAX_RUN_TIME_S:g} s (one hour), "
+                f"got {self.max_time_s!r}"
+            )
         if not self.search_tilts_rad:
             raise ReachError("search_tilts_rad must have at least one tilt")
 
@@ -894,7 +932,7 @@ _TICK_FIELDS: dict[str, int] = {
 
 
 class ReachLog:
-    """Everything a run did, tick by tick (preallocated arrays, filled in place).
+    """Everything a run did, tick by tick (arrays filled in place, doubled when full).
 
     Per-tick arrays (first axis: ticks): ``time_s``, ``phase`` (:class:`Phase`
     codes), ``estimate_m`` (raw estimate, NaN when not seen or not estimated),
@@ -909,9 +947,23 @@ class ReachLog:
     Hand positions and errors are computed from them by forward kinematics
     (:attr:`hand_m`, :meth:`hand_error_m`). ``events`` lists phase changes, goal
     changes and the stop reason as JSON-ready dicts.
+
+    ``capacity`` is the number of rows allocated at first (at most
+    :data:`LOG_MAX_INITIAL_ROWS`); recording past it doubles the arrays, so a
+    run's memory follows its length, not its time limit.
     """
 
     def __init__(self, capacity: int, rate_hz: float, kinematics: HOAP3 | None = None) -> None:
+        if (
+            isinstance(capacity, bool)
+            or not isinstance(capacity, int | np.integer)
+            or not 1 <= capacity <= LOG_MAX_INITIAL_ROWS
+        ):
+            raise ReachError(
+                f"a reach log's capacity must be an integer in [1, {LOG_MAX_INITIAL_ROWS}], "
+                f"got {capacity!r}"
+            )
+        capacity = int(capacity)
         self.rate_hz = float(rate_hz)
         self.kinematics = kinematics or HOAP3()
         self.n = 0
@@ -928,7 +980,13 @@ class ReachLog:
 
     @property
     def capacity(self) -> int:
+        """Rows allocated (recorded rows: ``len(log)``)."""
         return int(self._time_s.shape[0])
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the per-tick arrays."""
+        return sum(int(self.__dict__["_" + name].nbytes) for name in _TICK_FIELDS)
 
     def __len__(self) -> int:
         return self.n
@@ -939,6 +997,7 @@ class ReachLog:
         raise AttributeError(name)
 
     def _grow(self) -> None:
+        """Double the arrays (geometric growth: amortised O(1) per row)."""
         for name in _TICK_FIELDS:
             arr = self.__dict__["_" + name]
             extra = np.full_like(arr, np.nan) if arr.dtype.kind == "f" else np.zeros_like(arr)
@@ -1212,6 +1271,9 @@ class ReachOutcome:
         Ticks run.
     timing
         Per-tick timing statistics.
+    error
+        The exception behind a ``"fault"`` or ``"safety"`` stop (the first
+        one; a :class:`gpdmp.errors.SafetyViolation` for ``"safety"``), else None.
     """
 
     success: bool
@@ -1224,6 +1286,7 @@ class ReachOutcome:
     goal_changes: int
     ticks: int
     timing: TickTiming = field(repr=False)
+    error: BaseException | None = field(default=None, repr=False, compare=False)
 
 
 # --------------------------------------------------------------------------- controller
@@ -1235,7 +1298,11 @@ class ReachController:
     Parameters
     ----------
     robot
-        Any :class:`gpdmp.robot.Robot` (its ``control_rate_hz`` sets dt).
+        Any :class:`gpdmp.robot.Robot` (its ``control_rate_hz`` sets dt). Unless
+        it is a :class:`gpdmp.safety.GuardedRobot` already, it is wrapped in one
+        with the default :class:`gpdmp.safety.SafetyLimits` (:attr:`robot` is the
+        guard; pass your own ``GuardedRobot(robot, SafetyLimits(...))`` for other
+        limits).
     skill
         Object with ``query(target_m)`` -> DMP (or an object with ``.dmp``), e.g.
         :class:`gpdmp.skill.Skill`; workspace via ``contains`` when available.
@@ -1263,6 +1330,17 @@ class ReachController:
     up at the next tick boundary; the controller never waits for the learner. If
     it arrives during REACH, the current target is queried again with it and the
     new goal goes through the goal filter.
+
+    Faults: an exception in any phase (estimator, readings, images, skill,
+    commands, the truth callable) and a command the guard refuses end in a
+    braking stop (``stop_kind`` ``"fault"`` or ``"safety"``, the reason naming the
+    exception and its message, :attr:`error` keeping it); the skill's answer is
+    checked before it moves the arm (a goal, weights or duration that is not
+    finite, a goal outside the safe range: ``"query_refused"``). The braking
+    starts from the last command the robot accepted, so it needs no reading. If
+    the robot keeps rejecting commands (or its ``wait_tick`` keeps failing) for
+    ``max_command_failures`` ticks, the controller stops commanding and
+    :meth:`run` returns.
     """
 
     def __init__(
@@ -1278,7 +1356,7 @@ class ReachController:
             raise ReachError("skill must have a query(target_m) method (e.g. gpdmp.Skill)")
         if not hasattr(estimator, "estimate"):
             raise ReachError("estimator must have an estimate(robot) method")
-        self.robot = robot
+        self.robot: GuardedRobot = guarded(robot)
         self.config = config or ReachConfig()
         self.estimator = estimator
         self._skill = skill
@@ -1297,16 +1375,19 @@ class ReachController:
             static_speed_m_s=cfg.static_speed_m_s,
             static_gate_m=cfg.static_gate_m,
         )
-        capacity = math.ceil(cfg.max_time_s * robot.control_rate_hz) + 2
+        capacity = min(math.ceil(cfg.max_time_s * robot.control_rate_hz) + 2, LOG_INITIAL_ROWS)
         self.log = ReachLog(capacity, robot.control_rate_hz, self.kinematics)
         self.log.meta["config"] = cfg.to_dict()
         self.phase = Phase.SEARCH
         self.reason = ""
         self.stop_kind: str | None = None
         self.outcome: ReachOutcome | None = None
+        #: The exception behind a fault or safety stop (the first one), else None.
+        self.error: BaseException | None = None
         self._tick = 0
-        self._phase_start_s = robot.time_s
-        self._start_s = robot.time_s
+        self._now = float(robot.time_s)
+        self._phase_start_s = self._now
+        self._start_s = self._now
         self._last_seen_s = -math.inf
         self._last_estimate_tick = -(10**9)
         self._centred = 0
@@ -1315,14 +1396,24 @@ class ReachController:
         self._movement: _Movement | None = None
         self._goal_target = np.full(3, np.nan)
         self._goal_changes = 0
-        self._q_start = np.asarray(robot.read_arm(), dtype=float).copy()
+        self._q_start = self.robot.read_arm()
         self._q_cmd = self._q_start.copy()
         self._q_sent = self._q_start.copy()
         self._q_meas_prev = self._q_start.copy()
-        self._cmd_velocity = np.zeros_like(self._q_start)
-        self._brake_v = np.zeros_like(self._q_start)
+        self._nan_q = np.full_like(self._q_start, np.nan)
+        self._nan_q.setflags(write=False)
         self._braking = False
-        self._head_cmd = np.asarray(robot.read_head(), dtype=float).copy()
+        tau = cfg.brake_time_constant_s
+        self._decay = math.exp(-self.dt / tau) if tau > 0 else 0.0
+        self._failures = 0  # ticks in a row whose arm command or wait_tick raised
+        self._gave_up = False
+        self._head_cmd = self.robot.read_head()
+        self._head_sent = self._head_cmd.copy()
+        safe = self.robot.arm_range_rad
+        self._arm_lo, self._arm_hi = safe[:, 0].copy(), safe[:, 1].copy()
+        self._clip_noted = False
+        self._nan_head = np.full_like(self._head_cmd, np.nan)
+        self._nan_head.setflags(write=False)
         self._grasp_ticks = 0
         self._return_path: np.ndarray | None = None
         self._return_k = 0.0
@@ -1350,87 +1441,163 @@ class ReachController:
         return self.phase in (Phase.DONE, Phase.STOPPED)
 
     def run(self, max_time_s: float | None = None) -> ReachOutcome:
-        """Tick until DONE or STOPPED (calling ``robot.wait_tick()`` between ticks)."""
-        limit = self.config.max_time_s if max_time_s is None else float(max_time_s)
-        while not self.finished:
-            if self.robot.time_s - self._start_s >= limit:
-                self._stop("timeout", f"run took longer than {limit:g} s")
+        """Tick until DONE or STOPPED (calling ``robot.wait_tick()`` between ticks).
+
+        A safe stop then brakes the arm to rest, and the held arm is logged for
+        ``tail_ticks`` ticks. Faults do not raise: the returned outcome (also
+        :attr:`outcome`) has ``stop_kind`` ``"fault"`` or ``"safety"``, the reason
+        and the exception (:attr:`ReachOutcome.error`). A ``KeyboardInterrupt``
+        brakes the arm to rest first (``stop_kind="interrupted"``) and is then
+        raised again. The run ends after ``max_time_s`` of the robot's clock (or
+        as many ticks, should the clock not advance).
+        """
+        limit = self.config.max_time_s if max_time_s is None else max_time_s
+        if not (
+            isinstance(limit, int | float) and math.isfinite(limit) and 0 < limit <= MAX_RUN_TIME_S
+        ):
+            raise ReachError(f"max_time_s must be in (0, {MAX_RUN_TIME_S:g}] s, got {limit!r}")
+        limit = float(limit)
+        tick_limit = self._tick + math.ceil(limit * self.robot.control_rate_hz - 1e-9) + 1
+        interrupted: KeyboardInterrupt | None = None
+        try:
+            while not self.finished:
+                try:
+                    now = float(self.robot.time_s)
+                except Exception as exc:
+                    self._fault(exc)
+                    break
+                if now - self._start_s >= limit or self._tick >= tick_limit:
+                    self._now = now
+                    self._stop("timeout", f"run took longer than {limit:g} s")
+                    break
+                self.step()
+                self._wait()
+        except KeyboardInterrupt as exc:
+            interrupted = exc
+            if not self.finished:
+                self._stop("interrupted", "interrupted (KeyboardInterrupt); braking to rest")
+        # a safe stop brakes the arm to rest (bounded: the guard's braking always ends)
+        for _ in range(2 * self.robot.stopping_ticks_bound(self._decay)):
+            if not self._braking or self._gave_up:
                 break
             self.step()
-            self.robot.wait_tick()
-        for _ in range(10 * self._brake_ticks()):  # a safe stop brakes the arm to rest
-            if not self._braking:
-                break
-            self.step()
-            self.robot.wait_tick()
+            self._wait()
         for _ in range(self.config.tail_ticks):  # log the held arm for a moment
+            if self._gave_up:
+                break
             self.step()
-            self.robot.wait_tick()
+            self._wait()
         self.outcome = self._make_outcome()
+        if interrupted is not None:
+            raise interrupted
         return self.outcome
 
+    def _wait(self) -> None:
+        """``robot.wait_tick()``; a failure is a fault, too many in a row end the commanding."""
+        try:
+            self.robot.wait_tick()
+        except Exception as exc:
+            self._fault(exc)
+            self._failed("wait_tick")
+
+    def _failed(self, what: str) -> None:
+        self._failures += 1
+        if self._failures >= self.config.max_command_failures and not self._gave_up:
+            self._gave_up = True
+            note = (
+                f"the robot's {what} failed {self._failures} ticks in a row; stopped commanding it"
+            )
+            self.log.events.append(
+                {"tick": self._tick, "time_s": self._now, "event": "gave_up", "note": note}
+            )
+            self.reason = f"{self.reason}; {note}" if self.reason else note
+
+    def _fault(self, exc: BaseException, kind: str = "fault") -> None:
+        """An exception during a tick: log it; the first one stops the run (braking)."""
+        text = f"{type(exc).__name__}: {exc}"
+        self.log.events.append(
+            {"tick": self._tick, "time_s": self._now, "event": kind, "error": text}
+        )
+        if self.finished:
+            return
+        self.error = exc
+        if kind == "safety":
+            reason = f"{exc}; braking to a stop"
+        else:
+            reason = f"{type(exc).__name__} during {self.phase.name}: {exc}; braking to a stop"
+        self._stop(kind, reason)
+
     def step(self) -> Phase:
-        """One control tick: estimate, decide, command the head and the arm. No waiting."""
+        """One control tick: estimate, decide, command the head and the arm. No waiting.
+
+        Never raises for a fault of the robot, the estimator or the skill: the
+        tick then ends in (or continues) the braking stop (see the class notes).
+        """
         t_begin = time.perf_counter()
         c_begin = time.thread_time()
-        skill = self._next_skill
-        if skill is not self._skill:
-            self._skill = skill
-            self._on_skill_swap()
         robot = self.robot
         phase_at_start = self.phase
-        now = robot.time_s
-        q_meas = robot.read_arm()
-        head = robot.read_head()
-
-        # ---- estimate (timed separately: images and vision)
+        q_meas, head = self._nan_q, self._nan_head
         est_time = est_cpu = 0.0
-        seen = False
         self._estimate_now[:] = np.nan
-        cfg = self.config
-        # the eyes work until the hand has the object (no vision while grasping, returning)
-        if self.phase <= Phase.REACH and (
-            self._tick - self._last_estimate_tick >= cfg.estimate_every_ticks
-        ):
-            self._last_estimate_tick = self._tick
-            t0, c0 = time.perf_counter(), time.thread_time()
-            z = self.estimator.estimate(robot)
-            est_time, est_cpu = time.perf_counter() - t0, time.thread_time() - c0
-            if z is not None:
-                z = np.asarray(z, dtype=float)
-                if z.shape == (3,) and np.all(np.isfinite(z)):
-                    seen = True
-                    self._estimate_now[:] = z
-                    self._last_seen_s = now
-                    if self.filter.update(z, now):
-                        self._check_speed()
-        if self.phase == Phase.STOPPED:  # (also a too-fast stop from _check_speed just now)
-            pass
-        elif self.phase == Phase.SEARCH:
-            self._do_search(seen, head, now)
-        elif self.phase == Phase.SERVO:
-            self._do_servo(seen, head, now)
-        elif self.phase == Phase.ESTIMATE:
-            self._do_estimate(seen, head, now)
-        elif self.phase == Phase.CHECK:
-            self._do_check(q_meas)
-        elif self.phase == Phase.REACH:
-            self._do_reach(seen, head, now, q_meas)
-        elif self.phase == Phase.GRASP:
-            self._do_grasp()
-        elif self.phase == Phase.RETURN:
-            self._do_return()
-        # DONE / STOPPED: hold; a safe stop first brakes (from the tick it happened in)
-        if self._braking and self.phase == Phase.STOPPED:
-            self._brake()
+        try:
+            self._now = float(robot.time_s)
+        except Exception as exc:
+            self._now += self.dt
+            self._fault(exc)
+        now = self._now
+        try:
+            skill = self._next_skill
+            if skill is not self._skill:
+                self._skill = skill
+                self._on_skill_swap()
+            q_meas = robot.read_arm()
+            head = robot.read_head()
 
-        robot.command_arm(self._q_cmd)
-        robot.command_head(self._head_cmd)
+            # ---- estimate (timed separately: images and vision)
+            seen = False
+            cfg = self.config
+            # the eyes work until the hand has the object (no vision while grasping, returning)
+            if self.phase <= Phase.REACH and (
+                self._tick - self._last_estimate_tick >= cfg.estimate_every_ticks
+            ):
+                self._last_estimate_tick = self._tick
+                t0, c0 = time.perf_counter(), time.thread_time()
+                try:
+                    z = self.estimator.estimate(robot)
+                finally:
+                    est_time, est_cpu = time.perf_counter() - t0, time.thread_time() - c0
+                if z is not None:
+                    z = np.asarray(z, dtype=float)
+                    if z.shape == (3,) and np.all(np.isfinite(z)):
+                        seen = True
+                        self._estimate_now[:] = z
+                        self._last_seen_s = now
+                        if self.filter.update(z, now):
+                            self._check_speed()
+            if self.phase == Phase.STOPPED:  # (also a too-fast stop from _check_speed just now)
+                pass
+            elif self.phase == Phase.SEARCH:
+                self._do_search(seen, head, now)
+            elif self.phase == Phase.SERVO:
+                self._do_servo(seen, head, now)
+            elif self.phase == Phase.ESTIMATE:
+                self._do_estimate(seen, head, now)
+            elif self.phase == Phase.CHECK:
+                self._do_check(q_meas)
+            elif self.phase == Phase.REACH:
+                self._do_reach(seen, head, now, q_meas)
+            elif self.phase == Phase.GRASP:
+                self._do_grasp()
+            elif self.phase == Phase.RETURN:
+                self._do_return()
+        except Exception as exc:
+            self._fault(exc)
+        # DONE: hold; STOPPED: brake to rest from the last accepted command, then hold
+        if self.phase == Phase.STOPPED:
+            self._brake()
+        self._send()
         self._q_meas_prev = q_meas
-        # velocity of the command just sent (what a safe stop has to brake)
-        np.subtract(self._q_cmd, self._q_sent, out=self._cmd_velocity)
-        self._cmd_velocity *= 1.0 / self.dt
-        self._q_sent = self._q_cmd
         truth_time, truth_cpu = self._record(phase_at_start, now, q_meas, head, est_time)
         # the controller's own work: everything but the estimator and the truth look-up
         d = self.log.__dict__
@@ -1441,37 +1608,68 @@ class ReachController:
             self.outcome = self._make_outcome()
         return self.phase
 
+    def _send(self) -> None:
+        """Command the arm and the head through the guard; never raises.
+
+        A refused arm command stops the run (``safety``) and is replaced, in the
+        same tick, by the braking command; so is one the robot raised on
+        (``fault``). If that fails too, the tick counts as failed and the robot
+        keeps its last accepted command.
+        """
+        robot = self.robot
+        if not self._gave_up:
+            sent = False
+            for attempt in (0, 1):
+                try:
+                    robot.command_arm(self._q_cmd)
+                    sent = True
+                    break
+                except Exception as exc:
+                    self._fault(exc, "safety" if isinstance(exc, SafetyViolation) else "fault")
+                if attempt == 0:  # brake instead, in this tick
+                    try:
+                        self._q_cmd = robot.brake_command(self._decay)
+                    except Exception as exc:
+                        self._fault(exc)
+                        break
+            if sent:
+                self._q_sent = self._q_cmd
+                self._failures = 0
+                if self.phase == Phase.STOPPED:
+                    self._braking = not robot.at_rest
+            else:  # the robot keeps its last accepted command
+                self._q_cmd = self._q_sent
+                self._failed("command_arm")
+        try:
+            robot.command_head(self._head_cmd)
+            self._head_sent = self._head_cmd
+        except Exception as exc:
+            self._fault(exc, "safety" if isinstance(exc, SafetyViolation) else "fault")
+            self._head_cmd = self._head_sent
+
     # ------------------------------------------------------------------ phases
     def _set_phase(self, phase: Phase, **info: Any) -> None:
         self.phase = phase
-        self._phase_start_s = self.robot.time_s
+        self._phase_start_s = self._now
         self.log.events.append(
-            {"tick": self._tick, "time_s": self.robot.time_s, "phase": phase.name, **info}
+            {"tick": self._tick, "time_s": self._now, "phase": phase.name, **info}
         )
 
     def _stop(self, kind: str, reason: str) -> None:
         """Safe stop: brake the arm to rest and hold it there, keep the head."""
-        tau = self.config.brake_time_constant_s
-        v = self._cmd_velocity.copy()
-        if tau > 0 and float(np.max(np.abs(v))) > 1e-4:
-            self._brake_v = v
-            self._braking = True
+        self._braking = not self.robot.at_rest
         self.stop_kind = kind
         self.reason = reason
         self._set_phase(Phase.STOPPED, kind=kind, reason=reason)
 
-    def _brake_ticks(self) -> int:
-        """Ticks for the braking velocity to decay by 1e4 (an upper bound of a stop)."""
-        return math.ceil(math.log(1e4) * self.config.brake_time_constant_s / self.dt) + 1
-
     def _brake(self) -> None:
-        """One tick of the safe stop's braking: the velocity decays exponentially to zero."""
-        decay = math.exp(-self.dt / self.config.brake_time_constant_s)
-        self._brake_v *= decay
-        self._q_cmd = self.kinematics.clip_to_limits(self._q_cmd + self._brake_v * self.dt)
-        if float(np.max(np.abs(self._brake_v))) < 1e-4:
-            self._brake_v[:] = 0.0
-            self._braking = False
+        """One tick of the safe stop: the guard's braking command (exponential decay of the
+        commanded velocity, capped by the acceleration limit and the room to the limits)."""
+        try:
+            self._q_cmd = self.robot.brake_command(self._decay)
+        except Exception as exc:
+            self._fault(exc)
+            self._q_cmd = self._q_sent
 
     def _lost_for(self, now: float) -> float:
         return now - self._last_seen_s
@@ -1579,13 +1777,47 @@ class ReachController:
             )
             return None
         try:
-            return _dmp_of(self._skill.query(target))
+            dmp = _dmp_of(self._skill.query(target))
         except OutsideWorkspaceError as exc:
             self._stop("outside_workspace", f"target outside the workspace: {exc}")
+            return None
         except UncertainQueryError as exc:
             self._stop("query_refused", f"skill refused the target: {exc}")
+            return None
         except GpdmpError as exc:
             self._stop("query_refused", f"skill query failed: {exc}")
+            return None
+        problem = self._movement_problem(dmp)
+        if problem is not None:
+            self._stop("query_refused", f"skill answer refused: {problem}")
+            return None
+        return dmp
+
+    def _movement_problem(self, dmp: Any) -> str | None:
+        """What is wrong with a skill's DMP (None: nothing): checked before it moves the arm.
+
+        The goal must be one finite angle per joint, the weights (when it has them)
+        finite, the duration finite, positive and within the run's time limit. A
+        goal beyond a joint limit is allowed: the command is held at the limit
+        (see :meth:`_do_reach`).
+        """
+        goal = np.asarray(dmp.goal, dtype=float)
+        n = self.robot.n_joints
+        if goal.shape != (n,):
+            return f"the goal has shape {goal.shape}, expected ({n},)"
+        if not np.all(np.isfinite(goal)):
+            return f"the goal is not finite: {goal.tolist()}"
+        weights = getattr(dmp, "weights", None)
+        if weights is not None and not np.all(np.isfinite(np.asarray(weights, dtype=float))):
+            return "the forcing-term weights are not finite"
+        duration = getattr(dmp, "duration", None)
+        if duration is not None:
+            duration = float(duration)
+            if not (math.isfinite(duration) and 0 < duration <= self.config.max_time_s):
+                return (
+                    f"the duration {duration!r} s is not in (0, {self.config.max_time_s:g}] s "
+                    "(the run's time limit)"
+                )
         return None
 
     def _do_check(self, q_meas: np.ndarray) -> None:
@@ -1613,7 +1845,7 @@ class ReachController:
         self.log.events.append(
             {
                 "tick": self._tick,
-                "time_s": self.robot.time_s,
+                "time_s": self._now,
                 "event": why,
                 "target_m": target.tolist(),
                 "goal_rad": goal.tolist(),
@@ -1621,9 +1853,7 @@ class ReachController:
         )
 
     def _on_skill_swap(self) -> None:
-        self.log.events.append(
-            {"tick": self._tick, "time_s": self.robot.time_s, "event": "skill_swap"}
-        )
+        self.log.events.append({"tick": self._tick, "time_s": self._now, "event": "skill_swap"})
         if self.phase == Phase.REACH and self._movement is not None:
             self._new_goal(self._goal_target.copy(), "goal_change_new_skill")
 
@@ -1645,10 +1875,26 @@ class ReachController:
                 self._new_goal(self.filter.best.copy(), "goal_change")
                 if self.phase != Phase.REACH:
                     return
-        self._q_cmd = np.asarray(mv.step(q_meas), dtype=float).copy()
+        plan = np.asarray(mv.step(q_meas), dtype=float)
+        # a plan beyond a joint limit is held at the limit (as the robots always clipped);
+        # the guard checks that this stays within the velocity and acceleration limits
+        self._q_cmd = np.clip(plan, self._arm_lo, self._arm_hi)
+        if not self._clip_noted and np.any(self._q_cmd != plan):
+            self._clip_noted = True
+            j = int(np.argmax(np.abs(self._q_cmd - plan)))
+            self.log.events.append(
+                {
+                    "tick": self._tick,
+                    "time_s": self._now,
+                    "event": "held_at_joint_limit",
+                    "joint": self.kinematics.joint_names[j],
+                    "planned_rad": float(plan[j]),
+                    "commanded_rad": float(self._q_cmd[j]),
+                }
+            )
         t = mv.t_s
         if t >= mv.duration_s:
-            err = np.max(np.abs(self._q_cmd - mv.target_goal))
+            err = np.max(np.abs(plan - mv.target_goal))
             speed = np.max(np.abs(mv.velocity))
             # the measured arm has come to rest too (a lagging arm is waited for)
             arm_speed = np.max(np.abs(q_meas - self._q_meas_prev)) / self.dt
@@ -1717,9 +1963,12 @@ class ReachController:
         truth_time = truth_cpu = 0.0
         if self._truth is not None:
             t0, c0 = time.perf_counter(), time.thread_time()
-            truth = self._truth(self.robot)
-            if truth is not None:
-                d["_true_target_m"][i] = truth
+            try:
+                truth = self._truth(self.robot)
+                if truth is not None:
+                    d["_true_target_m"][i] = truth
+            except Exception as exc:  # the next tick brakes
+                self._fault(exc)
             truth_time, truth_cpu = time.perf_counter() - t0, time.thread_time() - c0
         d["_goal_target_m"][i] = self._goal_target
         d["_q_cmd_rad"][i] = self._q_cmd
@@ -1761,6 +2010,8 @@ class ReachController:
             final_error_to_estimate_mm=None if err_est is None else err_est * 1e3,
             goal_changes=self._goal_changes,
         )
+        if self.error is not None:
+            log.meta["error"] = f"{type(self.error).__name__}: {self.error}"
         return ReachOutcome(
             success=success,
             phase=self.phase,
@@ -1772,4 +2023,5 @@ class ReachController:
             goal_changes=self._goal_changes,
             ticks=log.n,
             timing=log.timing(),
+            error=self.error,
         )
