@@ -1405,7 +1405,7 @@ class ReachController:
         self._braking = False
         tau = cfg.brake_time_constant_s
         self._decay = math.exp(-self.dt / tau) if tau > 0 else 0.0
-        self._failures = 0  # ticks in a row whose arm command or wait_tick raised
+        self._failures = {"command_arm": 0, "wait_tick": 0}  # ticks in a row that raised
         self._gave_up = False
         self._head_cmd = self.robot.read_head()
         self._head_sent = self._head_cmd.copy()
@@ -1499,14 +1499,15 @@ class ReachController:
         except Exception as exc:
             self._fault(exc)
             self._failed("wait_tick")
+        else:
+            self._failures["wait_tick"] = 0
 
     def _failed(self, what: str) -> None:
-        self._failures += 1
-        if self._failures >= self.config.max_command_failures and not self._gave_up:
+        self._failures[what] += 1
+        count = self._failures[what]
+        if count >= self.config.max_command_failures and not self._gave_up:
             self._gave_up = True
-            note = (
-                f"the robot's {what} failed {self._failures} ticks in a row; stopped commanding it"
-            )
+            note = f"the robot's {what} failed {count} ticks in a row; stopped commanding it"
             self.log.events.append(
                 {"tick": self._tick, "time_s": self._now, "event": "gave_up", "note": note}
             )
@@ -1634,7 +1635,7 @@ class ReachController:
                         break
             if sent:
                 self._q_sent = self._q_cmd
-                self._failures = 0
+                self._failures["command_arm"] = 0
                 if self.phase == Phase.STOPPED:
                     self._braking = not robot.at_rest
             else:  # the robot keeps its last accepted command
@@ -1879,7 +1880,7 @@ class ReachController:
         # a plan beyond a joint limit is held at the limit (as the robots always clipped);
         # the guard checks that this stays within the velocity and acceleration limits
         self._q_cmd = np.clip(plan, self._arm_lo, self._arm_hi)
-        if not self._clip_noted and np.any(self._q_cmd != plan):
+        if not self._clip_noted and np.any(np.isfinite(plan) & (self._q_cmd != plan)):
             self._clip_noted = True
             j = int(np.argmax(np.abs(self._q_cmd - plan)))
             self.log.events.append(

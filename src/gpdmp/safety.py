@@ -360,20 +360,22 @@ class GuardedRobot:
     @property
     def last_arm_command(self) -> np.ndarray | None:
         """The arm command in effect (the last one sent), or None before the first."""
-        st = self._state["arm"]
-        if st[3] is not None:
-            return st[3].copy()
-        return None if st[1] is None else st[1].copy()
+        peek = self._peek("arm")
+        if peek is None:
+            return None
+        ref_q, _, last = peek
+        return (ref_q if last is None else last).copy()
 
     @property
     def arm_velocity_rad_s(self) -> np.ndarray:
-        """Velocity (n,) rad/s of the arm command in effect (zeros before the first)."""
-        st = self._state["arm"]
-        if st[1] is None:
+        """Commanded arm velocity (n,) rad/s now: that of a command sent in this tick,
+        else the one the next command is checked against (zero after a tick without a
+        command, and before the first)."""
+        peek = self._peek("arm")
+        if peek is None:
             return np.zeros(self.n_joints)
-        if st[3] is not None:
-            return (st[3] - st[1]) / self._dt
-        return st[2].copy()
+        ref_q, ref_v, last = peek
+        return ref_v.copy() if last is None else (last - ref_q) / self._dt
 
     def stopping_ticks_bound(self, decay: float = 0.0, rest_speed_rad_s: float = 1e-4) -> int:
         """An upper bound of the ticks :meth:`brake_command` takes from any allowed speed to rest."""
@@ -395,6 +397,23 @@ class GuardedRobot:
         if not math.isfinite(t):
             raise RobotError(f"the robot's clock time_s is not finite ({t})")
         return round(t * self._rate)
+
+    def _peek(self, part: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None] | None:
+        """(reference q, reference v, command sent in this tick or None) now, without
+        changing anything; None before the first command or after the clock went back."""
+        base_tick, base_q, base_v, last = self._state[part]
+        if base_q is None:
+            return None
+        tick = self._tick()
+        if tick < base_tick:
+            return None
+        if tick == base_tick:
+            return base_q, base_v, last
+        if last is None:
+            return base_q, np.zeros_like(base_q), None
+        if tick == base_tick + 1:
+            return last, (last - base_q) / self._dt, None
+        return last, np.zeros_like(last), None
 
     def _reference(self, part: str, tick: int) -> tuple[np.ndarray, np.ndarray]:
         """The (position, velocity) that commands of this tick are checked against."""
