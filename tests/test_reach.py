@@ -215,6 +215,8 @@ def test_target_path_bad_csv(tmp_path, text, match):
         ({"lost_timeout_s": -1.0}, "lost_timeout_s"),
         ({"k_pitch": 1.5}, "k_pitch"),
         ({"max_time_s": float("nan")}, "max_time_s"),
+        ({"max_time_s": 1e7}, "at most 3600 s"),
+        ({"max_command_failures": 0}, "max_command_failures"),
         ({"search_tilts_rad": ()}, "search_tilts_rad"),
     ],
 )
@@ -244,6 +246,7 @@ def test_static_reach_visits_every_phase_and_reaches(static_run):
     ctl, out = static_run
     assert out.success, out.reason
     assert out.phase == Phase.DONE and out.stop_kind is None
+    assert out.error is None and ctl.robot.violation_count == 0  # the guard never fired
     visited = [Phase(p) for p in dict.fromkeys(ctl.log.phase.tolist())]
     assert visited == [Phase.SEARCH, Phase.SERVO, Phase.ESTIMATE, Phase.CHECK, Phase.REACH,
                        Phase.GRASP, Phase.RETURN, Phase.DONE]  # fmt: skip
@@ -388,14 +391,23 @@ def test_too_fast_target_stops(static_run):
     assert_braked_and_held(ctl)
 
 
-def test_instant_hold_when_braking_is_off(static_run):
+def test_braking_at_the_acceleration_limit_when_the_time_constant_is_zero(static_run):
     t0 = _reach_start_s(static_run) + 0.3
     est = KnownTargetEstimator(TARGET, hidden_s=(t0, 1e9))
     cfg = ReachConfig(lost_timeout_s=0.25, brake_time_constant_s=0.0)
     ctl, out = run(est, config=cfg)
     assert out.stop_kind == "target_lost"
     stop = ctl.log.phase_slice(Phase.STOPPED).start - 1
-    held = ctl.log.q_cmd_rad[stop:]
+    q = ctl.log.q_cmd_rad
+    v = np.diff(q, axis=0) / DT
+    amax = ctl.robot.max_acceleration_rad_s2
+    speed = np.abs(v[stop - 2])  # of the last command before the stop (row stop - 1)
+    assert np.max(speed) > 0.5
+    # the fastest stop the guard allows: the speed drops by a_max dt per tick, then holds
+    dv = np.abs(np.diff(v[stop - 2 :], axis=0))
+    assert np.all(dv <= amax * DT * (1 + 1e-9) + 1e-9)
+    ticks = int(np.ceil(np.max(speed) / (np.min(amax) * DT)))
+    held = q[stop + ticks - 1 :]
     assert np.all(held == held[0])
 
 

@@ -309,6 +309,8 @@ class GuardedRobot:
                              DEFAULT_MAX_HEAD_VELOCITY_RAD_S),
             None,
         )  # fmt: skip
+        self._fast_arm = self._fast_table(self._arm)
+        self._fast_head = self._fast_table(self._head)
         self.violations: deque[SafetyViolation] = deque(maxlen=max(int(max_recorded), 1))
         self.violation_count = 0
         self.arm_commands_sent = 0
@@ -319,6 +321,16 @@ class GuardedRobot:
             "arm": [None, None, None, None],
             "head": [None, None, None, None],
         }
+
+    def _fast_table(self, env: _Envelope) -> tuple[list[float], ...]:
+        """Per-joint bounds as Python floats for :meth:`_passes` (with the tolerances)."""
+        vlim = env.vmax * (1 + _VEL_TOL) + _VEL_TOL
+        if env.amax is None:
+            alim = step = np.zeros_like(vlim)
+        else:
+            alim = env.amax * (1 + _VEL_TOL) + _ACC_TOL
+            step = env.amax * self._dt
+        return (env.lo.tolist(), env.hi.tolist(), vlim.tolist(), alim.tolist(), step.tolist())
 
     # ------------------------------------------------------------------ introspection
     @property
@@ -454,6 +466,8 @@ class GuardedRobot:
                 part=part,
                 check="shape",
             )
+        if all(map(math.isfinite, q.tolist())):
+            return q
         bad = ~np.isfinite(q)
         if np.any(bad):
             j = int(np.argmax(bad))
@@ -516,6 +530,50 @@ class GuardedRobot:
         env = self._arm
         q = self._as_command(env, q_rad)
         ref_q, ref_v = self._reference("arm", self._tick())
+        if self._passes(self._fast_arm, q.tolist(), ref_q.tolist(), ref_v.tolist()):
+            return q
+        self._diagnose_arm(env, q, ref_q, ref_v)
+        raise self._refuse("arm command refused by the limit checks", part="arm", check="position")
+
+    def _passes(
+        self,
+        fast: tuple[list[float], ...],
+        q: list[float],
+        ref_q: list[float],
+        ref_v: list[float] | None,
+    ) -> bool:
+        """The checks of :meth:`_diagnose_arm` in scalar arithmetic (the same operations, so
+        the same verdict), a few microseconds for a handful of joints."""
+        lo_l, hi_l, vlim_l, alim_l, step_l = fast
+        dt = self._dt
+        tol = _POS_TOL_RAD
+        for j, x in enumerate(q):
+            r = ref_q[j]
+            lo = lo_l[j] if lo_l[j] < r else r
+            hi = hi_l[j] if hi_l[j] > r else r
+            if x - (hi + tol) > 0 or (lo - tol) - x > 0:
+                return False
+            v = (x - r) / dt
+            if abs(v) - vlim_l[j] > 0:
+                return False
+            if ref_v is None:
+                continue
+            if abs((v - ref_v[j]) / dt) - alim_l[j] > 0:
+                return False
+            if v != 0.0:
+                speed = abs(v)
+                step = step_l[j]
+                m = math.floor(speed / step)
+                need = dt * (m * speed - step * m * (m + 1.0) / 2.0)
+                room = hi - x if v > 0 else x - lo
+                if need - (room if room > 0.0 else 0.0) - tol > 0:
+                    return False
+        return True
+
+    def _diagnose_arm(
+        self, env: _Envelope, q: np.ndarray, ref_q: np.ndarray, ref_v: np.ndarray
+    ) -> None:
+        """Raise the violation (worst joint of the first failing check) of a refused command."""
         self._check_position(env, q, ref_q)
         v = (q - ref_q) / self._dt
         self._check_velocity(env, v)
@@ -553,16 +611,19 @@ class GuardedRobot:
                 value=float(v[j]),
                 limit=float(limit),
             )
-        return q
 
     def check_head(self, pan_tilt_rad: Any) -> np.ndarray:
         """Check a head command now, without sending it (see :meth:`check_arm`)."""
         env = self._head
         h = self._as_command(env, pan_tilt_rad)
         ref_h, _ = self._reference("head", self._tick())
+        if self._passes(self._fast_head, h.tolist(), ref_h.tolist(), None):
+            return h
         self._check_position(env, h, ref_h)
         self._check_velocity(env, (h - ref_h) / self._dt)
-        return h
+        raise self._refuse(
+            "head command refused by the limit checks", part="head", check="position"
+        )
 
     # ------------------------------------------------------------------ braking
     def brake_command(self, decay: float = 0.0, rest_speed_rad_s: float = 1e-4) -> np.ndarray:
@@ -605,7 +666,13 @@ class GuardedRobot:
     @property
     def at_rest(self) -> bool:
         """Whether the arm command in effect holds still (zero commanded velocity)."""
-        return not np.any(self.arm_velocity_rad_s)
+        peek = self._peek("arm")
+        if peek is None:
+            return True
+        ref_q, ref_v, last = peek
+        if last is None:
+            return not any(ref_v.tolist())
+        return last.tolist() == ref_q.tolist()
 
     # ------------------------------------------------------------------ the Robot protocol
     @property
@@ -631,7 +698,7 @@ class GuardedRobot:
             raise RobotError(f"the robot's {what} reading is not numeric ({exc})") from exc
         if arr.shape != (n,):
             raise RobotError(f"the robot's {what} reading has shape {arr.shape}, expected ({n},)")
-        if not np.all(np.isfinite(arr)):
+        if not all(map(math.isfinite, arr.tolist())):
             raise RobotError(f"the robot's {what} reading is not finite: {arr.tolist()}")
         return arr
 
