@@ -759,3 +759,67 @@ def test_run_argument_is_bounded():
         ctl.run(max_time_s=1e9)
     with pytest.raises(ReachError, match="max_time_s"):
         ctl.run(max_time_s=float("nan"))
+
+
+# --------------------------------------------------------------------------- more parts of a tick
+
+
+def test_goal_beyond_a_joint_limit_is_held_at_the_limit():
+    """As the robots always clipped: the plan past the elbow's limit is commanded at it."""
+
+    class BeyondSkill(LineSkill):
+        def dmp(self, target):
+            goal = KIN.inverse_kinematics(np.asarray(target, dtype=float))
+            goal[3] = LIM[3, 0] - 0.05  # 5 cm-rad past the elbow's lower limit
+            s = np.linspace(0.0, 1.0, round(self.duration_s / DT) + 1)[:, None]
+            path = Q0 + (goal - Q0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+            return DMP.fit(path, DT, integrator="euler")
+
+    robot = RecordingRobot()
+    ctl = ReachController(robot, BeyondSkill(), KnownTargetEstimator(TARGET))
+    out = ctl.run()
+    assert out.success, out.reason
+    assert ctl.robot.violation_count == 0
+    held = [e for e in ctl.log.events if e.get("event") == "held_at_joint_limit"]
+    assert held and held[0]["joint"] == "elbow"
+    received = np.array([q for _, q in robot.received])
+    assert received[:, 3].min() == LIM[3, 0]  # at the limit, never beyond
+    assert_safe(robot)
+
+
+def test_truth_callable_raising_is_a_fault():
+    calls = {"n": 0}
+
+    def truth(robot):
+        calls["n"] += 1
+        if calls["n"] == 100:
+            raise KeyError("ball")
+        return TARGET
+
+    robot = RecordingRobot()
+    out = ReachController(robot, LineSkill(), KnownTargetEstimator(TARGET), truth=truth).run()
+    assert out.stop_kind == "fault" and "KeyError" in out.reason
+    assert_safe(robot)
+
+
+def test_clock_failing_ends_in_a_bounded_run():
+    class NoClock(RecordingRobot):
+        broken = False
+
+        @property
+        def time_s(self):
+            if self.broken:
+                raise RuntimeError("clock lost")
+            return self._ticks / self._rate
+
+    robot = NoClock()
+    ctl = ReachController(robot, LineSkill(), KnownTargetEstimator(TARGET))
+    for _ in range(150):
+        ctl.step()
+        robot.wait_tick()
+    robot.broken = True
+    out = ctl.run()
+    assert out.stop_kind == "fault" and "clock lost" in out.reason
+    received = np.array([q for _, q in robot.received])
+    assert np.all(np.isfinite(received))
+    assert out.ticks < 150 + 20

@@ -1637,7 +1637,7 @@ class ReachController:
                 self._q_sent = self._q_cmd
                 self._failures["command_arm"] = 0
                 if self.phase == Phase.STOPPED:
-                    self._braking = not robot.at_rest
+                    self._braking = not self._at_rest()
             else:  # the robot keeps its last accepted command
                 self._q_cmd = self._q_sent
                 self._failed("command_arm")
@@ -1658,10 +1658,17 @@ class ReachController:
 
     def _stop(self, kind: str, reason: str) -> None:
         """Safe stop: brake the arm to rest and hold it there, keep the head."""
-        self._braking = not self.robot.at_rest
+        self._braking = not self._at_rest()
         self.stop_kind = kind
         self.reason = reason
         self._set_phase(Phase.STOPPED, kind=kind, reason=reason)
+
+    def _at_rest(self) -> bool:
+        """Whether the arm command in effect holds still (False if the robot cannot tell)."""
+        try:
+            return self.robot.at_rest
+        except Exception:  # its clock failed: keep braking (the braking loop is bounded)
+            return False
 
     def _brake(self) -> None:
         """One tick of the safe stop: the guard's braking command (exponential decay of the
