@@ -10,6 +10,7 @@ import importlib
 from typing import Any
 
 from gpdmp.errors import (
+    ArmDescriptionError,
     DatabaseError,
     DMPError,
     ExperimentError,
@@ -19,6 +20,7 @@ from gpdmp.errors import (
     PlotError,
     ReachError,
     RobotError,
+    SafetyViolation,
     SimulationError,
     SkillError,
     UncertainQueryError,
@@ -37,6 +39,21 @@ _LAZY: dict[str, str] = {
     "SimRecording": "gpdmp.sim",
     "Demonstration": "gpdmp.database",
     "MovementDatabase": "gpdmp.database",
+    "PlausibilityLimits": "gpdmp.database",
+    "AddResult": "gpdmp.database",
+    "ArmModel": "gpdmp.arm",
+    "OrientedArmModel": "gpdmp.arm",
+    "MujocoArm": "gpdmp.arm",
+    "HOAP3Arm": "gpdmp.arm",
+    "load_arm": "gpdmp.arm",
+    "builtin_arms": "gpdmp.arm",
+    "GuardedRobot": "gpdmp.safety",
+    "SafetyLimits": "gpdmp.safety",
+    "MujocoArmRobot": "gpdmp.sim",
+    "ArmSceneConfig": "gpdmp.sim",
+    "FixedStereoRig": "gpdmp.vision",
+    "FixedStereoEstimator": "gpdmp.vision",
+    "calibrate_fixed_pair": "gpdmp.vision",
     "TeachingConfig": "gpdmp.teach",
     "TeachingResult": "gpdmp.teach",
     "teach_paper_set": "gpdmp.teach",
@@ -115,6 +132,7 @@ def __dir__() -> list[str]:
 
 
 __all__ = [
+    "ArmDescriptionError",
     "DMPError",
     "DatabaseError",
     "ExperimentError",
@@ -124,6 +142,7 @@ __all__ = [
     "PlotError",
     "ReachError",
     "RobotError",
+    "SafetyViolation",
     "SimulationError",
     "SkillError",
     "UncertainQueryError",
