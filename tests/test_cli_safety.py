@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from legacy_db import make_v1_file
 
 import gpdmp
 from gpdmp.cli import MAX_MESSAGE_CHARS, main
@@ -207,8 +208,7 @@ def test_subprocess_internal_error_has_no_traceback(tmp_path):
     # a database whose REAL column holds text (hand-edited): whatever the library
     # raises, the command line prints one line
     db = tmp_path / "edited.sqlite"
-    with MovementDatabase(db) as d:
-        d.add_many(_demos(3))
+    make_v1_file(db, _demos(3))  # a schema-2 file refuses text in REAL columns itself
     with sqlite3.connect(db) as con:
         con.execute("UPDATE demonstrations SET duration_s = 'long', endpoint_x = 'left'")
     for verb in (["db", "list"], ["db", "info"]):
@@ -627,7 +627,8 @@ def edited_files(db_file, tmp_path) -> dict[str, Path]:
     """Hand-edited files of every kind, each broken in a way a library may not foresee."""
     files: dict[str, Path] = {}
     real_text = tmp_path / "real_text.sqlite"
-    real_text.write_bytes(db_file.read_bytes())
+    with MovementDatabase.open(db_file, readonly=True) as db:
+        make_v1_file(real_text, db.all())  # schema 2 refuses text in REAL columns itself
     with sqlite3.connect(real_text) as con:
         con.execute("UPDATE demonstrations SET rate_hz = 'fast', endpoint_y = 'up'")
     files["real_text"] = real_text

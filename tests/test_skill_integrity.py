@@ -15,6 +15,8 @@ import shutil
 import threading
 from collections.abc import Callable
 from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -308,7 +310,12 @@ def test_a_nonfinite_or_zero_duration_is_refused(skill) -> None:
             skill.dmp_from_parameters(p)
 
 
-def _demos(**change) -> list[Demonstration]:
+def _demos(**change) -> list[Any]:
+    """Demonstrations; the changed one is a plain record, past the database's own checks.
+
+    ``Demonstration`` itself refuses such values (plausibility limits); the skill
+    must refuse them too when they come from any other object with the same fields.
+    """
     t = np.linspace(0.0, 1.0, 61)[:, None]
     out = []
     for i, x in enumerate((0.1, 0.15, 0.2, 0.12)):
@@ -317,6 +324,10 @@ def _demos(**change) -> list[Demonstration]:
         if i == 2:
             q = q * change.get("scale", 1.0)
             kw["rate_hz"] = change.get("rate_hz", 60.0)
+            if change:
+                out.append(SimpleNamespace(positions=q, joint_names=("a", "b"), **kw))
+                out[-1].camera_endpoint = None
+                continue
         out.append(Demonstration(q, joint_names=("a", "b"), **kw))
     return out
 
