@@ -1,0 +1,153 @@
+"""Learning a redundant arm: a representation in which neighbouring demonstrations agree.
+
+A person guiding a redundant arm (7 joints, or any arm with more than 3 joints
+reaching a point) does not put the redundant degrees of freedom -- the elbow
+swivel, the hand's orientation -- where a smooth law would: between
+neighbouring demonstrations they differ by several degrees. The GP of the paper
+regresses the goal angles as they were demonstrated, so it sees that as noise
+and smooths the whole field, the part that places the hand too.
+
+This module removes the redundancy from the data before regression and
+re-solves it at query time, with a kinematic model of the arm (it may be an
+imperfect model: its errors are calibrated out by the demonstrations):
+
+* :func:`canonical_goals` -- each demonstrated goal moved along its self-motion
+  (hand fixed *in the model*) to the posture nearest a reference posture (the
+  arm's initial posture by default): a smooth function of the target;
+* :func:`fit_canonical_skill` -- a :class:`~gpdmp.skill.Skill` on the DMPs with
+  those goals. With ``refine=True`` it also learns where the model puts each
+  demonstrated hand (``FK_model(goal)``; the skill's ``"endpoint"`` outputs)
+  and refines the predicted goal in the model towards the model's image of the
+  target (the GP's prediction of ``FK_model`` at the target): the model's
+  error, a smooth function of the posture, is calibrated by the demonstrations'
+  true endpoints and cancels.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from gpdmp.dmp import DMP
+from gpdmp.errors import SkillError
+from gpdmp.skill import Skill
+
+__all__ = ["canonical_dmps", "canonical_goals", "fit_canonical_skill"]
+
+
+def canonical_goals(
+    kinematics: Any,
+    goals_rad: Any,
+    reference_rad: Any | None = None,
+    *,
+    iterations: int = 100,
+    gain: float = 0.5,
+) -> np.ndarray:
+    """Goals (N, n) moved along the self-motion to the posture nearest ``reference_rad``.
+
+    Damped least-squares steps with the hand held at ``FK(goal)`` of the model
+    and the null-space part pulled towards the reference (gain ``gain`` per
+    step), clipped into the joint limits; starts from each goal, so each stays
+    on its own inverse-kinematics branch.
+
+    Parameters
+    ----------
+    kinematics
+        ``forward_kinematics``, ``jacobian`` and (optional) ``clip_to_limits``;
+        reference default: its ``initial_posture_rad``.
+    goals_rad
+        (N, n) goal postures.
+    reference_rad
+        (n,) the reference posture.
+
+    Returns
+    -------
+    (N, n) canonical postures: the model puts the hand where it put it for the
+    original goals (to about a micrometre).
+    """
+    g = np.array(goals_rad, dtype=float)
+    if g.ndim != 2:
+        raise SkillError(f"goals must have shape (N, n), got {g.shape}")
+    n = g.shape[1]
+    ref = np.asarray(
+        getattr(kinematics, "initial_posture_rad", None) if reference_rad is None else reference_rad,
+        dtype=float,
+    )
+    if ref.shape != (n,):
+        raise SkillError(f"the reference posture must have {n} angles, got shape {ref.shape}")
+    clip = getattr(kinematics, "clip_to_limits", None)
+    target = np.asarray(kinematics.forward_kinematics(g), dtype=float)
+    q = g.copy()
+    eye_n, eye3 = np.eye(n), np.eye(3)
+    for _ in range(int(iterations)):
+        err = target - np.asarray(kinematics.forward_kinematics(q), dtype=float)
+        jac = np.asarray(kinematics.jacobian(q), dtype=float)
+        jt = np.swapaxes(jac, -1, -2)
+        pinv = jt @ np.linalg.inv(jac @ jt + 1e-6 * eye3)
+        step = (pinv @ err[..., None])[..., 0]
+        step += gain * ((eye_n - pinv @ jac) @ (ref - q)[..., None])[..., 0]
+        size = np.linalg.norm(step, axis=-1, keepdims=True)
+        q = q + step * np.minimum(1.0, 0.2 / np.maximum(size, 1e-12))
+        if clip is not None:
+            q = np.asarray(clip(q), dtype=float)
+    return q
+
+
+def canonical_dmps(
+    kinematics: Any, dmps: Sequence[DMP], reference_rad: Any | None = None
+) -> list[DMP]:
+    """The DMPs with their goals replaced by :func:`canonical_goals` (weights, duration kept)."""
+    goals = np.stack([d.goal for d in dmps])
+    new = canonical_goals(kinematics, goals, reference_rad)
+    return [d.with_params(goal=g) for d, g in zip(dmps, new, strict=True)]
+
+
+def fit_canonical_skill(
+    queries: Any,
+    dmps: Sequence[DMP],
+    model: Any,
+    *,
+    endpoints: Any | None = None,
+    refine: bool = True,
+    reference_rad: Any | None = None,
+    **skill_options: Any,
+) -> Skill:
+    """A skill that learns the canonical goals, optionally refined with a (possibly imperfect) model.
+
+    Parameters
+    ----------
+    queries
+        (N, 3) training queries (the demonstrations' endpoints), metres.
+    dmps
+        Their DMPs.
+    model
+        The kinematic model used by the method (``forward_kinematics``,
+        ``jacobian``); it need not be the arm that scores the result.
+    endpoints
+        (N, 3) true endpoints (default the queries).
+    refine
+        Refine each predicted goal in the model towards the model's image of
+        the target (see the module docstring). The skill is built with
+        ``kinematics=model`` and ``query_kind="camera_endpoint"``: the
+        machinery that aims the refinement at the GP-predicted endpoint
+        outputs (here: ``FK_model`` of the goals) instead of the query itself.
+    reference_rad
+        The reference posture of the canonical goals (default the model's
+        initial posture).
+    skill_options
+        Passed to :meth:`Skill.from_dmps` (``hyperparameters``, ``gp_options``,
+        ``joint_names``, ...).
+    """
+    canon = canonical_dmps(model, dmps, reference_rad)
+    if not refine:
+        return Skill.from_dmps(queries, canon, endpoints=endpoints, **skill_options)
+    return Skill.from_dmps(
+        queries,
+        canon,
+        endpoints=endpoints,
+        kinematics=model,
+        query_kind="camera_endpoint",
+        **skill_options,
+    )
