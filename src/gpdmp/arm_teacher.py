@@ -55,6 +55,7 @@ __all__ = [
     "arm_target_layout",
     "demonstrate_arm",
     "heldout_arm_demonstrations",
+    "heldout_teacher",
     "null_space_basis",
     "null_space_coordinates",
     "preferred_postures",
@@ -303,7 +304,9 @@ def _limits(arm: Any) -> np.ndarray:
 def _comfort(arm: Any, config: ArmTeachingConfig) -> np.ndarray:
     n = int(arm.n_joints)
     c = np.asarray(
-        arm.initial_posture_rad if config.comfort_posture_rad is None else config.comfort_posture_rad,
+        arm.initial_posture_rad
+        if config.comfort_posture_rad is None
+        else config.comfort_posture_rad,
         dtype=float,
     )
     if c.shape != (n,):
@@ -462,8 +465,10 @@ def reach_with_margin(
     offs = np.concatenate([np.zeros((1, 3)), m * np.eye(3), -m * np.eye(3)])
     probe = (pts[None, :, :] + offs[:, None, :]).reshape(-1, 3)
     comfort = _comfort(arm, config)
-    cq, cp = cloud if cloud is not None else sample_workspace(
-        arm, config.workspace_samples, config.workspace_seed
+    cq, cp = (
+        cloud
+        if cloud is not None
+        else sample_workspace(arm, config.workspace_samples, config.workspace_seed)
     )
     ok = np.zeros(len(probe), dtype=bool)
     from scipy.spatial import cKDTree
@@ -545,8 +550,10 @@ def _plate_points(
     for k in range(config.n_plates):
         dist = center_h + k * config.plate_step_m
         zz, yy = np.meshgrid(rows, cols[::-1], indexing="ij")  # rows bottom-up, right to left
-        p = dist * front + yy.ravel()[:, None] * lateral + (height + zz.ravel())[:, None] * np.array(
-            [0.0, 0.0, 1.0]
+        p = (
+            dist * front
+            + yy.ravel()[:, None] * lateral
+            + (height + zz.ravel())[:, None] * np.array([0.0, 0.0, 1.0])
         )
         pts.append(p)
         idx += [k] * len(p)
@@ -594,12 +601,16 @@ def arm_target_layout(
             "the arm to place the plate"
         )
     n_c = config.placement_candidates
-    dists = np.quantile(horiz[sector], np.linspace(0.15, 0.6, n_c)) if n_c > 1 else [
-        float(np.median(horiz[sector]))
-    ]
-    heights = np.quantile(cp[sector, 2], np.linspace(0.25, 0.75, n_c)) if n_c > 1 else [
-        float(np.median(cp[sector, 2]))
-    ]
+    dists = (
+        np.quantile(horiz[sector], np.linspace(0.15, 0.6, n_c))
+        if n_c > 1
+        else [float(np.median(horiz[sector]))]
+    )
+    heights = (
+        np.quantile(cp[sector, 2], np.linspace(0.25, 0.75, n_c))
+        if n_c > 1
+        else [float(np.median(cp[sector, 2]))]
+    )
     hand0 = np.asarray(arm.forward_kinematics(np.asarray(arm.initial_posture_rad, float)), float)
     sub = np.zeros((config.plate_rows, config.plate_columns), bool)
     sub[::2, ::2] = True
@@ -934,7 +945,11 @@ def _habits(seed: int, labels: Sequence[str], n: int, std: float) -> dict[str, n
 
 
 def teach_arm_set(
-    arm: Any, config: ArmTeachingConfig | None = None, seed: int = 0
+    arm: Any,
+    config: ArmTeachingConfig | None = None,
+    seed: int = 0,
+    *,
+    layout: tuple[TargetSelection, PlateFrame] | None = None,
 ) -> ArmTeachingResult:
     """The paper's kind of demonstration set for ``arm``: the layout, then one movement per target.
 
@@ -946,6 +961,10 @@ def teach_arm_set(
         The layout and the teacher (default :class:`ArmTeachingConfig`).
     seed
         Seeds every draw; target ``i`` of the layout has its own stream.
+    layout
+        A layout from :func:`arm_target_layout` for this arm and ``config``
+        to reuse (it does not depend on the seed; computing it takes most of
+        the time).
 
     Returns
     -------
@@ -959,19 +978,19 @@ def teach_arm_set(
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise RobotError(f"seed must be an integer, got {seed!r}")
     config = config or ArmTeachingConfig()
-    selection, frame = arm_target_layout(arm, config)
-    layout = selection.layout
+    selection, frame = arm_target_layout(arm, config) if layout is None else layout
+    targets = selection.layout
     kept = selection.kept_index
-    streams = np.random.SeedSequence(int(seed)).spawn(len(layout))
+    streams = np.random.SeedSequence(int(seed)).spawn(len(targets))
     n = int(arm.n_joints)
-    habits = _habits(int(seed), layout.labels, n, config.plate_habit_rad)
+    habits = _habits(int(seed), targets.labels, n, config.plate_habit_rad)
     settings = config.to_dict()
     meta = [
         {
-            "label": layout.labels[i],
+            "label": targets.labels[i],
             "plate_distance_m": None
-            if np.isnan(layout.plate_distance_m[i])
-            else float(layout.plate_distance_m[i]),
+            if np.isnan(targets.plate_distance_m[i])
+            else float(targets.plate_distance_m[i]),
             "target_index": int(i),
             "seed": int(seed),
             "teacher": settings,
@@ -980,15 +999,13 @@ def teach_arm_set(
     ]
     demos, reasons = demonstrate_arm(
         arm,
-        layout.positions_m[kept],
+        targets.positions_m[kept],
         [np.random.default_rng(streams[i]) for i in kept],
         config,
-        habit_rad=np.array([habits[layout.labels[i]] for i in kept]).reshape(-1, n),
+        habit_rad=np.array([habits[targets.labels[i]] for i in kept]).reshape(-1, n),
         metadata=meta,
     )
-    failed = tuple(
-        (int(kept[j]), r) for j, r in enumerate(reasons) if r is not None
-    )
+    failed = tuple((int(kept[j]), r) for j, r in enumerate(reasons) if r is not None)
     good = tuple(d for d in demos if d is not None)
     if failed:
         keep = selection.kept.copy()
@@ -997,10 +1014,16 @@ def teach_arm_set(
             keep[i] = False
             rs[i] = r
         selection = TargetSelection(
-            layout, keep, tuple(rs), selection.head_rad, selection.posture_rad
+            targets, keep, tuple(rs), selection.head_rad, selection.posture_rad
         )
     return ArmTeachingResult(
-        good, selection, int(seed), config, frame, str(getattr(arm, "name", "")), failed  # type: ignore[arg-type]
+        good,
+        selection,
+        int(seed),
+        config,
+        frame,
+        str(getattr(arm, "name", "")),
+        failed,  # type: ignore[arg-type]
     )
 
 
@@ -1092,3 +1115,41 @@ def heldout_arm_demonstrations(
         "reachable with margin, >= 1 cm from every training query",
     }
     return good, info
+
+
+def heldout_teacher(
+    arm: Any,
+    config: ArmTeachingConfig | None = None,
+    *,
+    result: ArmTeachingResult | None = None,
+) -> Any:
+    """A held-out teacher for :func:`gpdmp.evaluation.evaluate_skill` (``heldout_teacher=``).
+
+    Returns a callable ``(n, seed, exclude_m) -> (demonstrations, counts)``
+    that demonstrates ``n`` random targets of ``arm``'s layout region
+    (:func:`heldout_arm_demonstrations`). ``result`` (a :func:`teach_arm_set`
+    result) gives the layout and the teacher; without it the layout is
+    computed once from ``config`` (default :class:`ArmTeachingConfig`) on the
+    first call.
+    """
+    cache: dict[str, ArmTeachingResult] = {}
+    if result is not None:
+        cache["result"] = result
+
+    def teach(n: int, seed: int, exclude_m: Any) -> tuple[list[Demonstration], dict[str, Any]]:
+        if "result" not in cache:
+            cfg = config or ArmTeachingConfig()
+            selection, frame = arm_target_layout(arm, cfg)
+            cache["result"] = ArmTeachingResult(
+                (),
+                selection,
+                0,
+                cfg,
+                frame,
+                str(getattr(arm, "name", "")),  # type: ignore[arg-type]
+            )
+        return heldout_arm_demonstrations(
+            arm, cache["result"], int(n), seed=int(seed), exclude_m=exclude_m
+        )
+
+    return teach

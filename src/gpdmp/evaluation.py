@@ -83,7 +83,16 @@ __all__ = [
 #: The paper's mean generalization error (Sec. IV), millimetres.
 PAPER_ERROR_MM = 8.0
 #: Method keys, in table order.
-METHODS = ("gp", "gp_refined", "nearest", "lwr", "shared_gp")
+METHODS = (
+    "gp",
+    "gp_refined",
+    "gp_calibrated",
+    "gp_canonical",
+    "gp_canonical_calibrated",
+    "nearest",
+    "lwr",
+    "shared_gp",
+)
 #: Learning-curve orders; the active ones start from the random order's first picks.
 ORDERS = ("grid", "random", "active", "active_ivr")
 ACTIVE_ORDERS = ("active", "active_ivr")
@@ -91,6 +100,23 @@ ACTIVE_ORDERS = ("active", "active_ivr")
 _MIN_DURATION_S = 0.05
 
 ProgressCallback = Callable[[str, int, int], None]
+#: ``(n, seed, exclude_m) -> (held-out demonstrations, counts)``
+HeldoutTeacher = Callable[[int, int, np.ndarray], tuple[Sequence[Any], dict[str, Any]]]
+
+
+def _is_arm(kin: Any) -> bool:
+    """Whether ``kin`` follows the arm protocol far enough for :mod:`gpdmp.arm_teacher`."""
+    return all(
+        hasattr(kin, a)
+        for a in (
+            "n_joints",
+            "joint_names",
+            "joint_limits_rad",
+            "initial_posture_rad",
+            "forward_kinematics",
+            "jacobian",
+        )
+    )
 
 
 # ----------------------------------------------------------------------------- results
@@ -298,7 +324,7 @@ class EvaluationResult:
                 f"held-out targets: {sel['candidates']} candidates drawn in the workspace, "
                 f"{sel['near_training']} within 1 cm of a training query, "
                 f"{sel['unreachable']} unreachable (inside the envelope, beyond the arm's "
-                f"reach or joint ranges), {sel['not_visible']} not visible; "
+                f"reach or joint ranges), {sel.get('not_visible', 0)} not visible; "
                 f"{sel.get('demonstrated', sel['kept'])} demonstrated"
             )
         if self.curves:
@@ -1099,6 +1125,9 @@ def evaluate_skill(
     gp_loo: str = "auto",
     refined: bool = True,
     progress: bool | ProgressCallback = False,
+    model_kinematics: Any | None = None,
+    heldout_teacher: HeldoutTeacher | None = None,
+    nullspace: bool | None = None,
 ) -> EvaluationResult:
     """Measure the reaching error of the GP skill and of the baselines (issue 5).
 
@@ -1150,10 +1179,34 @@ def evaluate_skill(
         kinematic model with ``jacobian`` (skipped otherwise).
     progress
         ``True`` for rich progress bars, or a callable ``(stage, done, total)``.
+    model_kinematics
+        The kinematic model the *methods* use (the refinement, the redundancy
+        methods, LWR's bandwidth choice), when it is not the arm that scores
+        them (``kinematics``): e.g. an imperfect model of the arm
+        (:func:`gpdmp.redundancy.imperfect_model`). Default: ``kinematics``.
+    heldout_teacher
+        Makes the held-out demonstrations for an arm that is not the HOAP-3:
+        a callable ``(n, seed, exclude_m) -> (demonstrations, counts)``, e.g.
+        :func:`gpdmp.arm_teacher.heldout_teacher` ``(arm)``. Default: for a
+        HOAP-3 (or no ``kinematics``) the HOAP-3 teacher of
+        :mod:`gpdmp.teach`; for any other arm with the arm protocol
+        (``joint_limits_rad``, ``initial_posture_rad``, ...) the teacher of
+        :mod:`gpdmp.arm_teacher` with its default settings, its targets inside
+        that arm's layout region.
+    nullspace
+        Also measure the redundancy methods (:mod:`gpdmp.redundancy`; rows
+        ``"gp_calibrated"``, ``"gp_canonical"``, ``"gp_canonical_calibrated"``).
+        Default: for any arm given as ``kinematics`` other than the HOAP-3.
 
     Returns
     -------
     EvaluationResult
+
+    Raises
+    ------
+    SkillError
+        Held-out targets are asked for an arm that is neither the HOAP-3 nor
+        follows the arm protocol, without ``heldout_teacher`` or ``heldout``.
     """
     t_total = time.perf_counter()
     demos = list(demos)
@@ -1196,19 +1249,35 @@ def evaluate_skill(
             if h > 0 and query == "endpoint":
                 if report:
                     report("held-out demonstrations", 0, 1)
-                robot = kin if isinstance(kin, HOAP3) else None
-                draw = draw_heldout_targets(
-                    skill.workspace, h, seed=seed, exclude_m=queries, robot=robot
-                )
-                heldout = heldout_demonstrations(
-                    skill.workspace, h, seed=seed, robot=robot, draw=draw
-                )
-                heldout_info = {
-                    **draw.to_dict(),
-                    "demonstrated": len(heldout),
-                    "source": "gpdmp.teach demonstrations at random reachable, visible "
-                    "workspace points, >= 1 cm from every training query",
-                }
+                teacher = heldout_teacher
+                if teacher is None and kinematics is not None and not isinstance(kin, HOAP3):
+                    if not _is_arm(kin):
+                        raise SkillError(
+                            "held-out targets for an arm other than the HOAP-3 need "
+                            "heldout_teacher= (e.g. gpdmp.arm_teacher.heldout_teacher(arm)), "
+                            "heldout= demonstrations, or n_heldout=0; "
+                            f"{type(kin).__name__} does not follow the arm protocol"
+                        )
+                    from gpdmp.arm_teacher import heldout_teacher as _arm_teacher
+
+                    teacher = _arm_teacher(kin)
+                if teacher is not None:
+                    heldout, heldout_info = teacher(h, int(seed), queries)
+                    heldout = list(heldout)
+                else:
+                    robot = kin if isinstance(kin, HOAP3) else None
+                    draw = draw_heldout_targets(
+                        skill.workspace, h, seed=seed, exclude_m=queries, robot=robot
+                    )
+                    heldout = heldout_demonstrations(
+                        skill.workspace, h, seed=seed, robot=robot, draw=draw
+                    )
+                    heldout_info = {
+                        **draw.to_dict(),
+                        "demonstrated": len(heldout),
+                        "source": "gpdmp.teach demonstrations at random reachable, visible "
+                        "workspace points, >= 1 cm from every training query",
+                    }
                 if report:
                     report("held-out demonstrations", 1, 1)
             else:
@@ -1287,38 +1356,26 @@ def evaluate_skill(
         )
 
         # --- GP + kinematic refinement (opt-in, beyond the paper), same data and GP settings
-        if refined and hasattr(kin, "jacobian"):
+        model = kin if model_kinematics is None else model_kinematics
+        model_note = (
+            {}
+            if model_kinematics is None
+            else {"model": str(getattr(model, "name", type(model).__name__))}
+        )
+        if refined and hasattr(model, "jacobian"):
             t0 = time.perf_counter()
-            fine = _fit_skill(queries, dmps, ends, names, query_kind=query, kinematics=kin, **opts)
+            fine = _fit_skill(
+                queries, dmps, ends, names, query_kind=query, kinematics=model, **opts
+            )
             fine_fit = time.perf_counter() - t0
-            if loo_kind.startswith("closed"):
-                fine_loo = loo_reach_error(fine, kin, rate_hz=rate_hz, refine=True)
-            else:
-                if report:
-                    report("GP leave-one-out refits (refined)", 0, 1)
-                out = explicit_gp_loo(fine)
-                p_loo = out[:, : fine.layout.n_params].copy()
-                # the refinement aims at the left-out query, or at the left-out
-                # prediction of the true endpoint (camera-trained skill), as Skill.loo
-                aim = queries if query == "endpoint" else out[:, fine.layout.n_params :]
-                p_loo[:, fine.layout.goal] = refine_goals(
-                    kin, p_loo[:, fine.layout.goal], aim, fine.refine_steps
-                )
-                fine_loo = reach_errors(
-                    [fine.dmp_from_parameters(p) for p in p_loo], ends, kin, rate_hz=rate_hz
-                )
-                if report:
-                    report("GP leave-one-out refits (refined)", 1, 1)
-            fine_held = (
-                reach_error(
-                    fine, h_queries, kin, true_positions=h_truth, rate_hz=rate_hz, refine=True
-                )
-                if len(h_queries)
-                else np.zeros(0)
+            fine_loo, fine_held = _refined_errors(
+                fine, loo_kind, queries, ends, h_queries, h_truth, kin, rate_hz, report
             )
             methods["gp_refined"] = MethodResult(
                 "gp_refined",
-                "GP + kinematic refinement (gpdmp, opt-in)",
+                "GP + kinematic refinement (gpdmp, opt-in)"
+                if model_kinematics is None
+                else "GP + kinematic refinement, imperfect model",
                 fine_loo,
                 fine_held,
                 fine_fit,
@@ -1327,9 +1384,32 @@ def evaluate_skill(
                     "loo": loo_kind + "; goals refined towards the left-out query",
                     "outputs": "the parameter field + the true endpoint (group 'endpoint')",
                     "beyond_the_paper": True,
+                    **model_note,
                 },
             )
             timing["gp_refined"] = time.perf_counter() - t0
+        if nullspace is None:
+            nullspace = kinematics is not None and not isinstance(kin, HOAP3)
+        if nullspace and hasattr(model, "jacobian"):
+            t0 = time.perf_counter()
+            _redundancy_rows(
+                methods,
+                model,
+                model_note,
+                loo_kind,
+                queries,
+                dmps,
+                ends,
+                names,
+                query,
+                opts,
+                h_queries,
+                h_truth,
+                kin,
+                rate_hz,
+                report,
+            )
+            timing["gp_redundancy"] = time.perf_counter() - t0
         if report:
             report("baselines", 1, 4)
 
@@ -1356,7 +1436,7 @@ def evaluate_skill(
 
         def goal_score(p: np.ndarray) -> float:
             return float(
-                np.mean(np.linalg.norm(kin.forward_kinematics(p[:, gcols]) - ends, axis=1))
+                np.mean(np.linalg.norm(model.forward_kinematics(p[:, gcols]) - ends, axis=1))
             )
 
         lwr = LocallyWeightedRegression(queries, params, score=goal_score)
@@ -1450,10 +1530,153 @@ def evaluate_skill(
         "lwr_bandwidth_m": lwr.bandwidth_m,
         "gp_loo_check": check,
         "heldout_selection": heldout_info,
+        **(
+            {}
+            if kinematics is None or isinstance(kin, HOAP3)
+            else {"robot": str(getattr(kin, "name", type(kin).__name__))}
+        ),
+        **(
+            {}
+            if model_kinematics is None
+            else {"model": str(getattr(model_kinematics, "name", type(model_kinematics).__name__))}
+        ),
         "error": "distance from the true endpoint to the forward kinematics of the DMP's "
         f"final state (rollout at {rate_hz:g} Hz for the predicted duration)",
     }
     return EvaluationResult(methods, curves, ends, queries, h_truth, timing, settings, skill)
+
+
+def _refined_errors(
+    fine: Skill,
+    loo_kind: str,
+    queries: np.ndarray,
+    ends: np.ndarray,
+    h_queries: np.ndarray,
+    h_truth: np.ndarray,
+    kin: Any,
+    rate_hz: float,
+    report: ProgressCallback | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """LOO and held-out errors (scored with ``kin``) of a skill that refines its goals."""
+    if loo_kind.startswith("closed"):
+        fine_loo = loo_reach_error(fine, kin, rate_hz=rate_hz, refine=True)
+    else:
+        if report:
+            report("GP leave-one-out refits (refined)", 0, 1)
+        out = explicit_gp_loo(fine)
+        p_loo = out[:, : fine.layout.n_params].copy()
+        # the refinement aims at the left-out query, or at the left-out
+        # prediction of the true endpoint (camera-trained skill), as Skill.loo
+        aim = queries if fine.query_kind == "endpoint" else out[:, fine.layout.n_params :]
+        p_loo[:, fine.layout.goal] = refine_goals(
+            fine.kinematics,  # type: ignore[arg-type]
+            p_loo[:, fine.layout.goal],
+            aim,
+            fine.refine_steps,
+        )
+        fine_loo = reach_errors(
+            [fine.dmp_from_parameters(p) for p in p_loo], ends, kin, rate_hz=rate_hz
+        )
+        if report:
+            report("GP leave-one-out refits (refined)", 1, 1)
+    fine_held = (
+        reach_error(fine, h_queries, kin, true_positions=h_truth, rate_hz=rate_hz, refine=True)
+        if len(h_queries)
+        else np.zeros(0)
+    )
+    return fine_loo, fine_held
+
+
+def _redundancy_rows(
+    methods: dict[str, MethodResult],
+    model: Any,
+    model_note: dict[str, Any],
+    loo_kind: str,
+    queries: np.ndarray,
+    dmps: Sequence[DMP],
+    ends: np.ndarray,
+    names: Sequence[str],
+    query: str,
+    opts: Mapping[str, Any],
+    h_queries: np.ndarray,
+    h_truth: np.ndarray,
+    kin: Any,
+    rate_hz: float,
+    report: ProgressCallback | None,
+) -> None:
+    """The rows of the redundancy methods (:mod:`gpdmp.redundancy`), all scored with ``kin``."""
+    from gpdmp.redundancy import canonical_dmps
+
+    def gp_errors(skill: Skill) -> tuple[np.ndarray, np.ndarray]:
+        if loo_kind.startswith("closed"):
+            loo = loo_reach_error(skill, kin, rate_hz=rate_hz)
+        else:
+            loo = _param_errors(skill, explicit_gp_loo(skill), ends, kin, rate_hz)
+        held = (
+            reach_error(skill, h_queries, kin, true_positions=h_truth, rate_hz=rate_hz)
+            if len(h_queries)
+            else np.zeros(0)
+        )
+        return loo, held
+
+    t0 = time.perf_counter()
+    calibrated = _fit_skill(
+        queries, dmps, ends, names, query_kind="camera_endpoint", kinematics=model, **opts
+    )
+    fit = time.perf_counter() - t0
+    loo, held = _refined_errors(
+        calibrated, loo_kind, queries, ends, h_queries, h_truth, kin, rate_hz, report
+    )
+    methods["gp_calibrated"] = MethodResult(
+        "gp_calibrated",
+        "GP + refinement aimed at the model's image of the target",
+        loo,
+        held,
+        fit,
+        {
+            "outputs": "the parameter field + FK_model(goal) (group 'endpoint')",
+            "refinement": "the goal refined in the model towards the GP's prediction of "
+            "FK_model at the target: the model's error is calibrated by the demonstrations",
+            "loo": loo_kind,
+            "beyond_the_paper": True,
+            **model_note,
+        },
+    )
+    t0 = time.perf_counter()
+    canon = canonical_dmps(model, dmps)
+    skill = _fit_skill(queries, canon, ends, names, query_kind=query, **opts)
+    fit = time.perf_counter() - t0
+    loo, held = gp_errors(skill)
+    methods["gp_canonical"] = MethodResult(
+        "gp_canonical",
+        "GP on canonical null-space goals",
+        loo,
+        held,
+        fit,
+        {
+            "goals": "each demonstrated goal moved along its self-motion (hand fixed in the "
+            "model) to the posture nearest the model's initial posture",
+            "loo": loo_kind,
+            "beyond_the_paper": True,
+            **model_note,
+        },
+    )
+    t0 = time.perf_counter()
+    both = _fit_skill(
+        queries, canon, ends, names, query_kind="camera_endpoint", kinematics=model, **opts
+    )
+    fit = time.perf_counter() - t0
+    loo, held = _refined_errors(
+        both, loo_kind, queries, ends, h_queries, h_truth, kin, rate_hz, report
+    )
+    methods["gp_canonical_calibrated"] = MethodResult(
+        "gp_canonical_calibrated",
+        "GP canonical goals + calibrated refinement",
+        loo,
+        held,
+        fit,
+        {"loo": loo_kind, "beyond_the_paper": True, **model_note},
+    )
 
 
 def _attr3(demo: Any, name: str) -> np.ndarray:

@@ -34,7 +34,13 @@ from gpdmp.dmp import DMP
 from gpdmp.errors import SkillError
 from gpdmp.skill import Skill
 
-__all__ = ["canonical_dmps", "canonical_goals", "fit_canonical_skill"]
+__all__ = [
+    "ImperfectModel",
+    "canonical_dmps",
+    "canonical_goals",
+    "fit_canonical_skill",
+    "imperfect_model",
+]
 
 
 def canonical_goals(
@@ -72,7 +78,9 @@ def canonical_goals(
         raise SkillError(f"goals must have shape (N, n), got {g.shape}")
     n = g.shape[1]
     ref = np.asarray(
-        getattr(kinematics, "initial_posture_rad", None) if reference_rad is None else reference_rad,
+        getattr(kinematics, "initial_posture_rad", None)
+        if reference_rad is None
+        else reference_rad,
         dtype=float,
     )
     if ref.shape != (n,):
@@ -150,4 +158,67 @@ def fit_canonical_skill(
         kinematics=model,
         query_kind="camera_endpoint",
         **skill_options,
+    )
+
+
+class ImperfectModel:
+    """An imperfect kinematic model of an arm: what a method knows of it, not the arm itself.
+
+    ``FK'(q) = base + scale * FK(q + offsets)``, ``J'(q) = scale * J(q + offsets)``:
+    joint offsets (the encoders' zero positions off), a scale (every link a
+    little longer or shorter) and a base offset (the base frame off). Works
+    with any arm of the protocol (only ``forward_kinematics`` and ``jacobian``
+    are wrapped; everything else is the arm's).
+    """
+
+    def __init__(
+        self, arm: Any, joint_offsets_rad: Any, scale: float = 1.0, base_offset_m: Any = (0, 0, 0)
+    ) -> None:
+        self.arm = arm
+        self.joint_offsets_rad = np.asarray(joint_offsets_rad, dtype=float)
+        self.scale = float(scale)
+        self.base_offset_m = np.asarray(base_offset_m, dtype=float).reshape(3)
+        self.name = f"{getattr(arm, 'name', 'arm')} (imperfect model)"
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "arm":
+            raise AttributeError(name)
+        return getattr(self.arm, name)
+
+    def forward_kinematics(self, q: Any) -> np.ndarray:
+        p = np.asarray(self.arm.forward_kinematics(np.asarray(q, float) + self.joint_offsets_rad))
+        return self.base_offset_m + self.scale * p
+
+    def jacobian(self, q: Any) -> np.ndarray:
+        return self.scale * np.asarray(
+            self.arm.jacobian(np.asarray(q, float) + self.joint_offsets_rad)
+        )
+
+
+def imperfect_model(
+    arm: Any,
+    seed: int = 0,
+    *,
+    joint_offset_std_rad: float = np.pi / 180.0,
+    length_std_m: float = 0.002,
+    reach_m: float | None = None,
+) -> ImperfectModel:
+    """A seeded :class:`ImperfectModel` of ``arm``: joint offsets ~1 deg, lengths ~2 mm off.
+
+    Joint offsets ``N(0, joint_offset_std_rad)``; the scale ``1 + N(0,
+    length_std_m / reach_m)`` (a length error of ``length_std_m`` over the
+    arm's reach, default estimated from the hand's distance from the base in
+    the initial posture, at least 0.1 m); the base offset ``N(0, length_std_m)``
+    per axis.
+    """
+    rng = np.random.default_rng([int(seed), 2718])
+    n = int(arm.n_joints)
+    if reach_m is None:
+        hand = np.asarray(arm.forward_kinematics(np.asarray(arm.initial_posture_rad, float)))
+        reach_m = max(float(np.linalg.norm(hand)), 0.1)
+    return ImperfectModel(
+        arm,
+        rng.normal(0.0, joint_offset_std_rad, n),
+        1.0 + float(rng.normal(0.0, length_std_m / reach_m)),
+        rng.normal(0.0, length_std_m, 3),
     )
