@@ -121,21 +121,23 @@ class DHArm:
         th = q + self.offsets_rad
         c, s = np.cos(th), np.sin(th)
         batch = q.shape[:-1]
-        t = np.broadcast_to(np.eye(4), (*batch, 4, 4))
-        out = []
-        for i in range(self.n_joints):
-            m = np.zeros((*batch, 4, 4))
-            m[..., 0, 0] = c[..., i]
-            m[..., 0, 1] = -s[..., i]
-            m[..., 1, 0] = s[..., i]
-            m[..., 1, 1] = c[..., i]
-            m[..., 2, 2] = 1.0
-            m[..., 2, 3] = self.d_m[i]
-            m[..., 3, 3] = 1.0
-            t = t @ self._fixed[i] @ m
-            out.append(t)
-        out.append(t @ self.tip)
-        return np.stack(out, axis=-3)
+        m = np.zeros((*batch, self.n_joints, 4, 4))
+        m[..., 0, 0] = c
+        m[..., 0, 1] = -s
+        m[..., 1, 0] = s
+        m[..., 1, 1] = c
+        m[..., 2, 2] = 1.0
+        m[..., 2, 3] = self.d_m
+        m[..., 3, 3] = 1.0
+        local = self._fixed @ m  # (..., n, 4, 4)
+        out = np.empty((*batch, self.n_joints + 1, 4, 4))
+        t = local[..., 0, :, :]
+        out[..., 0, :, :] = t
+        for i in range(1, self.n_joints):
+            t = t @ local[..., i, :, :]
+            out[..., i, :, :] = t
+        out[..., -1, :, :] = t @ self.tip
+        return out
 
     def forward_kinematics(self, q: object) -> np.ndarray:
         """Tip positions (..., 3), metres."""
@@ -149,6 +151,13 @@ class DHArm:
         o = f[..., :-1, :3, 3]
         cols = np.cross(z, tip[..., None, :] - o)  # (..., n, 3)
         return np.swapaxes(cols, -1, -2)
+
+    def forward_kinematics_and_jacobian(self, q: object) -> tuple[np.ndarray, np.ndarray]:
+        """Both at once (one pass over the chain)."""
+        f = self.frames(q)
+        tip = f[..., -1, :3, 3]
+        cols = np.cross(f[..., :-1, :3, 2], tip[..., None, :] - f[..., :-1, :3, 3])
+        return tip, np.swapaxes(cols, -1, -2)
 
     def clip_to_limits(self, q: object) -> np.ndarray:
         lim = self.joint_limits_rad

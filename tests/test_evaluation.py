@@ -424,3 +424,92 @@ def test_cli_evaluate_writes_table_figures_and_json(tmp_path, demos) -> None:
     assert (out / "fig7_camera_shift.png").stat().st_size > 10_000
     res = runner.invoke(main, ["evaluate", "--db", str(tmp_path / "missing.db")])
     assert res.exit_code == 2 and "error:" in res.output
+
+
+# ----------------------------------------------------------------------------- any arm
+@pytest.fixture(scope="module")
+def six_arm_result():
+    from arms import six_joint_arm
+
+    from gpdmp.arm_teacher import ArmTeachingConfig, heldout_teacher, teach_arm_set
+
+    arm = six_joint_arm()
+    cfg = ArmTeachingConfig(plate_rows=4, plate_columns=4, n_plates=3, side_depths=0)
+    taught = teach_arm_set(arm, cfg, seed=0)
+    model = arm.perturbed(1)  # the methods' kinematic model: not the arm that scores them
+    result = evaluate_skill(
+        taught.demonstrations,
+        kinematics=arm,
+        model_kinematics=model,
+        heldout_teacher=heldout_teacher(arm, result=taught),
+        n_heldout=10,
+        curve_sizes=(),
+        n_loo_check=0,
+        gp_options={"mean": "constant", "n_restarts": 1},
+    )
+    return arm, model, taught, result
+
+
+def test_evaluation_for_any_arm_scores_with_the_arm_and_uses_the_model(six_arm_result) -> None:
+    arm, model, taught, r = six_arm_result
+    assert list(r.methods) == [
+        "gp",
+        "gp_refined",
+        "gp_calibrated",
+        "gp_canonical",
+        "gp_canonical_calibrated",
+        "nearest",
+        "lwr",
+        "shared_gp",
+    ]
+    n = len(taught.demonstrations)
+    for m in r.methods.values():
+        assert m.loo_error_m.shape == (n,) and m.heldout_error_m.shape == (10,)
+        assert np.all(np.isfinite(m.heldout_error_m))
+    assert r.settings["robot"] == arm.name and r.settings["model"] == model.name
+    assert "arm_teacher" in r.settings["heldout_selection"]["source"]
+    # the held-out targets lie in the arm's plate region, not the HOAP-3's
+    frame = taught.plate
+    depth = r.heldout_targets_m @ frame.normal
+    assert np.all(
+        (depth >= min(frame.distances_m) - 1e-9) & (depth <= max(frame.distances_m) + 1e-9)
+    )
+    # the model's millimetres of error show in the naive refinement (it aims the model
+    # at the target) and cancel in the calibrated one (aimed at the model's image of it)
+    model_err = np.linalg.norm(
+        model.forward_kinematics(taught.selection.posture_rad[taught.selection.kept_index])
+        - arm.forward_kinematics(taught.selection.posture_rad[taught.selection.kept_index]),
+        axis=1,
+    ).mean()
+    assert model_err > 3e-3
+    naive, calib = r.methods["gp_refined"], r.methods["gp_calibrated"]
+    assert naive.heldout.mean_error_mm > 0.5 * model_err * 1000
+    assert calib.heldout.mean_error_mm < 0.3 * naive.heldout.mean_error_mm
+    assert r.methods["gp_canonical_calibrated"].heldout.mean_error_mm < 3.0
+    assert "model's image of the target" in r.table()
+
+
+def test_evaluation_refuses_held_out_targets_for_an_unknown_arm(six_arm_result) -> None:
+    arm, _, taught, _ = six_arm_result
+
+    class FKOnly:  # forward kinematics and a Jacobian, but no limits or initial posture
+        def forward_kinematics(self, q):
+            return arm.forward_kinematics(q)
+
+        def jacobian(self, q):
+            return arm.jacobian(q)
+
+    with pytest.raises(SkillError, match="heldout_teacher"):
+        evaluate_skill(
+            taught.demonstrations[:12], kinematics=FKOnly(), curve_sizes=(), n_loo_check=0
+        )
+
+
+def test_hand_paths_use_the_given_arm(six_arm_result) -> None:
+    from gpdmp.evaluation import hand_paths
+
+    arm, _, taught, _ = six_arm_result
+    paths = hand_paths(taught.demonstrations[:3], kinematics=arm)
+    for p, d in zip(paths, taught.demonstrations[:3], strict=True):
+        assert p.shape == (len(d.positions), 3)
+        np.testing.assert_allclose(p[-1], d.endpoint)

@@ -315,6 +315,18 @@ def _comfort(arm: Any, config: ArmTeachingConfig) -> np.ndarray:
     return np.clip(c, lim[:, 0], lim[:, 1])
 
 
+def _fk_jac(arm: Any, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hand positions (..., 3) and Jacobians (..., 3, n); one call when the arm offers it."""
+    both = getattr(arm, "forward_kinematics_and_jacobian", None)
+    if both is not None:
+        hand, jac = both(q)
+        return np.asarray(hand, dtype=float), np.asarray(jac, dtype=float)
+    return (
+        np.asarray(arm.forward_kinematics(q), dtype=float),
+        np.asarray(arm.jacobian(q), dtype=float),
+    )
+
+
 def null_space_basis(jacobian: np.ndarray) -> np.ndarray:
     """Orthonormal bases (..., n, n - 3) of the null spaces of positional Jacobians (..., 3, n).
 
@@ -384,15 +396,15 @@ def solve_postures(
         if not len(active):
             break
         qa = q[active]
-        err = t[active] - np.asarray(arm.forward_kinematics(qa), dtype=float)
+        hand, jac = _fk_jac(arm, qa)
+        err = t[active] - hand
         if stop_tol_m is not None:
             m = np.linalg.norm(err, axis=-1)
             miss[active] = m
             busy = m >= stop_tol_m
-            active, qa, err = active[busy], qa[busy], err[busy]
+            active, qa, err, jac = active[busy], qa[busy], err[busy], jac[busy]
             if not len(active):
                 break
-        jac = np.asarray(arm.jacobian(qa), dtype=float)
         jt = np.swapaxes(jac, -1, -2)
         pinv = jt @ np.linalg.inv(jac @ jt + d2 * eye3)
         step = (pinv @ err[..., None])[..., 0]
@@ -401,6 +413,8 @@ def solve_postures(
         size = np.linalg.norm(step, axis=-1, keepdims=True)
         step *= np.minimum(1.0, 0.3 / np.maximum(size, 1e-12))
         q[active] = np.clip(qa + step, lo, hi)
+        if stop_tol_m is None and float(size.max()) < 1e-9:
+            break  # converged: the hand on the target, the redundancy settled
     miss = np.linalg.norm(t - np.asarray(arm.forward_kinematics(q), dtype=float), axis=-1)
     return q, miss
 
@@ -722,8 +736,8 @@ def _track(
     eye_n, eye3, d2 = np.eye(n), np.eye(3), config.ik_damping**2
     for k in range(t_len):
         for _ in range(config.ik_iterations):
-            err = path[:, k] - np.asarray(arm.forward_kinematics(cur), dtype=float)
-            jac = np.asarray(arm.jacobian(cur), dtype=float)
+            hand, jac = _fk_jac(arm, cur)
+            err = path[:, k] - hand
             jt = np.swapaxes(jac, -1, -2)
             pinv = jt @ np.linalg.inv(jac @ jt + d2 * eye3)
             step = (pinv @ err[..., None])[..., 0]
