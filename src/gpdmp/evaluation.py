@@ -32,6 +32,18 @@ the usual alternatives on the same data, so that the claim can be checked:
   active learning picks them (:meth:`gpdmp.skill.Skill.suggest_targets` on the
   remaining demonstrations' targets).
 
+**Any arm** (``kinematics=`` an arm of the :mod:`gpdmp.arm` protocol, not the
+HOAP-3): the errors are scored with that arm; the held-out demonstrations come
+from its own teacher (:mod:`gpdmp.arm_teacher`, targets inside its layout region,
+or ``heldout_teacher=``); ``model_kinematics=`` is the kinematic model the
+methods use (e.g. an imperfect model of the arm,
+:func:`gpdmp.redundancy.imperfect_model`), so that a method that uses a model is
+not scored by that same model; and the **redundancy methods** of
+:mod:`gpdmp.redundancy` get their rows (``gp_calibrated``: refinement aimed at
+the model's image of the target; ``gp_canonical``: the GP on canonical
+null-space goals; ``gp_canonical_calibrated``: both). Without ``kinematics`` (or
+with a :class:`~gpdmp.robot.HOAP3`) everything is as before.
+
 Units: metres in every array (``*_m``), millimetres only in the summaries
 (``*_mm``).
 
@@ -157,7 +169,9 @@ class MethodResult:
     ----------
     name
         Key: ``"gp"`` (the paper's pure GP), ``"gp_refined"`` (the GP with the
-        opt-in kinematic refinement), ``"nearest"``, ``"lwr"`` or ``"shared_gp"``.
+        opt-in kinematic refinement), ``"gp_calibrated"``, ``"gp_canonical"``,
+        ``"gp_canonical_calibrated"`` (the redundancy methods, for an arm other
+        than the HOAP-3), ``"nearest"``, ``"lwr"`` or ``"shared_gp"``.
     label
         Human-readable description (what was used).
     loo_error_m
@@ -1157,7 +1171,9 @@ def evaluate_skill(
         Orders of the learning curve (:data:`ORDERS`; ``"active_ivr"``, integrated
         variance reduction, is measured on request).
     kinematics
-        Forward kinematics (default :class:`~gpdmp.robot.HOAP3`).
+        The arm that scores every method: forward kinematics (default
+        :class:`~gpdmp.robot.HOAP3`), or any arm of the :mod:`gpdmp.arm`
+        protocol (see ``heldout_teacher``, ``model_kinematics``, ``nullspace``).
     n_basis, hyperparameters, gp_options
         The skill's settings (:meth:`Skill.from_demonstrations`).
     shared_backend
