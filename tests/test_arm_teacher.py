@@ -262,3 +262,52 @@ def test_canonical_goals_keep_the_model_hand_and_remove_the_jitter(panda_arm) ->
     spread_after = np.std(canon.reshape(6, 2, 7), axis=0).max()
     assert spread_before > 2 * _DEG
     assert spread_after < 0.05 * _DEG
+
+
+def test_imperfect_model_is_seeded_consistent_and_off_by_millimetres(panda_arm) -> None:
+    a, b, c = (imperfect_model(panda_arm, s) for s in (1, 1, 2))
+    q = np.random.default_rng(0).uniform(
+        panda_arm.joint_limits_rad[:, 0], panda_arm.joint_limits_rad[:, 1], (50, 7)
+    )
+    np.testing.assert_array_equal(a.forward_kinematics(q), b.forward_kinematics(q))
+    assert not np.allclose(a.forward_kinematics(q), c.forward_kinematics(q))
+    err = np.linalg.norm(a.forward_kinematics(q) - panda_arm.forward_kinematics(q), axis=1)
+    assert 2e-3 < err.mean() < 40e-3
+    eps = 1e-6
+    fd = np.stack(
+        [
+            (
+                a.forward_kinematics(q + eps * np.eye(7)[k])
+                - a.forward_kinematics(q - eps * np.eye(7)[k])
+            )
+            / (2 * eps)
+            for k in range(7)
+        ],
+        axis=-1,
+    )
+    np.testing.assert_allclose(a.jacobian(q), fd, atol=1e-7)
+    assert a.joint_names == panda_arm.joint_names  # the rest is the arm's
+
+
+def test_fit_canonical_skill_removes_the_redundancy_noise(panda_arm) -> None:
+    from gpdmp.dmp import DMP
+    from gpdmp.redundancy import fit_canonical_skill
+
+    res = teach_arm_set(panda_arm, SMALL, seed=2)
+    demos = res.demonstrations
+    ends = np.array([d.endpoint for d in demos])
+    dmps = [DMP.fit(d.positions, 1.0 / d.rate_hz, 15) for d in demos]
+    model = imperfect_model(panda_arm, 4)
+    opts = {"gp_options": {"n_restarts": 1}}
+    skill = fit_canonical_skill(ends, dmps, model, endpoints=ends, refine=True, **opts)
+    assert skill.refine and skill.kinematics is model
+    # the canonical goals agree with a smooth law: the goal group's noise is small
+    goals = skill.parameters[:, skill.layout.goal]
+    raw = np.array([d.goal for d in dmps])
+    law, _ = preferred_postures(model, model.forward_kinematics(goals))
+    assert np.abs(goals - law).max() < np.abs(raw - law).max() / 5
+    # interior targets (midpoints of the grid) are reached with the true arm
+    mid = 0.5 * (ends[:-1] + ends[1:])[::4]
+    q = np.array([skill.query(t, extrapolate=True).goal for t in mid])
+    err = np.linalg.norm(panda_arm.forward_kinematics(q) - mid, axis=1)
+    assert err.mean() < 3e-3

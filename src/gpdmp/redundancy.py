@@ -167,8 +167,10 @@ class ImperfectModel:
     ``FK'(q) = base + scale * FK(q + offsets)``, ``J'(q) = scale * J(q + offsets)``:
     joint offsets (the encoders' zero positions off), a scale (every link a
     little longer or shorter) and a base offset (the base frame off). Works
-    with any arm of the protocol (only ``forward_kinematics`` and ``jacobian``
-    are wrapped; everything else is the arm's).
+    with any arm of the protocol: ``forward_kinematics``, ``jacobian`` and
+    ``forward_kinematics_and_jacobian`` are the model's; the names, limits and
+    initial posture (:attr:`SHARED`) are the arm's; nothing else is offered (an
+    arm's own inverse kinematics would not be the model's).
     """
 
     def __init__(
@@ -180,10 +182,24 @@ class ImperfectModel:
         self.base_offset_m = np.asarray(base_offset_m, dtype=float).reshape(3)
         self.name = f"{getattr(arm, 'name', 'arm')} (imperfect model)"
 
+    #: What is taken from the arm as it is (no kinematics: everything that computes
+    #: positions is the model's own, so that no call reaches the true arm's).
+    SHARED = (
+        "joint_names",
+        "n_joints",
+        "joint_limits_rad",
+        "joint_limits",
+        "velocity_limits_rad_s",
+        "initial_posture_rad",
+        "clip_to_limits",
+        "within_limits",
+        "check_joints",
+    )
+
     def __getattr__(self, name: str) -> Any:
-        if name == "arm":
-            raise AttributeError(name)
-        return getattr(self.arm, name)
+        if name in ImperfectModel.SHARED and "arm" in self.__dict__:
+            return getattr(self.arm, name)
+        raise AttributeError(f"{type(self).__name__} has no attribute {name!r}")
 
     def forward_kinematics(self, q: Any) -> np.ndarray:
         p = np.asarray(self.arm.forward_kinematics(np.asarray(q, float) + self.joint_offsets_rad))
@@ -193,6 +209,18 @@ class ImperfectModel:
         return self.scale * np.asarray(
             self.arm.jacobian(np.asarray(q, float) + self.joint_offsets_rad)
         )
+
+    def forward_kinematics_and_jacobian(self, q: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Both at once (what the single-query refinement calls)."""
+        return self.forward_kinematics(q), self.jacobian(q)
+
+    @property
+    def description_hash(self) -> str:
+        import hashlib
+
+        base = str(getattr(self.arm, "description_hash", ""))
+        extra = np.concatenate([self.joint_offsets_rad, [self.scale], self.base_offset_m]).tobytes()
+        return hashlib.sha256(base.encode() + extra).hexdigest()
 
 
 def imperfect_model(
