@@ -106,6 +106,28 @@ class SceneConfig:
         The third-person camera ``"view"`` (for GIFs): where it is and what it looks at.
     view_size_px
         Width and height of third-person renders, pixels.
+    plate_upright
+        The paper's scene (Sec. IV, Fig. 2): instead of the horizontal plate, an
+        upright plate facing the robot, carrying a ``plate_grid`` of marks
+        ``plate_grid_spacing_m`` apart centred on ``plate_center_yz_m``; the
+        teacher moves it between distances (:meth:`MujocoRobot.set_plate`).
+        ``marked_points_m`` must then be ``None`` (the plate draws its own marks).
+    plate_distance_m
+        Upright plate: x of the targets on its face at the start (the
+        teacher's ``plate_distances_m`` are 0.09-0.18 m); ``None`` parks it out
+        of sight (the side targets have no plate).
+    plate_center_yz_m, plate_grid, plate_grid_spacing_m
+        Upright plate: centre (y, z) of its grid of marks, metres; rows and
+        columns; spacing (the teacher's defaults: 7 x 7, 5 cm).
+    plate_standoff_m
+        Upright plate: its face is this far behind the targets (x = distance +
+        standoff); default the ball's radius, so a ball whose centre is on a
+        target rests against the face, on its mark, instead of sinking in.
+    plate_thickness_m
+        Upright plate: thickness, metres.
+    plate_marks
+        Upright plate: draw the marks (they cost render time; the vision does
+        not need them).
     antialias_samples
         Multisampling of the off-screen renders (MuJoCo ``offsamples``). 0 (the
         default) is about 3 times faster with Mesa's software renderer; 4 gives
@@ -125,6 +147,14 @@ class SceneConfig:
     view_position_m: tuple[float, float, float] = (0.58, -0.52, 0.36)
     view_target_m: tuple[float, float, float] = (0.06, -0.09, 0.04)
     view_size_px: tuple[int, int] = (480, 360)
+    plate_upright: bool = False
+    plate_distance_m: float | None = 0.09
+    plate_center_yz_m: tuple[float, float] = (-0.196, 0.10)
+    plate_grid: tuple[int, int] = (7, 7)
+    plate_grid_spacing_m: float = 0.05
+    plate_standoff_m: float | None = None
+    plate_thickness_m: float = 0.01
+    plate_marks: bool = True
     antialias_samples: int = 0
 
     def __post_init__(self) -> None:
@@ -150,6 +180,30 @@ class SceneConfig:
             raise SimulationError(
                 f"view_size_px must be two integers >= 16, got {self.view_size_px}"
             )
+        if self.plate_upright:
+            if self.marked_points_m is not None:
+                raise SimulationError(
+                    "marked_points_m is for the horizontal plate; the upright plate draws its "
+                    "own grid of marks (plate_grid)"
+                )
+            _check_plate_distance(self.plate_distance_m)
+            rows, cols = self.plate_grid
+            if int(rows) != rows or int(cols) != cols or rows < 1 or cols < 1:
+                raise SimulationError(f"plate_grid must be two integers >= 1, got {self.plate_grid}")
+            for name in ("plate_grid_spacing_m", "plate_thickness_m"):
+                v = getattr(self, name)
+                if not (np.isfinite(v) and 0 < v <= 0.2):
+                    raise SimulationError(f"{name} must be in (0, 0.2] m, got {v}")
+            if self.plate_standoff_m is not None and not (
+                np.isfinite(self.plate_standoff_m) and 0 <= self.plate_standoff_m <= 0.05
+            ):
+                raise SimulationError(
+                    f"plate_standoff_m must be in [0, 0.05] m, got {self.plate_standoff_m}"
+                )
+            if len(self.plate_center_yz_m) != 2 or not np.all(np.isfinite(self.plate_center_yz_m)):
+                raise SimulationError(
+                    f"plate_center_yz_m must be 2 finite numbers, got {self.plate_center_yz_m}"
+                )
         if self.ball_position_m is not None and (
             len(self.ball_position_m) != 3 or not np.all(np.isfinite(self.ball_position_m))
         ):
@@ -165,12 +219,71 @@ class SceneConfig:
         lo, hi = pts.min(axis=0) - self.plate_margin_m, pts.max(axis=0) + self.plate_margin_m
         return (lo + hi) / 2, hi - lo
 
+    @classmethod
+    def paper(cls, **kwargs: object) -> SceneConfig:
+        """The paper's scene: the upright plate with its 7 x 7 marks (``plate_upright=True``).
+
+        The third-person camera then looks from the robot's right, between the
+        robot and the plate, so that the plate hides neither the arm nor the ball.
+        """
+        kwargs.setdefault("view_position_m", PAPER_VIEW_POSITION_M)
+        kwargs.setdefault("view_target_m", PAPER_VIEW_TARGET_M)
+        return cls(plate_upright=True, **kwargs)  # type: ignore[arg-type]
+
+    @property
+    def standoff_m(self) -> float:
+        """How far the upright plate's face lies behind the targets, metres."""
+        return self.ball_radius_m if self.plate_standoff_m is None else float(self.plate_standoff_m)
+
+    def plate_face_x_m(self, distance_m: float | None = None) -> float | None:
+        """x of the upright plate's face for a placement (default the start), or None if parked."""
+        d = self.plate_distance_m if distance_m is None else distance_m
+        return None if d is None else float(d) + self.standoff_m
+
+    def plate_half_size_yz_m(self) -> np.ndarray:
+        """Half the upright plate's size (y, z): its grid plus ``plate_margin_m``, metres."""
+        rows, cols = self.plate_grid
+        return np.array(
+            [(cols - 1) * self.plate_grid_spacing_m / 2, (rows - 1) * self.plate_grid_spacing_m / 2]
+        ) + self.plate_margin_m
+
+    def plate_marks_yz_m(self) -> np.ndarray:
+        """The upright plate's marks (y, z), (rows * cols, 2) metres, columns fastest."""
+        rows, cols = self.plate_grid
+        s = self.plate_grid_spacing_m
+        zz, yy = np.meshgrid(
+            (np.arange(rows) - (rows - 1) / 2) * s, (np.arange(cols) - (cols - 1) / 2) * s,
+            indexing="ij",
+        )  # fmt: skip
+        return np.column_stack([yy.ravel(), zz.ravel()]) + np.asarray(self.plate_center_yz_m)
+
     def default_ball_position(self) -> np.ndarray:
         """The ball's start: ``ball_position_m`` or resting on the plate centre."""
         if self.ball_position_m is not None:
             return np.asarray(self.ball_position_m, float)
+        if self.plate_upright:
+            yc, zc = self.plate_center_yz_m
+            x = self.plate_face_x_m()
+            if x is None:  # no plate: on the table in front of the robot
+                return np.array([0.15, yc, self.table_top_z_m + self.ball_radius_m])
+            return np.array([x - self.ball_radius_m, yc, zc])
         c, _ = self.plate_box()
         return np.array([c[0], c[1], self.plate_top_z_m + self.ball_radius_m])
+
+
+def _check_plate_distance(distance_m: float | None) -> None:
+    if distance_m is not None and not (np.isfinite(distance_m) and 0.0 <= distance_m <= 0.5):
+        raise SimulationError(
+            f"the plate distance must be in [0, 0.5] m (or None: no plate), got {distance_m!r}"
+        )
+
+
+#: The third-person camera of :meth:`SceneConfig.paper`: right of the robot, looking across.
+PAPER_VIEW_POSITION_M = (0.02, -0.80, 0.36)
+PAPER_VIEW_TARGET_M = (0.10, -0.14, 0.04)
+
+#: Where a parked upright plate waits (below the floor, out of every camera's view).
+PLATE_PARKED_Z_M = -5.0
 
 
 @dataclass(frozen=True)
@@ -399,10 +512,16 @@ def build_mjcf(
     w(f'    <camera name="view" pos="{_v(vp)}" quat="{_v(_quat(vr))}" fovy="45"/>')
 
     # table and plate
-    pc, ps = scene.plate_box()
     tz = scene.table_top_z_m
-    t_lo = np.array([min(0.04, pc[0] - ps[0] / 2 - 0.05), pc[1] - ps[1] / 2 - 0.1])
-    t_hi = np.array([pc[0] + ps[0] / 2 + 0.1, pc[1] + ps[1] / 2 + 0.1])
+    if scene.plate_upright:
+        half = scene.plate_half_size_yz_m()
+        yc, zc = scene.plate_center_yz_m
+        t_lo = np.array([0.04, yc - half[0] - 0.06])
+        t_hi = np.array([0.36, yc + half[0] + 0.06])
+    else:
+        pc, ps = scene.plate_box()
+        t_lo = np.array([min(0.04, pc[0] - ps[0] / 2 - 0.05), pc[1] - ps[1] / 2 - 0.1])
+        t_hi = np.array([pc[0] + ps[0] / 2 + 0.1, pc[1] + ps[1] / 2 + 0.1])
     tc, th = (t_lo + t_hi) / 2, (t_hi - t_lo) / 2
     w(
         f'    <geom name="table" type="box" pos="{_v([tc[0], tc[1], tz - 0.015])}" size="{_v([th[0], th[1], 0.015])}" rgba="0.58 0.46 0.34 1" group="0"/>'
@@ -414,19 +533,45 @@ def build_mjcf(
             w(
                 f'    <geom type="box" pos="{_v(lp)}" size="{_v([0.02, 0.02, leg_h])}" rgba="0.45 0.36 0.27 1" group="0"/>'
             )
-    pz = scene.plate_top_z_m
-    w(
-        f'    <geom name="plate" type="box" pos="{_v([pc[0], pc[1], pz - 0.005])}" size="{_v([ps[0] / 2, ps[1] / 2, 0.005])}" rgba="0.78 0.79 0.76 1" group="0"/>'
-    )
-    post_h = (pz - 0.01 - tz) / 2
-    w(
-        f'    <geom name="plate_post" type="cylinder" pos="{_v([pc[0], pc[1], tz + post_h])}" size="{_v([0.02, post_h])}" rgba="0.5 0.5 0.52 1" group="0"/>'
-    )
-    if scene.marked_points_m is not None:
-        for k, p in enumerate(scene.marked_points_m):
+    if scene.plate_upright:
+        # a mocap body: frame at the face's centre, x away from the robot (the plate lies
+        # behind its face), moved between the teacher's placements by set_plate
+        half = scene.plate_half_size_yz_m()
+        yc, zc = scene.plate_center_yz_m
+        th_p = scene.plate_thickness_m
+        face = scene.plate_face_x_m()
+        p0 = [face, yc, zc] if face is not None else [0.2, yc, PLATE_PARKED_Z_M]
+        w(f'    <body name="plate" mocap="true" pos="{_v(p0)}">')
+        w(
+            f'      <geom name="plate" type="box" pos="{_v([th_p / 2, 0, 0])}" size="{_v([th_p / 2, half[0], half[1]])}" rgba="0.78 0.79 0.76 1" group="0"/>'
+        )
+        # its foot: a post down to the table
+        post_h = (zc - half[1] - tz) / 2
+        if post_h > 0:
             w(
-                f'    <geom name="mark{k}" type="cylinder" pos="{_v([p[0], p[1], p[2] - 0.0004])}" size="0.005 0.0005" rgba="0.08 0.08 0.12 1" group="0"/>'
+                f'      <geom name="plate_post" type="cylinder" pos="{_v([th_p + 0.012, 0, -half[1] - post_h])}" size="{_v([0.012, post_h])}" rgba="0.5 0.5 0.52 1" group="0"/>'
             )
+        if scene.plate_marks:
+            # discs lying on the face (cylinder axis along -x)
+            for k, (my, mz) in enumerate(scene.plate_marks_yz_m()):
+                w(
+                    f'      <geom name="mark{k}" type="cylinder" pos="{_v([-0.0004, my - yc, mz - zc])}" quat="0.7071067811865476 0 0.7071067811865476 0" size="0.005 0.0005" rgba="0.08 0.08 0.12 1" group="0"/>'
+                )
+        w("    </body>")
+    else:
+        pz = scene.plate_top_z_m
+        w(
+            f'    <geom name="plate" type="box" pos="{_v([pc[0], pc[1], pz - 0.005])}" size="{_v([ps[0] / 2, ps[1] / 2, 0.005])}" rgba="0.78 0.79 0.76 1" group="0"/>'
+        )
+        post_h = (pz - 0.01 - tz) / 2
+        w(
+            f'    <geom name="plate_post" type="cylinder" pos="{_v([pc[0], pc[1], tz + post_h])}" size="{_v([0.02, post_h])}" rgba="0.5 0.5 0.52 1" group="0"/>'
+        )
+        if scene.marked_points_m is not None:
+            for k, p in enumerate(scene.marked_points_m):
+                w(
+                    f'    <geom name="mark{k}" type="cylinder" pos="{_v([p[0], p[1], p[2] - 0.0004])}" size="0.005 0.0005" rgba="0.08 0.08 0.12 1" group="0"/>'
+                )
 
     # ball (scripted: a mocap body; contacts off)
     b0 = scene.default_ball_position()

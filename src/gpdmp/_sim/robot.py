@@ -13,6 +13,7 @@ import numpy as np
 from gpdmp._sim.mjcf import (
     CHESSBOARD_GROUP,
     CV_TO_MJ_CAMERA,
+    PLATE_PARKED_Z_M,
     SceneConfig,
     ServoConfig,
     build_mjcf,
@@ -231,6 +232,9 @@ class MujocoRobot:
         self._ball_mocap = int(m.body_mocapid[m.body("ball").id])
         self._board_mocap = int(m.body_mocapid[m.body("chessboard").id])
         self._board_parked = m.body_pos[m.body("chessboard").id].copy()
+        self._plate_mocap = (
+            int(m.body_mocapid[m.body("plate").id]) if self._scene.plate_upright else None
+        )
         self._hand_site = m.site("hand").id
         self._cam_ids = {eye: m.camera(f"{eye}_eye").id for eye in ("left", "right")}
         self._ff_gain = np.asarray(self._servo.arm_kv_nms_per_rad) / np.asarray(
@@ -418,6 +422,7 @@ class MujocoRobot:
         self._q_cmd = q.copy()
         self._q_prev = q.copy()
         self._sync()
+        self._retake_start()
 
     def set_head_joints(self, pan_tilt_rad: object) -> None:
         """Teleport the head to (pan, tilt) radians at rest (also the new command)."""
@@ -435,6 +440,7 @@ class MujocoRobot:
         self._head_cmd = head.copy()
         d.ctrl[self._head_act] = head
         self._sync()
+        self._retake_start()
 
     def look_at(self, point_m: object, *, teleport: bool = False) -> np.ndarray:
         """Point the head at ``point_m`` (base frame, metres); returns the (pan, tilt) used.
@@ -452,7 +458,9 @@ class MujocoRobot:
     def reset(self, q0_rad: object | None = None, head0_rad: object | None = None) -> None:
         """Back to time 0: arm at ``q0_rad`` (default the initial posture), hand open,
         ball at the scene's start, chessboard hidden, recording cleared."""
+        self._resetting = True
         mujoco.mj_resetData(self.model, self.data)
+        self._plate_distance = self._scene.plate_distance_m if self._scene.plate_upright else None
         self._ticks = 0
         self._hand_closed = False
         self._held_offset: np.ndarray | None = None
@@ -464,13 +472,16 @@ class MujocoRobot:
         self.data.ctrl[self._finger_act] = 0.0
         q0 = self._kin.initial_posture_rad if q0_rad is None else q0_rad
         self.set_arm_joints(self._kin.clip_to_limits(np.asarray(q0, dtype=float)))
-        if head0_rad is None:
+        if head0_rad is None and self._scene.plate_upright:
+            head0 = look_at_angles(self._kin, self._scene.default_ball_position())
+        elif head0_rad is None:
             c, _ = self._scene.plate_box()
             head0 = look_at_angles(self._kin, [c[0], c[1], self._scene.plate_top_z_m])
         else:
             head0 = self._kin.clip_head(np.asarray(head0_rad, dtype=float))
         self.set_head_joints(head0)
-        self._record()
+        self._resetting = False
+        self._retake_start()
 
     # ------------------------------------------------------------ ball
     def set_ball(self, position_m: object) -> None:
@@ -484,6 +495,7 @@ class MujocoRobot:
         self._held_offset = None
         self._ball_static = p
         self._sync()
+        self._retake_start()
 
     def set_ball_path(self, path: BallPath) -> None:
         """Script the ball: ``path(t)`` -> (3,) metres, ``t`` seconds since this call.
@@ -498,22 +510,71 @@ class MujocoRobot:
         self._ball_path = path
         self._held_offset = None
         self._sync()
+        self._retake_start()
 
-    def place_ball_in_hand(self) -> None:
-        """Teleport the ball into the hand: centre on the hand site, jaws closed on it, held.
+    def place_ball_in_hand(self, offset_m: object | None = None) -> None:
+        """Teleport the ball into the hand: jaws closed, held, centre on the hand site.
 
         The paper's way of finding where the cameras see an endpoint: put the
         ball in the hand at the end of a reach and look at it. No time passes.
+
+        Parameters
+        ----------
+        offset_m
+            Where the ball's centre sits relative to the hand site, in the hand
+            frame (the forearm frame of :meth:`gpdmp.robot.HOAP3.hand_frame`),
+            metres; default (0, 0, 0): between the jaws. Another offset is a
+            ball held on the outside of the hand (where the cameras see it when
+            the palm hides the jaws); the hand frame times the offset is then
+            the ball's place relative to the hand point.
         """
+        off = np.zeros(3) if offset_m is None else _as_vec(offset_m, 3, "ball offset in the hand")
+        if np.linalg.norm(off) > 0.1:
+            raise SimulationError(f"the ball offset in the hand must be within 10 cm, got {off}")
         d = self.data
         self._ball_path = None
         d.qpos[self._finger_qadr] = self._finger_travel
         d.qvel[self._finger_dadr] = 0.0
         self._hand_closed = True
         d.ctrl[self._finger_act] = self._finger_travel
-        self._held_offset = np.zeros(3)
+        self._held_offset = off.copy()
         self._sync()
         self._ball_static = self.ball_position()
+        self._retake_start()
+
+    # ------------------------------------------------------------ upright plate
+    @property
+    def plate_distance_m(self) -> float | None:
+        """x of the targets on the upright plate's face now (None: parked or no upright plate)."""
+        return self._plate_distance
+
+    def plate_face_x_m(self) -> float | None:
+        """x of the upright plate's face now (distance + standoff), or None without a plate."""
+        return None if self._plate_distance is None else self._scene.plate_face_x_m(
+            self._plate_distance
+        )
+
+    def set_plate(self, distance_m: float | None) -> None:
+        """Move the upright plate so that its targets lie at x = ``distance_m`` (None: park it).
+
+        The teacher moved the plate between four distances (0.09-0.18 m); its
+        face is :attr:`SceneConfig.standoff_m` behind the targets. Needs
+        ``SceneConfig(plate_upright=True)``. No time passes.
+        """
+        if self._plate_mocap is None:
+            raise SimulationError("set_plate needs the upright plate (SceneConfig(plate_upright=True))")
+        from gpdmp._sim.mjcf import _check_plate_distance
+
+        if distance_m is not None:
+            distance_m = float(distance_m)
+        _check_plate_distance(distance_m)
+        yc, zc = self._scene.plate_center_yz_m
+        face = self._scene.plate_face_x_m(distance_m) if distance_m is not None else None
+        pos = [face, yc, zc] if face is not None else [0.2, yc, PLATE_PARKED_Z_M]
+        self.data.mocap_pos[self._plate_mocap] = pos
+        self._plate_distance = distance_m
+        self._sync()
+        self._retake_start()
 
     def ball_position(self) -> np.ndarray:
         """The ball's centre in the base frame, (3,) metres."""
@@ -657,6 +718,18 @@ class MujocoRobot:
         self.close()
 
     # ------------------------------------------------------------ recording
+    def _retake_start(self) -> None:
+        """Before the first tick, the recording's start row shows the scene as it is now.
+
+        The scene is set after :meth:`reset` (head, ball, plate); the first
+        GIF frame must show it as set, not as it was at the reset.
+        """
+        if getattr(self, "_resetting", True) or self._ticks != 0:
+            return
+        for v in self._rec.values():
+            v.clear()
+        self._record()
+
     def _record(self) -> None:
         rec = self._rec
         t = self.time_s
