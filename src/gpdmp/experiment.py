@@ -468,7 +468,9 @@ def _calibrate(cfg: ExperimentConfig, scene_kwargs: dict[str, Any], path: Path,
     from gpdmp.sim import MujocoRobot, SceneConfig
     from gpdmp.vision import Chessboard, StereoRig, calibrate_stereo, chessboard_poses
 
-    sim = MujocoRobot(scene=SceneConfig(antialias_samples=4, **scene_kwargs))
+    # the chessboard is shown where the plate would stand: no plate while calibrating
+    scene = SceneConfig.paper(antialias_samples=4, plate_distance_m=None, **scene_kwargs)
+    sim = MujocoRobot(scene=scene)
     try:
         sim.set_ball(_FAR_AWAY_M)
         sim.set_head_joints([0.0, -0.3])
@@ -498,60 +500,116 @@ def _calibrate(cfg: ExperimentConfig, scene_kwargs: dict[str, Any], path: Path,
     )
     cal.save(path)
     # tilt: angle between the board's normal and its line of sight to the eyes
-    tilts = []
-    for p in poses:
-        sight = eyes - p[:3, 3]
-        cos = abs(float(p[:3, 2] @ sight)) / float(np.linalg.norm(sight))
-        tilts.append(math.degrees(math.acos(min(1.0, cos))))
-    return cal, tilts
+    from gpdmp._vision.active import board_tilt_deg
+
+    return cal, [board_tilt_deg(p, eyes) for p in poses]
+
+
+#: Where a person puts the ball on the outside of the hand when the palm hides it between
+#: the jaws: in the hand frame (forearm along +y, the jaws closing along z), metres. The
+#: palm is 4 cm wide (x), the jaws 2 cm past the hand point (y) and 2.55 cm out (z).
+_OUTER_SIDE_OFFSETS_M = (
+    (0.0405, 0.0, 0.0),
+    (-0.0405, 0.0, 0.0),
+    (0.0, 0.0405, 0.0),
+    (0.0, 0.0, 0.045),
+    (0.0, 0.0, -0.045),
+)
+
+
+def _plate_for(sim: Any, demo: Any) -> None:
+    """Put the upright plate where the teacher had it for this demonstration (none: parked)."""
+    if not sim.scene.plate_upright:
+        return
+    d = (demo.metadata or {}).get("plate_distance_m")
+    sim.set_plate(float(d) if d is not None and math.isfinite(float(d)) else None)
 
 
 def _locate_endpoints(
     sim: Any, demos: list[Any], rig: Any, cfg: ExperimentConfig, update: Callable[..., None]
 ) -> tuple[dict[int, np.ndarray | None], dict[int, dict[str, Any]]]:
-    """Fig. 7: the ball in the hand at each final posture, located by the cameras."""
+    """Fig. 7: the ball in the hand at each final posture, located by the cameras.
+
+    The ball sits between the jaws (the paper's way). The arm's forward
+    kinematics say where it must be, so the head is put where its model of the
+    cameras shows that point (:func:`gpdmp._vision.active.aim_head`) and servos
+    from there (eqs. 12-13). Close to the eyes, where centring the ball in the
+    right camera pushes it out of the left image, the head looks at it between
+    the eyes instead. Where the palm or the forearm hides the ball between the
+    jaws, the person puts it on the outside of the hand facing the head (one of
+    :data:`_OUTER_SIDE_OFFSETS_M`), and the camera-seen endpoint is the seen ball
+    minus that known place in the hand (the hand frame from the arm's model).
+    """
+    from gpdmp._vision.active import aim_head
     from gpdmp.vision import observe, track_and_locate
 
     seen: dict[int, np.ndarray | None] = {}
     info: dict[int, dict[str, Any]] = {}
     chosen = demos[:: cfg.locate_every]
+    kin = sim.kinematics
     for k, d in enumerate(chosen):
         q = np.asarray(d.positions[-1], dtype=float)
         sim.set_arm_joints(q)
-        sim.place_ball_in_hand()
-        hand = sim.kinematics.forward_kinematics(q)
-        # start the head servo from where the kinematics say the hand is
-        with contextlib.suppress(GpdmpError):  # a point the head cannot face: servo from here
-            sim.look_at(hand, teleport=True)
-        res = track_and_locate(sim, rig, max_updates=cfg.locate_max_updates)
-        pos = res.position_m
-        centred = pos is not None and res.centred
-        how = "centred in the right camera" if centred else "head at the end of its range"
-        if pos is None and res.last is not None and res.last.position_m is not None:
-            # seen by both cameras but not centred (head at the end of its range)
-            pos = res.last.position_m
-            how = "head at the end of its range"
-        if pos is None:
-            # close to the eyes, centring the ball in the right camera pushes it out of
-            # the left image: look at the hand between the eyes instead and triangulate
-            with contextlib.suppress(GpdmpError):
-                sim.look_at(hand, teleport=False)
-                for _ in range(3):
-                    for _ in range(6):
-                        sim.wait_tick()
-                    left, right = sim.grab_images()
-                    sighting = observe(left, right, sim.read_head(), rig)
-                    if sighting.position_m is not None:
-                        pos = sighting.position_m
-                        how = "between the eyes"
-                        break
+        _plate_for(sim, d)
+        frame = kin.hand_frame(q)
+        hand, rot = frame[:3, 3], frame[:3, :3]
+        eyes = 0.5 * (sim.camera_pose("left")[:3, 3] + sim.camera_pose("right")[:3, 3])
+        to_eyes = (eyes - hand) / np.linalg.norm(eyes - hand)
+        outer = sorted(
+            (np.asarray(o, dtype=float) for o in _OUTER_SIDE_OFFSETS_M),
+            key=lambda o: -float((rot @ o) @ to_eyes) / float(np.linalg.norm(o)),
+        )
+        pos: np.ndarray | None = None
+        centred = False
+        how = "not seen"
+        res = None
+        ball_m = hand
+        for attempt, offset in enumerate([np.zeros(3), *outer[:2]]):
+            sim.place_ball_in_hand(offset)
+            expected = hand + rot @ offset
+            ball_m = sim.ball_position()
+            head0 = aim_head(rig, expected)
+            if head0 is not None:
+                sim.set_head_joints(head0)
+            else:
+                with contextlib.suppress(GpdmpError):  # a point the head cannot face
+                    sim.look_at(expected, teleport=True)
+            res = track_and_locate(sim, rig, max_updates=cfg.locate_max_updates)
+            pos = res.position_m
+            centred = pos is not None and res.centred
+            how = "centred in the right camera" if centred else "head at the end of its range"
+            if pos is None and res.last is not None and res.last.position_m is not None:
+                # seen by both cameras but not centred (head at the end of its range)
+                pos = res.last.position_m
+                how = "head at the end of its range"
+            if pos is None:
+                # close to the eyes, centring the ball in the right camera pushes it out of
+                # the left image: look at the hand between the eyes instead and triangulate
+                with contextlib.suppress(GpdmpError):
+                    sim.look_at(expected, teleport=False)
+                    for _ in range(3):
+                        for _ in range(6):
+                            sim.wait_tick()
+                        left, right = sim.grab_images()
+                        sighting = observe(left, right, sim.read_head(), rig)
+                        if sighting.position_m is not None:
+                            pos = sighting.position_m
+                            how = "between the eyes"
+                            break
+            if pos is not None:
+                if attempt > 0:
+                    how += ", ball on the hand's outer side"
+                    pos = np.asarray(pos, dtype=float) - rot @ offset
+                break
+        assert res is not None
         seen[int(d.id)] = None if pos is None else np.asarray(pos, dtype=float)
         info[int(d.id)] = {
             "centred": centred,
             "how": how if pos is not None else "not seen",
             "updates": int(res.n_updates),
             "error_px": res.error_px,
-            "ball_m": sim.ball_position(),
+            "ball_m": ball_m,
+            "hand_m": hand,
         }
         update(k + 1, len(chosen))
     sim.set_ball(_FAR_AWAY_M)
@@ -656,6 +714,7 @@ def _reach(
     from gpdmp.reach import ReachConfig, ReachController, StereoEstimator
 
     sim.reset()
+    _plate_behind(sim, path)
     sim.look_at(look_point_m, teleport=True)
     sim.set_ball_path(path.position)
     truth = lambda r: r.ball_position()  # noqa: E731
@@ -664,6 +723,26 @@ def _reach(
     controller = ReachController(sim, skill, estimator, config, truth=truth)
     outcome = controller.run()
     return outcome, controller.log
+
+
+def _plate_behind(sim: Any, path: Any) -> float | None:
+    """Put the upright plate at the nearest of the teacher's distances behind a target path.
+
+    The targets of a reach are held-out points, not marks: the ball is held in
+    front of the plate (its face at least the ball's radius behind every point
+    of the path), so the hand never reaches through it; beyond the farthest
+    placement there is no plate. Returns the distance used (None: parked).
+    """
+    if not sim.scene.plate_upright:
+        return None
+    from gpdmp.teach import TeachingConfig
+
+    times = np.linspace(0.0, 15.0, 301)
+    far = max(float(np.asarray(path.position(t), dtype=float)[0]) for t in times)
+    behind = [d for d in sorted(TeachingConfig().plate_distances_m) if d >= far]
+    distance = behind[0] if behind else None
+    sim.set_plate(distance)
+    return distance
 
 
 def _reach_record(outcome: Any, log: Any, sim: Any, target_m: Any) -> dict[str, Any]:
@@ -780,24 +859,13 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
     r["demonstration_duration_mean_s"] = float(np.mean([d.duration for d in demos]))
     files["database"] = db_path
 
-    # 2.-3. simulator with the plate's marked points; calibration ------------------------------
+    # 2.-3. simulator: the paper's scene; calibration -------------------------------------------
     points = np.asarray(teaching.layout.positions_m, dtype=float)
-    # the sim's plate is horizontal; the teach plate stands upright (targets from z = -5 cm):
-    # the horizontal plate is lowered below every target so that it hides none of them
-    ball_r = SceneConfig().ball_radius_m
-    plate_z = float(points[:, 2].min() - ball_r - 0.02)
-    marked = SceneConfig(marked_points_m=points, plate_top_z_m=plate_z)
-    centre, size = marked.plate_box()
-    # the same plate without its 148 marks for the measuring simulators: the marks (dark,
-    # unsaturated) do not change what the vision sees but triple the software render time
-    scene_kwargs = {
-        "plate_top_z_m": plate_z,
-        "plate_center_m": tuple(map(float, centre)),
-        "plate_size_m": tuple(map(float, size)),
-    }
-    if cfg.marks_everywhere:
-        scene_kwargs = {"marked_points_m": points, "plate_top_z_m": plate_z}
-    marked_kwargs = {"marked_points_m": points, "plate_top_z_m": plate_z}
+    # the plate stands upright in front of the robot and is moved between the teacher's four
+    # distances (set_plate); its 7 x 7 marks (dark, unsaturated) do not change what the vision
+    # sees but cost render time: drawn only in the simulator that records the GIF
+    scene_kwargs: dict[str, Any] = {"plate_marks": bool(cfg.marks_everywhere)}
+    marked_kwargs: dict[str, Any] = {"plate_marks": True}
     look_point = points.mean(axis=0)
     with steps.step(
         "calibration", "calibrating the cameras (chessboards)", cfg.calibration_views
@@ -816,7 +884,7 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
 
     # 4. the believed (imperfect) rig ---------------------------------------------------------
     error_model = VisionErrorModel(calibration=cal)
-    sim = MujocoRobot(scene=SceneConfig(**scene_kwargs))
+    sim = MujocoRobot(scene=SceneConfig.paper(**scene_kwargs))
     try:
         rig = error_model.rig(sim.kinematics)
         r["vision_error_model"] = {
@@ -849,7 +917,7 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
         )
         hows = [v["how"] for v in info.values()]
         r["camera_endpoints_by_method"] = {h: hows.count(h) for h in sorted(set(hows))}
-        r["camera_endpoints_not_seen_m"] = [info[i]["ball_m"] for i in not_seen]
+        r["camera_endpoints_not_seen_m"] = [info[i]["hand_m"] for i in not_seen]
         r["demonstrations_kept"] = len(demos)
         r["stereo_error_mean_mm"] = float(shift.mean() * 1e3)
         r["stereo_error_median_mm"] = float(np.median(shift) * 1e3)
@@ -955,7 +1023,7 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
             t_start = float(static_log.time_s[reach_rows[0]]) + 0.1 if reach_rows.size else 0.8
             moving = TargetPath([t_start, t_start + cfg.moving_time_s], [targets[0], p1])
             gif_sim = MujocoRobot(
-                scene=SceneConfig(**marked_kwargs), record_view_every=cfg.gif_every_ticks
+                scene=SceneConfig.paper(**marked_kwargs), record_view_every=cfg.gif_every_ticks
             )
             try:
                 outcome, moving_log = _reach(gif_sim, skill_cam, rig, moving, cfg, look_point)
@@ -1094,7 +1162,7 @@ def _report(r: dict[str, Any], files: dict[str, Path], out: Path) -> str:
         f"Mean duration {num('demonstration_duration_mean_s', 2)} s. How the endpoints were "
         "located: "
         + ", ".join(f"{k}: {v}" for k, v in r["camera_endpoints_by_method"].items())
-        + ". Not seen (ball position, m): "
+        + ". Not seen (endpoint, m): "
         + (
             ", ".join(
                 "({:.3f}, {:.3f}, {:.3f})".format(*p) for p in r["camera_endpoints_not_seen_m"]

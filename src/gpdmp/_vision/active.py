@@ -172,6 +172,60 @@ def servo_onto_points(
     return head, np.where(np.isfinite(err), err, np.inf)
 
 
+def aim_head(
+    rig: StereoRig,
+    point_m: Any,
+    *,
+    margin_px: float = 10.0,
+    step_rad: float = 1.0 * _DEG,
+) -> np.ndarray | None:
+    """Head angles that show a known point in both images, nearest the right image's centre.
+
+    Where the head must look to see an object whose position the robot
+    already knows (for the ball in its own hand: the arm's forward kinematics):
+    the head is put there directly instead of searching. The believed
+    cameras (``rig``, with its head offset) are searched over the head's
+    range on a ``step_rad`` grid, then refined by eqs. 12-13 in geometry; of
+    the angles that put the point at least ``margin_px`` inside both images,
+    the one nearest the right camera's centre is returned (what the head
+    servo converges to, or the best view at the end of the head's range).
+
+    Returns
+    -------
+    numpy.ndarray or None
+        (pan, tilt) radians as the robot reads them, or ``None`` if no angles
+        within the head's range show the point in both images.
+    """
+    p = _points_m(point_m, "point_m")[0]
+    if not (math.isfinite(step_rad) and step_rad > 0):
+        raise VisionError(f"step_rad must be a positive angle, got {step_rad}")
+    lim = rig.kinematics.head_limits
+    pans = np.arange(lim[0, 0], lim[0, 1] + 1e-9, step_rad)
+    tilts = np.arange(lim[1, 0], lim[1, 1] + 1e-9, step_rad)
+    heads = np.stack(np.meshgrid(pans, tilts, indexing="ij"), axis=-1).reshape(-1, 2)
+    # the believed rig adds its head offset: keep the believed angles inside the range too
+    ul, ur = rig.project(np.broadcast_to(p, heads.shape[:1] + (3,)), heads)
+    pl, pr = rig.camera_poses(heads)
+    in_front = np.einsum("ni,ni->n", p - pl[:, :3, 3], pl[:, :3, 2]) > 0
+    in_front &= np.einsum("ni,ni->n", p - pr[:, :3, 3], pr[:, :3, 2]) > 0
+    ok = in_front & rig.left.contains(ul, margin_px) & rig.right.contains(ur, margin_px)
+    if not np.any(ok):
+        return None
+    cost = np.where(ok, np.hypot(ur[:, 0] - rig.right.cx, ur[:, 1] - rig.right.cy), np.inf)
+    head = heads[int(np.argmin(cost))]
+    # refine with the servo law on the model (sub-grid), kept only if still in both images
+    for _ in range(20):
+        cam = to_camera_frame(p[None], rig.camera_pose(head, "right"))
+        if cam[0, 2] <= 0:
+            break
+        nxt = servo_step(head, rig.right.normalize(rig.right.project(cam))[0], None, lim)
+        a, b = rig.project(p[None], nxt)
+        if not (rig.left.contains(a, margin_px).all() and rig.right.contains(b, margin_px).all()):
+            break
+        head = nxt
+    return np.asarray(head, dtype=float)
+
+
 @dataclass(frozen=True, eq=False)
 class BiasReport:
     """Where the cameras see a set of points, and how far that is from the truth.
@@ -315,6 +369,25 @@ def _rot_axis(axis: int, angle: float) -> np.ndarray:
     return r
 
 
+def board_tilt_deg(pose: Any, eyes_m: Any) -> float:
+    """Tilt of a calibration board as the cameras see it, degrees.
+
+    The angle between the board's normal (the z axis of ``pose``, base <-
+    board, 4 x 4) and its line of sight from ``eyes_m`` (3,), the point
+    between the eyes: 0 for a board facing the cameras squarely.
+    """
+    T = np.asarray(pose, dtype=float)
+    eyes = np.asarray(eyes_m, dtype=float)
+    if T.shape != (4, 4) or eyes.shape != (3,) or not (np.all(np.isfinite(T)) and np.all(np.isfinite(eyes))):
+        raise VisionError("board_tilt_deg needs a finite (4, 4) pose and a finite (3,) eye point")
+    sight = eyes - T[:3, 3]
+    n = float(np.linalg.norm(sight))
+    if n == 0:
+        raise VisionError("the board's centre is at the eyes")
+    cos = abs(float(T[:3, 2] @ sight)) / n
+    return math.degrees(math.acos(min(1.0, cos)))
+
+
 def chessboard_poses(
     rig: StereoRig,
     head_q: Any,
@@ -331,7 +404,10 @@ def chessboard_poses(
     The board is put ``distance_m`` in front of the point between the eyes,
     shifted a little sideways, and tilted by 40-100 % of ``max_tilt_deg`` about
     a random axis in its plane (the paper tilted its board by about 45
-    degrees), plus a small turn about its normal. The board frame is the
+    degrees), plus a small turn about its normal. The tilt is what the cameras
+    see (:func:`board_tilt_deg`, against the line of sight from between the
+    eyes, which the sideways shift changes): a pose tilted beyond
+    ``max_tilt_deg`` that way is not used. The board frame is the
     simulator's (:class:`gpdmp.sim.ChessboardSpec`): origin at the centre of
     the inner-corner grid, x along the columns, y along the rows, z out of the
     printed face (towards the cameras).
@@ -366,6 +442,8 @@ def chessboard_poses(
         t[:3, :3] = rot
         t[:3, 3] = (rng.uniform(-0.05, 0.05), rng.uniform(-0.04, 0.04), rng.uniform(*distance_m))
         pose = mid @ t
+        if board_tilt_deg(pose, mid[:3, 3]) > max_tilt_deg:
+            continue
         world = corners @ pose[:3, :3].T + pose[:3, 3]
         ul, ur = rig.project(world, head_q)
         if rig.left.contains(ul, margin_px).all() and rig.right.contains(ur, margin_px).all():
