@@ -4,7 +4,9 @@
 
 1. **teach** the 148 demonstrations of the paper's plate layout (:mod:`gpdmp.teach`)
    into ``demonstrations.db`` (:class:`gpdmp.database.MovementDatabase`);
-2. build the MuJoCo HOAP-3 (:mod:`gpdmp.sim`) with the plate's marked points;
+2. build the MuJoCo HOAP-3 (:mod:`gpdmp.sim`) in the paper's scene: the plate
+   upright in front of the robot, moved between the teacher's four distances,
+   its grid of marks on its face (:meth:`gpdmp.sim.SceneConfig.paper`);
 3. **calibrate** the stereo cameras on rendered chessboards tilted by up to 45
    degrees (:func:`gpdmp.vision.calibrate_on_robot`; the paper: "approximately 45
    degrees tilt") and save ``calibration.json``;
@@ -118,9 +120,9 @@ class ExperimentConfig:
     gif_every_ticks
         Third-person frame every that many ticks in the GIF.
     marks_everywhere
-        Draw the plate's 148 marked points in every simulator, not only in the
-        one that records the GIF (they triple the software render time and do
-        not change what the vision sees).
+        Draw the upright plate's 49 marks in every simulator, not only in the
+        one that records the GIF (they cost software render time and do not
+        change what the vision sees).
     """
 
     seed: int = 0
@@ -517,6 +519,23 @@ _OUTER_SIDE_OFFSETS_M = (
 )
 
 
+def _through_plate_mm(demos: list[Any]) -> np.ndarray:
+    """How deep each demonstration's hand went behind its plate's face, mm (0: never)."""
+    from gpdmp.robot import HOAP3
+    from gpdmp.sim import SceneConfig
+
+    scene, kin = SceneConfig.paper(), HOAP3()
+    out = []
+    for d in demos:
+        dist = (d.metadata or {}).get("plate_distance_m")
+        if dist is None or not math.isfinite(float(dist)):
+            out.append(0.0)
+            continue
+        hand = kin.forward_kinematics(np.asarray(d.positions, dtype=float))
+        out.append(float(scene.depth_behind_plate_m(hand, float(dist)).max()) * 1e3)
+    return np.asarray(out)
+
+
 def _plate_for(sim: Any, demo: Any) -> None:
     """Put the upright plate where the teacher had it for this demonstration (none: parked)."""
     if not sim.scene.plate_upright:
@@ -748,7 +767,8 @@ def _plate_behind(sim: Any, path: Any) -> float | None:
 def _reach_record(outcome: Any, log: Any, sim: Any, target_m: Any) -> dict[str, Any]:
     return {
         "target_m": np.asarray(target_m, dtype=float),
-        "success": bool(outcome.success),
+        "reach_done": bool(outcome.success),
+        "grasped": bool(outcome.success and sim.ball_held),
         "reason": outcome.reason,
         "stop_kind": outcome.stop_kind,
         "final_error_mm": None if outcome.final_error_m is None else outcome.final_error_m * 1e3,
@@ -857,6 +877,10 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
     r["demonstrations_dropped_not_reachable"] = sum("reach" in x for x in reasons)
     r["demonstrations_dropped_not_visible_geometry"] = sum("visible" in x for x in reasons)
     r["demonstration_duration_mean_s"] = float(np.mean([d.duration for d in demos]))
+    # the hand paths against the upright plate at each demonstration's placement
+    depth = _through_plate_mm(demos)
+    r["demonstrations_hand_through_plate"] = int(np.count_nonzero(depth > 0.0))
+    r["demonstrations_hand_through_plate_max_mm"] = float(depth.max()) if depth.size else 0.0
     files["database"] = db_path
 
     # 2.-3. simulator: the paper's scene; calibration -------------------------------------------
@@ -916,6 +940,11 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
             1 for i, v in info.items() if seen[i] is not None and not v["centred"]
         )
         hows = [v["how"] for v in info.values()]
+        r["camera_endpoints_seen"] = len(seen) - len(not_seen)
+        r["camera_endpoints_centred"] = sum(h.startswith("centred") for h in hows)
+        r["camera_endpoints_at_head_limit"] = sum(h.startswith("head at the end") for h in hows)
+        r["camera_endpoints_between_eyes"] = sum(h.startswith("between the eyes") for h in hows)
+        r["camera_endpoints_outer_side"] = sum("outer side" in h for h in hows)
         r["camera_endpoints_by_method"] = {h: hows.count(h) for h in sorted(set(hows))}
         r["camera_endpoints_not_seen_m"] = [info[i]["hand_m"] for i in not_seen]
         r["demonstrations_kept"] = len(demos)
@@ -1048,17 +1077,15 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
         r[f"reach_error_{label}_max_mm"] = s["max"]
         r[f"reach_error_{label}_per_target_mm"] = [x["final_error_mm"] for x in records[label]]
         r[f"reaches_{label}"] = len(records[label])
-        r[f"reach_success_{label}"] = sum(x["success"] for x in records[label])
-        r[f"grasps_{label}"] = sum(x["success"] and x["ball_held_at_end"] for x in records[label])
+        r[f"reaches_done_{label}"] = sum(x["reach_done"] for x in records[label])
+        r[f"grasps_{label}"] = sum(x["grasped"] for x in records[label])
     r["reach_targets_m"] = targets.tolist()
     r["reaches"] = records
     r["moving_target_error_mm"] = moving_record["final_error_mm"]
     r["moving_target_travel_mm"] = float(np.linalg.norm(p1 - targets[0]) * 1e3)
     r["moving_target_time_s"] = cfg.moving_time_s
     r["moving_target_goal_changes"] = moving_record["goal_changes"]
-    r["moving_target_grasped"] = bool(
-        moving_record["success"] and moving_record["ball_held_at_end"]
-    )
+    r["moving_target_grasped"] = bool(moving_record["grasped"])
     r["moving_target_reach"] = moving_record
     control = np.concatenate([np.asarray(lg.control_s, dtype=float) for lg in logs])
     cpu = np.concatenate([np.asarray(lg.control_cpu_s, dtype=float) for lg in logs])
@@ -1156,9 +1183,13 @@ def _report(r: dict[str, Any], files: dict[str, Path], out: Path) -> str:
         f"({r['demonstrations_dropped_not_reachable']} out of the arm's reach, "
         f"{r['demonstrations_dropped_not_visible_geometry']} outside the cameras' view); of the "
         f"{r['camera_endpoints_attempted']} whose ball the cameras looked for, "
-        f"{r['camera_endpoints_not_seen']} were not seen and were removed "
-        f"({r['camera_endpoints_not_centred']} seen without being centred, head at the end of its range): "
-        f"**{r['demonstrations_kept']} kept** (the paper: 140 of 148). "
+        f"{r['camera_endpoints_seen']} were seen ({r['camera_endpoints_centred']} centred in the "
+        f"right camera, {r['camera_endpoints_at_head_limit']} with the head at the end of its range, "
+        f"{r['camera_endpoints_between_eyes']} looked at between the eyes; "
+        f"{r['camera_endpoints_outer_side']} of them with the ball on the hand's outer side, where "
+        f"the palm hid it between the jaws) and {r['camera_endpoints_not_seen']} were not seen and "
+        f"were removed: **{r['demonstrations_kept']} kept** ({r['demonstrations_taught']} - "
+        f"{r['camera_endpoints_not_seen']}; the paper: 140 of 148). "
         f"Mean duration {num('demonstration_duration_mean_s', 2)} s. How the endpoints were "
         "located: "
         + ", ".join(f"{k}: {v}" for k, v in r["camera_endpoints_by_method"].items())
@@ -1170,6 +1201,11 @@ def _report(r: dict[str, Any], files: dict[str, Path], out: Path) -> str:
             or "none"
         )
         + ".",
+        "",
+        f"The plate stands upright in front of the robot at the teacher's four distances, its "
+        f"7 x 7 marks on its face; {r['demonstrations_hand_through_plate']} of the "
+        f"{r['demonstrations_taught']} taught hand paths pass behind its face on the way to their "
+        f"mark (deepest {num('demonstrations_hand_through_plate_max_mm')} mm).",
         "",
         f"![Fig. 2]({r['figures']['fig2_demonstrations']})",
         "",
@@ -1247,8 +1283,8 @@ def _report(r: dict[str, Any], files: dict[str, Path], out: Path) -> str:
     ):
         lines.append(
             f"| ({t[0]:.3f}, {t[1]:.3f}, {t[2]:.3f}) | {_fmt(a['final_error_mm'])} | "
-            f"{'yes' if a['success'] and a['ball_held_at_end'] else 'no'} | {_fmt(b['final_error_mm'])} | "
-            f"{'yes' if b['success'] and b['ball_held_at_end'] else 'no'} |"
+            f"{'yes' if a['grasped'] else 'no'} | {_fmt(b['final_error_mm'])} | "
+            f"{'yes' if b['grasped'] else 'no'} |"
         )
     lines += [
         f"| **mean** | **{num('reach_error_camera_skill_mean_mm')}** | "

@@ -189,7 +189,9 @@ class SceneConfig:
             _check_plate_distance(self.plate_distance_m)
             rows, cols = self.plate_grid
             if int(rows) != rows or int(cols) != cols or rows < 1 or cols < 1:
-                raise SimulationError(f"plate_grid must be two integers >= 1, got {self.plate_grid}")
+                raise SimulationError(
+                    f"plate_grid must be two integers >= 1, got {self.plate_grid}"
+                )
             for name in ("plate_grid_spacing_m", "plate_thickness_m"):
                 v = getattr(self, name)
                 if not (np.isfinite(v) and 0 < v <= 0.2):
@@ -243,9 +245,15 @@ class SceneConfig:
     def plate_half_size_yz_m(self) -> np.ndarray:
         """Half the upright plate's size (y, z): its grid plus ``plate_margin_m``, metres."""
         rows, cols = self.plate_grid
-        return np.array(
-            [(cols - 1) * self.plate_grid_spacing_m / 2, (rows - 1) * self.plate_grid_spacing_m / 2]
-        ) + self.plate_margin_m
+        return (
+            np.array(
+                [
+                    (cols - 1) * self.plate_grid_spacing_m / 2,
+                    (rows - 1) * self.plate_grid_spacing_m / 2,
+                ]
+            )
+            + self.plate_margin_m
+        )
 
     def plate_marks_yz_m(self) -> np.ndarray:
         """The upright plate's marks (y, z), (rows * cols, 2) metres, columns fastest."""
@@ -256,6 +264,25 @@ class SceneConfig:
             indexing="ij",
         )  # fmt: skip
         return np.column_stack([yy.ravel(), zz.ravel()]) + np.asarray(self.plate_center_yz_m)
+
+    def depth_behind_plate_m(self, points_m: object, distance_m: float | None) -> np.ndarray:
+        """How far each point lies behind the upright plate's face, (N,) metres (0: in front).
+
+        Only points within the plate's extent (y, z) count: a hand passing
+        below or beside the plate does not pass through it. ``distance_m`` is
+        the placement (x of its targets); ``None`` (no plate) gives zeros.
+        """
+        pts = np.asarray(points_m, dtype=float).reshape(-1, 3)
+        if not np.all(np.isfinite(pts)):
+            raise SimulationError("points_m contains NaN or inf")
+        if distance_m is None:
+            return np.zeros(len(pts))
+        face = self.plate_face_x_m(distance_m)
+        assert face is not None
+        half = self.plate_half_size_yz_m()
+        yc, zc = self.plate_center_yz_m
+        inside = (np.abs(pts[:, 1] - yc) <= half[0]) & (np.abs(pts[:, 2] - zc) <= half[1])
+        return np.where(inside, np.maximum(pts[:, 0] - face, 0.0), 0.0)
 
     def default_ball_position(self) -> np.ndarray:
         """The ball's start: ``ball_position_m`` or resting on the plate centre."""

@@ -550,8 +550,10 @@ class MujocoRobot:
 
     def plate_face_x_m(self) -> float | None:
         """x of the upright plate's face now (distance + standoff), or None without a plate."""
-        return None if self._plate_distance is None else self._scene.plate_face_x_m(
-            self._plate_distance
+        return (
+            None
+            if self._plate_distance is None
+            else self._scene.plate_face_x_m(self._plate_distance)
         )
 
     def set_plate(self, distance_m: float | None) -> None:
@@ -562,7 +564,9 @@ class MujocoRobot:
         ``SceneConfig(plate_upright=True)``. No time passes.
         """
         if self._plate_mocap is None:
-            raise SimulationError("set_plate needs the upright plate (SceneConfig(plate_upright=True))")
+            raise SimulationError(
+                "set_plate needs the upright plate (SceneConfig(plate_upright=True))"
+            )
         from gpdmp._sim.mjcf import _check_plate_distance
 
         if distance_m is not None:

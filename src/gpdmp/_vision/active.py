@@ -203,8 +203,7 @@ def aim_head(
     pans = np.arange(lim[0, 0], lim[0, 1] + 1e-9, step_rad)
     tilts = np.arange(lim[1, 0], lim[1, 1] + 1e-9, step_rad)
     heads = np.stack(np.meshgrid(pans, tilts, indexing="ij"), axis=-1).reshape(-1, 2)
-    # the believed rig adds its head offset: keep the believed angles inside the range too
-    ul, ur = rig.project(np.broadcast_to(p, heads.shape[:1] + (3,)), heads)
+    ul, ur = rig.project(np.broadcast_to(p, (len(heads), 3)), heads)
     pl, pr = rig.camera_poses(heads)
     in_front = np.einsum("ni,ni->n", p - pl[:, :3, 3], pl[:, :3, 2]) > 0
     in_front &= np.einsum("ni,ni->n", p - pr[:, :3, 3], pr[:, :3, 2]) > 0
@@ -378,7 +377,11 @@ def board_tilt_deg(pose: Any, eyes_m: Any) -> float:
     """
     T = np.asarray(pose, dtype=float)
     eyes = np.asarray(eyes_m, dtype=float)
-    if T.shape != (4, 4) or eyes.shape != (3,) or not (np.all(np.isfinite(T)) and np.all(np.isfinite(eyes))):
+    if (
+        T.shape != (4, 4)
+        or eyes.shape != (3,)
+        or not (np.all(np.isfinite(T)) and np.all(np.isfinite(eyes)))
+    ):
         raise VisionError("board_tilt_deg needs a finite (4, 4) pose and a finite (3,) eye point")
     sight = eyes - T[:3, 3]
     n = float(np.linalg.norm(sight))
