@@ -435,3 +435,156 @@ def test_marked_points_and_scene_validation() -> None:
     with pytest.raises(SimulationError, match="inner_corners"):
         ChessboardSpec(inner_corners=(1, 6))
     assert ChessboardSpec().corners_in_board().shape == (54, 3)
+
+
+# ---------------------------------------------------------------------- the paper's scene
+
+
+@pytest.fixture(scope="module")
+def paper_sim():
+    sim = MujocoRobot(scene=SceneConfig.paper(view_size_px=(160, 120)), record_view_every=1)
+    yield sim
+    sim.close()
+
+
+def test_upright_plate_stands_in_front_at_the_teachers_distances(paper_sim: MujocoRobot) -> None:
+    from gpdmp.teach import TeachingConfig, target_layout
+
+    sim, scene = paper_sim, paper_sim.scene
+    sim.reset()
+    r = scene.ball_radius_m
+    layout = target_layout()
+    for d in TeachingConfig().plate_distances_m:
+        sim.set_plate(d)
+        assert sim.plate_distance_m == d
+        assert sim.plate_face_x_m() == pytest.approx(d + r)
+        box = sim.model.geom("plate").id
+        centre = sim.data.geom_xpos[box]
+        half = sim.model.geom_size[box]
+        # upright: thin along x, its face (the side towards the robot) at d + r
+        assert half[0] < 0.01 < half[1] and half[2] > 0.1
+        assert centre[0] - half[0] == pytest.approx(d + r)
+        # every taught target of this placement lies on the face, inside the plate
+        on = layout.positions_m[np.asarray(layout.plate_distance_m) == d]
+        assert len(on) > 20 and np.allclose(on[:, 0], d)
+        assert np.all(np.abs(on[:, 1] - centre[1]) < half[1] - 0.02)
+        assert np.all(np.abs(on[:, 2] - centre[2]) < half[2] - 0.02)
+        # the marks lie on the face (not in the air), one on each target
+        marks = np.array([sim.data.geom_xpos[sim.model.geom(f"mark{k}").id] for k in range(49)])
+        assert np.all(np.abs(marks[:, 0] - (d + r)) < 1e-3)
+        dist = np.linalg.norm(on[:, None, 1:] - marks[None, :, 1:], axis=-1).min(axis=1)
+        assert dist.max() < 1e-9
+    sim.set_plate(None)
+    assert sim.plate_distance_m is None and sim.plate_face_x_m() is None
+    assert sim.data.geom_xpos[sim.model.geom("plate").id][2] < -1.0  # parked below the floor
+
+
+def test_ball_rests_on_the_plate_face_not_in_it(paper_sim: MujocoRobot) -> None:
+    sim, scene = paper_sim, paper_sim.scene
+    sim.reset()
+    ball = sim.ball_position()
+    face = sim.plate_face_x_m()
+    assert ball[0] + scene.ball_radius_m == pytest.approx(face)
+    assert scene.depth_behind_plate_m(ball, scene.plate_distance_m)[0] == 0.0
+    # on a target (a mark): touching the face, the mark right behind its centre
+    sim.set_plate(0.15)
+    sim.set_ball([0.15, -0.146, 0.05])
+    assert sim.ball_position()[0] + scene.ball_radius_m == pytest.approx(sim.plate_face_x_m())
+
+
+def test_depth_behind_plate() -> None:
+    scene = SceneConfig.paper()
+    r = scene.ball_radius_m
+    pts = np.array(
+        [
+            [0.10, -0.2, 0.1],  # in front of the plate at 0.12
+            [0.12 + r + 0.01, -0.2, 0.1],  # 1 cm behind its face
+            [0.20, -0.2, -0.3],  # below the plate: not through it
+            [0.20, 0.3, 0.1],  # beside it
+        ]
+    )
+    depth = scene.depth_behind_plate_m(pts, 0.12)
+    assert depth == pytest.approx([0.0, 0.01, 0.0, 0.0])
+    assert np.all(scene.depth_behind_plate_m(pts, None) == 0.0)
+    with pytest.raises(SimulationError, match="NaN"):
+        scene.depth_behind_plate_m([np.nan, 0, 0], 0.12)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="gpdmp.teach's hand paths to the upper rows of the two nearest plates arc forward "
+    "through the plate (up to 40 mm behind its face); the teacher's path model must approach "
+    "from the robot's side (issue 14)",
+)
+def test_taught_hand_paths_never_pass_through_the_plate() -> None:
+    from gpdmp.teach import teach_paper_set
+
+    demos = [
+        d
+        for d in teach_paper_set(seed=0).demonstrations
+        if np.isfinite(d.metadata.get("plate_distance_m", np.nan))
+    ]
+    assert len(demos) > 100
+    scene, kin = SceneConfig.paper(), HOAP3()
+    r = scene.ball_radius_m
+    for d in demos:
+        hand = kin.forward_kinematics(np.asarray(d.positions))
+        depth = scene.depth_behind_plate_m(hand, d.metadata["plate_distance_m"])
+        assert depth.max() <= r, (d.metadata["plate_distance_m"], depth.max())
+
+
+def test_set_plate_errors() -> None:
+    with MujocoRobot() as flat, pytest.raises(SimulationError, match="upright"):
+        flat.set_plate(0.12)
+    with MujocoRobot(scene=SceneConfig.paper(plate_marks=False)) as up:
+        for bad in (-0.1, 0.7, float("nan")):
+            with pytest.raises(SimulationError, match="plate distance"):
+                up.set_plate(bad)
+    with pytest.raises(SimulationError, match="marked_points_m"):
+        SceneConfig.paper(marked_points_m=[[0.1, -0.1, 0.0]])
+    with pytest.raises(SimulationError, match="plate_grid"):
+        SceneConfig.paper(plate_grid=(0, 7))
+    with pytest.raises(SimulationError, match="plate distance"):
+        SceneConfig.paper(plate_distance_m=2.0)
+
+
+def test_first_recorded_frame_shows_the_scene_as_set(paper_sim: MujocoRobot) -> None:
+    sim = paper_sim
+    sim.reset()
+    before = sim.recording().view_frames[0].copy()
+    ball = np.array([0.12, -0.10, 0.05])
+    sim.set_plate(0.12)
+    sim.set_ball(ball)
+    sim.look_at(ball, teleport=True)
+    rec = sim.recording()
+    assert len(rec) == 1 and len(rec.view_frames) == 1
+    assert np.allclose(rec.ball_m[0], ball)
+    assert np.allclose(rec.head_measured_rad[0], sim.read_head())
+    now = sim.render("view")
+    assert np.array_equal(rec.view_frames[0], now)
+    assert not np.array_equal(before, now)  # the stale frame would have shown the old scene
+    # once time runs the start row stays what it was
+    sim.wait_tick()
+    sim.set_ball(ball + 0.02)
+    rec = sim.recording()
+    assert len(rec) == 2 and np.allclose(rec.ball_m[0], ball)
+
+
+def test_ball_held_on_the_hands_outer_side(sim: MujocoRobot) -> None:
+    kin = sim.kinematics
+    q = np.array([0.3, -0.4, 0.2, -1.2])
+    sim.set_arm_joints(q)
+    off = np.array([0.04, 0.0, 0.0])
+    sim.place_ball_in_hand(off)
+    frame = kin.hand_frame(q)
+    assert np.allclose(sim.ball_position(), frame[:3, 3] + frame[:3, :3] @ off, atol=1e-9)
+    assert sim.ball_held
+    # it stays there while the arm moves
+    sim.command_arm(q + 0.05)
+    sim.step(0.3)
+    frame = kin.hand_frame(sim.read_arm())
+    assert np.allclose(sim.ball_position(), frame[:3, 3] + frame[:3, :3] @ off, atol=1e-6)
+    with pytest.raises(SimulationError, match="offset"):
+        sim.place_ball_in_hand([0.3, 0.0, 0.0])
+    with pytest.raises(SimulationError, match="offset"):
+        sim.place_ball_in_hand([np.nan, 0.0, 0.0])

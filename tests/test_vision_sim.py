@@ -305,3 +305,40 @@ def test_sim_bias_measured_with_servoing_matches_the_geometry(sim: MujocoRobot) 
     np.testing.assert_allclose(measured.estimates_m, predicted.estimates_m, atol=0.003)
     assert 0.020 < measured.mean_error_m < 0.120
     sim.set_ball(FAR_AWAY)
+
+
+def test_aim_head_shows_a_known_point_in_both_images(truth: StereoRig) -> None:
+    from gpdmp._vision.active import aim_head
+
+    believed = VisionErrorModel().rig(truth.kinematics)
+    for rig in (truth, believed):
+        for p in ([0.15, -0.15, 0.05], [0.12, -0.30, -0.05], [0.18, -0.05, 0.20]):
+            head = aim_head(rig, p)
+            assert head is not None
+            lim = rig.kinematics.head_limits
+            assert np.all(head >= lim[:, 0] - 1e-12) and np.all(head <= lim[:, 1] + 1e-12)
+            ul, ur = rig.project(np.asarray(p)[None], head)
+            assert rig.left.contains(ul, 10.0).all() and rig.right.contains(ur, 10.0).all()
+            # nearest the right image's centre: the servo's fixed point, or the range's end
+            err = float(np.hypot(ur[0, 0] - rig.right.cx, ur[0, 1] - rig.right.cy))
+            at_end = np.any(np.isclose(head, lim[:, 0])) or np.any(np.isclose(head, lim[:, 1]))
+            assert err < 1.0 or at_end
+    # behind the head: no angles show it
+    assert aim_head(truth, [-0.3, 0.0, 0.2]) is None
+
+
+@pytest.mark.parametrize("max_tilt", [45.0, 30.0])
+def test_chessboard_tilt_as_seen_respects_its_limit(truth: StereoRig, max_tilt: float) -> None:
+    from gpdmp._vision.active import board_tilt_deg
+
+    board = Chessboard(9, 6, 0.02)
+    head = np.array([0.0, -0.3])
+    pl, pr = truth.camera_poses(head)
+    eyes = 0.5 * (pl[:3, 3] + pr[:3, 3])
+    tilts = []
+    for seed in range(3):
+        poses = chessboard_poses(truth, head, board, 14, max_tilt_deg=max_tilt, seed=seed)
+        tilts += [board_tilt_deg(p, eyes) for p in poses]
+    assert max(tilts) <= max_tilt
+    assert max(tilts) > 0.8 * max_tilt  # still tilted as far as allowed
+    assert board_tilt_deg(np.eye(4), np.array([0.0, 0.0, 1.0])) == pytest.approx(0.0)

@@ -764,6 +764,16 @@ def _plate_behind(sim: Any, path: Any) -> float | None:
     return distance
 
 
+def _behind_plate_mm(sim: Any, log: Any) -> float:
+    """How deep the hand went behind the upright plate's face during a reach, mm (0: never)."""
+    if not sim.scene.plate_upright or sim.plate_distance_m is None or not len(log):
+        return 0.0
+    hand = _known(log.hand_m)
+    if not len(hand):
+        return 0.0
+    return float(sim.scene.depth_behind_plate_m(hand, sim.plate_distance_m).max()) * 1e3
+
+
 def _reach_record(outcome: Any, log: Any, sim: Any, target_m: Any) -> dict[str, Any]:
     return {
         "target_m": np.asarray(target_m, dtype=float),
@@ -779,6 +789,8 @@ def _reach_record(outcome: Any, log: Any, sim: Any, target_m: Any) -> dict[str, 
         "goal_changes": int(outcome.goal_changes),
         "ticks": int(outcome.ticks),
         "ball_held_at_end": bool(sim.ball_held),
+        "plate_distance_m": getattr(sim, "plate_distance_m", None),
+        "hand_behind_plate_max_mm": _behind_plate_mm(sim, log),
         "duration_s": float(log.time_s[-1] - log.time_s[0]) if len(log) else None,
     }
 
@@ -1087,6 +1099,10 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
     r["moving_target_goal_changes"] = moving_record["goal_changes"]
     r["moving_target_grasped"] = bool(moving_record["grasped"])
     r["moving_target_reach"] = moving_record
+    r["reaches_hand_behind_plate_max_mm"] = max(
+        x["hand_behind_plate_max_mm"]
+        for x in [*records["camera_skill"], *records["true_skill"], moving_record]
+    )
     control = np.concatenate([np.asarray(lg.control_s, dtype=float) for lg in logs])
     cpu = np.concatenate([np.asarray(lg.control_cpu_s, dtype=float) for lg in logs])
     est = np.concatenate([np.asarray(lg.estimate_s, dtype=float) for lg in logs])
