@@ -63,6 +63,14 @@ KEYS = (
     "reach_error_camera_skill_per_target_mm",
     "reach_error_true_skill_per_target_mm",
     "grasps_camera_skill",
+    "reaches_done_camera_skill",
+    "camera_endpoints_seen",
+    "camera_endpoints_centred",
+    "camera_endpoints_at_head_limit",
+    "camera_endpoints_between_eyes",
+    "camera_endpoints_outer_side",
+    "demonstrations_hand_through_plate",
+    "reaches_hand_behind_plate_max_mm",
     "moving_target_error_mm",
     "moving_target_travel_mm",
     "moving_target_goal_changes",
@@ -174,6 +182,79 @@ def test_figures_are_within_bounds(run) -> None:
     assert r["moving_target_travel_mm"] > 30.0 and r["moving_target_goal_changes"] >= 1
     assert r["control_rate_hz"] == 120.0
     assert 0.0 < r["tick_time_median_ms"] <= r["tick_time_p99_ms"] < 1e3
+
+
+def test_reaches_say_reach_done_and_grasped(run) -> None:
+    out, r, _ = run
+    records = [*r["reaches"]["camera_skill"], *r["reaches"]["true_skill"], r["moving_target_reach"]]
+    for x in records:
+        assert "success" not in x
+        assert isinstance(x["reach_done"], bool) and isinstance(x["grasped"], bool)
+        assert x["grasped"] == (x["reach_done"] and x["ball_held_at_end"])
+    for label in ("camera_skill", "true_skill"):
+        assert r[f"reaches_done_{label}"] == sum(x["reach_done"] for x in r["reaches"][label])
+        assert r[f"grasps_{label}"] == sum(x["grasped"] for x in r["reaches"][label])
+        assert f"reach_success_{label}" not in r
+    assert r["moving_target_grasped"] == r["moving_target_reach"]["grasped"]
+    report = (out / "report.md").read_text()
+    assert f"{r['grasps_camera_skill']} of {r['reaches_camera_skill']}" in report
+
+
+def test_located_endpoints_add_up(run) -> None:
+    out, r, _ = run
+    assert (
+        r["camera_endpoints_seen"] + r["camera_endpoints_not_seen"]
+        == r["camera_endpoints_attempted"]
+    )
+    assert r["camera_endpoints_seen"] == r["camera_endpoints_located"]
+    assert (
+        r["camera_endpoints_centred"]
+        + r["camera_endpoints_at_head_limit"]
+        + r["camera_endpoints_between_eyes"]
+        == r["camera_endpoints_seen"]
+    )
+    assert (
+        r["camera_endpoints_not_centred"]
+        == r["camera_endpoints_seen"] - r["camera_endpoints_centred"]
+    )
+    assert sum(r["camera_endpoints_by_method"].values()) == r["camera_endpoints_attempted"]
+    assert r["camera_endpoints_outer_side"] <= r["camera_endpoints_seen"]
+    assert r["demonstrations_kept"] == r["demonstrations_taught"] - r["camera_endpoints_not_seen"]
+    assert (
+        r["demonstrations_taught"]
+        + r["demonstrations_dropped_not_reachable"]
+        + r["demonstrations_dropped_not_visible_geometry"]
+        == r["demonstrations_total"]
+    )
+    assert len(r["camera_endpoints_not_seen_m"]) == r["camera_endpoints_not_seen"]
+    # every endpoint taught is seen (the paper dropped 8 of 148 here)
+    assert r["camera_endpoints_not_seen"] <= 1
+    report = (out / "report.md").read_text()
+    sentence = (
+        f"{r['camera_endpoints_seen']} were seen ({r['camera_endpoints_centred']} centred in the "
+        f"right camera, {r['camera_endpoints_at_head_limit']} with the head at the end of its range, "
+        f"{r['camera_endpoints_between_eyes']} looked at between the eyes;"
+    )
+    assert sentence in report
+    assert f"**{r['demonstrations_kept']} kept** ({r['demonstrations_taught']} - " in report
+
+
+def test_calibration_board_tilt_within_its_limit(run) -> None:
+    _, r, _ = run
+    limit = r["config"]["max_board_tilt_deg"]
+    assert 0.5 * limit < r["calibration_board_tilt_max_deg"] <= limit
+
+
+def test_the_hand_stays_in_front_of_the_plate_when_reaching(run) -> None:
+    _, r, _ = run
+    ball_radius_mm = 17.5
+    records = [*r["reaches"]["camera_skill"], *r["reaches"]["true_skill"], r["moving_target_reach"]]
+    for x in records:
+        assert x["plate_distance_m"] is None or x["plate_distance_m"] >= x["target_m"][0]
+        assert x["hand_behind_plate_max_mm"] <= ball_radius_mm
+    assert r["reaches_hand_behind_plate_max_mm"] == max(
+        x["hand_behind_plate_max_mm"] for x in records
+    )
 
 
 def test_files_are_written(run) -> None:

@@ -452,9 +452,15 @@ def _teach(
     cfg: ExperimentConfig, db_path: Path, update: Callable[..., None]
 ) -> tuple[Any, list[Any]]:
     from gpdmp.database import MovementDatabase
-    from gpdmp.teach import teach_paper_set
+    from gpdmp.teach import target_layout, teach_paper_set
 
-    result = teach_paper_set(seed=cfg.seed, progress=lambda done, total: update(done, total))
+    n_targets = len(target_layout())
+
+    def progress(done: int, total: int) -> None:
+        # the bar counts the demonstrations taught (the visible, reachable targets)
+        update(done, total, f"teaching {total} demonstrations ({n_targets} targets)")
+
+    result = teach_paper_set(seed=cfg.seed, progress=progress)
     for suffix in ("", "-wal", "-shm", "-journal"):
         p = Path(str(db_path) + suffix)
         if p.exists():
@@ -881,7 +887,7 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
     db_path = out / "demonstrations.db"
 
     # 1. teach ------------------------------------------------------------------------------
-    with steps.step("teach", "teaching 148 demonstrations", 148) as update:
+    with steps.step("teach", "teaching the demonstrations", None) as update:
         teaching, demos = _teach(cfg, db_path, update)
     r["demonstrations_total"] = len(teaching.layout)
     r["demonstrations_taught"] = len(teaching.demonstrations)
