@@ -512,9 +512,9 @@ def test_depth_behind_plate() -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="gpdmp.teach's hand paths to the upper rows of the two nearest plates arc forward "
-    "through the plate (up to 40 mm behind its face); the teacher's path model must approach "
-    "from the robot's side (issue 14)",
+    reason="gpdmp.teach's hand paths at the two nearest plates pass behind the face (the "
+    "upper rows by up to 40 mm); the teacher's path model must approach from the robot's "
+    "side (issue 14)",
 )
 def test_taught_hand_paths_never_pass_through_the_plate() -> None:
     from gpdmp.teach import teach_paper_set
