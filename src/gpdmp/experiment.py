@@ -4,7 +4,9 @@
 
 1. **teach** the 148 demonstrations of the paper's plate layout (:mod:`gpdmp.teach`)
    into ``demonstrations.db`` (:class:`gpdmp.database.MovementDatabase`);
-2. build the MuJoCo HOAP-3 (:mod:`gpdmp.sim`) with the plate's marked points;
+2. build the MuJoCo HOAP-3 (:mod:`gpdmp.sim`) in the paper's scene: the plate
+   upright in front of the robot, moved between the teacher's four distances,
+   its grid of marks on its face (:meth:`gpdmp.sim.SceneConfig.paper`);
 3. **calibrate** the stereo cameras on rendered chessboards tilted by up to 45
    degrees (:func:`gpdmp.vision.calibrate_on_robot`; the paper: "approximately 45
    degrees tilt") and save ``calibration.json``;
@@ -118,9 +120,9 @@ class ExperimentConfig:
     gif_every_ticks
         Third-person frame every that many ticks in the GIF.
     marks_everywhere
-        Draw the plate's 148 marked points in every simulator, not only in the
-        one that records the GIF (they triple the software render time and do
-        not change what the vision sees).
+        Draw the upright plate's 49 marks in every simulator, not only in the
+        one that records the GIF (they cost software render time and do not
+        change what the vision sees).
     """
 
     seed: int = 0
@@ -450,9 +452,15 @@ def _teach(
     cfg: ExperimentConfig, db_path: Path, update: Callable[..., None]
 ) -> tuple[Any, list[Any]]:
     from gpdmp.database import MovementDatabase
-    from gpdmp.teach import teach_paper_set
+    from gpdmp.teach import target_layout, teach_paper_set
 
-    result = teach_paper_set(seed=cfg.seed, progress=lambda done, total: update(done, total))
+    n_targets = len(target_layout())
+
+    def progress(done: int, total: int) -> None:
+        # the bar counts the demonstrations taught (the visible, reachable targets)
+        update(done, total, f"teaching {total} demonstrations ({n_targets} targets)")
+
+    result = teach_paper_set(seed=cfg.seed, progress=progress)
     for suffix in ("", "-wal", "-shm", "-journal"):
         p = Path(str(db_path) + suffix)
         if p.exists():
@@ -468,7 +476,9 @@ def _calibrate(cfg: ExperimentConfig, scene_kwargs: dict[str, Any], path: Path,
     from gpdmp.sim import MujocoRobot, SceneConfig
     from gpdmp.vision import Chessboard, StereoRig, calibrate_stereo, chessboard_poses
 
-    sim = MujocoRobot(scene=SceneConfig(antialias_samples=4, **scene_kwargs))
+    # the chessboard is shown where the plate would stand: no plate while calibrating
+    scene = SceneConfig.paper(antialias_samples=4, plate_distance_m=None, **scene_kwargs)
+    sim = MujocoRobot(scene=scene)
     try:
         sim.set_ball(_FAR_AWAY_M)
         sim.set_head_joints([0.0, -0.3])
@@ -498,60 +508,133 @@ def _calibrate(cfg: ExperimentConfig, scene_kwargs: dict[str, Any], path: Path,
     )
     cal.save(path)
     # tilt: angle between the board's normal and its line of sight to the eyes
-    tilts = []
-    for p in poses:
-        sight = eyes - p[:3, 3]
-        cos = abs(float(p[:3, 2] @ sight)) / float(np.linalg.norm(sight))
-        tilts.append(math.degrees(math.acos(min(1.0, cos))))
-    return cal, tilts
+    from gpdmp._vision.active import board_tilt_deg
+
+    return cal, [board_tilt_deg(p, eyes) for p in poses]
+
+
+#: Where a person puts the ball on the outside of the hand when the palm hides it between
+#: the jaws: in the hand frame (forearm along +y, the jaws closing along z), metres. The
+#: palm is 4 cm wide (x), the jaws 2 cm past the hand point (y) and 2.55 cm out (z).
+_OUTER_SIDE_OFFSETS_M = (
+    (0.0405, 0.0, 0.0),
+    (-0.0405, 0.0, 0.0),
+    (0.0, 0.0405, 0.0),
+    (0.0, 0.0, 0.045),
+    (0.0, 0.0, -0.045),
+)
+
+
+def _through_plate_mm(demos: list[Any]) -> np.ndarray:
+    """How deep each demonstration's hand went behind its plate's face, mm (0: never)."""
+    from gpdmp.robot import HOAP3
+    from gpdmp.sim import SceneConfig
+
+    scene, kin = SceneConfig.paper(), HOAP3()
+    out = []
+    for d in demos:
+        dist = (d.metadata or {}).get("plate_distance_m")
+        if dist is None or not math.isfinite(float(dist)):
+            out.append(0.0)
+            continue
+        hand = kin.forward_kinematics(np.asarray(d.positions, dtype=float))
+        out.append(float(scene.depth_behind_plate_m(hand, float(dist)).max()) * 1e3)
+    return np.asarray(out)
+
+
+def _plate_for(sim: Any, demo: Any) -> None:
+    """Put the upright plate where the teacher had it for this demonstration (none: parked)."""
+    if not sim.scene.plate_upright:
+        return
+    d = (demo.metadata or {}).get("plate_distance_m")
+    sim.set_plate(float(d) if d is not None and math.isfinite(float(d)) else None)
 
 
 def _locate_endpoints(
     sim: Any, demos: list[Any], rig: Any, cfg: ExperimentConfig, update: Callable[..., None]
 ) -> tuple[dict[int, np.ndarray | None], dict[int, dict[str, Any]]]:
-    """Fig. 7: the ball in the hand at each final posture, located by the cameras."""
+    """Fig. 7: the ball in the hand at each final posture, located by the cameras.
+
+    The ball sits between the jaws (the paper's way). The arm's forward
+    kinematics say where it must be, so the head is put where its model of the
+    cameras shows that point (:func:`gpdmp._vision.active.aim_head`) and servos
+    from there (eqs. 12-13). Close to the eyes, where centring the ball in the
+    right camera pushes it out of the left image, the head looks at it between
+    the eyes instead. Where the palm or the forearm hides the ball between the
+    jaws, the person puts it on the outside of the hand facing the head (one of
+    :data:`_OUTER_SIDE_OFFSETS_M`), and the camera-seen endpoint is the seen ball
+    minus that known place in the hand (the hand frame from the arm's model).
+    """
+    from gpdmp._vision.active import aim_head
     from gpdmp.vision import observe, track_and_locate
 
     seen: dict[int, np.ndarray | None] = {}
     info: dict[int, dict[str, Any]] = {}
     chosen = demos[:: cfg.locate_every]
+    kin = sim.kinematics
     for k, d in enumerate(chosen):
         q = np.asarray(d.positions[-1], dtype=float)
         sim.set_arm_joints(q)
-        sim.place_ball_in_hand()
-        hand = sim.kinematics.forward_kinematics(q)
-        # start the head servo from where the kinematics say the hand is
-        with contextlib.suppress(GpdmpError):  # a point the head cannot face: servo from here
-            sim.look_at(hand, teleport=True)
-        res = track_and_locate(sim, rig, max_updates=cfg.locate_max_updates)
-        pos = res.position_m
-        centred = pos is not None and res.centred
-        how = "centred in the right camera" if centred else "head at the end of its range"
-        if pos is None and res.last is not None and res.last.position_m is not None:
-            # seen by both cameras but not centred (head at the end of its range)
-            pos = res.last.position_m
-            how = "head at the end of its range"
-        if pos is None:
-            # close to the eyes, centring the ball in the right camera pushes it out of
-            # the left image: look at the hand between the eyes instead and triangulate
-            with contextlib.suppress(GpdmpError):
-                sim.look_at(hand, teleport=False)
-                for _ in range(3):
-                    for _ in range(6):
-                        sim.wait_tick()
-                    left, right = sim.grab_images()
-                    sighting = observe(left, right, sim.read_head(), rig)
-                    if sighting.position_m is not None:
-                        pos = sighting.position_m
-                        how = "between the eyes"
-                        break
+        _plate_for(sim, d)
+        frame = kin.hand_frame(q)
+        hand, rot = frame[:3, 3], frame[:3, :3]
+        eyes = 0.5 * (sim.camera_pose("left")[:3, 3] + sim.camera_pose("right")[:3, 3])
+        to_eyes = (eyes - hand) / np.linalg.norm(eyes - hand)
+        outer = sorted(
+            (np.asarray(o, dtype=float) for o in _OUTER_SIDE_OFFSETS_M),
+            key=lambda o: -float((rot @ o) @ to_eyes) / float(np.linalg.norm(o)),
+        )
+        pos: np.ndarray | None = None
+        centred = False
+        how = "not seen"
+        res = None
+        ball_m = hand
+        for attempt, offset in enumerate([np.zeros(3), *outer[:2]]):
+            sim.place_ball_in_hand(offset)
+            expected = hand + rot @ offset
+            ball_m = sim.ball_position()
+            head0 = aim_head(rig, expected)
+            if head0 is not None:
+                sim.set_head_joints(head0)
+            else:
+                with contextlib.suppress(GpdmpError):  # a point the head cannot face
+                    sim.look_at(expected, teleport=True)
+            res = track_and_locate(sim, rig, max_updates=cfg.locate_max_updates)
+            pos = res.position_m
+            centred = pos is not None and res.centred
+            how = "centred in the right camera" if centred else "head at the end of its range"
+            if pos is None and res.last is not None and res.last.position_m is not None:
+                # seen by both cameras but not centred (head at the end of its range)
+                pos = res.last.position_m
+                how = "head at the end of its range"
+            if pos is None:
+                # close to the eyes, centring the ball in the right camera pushes it out of
+                # the left image: look at the hand between the eyes instead and triangulate
+                with contextlib.suppress(GpdmpError):
+                    sim.look_at(expected, teleport=False)
+                    for _ in range(3):
+                        for _ in range(6):
+                            sim.wait_tick()
+                        left, right = sim.grab_images()
+                        sighting = observe(left, right, sim.read_head(), rig)
+                        if sighting.position_m is not None:
+                            pos = sighting.position_m
+                            how = "between the eyes"
+                            break
+            if pos is not None:
+                if attempt > 0:
+                    how += ", ball on the hand's outer side"
+                    pos = np.asarray(pos, dtype=float) - rot @ offset
+                break
+        assert res is not None
         seen[int(d.id)] = None if pos is None else np.asarray(pos, dtype=float)
         info[int(d.id)] = {
             "centred": centred,
             "how": how if pos is not None else "not seen",
             "updates": int(res.n_updates),
             "error_px": res.error_px,
-            "ball_m": sim.ball_position(),
+            "ball_m": ball_m,
+            "hand_m": hand,
         }
         update(k + 1, len(chosen))
     sim.set_ball(_FAR_AWAY_M)
@@ -656,6 +739,7 @@ def _reach(
     from gpdmp.reach import ReachConfig, ReachController, StereoEstimator
 
     sim.reset()
+    _plate_behind(sim, path)
     sim.look_at(look_point_m, teleport=True)
     sim.set_ball_path(path.position)
     truth = lambda r: r.ball_position()  # noqa: E731
@@ -666,10 +750,41 @@ def _reach(
     return outcome, controller.log
 
 
+def _plate_behind(sim: Any, path: Any) -> float | None:
+    """Put the upright plate at the nearest of the teacher's distances behind a target path.
+
+    The targets of a reach are held-out points, not marks: the ball is held in
+    front of the plate (its face at least the ball's radius behind every point
+    of the path), so the hand never reaches through it; beyond the farthest
+    placement there is no plate. Returns the distance used (None: parked).
+    """
+    if not sim.scene.plate_upright:
+        return None
+    from gpdmp.teach import TeachingConfig
+
+    times = np.linspace(0.0, 15.0, 301)
+    far = max(float(np.asarray(path.position(t), dtype=float)[0]) for t in times)
+    behind = [d for d in sorted(TeachingConfig().plate_distances_m) if d >= far]
+    distance = behind[0] if behind else None
+    sim.set_plate(distance)
+    return distance
+
+
+def _behind_plate_mm(sim: Any, log: Any) -> float:
+    """How deep the hand went behind the upright plate's face during a reach, mm (0: never)."""
+    if not sim.scene.plate_upright or sim.plate_distance_m is None or not len(log):
+        return 0.0
+    hand = _known(log.hand_m)
+    if not len(hand):
+        return 0.0
+    return float(sim.scene.depth_behind_plate_m(hand, sim.plate_distance_m).max()) * 1e3
+
+
 def _reach_record(outcome: Any, log: Any, sim: Any, target_m: Any) -> dict[str, Any]:
     return {
         "target_m": np.asarray(target_m, dtype=float),
-        "success": bool(outcome.success),
+        "reach_done": bool(outcome.success),
+        "grasped": bool(outcome.success and sim.ball_held),
         "reason": outcome.reason,
         "stop_kind": outcome.stop_kind,
         "final_error_mm": None if outcome.final_error_m is None else outcome.final_error_m * 1e3,
@@ -680,6 +795,8 @@ def _reach_record(outcome: Any, log: Any, sim: Any, target_m: Any) -> dict[str, 
         "goal_changes": int(outcome.goal_changes),
         "ticks": int(outcome.ticks),
         "ball_held_at_end": bool(sim.ball_held),
+        "plate_distance_m": getattr(sim, "plate_distance_m", None),
+        "hand_behind_plate_max_mm": _behind_plate_mm(sim, log),
         "duration_s": float(log.time_s[-1] - log.time_s[0]) if len(log) else None,
     }
 
@@ -770,7 +887,7 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
     db_path = out / "demonstrations.db"
 
     # 1. teach ------------------------------------------------------------------------------
-    with steps.step("teach", "teaching 148 demonstrations", 148) as update:
+    with steps.step("teach", "teaching the demonstrations", None) as update:
         teaching, demos = _teach(cfg, db_path, update)
     r["demonstrations_total"] = len(teaching.layout)
     r["demonstrations_taught"] = len(teaching.demonstrations)
@@ -778,26 +895,19 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
     r["demonstrations_dropped_not_reachable"] = sum("reach" in x for x in reasons)
     r["demonstrations_dropped_not_visible_geometry"] = sum("visible" in x for x in reasons)
     r["demonstration_duration_mean_s"] = float(np.mean([d.duration for d in demos]))
+    # the hand paths against the upright plate at each demonstration's placement
+    depth = _through_plate_mm(demos)
+    r["demonstrations_hand_through_plate"] = int(np.count_nonzero(depth > 0.0))
+    r["demonstrations_hand_through_plate_max_mm"] = float(depth.max()) if depth.size else 0.0
     files["database"] = db_path
 
-    # 2.-3. simulator with the plate's marked points; calibration ------------------------------
+    # 2.-3. simulator: the paper's scene; calibration -------------------------------------------
     points = np.asarray(teaching.layout.positions_m, dtype=float)
-    # the sim's plate is horizontal; the teach plate stands upright (targets from z = -5 cm):
-    # the horizontal plate is lowered below every target so that it hides none of them
-    ball_r = SceneConfig().ball_radius_m
-    plate_z = float(points[:, 2].min() - ball_r - 0.02)
-    marked = SceneConfig(marked_points_m=points, plate_top_z_m=plate_z)
-    centre, size = marked.plate_box()
-    # the same plate without its 148 marks for the measuring simulators: the marks (dark,
-    # unsaturated) do not change what the vision sees but triple the software render time
-    scene_kwargs = {
-        "plate_top_z_m": plate_z,
-        "plate_center_m": tuple(map(float, centre)),
-        "plate_size_m": tuple(map(float, size)),
-    }
-    if cfg.marks_everywhere:
-        scene_kwargs = {"marked_points_m": points, "plate_top_z_m": plate_z}
-    marked_kwargs = {"marked_points_m": points, "plate_top_z_m": plate_z}
+    # the plate stands upright in front of the robot and is moved between the teacher's four
+    # distances (set_plate); its 7 x 7 marks (dark, unsaturated) do not change what the vision
+    # sees but cost render time: drawn only in the simulator that records the GIF
+    scene_kwargs: dict[str, Any] = {"plate_marks": bool(cfg.marks_everywhere)}
+    marked_kwargs: dict[str, Any] = {"plate_marks": True}
     look_point = points.mean(axis=0)
     with steps.step(
         "calibration", "calibrating the cameras (chessboards)", cfg.calibration_views
@@ -816,7 +926,7 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
 
     # 4. the believed (imperfect) rig ---------------------------------------------------------
     error_model = VisionErrorModel(calibration=cal)
-    sim = MujocoRobot(scene=SceneConfig(**scene_kwargs))
+    sim = MujocoRobot(scene=SceneConfig.paper(**scene_kwargs))
     try:
         rig = error_model.rig(sim.kinematics)
         r["vision_error_model"] = {
@@ -848,8 +958,13 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
             1 for i, v in info.items() if seen[i] is not None and not v["centred"]
         )
         hows = [v["how"] for v in info.values()]
+        r["camera_endpoints_seen"] = len(seen) - len(not_seen)
+        r["camera_endpoints_centred"] = sum(h.startswith("centred") for h in hows)
+        r["camera_endpoints_at_head_limit"] = sum(h.startswith("head at the end") for h in hows)
+        r["camera_endpoints_between_eyes"] = sum(h.startswith("between the eyes") for h in hows)
+        r["camera_endpoints_outer_side"] = sum("outer side" in h for h in hows)
         r["camera_endpoints_by_method"] = {h: hows.count(h) for h in sorted(set(hows))}
-        r["camera_endpoints_not_seen_m"] = [info[i]["ball_m"] for i in not_seen]
+        r["camera_endpoints_not_seen_m"] = [info[i]["hand_m"] for i in not_seen]
         r["demonstrations_kept"] = len(demos)
         r["stereo_error_mean_mm"] = float(shift.mean() * 1e3)
         r["stereo_error_median_mm"] = float(np.median(shift) * 1e3)
@@ -955,7 +1070,7 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
             t_start = float(static_log.time_s[reach_rows[0]]) + 0.1 if reach_rows.size else 0.8
             moving = TargetPath([t_start, t_start + cfg.moving_time_s], [targets[0], p1])
             gif_sim = MujocoRobot(
-                scene=SceneConfig(**marked_kwargs), record_view_every=cfg.gif_every_ticks
+                scene=SceneConfig.paper(**marked_kwargs), record_view_every=cfg.gif_every_ticks
             )
             try:
                 outcome, moving_log = _reach(gif_sim, skill_cam, rig, moving, cfg, look_point)
@@ -980,18 +1095,20 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
         r[f"reach_error_{label}_max_mm"] = s["max"]
         r[f"reach_error_{label}_per_target_mm"] = [x["final_error_mm"] for x in records[label]]
         r[f"reaches_{label}"] = len(records[label])
-        r[f"reach_success_{label}"] = sum(x["success"] for x in records[label])
-        r[f"grasps_{label}"] = sum(x["success"] and x["ball_held_at_end"] for x in records[label])
+        r[f"reaches_done_{label}"] = sum(x["reach_done"] for x in records[label])
+        r[f"grasps_{label}"] = sum(x["grasped"] for x in records[label])
     r["reach_targets_m"] = targets.tolist()
     r["reaches"] = records
     r["moving_target_error_mm"] = moving_record["final_error_mm"]
     r["moving_target_travel_mm"] = float(np.linalg.norm(p1 - targets[0]) * 1e3)
     r["moving_target_time_s"] = cfg.moving_time_s
     r["moving_target_goal_changes"] = moving_record["goal_changes"]
-    r["moving_target_grasped"] = bool(
-        moving_record["success"] and moving_record["ball_held_at_end"]
-    )
+    r["moving_target_grasped"] = bool(moving_record["grasped"])
     r["moving_target_reach"] = moving_record
+    r["reaches_hand_behind_plate_max_mm"] = max(
+        x["hand_behind_plate_max_mm"]
+        for x in [*records["camera_skill"], *records["true_skill"], moving_record]
+    )
     control = np.concatenate([np.asarray(lg.control_s, dtype=float) for lg in logs])
     cpu = np.concatenate([np.asarray(lg.control_cpu_s, dtype=float) for lg in logs])
     est = np.concatenate([np.asarray(lg.estimate_s, dtype=float) for lg in logs])
@@ -1088,13 +1205,17 @@ def _report(r: dict[str, Any], files: dict[str, Path], out: Path) -> str:
         f"({r['demonstrations_dropped_not_reachable']} out of the arm's reach, "
         f"{r['demonstrations_dropped_not_visible_geometry']} outside the cameras' view); of the "
         f"{r['camera_endpoints_attempted']} whose ball the cameras looked for, "
-        f"{r['camera_endpoints_not_seen']} were not seen and were removed "
-        f"({r['camera_endpoints_not_centred']} seen without being centred, head at the end of its range): "
-        f"**{r['demonstrations_kept']} kept** (the paper: 140 of 148). "
+        f"{r['camera_endpoints_seen']} were seen ({r['camera_endpoints_centred']} centred in the "
+        f"right camera, {r['camera_endpoints_at_head_limit']} with the head at the end of its range, "
+        f"{r['camera_endpoints_between_eyes']} looked at between the eyes; "
+        f"{r['camera_endpoints_outer_side']} of them with the ball on the hand's outer side, where "
+        f"the palm hid it between the jaws) and {r['camera_endpoints_not_seen']} were not seen and "
+        f"were removed: **{r['demonstrations_kept']} kept** ({r['demonstrations_taught']} - "
+        f"{r['camera_endpoints_not_seen']}; the paper: 140 of 148). "
         f"Mean duration {num('demonstration_duration_mean_s', 2)} s. How the endpoints were "
         "located: "
         + ", ".join(f"{k}: {v}" for k, v in r["camera_endpoints_by_method"].items())
-        + ". Not seen (ball position, m): "
+        + ". Not seen (endpoint, m): "
         + (
             ", ".join(
                 "({:.3f}, {:.3f}, {:.3f})".format(*p) for p in r["camera_endpoints_not_seen_m"]
@@ -1102,6 +1223,11 @@ def _report(r: dict[str, Any], files: dict[str, Path], out: Path) -> str:
             or "none"
         )
         + ".",
+        "",
+        f"The plate stands upright in front of the robot at the teacher's four distances, its "
+        f"7 x 7 marks on its face; {r['demonstrations_hand_through_plate']} of the "
+        f"{r['demonstrations_taught']} taught hand paths pass behind its face on the way to their "
+        f"mark (deepest {num('demonstrations_hand_through_plate_max_mm')} mm).",
         "",
         f"![Fig. 2]({r['figures']['fig2_demonstrations']})",
         "",
@@ -1179,8 +1305,8 @@ def _report(r: dict[str, Any], files: dict[str, Path], out: Path) -> str:
     ):
         lines.append(
             f"| ({t[0]:.3f}, {t[1]:.3f}, {t[2]:.3f}) | {_fmt(a['final_error_mm'])} | "
-            f"{'yes' if a['success'] and a['ball_held_at_end'] else 'no'} | {_fmt(b['final_error_mm'])} | "
-            f"{'yes' if b['success'] and b['ball_held_at_end'] else 'no'} |"
+            f"{'yes' if a['grasped'] else 'no'} | {_fmt(b['final_error_mm'])} | "
+            f"{'yes' if b['grasped'] else 'no'} |"
         )
     lines += [
         f"| **mean** | **{num('reach_error_camera_skill_mean_mm')}** | "
