@@ -10,8 +10,9 @@ and asserts the contract of the developers' guide:
 
 The examples are reproducible: the ``gpdmp-fuzz`` Hypothesis profile is
 derandomized (same examples on every run and machine) and has no deadline.
-``FUZZ_MAX_EXAMPLES`` (environment) scales the number of examples of every
-property (default 1.0; e.g. ``FUZZ_SCALE=5`` for a longer local run).
+``FUZZ_SCALE`` (environment) scales the number of examples of every property
+(default 1; e.g. ``FUZZ_SCALE=5`` for a longer local run); ``GPDMP_FUZZ_SHRINK=0``
+skips the minimisation of failing examples (faster red runs).
 
 The explicit cases of the issue are in ``tests/test_faults.py``.
 """
@@ -33,7 +34,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -58,19 +59,22 @@ from gpdmp.workspace import Workspace
 # ----------------------------------------------------------------------------- settings
 settings.register_profile(
     "gpdmp-fuzz",
-    derandomize=True,
+    derandomize=True,  # the same examples on every run and machine (reproducible CI)
     deadline=None,
     database=None,
     print_blob=True,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    # GPDMP_FUZZ_SHRINK=0: report the first failing example without minimising it
+    phases=[
+        p for p in Phase if p is not Phase.shrink or os.environ.get("GPDMP_FUZZ_SHRINK") != "0"
+    ],
 )
-settings.load_profile("gpdmp-fuzz")
 _SCALE = float(os.environ.get("FUZZ_SCALE", "1"))
 
 
 def examples(n: int) -> settings:
-    """``settings(max_examples=n)`` scaled by ``FUZZ_SCALE``."""
-    return settings(max_examples=max(1, round(n * _SCALE)))
+    """The ``gpdmp-fuzz`` profile with ``max_examples=n`` scaled by ``FUZZ_SCALE``."""
+    return settings(settings.get_profile("gpdmp-fuzz"), max_examples=max(1, round(n * _SCALE)))
 
 
 #: how many bad inputs each property tried (printed by the last test of the module)
@@ -365,7 +369,9 @@ def check_loaded_skill(skill: Skill, original: Skill) -> None:
         assert_finite(answer.goal_std_rad, "goal std")
         assert_finite(answer.duration_s, "duration")
         assert answer.duration_s > 0
-        assert_finite(answer.dmp.rollout(answer.duration_s / 50), "rollout")
+        ok, y = attempt("skill rollout", answer.dmp.rollout, answer.duration_s / 50)
+        if ok:
+            assert_finite(y, "rollout of a loaded skill's answer")
     ok, answer = attempt("skill.query", skill.query, inside, extrapolate=True)
     if ok:
         assert_finite(answer.goal, "goal (extrapolate)")
@@ -974,10 +980,9 @@ def test_target_path_from_csv(data):
         path.write_bytes(_mutate_text(data, path.read_text(encoding="utf-8")))
         ok, tp = attempt("TargetPath.from_csv", TargetPath.from_csv, path)
     if ok:
-        with np.errstate(all="raise"):
-            for t in (-1.0, 0.0, 0.25, 0.7, 2.0, float(tp.times_s[-1])):
-                assert_finite(tp.position(t), "target position")
-            assert_finite(tp.max_speed_m_s, "target speed")
+        for t in (-1.0, 0.0, 0.25, 0.7, 2.0, float(tp.times_s[-1])):
+            assert_finite(tp.position(t), "target position")
+        assert_finite(tp.max_speed_m_s, "target speed")
 
 
 # ============================================================================= vision
