@@ -81,6 +81,7 @@ SRC = REPO / "src"
 RATE = 60.0
 KIN = HOAP3()
 LIMITS = KIN.joint_limits  # (4, 2) rad
+MAX_SPEED_RAD_S = 10.0  # a generous bound on any joint's commanded speed (HOAP-3 servos: ~6)
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -600,7 +601,9 @@ def test_tampered_skill_is_refused_at_load(toy_skill, tmp_path, how):
     _tamper(folder, how)
     with pytest.raises(SkillError):
         Skill.load(folder)
-    one_error_line(run_cli("query", "--skill", folder, "--target", *INSIDE))
+    out = tmp_path / "traj.csv"
+    one_error_line(run_cli("query", "--skill", folder, "--target", *INSIDE, "--csv", out))
+    assert not out.exists(), "a CSV was written from a tampered skill"
 
 
 def test_query_csv_of_a_skill_with_a_7_joint_start_writes_nothing(toy_skill, tmp_path):
@@ -654,7 +657,9 @@ def test_npz_declaring_2_pib_is_refused_by_every_loader(tmp_path, toy_skill):
     _declared_npz(folder / "data.npz", "queries", PIB2)
     with pytest.raises(SkillError):
         Skill.load(folder)
-    one_error_line(run_cli("query", "--skill", folder, "--target", *INSIDE))
+    out = tmp_path / "traj.csv"
+    one_error_line(run_cli("query", "--skill", folder, "--target", *INSIDE, "--csv", out))
+    assert not out.exists(), "a CSV was written from a tampered skill"
 
 
 def test_npz_declaring_12_gb_is_refused_quickly_and_cheaply(tmp_path):
@@ -887,6 +892,8 @@ def assert_safe_stop(robot: RecordingRobot, outcome: Any, exc: BaseException | N
     assert np.all(np.isfinite(cmds)), f"{int((~np.isfinite(cmds)).any(1).sum())} NaN commands"
     inside = (cmds >= LIMITS[:, 0] - 1e-9) & (cmds <= LIMITS[:, 1] + 1e-9)
     assert inside.all(), f"{int((~inside).any(1).sum())} commands outside the joint limits"
+    step = np.abs(np.diff(cmds, axis=0)).max() * robot.control_rate_hz
+    assert step <= MAX_SPEED_RAD_S, f"a command {step:.1f} rad/s away from the previous one"
     speed = np.max(np.abs(cmds[-1] - cmds[-2])) * robot.control_rate_hz
     assert speed < 1e-3, f"the arm is left moving at {speed:.3f} rad/s"
     if exc is None:
