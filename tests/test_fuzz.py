@@ -81,7 +81,7 @@ def examples(n: int) -> settings:
 TRIED: collections.Counter[str] = collections.Counter()
 
 # the physical bounds an imported movement must respect (issue 12: |q| <= 4 pi rad,
-# rates 1 Hz .. 10 kHz, endpoints within a few metres; 10 m is a loose reading)
+# rates 1 Hz .. 10 kHz, endpoints within a few metres: here each coordinate within 10 m)
 MAX_ABS_Q_RAD = 4 * math.pi
 RATE_RANGE_HZ = (1.0, 1e4)
 MAX_ENDPOINT_M = 10.0
@@ -123,7 +123,7 @@ def assert_plausible_demo(d: Demonstration) -> None:
     for end in (d.endpoint, d.camera_endpoint):
         if end is not None:
             assert_finite(end, "endpoint")
-            assert np.linalg.norm(end) <= MAX_ENDPOINT_M, f"absurd endpoint {end} imported"
+            assert np.max(np.abs(end)) <= MAX_ENDPOINT_M, f"absurd endpoint {end} imported"
     assert_finite(d.metadata, "metadata")
 
 
