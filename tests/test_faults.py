@@ -257,12 +257,12 @@ def test_import_refuses_absurd_endpoints(tmp_path):
 def _absurd_db(path: Path) -> tuple[Path, bool]:
     """A database holding 1e300-rad demonstrations, if the library lets one be stored."""
     demos = small_demos(3)
-    bad = [
-        Demonstration(d.positions * 1e300, rate_hz=d.rate_hz, joint_names=d.joint_names,
-                      endpoint=d.endpoint)
-        for d in demos
-    ]  # fmt: skip
     try:
+        bad = [
+            Demonstration(d.positions * 1e300, rate_hz=d.rate_hz, joint_names=d.joint_names,
+                          endpoint=d.endpoint)
+            for d in demos
+        ]  # fmt: skip
         make_db(path, bad)
     except GpdmpError:
         make_db(path, demos)
@@ -312,10 +312,74 @@ def test_gp_on_absurd_values_refuses_or_is_finite(scale):
     assert np.all(np.isfinite(mean)) and np.all(np.isfinite(std))
 
 
-def test_text_in_numeric_columns_is_a_clear_error(tmp_path):
-    db = make_db(tmp_path / "d.sqlite")
-    with contextlib.closing(sqlite3.connect(db)) as conn, conn:
-        conn.execute("UPDATE demonstrations SET rate_hz = 'abc' WHERE id = 2")
+# The schema of gpdmp's first database format (schema version 1), to build legacy files
+_V1_SCHEMA = """
+CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE demonstrations (
+    id          INTEGER PRIMARY KEY AUTOINCREMENT,
+    n_samples   INTEGER NOT NULL CHECK (n_samples >= 2),
+    n_joints    INTEGER NOT NULL CHECK (n_joints >= 1),
+    rate_hz     REAL    NOT NULL CHECK (rate_hz > 0),
+    duration_s  REAL    NOT NULL,
+    joint_names TEXT    NOT NULL CHECK (json_valid(joint_names)),
+    positions   BLOB    NOT NULL,
+    crc32       INTEGER NOT NULL,
+    endpoint_x  REAL, endpoint_y REAL, endpoint_z REAL,
+    camera_x    REAL, camera_y   REAL, camera_z   REAL,
+    metadata    TEXT    NOT NULL DEFAULT '{}' CHECK (json_valid(metadata)),
+    created_utc TEXT    NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))
+);
+"""
+
+
+def make_v1_db(path: Path, demos: list[Demonstration] | None = None) -> Path:
+    """A database file in the version-1 format (as gpdmp 0.1.0 wrote it)."""
+    with contextlib.closing(sqlite3.connect(path)) as conn:
+        conn.executescript(_V1_SCHEMA)
+        conn.execute("INSERT INTO meta VALUES ('format', 'gpdmp movement database')")
+        for d in demos or small_demos():
+            blob = np.ascontiguousarray(d.positions, dtype="<f8").tobytes()
+            end = [None] * 3 if d.endpoint is None else [float(v) for v in d.endpoint]
+            cam = [None] * 3 if d.camera_endpoint is None else [float(v) for v in d.camera_endpoint]
+            conn.execute(
+                "INSERT INTO demonstrations (n_samples, n_joints, rate_hz, duration_s, "
+                "joint_names, positions, crc32, endpoint_x, endpoint_y, endpoint_z, camera_x, "
+                "camera_y, camera_z, metadata) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (d.n_samples, d.n_joints, d.rate_hz, d.duration, json.dumps(list(d.joint_names)),
+                 blob, zlib.crc32(blob), *end, *cam, json.dumps(d.metadata, sort_keys=True)),
+            )  # fmt: skip
+        conn.execute("PRAGMA application_id = 1196442701")  # "GPDM"
+        conn.execute("PRAGMA user_version = 1")
+        conn.commit()
+    return path
+
+
+def edit_cell(db: Path, column: str, value: Any, ident: int = 1) -> bool:
+    """Edit one cell with sqlite3 (a hand edit); False if the file's schema refuses it."""
+    with contextlib.closing(sqlite3.connect(db)) as conn:
+        try:
+            with conn:
+                conn.execute(f"UPDATE demonstrations SET {column} = ? WHERE id = ?", (value, ident))
+        except sqlite3.IntegrityError:
+            return False  # a typed (STRICT) column cannot hold the bad value: nothing to read
+    return True
+
+
+def test_v1_database_reads_back(tmp_path):
+    """The legacy builder is faithful: an untouched version-1 file reads back exactly."""
+    db = make_v1_db(tmp_path / "v1.sqlite")
+    with MovementDatabase.open(db) as opened:
+        back = opened.all()
+    assert [d.metadata for d in back] == [d.metadata for d in small_demos()]
+    for a, b in zip(back, small_demos(), strict=True):
+        np.testing.assert_array_equal(a.positions, b.positions)
+
+
+@pytest.mark.parametrize("fmt", ["current", "v1"])
+def test_text_in_numeric_columns_is_a_clear_error(tmp_path, fmt):
+    db = (make_db if fmt == "current" else make_v1_db)(tmp_path / "d.sqlite")
+    if not edit_cell(db, "rate_hz", "abc", ident=2):
+        return  # the schema refuses the edit: the case cannot arise
     with MovementDatabase.open(db) as opened:
         for name in ("list", "info", "all"):
             with pytest.raises(DatabaseError):
@@ -325,11 +389,12 @@ def test_text_in_numeric_columns_is_a_clear_error(tmp_path):
     assert not (tmp_path / "s").exists()
 
 
+@pytest.mark.parametrize("fmt", ["current", "v1"])
 @pytest.mark.parametrize("column", ["n_samples", "n_joints", "duration_s", "endpoint_x"])
-def test_text_in_other_numeric_columns_is_a_clear_error(tmp_path, column):
-    db = make_db(tmp_path / "d.sqlite")
-    with contextlib.closing(sqlite3.connect(db)) as conn, conn:
-        conn.execute(f"UPDATE demonstrations SET {column} = 'abc' WHERE id = 1")
+def test_text_in_other_numeric_columns_is_a_clear_error(tmp_path, column, fmt):
+    db = (make_db if fmt == "current" else make_v1_db)(tmp_path / "d.sqlite")
+    if not edit_cell(db, column, "abc"):
+        return  # the schema refuses the edit: the case cannot arise
     for args in (["db", "list"], ["db", "info"]):
         result = run_cli(*args, "--db", db)
         if result.exit_code != 0:
@@ -373,8 +438,7 @@ def test_bad_joint_names_array_in_npz(tmp_path, names):
 
 def test_flipped_endpoint_fails_the_integrity_check(tmp_path):
     db = make_db(tmp_path / "d.sqlite")
-    with contextlib.closing(sqlite3.connect(db)) as conn, conn:
-        conn.execute("UPDATE demonstrations SET endpoint_x = 0.0448 WHERE id = 1")  # was 8.95 cm
+    assert edit_cell(db, "endpoint_x", 0.0448)  # was 8.95 cm
     with MovementDatabase.open(db) as opened:
         with pytest.raises(DatabaseError):
             opened.integrity_check()
@@ -398,8 +462,7 @@ def test_flipped_endpoint_fails_the_integrity_check(tmp_path):
 )
 def test_every_stored_field_is_covered_by_the_checksum(tmp_path, column, value):
     db = make_db(tmp_path / "d.sqlite")
-    with contextlib.closing(sqlite3.connect(db)) as conn, conn:
-        conn.execute(f"UPDATE demonstrations SET {column} = ? WHERE id = 1", (value,))
+    assert edit_cell(db, column, value)
     with MovementDatabase.open(db) as opened:
         with pytest.raises(DatabaseError):
             opened.get(1)
