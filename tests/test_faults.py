@@ -1102,6 +1102,40 @@ def test_unexpected_exception_is_one_internal_error_line(tmp_path, monkeypatch):
     assert "internal error" in line.lower()
 
 
+def test_debug_shows_the_traceback_of_an_unexpected_exception(tmp_path, monkeypatch):
+    """``--debug`` (or the environment variable the CLI documents) shows the traceback."""
+    db = make_db(tmp_path / "d.sqlite")
+
+    def broken(self):
+        raise RuntimeError("simulated bug")
+
+    monkeypatch.setattr(MovementDatabase, "info", broken)
+    flag = CliRunner().invoke(main, ["--debug", "db", "info", "--db", str(db)])
+    env = CliRunner(env={"GPDMP_DEBUG": "1"}).invoke(main, ["db", "info", "--db", str(db)])
+    shown = [r for r in (flag, env) if "Traceback" in r.stderr and "simulated bug" in r.stderr]
+    assert shown, (flag.stderr, env.stderr)
+    for r in shown:
+        assert r.exit_code == 2
+        assert r.stderr.splitlines()[-1].startswith("error: ")
+
+
+def test_cli_reach_max_time_1e7_is_bounded(toy_skill):
+    """``gpdmp reach --max-time 1e7`` in 4 GiB: refused in one line, or a run without a traceback."""
+    try:
+        proc = run_gpdmp(
+            "reach", "--skill", toy_skill, "--target", *INSIDE, "--max-time", "1e7",
+            "--camera", "oracle", timeout=300, limit_gib=4,
+        )  # fmt: skip
+    except subprocess.TimeoutExpired:
+        pytest.fail("gpdmp reach --max-time 1e7 did not finish in 300 s")
+    assert "Traceback" not in proc.stderr, proc.stderr[-3000:]
+    assert "MemoryError" not in proc.stderr
+    if proc.returncode == 2:
+        assert_one_line_exit_2(proc)
+    else:
+        assert proc.returncode in (0, 1), (proc.returncode, proc.stderr[-2000:])
+
+
 def test_suite_is_self_contained():
     """The tests need nothing outside the repository (no ../shared folder)."""
     offenders = []
