@@ -90,7 +90,7 @@ from gpdmp.errors import (
     SafetyViolation,
     UncertainQueryError,
 )
-from gpdmp.robot import HOAP3, Robot
+from gpdmp.robot import HOAP3, Robot, arm_joint_count, head_joint_count
 from gpdmp.safety import GuardedRobot, guarded
 
 __all__ = [
@@ -488,23 +488,34 @@ class TargetPath:
 
 
 class HeadCamera:
-    """Fast pose of the right camera from the head angles (for servoing in the tick).
+    """Pose of one head camera from the head angles (for servoing in the tick).
 
-    The same transform as :meth:`gpdmp.robot.HOAP3.camera_pose` (which it is
-    tested against), written out for one posture with scalar maths so that the
-    per-tick servoing costs microseconds instead of the batched version's
-    ~150 us.
+    Any kinematics with a head: ``camera_pose(head_q, eye)`` (4, 4) and
+    ``head_limits`` (h, 2); ``camera`` (a :class:`gpdmp.robot.CameraSpec`) gives
+    the field of view of :meth:`in_view` (without it, every point in front of
+    the camera counts as in view). For the HOAP-3 the same transform as
+    :meth:`gpdmp.robot.HOAP3.camera_pose` (which it is tested against) is
+    written out for one posture with scalar maths, so that the per-tick
+    servoing costs microseconds instead of the batched version's ~150 us.
     """
 
-    def __init__(self, kinematics: HOAP3, eye: str = "right") -> None:
-        self._rows = kinematics.head_dh
-        self._cam = kinematics.camera_in_head(eye)
+    def __init__(self, kinematics: Any, eye: str = "right") -> None:
         self._kin = kinematics
-        chest = self._rows[0]
-        self._chest = _dh(chest.a_m, chest.alpha_rad, chest.d_m, chest.theta_offset_rad)
+        self._eye = eye
+        self._fast = isinstance(kinematics, HOAP3)
+        if self._fast:
+            self._rows = kinematics.head_dh
+            self._cam = kinematics.camera_in_head(eye)
+            chest = self._rows[0]
+            self._chest = _dh(chest.a_m, chest.alpha_rad, chest.d_m, chest.theta_offset_rad)
+        elif not hasattr(kinematics, "camera_pose"):
+            raise ReachError("a head camera needs kinematics with camera_pose(head_q, eye)")
+        self._lim = np.asarray(kinematics.head_limits, dtype=float)
 
     def pose(self, head_q: np.ndarray) -> np.ndarray:
-        """Camera pose in the base frame (base <- camera), (4, 4), for (pan, tilt) radians."""
+        """Camera pose in the base frame (base <- camera), (4, 4), for the head angles (radians)."""
+        if not self._fast:
+            return np.asarray(self._kin.camera_pose(np.asarray(head_q, dtype=float), self._eye))
         pan_row, tilt_row = self._rows[1], self._rows[2]
         pan = _dh(
             pan_row.a_m,
@@ -552,7 +563,7 @@ class HeadCamera:
             z = 1e-6
         off = math.atan(math.hypot(x, y) / z)
         new = np.array([base[0] - (x / z) * k_yaw, base[1] - (y / z) * k_pitch])
-        lim = self._kin.head_limits
+        lim = self._lim
         return np.clip(new, lim[:, 0], lim[:, 1]), off
 
     def in_view(self, head_q: np.ndarray, point_m: np.ndarray, margin_px: float = 0.0) -> bool:
@@ -560,7 +571,9 @@ class HeadCamera:
         x, y, z = self.to_camera(head_q, point_m)
         if z <= 0.02:
             return False
-        cam = self._kin.camera
+        cam = getattr(self._kin, "camera", None)
+        if cam is None:
+            return True
         f = cam.focal_px
         u = f * x / z + (cam.width_px - 1) / 2.0
         v = f * y / z + (cam.height_px - 1) / 2.0
@@ -607,7 +620,9 @@ class KnownTargetEstimator:
     The target follows ``path`` (a :class:`TargetPath`, or one point) in the
     robot's time. It is reported only when it projects inside both eyes' images
     (pinhole model of :class:`gpdmp.robot.CameraSpec`), so the head must look for
-    it, plus optional Gaussian noise and a hidden interval.
+    it, plus optional Gaussian noise and a hidden interval. A robot without a
+    head (fixed cameras, or none: its kinematics has no ``head_limits`` /
+    ``camera_pose``) sees the target wherever it is.
 
     Parameters
     ----------
@@ -645,19 +660,20 @@ class KnownTargetEstimator:
         self.hidden_s = hidden_s
         self.require_view = require_view
         self._rng = np.random.default_rng(seed)
-        self._cams: dict[int, tuple[HeadCamera, HeadCamera]] = {}
+        self._cams: dict[int, tuple[HeadCamera, HeadCamera] | None] = {}
 
     def truth(self, robot: Robot) -> np.ndarray:
         """The true target position (3,) now, metres."""
         return self.path.position(robot.time_s)
 
-    def _cameras(self, robot: Robot) -> tuple[HeadCamera, HeadCamera]:
-        key = id(robot.kinematics)
+    def _cameras(self, robot: Robot) -> tuple[HeadCamera, HeadCamera] | None:
+        kin = robot.kinematics
+        key = id(kin)
         if key not in self._cams:
-            self._cams[key] = (
-                HeadCamera(robot.kinematics, "left"),
-                HeadCamera(robot.kinematics, "right"),
-            )
+            if head_joint_count(kin) == 0 or not hasattr(kin, "camera_pose"):
+                self._cams[key] = None  # no head: fixed cameras see the whole workspace
+            else:
+                self._cams[key] = (HeadCamera(kin, "left"), HeadCamera(kin, "right"))
         return self._cams[key]
 
     def estimate(self, robot: Robot) -> np.ndarray | None:
@@ -665,9 +681,10 @@ class KnownTargetEstimator:
         if self.hidden_s is not None and self.hidden_s[0] <= t < self.hidden_s[1]:
             return None
         p = self.path.position(t)
-        if self.require_view:
-            head = robot.read_head()
-            left, right = self._cameras(robot)
+        cams = self._cameras(robot) if self.require_view else None
+        if cams is not None:
+            head = robot.read_head()  # type: ignore[attr-defined]
+            left, right = cams
             if not (left.in_view(head, p) and right.in_view(head, p)):
                 return None
         out = p + self.bias_m
@@ -712,7 +729,7 @@ class StereoEstimator:
         self,
         rig: Any = None,
         *,
-        kinematics: HOAP3 | None = None,
+        kinematics: Any | None = None,
         color: Any = None,
         truth: Callable[[Robot], np.ndarray | None] | None = None,
     ) -> None:
@@ -913,17 +930,17 @@ def _in_workspace(skill: Any, p: np.ndarray) -> bool:
 
 
 _TICK_FIELDS: dict[str, int] = {
-    # name -> width (0 = scalar)
+    # name -> width (0 = scalar); -1: one column per arm joint, -2: per head joint
     "time_s": 0,
     "phase": 0,
     "estimate_m": 3,
     "filtered_m": 3,
     "true_target_m": 3,
     "goal_target_m": 3,
-    "q_cmd_rad": 4,
-    "q_meas_rad": 4,
-    "goal_rad": 4,
-    "head_rad": 2,
+    "q_cmd_rad": -1,
+    "q_meas_rad": -1,
+    "goal_rad": -1,
+    "head_rad": -2,
     "target_speed_m_s": 0,
     "control_s": 0,
     "control_cpu_s": 0,
@@ -951,9 +968,22 @@ class ReachLog:
     ``capacity`` is the number of rows allocated at first (at most
     :data:`LOG_MAX_INITIAL_ROWS`); recording past it doubles the arrays, so a
     run's memory follows its length, not its time limit.
+
+    The joint columns follow the robot: ``q_cmd_rad``, ``q_meas_rad`` and
+    ``goal_rad`` have :attr:`n_joints` columns (the kinematics' ``n_joints``),
+    ``head_rad`` has :attr:`n_head` (the rows of ``head_limits``; 0 for an arm
+    without a head). ``kinematics`` defaults to the HOAP-3 (4 and 2).
     """
 
-    def __init__(self, capacity: int, rate_hz: float, kinematics: HOAP3 | None = None) -> None:
+    def __init__(
+        self,
+        capacity: int,
+        rate_hz: float,
+        kinematics: Any | None = None,
+        *,
+        n_joints: int | None = None,
+        n_head: int | None = None,
+    ) -> None:
         if (
             isinstance(capacity, bool)
             or not isinstance(capacity, int | np.integer)
@@ -965,12 +995,22 @@ class ReachLog:
             )
         capacity = int(capacity)
         self.rate_hz = float(rate_hz)
-        self.kinematics = kinematics or HOAP3()
+        self.kinematics = kinematics if kinematics is not None else HOAP3()
+        n_arm = arm_joint_count(self.kinematics) if n_joints is None else int(n_joints)
+        n_h = head_joint_count(self.kinematics) if n_head is None else int(n_head)
+        if n_arm < 1 or n_h < 0:
+            raise ReachError(f"a reach log needs n_joints >= 1 and n_head >= 0, got {n_arm}, {n_h}")
+        self.n_joints = n_arm
+        self.n_head = n_h
+        self._widths = {
+            k: (n_arm if w == -1 else n_h if w == -2 else w) for k, w in _TICK_FIELDS.items()
+        }
         self.n = 0
         self.events: list[dict[str, Any]] = []
         self.meta: dict[str, Any] = {}
-        for name, width in _TICK_FIELDS.items():
-            shape = (capacity,) if width == 0 else (capacity, width)
+        for name, w in _TICK_FIELDS.items():
+            width = self._widths[name]
+            shape = (capacity,) if w == 0 else (capacity, width)
             dtype = np.int8 if name == "phase" else float
             setattr(
                 self,
@@ -1044,6 +1084,8 @@ class ReachLog:
             "format": _LOG_MAGIC,
             "format_version": LOG_FORMAT_VERSION,
             "rate_hz": self.rate_hz,
+            "n_joints": self.n_joints,
+            "n_head": self.n_head,
             "phases": [p.name for p in Phase],
             "events": self.events,
             "meta": self.meta,
@@ -1065,8 +1107,12 @@ class ReachLog:
             atomic_write_text(path, json.dumps(doc, allow_nan=False), error_cls=ReachError)
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str], kinematics: HOAP3 | None = None) -> ReachLog:
-        """Read a log written by :meth:`save`."""
+    def load(cls, path: str | os.PathLike[str], kinematics: Any | None = None) -> ReachLog:
+        """Read a log written by :meth:`save` (``kinematics``: the arm's, default the HOAP-3).
+
+        The joint columns are the file's (older files without ``n_joints`` /
+        ``n_head`` in the header: 4 and 2, the HOAP-3's).
+        """
         path = Path(path)
         try:
             if path.suffix.lower() == ".npz":
@@ -1076,10 +1122,11 @@ class ReachLog:
             else:
                 doc = json.loads(path.read_text(encoding="utf-8"))
                 header = doc
+                widths = _header_widths(header)
                 arrays = {
                     k: np.array(
                         [np.nan if v is None else v for v in _flat(doc["ticks"][k])], dtype=float
-                    ).reshape(_shape(doc["ticks"][k], w))
+                    ).reshape(_shape(doc["ticks"][k], w, widths))
                     for k, w in _TICK_FIELDS.items()
                 }
         except ReachError:
@@ -1091,7 +1138,19 @@ class ReachLog:
         if int(header.get("format_version", 0)) > LOG_FORMAT_VERSION:
             raise ReachError(f"{path}: reach log format {header['format_version']} is newer")
         n = int(arrays["time_s"].shape[0])
-        log = cls(max(n, 1), float(header["rate_hz"]), kinematics)
+        n_arm, n_h = _header_widths(header)
+        for k, w in _TICK_FIELDS.items():
+            want = _shape([None] * n, w, (n_arm, n_h))
+            if arrays[k].shape != want:
+                raise ReachError(
+                    f"{path}: reach log column {k!r} has shape {arrays[k].shape}, expected {want}"
+                )
+        if kinematics is not None and arm_joint_count(kinematics) != n_arm:
+            raise ReachError(
+                f"{path}: the log has {n_arm} arm joints, the kinematics "
+                f"{arm_joint_count(kinematics)}"
+            )
+        log = cls(max(n, 1), float(header["rate_hz"]), kinematics, n_joints=n_arm, n_head=n_h)
         for k, arr in arrays.items():
             log.__dict__["_" + k][:n] = arr.astype(log.__dict__["_" + k].dtype)
         log.n = n
@@ -1177,8 +1236,21 @@ def _flat(v: Any) -> list[Any]:
     return [v]
 
 
-def _shape(v: list[Any], width: int) -> tuple[int, ...]:
-    return (len(v),) if width == 0 else (len(v), width)
+def _header_widths(header: dict[str, Any]) -> tuple[int, int]:
+    """(arm joints, head joints) of a log's header (files before they were recorded: 4, 2)."""
+    try:
+        n_arm, n_h = int(header.get("n_joints", 4)), int(header.get("n_head", 2))
+    except (TypeError, ValueError) as exc:
+        raise ReachError(f"the reach log's joint counts are not integers ({exc})") from exc
+    if n_arm < 1 or n_h < 0:
+        raise ReachError(f"the reach log's joint counts {n_arm}, {n_h} are not valid")
+    return n_arm, n_h
+
+
+def _shape(v: list[Any], width: int, widths: tuple[int, int] = (4, 2)) -> tuple[int, ...]:
+    if width == 0:
+        return (len(v),)
+    return (len(v), widths[0] if width == -1 else widths[1] if width == -2 else width)
 
 
 # --------------------------------------------------------------------------- outcome
@@ -1365,7 +1437,13 @@ class ReachController:
         self._direction = getattr(estimator, "right_direction", None)
         self.kinematics = robot.kinematics
         self.dt = 1.0 / float(robot.control_rate_hz)
-        self._camera = HeadCamera(self.kinematics, "right")
+        self._check_skill(skill)
+        #: Whether the robot has a moving head (head joints > 0); without one the
+        #: controller skips SEARCH and SERVO and starts in ESTIMATE.
+        self.has_head = int(self.robot.head_range_rad.shape[0]) > 0
+        self._camera: HeadCamera | None = None
+        if self.has_head and hasattr(self.kinematics, "camera_pose"):
+            self._camera = HeadCamera(self.kinematics, "right")
         cfg = self.config
         self.filter = AlphaBetaFilter(
             cfg.filter_alpha,
@@ -1376,9 +1454,16 @@ class ReachController:
             static_gate_m=cfg.static_gate_m,
         )
         capacity = min(math.ceil(cfg.max_time_s * robot.control_rate_hz) + 2, LOG_INITIAL_ROWS)
-        self.log = ReachLog(capacity, robot.control_rate_hz, self.kinematics)
+        self.log = ReachLog(
+            capacity,
+            robot.control_rate_hz,
+            self.kinematics,
+            n_joints=self.robot.n_joints,
+            n_head=int(self.robot.head_range_rad.shape[0]),
+        )
         self.log.meta["config"] = cfg.to_dict()
-        self.phase = Phase.SEARCH
+        self.log.meta["has_head"] = self.has_head
+        self.phase = Phase.SEARCH if self.has_head else Phase.ESTIMATE
         self.reason = ""
         self.stop_kind: str | None = None
         self.outcome: ReachOutcome | None = None
@@ -1430,10 +1515,42 @@ class ReachController:
         return self._skill
 
     def swap_skill(self, skill: Any) -> None:
-        """Hand over a new skill; it takes effect at the next tick boundary (thread-safe, non-blocking)."""
+        """Hand over a new skill; it takes effect at the next tick boundary (thread-safe, non-blocking).
+
+        Raises
+        ------
+        ReachError
+            The skill has no ``query`` or was learned for other joints (see the class).
+        """
         if not hasattr(skill, "query"):
             raise ReachError("skill must have a query(target_m) method")
+        self._check_skill(skill)
         self._next_skill = skill  # one reference assignment: atomic under the GIL
+
+    def _check_skill(self, skill: Any) -> None:
+        """Refuse a skill learned for another arm: its joint count or joint names differ."""
+        n = self.robot.n_joints
+        names = tuple(str(x) for x in getattr(self.kinematics, "joint_names", ()) or ())
+        layout = getattr(skill, "layout", None)
+        skill_n = getattr(skill, "n_joints", None)
+        if skill_n is None and layout is not None:
+            skill_n = getattr(layout, "n_joints", None)
+        skill_names = getattr(skill, "joint_names", None)
+        if skill_names is not None:
+            skill_names = tuple(str(x) for x in skill_names)
+            if skill_n is None:
+                skill_n = len(skill_names)
+        if skill_n is not None and int(skill_n) != n:
+            raise ReachError(
+                f"the skill moves {int(skill_n)} joints {list(skill_names or ())}, "
+                f"the robot has {n} joints {list(names)}"
+            )
+        generic = skill_names == tuple(f"joint_{j}" for j in range(n))  # names not recorded
+        if skill_names is not None and names and not generic and skill_names != names:
+            raise ReachError(
+                f"the skill was learned for the joints {list(skill_names)}, "
+                f"the robot has the joints {list(names)}"
+            )
 
     @property
     def finished(self) -> bool:
@@ -1700,15 +1817,21 @@ class ReachController:
             self._fast = 0
 
     def _servo_head(self, head: np.ndarray, target: np.ndarray) -> float:
-        """Eqs. 12-13 on this tick's observation; returns the angle off the optical axis."""
+        """Eqs. 12-13 on this tick's observation; returns the angle off the optical axis.
+
+        Without a head: nothing to servo (0.0)."""
+        if not self.has_head:
+            return 0.0
         cfg = self.config
         xy = self._direction(self.robot) if self._direction is not None else None
         if xy is None:  # no image direction: project the estimate into the right camera
+            if self._camera is None:
+                return 0.0
             new, off = self._camera.servo(head, target, cfg.k_pitch, cfg.k_yaw, self._head_cmd)
         else:
             x, y = float(xy[0]), float(xy[1])
             off = math.atan(math.hypot(x, y))
-            lim = self.kinematics.head_limits
+            lim = self.robot.head_range_rad
             new = np.clip(
                 np.array([self._head_cmd[0] - x * cfg.k_yaw, self._head_cmd[1] - y * cfg.k_pitch]),
                 lim[:, 0],
@@ -1731,7 +1854,7 @@ class ReachController:
         if now - self._phase_start_s > cfg.search_timeout_s:
             self._stop("not_found", f"target not found within {cfg.search_timeout_s:g} s of search")
             return
-        lim = self.kinematics.head_limits
+        lim = self.robot.head_range_rad
         tilt = float(
             np.clip(
                 cfg.search_tilts_rad[self._scan_row % len(cfg.search_tilts_rad)],
@@ -1766,8 +1889,22 @@ class ReachController:
     def _do_estimate(self, seen: bool, head: np.ndarray, now: float) -> None:
         cfg = self.config
         if self._lost_for(now) > cfg.lost_timeout_s:
-            self.filter.initialized = False
-            self._set_phase(Phase.SEARCH, note="target lost while estimating")
+            if self.has_head:
+                self.filter.initialized = False
+                self._set_phase(Phase.SEARCH, note="target lost while estimating")
+                return
+            # no head to search with: keep looking with the fixed cameras
+            if self.filter.initialized:
+                self.filter.initialized = False
+                self._samples.clear()
+                self.log.events.append(
+                    {"tick": self._tick, "time_s": now, "event": "target lost while estimating"}
+                )
+            if now - max(self._phase_start_s, self._last_seen_s) > cfg.search_timeout_s:
+                self._stop(
+                    "not_found",
+                    f"target not seen by the cameras within {cfg.search_timeout_s:g} s",
+                )
             return
         if not seen:
             return

@@ -4,7 +4,8 @@ A :class:`GuardedRobot` wraps any :class:`gpdmp.robot.Robot` and checks every
 command before the robot sees it. An arm command must be
 
 * a finite array of ``n`` joint angles, ``n`` being the number of rows of the
-  kinematics' ``joint_limits`` (``(n, 2)``, any ``n``);
+  kinematics' ``joint_limits_rad`` (``(n, 2)``, any ``n``; ``joint_limits`` for a
+  model without it);
 * inside the joint ranges shrunk by a margin (:attr:`SafetyLimits.margin_rad`);
 * within the per-joint velocity and acceleration limits, the velocity and
   acceleration being finite differences of the commands at the control period;
@@ -15,7 +16,9 @@ command before the robot sees it. An arm command must be
   that the guard itself accepts.
 
 A head command must be finite, of the head's shape, inside the head ranges and
-within the head velocity limit. A command that fails is **not sent**: the guard
+within the head velocity limit. A kinematics without ``head_limits`` means a
+robot without a head: the head has 0 joints, its only valid reading and command
+are empty arrays ``(0,)``. A command that fails is **not sent**: the guard
 raises a :class:`gpdmp.errors.SafetyViolation` naming the joint, the value and
 the limit, and keeps it in :attr:`GuardedRobot.violations`. The caller (the
 :class:`gpdmp.reach.ReachController` does this) then brakes with
@@ -116,7 +119,7 @@ class SafetyLimits:
 
     Every value is a scalar (all joints alike) or one number per joint. A limit
     left at None comes from the robot's kinematics when it has the attribute
-    (``velocity_limits_rad_s``, ``acceleration_limits_rad_s2``,
+    (``velocity_limits_rad_s`` (entries that are inf: the default), ``acceleration_limits_rad_s2``,
     ``head_velocity_limits_rad_s``; scalar or one per joint), else from the
     module defaults :data:`DEFAULT_MAX_VELOCITY_RAD_S` (6 rad/s),
     :data:`DEFAULT_MAX_ACCELERATION_RAD_S2` (120 rad/s^2) and
@@ -127,7 +130,7 @@ class SafetyLimits:
     Parameters
     ----------
     margin_rad
-        The arm's safe range is the joint range (``kinematics.joint_limits``)
+        The arm's safe range is the joint range (``kinematics.joint_limits_rad``)
         shrunk by this much at both ends. Default 0: the ranges of the manual.
         (A normal run of the HOAP-3 experiment commands the elbow exactly at its
         lower limit: the skill's goal for one camera-biased estimate lies 0.085
@@ -180,11 +183,14 @@ class _Envelope:
 
 
 def _limit_array(kinematics: Any, attr: str, part: str) -> np.ndarray:
+    if part == "head" and getattr(kinematics, attr, None) is None:
+        return np.zeros((0, 2))  # no head: an empty head envelope
     try:
         lim = np.array(getattr(kinematics, attr), dtype=float)
     except (AttributeError, TypeError, ValueError) as exc:
         raise RobotError(f"the robot's kinematics has no usable {attr} ({exc})") from exc
-    if lim.ndim != 2 or lim.shape[1] != 2 or lim.shape[0] < 1:
+    least = 0 if part == "head" else 1
+    if lim.ndim != 2 or lim.shape[1] != 2 or lim.shape[0] < least:
         raise RobotError(f"kinematics.{attr} must have shape (n, 2), got {lim.shape}")
     if not np.all(np.isfinite(lim)) or np.any(lim[:, 0] >= lim[:, 1]):
         raise RobotError(f"kinematics.{attr} must be finite (min, max) rows, got {lim.tolist()}")
@@ -210,7 +216,10 @@ def _envelope(
     vmax: Any,
     amax: Any,
 ) -> _Envelope:
-    attr = "joint_limits" if part == "arm" else "head_limits"
+    if part == "arm":
+        attr = "joint_limits_rad" if hasattr(kinematics, "joint_limits_rad") else "joint_limits"
+    else:
+        attr = "head_limits"
     hard = _limit_array(kinematics, attr, part)
     n = hard.shape[0]
     names = _names(kinematics, "joint_names" if part == "arm" else "head_joint_names", n, part)
@@ -230,10 +239,18 @@ def _envelope(
 
 
 def _from_kinematics(kinematics: Any, attr: str, given: Any, default: float) -> Any:
+    """``given``, else the kinematics' ``attr`` (entries that are inf or NaN: ``default``),
+    else ``default``."""
     if given is not None:
         return given
     value = getattr(kinematics, attr, None)
-    return default if value is None else value
+    if value is None:
+        return default
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        return value  # refused with a clear message by _per_joint
+    return np.where(np.isfinite(arr), arr, default) if arr.ndim else value
 
 
 def _stopping_distance(speed: np.ndarray, amax: np.ndarray, dt: float) -> np.ndarray:
@@ -707,7 +724,13 @@ class GuardedRobot:
         return self._reading(self._inner.read_arm(), self._arm, "arm")
 
     def read_head(self) -> np.ndarray:
-        """The measured head joints (m,), radians; RobotError if not finite or the wrong shape."""
+        """The measured head joints (m,), radians; RobotError if not finite or the wrong shape.
+
+        A robot without a head (no ``head_limits`` in its kinematics) and without a
+        ``read_head`` method reads an empty array (0,).
+        """
+        if self._head.lo.size == 0 and not hasattr(self._inner, "read_head"):
+            return np.zeros(0)
         return self._reading(self._inner.read_head(), self._head, "head")
 
     def command_arm(self, q_rad: Any) -> None:
@@ -729,6 +752,8 @@ class GuardedRobot:
     def command_head(self, pan_tilt_rad: Any) -> None:
         """Send a head command if it passes :meth:`check_head`, else raise SafetyViolation."""
         h = self.check_head(pan_tilt_rad)
+        if h.size == 0 and not hasattr(self._inner, "command_head"):
+            return  # no head: nothing to send
         self._inner.command_head(h.copy())
         self._state["head"][3] = h
         self.head_commands_sent += 1
