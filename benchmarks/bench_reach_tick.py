@@ -9,6 +9,10 @@ the time the OS gave to other processes):
 1. ``kinematic``: :class:`gpdmp.robot.KinematicRobot` and a known target
    (no images), static and moving targets; all ticks, the REACH ticks, and the
    ticks that queried the skill for a new goal.
+1b. ``panda``: the same on a 7-joint arm, the Franka Panda (``load_arm("panda")``,
+   no head: the controller goes straight to ESTIMATE), with a skill learned from
+   32 synthetic demonstrations (inverse kinematics of a 4 x 4 x 2 grid of
+   targets, minimum-jerk joint paths of 1.5 s). Aim: median <= 0.5 ms.
 2. ``mujoco + vision``: :class:`gpdmp.sim.MujocoRobot` with rendered stereo
    images and :class:`gpdmp.reach.StereoEstimator` (detection and
    triangulation); the estimator (rendering, vision) and the physics step are
@@ -21,7 +25,7 @@ the time the OS gave to other processes):
    vs scikit-learn's ``GaussianProcessRegressor.predict`` of the same 105
    outputs with its deviation, without building a DMP). Ratios are peer / gpdmp.
 
-Run: ``.venv/bin/python benchmarks/bench_reach_tick.py [--runs 6] [--no-sim]``
+Run: ``.venv/bin/python benchmarks/bench_reach_tick.py [--runs 6] [--no-sim] [--panda-only]``
 """
 
 from __future__ import annotations
@@ -164,6 +168,82 @@ def kinematic_runs(skill: Skill, runs: int) -> dict[str, list[np.ndarray]]:
         out["goal_cpu"].append(log.control_cpu_s[goal])
     out["errors"] = errors  # type: ignore[assignment]
     return out
+
+
+def panda_skill() -> tuple[object, Skill, np.ndarray]:
+    """The Panda and a skill from 32 synthetic reaches (IK of a grid + minimum-jerk paths)."""
+    from gpdmp.arm import load_arm
+    from gpdmp.dmp import minimum_jerk
+
+    arm = load_arm("panda")
+    q0 = np.asarray(arm.initial_posture_rad, dtype=float)
+    centre = arm.forward_kinematics(q0) + np.array([0.05, 0.0, -0.10])
+    u = np.linspace(-0.08, 0.08, 4)
+    targets = np.array([centre + [x, y, z] for x in (-0.04, 0.04) for y in u for z in u])
+    n = 180  # 1.5 s at 120 Hz
+    s = minimum_jerk(np.arange(n + 1) / n)[:, None]
+    demos = []
+    for p in targets:
+        q = q0 + s * (arm.inverse_kinematics(p, q0) - q0)
+        demos.append(Demonstration(q, rate_hz=120.0, joint_names=arm.joint_names,
+                                   endpoint=arm.forward_kinematics(q[-1])))  # fmt: skip
+    skill = Skill.from_demonstrations(demos, dmp_options={"integrator": "euler"})
+    return arm, skill, targets
+
+
+def panda_runs(runs: int) -> dict[str, list[np.ndarray]]:
+    """Static and moving reaches of the Panda on a KinematicRobot; per-tick samples."""
+    arm, skill, targets = panda_skill()
+    out: dict[str, list[np.ndarray]] = {
+        k: [] for k in ("all", "all_cpu", "reach", "reach_cpu", "goal", "goal_cpu")
+    }
+    errors: list[float] = []
+    rng = np.random.default_rng(5)
+    lo, hi = targets.min(axis=0) + 0.01, targets.max(axis=0) - 0.01
+    done = 0
+    while done < runs:
+        target = rng.uniform(lo, hi)
+        end = target + np.array([0.0, 0.03, 0.0]) if done % 2 else target
+        if not (np.all(skill.contains(np.linspace(target, end, 6)))):
+            continue  # (the learned workspace has holes between its ellipsoids)
+        path = TargetPath([0.5, 1.1], [target, end])
+        ctl = ReachController(KinematicRobot(arm), skill, KnownTargetEstimator(path))
+        res = ctl.run()
+        done += 1
+        if res.success:
+            errors.append(res.final_error_m * 1e3)
+        log = ctl.log
+        reach = log.phase == int(Phase.REACH)
+        goal_ticks = np.array(
+            [e["tick"] for e in log.events if e.get("event") == "goal_change"], dtype=int
+        )
+        goal = np.zeros(len(log), bool)
+        goal[goal_ticks] = True
+        out["all"].append(log.control_s)
+        out["all_cpu"].append(log.control_cpu_s)
+        out["reach"].append(log.control_s[reach & ~goal])
+        out["reach_cpu"].append(log.control_cpu_s[reach & ~goal])
+        out["goal"].append(log.control_s[goal])
+        out["goal_cpu"].append(log.control_cpu_s[goal])
+    out["errors"] = errors  # type: ignore[assignment]
+    return out
+
+
+def print_panda(runs: int) -> None:
+    t0 = time.perf_counter()
+    res = panda_runs(runs)
+    print(f"## 1b. Panda (7 joints, no head) on a KinematicRobot + known target "
+          f"({runs} reaches, half moving 3 cm; {time.perf_counter() - t0:.1f} s with learning)\n")  # fmt: skip
+    print(HEADER)
+    cat = {k: np.concatenate(v) if v else np.zeros(0) for k, v in res.items() if k != "errors"}
+    print(row("all ticks, wall clock", cat["all"]))
+    print(row("all ticks, thread CPU", cat["all_cpu"]))
+    print(row("REACH ticks without a goal change, wall", cat["reach"]))
+    print(row("REACH ticks without a goal change, CPU", cat["reach_cpu"]))
+    print(row("ticks with a goal change (skill query), wall", cat["goal"]))
+    print(row("ticks with a goal change (skill query), CPU", cat["goal_cpu"]))
+    errs = res["errors"]  # type: ignore[index]
+    print(f"\nfinal hand error, mm: {', '.join(f'{e:.2f}' for e in errs)}")  # type: ignore[union-attr]
 
 
 class TimedEstimator(StereoEstimator):
@@ -319,12 +399,17 @@ def main() -> None:
     ap.add_argument(
         "--synthetic", action="store_true", help="the tests' small demonstration set instead"
     )
+    ap.add_argument("--panda-only", action="store_true", help="only the 7-joint Panda section")
     args = ap.parse_args()
 
     print(f"# bench_reach_tick  {datetime.now(UTC):%Y-%m-%d %H:%M} UTC")
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"python {platform.python_version()}, numpy {np.__version__}, "
           f"load average {os.getloadavg()[0]:.1f}")  # fmt: skip
+    if args.panda_only:
+        print()
+        print_panda(args.runs)
+        return
     t0 = time.perf_counter()
     if args.synthetic:
         demos, source = demonstrations(), "synthetic 5 cm grid (tests/test_reach.py)"
@@ -351,6 +436,9 @@ def main() -> None:
     for kind in ("static", "moving"):
         pairs = ", ".join(f"{a:.2f} (GP {b:.2f})" for a, b in err[kind])
         print(f"  {kind}: {pairs}")
+
+    print()
+    print_panda(args.runs)
 
     if not args.no_sim:
         sim = sim_runs(skill)
