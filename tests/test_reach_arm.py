@@ -379,3 +379,70 @@ def test_log_of_any_arm_round_trips(
     demo = log.to_demonstration()
     assert demo.joint_names == arm.joint_names
     assert demo.positions.shape[1] == arm.n_joints
+
+
+# --------------------------------------------------------------------------- end to end (simulated)
+def _ball_skill(arm: ArmModel, ball_m: np.ndarray) -> Skill:
+    """A skill from 50 synthetic reaches to a 5 x 5 grid around the ball, at its height and 4 cm up."""
+    u = np.linspace(-0.06, 0.06, 5)
+    targets = np.array([ball_m + [x, y, z] for z in (0.0, 0.04) for x in u for y in u])
+    return Skill.from_demonstrations(_demonstrations(arm, targets), n_basis=15)
+
+
+@pytest.fixture(scope="module")
+def panda_sim_skill() -> tuple[Skill, np.ndarray]:
+    from gpdmp.sim import ArmSceneConfig, MujocoArmRobot
+
+    with MujocoArmRobot(PANDA, ArmSceneConfig(view_size_px=(64, 48))) as robot:
+        ball = robot.ball_position()
+    return _ball_skill(PANDA, ball), ball
+
+
+def _sim_reach(skill: Skill, ball_path=None):  # type: ignore[no-untyped-def]
+    from gpdmp.sim import ArmSceneConfig, MujocoArmRobot
+    from gpdmp.vision import FixedStereoEstimator, FixedStereoRig
+
+    robot = MujocoArmRobot(PANDA, ArmSceneConfig(view_size_px=(64, 48)))
+    if ball_path is not None:
+        robot.set_ball_path(ball_path)
+    rig = FixedStereoRig.from_robot(robot)  # the simulator's true cameras
+    guard = GuardedRobot(robot)
+    controller = ReachController(guard, skill, FixedStereoEstimator(rig))
+    outcome = controller.run(max_time_s=12.0)
+    return robot, guard, controller, outcome
+
+
+@pytest.mark.slow
+def test_simulated_panda_reaches_and_grasps_a_static_ball(panda_sim_skill) -> None:
+    skill, ball = panda_sim_skill
+    robot, guard, controller, outcome = _sim_reach(skill)
+    try:
+        assert outcome.success, outcome.reason
+        assert outcome.final_error_m is not None and outcome.final_error_m < 5e-3
+        assert robot.ball_held
+        # carried back up with the arm's return to its start posture
+        assert robot.ball_position()[2] > ball[2] + 0.05
+        log = controller.log
+        assert int(Phase.SEARCH) not in set(log.phase.tolist())
+        _assert_commands_safe(PANDA, guard, log)
+    finally:
+        robot.close()
+
+
+@pytest.mark.slow
+def test_simulated_panda_reaches_and_grasps_a_rolling_ball(panda_sim_skill) -> None:
+    skill, ball = panda_sim_skill
+    start = ball + np.array([0.0, -0.04, 0.0])
+    # rolls 4 cm along +y at 4 cm/s from 0.3 s (during the reach), then lies still
+    def path(t: float) -> np.ndarray:
+        return start + [0.0, 0.04 * min(max(t - 0.3, 0.0), 1.0), 0.0]
+
+    robot, guard, controller, outcome = _sim_reach(skill, path)
+    try:
+        assert outcome.success, outcome.reason
+        assert outcome.goal_changes > 0
+        assert outcome.final_error_m is not None and outcome.final_error_m < 5e-3
+        assert robot.ball_held
+        _assert_commands_safe(PANDA, guard, controller.log)
+    finally:
+        robot.close()
