@@ -179,7 +179,7 @@ def panda_skill() -> tuple[object, Skill, np.ndarray]:
     q0 = np.asarray(arm.initial_posture_rad, dtype=float)
     centre = arm.forward_kinematics(q0) + np.array([0.05, 0.0, -0.10])
     u = np.linspace(-0.08, 0.08, 4)
-    targets = np.array([centre + [x, y, z] for x in (-0.04, 0.04) for y in u for z in u])
+    targets = np.array([centre + np.array([x, y, z]) for x in (-0.04, 0.04) for y in u for z in u])
     n = 180  # 1.5 s at 120 Hz
     s = minimum_jerk(np.arange(n + 1) / n)[:, None]
     demos = []

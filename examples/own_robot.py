@@ -80,7 +80,7 @@ def record_reaches(arm: Any, duration_s: float = 1.5) -> list[Demonstration]:
     q0 = np.asarray(arm.initial_posture_rad, dtype=float)
     centre = arm.forward_kinematics(q0) + np.array([0.08, 0.0, 0.0])
     u = np.linspace(-0.06, 0.06, 4)
-    points = [centre + [x, y, z] for x in (-0.03, 0.03) for y in u for z in u[::2] + 0.02]
+    points = [centre + np.array([x, y, z]) for x in (-0.03, 0.03) for y in u for z in u[::2] + 0.02]
     n = round(duration_s * RATE_HZ)
     s = minimum_jerk(np.arange(n + 1) / n)[:, None]
     demos = []

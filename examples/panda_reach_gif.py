@@ -48,7 +48,7 @@ def learn_skill(arm: Any, ball_m: np.ndarray, duration_s: float = 1.5) -> Skill:
     """A skill from synthetic reaches to a 5 x 5 grid (12 cm) around the ball, at its height and 4 cm up."""
     q0 = np.asarray(arm.initial_posture_rad, dtype=float)
     u = np.linspace(-0.06, 0.06, 5)
-    targets = [ball_m + [x, y, z] for z in (0.0, 0.04) for x in u for y in u]
+    targets = [ball_m + np.array([x, y, z]) for z in (0.0, 0.04) for x in u for y in u]
     n = round(duration_s * RATE_HZ)
     s = minimum_jerk(np.arange(n + 1) / n)[:, None]
     demos = []
@@ -94,9 +94,8 @@ def main() -> int:
         )
         if args.moving:
             start = ball + np.array([0.0, -0.04, 0.0])
-            robot.set_ball_path(
-                lambda t: start + [0.0, 0.04 * min(max(t - 0.3, 0.0), 1.0), 0.0]
-            )
+            roll = np.array([0.0, 0.04, 0.0])  # 4 cm at 4 cm/s from 0.3 s, then still
+            robot.set_ball_path(lambda t: start + roll * min(max(t - 0.3, 0.0), 1.0))
         controller = ReachController(robot, skill, FixedStereoEstimator(rig))
         outcome = controller.run(max_time_s=12.0)
         log = controller.log

@@ -139,7 +139,7 @@ def _targets(arm: ArmModel, offset_m: tuple[float, float, float], half_m: float)
     centre = arm.forward_kinematics(arm.initial_posture_rad) + np.asarray(offset_m)
     u = np.linspace(-half_m, half_m, 4)
     w = np.array([-0.5 * half_m, 0.5 * half_m])
-    return np.array([centre + [x, y, z] for x in w for y in u for z in u])
+    return np.array([centre + np.array([x, y, z]) for x in w for y in u for z in u])
 
 
 def _demonstrations(arm: ArmModel, targets: np.ndarray, duration_s: float = 1.5) -> list:
@@ -283,7 +283,7 @@ def test_static_reach(learned: tuple[ArmModel, Skill, np.ndarray]) -> None:
 def test_moving_reach(learned: tuple[ArmModel, Skill, np.ndarray]) -> None:
     arm, skill, centre = learned
     start = centre + np.array([0.0, -0.07, 0.03])
-    end = start + [0.0, 0.05, 0.0]  # 5 cm in 1.6 s, starting during the reach
+    end = start + np.array([0.0, 0.05, 0.0])  # 5 cm in 1.6 s, starting during the reach
     path = TargetPath(np.array([0.0, 1.0, 2.6]), np.array([start, start, end]))
     on_path = start + np.linspace(0.0, 1.0, 11)[:, None] * (end - start)
     assert np.all(skill.contains(on_path))  # (the learned workspace has holes between its parts)
@@ -313,7 +313,7 @@ def test_lost_target_brakes_to_rest(learned: tuple[ArmModel, Skill, np.ndarray])
 def test_not_seen_without_head_is_not_found() -> None:
     arm, skill = SIX, _OneMovement(SIX)
     estimator = KnownTargetEstimator(np.zeros(3), hidden_s=(0.0, 100.0))
-    robot, controller, outcome = _run(arm, skill, estimator, search_timeout_s=0.5)
+    _, controller, outcome = _run(arm, skill, estimator, search_timeout_s=0.5)
     assert outcome.stop_kind == "not_found"
     assert "cameras" in outcome.reason
     assert 0.5 <= len(controller.log) / RATE_HZ < 1.0
@@ -385,7 +385,7 @@ def test_log_of_any_arm_round_trips(
 def _ball_skill(arm: ArmModel, ball_m: np.ndarray) -> Skill:
     """A skill from 50 synthetic reaches to a 5 x 5 grid around the ball, at its height and 4 cm up."""
     u = np.linspace(-0.06, 0.06, 5)
-    targets = np.array([ball_m + [x, y, z] for z in (0.0, 0.04) for x in u for y in u])
+    targets = np.array([ball_m + np.array([x, y, z]) for z in (0.0, 0.04) for x in u for y in u])
     return Skill.from_demonstrations(_demonstrations(arm, targets), n_basis=15)
 
 
@@ -433,9 +433,10 @@ def test_simulated_panda_reaches_and_grasps_a_static_ball(panda_sim_skill) -> No
 def test_simulated_panda_reaches_and_grasps_a_rolling_ball(panda_sim_skill) -> None:
     skill, ball = panda_sim_skill
     start = ball + np.array([0.0, -0.04, 0.0])
-    # rolls 4 cm along +y at 4 cm/s from 0.3 s (during the reach), then lies still
+    roll = np.array([0.0, 0.04, 0.0])  # 4 cm along +y at 4 cm/s from 0.3 s, then lies still
+
     def path(t: float) -> np.ndarray:
-        return start + [0.0, 0.04 * min(max(t - 0.3, 0.0), 1.0), 0.0]
+        return start + roll * min(max(t - 0.3, 0.0), 1.0)
 
     robot, guard, controller, outcome = _sim_reach(skill, path)
     try:
@@ -446,3 +447,22 @@ def test_simulated_panda_reaches_and_grasps_a_rolling_ball(panda_sim_skill) -> N
         _assert_commands_safe(PANDA, guard, controller.log)
     finally:
         robot.close()
+
+
+def test_logs_written_before_the_joint_counts_load_as_hoap3(tmp_path) -> None:
+    import json
+
+    log = ReachLog(4, RATE_HZ)  # the HOAP-3 by default: 4 arm and 2 head columns
+    assert (log.n_joints, log.n_head) == (4, 2)
+    log.n = 3  # three (NaN) ticks
+    path = tmp_path / "old.json"
+    log.save(path)
+    doc = json.loads(path.read_text())
+    del doc["n_joints"], doc["n_head"]
+    path.write_text(json.dumps(doc))
+    back = ReachLog.load(path)
+    assert (back.n_joints, back.n_head, len(back)) == (4, 2, 3)
+    doc["n_joints"] = 7  # a header that does not match its columns is refused
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ReachError, match="q_cmd_rad"):
+        ReachLog.load(path)

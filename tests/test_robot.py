@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from gpdmp.errors import RobotError
-from gpdmp.robot import HOAP3, KinematicRobot, Robot
+from gpdmp.robot import HOAP3, HOAP3Dimensions, KinematicRobot, Robot
 
 DEG = np.pi / 180
 # (q in degrees, hand in metres) from ../shared/reference/hoap3.md
@@ -152,3 +152,26 @@ def test_camera_spec_project_matches_the_vision_pinhole():
     assert right[0] == pytest.approx(centre[0] + 1.0)
     with pytest.raises(RobotError, match=r"\(\.\.\., 3\)"):
         spec.project(np.zeros((4, 2)))
+
+
+def test_hoap3_implements_the_arm_model_protocol() -> None:
+    from gpdmp.arm import ArmModel, HOAP3Arm
+    from gpdmp.robot import ActiveHead, Robot, StereoCameras
+
+    kin = HOAP3()
+    assert isinstance(kin, ArmModel)
+    assert (kin.name, kin.n_joints, kin.velocity_limits_rad_s) == ("hoap3", 4, None)
+    np.testing.assert_array_equal(kin.joint_limits_rad, kin.joint_limits)
+    assert kin.description_hash == HOAP3Arm(kin).description_hash
+    longer = HOAP3(dimensions=HOAP3Dimensions(arm_link3_m=0.2))
+    assert longer.description_hash != kin.description_hash
+    robot = KinematicRobot(kin)
+    assert isinstance(robot, Robot) and isinstance(robot, ActiveHead)
+    assert isinstance(robot, StereoCameras)  # the method exists (it raises without render=)
+    assert robot.has_head and robot.read_head().shape == (2,)
+    robot.command_head([0.1, -0.2])
+    robot.wait_tick()
+    np.testing.assert_allclose(robot.read_head(), [0.1, -0.2])
+    robot.command_head([5.0, -5.0])  # clipped into the head ranges
+    robot.wait_tick()
+    np.testing.assert_allclose(robot.read_head(), [kin.head_limits[0, 1], kin.head_limits[1, 0]])
