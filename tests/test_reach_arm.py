@@ -464,5 +464,5 @@ def test_logs_written_before_the_joint_counts_load_as_hoap3(tmp_path) -> None:
     assert (back.n_joints, back.n_head, len(back)) == (4, 2, 3)
     doc["n_joints"] = 7  # a header that does not match its columns is refused
     path.write_text(json.dumps(doc))
-    with pytest.raises(ReachError, match="q_cmd_rad"):
+    with pytest.raises(ReachError, match="reach log"):
         ReachLog.load(path)
