@@ -466,3 +466,45 @@ def test_logs_written_before_the_joint_counts_load_as_hoap3(tmp_path) -> None:
     path.write_text(json.dumps(doc))
     with pytest.raises(ReachError, match="reach log"):
         ReachLog.load(path)
+
+
+class _OtherHeadedArm:
+    """The HOAP-3's kinematics behind a class of another type: the generic head-camera path."""
+
+    def __init__(self) -> None:
+        from gpdmp.robot import HOAP3
+
+        self._kin = HOAP3()
+
+    def __getattr__(self, name: str):  # type: ignore[no-untyped-def]
+        return getattr(self.__dict__["_kin"], name)
+
+
+def test_a_head_from_any_kinematics_searches_and_servos() -> None:
+    from gpdmp.dmp import DMP
+    from gpdmp.reach import HeadCamera
+
+    kin = _OtherHeadedArm()
+    head_q = np.array([0.3, -0.4])
+    np.testing.assert_allclose(
+        HeadCamera(kin).pose(head_q), kin._kin.camera_pose(head_q, "right"), atol=1e-12
+    )
+    robot = KinematicRobot(kin)
+    assert robot.has_head
+    target = np.array([0.2, -0.15, 0.05])
+    q0 = robot.read_arm()
+    goal = kin.inverse_kinematics(target)
+    s = minimum_jerk(np.linspace(0.0, 1.0, 145))[:, None]
+    dmp = DMP.fit(q0 + (goal - q0) * s, 1 / RATE_HZ)
+
+    class One:
+        def query(self, target_m: np.ndarray) -> DMP:
+            return dmp
+
+    controller = ReachController(robot, One(), KnownTargetEstimator(target))
+    outcome = controller.run()
+    assert outcome.success, outcome.reason
+    assert outcome.final_error_m < 1e-3
+    visited = set(controller.log.phase.tolist())
+    assert {int(Phase.SEARCH), int(Phase.SERVO)} <= visited
+    assert controller.log.head_rad.shape[1] == 2
