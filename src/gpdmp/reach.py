@@ -75,7 +75,7 @@ import json
 import math
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -366,17 +366,33 @@ class ReachConfig:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> ReachConfig:
         """Settings from :meth:`to_dict` (unknown keys are an error)."""
+        if not isinstance(d, Mapping):
+            raise ReachError(f"reach settings must be a JSON object, got {type(d).__name__}")
         known = {f.name for f in fields(cls)}
         unknown = set(d) - known
         if unknown:
             raise ReachError(f"unknown reach settings: {sorted(unknown)}")
         d = dict(d)
         if "search_tilts_rad" in d:
-            d["search_tilts_rad"] = tuple(float(v) for v in d["search_tilts_rad"])
-        return cls(**d)
+            tilts = d["search_tilts_rad"]
+            if isinstance(tilts, str) or not isinstance(tilts, Sequence):
+                raise ReachError("reach setting search_tilts_rad must be a list of numbers")
+            try:
+                d["search_tilts_rad"] = tuple(float(v) for v in tilts)
+            except (TypeError, ValueError) as exc:
+                raise ReachError(f"reach setting search_tilts_rad: {exc}") from None
+        try:
+            return cls(**d)
+        except TypeError as exc:  # a wrongly typed value that a comparison cannot take
+            raise ReachError(f"bad reach settings: {exc}") from None
 
 
 # --------------------------------------------------------------------------- target paths
+
+#: Plausibility bounds of a target path: waypoint times (s), positions (m), time steps (s).
+MAX_PATH_TIME_S = 1e6
+MAX_PATH_POSITION_M = 100.0
+MIN_WAYPOINT_STEP_S = 1e-6
 
 
 @dataclass(frozen=True, eq=False)
@@ -409,8 +425,20 @@ class TargetPath:
             )
         if not (np.all(np.isfinite(t)) and np.all(np.isfinite(p))):
             raise ReachError("a target path must be finite (no NaN or inf)")
-        if t.size > 1 and np.any(np.diff(t) <= 0):
-            raise ReachError("the waypoint times of a target path must be strictly increasing")
+        if np.any(np.abs(t) > MAX_PATH_TIME_S):
+            raise ReachError(
+                f"waypoint times must lie within +-{MAX_PATH_TIME_S:g} s, got {np.abs(t).max():g} s"
+            )
+        if np.any(np.abs(p) > MAX_PATH_POSITION_M):
+            raise ReachError(
+                f"waypoints must lie within {MAX_PATH_POSITION_M:g} m of the base, got "
+                f"{np.abs(p).max():g} m (millimetres?)"
+            )
+        if t.size > 1 and np.any(np.diff(t) < MIN_WAYPOINT_STEP_S):
+            raise ReachError(
+                "the waypoint times of a target path must be strictly increasing, at least "
+                f"{MIN_WAYPOINT_STEP_S:g} s apart"
+            )
         t.setflags(write=False)
         p.setflags(write=False)
         object.__setattr__(self, "times_s", t)
