@@ -93,6 +93,7 @@ __all__ = [
     "Skill",
     "SkillBatch",
     "SkillQuery",
+    "SkillRobot",
     "content_hash",
     "loo_reach_error",
     "reach_error",
@@ -139,6 +140,92 @@ HASH_KEY = "content_sha256"
 
 QueryKind = Literal["endpoint", "camera_endpoint"]
 HyperparameterMode = Literal["per_group", "shared", "per_output"]
+
+_HEX = frozenset("0123456789abcdef")
+
+
+@dataclass(frozen=True)
+class SkillRobot:
+    """Which robot a skill was learned for (saved in skill.json, inside the content hash).
+
+    Attributes
+    ----------
+    name
+        The arm's name (``"hoap3"``, ``"panda"``, a description's model name), or
+        None when only the demonstrations' joint names are known.
+    joint_names
+        The arm's joint names, in the skill's joint order.
+    description_hash
+        sha256 (hex) of the arm's kinematic description
+        (:attr:`gpdmp.arm.ArmModel.description_hash`), or None when unknown.
+    """
+
+    name: str | None
+    joint_names: tuple[str, ...]
+    description_hash: str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "joint_names", tuple(str(n) for n in self.joint_names))
+        if self.name is not None and not isinstance(self.name, str):
+            raise SkillError(f"the robot's name must be a string or None, got {self.name!r}")
+        h = self.description_hash
+        if h is not None and not (isinstance(h, str) and len(h) == 64 and set(h) <= _HEX):
+            raise SkillError(
+                f"the robot's description_hash must be 64 lowercase hex digits or None, got {h!r}"[
+                    :300
+                ]
+            )
+
+    @classmethod
+    def from_arm(cls, arm: Any) -> SkillRobot:
+        """The record of an arm of the :class:`gpdmp.arm.ArmModel` protocol (or a record)."""
+        if isinstance(arm, SkillRobot):
+            return arm
+        try:
+            names = tuple(str(n) for n in arm.joint_names)
+        except (AttributeError, TypeError):
+            raise SkillError(
+                f"robot= must be an arm with joint_names (gpdmp.arm.ArmModel), got {type(arm).__name__}"
+            ) from None
+        name = getattr(arm, "name", None)
+        h = getattr(arm, "description_hash", None)
+        return cls(
+            None if name is None else str(name),
+            names,
+            h if isinstance(h, str) and len(h) == 64 and set(h) <= _HEX else None,
+        )
+
+    def describe(self) -> str:
+        """``name (n joints: a, b, ...)`` for messages."""
+        who = self.name if self.name is not None else "an unnamed robot"
+        return f"{who} ({len(self.joint_names)} joints: {', '.join(self.joint_names)})"
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: name, joint_names, description_hash."""
+        return {
+            "name": self.name,
+            "joint_names": list(self.joint_names),
+            "description_hash": self.description_hash,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Any) -> SkillRobot:
+        """Inverse of :meth:`to_dict` (SkillError on a malformed record)."""
+        if not isinstance(d, dict) or set(d) != {"name", "joint_names", "description_hash"}:
+            raise SkillError(
+                "skill.json: 'robot' must be null or an object with name, joint_names "
+                f"and description_hash, got {d!r}"[:300]
+            )
+        names = d["joint_names"]
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            raise SkillError(
+                f"skill.json: 'robot.joint_names' must be a list of names, got {names!r}"[:300]
+            )
+        return cls(d["name"], tuple(names), d["description_hash"])
+
+
+def _generic_names(n: int) -> tuple[str, ...]:
+    return tuple(f"joint_{j}" for j in range(n))
 
 
 class Kinematics(Protocol):
@@ -642,6 +729,12 @@ class Skill:
     endpoint_outputs : bool
         Whether the GP also predicts the true endpoint (3 outputs after the P
         parameters, group ``"endpoint"``).
+    robot : SkillRobot or None
+        The robot the skill was learned for (saved): name, joint names and the
+        hash of its kinematic description when known (``robot=`` of the
+        builders), else the demonstrations' joint names only; None when nothing
+        is known (generic joint names, or a file saved before the record
+        existed). :meth:`check_robot` compares it with an arm.
     """
 
     def __init__(
@@ -664,8 +757,15 @@ class Skill:
         endpoint_outputs: bool = False,
         refine: bool | None = None,
         refine_steps: int = DEFAULT_REFINE_STEPS,
+        robot: SkillRobot | None = None,
     ) -> None:
         self.layout = layout
+        if robot is not None and robot.joint_names != layout.joint_names:
+            raise SkillError(
+                f"the robot record names the joints {robot.joint_names}, "
+                f"the skill {layout.joint_names}"
+            )
+        self.robot = robot
         self.kinematics = kinematics
         self.endpoint_outputs = bool(endpoint_outputs)
         self.refine = (kinematics is not None) if refine is None else bool(refine)
@@ -718,6 +818,7 @@ class Skill:
         optimize: bool = True,
         kinematics: RefiningKinematics | None = None,
         refine_steps: int = DEFAULT_REFINE_STEPS,
+        robot: Any | None = None,
     ) -> Skill:
         """Fit a skill from queries and already fitted DMPs (the array-level entry point).
 
@@ -732,7 +833,7 @@ class Skill:
             True hand endpoints (n, 3), metres, used by :func:`loo_reach_error`;
             default the queries.
         joint_names
-            Names of the D joints; default ``joint_0 ..``.
+            Names of the D joints; default the robot's (``robot``), else ``joint_0 ..``.
         hyperparameters
             ``"per_group"`` (default: goal, weights of each joint, duration),
             ``"shared"``, ``"per_output"``, or a mapping group name -> columns.
@@ -761,6 +862,12 @@ class Skill:
             the paper's pure GP.
         refine_steps
             Gauss-Newton steps of the refinement.
+        robot
+            The arm the skill is learned for (:class:`gpdmp.arm.ArmModel`, or a
+            :class:`SkillRobot`): recorded as :attr:`Skill.robot` (name, joint
+            names, description hash); its joint names must be ``joint_names``
+            and its joint count the DMPs'. Default: a record of ``joint_names``
+            alone when they are given, else none.
         """
         q = _checked_targets(queries)
         dmps = list(dmps)
@@ -783,11 +890,25 @@ class Skill:
                 raise SkillError(
                     f"dmps[{i}] differs from dmps[0] in joints, basis functions, gains or integrator"
                 )
-        names = (
-            tuple(joint_names)
-            if joint_names is not None
-            else tuple(f"joint_{j}" for j in range(first.n_dims))
-        )
+        record = None if robot is None else SkillRobot.from_arm(robot)
+        if record is not None and len(record.joint_names) != first.n_dims:
+            raise SkillError(
+                f"the robot {record.describe()} does not match the demonstrations' "
+                f"{first.n_dims} joints"
+            )
+        if joint_names is not None:
+            names = tuple(str(n) for n in joint_names)
+            if record is not None and names != record.joint_names:
+                raise SkillError(
+                    f"the demonstrations' joints ({', '.join(names)}) are not those of the "
+                    f"robot {record.describe()}"
+                )
+            if record is None:
+                record = SkillRobot(None, names, None)
+        elif record is not None:
+            names = record.joint_names
+        else:
+            names = _generic_names(first.n_dims)
         layout = ParameterLayout(first.n_dims, first.n_basis, names)
         params = np.stack([layout.pack(d) for d in dmps])
         starts = np.stack([d.y0 for d in dmps])
@@ -851,6 +972,7 @@ class Skill:
             kinematics=kinematics,
             endpoint_outputs=kinematics is not None,
             refine_steps=refine_steps,
+            robot=record,
         )
 
     @classmethod
@@ -884,7 +1006,9 @@ class Skill:
             ``window``, ...).
         **kwargs
             Passed to :meth:`from_dmps` (``gp_options``, ``workspace_options``,
-            ``max_goal_std_rad``, ``kinematics`` (the opt-in refinement), ...).
+            ``max_goal_std_rad``, ``kinematics`` (the opt-in refinement),
+            ``robot`` (the arm the skill is for: its joint names must be the
+            demonstrations'), ...).
         """
         if query not in ("endpoint", "camera_endpoint"):
             raise SkillError(f"query must be 'endpoint' or 'camera_endpoint', got {query!r}")
@@ -1375,6 +1499,56 @@ class Skill:
         self.gp.recompute()
         return self
 
+    def check_robot(self, arm: Any) -> None:
+        """Refuse an arm the skill was not learned for.
+
+        The arm's joint names (and so their count) must be the skill's; when both
+        the skill's record (:attr:`robot`) and the arm have a description hash,
+        the hashes must be equal too. A skill with generic joint names
+        (``joint_0 ..``) and no record is compared by the joint count only.
+
+        Parameters
+        ----------
+        arm
+            An arm of the :class:`gpdmp.arm.ArmModel` protocol (``joint_names``,
+            optional ``name`` and ``description_hash``) or a :class:`SkillRobot`.
+
+        Raises
+        ------
+        SkillError
+            Naming the skill's robot and the arm, and what differs.
+        """
+        other = SkillRobot.from_arm(arm)
+        names = self.layout.joint_names
+        mine = self.robot or SkillRobot(None, names, None)
+        if self.robot is not None and self.robot.name is not None:
+            who = f"the robot {self.robot.name!r}"
+        else:
+            who = "a robot"
+        them = f"the robot {other.name!r}" if other.name is not None else "the robot"
+        if len(other.joint_names) != len(names):
+            raise SkillError(
+                f"the skill was learned for {who} with {len(names)} joints "
+                f"({', '.join(names)}); {them} has {len(other.joint_names)} "
+                f"({', '.join(other.joint_names)})"
+            )
+        generic = self.robot is None and names == _generic_names(len(names))
+        if not generic and other.joint_names != names:
+            raise SkillError(
+                f"the skill was learned for {who} with the joints {', '.join(names)}; "
+                f"{them} has the joints {', '.join(other.joint_names)}"
+            )
+        if (
+            mine.description_hash is not None
+            and other.description_hash is not None
+            and mine.description_hash != other.description_hash
+        ):
+            raise SkillError(
+                f"the skill was learned for {who} whose kinematic description has the hash "
+                f"{mine.description_hash[:12]}...; {them} has {other.description_hash[:12]}... "
+                "(same joint names, different kinematics: another arm, tip or limits)"
+            )
+
     def copy(self) -> Skill:
         """An independent copy (e.g. to fantasize demonstrations)."""
         new = copy.copy(self)
@@ -1485,6 +1659,7 @@ class Skill:
                 "settings": self.settings,
                 "template": self._template.to_dict(),
                 "workspace": self.workspace.to_dict(),
+                "robot": None if self.robot is None else self.robot.to_dict(),
             }
             data = {
                 "queries": self._queries,
@@ -1601,6 +1776,7 @@ class Skill:
                 endpoint_outputs=bool(meta.get("endpoint_outputs", False)),
                 refine=bool(meta.get("refine", False)) and kinematics is not None,
                 refine_steps=int(meta.get("refine_steps", DEFAULT_REFINE_STEPS)),
+                robot=None if meta.get("robot") is None else SkillRobot.from_dict(meta["robot"]),
             )
         except (KeyError, TypeError, ValueError, OSError, AttributeError) as exc:
             if isinstance(exc, GpdmpError):
