@@ -123,7 +123,7 @@ def test_unexpected_exception_in_a_top_level_verb(db_file, tmp_path, monkeypatch
     def broken(*_args, **_kwargs):
         raise KeyError("layout")
 
-    monkeypatch.setattr(gpdmp.skill.Skill, "from_database", broken)
+    monkeypatch.setattr(gpdmp.skill.Skill, "from_demonstrations", broken)
     line = _one_error_line(_run(["learn", "--db", str(db_file), "--out", str(tmp_path / "s")]))
     assert "internal error: KeyError: 'layout'" in line
     assert list(tmp_path.iterdir()) == []

@@ -564,6 +564,208 @@ def calibrate(
     click.echo(f"wrote {out_path}")
 
 
+# --------------------------------------------------------------------------- any arm (issue 13)
+ROBOT_HELP = (
+    "The robot: a built-in arm (hoap3, panda) or the path of its URDF (.urdf) or MJCF "
+    "(.xml) description."
+)
+TIP_HELP = (
+    "The arm's end point in a description file: a site, body or link name "
+    "(default: the last body of a single chain; the built-in panda: 'tcp')."
+)
+
+
+def _robot_options(default_help: str) -> _Decorator:
+    """``--robot NAME|PATH`` into ``robot`` (None when not given) and ``--tip NAME`` into ``tip``."""
+
+    def decorate(f: Callable[..., Any]) -> Callable[..., Any]:
+        f = click.option("--tip", default=None, metavar="NAME", help=TIP_HELP)(f)
+        return click.option(
+            "--robot",
+            "robot_spec",
+            default=None,
+            metavar="hoap3|panda|PATH",
+            help=f"{ROBOT_HELP} {default_help}",
+        )(f)
+
+    return decorate
+
+
+def _load_robot(robot: str, tip: str | None) -> Any:
+    """The arm of ``--robot``/``--tip`` (:func:`gpdmp.arm.load_arm`); a one-line error if unusable."""
+    from gpdmp.arm import load_arm
+
+    if tip is not None and not tip.strip():
+        raise UserError("--tip must name a site, body or link, got an empty name")
+    try:
+        return load_arm(robot, tip=tip)
+    except GpdmpError as exc:
+        raise UserError(f"--robot {robot}: {exc}") from exc
+
+
+def _is_hoap3(arm: Any) -> bool:
+    from gpdmp.arm import HOAP3Arm
+
+    return isinstance(arm, HOAP3Arm)
+
+
+def _builtin_arm_for(names: tuple[str, ...]) -> Any | None:
+    """The built-in arm whose joint names are ``names``, or None."""
+    from gpdmp.arm import builtin_arms, load_arm
+
+    for name in builtin_arms():
+        arm = load_arm(name)
+        if tuple(arm.joint_names) == tuple(names):
+            return arm
+    return None
+
+
+def _joint_sets(demos: Any) -> list[tuple[str, ...]]:
+    """The distinct joint-name tuples of ``demos``, in order of first appearance."""
+    sets: list[tuple[str, ...]] = []
+    for d in demos:
+        names = tuple(d.joint_names)
+        if names not in sets:
+            sets.append(names)
+    return sets
+
+
+def _describe_joints(names: tuple[str, ...]) -> str:
+    return f"{len(names)} joints ({', '.join(names)})"
+
+
+def _database_robot(
+    db_path: str, robot: str | None, tip: str | None, *, need_arm: bool, what: str
+) -> tuple[list[Any], Any | None, int]:
+    """The demonstrations of a database for one arm: (demos, arm or None, skipped).
+
+    With ``--robot`` the demonstrations with that arm's joints are used (the
+    others are counted in ``skipped``); none is an error. Without it the
+    database must hold one joint set; the arm is the built-in one with those
+    joints, or None (an error when ``need_arm``).
+    """
+    from gpdmp.database import MovementDatabase
+
+    if tip is not None and robot is None:
+        raise UserError("--tip needs --robot (the description file the tip belongs to)")
+    with MovementDatabase.open(db_path, readonly=True) as db:
+        demos = db.all()
+    sets = _joint_sets(demos)
+    if robot is not None:
+        arm = _load_robot(robot, tip)
+        names = tuple(arm.joint_names)
+        keep = [d for d in demos if tuple(d.joint_names) == names]
+        if demos and not keep:
+            held = "; ".join(_describe_joints(s) for s in sets)
+            raise UserError(
+                f"{db_path}: no demonstration has the joints of the robot {arm.name!r} "
+                f"({_describe_joints(names)}); the database holds {held}"
+            )
+        return keep, arm, len(demos) - len(keep)
+    if len(sets) > 1:
+        held = " and ".join(_describe_joints(s) for s in sets)
+        raise UserError(
+            f"{db_path} holds demonstrations of {len(sets)} different joint sets: {held}; "
+            f"pass --robot to {what} one robot's demonstrations only"
+        )
+    arm = _builtin_arm_for(sets[0]) if sets else None
+    if need_arm and arm is None and sets:
+        raise UserError(
+            f"the demonstrations' {_describe_joints(sets[0])} are not a built-in arm's; "
+            f"pass --robot PATH (its URDF or MJCF file) and --tip NAME to {what} them"
+        )
+    return demos, arm, 0
+
+
+def _skill_robot(
+    skill: Any, robot: str | None, tip: str | None, *, required: bool
+) -> tuple[Any | None, bool]:
+    """The arm for a loaded skill, checked against it: (arm or None, known).
+
+    ``--robot`` given: that arm, which the skill must match. Not given: the
+    built-in arm the skill records; else the HOAP-3 for a skill of its joints
+    (or of 4 unnamed joints, as before the record existed); else None (the
+    skill's robot is not at hand: an error when ``required``). ``known``: the
+    arm's joint names are the skill's (then the expected hand position means
+    something).
+    """
+    from gpdmp.arm import builtin_arms
+    from gpdmp.robot import HOAP3
+
+    if tip is not None and robot is None:
+        raise UserError("--tip needs --robot (the description file the tip belongs to)")
+    names = tuple(skill.joint_names)
+    record = getattr(skill, "robot", None)
+    given = robot is not None
+    if robot is None:
+        name = None if record is None else record.name
+        if name in builtin_arms():
+            robot = name
+        elif names == tuple(HOAP3().joint_names) or (
+            record is None and names == tuple(f"joint_{j}" for j in range(4))
+        ):
+            robot = "hoap3"
+        elif required:
+            who = "an unknown robot" if record is None else record.describe()
+            raise UserError(
+                f"the skill was learned for {who}, not a built-in arm: pass --robot PATH "
+                "(its URDF or MJCF file) and --tip NAME"
+            )
+        else:
+            return None, False
+    arm = _load_robot(robot, tip)
+    try:
+        skill.check_robot(arm)
+    except GpdmpError as exc:
+        hint = "" if given else "; pass --robot (and --tip) for the skill's robot"
+        raise UserError(f"{exc}{hint}") from exc
+    return arm, tuple(arm.joint_names) == names or given
+
+
+def _load_skill_for_robot(
+    skill_path: str, robot: str | None, tip: str | None, *, required: bool
+) -> tuple[Any, Any | None, bool]:
+    """Load a skill for ``--robot``: (skill with its robot's kinematics, arm or None, known).
+
+    A skill learned with ``--refine`` refines again through the robot's
+    kinematics (the HOAP-3's :class:`gpdmp.robot.HOAP3`, or the arm's); without
+    its robot it is refused.
+    """
+    from gpdmp.skill import Skill
+
+    skill = Skill.load(skill_path)
+    arm, known = _skill_robot(skill, robot, tip, required=required)
+    if arm is None:
+        if skill.endpoint_outputs:
+            who = "an unknown robot" if skill.robot is None else skill.robot.describe()
+            raise UserError(
+                f"the skill refines its goals through the kinematics of {who}: pass --robot "
+                "PATH (its URDF or MJCF file) and --tip NAME"
+            )
+        return skill, None, False
+    kinematics = arm.robot if _is_hoap3(arm) else arm  # the HOAP-3: its own model, as before
+    return Skill.load(skill_path, kinematics=kinematics), arm, known
+
+
+def _gp_mean_option() -> _Decorator:
+    return click.option(
+        "--gp-mean",
+        type=click.Choice(["auto", "linear", "constant"]),
+        default="auto",
+        show_default=True,
+        help="Mean function of the GP: auto is linear for the HOAP-3 (the paper's setting) "
+        "and constant for every other arm (on the Panda's teaching set: held-out 5.7 mm "
+        "with the constant mean, 10.9 mm with the linear one).",
+    )
+
+
+def _gp_options(gp_mean: str, arm: Any | None) -> dict[str, Any] | None:
+    """``gp_options`` of the skill for ``--gp-mean`` (None: the library's default, linear)."""
+    if gp_mean == "auto":
+        gp_mean = "linear" if arm is not None and _is_hoap3(arm) else "constant"
+    return None if gp_mean == "linear" else {"mean": gp_mean}
+
+
 @main.command()
 @_skill_option(click.Path(exists=True), "A skill saved by `gpdmp learn` (its folder).")
 @_target_option("Static ball position in the robot's base frame, metres.")
@@ -588,7 +790,9 @@ def calibrate(
     show_default=True,
     help="paper: the paper's imperfect camera model (pair it with a camera-trained skill, "
     "`gpdmp learn --camera`); perfect: exact camera model; oracle: no images, the true ball "
-    "position; auto: paper for a camera-trained skill, else perfect.",
+    "position; auto: paper for a camera-trained skill, else perfect. An arm other than the "
+    "HOAP-3 has no head: it sees the ball with the scene's fixed stereo pair (auto, perfect: "
+    "its exact camera model) or uses the oracle (paper is the HOAP-3's head only).",
 )
 @click.option(
     "--integrator",
@@ -612,6 +816,11 @@ def calibrate(
     show_default="ReachConfig.max_time_s",
     help="Stop the run after this many seconds (at most 3600).",
 )
+@_robot_options(
+    "Default: the built-in arm the skill was learned for, else hoap3. The HOAP-3 is the "
+    "paper's simulated humanoid (cameras in its head); any other arm is simulated from its "
+    "description with a fixed stereo pair. A skill learned for other joints is refused."
+)
 def reach(
     skill_path: str,
     target: tuple[float, float, float] | None,
@@ -622,6 +831,8 @@ def reach(
     integrator: str,
     vision_every: int,
     max_time_s: float | None,
+    robot_spec: str | None,
+    tip: str | None,
 ) -> None:
     """Reach for a ball in the MuJoCo simulator: look, reach, follow, grasp, return.
 
@@ -638,9 +849,7 @@ def reach(
         StereoEstimator,
         TargetPath,
     )
-    from gpdmp.robot import HOAP3
     from gpdmp.sim import MujocoRobot
-    from gpdmp.skill import Skill
 
     if (target is None) == (moving_path is None):
         raise UserError("give exactly one of --target X Y Z or --moving PATH")
@@ -652,9 +861,19 @@ def reach(
     if max_time_s is None:
         max_time_s = ReachConfig.max_time_s
     path = TargetPath.static(target) if target is not None else TargetPath.from_csv(moving_path)
-    # a skill learned with --refine refines again through the HOAP-3 kinematics
-    skill = Skill.load(skill_path, kinematics=HOAP3())
-    camera_trained = getattr(skill, "query_kind", "endpoint") == "camera_endpoint"
+    # a skill learned with --refine refines again through its robot's kinematics
+    skill, arm, _ = _load_skill_for_robot(skill_path, robot_spec, tip, required=True)
+    hoap3 = _is_hoap3(arm)
+    if not hoap3 and camera == "paper":
+        raise UserError(
+            f"--camera paper is the HOAP-3's head camera model; the {arm.name} sees the ball "
+            "with the fixed stereo pair (--camera perfect or auto) or uses --camera oracle"
+        )
+    camera_trained = (
+        skill.settings.get("queries", getattr(skill, "query_kind", "endpoint")) == "camera_endpoint"
+    )
+    if not hoap3 and camera == "auto":
+        camera = "perfect"
     if camera == "auto":
         camera = "paper" if camera_trained else "perfect"
     click.echo(
@@ -669,12 +888,21 @@ def reach(
     config = ReachConfig(
         integrator=integrator, estimate_every_ticks=vision_every, max_time_s=max_time_s
     )
-    robot = MujocoRobot(record_view_every=4 if video_path else 0)
+    if hoap3:
+        robot = MujocoRobot(record_view_every=4 if video_path else 0)
+    else:
+        from gpdmp.sim import MujocoArmRobot
+
+        robot = MujocoArmRobot(arm, record_view_every=4 if video_path else 0)
     try:
         robot.set_ball_path(path.position)
         truth = lambda r: r.ball_position()  # noqa: E731
         if camera == "oracle":
             estimator = KnownTargetEstimator(path)
+        elif not hoap3:
+            from gpdmp.vision import FixedStereoEstimator, FixedStereoRig
+
+            estimator = FixedStereoEstimator(FixedStereoRig.from_robot(robot))
         else:
             rig = None
             if camera == "perfect":
@@ -735,14 +963,36 @@ def reach(
 @click.option(
     "--refine",
     is_flag=True,
-    help="Opt-in kinematic refinement: the GP also predicts the hand endpoint and each query "
-    "corrects the goal by Gauss-Newton steps through the HOAP-3 kinematics (`gpdmp query` "
-    "and `gpdmp reach` then refine too).",
+    help="Opt-in kinematic refinement through the robot's kinematics (`gpdmp query` and "
+    "`gpdmp reach` then refine too). HOAP-3: the GP also predicts the hand endpoint and each "
+    "query corrects the goal by Gauss-Newton steps until the hand is at the target. Any other "
+    "arm: the calibrated refinement (the GP also predicts where the kinematic model puts the "
+    "hand, and the goal is refined in the model towards that prediction, so that the model's "
+    "own error, a real robot's imperfect description, is calibrated by the demonstrations).",
 )
+@_robot_options(
+    "Default: the built-in arm with the database's joints (else an unnamed robot, recorded "
+    "by its joint names). With --robot only the demonstrations with its joints are learned."
+)
+@_gp_mean_option()
 def learn(
-    db_path: str, out_path: str, camera: bool, hyperparameters: str, n_basis: int, refine: bool
+    db_path: str,
+    out_path: str,
+    camera: bool,
+    hyperparameters: str,
+    n_basis: int,
+    refine: bool,
+    robot_spec: str | None,
+    tip: str | None,
+    gp_mean: str,
 ) -> None:
-    """Learn a reaching skill from every demonstration of a database (paper Sec. IV)."""
+    """Learn a reaching skill from every demonstration of a database (paper Sec. IV).
+
+    The skill records the robot it was learned for (name, joint names, a hash of
+    its kinematic description); `gpdmp query` and `gpdmp reach` refuse another
+    robot. The GP's mean is linear for the HOAP-3 and constant for any other arm
+    (--gp-mean).
+    """
     import time
 
     from gpdmp.skill import Skill
@@ -751,26 +1001,51 @@ def learn(
     if Path(out_path).is_dir() and any(Path(out_path).iterdir()):
         if not (Path(out_path) / "skill.json").is_file():
             raise UserError(f"--out {out_path!r} is a folder that is not a saved gpdmp skill")
-    kwargs: dict[str, Any] = {}
-    if refine:
-        from gpdmp.robot import HOAP3
-
-        kwargs["kinematics"] = HOAP3()
-    start = time.perf_counter()
-    skill = Skill.from_database(
-        db_path,
-        query="camera_endpoint" if camera else "endpoint",
-        n_basis=n_basis,
-        hyperparameters=hyperparameters,  # type: ignore[arg-type]
-        **kwargs,
+    demos, arm, skipped = _database_robot(
+        db_path, robot_spec, tip, need_arm=refine, what="learn from"
     )
+    if len(demos) < 2:
+        raise UserError(f"the database holds {len(demos)} demonstrations; a skill needs 2")
+    query = "camera_endpoint" if camera else "endpoint"
+    kwargs: dict[str, Any] = {}
+    gp_options = _gp_options(gp_mean, arm)
+    if gp_options is not None:
+        kwargs["gp_options"] = gp_options
+    if arm is not None:
+        kwargs["robot"] = arm
+    start = time.perf_counter()
+    if refine and not _is_hoap3(arm):
+        skill = _calibrated_skill(demos, arm, query, n_basis, hyperparameters, kwargs)
+    else:
+        if refine:
+            from gpdmp.robot import HOAP3
+
+            kwargs["kinematics"] = HOAP3()
+        skill = Skill.from_demonstrations(
+            demos,
+            query=query,  # type: ignore[arg-type]
+            n_basis=n_basis,
+            hyperparameters=hyperparameters,  # type: ignore[arg-type]
+            **kwargs,
+        )
     skill.save(out_path)
     took = time.perf_counter() - start
     lo, hi = skill.workspace.bounds()
+    on = ""
+    if skill.refine:
+        on = "; kinematic refinement on" + (
+            " (calibrated)" if skill.settings.get("refinement") == "calibrated" else ""
+        )
+    record = skill.robot
+    who = "an unnamed robot" if record is None or record.name is None else record.name
     click.echo(
         f"learned {skill.n_demos} demonstrations ({skill.layout.n_params} parameters each) "
-        f"in {took:.1f} s; query: {skill.query_kind}"
-        + ("; kinematic refinement on" if skill.refine else "")
+        f"in {took:.1f} s; query: {query}{on}"
+    )
+    mean = skill.settings.get("gp_options", {}).get("mean", "linear")
+    click.echo(
+        f"robot: {who}, {_describe_joints(skill.joint_names)}; GP mean: {mean}"
+        + (f"; skipped {skipped} demonstrations of other joints" if skipped else "")
     )
     click.echo(
         "workspace: {} ellipsoids, {} planes, box ({:.3f}, {:.3f}, {:.3f}) .. ({:.3f}, {:.3f}, {:.3f}) m".format(
@@ -778,6 +1053,46 @@ def learn(
         )
     )
     click.echo(f"wrote {out_path}")
+
+
+def _calibrated_skill(
+    demos: list[Any],
+    arm: Any,
+    query: str,
+    n_basis: int,
+    hyperparameters: str,
+    kwargs: dict[str, Any],
+) -> Any:
+    """The calibrated refinement for any arm (the evaluation's ``gp_calibrated`` method).
+
+    The GP learns the DMP parameters and where ``arm`` (the kinematic model)
+    puts each demonstrated goal; a query refines the goal in the model towards
+    the GP's prediction of that model position at the target
+    (``query_kind="camera_endpoint"`` machinery of :class:`~gpdmp.skill.Skill`).
+    """
+    import numpy as np
+
+    from gpdmp.skill import Skill, _demo_query, _fit_demo
+
+    queries = np.stack([_demo_query(d, query) for d in demos])
+    ends = np.stack([_demo_query(d, "endpoint") for d in demos])
+    dmps = [_fit_demo(d, n_basis, {}) for d in demos]
+    skill = Skill.from_dmps(
+        queries,
+        dmps,
+        endpoints=ends,
+        joint_names=tuple(demos[0].joint_names),
+        hyperparameters=hyperparameters,  # type: ignore[arg-type]
+        query_kind="camera_endpoint",
+        demo_ids=[d.id for d in demos],
+        kinematics=arm,
+        **kwargs,
+    )
+    skill.settings["n_basis"] = int(n_basis)
+    skill.settings["dmp_options"] = {}
+    skill.settings["queries"] = query
+    skill.settings["refinement"] = "calibrated"
+    return skill
 
 
 @main.command()
@@ -804,6 +1119,10 @@ def learn(
     show_default=True,
     help="Trajectory rate of --csv, Hz (1 to 10000).",
 )
+@_robot_options(
+    "Default: the built-in arm the skill was learned for, else hoap3. A skill learned for "
+    "other joints is refused."
+)
 def query(
     skill_path: str,
     target: tuple[float, float, float],
@@ -811,20 +1130,24 @@ def query(
     as_json: bool,
     extrapolate: bool,
     rate: float,
+    robot_spec: str | None,
+    tip: str | None,
 ) -> None:
-    """Predict the movement that reaches a target: goal angles, duration, trajectory."""
+    """Predict the movement that reaches a target: goal angles, duration, trajectory.
+
+    Also prints where the robot's kinematics put the hand at the predicted goal
+    and its distance from the target (mm), when the skill's robot is known.
+    """
     import json
 
     import numpy as np
 
     from gpdmp.errors import OutsideWorkspaceError, UncertainQueryError
-    from gpdmp.robot import HOAP3
-    from gpdmp.skill import Skill
 
     if csv_path is not None:
         _check_output_file(csv_path, "--csv")
-    # a skill learned with --refine refines again through the HOAP-3 kinematics
-    skill = Skill.load(skill_path, kinematics=HOAP3())
+    # a skill learned with --refine refines again through its robot's kinematics
+    skill, arm, known = _load_skill_for_robot(skill_path, robot_spec, tip, required=False)
     try:
         answer = skill.query(np.array(target, dtype=float), extrapolate=extrapolate)
     except (OutsideWorkspaceError, UncertainQueryError) as exc:
@@ -852,10 +1175,18 @@ def query(
 
         with atomic_write(csv_path, "w", encoding="utf-8", newline="") as fh:
             np.savetxt(fh, data, delimiter=",", header=header, comments="", fmt="%.9g")
+    hand = None
+    if known:
+        hand = np.asarray(arm.forward_kinematics(goal), dtype=float).reshape(3)
+        deviation_mm = float(np.linalg.norm(hand - np.asarray(target, dtype=float))) * 1e3
     if as_json:
         out = answer.to_dict()
         out.pop("dmp")
         out["joint_names"] = list(skill.joint_names)
+        if hand is not None:
+            out["robot"] = str(arm.name)
+            out["hand_m"] = hand.tolist()
+            out["hand_deviation_mm"] = deviation_mm
         click.echo(json.dumps(out, indent=1))
     else:
         goal = ", ".join(
@@ -870,6 +1201,11 @@ def query(
         click.echo(f"goal (rad): {goal}")
         click.echo(f"goal std (rad): max {answer.goal_std_rad.max():.4f}")
         click.echo(f"duration: {answer.duration_s:.3f} s (std {answer.duration_std_s:.3f} s)")
+        if hand is not None:
+            click.echo(
+                "hand at the goal ({}): ({:.4f}, {:.4f}, {:.4f}) m, {:.2f} mm from the "
+                "target".format(arm.name, *hand, deviation_mm)
+            )
     if csv_path is not None:
         click.echo(f"wrote {csv_path}", err=as_json)
 
@@ -899,6 +1235,12 @@ def query(
     default=None,
     help="Number of held-out targets [default: 60, 20 with --quick].",
 )
+@_robot_options(
+    "Default: the built-in arm with the database's joints. It scores every method; the "
+    "methods that use a kinematic model get an imperfect model of it (joint offsets ~1 deg, "
+    "lengths ~2 mm off, seeded by --seed), as a real robot's description is."
+)
+@_gp_mean_option()
 def evaluate(
     db_path: str,
     out_dir: str,
@@ -907,26 +1249,49 @@ def evaluate(
     camera: bool,
     no_curve: bool,
     n_heldout: int | None,
+    robot_spec: str | None,
+    tip: str | None,
+    gp_mean: str,
 ) -> None:
     """Reaching error of the GP skill and of baselines (LOO, held-out targets, learning curve).
 
     Prints the table and writes fig2_demonstrations.png, fig4_workspace.png,
     learning_curve.png (and fig7_camera_shift.png with --camera) and
-    evaluation.json to --out.
+    evaluation.json to --out. For an arm other than the HOAP-3 the held-out
+    targets are demonstrated by that arm's teacher (gpdmp.arm_teacher), and the
+    redundancy methods get their rows (gp_calibrated, gp_canonical,
+    gp_canonical_calibrated).
     """
     import json
 
     from gpdmp import plots
     from gpdmp._io import atomic_write_text
-    from gpdmp.database import MovementDatabase
     from gpdmp.evaluation import evaluate_skill, hand_paths
 
     out = _check_output_folder(out_dir, "--out")  # before the long computation
-    with MovementDatabase.open(db_path, readonly=True) as db:
-        demos = db.all()
+    demos, arm, skipped = _database_robot(db_path, robot_spec, tip, need_arm=True, what="evaluate")
     if len(demos) < 4:
         raise UserError(f"the database holds {len(demos)} demonstrations; the evaluation needs 4")
     query = "camera_endpoint" if camera else "endpoint"
+    kwargs: dict[str, Any] = {}
+    gp_options = _gp_options(gp_mean, arm)
+    if gp_options is not None:
+        kwargs["gp_options"] = gp_options
+    kinematics = None
+    if arm is not None and not _is_hoap3(arm):
+        from gpdmp.arm_teacher import heldout_teacher
+        from gpdmp.redundancy import imperfect_model
+
+        kinematics = arm
+        kwargs["kinematics"] = arm
+        kwargs["model_kinematics"] = imperfect_model(arm, seed)
+        kwargs["heldout_teacher"] = heldout_teacher(arm)
+    if arm is not None and (robot_spec is not None or not _is_hoap3(arm)):
+        mean = (gp_options or {}).get("mean", "linear")
+        click.echo(
+            f"robot: {arm.name}, {_describe_joints(tuple(arm.joint_names))}; GP mean: {mean}"
+            + (f"; skipped {skipped} demonstrations of other joints" if skipped else "")
+        )
     result = evaluate_skill(
         demos,
         seed=seed,
@@ -935,11 +1300,14 @@ def evaluate(
         n_heldout=n_heldout,
         curve_sizes=() if no_curve else None,
         progress=True,
+        **kwargs,
     )
     click.echo(result.table())
     with _created_folder(out):  # removed again if nothing could be written
         written = [
-            plots.plot_demonstrations_3d(hand_paths(demos), out / "fig2_demonstrations.png"),
+            plots.plot_demonstrations_3d(
+                hand_paths(demos, kinematics), out / "fig2_demonstrations.png"
+            ),
         ]
         written.append(
             plots.plot_workspace(
@@ -966,19 +1334,41 @@ def evaluate(
 @click.option(
     "--append",
     is_flag=True,
-    help="Add to a database that already holds demonstrations (default: refuse).",
+    help="Add to a database that already holds demonstrations of the same joints "
+    "(default: refuse).",
 )
-def teach_command(db_path: str, seed: int, append: bool) -> None:
-    """Create the paper's demonstration set (148 targets; the visible, reachable ones taught)."""
+@_robot_options(
+    "Default: hoap3 (the paper's 148 targets). Any other arm: the paper's kind of layout "
+    "(a plate of targets at four distances) placed in that arm's reachable workspace, "
+    "demonstrated by gpdmp.arm_teacher's synthetic kinesthetic teacher."
+)
+def teach_command(
+    db_path: str, seed: int, append: bool, robot_spec: str | None, tip: str | None
+) -> None:
+    """Create a demonstration set for the robot (HOAP-3: the paper's 148 targets).
+
+    The demonstrations' joint names are the robot's own (e.g. panda_joint1 ...).
+    """
     from rich.progress import Progress
 
     from gpdmp.database import MovementDatabase
-    from gpdmp.teach import teach_paper_set
+
+    if tip is not None and robot_spec is None:
+        raise UserError("--tip needs --robot (the description file the tip belongs to)")
+    arm = _load_robot(robot_spec or "hoap3", tip)
+    names = tuple(arm.joint_names)
 
     def refuse_if_full(db: MovementDatabase) -> None:
         if len(db) and not append:
             raise UserError(
                 f"{db_path} already holds {len(db)} demonstrations; pass --append to add to it"
+            )
+        other = [s for s in db.info().joint_sets if tuple(s) != names]
+        if other:
+            raise UserError(
+                f"{db_path} holds demonstrations of {_describe_joints(tuple(other[0]))}, "
+                f"not those of the robot {arm.name!r} ({_describe_joints(names)}); "
+                "use another database"
             )
 
     if Path(db_path).exists():  # check an existing database before the long teaching
@@ -986,13 +1376,27 @@ def teach_command(db_path: str, seed: int, append: bool) -> None:
             refuse_if_full(db)
     else:
         _check_output_file(db_path, "--db")
-    with Progress(transient=True) as bar:
-        task = bar.add_task("teaching", total=None)
+    if _is_hoap3(arm):
+        from gpdmp.teach import teach_paper_set
 
-        def report(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
+        with Progress(transient=True) as bar:
+            task = bar.add_task("teaching", total=None)
 
-        result = teach_paper_set(seed=seed, progress=report)
+            def report(done: int, total: int) -> None:
+                bar.update(task, completed=done, total=total)
+
+            result = teach_paper_set(seed=seed, progress=report)
+    else:
+        from gpdmp.arm_teacher import teach_arm_set
+
+        with Progress(transient=True) as bar:
+            bar.add_task(f"teaching the {arm.name}", total=None)
+            result = teach_arm_set(arm, seed=seed)
+        if not result.demonstrations:
+            raise UserError(
+                f"the teacher could not demonstrate any target for the robot {arm.name!r} "
+                f"({result.summary()}); nothing was written"
+            )
     # the database file is created only now, so a failed teaching leaves none behind
     with _new_database(db_path), MovementDatabase(db_path) as db:
         refuse_if_full(db)
@@ -1004,6 +1408,8 @@ def teach_command(db_path: str, seed: int, append: bool) -> None:
         click.echo(f"  dropped #{d.index} ({d.label}, {xyz} m): {d.reason}")
     span = f" (ids {ids[0]}..{ids[-1]})" if ids else ""
     click.echo(f"stored {len(ids)} demonstrations{span}; {db_path} now holds {total}")
+    if not _is_hoap3(arm):
+        click.echo(f"joints: {', '.join(names)}")
 
 
 # --------------------------------------------------------------------------- gpdmp experiment (issue 9)
