@@ -600,7 +600,8 @@ def _load_robot(robot: str, tip: str | None) -> Any:
     try:
         return load_arm(robot, tip=tip)
     except GpdmpError as exc:
-        raise UserError(f"--robot {robot}: {exc}") from exc
+        detail = str(exc)
+        raise UserError(detail if robot in detail else f"--robot {robot}: {detail}") from exc
 
 
 def _is_hoap3(arm: Any) -> bool:
