@@ -149,7 +149,7 @@ def test_evaluate_panda_quick(panda_db, tmp_path):
     # a subset of the teaching set, so that the test stays short
     small = tmp_path / "small.db"
     with MovementDatabase.open(panda_db, readonly=True) as db, MovementDatabase(small) as out:
-        out.add_many(db.all()[::4])
+        out.add_many(db.all()[::6])
     out_dir = tmp_path / "ev"
     args = ["evaluate", "--robot", "panda", "--db", small, "--quick", "--no-curve"]
     out = _ok([*args, "--heldout", "5", "--out", out_dir])

@@ -880,6 +880,8 @@ def reach(
     click.echo(
         f"skill: {skill_path} ({'camera-seen' if camera_trained else 'kinematic'} endpoints); "
         f"camera model: {camera}"
+        + ("" if hoap3 or camera == "oracle" else " (the scene's fixed stereo pair)")
+        + ("" if hoap3 else f"; robot: {arm.name}")
     )
     if camera == "paper" and not camera_trained:
         click.echo(
