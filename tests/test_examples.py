@@ -20,6 +20,7 @@ EXAMPLES: list[tuple[str, list[str], str]] = [
     ("sim_reach_gif.py", ["--out", "{tmp}/sim_reach.gif"], "ball held: True"),
     ("quickstart.py", ["{tmp}/quickstart"], "reaching error:"),
     ("own_robot.py", ["{tmp}/own_robot"], "outcome: done"),
+    ("panda_reach_gif.py", ["--out", "{tmp}/panda"], "ball held: True"),
 ]
 
 
