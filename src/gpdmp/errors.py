@@ -102,6 +102,11 @@ class ExperimentError(GpdmpError):
     """The experiment cannot run (bad settings, unwritable output folder)."""
 
 
+class VizError(GpdmpError):
+    """A reach that cannot be shown or logged as asked (:mod:`gpdmp.viz`): no rerun-sdk
+    ("pip install gpdmp[viz]"), a bad ``.rrd`` path, no display for the viewer."""
+
+
 __all__ = [
     "ArmDescriptionError",
     "DMPError",
@@ -118,4 +123,5 @@ __all__ = [
     "SkillError",
     "UncertainQueryError",
     "VisionError",
+    "VizError",
 ]
