@@ -542,8 +542,10 @@ def _log_all(
     n_sigma: float,
     jpeg_quality: int | None,
 ) -> set[str]:
+    """Log everything; per-tick data as columns (``send_columns``: one call per entity)."""
     e = ENTITIES
     times = np.asarray(log.time_s, dtype=float)
+    ticks = np.arange(len(times))
     q_meas = np.asarray(log.q_meas_rad, dtype=float)
     q_cmd = np.asarray(log.q_cmd_rad, dtype=float)
     arm = arm_points(kin, q_meas)
@@ -557,74 +559,81 @@ def _log_all(
     error = np.linalg.norm(hand - balls["ball_true"][0], axis=1)
     written: set[str] = set()
 
+    def index(rows: np.ndarray) -> list[Any]:
+        return [
+            rr.TimeColumn(TIMELINE, duration=times[rows]),
+            rr.TimeColumn(TICKS, sequence=ticks[rows]),
+        ]
+
+    def at(k: int) -> None:
+        rec.set_time(TIMELINE, duration=float(times[k]))
+        rec.set_time(TICKS, sequence=int(k))
+
+    every = np.ones(len(times), dtype=bool)
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    for key, path, color in (
+        ("path_executed", hand, _COLORS["measured"]),
+        ("path_planned", hand_cmd, _COLORS["commanded"]),
+    ):
+        rec.log(e[key], rr.LineStrips3D([path], colors=[color], radii=0.002), static=True)
     rec.log(
-        e["path_executed"],
-        rr.LineStrips3D([hand], colors=[_COLORS["measured"]], radii=0.002),
-        static=True,
+        e["arm"], rr.LineStrips3D.from_fields(colors=[_COLORS["arm"]], radii=0.004), static=True
     )
-    rec.log(
-        e["path_planned"],
-        rr.LineStrips3D([hand_cmd], colors=[_COLORS["commanded"]], radii=0.002),
-        static=True,
-    )
-    written |= {"world", e["path_executed"], e["path_planned"]}
+    rec.send_columns(e["arm"], index(every), rr.LineStrips3D.columns(strips=arm))
+    for key, pts, color, radius in (
+        ("hand_measured", hand, _COLORS["measured"], 0.008),
+        ("hand_commanded", hand_cmd, _COLORS["commanded"], 0.005),
+    ):
+        rec.log(e[key], rr.Points3D.from_fields(colors=[color], radii=radius), static=True)
+        rec.send_columns(e[key], index(every), rr.Points3D.columns(positions=pts))
+    written |= {"world", e["arm"], e["hand_measured"], e["hand_commanded"]}
+    written |= {e["path_executed"], e["path_planned"]}
+
+    for key, (pts, color, radius) in balls.items():
+        seen = _finite_rows(pts)
+        if not seen.any():
+            continue
+        rec.log(e[key], rr.Points3D.from_fields(colors=[color], radii=radius), static=True)
+        rec.send_columns(e[key], index(seen), rr.Points3D.columns(positions=pts[seen]))
+        for k in np.flatnonzero(seen[:-1] & ~seen[1:]) + 1:  # lost: clear it
+            at(int(k))
+            rec.log(e[key], rr.Clear(recursive=False))
+        written.add(e[key])
+
+    known = np.isfinite(error)
+    if known.any():
+        rec.send_columns(e["hand_error"], index(known), rr.Scalars.columns(scalars=error[known]))
+        written.add(e["hand_error"])
 
     camera = _camera_model(kin, log)
+    head = np.asarray(log.head_rad, dtype=float)
     if camera is not None:
+        pose_of, (k_matrix, width, height) = camera
+        good = _finite_rows(head)
         for eye in ("left", "right"):
-            k_matrix, width, height = camera[1]
             rec.log(
                 f"world/camera/{eye}/image",
                 rr.Pinhole(image_from_camera=k_matrix, width=width, height=height),
                 static=True,
             )
             written.add(f"world/camera/{eye}/image")
-
-    head = np.asarray(log.head_rad, dtype=float)
-    shown = dict.fromkeys(balls, False)
-    events_at: dict[int, list[dict[str, Any]]] = {}
-    for ev in getattr(log, "events", []):
-        tick = ev.get("tick") if isinstance(ev, dict) else None
-        if isinstance(tick, int) and 0 <= tick < len(times):
-            events_at.setdefault(tick, []).append(ev)
-        else:
-            events_at.setdefault(len(times) - 1, []).append(ev)
-
-    for k in range(len(times)):
-        rec.set_time(TIMELINE, duration=float(times[k]))
-        rec.set_time(TICKS, sequence=k)
-        rec.log(e["arm"], rr.LineStrips3D([arm[k]], colors=[_COLORS["arm"]], radii=0.004))
-        rec.log(
-            e["hand_measured"], rr.Points3D([hand[k]], colors=[_COLORS["measured"]], radii=0.008)
-        )
-        rec.log(
-            e["hand_commanded"],
-            rr.Points3D([hand_cmd[k]], colors=[_COLORS["commanded"]], radii=0.005),
-        )
-        for key, (pts, color, radius) in balls.items():
-            if np.all(np.isfinite(pts[k])):
-                rec.log(e[key], rr.Points3D([pts[k]], colors=[color], radii=radius))
-                shown[key] = True
-            elif shown[key]:
-                rec.log(e[key], rr.Clear(recursive=False))
-                shown[key] = False
-        if np.isfinite(error[k]):
-            rec.log(e["hand_error"], rr.Scalars(float(error[k])))
-            written.add(e["hand_error"])
-        if camera is not None and head.shape[1] > 0 and np.all(np.isfinite(head[k])):
-            for eye in ("left", "right"):
-                pose = np.asarray(camera[0](head[k], eye), dtype=float)
-                rec.log(
+            if good.any():
+                poses = np.asarray(pose_of(head[good], eye), dtype=float)
+                rec.send_columns(
                     f"world/camera/{eye}",
-                    rr.Transform3D(translation=pose[:3, 3], mat3x3=pose[:3, :3]),
+                    index(good),
+                    rr.Transform3D.columns(
+                        translation=poses[:, :3, 3],
+                        quaternion=_quaternion_xyzw(poses[:, :3, :3]),
+                    ),
                 )
                 written.add(f"world/camera/{eye}")
-        for ev in events_at.get(k, []):
-            rec.log(e["events"], rr.TextLog(_event_text(ev)))
-            written.add(e["events"])
-    written |= {e["arm"], e["hand_measured"], e["hand_commanded"]}
-    written |= {e[key] for key, (pts, _, _) in balls.items() if np.any(_finite_rows(pts))}
+
+    for ev in getattr(log, "events", None) or []:
+        tick = ev.get("tick") if isinstance(ev, dict) else None
+        at(tick if isinstance(tick, int) and 0 <= tick < len(times) else len(times) - 1)
+        rec.log(e["events"], rr.TextLog(_event_text(ev)))
+        written.add(e["events"])
 
     for t, answer in answers:
         centre, half, axes = goal_ellipsoid(
@@ -648,10 +657,7 @@ def _log_all(
         dets = _detections(detection)
         for eye, img, det in (("left", left, dets[0]), ("right", right, dets[1])):
             base = f"world/camera/{eye}/image" if camera is not None else f"cameras/{eye}"
-            image = rr.Image(img)
-            if jpeg_quality is not None and img.ndim == 3 and img.shape[-1] == 3:
-                image = image.compress(jpeg_quality=jpeg_quality)
-            rec.log(base, image)
+            rec.log(base, _image(rr, img, jpeg_quality))
             if det is not None:
                 rec.log(
                     f"{base}/ball",
@@ -667,12 +673,16 @@ def _log_all(
 
     for t, frame in scenes:
         rec.set_time(TIMELINE, duration=t)
-        image = rr.Image(frame)
-        if jpeg_quality is not None:
-            image = image.compress(jpeg_quality=jpeg_quality)
-        rec.log(e["scene"], image)
+        rec.log(e["scene"], _image(rr, frame, jpeg_quality))
         written.add(e["scene"])
     return written
+
+
+def _image(rr: Any, img: np.ndarray, jpeg_quality: int | None) -> Any:
+    image = rr.Image(img)
+    if jpeg_quality is not None and img.ndim == 3 and img.shape[-1] == 3:
+        image = image.compress(jpeg_quality=jpeg_quality)
+    return image
 
 
 def _camera_model(kin: Any, log: Any) -> tuple[Any, tuple[np.ndarray, int, int]] | None:
@@ -707,19 +717,34 @@ class RrdEntity:
     path
         The entity path (without the leading ``/``).
     time_s
-        (R,) the rows' ``time`` (seconds), or None for static data.
+        (R,) the ``time`` (seconds) of its R rows on the timeline, in time order;
+        empty for an entity with static data only.
     components
-        Component name (e.g. ``"Points3D:positions"``) -> list of R values,
-        each a numpy array (float32 positions, uint8 image bytes, ...) or None
-        where that row has no value (e.g. a ``Clear``).
+        Component name (e.g. ``"Points3D:positions"``) -> list of R values, each
+        a numpy array (float32 positions, uint8 image bytes, ...) or None where
+        that row has no value (e.g. a ``Clear`` row).
+    static
+        Component name -> its static value (numpy array), e.g. colours and radii
+        logged once, or a path logged as a whole.
     """
 
     path: str
-    time_s: np.ndarray | None
+    time_s: np.ndarray
     components: dict[str, list[Any]]
+    static: dict[str, Any]
 
     def __len__(self) -> int:
-        return len(next(iter(self.components.values()), []))
+        """Rows on the timeline."""
+        return len(self.time_s)
+
+    def values(self, component: str) -> list[Any]:
+        """The rows' values of ``component`` (``KeyError`` naming the ones there are)."""
+        if component not in self.components:
+            raise KeyError(
+                f"{self.path} has no timed component {component!r} "
+                f"(it has {sorted(self.components)}; static: {sorted(self.static)})"
+            )
+        return self.components[component]
 
 
 def _to_numpy(value: Any) -> Any:
@@ -734,8 +759,8 @@ def _to_numpy(value: Any) -> Any:
 def read_rrd(path_rrd: str | os.PathLike[str]) -> dict[str, RrdEntity]:
     """Read an ``.rrd`` file's first recording back: entity path -> :class:`RrdEntity`.
 
-    Rows of the same entity from several chunks are merged in time order
-    (static data first). Needs rerun-sdk >= 0.46 (``rerun.chunk.RrdReader``).
+    Rows of one entity from several chunks are merged in time order. Needs
+    rerun-sdk >= 0.46 (``rerun.chunk.RrdReader``).
 
     Raises
     ------
@@ -750,30 +775,33 @@ def read_rrd(path_rrd: str | os.PathLike[str]) -> dict[str, RrdEntity]:
         chunks = list(chunk_mod.RrdReader(str(path)).store().stream().to_chunks())
     except Exception as exc:
         raise VizError(f"{path}: not a readable Rerun recording ({exc})") from exc
-    rows: dict[str, list[tuple[float, dict[str, Any]]]] = {}
-    static: dict[str, bool] = {}
+    rows: dict[str, list[tuple[float, int, dict[str, Any]]]] = {}
+    static: dict[str, dict[str, Any]] = {}
+    order = 0
     for chunk in chunks:
         entity = str(chunk.entity_path).lstrip("/")
         if entity.startswith("__"):
             continue
         batch = chunk.to_record_batch()
         names = [nm for nm in batch.schema.names if ":" in nm]
-        if TIMELINE in batch.schema.names:
-            t = batch.column(TIMELINE).cast("int64").to_numpy(zero_copy_only=False) * 1e-9
-        else:
-            t = np.full(batch.num_rows, -np.inf)
-        static[entity] = static.get(entity, True) and TIMELINE not in batch.schema.names
         cols = {nm: batch.column(nm).to_pylist() for nm in names}
+        static.setdefault(entity, {})
+        rows.setdefault(entity, [])
+        if TIMELINE not in batch.schema.names:
+            for nm in names:
+                static[entity][nm] = _to_numpy(cols[nm][-1])
+            continue
+        t = batch.column(TIMELINE).cast("int64").to_numpy(zero_copy_only=False) * 1e-9
         for r in range(batch.num_rows):
-            row = {nm: cols[nm][r] for nm in names}
-            rows.setdefault(entity, []).append((float(t[r]), row))
+            rows[entity].append((float(t[r]), order, {nm: cols[nm][r] for nm in names}))
+            order += 1
     out: dict[str, RrdEntity] = {}
     for entity, items in rows.items():
-        items.sort(key=lambda it: it[0])
-        names = sorted({nm for _, row in items for nm in row})
-        comps = {nm: [_to_numpy(row.get(nm)) for _, row in items] for nm in names}
-        times = None if static[entity] else np.array([t for t, _ in items])
-        out[entity] = RrdEntity(entity, times, comps)
+        items.sort(key=lambda it: (it[0], it[1]))
+        names = sorted({nm for _, _, row in items for nm in row})
+        comps = {nm: [_to_numpy(row.get(nm)) for _, _, row in items] for nm in names}
+        times = np.array([t for t, _, _ in items], dtype=float)
+        out[entity] = RrdEntity(entity, times, comps, static[entity])
     return out
 
 
