@@ -259,9 +259,21 @@ def goal_answers(log: Any, skill: Any, **query_options: Any) -> list[tuple[float
 
     One per goal change: each tick where the log's ``goal_target_m`` (the target
     whose query gave the current goal) takes a new finite value. The skill is
-    queried again (``skill.query(target, **query_options)``, e.g. with
-    ``extrapolate=True``); pass the result as ``skill_answer`` to :func:`log_reach`.
+    queried again: ``skill.query(target, extrapolate=True, **query_options)`` (the
+    controller already accepted these targets; a skill whose ``query`` takes no
+    ``extrapolate`` is called without it). Pass the result as ``skill_answer`` to
+    :func:`log_reach`.
     """
+    options = {"extrapolate": True, **query_options}
+
+    def ask(target: np.ndarray) -> Any:
+        try:
+            return skill.query(target, **options)
+        except TypeError:
+            if query_options:
+                raise
+            return skill.query(target)
+
     targets = np.asarray(log.goal_target_m, dtype=float)
     times = np.asarray(log.time_s, dtype=float)
     out: list[tuple[float, Any]] = []
@@ -271,7 +283,7 @@ def goal_answers(log: Any, skill: Any, **query_options: Any) -> list[tuple[float
         if not np.all(np.isfinite(t)) or (last is not None and np.array_equal(t, last)):
             continue
         last = t
-        out.append((float(times[k]), skill.query(t, **query_options)))
+        out.append((float(times[k]), ask(t)))
     return out
 
 
@@ -698,11 +710,26 @@ def _camera_model(kin: Any, log: Any) -> tuple[Any, tuple[np.ndarray, int, int]]
 
 
 def _event_text(event: Any) -> str:
+    """One line for a log event: ``"phase REACH: target_m=[0.170, -0.110, 0.040], ..."``."""
     if not isinstance(event, dict):
         return str(event)
-    kind = event.get("event") or event.get("kind") or event.get("type") or "event"
-    rest = ", ".join(f"{k}={v}" for k, v in event.items() if k not in ("event", "kind", "type"))
-    return f"{kind}: {rest}" if rest else str(kind)
+    if "event" in event:
+        head = str(event["event"])
+    elif "phase" in event:
+        head = f"phase {event['phase']}"
+    else:
+        head = "event"
+    skip = {"event", "tick", "time_s"} | ({"phase"} if "event" not in event else set())
+
+    def fmt(v: Any) -> str:
+        if isinstance(v, float):
+            return f"{v:.4g}"
+        if isinstance(v, list | tuple):
+            return "[" + ", ".join(fmt(x) for x in v) + "]"
+        return str(v)
+
+    rest = ", ".join(f"{k}={fmt(v)}" for k, v in event.items() if k not in skip)
+    return f"{head}: {rest}" if rest else head
 
 
 # --------------------------------------------------------------------------- reading back
