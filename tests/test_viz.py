@@ -326,6 +326,24 @@ def test_bad_paths_and_inputs_give_clear_errors(reach, tmp_path):
         read_rrd(keep)
 
 
+@needs_rerun
+def test_logging_into_a_given_recording(reach, tmp_path):
+    import rerun as rr
+
+    from gpdmp.viz import read_rrd
+
+    rec = rr.RecordingStream("gpdmp-test")
+    with pytest.raises(VizError, match="own sinks"):
+        log_reach(reach, KIN, tmp_path / "x.rrd", recording=rec)
+    out = tmp_path / "mine.rrd"
+    rec.save(out)
+    res = log_reach(reach, recording=rec)
+    rec.flush()
+    rec.disconnect()
+    assert res.path is None
+    assert len(read_rrd(out)["world/arm"]) == len(reach)
+
+
 # --------------------------------------------------------------------------- without rerun, display
 
 

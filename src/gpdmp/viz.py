@@ -454,8 +454,9 @@ def log_reach(
         or ``[(time_s, SkillQuery), ...]`` (:func:`goal_answers`): the predicted
         goal's hand and its deviation ellipsoid.
     recording
-        A ``rerun.RecordingStream`` to log into (its sinks are left as they are);
-        default a new one with ``app_id``.
+        A ``rerun.RecordingStream`` to log into, with its own sinks (then
+        ``path_rrd``, ``spawn`` and ``connect`` must not be given; flushing and
+        closing it are the caller's); default a new one with ``app_id``.
     app_id
         The Rerun application id of a new recording.
     spawn
@@ -502,6 +503,11 @@ def log_reach(
     out = _check_rrd_path(path_rrd) if path_rrd is not None else None
     if out is None and recording is None and not spawn and connect is None:
         raise VizError("log_reach: give path_rrd, spawn=True, connect=URL or a recording")
+    if recording is not None and (out is not None or spawn or connect is not None):
+        raise VizError(
+            "log_reach: a given recording logs to its own sinks; do not also give "
+            "path_rrd, spawn or connect"
+        )
     answers = _answers(skill_answer, log)
     pairs = _image_pairs(images)
     scenes = _scene_frames(images)
@@ -529,8 +535,7 @@ def log_reach(
         entities = _log_all(rr, rec, log, kin, answers, pairs, scenes, n_sigma, jpeg_quality)
         rec.flush()
         if out is not None and tmp is not None:
-            if recording is None:
-                rec.disconnect()
+            rec.disconnect()  # closes the file (and writes its footer)
             os.replace(tmp, out)
             tmp = None
     except VizError:
