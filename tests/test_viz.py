@@ -381,3 +381,55 @@ def test_view_in_mujoco_without_a_display_says_so(monkeypatch):
     model = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
     with pytest.raises(VizError, match="no display"):
         view_in_mujoco(model)
+
+
+def test_viewing_syncs_the_viewer_every_tick_and_restores_the_robot(monkeypatch):
+    import mujoco
+    import mujoco.viewer
+
+    class FakeHandle:
+        def __init__(self):
+            self.syncs, self.closed = 0, False
+
+        def is_running(self):
+            return not self.closed
+
+        def sync(self):
+            self.syncs += 1
+
+        def close(self):
+            self.closed = True
+
+    opened = []
+
+    def launch_passive(model, data, **options):
+        assert isinstance(model, mujoco.MjModel) and isinstance(data, mujoco.MjData)
+        opened.append(FakeHandle())
+        return opened[-1]
+
+    class Sim:
+        def __init__(self):
+            self.model = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
+            self.data = mujoco.MjData(self.model)
+            self.ticks = 0
+
+        def wait_tick(self):
+            self.ticks += 1
+
+    monkeypatch.setenv("DISPLAY", ":99")
+    monkeypatch.setattr(mujoco.viewer, "launch_passive", launch_passive)
+    from gpdmp.safety import GuardedRobot
+    from gpdmp.viz import viewing
+
+    sim = Sim()
+    with viewing(sim) as handle:
+        for _ in range(5):
+            sim.wait_tick()
+    assert sim.ticks == 5 and handle.syncs == 5 and handle.closed
+    assert "wait_tick" not in vars(sim)  # the class's own method again
+    sim.wait_tick()
+    assert handle.syncs == 5
+    # a guard around a simulator is unwrapped to find the model
+    guarded = GuardedRobot(KinematicRobot())
+    with pytest.raises(VizError, match="cannot view"):
+        view_in_mujoco(guarded)

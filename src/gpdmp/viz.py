@@ -44,9 +44,11 @@ gpdmp[viz]"). :func:`view_in_mujoco` opens MuJoCo's own interactive viewer.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
 import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -61,11 +63,13 @@ __all__ = [
     "RrdEntity",
     "VizError",
     "arm_points",
+    "check_rerun_output",
     "goal_answers",
     "goal_ellipsoid",
     "log_reach",
     "read_rrd",
     "view_in_mujoco",
+    "viewing",
 ]
 
 INSTALL_HINT = "pip install gpdmp[viz]"
@@ -314,6 +318,16 @@ class LoggedReach:
     goals: int
     images: int
     entities: tuple[str, ...] = field(default=())
+
+
+def check_rerun_output(path_rrd: str | os.PathLike[str] | None = None) -> Path | None:
+    """Check, before a run, that :func:`log_reach` will be able to log: rerun-sdk is
+    installed and ``path_rrd`` (if given) is a writable ``.rrd`` path.
+
+    Returns the path (expanded), or None. Raises :class:`VizError` as :func:`log_reach` would.
+    """
+    _rerun()
+    return None if path_rrd is None else _check_rrd_path(path_rrd)
 
 
 def _check_rrd_path(path: str | os.PathLike[str]) -> Path:
@@ -901,3 +915,39 @@ def view_in_mujoco(robot_or_model: Any, **options: Any) -> Any:
         return mujoco.viewer.launch_passive(model, data, **options)
     except Exception as exc:
         raise VizError(f"MuJoCo's viewer could not start: {type(exc).__name__}: {exc}") from exc
+
+
+@contextlib.contextmanager
+def viewing(robot: Any, **options: Any) -> Iterator[Any]:
+    """Show a simulated robot in MuJoCo's viewer while it runs: ``with viewing(sim): ctl.run()``.
+
+    Opens the viewer with :func:`view_in_mujoco` and, inside the ``with`` block,
+    makes ``robot.wait_tick()`` also show the new state (``handle.sync()``, while
+    the window is open; closing the window does not stop the run). On leaving the
+    block the robot's own ``wait_tick`` is restored and the viewer closed. Give
+    the simulator itself (the object whose ``wait_tick`` the controller ends up
+    calling), not a :class:`gpdmp.safety.GuardedRobot` around it.
+
+    Raises
+    ------
+    VizError
+        As :func:`view_in_mujoco` (no display, no MuJoCo model).
+    """
+    handle = view_in_mujoco(robot, **options)
+    had_own = "wait_tick" in vars(robot)
+    original = robot.wait_tick
+
+    def wait_tick() -> None:
+        original()
+        if handle.is_running():
+            handle.sync()
+
+    robot.wait_tick = wait_tick
+    try:
+        yield handle
+    finally:
+        if had_own:
+            robot.wait_tick = original
+        else:
+            del robot.wait_tick
+        handle.close()
