@@ -430,6 +430,8 @@ def test_viewing_syncs_the_viewer_every_tick_and_restores_the_robot(monkeypatch)
     sim.wait_tick()
     assert handle.syncs == 5
     # a guard around a simulator is unwrapped to find the model
-    guarded = GuardedRobot(KinematicRobot())
     with pytest.raises(VizError, match="cannot view"):
-        view_in_mujoco(guarded)
+        view_in_mujoco(GuardedRobot(KinematicRobot()))
+    inner = KinematicRobot()
+    inner.model = sim.model  # stands in for a MujocoRobot's model
+    assert view_in_mujoco(GuardedRobot(inner)) is opened[-1]
