@@ -39,7 +39,8 @@ eigenvalues along its eigenvectors.
 
 Importing this module needs no Rerun; calling :func:`log_reach` or
 :func:`read_rrd` without it raises :class:`gpdmp.errors.VizError` ("pip install
-gpdmp[viz]"). :func:`view_in_mujoco` opens MuJoCo's own interactive viewer.
+gpdmp[viz]"). :func:`view_in_mujoco` and :func:`viewing` open MuJoCo's own
+interactive viewer.
 """
 
 from __future__ import annotations
