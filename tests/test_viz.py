@@ -435,3 +435,60 @@ def test_viewing_syncs_the_viewer_every_tick_and_restores_the_robot(monkeypatch)
     inner = KinematicRobot()
     inner.model = sim.model  # stands in for a MujocoRobot's model
     assert view_in_mujoco(GuardedRobot(inner)) is opened[-1]
+
+
+@pytest.mark.slow
+def test_cli_reach_writes_a_rerun_recording(tmp_path) -> None:
+    """`gpdmp reach --rerun FILE.rrd` logs the reach, and the file reads back."""
+    pytest.importorskip("rerun", reason="rerun-sdk is not installed (pip install gpdmp[viz])")
+    from click.testing import CliRunner
+
+    from gpdmp.cli import main
+
+    runner = CliRunner()
+    db, skill, rrd = tmp_path / "d.db", tmp_path / "s", tmp_path / "reach.rrd"
+    assert runner.invoke(main, ["teach", "--robot", "panda", "--db", str(db)]).exit_code == 0
+    assert runner.invoke(main, ["learn", "--db", str(db), "--out", str(skill)]).exit_code == 0
+    result = runner.invoke(
+        main,
+        [
+            "reach",
+            "--skill",
+            str(skill),
+            "--robot",
+            "panda",
+            "--camera",
+            "oracle",
+            "--target",
+            "0.45",
+            "0.0",
+            "0.45",
+            "--rerun",
+            str(rrd),
+        ],
+    )
+    assert "logged" in result.output and rrd.is_file(), result.output
+    from gpdmp.viz import read_rrd
+
+    entities = read_rrd(rrd)
+    assert "world/arm" in entities
+
+
+def test_cli_rerun_and_view_are_checked_before_the_run(tmp_path, monkeypatch) -> None:
+    from click.testing import CliRunner
+
+    from gpdmp.cli import main
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    runner = CliRunner()
+    skill = tmp_path / "missing-skill"
+    skill.mkdir()
+    bad = runner.invoke(
+        main, ["reach", "--skill", str(skill), "--target", "0.1", "0.1", "0.1", "--rerun", "x.txt"]
+    )
+    assert bad.exit_code == 2 and "--rerun" in bad.output
+    view = runner.invoke(
+        main, ["reach", "--skill", str(skill), "--target", "0.1", "0.1", "0.1", "--view"]
+    )
+    assert view.exit_code == 2 and "display" in view.output

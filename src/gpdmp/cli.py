@@ -817,6 +817,17 @@ def _gp_options(gp_mean: str, arm: Any | None) -> dict[str, Any] | None:
     show_default="ReachConfig.max_time_s",
     help="Stop the run after this many seconds (at most 3600).",
 )
+@click.option(
+    "--rerun",
+    "rerun_target",
+    default=None,
+    metavar="FILE.rrd|spawn|URL",
+    help="Log the reach to the Rerun viewer: an .rrd file, `spawn` (start a viewer) or a "
+    "rerun+http:// URL of a running one. The arm's links, the ball, the planned and executed "
+    "hand paths, the GP's deviation as an ellipsoid around each goal, the camera images. "
+    "Needs `pip install gpdmp[viz]`.",
+)
+@_flag_option("--view", "Watch the simulation in MuJoCo's interactive viewer (needs a display).")
 @_robot_options(
     "Default: the built-in arm the skill was learned for, else hoap3. The HOAP-3 is the "
     "paper's simulated humanoid (cameras in its head); any other arm is simulated from its "
@@ -832,6 +843,8 @@ def reach(
     integrator: str,
     vision_every: int,
     max_time_s: float | None,
+    rerun_target: str | None,
+    view: bool,
     robot_spec: str | None,
     tip: str | None,
 ) -> None:
@@ -859,6 +872,9 @@ def reach(
         _check_output_file(video_path, "--video", (".gif",))
     if log_path is not None:
         _check_output_file(log_path, "--log", (".npz", ".json"))
+    rerun_file, rerun_spawn, rerun_url = _rerun_sink(rerun_target)
+    if view:
+        _check_display()
     if max_time_s is None:
         max_time_s = ReachConfig.max_time_s
     path = TargetPath.static(target) if target is not None else TargetPath.from_csv(moving_path)
@@ -891,12 +907,14 @@ def reach(
     config = ReachConfig(
         integrator=integrator, estimate_every_ticks=vision_every, max_time_s=max_time_s
     )
+    view_every = 4 if video_path else 0
+    frames_every = 12 if rerun_target else 0  # eye images for the Rerun recording
     if hoap3:
-        robot = MujocoRobot(record_view_every=4 if video_path else 0)
+        robot = MujocoRobot(record_view_every=view_every, record_frames_every=frames_every)
     else:
         from gpdmp.sim import MujocoArmRobot
 
-        robot = MujocoArmRobot(arm, record_view_every=4 if video_path else 0)
+        robot = MujocoArmRobot(arm, record_view_every=view_every, record_frames_every=frames_every)
     try:
         robot.set_ball_path(path.position)
         truth = lambda r: r.ball_position()  # noqa: E731
@@ -914,11 +932,30 @@ def reach(
                 rig = VisionErrorModel.perfect().rig(robot.kinematics)
             estimator = StereoEstimator(rig, kinematics=robot.kinematics, truth=truth)
         controller = ReachController(robot, skill, estimator, config, truth=truth)
-        outcome = controller.run()
+        if view:
+            from gpdmp.viz import viewing
+
+            with viewing(robot):
+                outcome = controller.run()
+        else:
+            outcome = controller.run()
         if log_path:
             controller.log.save(log_path)
         if video_path:
             robot.recording().write_gif(video_path)
+        logged = None
+        if rerun_target is not None:
+            from gpdmp.viz import goal_answers, log_reach
+
+            logged = log_reach(
+                controller.log,
+                robot.kinematics,
+                rerun_file,
+                images=robot.recording(),
+                skill_answer=goal_answers(controller.log, skill),
+                spawn=rerun_spawn,
+                connect=rerun_url,
+            )
     finally:
         robot.close()
     status = "done" if outcome.success else f"STOPPED ({outcome.stop_kind}): {outcome.reason}"
@@ -940,11 +977,39 @@ def reach(
         click.echo(f"wrote {log_path}")
     if video_path:
         click.echo(f"wrote {video_path}")
+    if logged is not None:
+        where = rerun_file if rerun_file is not None else rerun_target
+        click.echo(f"logged {logged.ticks} ticks and {logged.goals} goals to Rerun ({where})")
     if not np.isfinite(outcome.timing.control_median_s) or not outcome.success:
         sys.exit(1)
 
 
-# ----------------------------------------------------------------------------- skill (issue 5)
+def _rerun_sink(target: str | None) -> tuple[str | None, bool, str | None]:
+    """``--rerun``: (file, spawn, url); the SDK and the file are checked before the run."""
+    if target is None:
+        return None, False, None
+    from gpdmp.viz import check_rerun_output
+
+    if target == "spawn":
+        check_rerun_output(None)
+        return None, True, None
+    if target.startswith(("rerun://", "rerun+http://", "rerun+https://")):
+        check_rerun_output(None)
+        return None, False, target
+    if not target.endswith(".rrd"):
+        raise UserError(f"--rerun takes FILE.rrd, spawn or a rerun+http:// URL, got {target!r}")
+    _check_output_file(target, "--rerun", (".rrd",))
+    check_rerun_output(target)
+    return target, False, None
+
+
+def _check_display() -> None:
+    """``--view`` needs a display: say so before the run, not after it."""
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise UserError("--view needs a display (DISPLAY or WAYLAND_DISPLAY is not set)")
+
+
+# ----------------------------------------------------------------------------- skill
 @main.command()
 @_db_option("Movement database (SQLite).")
 @_out_option("out_path", "Skill folder to write.", required=True, type=click.Path(file_okay=False))
