@@ -1142,6 +1142,7 @@ def evaluate_skill(
     model_kinematics: Any | None = None,
     heldout_teacher: HeldoutTeacher | None = None,
     nullspace: bool | None = None,
+    teacher: Any | None = None,
 ) -> EvaluationResult:
     """Measure the reaching error of the GP skill and of the baselines (issue 5).
 
@@ -1199,7 +1200,13 @@ def evaluate_skill(
         The kinematic model the *methods* use (the refinement, the redundancy
         methods, LWR's bandwidth choice), when it is not the arm that scores
         them (``kinematics``): e.g. an imperfect model of the arm
-        (:func:`gpdmp.redundancy.imperfect_model`). Default: ``kinematics``.
+        (:func:`gpdmp.redundancy.imperfect_model`). Default: for the HOAP-3 (no
+        ``kinematics``, or a :class:`~gpdmp.robot.HOAP3`) an imperfect model of
+        it, :func:`gpdmp.redundancy.imperfect_hoap3` ``(seed)`` (joint zeros
+        about 1 degree off, link lengths about 2 mm off), so that no method is
+        scored by the kinematics it uses; for another arm: ``kinematics``.
+        ``"exact"``: the methods use the scoring arm itself (rows labelled
+        "exact model (not a fair comparison)").
     heldout_teacher
         Makes the held-out demonstrations for an arm that is not the HOAP-3:
         a callable ``(n, seed, exclude_m) -> (demonstrations, counts)``, e.g.
@@ -1212,7 +1219,12 @@ def evaluate_skill(
     nullspace
         Also measure the redundancy methods (:mod:`gpdmp.redundancy`; rows
         ``"gp_calibrated"``, ``"gp_canonical"``, ``"gp_canonical_calibrated"``).
-        Default: for any arm given as ``kinematics`` other than the HOAP-3.
+        Default: always (with the imperfect model of the HOAP-3, or the model
+        given).
+    teacher
+        The :class:`~gpdmp.teach.TeachingConfig` of the HOAP-3's held-out
+        demonstrations (default the realistic default teacher); pass the
+        demonstrations' own teacher.
 
     Returns
     -------
@@ -1233,6 +1245,18 @@ def evaluate_skill(
     if gp_loo not in ("auto", "closed_form", "explicit"):
         raise SkillError(f"gp_loo must be 'auto', 'closed_form' or 'explicit', got {gp_loo!r}")
     kin = kinematics or HOAP3()
+    on_hoap3 = kinematics is None or isinstance(kin, HOAP3)
+    exact_model = isinstance(model_kinematics, str) and model_kinematics == "exact"
+    if isinstance(model_kinematics, str) and not exact_model:
+        raise SkillError(
+            f"model_kinematics must be a kinematic model or 'exact', got {model_kinematics!r}"
+        )
+    if exact_model:
+        model_kinematics = None
+    elif model_kinematics is None and on_hoap3:
+        from gpdmp.redundancy import imperfect_hoap3
+
+        model_kinematics = imperfect_hoap3(int(seed), arm=kin)
     report, bar = _progress_reporter(progress)
     timing: dict[str, float] = {}
     try:
@@ -1283,10 +1307,15 @@ def evaluate_skill(
                 else:
                     robot = kin if isinstance(kin, HOAP3) else None
                     draw = draw_heldout_targets(
-                        skill.workspace, h, seed=seed, exclude_m=queries, robot=robot
+                        skill.workspace,
+                        h,
+                        seed=seed,
+                        exclude_m=queries,
+                        robot=robot,
+                        config=teacher,
                     )
                     heldout = heldout_demonstrations(
-                        skill.workspace, h, seed=seed, robot=robot, draw=draw
+                        skill.workspace, h, seed=seed, robot=robot, draw=draw, config=teacher
                     )
                     heldout_info = {
                         **draw.to_dict(),
@@ -1374,10 +1403,11 @@ def evaluate_skill(
         # --- GP + kinematic refinement (opt-in, beyond the paper), same data and GP settings
         model = kin if model_kinematics is None else model_kinematics
         model_note = (
-            {}
+            {"model": "exact (the scoring arm itself: not a fair comparison)"}
             if model_kinematics is None
             else {"model": str(getattr(model, "name", type(model).__name__))}
         )
+        exact_tag = " [exact model (not a fair comparison)]" if model_kinematics is None else ""
         if refined and hasattr(model, "jacobian"):
             t0 = time.perf_counter()
             fine = _fit_skill(
@@ -1389,9 +1419,7 @@ def evaluate_skill(
             )
             methods["gp_refined"] = MethodResult(
                 "gp_refined",
-                "GP + kinematic refinement (gpdmp, opt-in)"
-                if model_kinematics is None
-                else "GP + kinematic refinement, imperfect model",
+                "GP + kinematic refinement" + (exact_tag or ", imperfect model"),
                 fine_loo,
                 fine_held,
                 fine_fit,
@@ -1405,13 +1433,14 @@ def evaluate_skill(
             )
             timing["gp_refined"] = time.perf_counter() - t0
         if nullspace is None:
-            nullspace = kinematics is not None and not isinstance(kin, HOAP3)
+            nullspace = True
         if nullspace and hasattr(model, "jacobian"):
             t0 = time.perf_counter()
             _redundancy_rows(
                 methods,
                 model,
                 model_note,
+                exact_tag,
                 loo_kind,
                 queries,
                 dmps,
@@ -1551,11 +1580,22 @@ def evaluate_skill(
             if kinematics is None or isinstance(kin, HOAP3)
             else {"robot": str(getattr(kin, "name", type(kin).__name__))}
         ),
-        **(
-            {}
+        "model": (
+            "exact (the scoring arm itself: not a fair comparison)"
             if model_kinematics is None
-            else {"model": str(getattr(model_kinematics, "name", type(model_kinematics).__name__))}
+            else str(getattr(model_kinematics, "name", type(model_kinematics).__name__))
         ),
+        **(
+            {"model_link_errors_m": model_kinematics.link_errors_m}
+            if hasattr(model_kinematics, "link_errors_m")
+            else {}
+        ),
+        **(
+            {"model_joint_offsets_rad": np.asarray(model_kinematics.joint_offsets_rad).tolist()}
+            if hasattr(model_kinematics, "joint_offsets_rad")
+            else {}
+        ),
+        **({"teacher": teacher.to_dict()} if teacher is not None and on_hoap3 else {}),
         "error": "distance from the true endpoint to the forward kinematics of the DMP's "
         f"final state (rollout at {rate_hz:g} Hz for the predicted duration)",
     }
@@ -1607,6 +1647,7 @@ def _redundancy_rows(
     methods: dict[str, MethodResult],
     model: Any,
     model_note: dict[str, Any],
+    exact_tag: str,
     loo_kind: str,
     queries: np.ndarray,
     dmps: Sequence[DMP],
@@ -1645,7 +1686,7 @@ def _redundancy_rows(
     )
     methods["gp_calibrated"] = MethodResult(
         "gp_calibrated",
-        "GP + refinement aimed at the model's image of the target",
+        "GP + refinement aimed at the model's image of the target" + exact_tag,
         loo,
         held,
         fit,
@@ -1665,7 +1706,7 @@ def _redundancy_rows(
     loo, held = gp_errors(skill)
     methods["gp_canonical"] = MethodResult(
         "gp_canonical",
-        "GP on canonical null-space goals",
+        "GP on canonical null-space goals" + exact_tag,
         loo,
         held,
         fit,
@@ -1687,7 +1728,7 @@ def _redundancy_rows(
     )
     methods["gp_canonical_calibrated"] = MethodResult(
         "gp_canonical_calibrated",
-        "GP canonical goals + calibrated refinement",
+        "GP canonical goals + calibrated refinement" + exact_tag,
         loo,
         held,
         fit,

@@ -39,6 +39,7 @@ __all__ = [
     "canonical_dmps",
     "canonical_goals",
     "fit_canonical_skill",
+    "imperfect_hoap3",
     "imperfect_model",
 ]
 
@@ -238,7 +239,19 @@ def imperfect_model(
     arm's reach, default estimated from the hand's distance from the base in
     the initial posture, at least 0.1 m); the base offset ``N(0, length_std_m)``
     per axis.
+
+    For the HOAP-3 (a :class:`~gpdmp.arm.HOAP3Arm` or a
+    :class:`~gpdmp.robot.HOAP3`) the link lengths are perturbed one by one
+    instead (:func:`imperfect_hoap3`): a real robot's links are each a little
+    off, not all by the same factor.
     """
+    from gpdmp.arm import HOAP3Arm
+    from gpdmp.robot import HOAP3
+
+    if isinstance(arm, (HOAP3Arm, HOAP3)) and reach_m is None:
+        return imperfect_hoap3(
+            seed, joint_offset_std_rad=joint_offset_std_rad, length_std_m=length_std_m, arm=arm
+        )
     rng = np.random.default_rng([int(seed), 2718])
     n = int(arm.n_joints)
     if reach_m is None:
@@ -250,3 +263,69 @@ def imperfect_model(
         1.0 + float(rng.normal(0.0, length_std_m / reach_m)),
         rng.normal(0.0, length_std_m, 3),
     )
+
+
+#: The HOAP-3's link lengths that :func:`imperfect_hoap3` perturbs (the arm's chain
+#: from the base: waist to shoulder height, chest depth, chest to shoulder, upper
+#: arm, forearm to the hand end).
+HOAP3_ARM_LINKS = ("body_link1_m", "body_link2_m", "arm_link1_m", "arm_link2_m", "arm_link3_m")
+
+
+def imperfect_hoap3(
+    seed: int = 0,
+    *,
+    joint_offset_std_rad: float = np.pi / 180.0,
+    length_std_m: float = 0.002,
+    arm: Any | None = None,
+) -> ImperfectModel:
+    """A seeded imperfect kinematic model of the HOAP-3: what a method would know of a real one.
+
+    Each of the five lengths of the arm's chain (:data:`HOAP3_ARM_LINKS`) is off
+    by ``N(0, length_std_m)`` (default 2 mm: what a tape measure and a CAD
+    drawing leave) and each joint's zero by ``N(0, joint_offset_std_rad)``
+    (default 1 degree: an encoder zeroed by eye). Deterministic in ``seed``.
+
+    Parameters
+    ----------
+    seed
+        Seeds the draws.
+    joint_offset_std_rad, length_std_m
+        Standard deviations of the joint offsets (radians) and of the length
+        errors (metres); both must be finite and >= 0.
+    arm
+        The true arm: a :class:`~gpdmp.arm.HOAP3Arm` (default) or a
+        :class:`~gpdmp.robot.HOAP3`; the model has the same type inside.
+
+    Returns
+    -------
+    ImperfectModel
+        ``FK'(q) = FK_perturbed(q + offsets)``: the perturbed HOAP-3 with the
+        joint offsets (scale 1, no base offset: the base is the waist joint,
+        whose errors are the body links').
+    """
+    from dataclasses import replace
+
+    from gpdmp.arm import HOAP3Arm
+    from gpdmp.robot import HOAP3
+
+    for name, v in (("joint_offset_std_rad", joint_offset_std_rad), ("length_std_m", length_std_m)):
+        if not (np.isfinite(v) and v >= 0):
+            raise SkillError(f"{name} must be finite and >= 0, got {v}")
+    arm = HOAP3Arm() if arm is None else arm
+    robot = arm.robot if isinstance(arm, HOAP3Arm) else arm
+    if not isinstance(robot, HOAP3):
+        raise SkillError(f"imperfect_hoap3 needs a HOAP3Arm or a HOAP3, got {type(arm).__name__}")
+    rng = np.random.default_rng([int(seed), 2718])
+    offsets = rng.normal(0.0, joint_offset_std_rad, 4)
+    errors = rng.normal(0.0, length_std_m, len(HOAP3_ARM_LINKS))
+    dims = robot.dimensions
+    wrong = replace(
+        dims,
+        **{k: getattr(dims, k) + float(e) for k, e in zip(HOAP3_ARM_LINKS, errors, strict=True)},
+    )
+    model_robot = replace(robot, dimensions=wrong)
+    inner = HOAP3Arm(model_robot) if isinstance(arm, HOAP3Arm) else model_robot
+    model = ImperfectModel(inner, offsets)
+    model.name = "hoap3 (imperfect model)"
+    model.link_errors_m = dict(zip(HOAP3_ARM_LINKS, map(float, errors), strict=True))
+    return model

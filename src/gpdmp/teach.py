@@ -26,8 +26,11 @@ Every parameter is a field of the frozen :class:`TeachingConfig`; units are SI
 
 from __future__ import annotations
 
+import json
+import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -48,6 +51,7 @@ __all__ = [
     "hand_path",
     "minimum_jerk",
     "movement_duration",
+    "placement_drift",
     "preferred_swivel",
     "reach_postures",
     "select_targets",
@@ -109,16 +113,21 @@ class TeachingConfig:
         Fitts-like duration ``T = a + b log2(1 + D / W)`` for a hand travel D;
         guided movements are slow: about 1.2-1.6 s here.
     duration_jitter : float
-        Relative (log-normal) standard deviation of the duration.
+        Relative (log-normal) standard deviation of the duration. Default 0.15:
+        a person repeating a guided reach varies its duration by about +-15 %
+        (one standard deviation; the careful teacher: 6 %).
     timing_warp_std : float
         Standard deviation of the exponent ``e`` of the time warp ``u**e``
-        (around 1) that moves the speed peak a little off the middle.
+        (around 1) that moves the speed peak a little off the middle
+        (default 0.08; the careful teacher: 0.05).
     curvature : float
         Mean via-point bulge of the hand path as a fraction of the travel,
         directed upwards-perpendicular to the straight line (hands arc over).
     curvature_jitter : float
         Standard deviation of the bulge (fraction of the travel) in a random
-        direction perpendicular to the straight line.
+        direction perpendicular to the straight line. Default 0.06: the path's
+        curvature varies from one movement to the next by most of its mean
+        (the careful teacher: 0.04).
     path_clearance_m : float
         A hand path whose mid-point would pass nearer than this to the
         shoulder arcs outwards (the elbow cannot fold beyond 115 degrees; a
@@ -145,10 +154,22 @@ class TeachingConfig:
         Where ``swivel_rad`` applies: the centre of the plate placements.
     swivel_jitter_rad : float
         Standard deviation of the swivel of each demonstration around that law:
-        how the teacher holds the elbow varies a little from one movement to the
-        next. 0.05 rad (3 degrees, i.e. the elbow about 5 mm off its usual
-        place on a 10 cm upper arm) is our estimate of a careful teacher
-        repeating a guided reach; the paper gives no number.
+        how the teacher holds the elbow varies from one movement to the next.
+        Default 0.12 rad (7 degrees; the elbow about 13 mm off its usual place
+        on the 11 cm upper arm). This is an assumption: the paper gives no
+        number. Our reasons: people reaching freely to the same point repeat
+        their elbow swivel only to within several degrees (studies of the
+        swivel angle of the human arm predict it from the hand's position to
+        about 5-10 degrees at best), and in kinesthetic teaching the teacher
+        does not even hold their own arm but a robot's, by its elbow, with no
+        feedback on that redundant joint. :meth:`careful` keeps the earlier
+        0.05 rad (3 degrees) of a careful teacher.
+    swivel_placement_drift_rad : float
+        Standard deviation of a swivel offset drawn once per plate placement
+        (and once for the side points) and shared by every demonstration on it:
+        the teacher's habit drifts during a session (after moving the plate,
+        they hold the arm a little differently). Default 0.05 rad (3 degrees);
+        the careful teacher: 0. An assumption, like the jitter.
     placement_error_m : float
         Standard deviation, per axis, of where the hand ends relative to the
         intended target (the teacher's placement error).
@@ -185,16 +206,17 @@ class TeachingConfig:
     duration_intercept_s: float = 0.45
     duration_slope_s: float = 0.28
     fitts_width_m: float = 0.02
-    duration_jitter: float = 0.06
-    timing_warp_std: float = 0.05
+    duration_jitter: float = 0.15
+    timing_warp_std: float = 0.08
     curvature: float = 0.08
-    curvature_jitter: float = 0.04
+    curvature_jitter: float = 0.06
     path_clearance_m: float = 0.19
     smoothing_s: float = 0.03
     swivel_rad: float = -0.19
     swivel_gradient_rad_per_m: tuple[float, float, float] = (-0.94, -2.18, 1.54)
     swivel_reference_m: tuple[float, float, float] = (0.135, -0.196, 0.10)
-    swivel_jitter_rad: float = 0.05
+    swivel_jitter_rad: float = 0.12
+    swivel_placement_drift_rad: float = 0.05
     placement_error_m: float = 0.0015
     encoder_noise_rad: float = 0.0005
     encoder_resolution_rad: float = 0.001
@@ -220,6 +242,7 @@ class TeachingConfig:
             "timing_warp_std": self.timing_warp_std,
             "curvature_jitter": self.curvature_jitter,
             "swivel_jitter_rad": self.swivel_jitter_rad,
+            "swivel_placement_drift_rad": self.swivel_placement_drift_rad,
             "placement_error_m": self.placement_error_m,
             "path_clearance_m": self.path_clearance_m,
             "smoothing_s": self.smoothing_s,
@@ -260,6 +283,116 @@ class TeachingConfig:
             values = np.asarray(getattr(self, name), dtype=float)
             if not np.all(np.isfinite(values)):
                 raise RobotError(f"TeachingConfig.{name} must be finite numbers")
+
+    # ------------------------------------------------------------------ presets and files
+
+    @classmethod
+    def careful(cls, **changes: Any) -> TeachingConfig:
+        """The earlier default teacher: a careful one (swivel within 3 degrees, no drift).
+
+        Reproduces the numbers measured before the realistic default: swivel
+        jitter 0.05 rad, no drift per plate placement, durations +-6 %, time
+        warp 0.05, curvature jitter 0.04. ``changes`` override single fields.
+        """
+        base = {
+            "swivel_jitter_rad": 0.05,
+            "swivel_placement_drift_rad": 0.0,
+            "duration_jitter": 0.06,
+            "timing_warp_std": 0.05,
+            "curvature_jitter": 0.04,
+        }
+        base.update(changes)
+        return cls(**base)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every field, JSON-ready (tuples become lists)."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = [float(x) for x in v] if isinstance(v, tuple) else v
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Any, *, what: str = "teacher settings") -> TeachingConfig:
+        """A configuration from a mapping of field names to values (missing fields: defaults).
+
+        Start from the careful preset with ``{"preset": "careful", ...}``.
+
+        Raises
+        ------
+        RobotError
+            Not a mapping, an unknown field, a value of the wrong type (a number
+            where a list is expected, a string, a boolean, a float for an
+            integer field), or a value the configuration refuses.
+        """
+        if not isinstance(data, dict):
+            raise RobotError(f"{what}: expected a JSON object of TeachingConfig fields")
+        data = dict(data)
+        preset = data.pop("preset", "default")
+        if preset not in ("default", "careful"):
+            raise RobotError(f"{what}: preset must be 'default' or 'careful', got {preset!r}")
+        kinds = {f.name: f.type for f in fields(cls)}
+        unknown = sorted(set(data) - set(kinds))
+        if unknown:
+            raise RobotError(
+                f"{what}: unknown field(s) {', '.join(map(repr, unknown))}; "
+                f"known: {', '.join(sorted(kinds))}"
+            )
+        values: dict[str, Any] = {}
+        for name, raw in data.items():
+            kind = str(kinds[name])
+            if kind == "int":
+                if isinstance(raw, bool) or not isinstance(raw, int):
+                    raise RobotError(f"{what}: {name} must be an integer, got {raw!r}")
+                values[name] = int(raw)
+            elif kind == "float":
+                if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+                    raise RobotError(f"{what}: {name} must be a number, got {raw!r}")
+                values[name] = float(raw)
+            else:  # a tuple of floats, of a fixed length or any length
+                if not isinstance(raw, list) or any(
+                    isinstance(x, bool) or not isinstance(x, (int, float)) for x in raw
+                ):
+                    raise RobotError(f"{what}: {name} must be a list of numbers, got {raw!r}")
+                default = getattr(cls(), name)
+                if "..." not in kind and len(raw) != len(default):
+                    raise RobotError(
+                        f"{what}: {name} must have {len(default)} numbers, got {len(raw)}"
+                    )
+                values[name] = tuple(float(x) for x in raw)
+        try:
+            return cls.careful(**values) if preset == "careful" else cls(**values)
+        except RobotError as exc:
+            raise RobotError(f"{what}: {exc}") from None
+
+    def to_json(self, path: str | os.PathLike[str] | None = None) -> str:
+        """The configuration as JSON text (every field); written atomically to ``path`` if given."""
+        text = json.dumps(self.to_dict(), indent=1) + "\n"
+        if path is not None:
+            from gpdmp._io import atomic_write_text
+
+            atomic_write_text(Path(path), text)
+        return text
+
+    @classmethod
+    def from_json(cls, path: str | os.PathLike[str]) -> TeachingConfig:
+        """Read a configuration written by :meth:`to_json` (or a subset of its fields).
+
+        The file is read with bounded size and depth (:func:`gpdmp._io.load_json`);
+        NaN and infinity are refused.
+
+        Raises
+        ------
+        RobotError
+            Not JSON, not an object, an unknown field, a wrong type or a refused value.
+        OSError
+            The file cannot be read.
+        """
+        from gpdmp._io import load_json
+
+        p = Path(path)
+        data = load_json(p, error_cls=RobotError, what=f"teacher file {p}", max_bytes=1 << 20)
+        return cls.from_dict(data, what=f"teacher file {p}")
 
 
 # ---------------------------------------------------------------------- layout
@@ -823,6 +956,7 @@ def demonstrate_many(
     *,
     metadata: list[dict[str, Any]] | None = None,
     progress: Callable[[float], None] | None = None,
+    swivel_offset_rad: Any | None = None,
 ) -> list[Demonstration]:
     """Kinesthetic demonstrations to several targets at once (vectorized).
 
@@ -840,6 +974,10 @@ def demonstrate_many(
         Extra metadata per demonstration (merged into each one's metadata).
     progress
         Called with the fraction of the joint paths computed so far.
+    swivel_offset_rad
+        (N,) or scalar offset added to each demonstration's elbow swivel, radians:
+        the teacher's drifting habit (:func:`teach_paper_set` draws one per plate
+        placement, ``config.swivel_placement_drift_rad``). Default 0.
 
     Returns
     -------
@@ -874,7 +1012,12 @@ def demonstrate_many(
     ends = targets + np.array([d.placement_error_m for d in draws])
     # the final posture: the teacher holds the elbow at a swivel that varies
     # smoothly with the target, plus a little from one movement to the next
-    swivel = preferred_swivel(ends, config) + np.array([d.swivel_rad for d in draws])
+    drift = np.zeros(n)
+    if swivel_offset_rad is not None:
+        drift = np.broadcast_to(np.asarray(swivel_offset_rad, dtype=float), (n,)).copy()
+        if not np.all(np.isfinite(drift)):
+            raise RobotError("swivel_offset_rad contains NaN or inf")
+    swivel = preferred_swivel(ends, config) + np.array([d.swivel_rad for d in draws]) + drift
     q_end = swivel_postures(robot, ends, swivel, tol_m=config.reach_tolerance_m)
     # at the edge of the reach the teacher pushes the arm against its stops: the
     # hand ends where the joint ranges let it, as near the aimed point as it gets
@@ -948,6 +1091,7 @@ def demonstrate_many(
             "time_warp": draws[i].warp,
             "swivel_rad": float(swivel[i]),
             "swivel_jitter_rad": draws[i].swivel_rad,
+            "swivel_drift_rad": float(drift[i]),
             "encoder_resolution_rad": config.encoder_resolution_rad,
         }
         if metadata is not None:
@@ -1049,6 +1193,25 @@ class TeachingResult:
         return f"{len(self.demonstrations)} of {n} targets kept; dropped: {why}"
 
 
+def placement_drift(layout: TargetLayout, seed: int, config: TeachingConfig) -> np.ndarray:
+    """The teacher's swivel offset of each layout target (N,), radians: one draw per placement.
+
+    Every plate placement (label ``"plate k"``) and the side points get one
+    offset ``N(0, config.swivel_placement_drift_rad)``, drawn from their own
+    stream of ``seed`` (the per-demonstration draws are unchanged by it); all
+    zeros when the drift is 0.
+    """
+    n = len(layout)
+    if config.swivel_placement_drift_rad == 0 or n == 0:
+        return np.zeros(n)
+    rng = np.random.default_rng([int(seed), 0x5D1F7])
+    names = sorted(set(layout.labels))
+    offset = dict(
+        zip(names, rng.normal(0.0, config.swivel_placement_drift_rad, len(names)), strict=True)
+    )
+    return np.array([offset[label] for label in layout.labels], dtype=float)
+
+
 def teach_paper_set(
     seed: int = 0,
     config: TeachingConfig | None = None,
@@ -1088,6 +1251,7 @@ def teach_paper_set(
     selection = select_targets(layout, robot, config)
     kept = selection.kept_index
     streams = np.random.SeedSequence(int(seed)).spawn(len(layout))
+    drift = placement_drift(layout, int(seed), config)
     demos: list[Demonstration] = []
     bar = None
     callback: Callable[[int, int], None] | None
@@ -1127,7 +1291,13 @@ def teach_paper_set(
                     callback(done + round(frac * size), len(kept))
 
             demos += demonstrate_many(
-                robot, layout.positions_m[idx], rngs, config, metadata=meta, progress=step
+                robot,
+                layout.positions_m[idx],
+                rngs,
+                config,
+                metadata=meta,
+                progress=step,
+                swivel_offset_rad=drift[idx],
             )
     finally:
         if bar is not None:
