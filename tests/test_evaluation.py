@@ -84,7 +84,16 @@ def result(demos, heldout):
 
 def test_evaluation_bounds_that_a_broken_skill_fails(result) -> None:
     gp, near = result.methods["gp"], result.methods["nearest"]
-    assert list(result.methods) == ["gp", "gp_refined", "nearest", "lwr", "shared_gp"]
+    assert list(result.methods) == [
+        "gp",
+        "gp_refined",
+        "gp_calibrated",
+        "gp_canonical",
+        "gp_canonical_calibrated",
+        "nearest",
+        "lwr",
+        "shared_gp",
+    ]
     assert gp.loo_error_m.shape == (48,) and gp.heldout_error_m.shape == (12,)
     assert np.all(np.isfinite(gp.loo_error_m)) and np.all(gp.loo_error_m >= 0)
     assert gp.loo.mean_error_mm < 15.0
@@ -99,16 +108,47 @@ def test_evaluation_bounds_that_a_broken_skill_fails(result) -> None:
         assert m.loo.mean_error_mm < near.loo.mean_error_mm
 
 
-def test_refined_row_hits_the_targets_and_the_pure_gp_stays_the_paper_method(result) -> None:
-    gp, fine = result.methods["gp"], result.methods["gp_refined"]
+def test_refined_row_with_the_exact_model_is_labelled_unfair(demos, heldout) -> None:
+    r = evaluate_skill(
+        demos, heldout=heldout, curve_sizes=(), model_kinematics="exact", n_loo_check=0
+    )
+    gp, fine = r.methods["gp"], r.methods["gp_refined"]
     assert fine.loo_error_m.shape == (48,) and fine.heldout_error_m.shape == (12,)
-    assert "refinement" in fine.label and "opt-in" in fine.label
+    for key in ("gp_refined", "gp_calibrated", "gp_canonical", "gp_canonical_calibrated"):
+        assert "exact model (not a fair comparison)" in r.methods[key].label, key
+    assert "exact" in r.settings["model"]
     # the refinement moves the goal until its forward kinematics hits the target:
     # what is left is the DMP's unfinished convergence at the end of its duration
     assert fine.heldout.mean_error_mm < 0.5 * gp.heldout.mean_error_mm
     assert fine.loo.mean_error_mm < 0.5 * gp.loo.mean_error_mm
     assert fine.heldout.max_error_mm < 5.0
     assert not gp.details.get("beyond_the_paper") and fine.details["beyond_the_paper"]
+    with pytest.raises(SkillError, match="model_kinematics"):
+        evaluate_skill(demos, heldout=heldout, curve_sizes=(), model_kinematics="perfect")
+
+
+def test_hoap3_methods_use_an_imperfect_model_by_default(result) -> None:
+    """The refinement aimed at the query needs exact kinematics; the calibrated one does not."""
+    from gpdmp.redundancy import imperfect_hoap3
+
+    gp = result.methods["gp"]
+    fine, cal = result.methods["gp_refined"], result.methods["gp_calibrated"]
+    assert result.settings["model"] == "hoap3 (imperfect model)"
+    assert "imperfect model" in fine.label and "exact" not in fine.label
+    model = imperfect_hoap3(0)
+    assert result.settings["model_link_errors_m"] == model.link_errors_m
+    # the model is off by millimetres: refining towards the query in it misses by that much
+    q = np.array([d.positions[-1] for d in toy_demos(grid_targets())])
+    model_error_mm = 1000 * np.linalg.norm(
+        model.forward_kinematics(q) - ROBOT.forward_kinematics(q), axis=1
+    )
+    assert fine.heldout.mean_error_mm > 0.3 * model_error_mm.mean() > 1.0
+    # aimed at the model's image of the target (learned from the demonstrations), the
+    # model's error cancels: far better than both, scored with the true arm
+    assert cal.heldout.mean_error_mm < 0.5 * gp.heldout.mean_error_mm
+    assert cal.heldout.mean_error_mm < 0.5 * fine.heldout.mean_error_mm
+    assert cal.loo.mean_error_mm < 0.5 * gp.loo.mean_error_mm
+    assert cal.details["model"] == "hoap3 (imperfect model)"
 
 
 def test_a_broken_skill_fails_the_bounds(demos, heldout) -> None:
@@ -119,7 +159,9 @@ def test_a_broken_skill_fails_the_bounds(demos, heldout) -> None:
         Demonstration(d.positions, rate_hz=120.0, joint_names=d.joint_names, endpoint=e.endpoint)
         for d, e in zip([demos[i] for i in perm], demos, strict=True)
     ]
-    r = evaluate_skill(broken, heldout=heldout, curve_sizes=(), refined=False, n_loo_check=0)
+    r = evaluate_skill(
+        broken, heldout=heldout, curve_sizes=(), refined=False, n_loo_check=0, nullspace=False
+    )
     assert "gp_refined" not in r.methods
     assert r.gp.loo.mean_error_mm > 15.0 and r.gp.heldout.mean_error_mm > 15.0
 
@@ -513,3 +555,52 @@ def test_hand_paths_use_the_given_arm(six_arm_result) -> None:
     for p, d in zip(paths, taught.demonstrations[:3], strict=True):
         assert p.shape == (len(d.positions), 3)
         np.testing.assert_allclose(p[-1], d.endpoint)
+
+
+# ----------------------------------------------------------------------------- sensitivity
+def test_swivel_sweep_tiny_measures_every_method_and_round_trips() -> None:
+    from gpdmp.evaluation import SweepResult, swivel_sweep
+    from gpdmp.teach import TeachingConfig
+
+    small = TeachingConfig(
+        plate_distances_m=(0.12, 0.15),
+        plate_rows=3,
+        plate_columns=3,
+        plate_center_yz_m=(-0.186, 0.10),
+        side_x_m=(),
+        side_y_m=(),
+        side_z_m=(),
+    )
+    calls = []
+    r = swivel_sweep(
+        (0, 15),
+        (0,),
+        base=small,
+        methods=("gp", "gp_calibrated", "nearest"),
+        n_heldout=4,
+        progress=lambda d, n: calls.append((d, n)),
+        n_loo_check=0,
+        shared_backend="gpdmp",
+    )
+    assert calls == [(1, 2), (2, 2)]
+    assert r.loo_mean_mm.shape == (2, 1, 3) and np.all(np.isfinite(r.loo_mean_mm))
+    assert np.all(np.isfinite(r.heldout_mean_mm)) and np.all(r.heldout_mean_mm > 0)
+    # a jitter of 15 degrees costs the pure GP (it regresses the goals as demonstrated)
+    assert r.loo_mean_mm[1, 0, 0] > r.loo_mean_mm[0, 0, 0]
+    table = r.table()
+    assert table.count("\n") == 3 and "| 15 deg |" in table and "GP (paper's method)" in table
+    assert f"{r.loo_mean_mm[1, 0, 0]:.1f} / {r.heldout_mean_mm[1, 0, 0]:.1f}" in table
+    d = json.loads(json.dumps(r.to_dict()))
+    assert "swivel_jitter_rad" not in d["settings"]["teacher"]
+    back = SweepResult.from_dict(d)
+    assert back.table() == table
+    assert back.summary()["gp"]["15"]["loo_mean_mm"] == pytest.approx(r.loo_mean_mm[1, 0, 0])
+    with pytest.raises(SkillError, match="format"):
+        SweepResult.from_dict({"jitters_deg": [0]})
+    d["loo_mean_mm"] = [[1.0]]
+    with pytest.raises(SkillError, match="shape"):
+        SweepResult.from_dict(d)
+    for bad in ({"jitters_deg": ()}, {"jitters_deg": (-1,)}, {"seeds": (-1,)},
+                {"methods": ("magic",)}, {"n_heldout": 0}):  # fmt: skip
+        with pytest.raises(SkillError):
+            swivel_sweep(**bad)

@@ -1,6 +1,7 @@
 """The paper's demonstration set: layout, target selection, the demonstration model, the CLI."""
 
 import itertools
+import json
 
 import numpy as np
 import pytest
@@ -193,7 +194,9 @@ def test_durations_grow_with_distance(paper_set):
     assert 0.8 < dur.min() and dur.max() < 2.5
     rank = lambda x: np.argsort(np.argsort(x))  # noqa: E731
     spearman = np.corrcoef(rank(travel), rank(dur))[0, 1]
-    assert spearman > 0.6
+    # the teacher's +-15 % (default) blurs the Fitts law over 1.2-1.6 s but does not hide
+    # it: with no relation the rank correlation of 138 pairs is 0 +- 0.09
+    assert spearman > 0.4
     # without the random stretch the duration is a strictly increasing function
     d = movement_duration(np.array([0.05, 0.1, 0.2, 0.3]))
     assert np.all(np.diff(d) > 0)
@@ -325,3 +328,99 @@ def test_swivel_jitter_moves_only_the_redundancy():
     b = swivel_postures(ROBOT, pts, preferred_swivel(pts) + 0.05)
     np.testing.assert_allclose(ROBOT.forward_kinematics(b), pts, atol=1e-6)
     assert 0.02 < np.abs(a - b).max() < 0.3
+
+
+# ---------------------------------------------------------------------- the teacher model
+
+
+def test_default_teacher_is_the_realistic_one_and_careful_the_earlier():
+    d, c = TeachingConfig(), TeachingConfig.careful()
+    deg = np.degrees
+    # the default: several degrees of swivel per demonstration, a drift per placement,
+    # durations +-15-20 %, path curvature that varies
+    assert 5.0 <= deg(d.swivel_jitter_rad) <= 10.0
+    assert deg(d.swivel_placement_drift_rad) > 1.0
+    assert 0.15 <= d.duration_jitter <= 0.20
+    assert d.curvature_jitter > c.curvature_jitter
+    # the careful preset: the earlier defaults (3 degrees, no drift)
+    assert deg(c.swivel_jitter_rad) == pytest.approx(2.865, abs=0.01)
+    assert c.swivel_placement_drift_rad == 0.0 and c.duration_jitter == 0.06
+    assert TeachingConfig.careful(swivel_jitter_rad=0.0).swivel_jitter_rad == 0.0
+    assert c.plate_distances_m == d.plate_distances_m  # the same layout
+
+
+def test_the_paper_set_shows_the_teachers_variability(paper_set):
+    cfg = paper_set.config
+    demos = paper_set.demonstrations
+    jitter = np.array([x.metadata["swivel_jitter_rad"] for x in demos])
+    assert 0.75 * cfg.swivel_jitter_rad < jitter.std() < 1.25 * cfg.swivel_jitter_rad
+    # the swivel of each demonstration is the law plus its jitter plus its placement's drift
+    drift = {}
+    for x in demos:
+        drift.setdefault(x.metadata["label"], set()).add(x.metadata["swivel_drift_rad"])
+    assert all(len(v) == 1 for v in drift.values())  # one draw per placement
+    assert len({v.pop() for v in drift.values()}) == len(drift) == 5  # 4 plates + side
+    phi, _ = swivel_angle(ROBOT, np.array([x.positions[-1] for x in demos]))
+    ends = paper_set.endpoints_m
+    law = preferred_swivel(ends, cfg)
+    meta = np.array([x.metadata["swivel_rad"] for x in demos])
+    expect = law + jitter + np.array([x.metadata["swivel_drift_rad"] for x in demos])
+    np.testing.assert_allclose(meta, expect, atol=0.02)  # the law at the aimed end point
+    resid = (phi - law + np.pi) % (2 * np.pi) - np.pi
+    assert np.median(np.abs(resid - (meta - law))) < 0.05  # recorded: the asked swivel
+    # durations vary by about +-15 % around the Fitts law
+    p0 = ROBOT.forward_kinematics(np.asarray(ROBOT.initial_posture_rad))
+    planned = np.array([x.metadata["planned_duration_s"] for x in demos])
+    ratio = np.log(planned / movement_duration(np.linalg.norm(ends - p0, axis=-1), cfg))
+    assert 0.7 * cfg.duration_jitter < ratio.std() < 1.3 * cfg.duration_jitter
+
+
+def test_careful_teacher_has_no_drift_and_less_jitter():
+    a = teach_paper_set(seed=1, config=TeachingConfig.careful(**_small_fields()))
+    b = teach_paper_set(seed=1, config=SMALL)
+    assert all(x.metadata["swivel_drift_rad"] == 0.0 for x in a.demonstrations)
+    assert any(x.metadata["swivel_drift_rad"] != 0.0 for x in b.demonstrations)
+    ja = np.abs([x.metadata["swivel_jitter_rad"] for x in a.demonstrations])
+    jb = np.abs([x.metadata["swivel_jitter_rad"] for x in b.demonstrations])
+    # the same draws, scaled: the per-demonstration streams do not depend on the drift
+    np.testing.assert_allclose(jb / ja, SMALL.swivel_jitter_rad / 0.05, rtol=1e-9)
+
+
+def _small_fields():
+    return {
+        k: getattr(SMALL, k)
+        for k in ("plate_distances_m", "plate_rows", "plate_columns", "plate_center_yz_m")
+    } | {"side_x_m": SMALL.side_x_m, "side_y_m": SMALL.side_y_m, "side_z_m": SMALL.side_z_m}
+
+
+def test_teacher_json_round_trip_and_clear_errors(tmp_path):
+    path = tmp_path / "teacher.json"
+    cfg = TeachingConfig(swivel_jitter_rad=0.1, plate_rows=5, plate_center_yz_m=(-0.2, 0.1))
+    text = cfg.to_json(path)
+    assert path.read_text() == text and json.loads(text)["plate_rows"] == 5
+    assert TeachingConfig.from_json(path) == cfg
+    part = tmp_path / "part.json"
+    part.write_text('{"swivel_jitter_rad": 0.17}')
+    assert TeachingConfig.from_json(part) == TeachingConfig(swivel_jitter_rad=0.17)
+    part.write_text('{"preset": "careful", "duration_jitter": 0.1}')
+    assert TeachingConfig.from_json(part) == TeachingConfig.careful(duration_jitter=0.1)
+    bad = {
+        '{"swivel_jitter": 0.1}': "unknown field",
+        '{"swivel_jitter_rad": "3 deg"}': "must be a number",
+        '{"swivel_jitter_rad": true}': "must be a number",
+        '{"plate_rows": 7.5}': "must be an integer",
+        '{"plate_center_yz_m": [0.1]}': "must have 2 numbers",
+        '{"side_x_m": 0.1}': "list of numbers",
+        '{"swivel_jitter_rad": -0.1}': "must be >= 0",
+        '{"swivel_jitter_rad": NaN}': "",
+        '{"preset": "sloppy"}': "preset",
+        "[1, 2]": "JSON object",
+        "{not json": "",
+    }
+    for body, words in bad.items():
+        part.write_text(body)
+        with pytest.raises(RobotError, match=words or None) as info:
+            TeachingConfig.from_json(part)
+        assert str(part) in str(info.value), body
+    with pytest.raises(OSError):
+        TeachingConfig.from_json(tmp_path / "missing.json")
