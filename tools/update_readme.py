@@ -109,10 +109,21 @@ def best_method(results: Mapping[str, Any]) -> str | None:
     return best
 
 
-def _method(results: Mapping[str, Any], key: str) -> str:
+_SHORT = {
+    "gp_refined": "GP + refinement",
+    "gp_calibrated": "GP + calibrated refinement",
+    "gp_canonical": "GP on canonical goals",
+    "gp_canonical_calibrated": "canonical goals + calibrated refinement",
+    "lwr": "LWR",
+    "nearest": "nearest demonstration",
+    "shared_gp": "shared-kernel GP",
+}
+
+
+def _method(results: Mapping[str, Any], key: str, digits: int = 1) -> str:
     return (
-        f"{_num(results.get(f'{key}_loo_mean_error_mm'))} / "
-        f"{_num(results.get(f'{key}_heldout_mean_error_mm'))} mm"
+        f"{_num(results.get(f'{key}_loo_mean_error_mm'), digits)} / "
+        f"{_num(results.get(f'{key}_heldout_mean_error_mm'), digits)} mm"
     )
 
 
@@ -136,7 +147,7 @@ def experiment_section(results: Mapping[str, Any]) -> str:
             (
                 "best method, held-out (imperfect kinematic model)",
                 "-",
-                f"{_num(r.get(f'{best}_heldout_mean_error_mm'))} mm",
+                f"{_num(r.get(f'{best}_heldout_mean_error_mm'), 2)} mm ({_SHORT.get(best, best)})",
             ),
         )
     seed = r.get("seed", (r.get("config") or {}).get("seed"))
@@ -170,7 +181,7 @@ def experiment_section(results: Mapping[str, Any]) -> str:
     if best is not None:
         label = (r.get("methods") or {}).get(best, best)
         line = (
-            f"- **Best method: {label}, {_method(r, best)}** (LOO / held-out), every "
+            f"- **Best method: {label}, {_method(r, best, 2)}** (LOO / held-out), every "
             "kinematics-using method with an imperfect model of the robot (joint zeros about "
             "1 deg off, link lengths about 2 mm off), scored with the true one"
         )
