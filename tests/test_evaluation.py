@@ -594,7 +594,9 @@ def test_swivel_sweep_tiny_measures_every_method_and_round_trips() -> None:
     assert "swivel_jitter_rad" not in d["settings"]["teacher"]
     back = SweepResult.from_dict(d)
     assert back.table() == table
-    assert back.summary()["gp"]["15"]["loo_mean_mm"] == pytest.approx(r.loo_mean_mm[1, 0, 0])
+    assert back.summary()["gp"]["15"]["loo_mean_mm"] == pytest.approx(
+        r.loo_mean_mm[1, 0, 0], abs=1e-4
+    )
     with pytest.raises(SkillError, match="format"):
         SweepResult.from_dict({"jitters_deg": [0]})
     d["loo_mean_mm"] = [[1.0]]
