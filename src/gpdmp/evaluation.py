@@ -18,10 +18,16 @@ the usual alternatives on the same data, so that the claim can be checked:
   cameras can see (:func:`draw_heldout_targets` counts the rejected candidates);
   their endpoint (the forward kinematics of the recorded final angles, so always
   reachable) is the target;
-* the **GP with kinematic refinement** (opt-in, beyond the paper:
-  ``Skill.from_dmps(..., kinematics=HOAP3())``) next to the pure GP, which stays
-  the paper's method; the GP rows go through :func:`gpdmp.skill.reach_error` and
-  :func:`gpdmp.skill.loo_reach_error`;
+* the **kinematics-using methods** (beyond the paper) next to the pure GP, which
+  stays the paper's method: the kinematic refinement (``gp_refined``) and the
+  redundancy methods of :mod:`gpdmp.redundancy` (``gp_calibrated``,
+  ``gp_canonical``, ``gp_canonical_calibrated``). On the HOAP-3 they use an
+  **imperfect model** of it by default (:func:`gpdmp.redundancy.imperfect_hoap3`:
+  joint zeros about 1 degree off, link lengths about 2 mm off) and are scored
+  with the true HOAP-3, so that no method is scored by the kinematics it uses
+  (``model_kinematics="exact"`` gives them the true arm, labelled "exact model
+  (not a fair comparison)"); the GP rows go through :func:`gpdmp.skill.reach_error`
+  and :func:`gpdmp.skill.loo_reach_error`;
 * **baselines** on the same data: the nearest demonstration (its own DMP with its
   own goal), locally weighted regression of the parameters (Ude et al. 2010;
   bandwidth by leave-one-out) and a GP with one kernel shared by all outputs
@@ -41,8 +47,11 @@ methods use (e.g. an imperfect model of the arm,
 not scored by that same model; and the **redundancy methods** of
 :mod:`gpdmp.redundancy` get their rows (``gp_calibrated``: refinement aimed at
 the model's image of the target; ``gp_canonical``: the GP on canonical
-null-space goals; ``gp_canonical_calibrated``: both). Without ``kinematics`` (or
-with a :class:`~gpdmp.robot.HOAP3`) everything is as before.
+null-space goals; ``gp_canonical_calibrated``: both).
+
+**Sensitivity to the teacher**: :func:`swivel_sweep` teaches the paper's set at
+several elbow-swivel jitters and seeds and tabulates the GP, the best method and
+the baselines (:class:`SweepResult`).
 
 Units: metres in every array (``*_m``), millimetres only in the summaries
 (``*_mm``).
@@ -173,8 +182,8 @@ class MethodResult:
     name
         Key: ``"gp"`` (the paper's pure GP), ``"gp_refined"`` (the GP with the
         opt-in kinematic refinement), ``"gp_calibrated"``, ``"gp_canonical"``,
-        ``"gp_canonical_calibrated"`` (the redundancy methods, for an arm other
-        than the HOAP-3), ``"nearest"``, ``"lwr"`` or ``"shared_gp"``.
+        ``"gp_canonical_calibrated"`` (the redundancy methods; all four use
+        the imperfect model by default), ``"nearest"``, ``"lwr"`` or ``"shared_gp"``.
     label
         Human-readable description (what was used).
     loo_error_m

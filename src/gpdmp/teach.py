@@ -71,6 +71,13 @@ _MAX_SHORTFALL_M = 0.01  # a target the hand misses by more than this is an erro
 class TeachingConfig:
     """Every parameter of the target layout and of the simulated teacher.
 
+    The defaults are a realistic teacher: a person whose elbow swivel varies by
+    several degrees from one guided movement to the next and drifts per plate
+    placement, with durations varying by about +-15 % (an assumption: the paper
+    gives no numbers; see ``swivel_jitter_rad``). :meth:`careful` is the earlier,
+    careful teacher (3 degrees, no drift). Files: :meth:`to_json` /
+    :meth:`from_json`.
+
     Layout (paper Sec. IV, Fig. 2; the numbers the paper does not give are ours)
     -----------------------------------------------------------------------------
     grid_spacing_m : float
