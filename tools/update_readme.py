@@ -137,9 +137,10 @@ def experiment_section(results: Mapping[str, Any]) -> str:
     swivel = float(teacher.get("swivel_jitter_rad", math.nan)) * _DEG
     best = best_method(r)
     rows = [tuple(map(str, row)) for row in paper_table_rows(dict(r))]
-    rows.insert(
-        1, ("teacher's elbow swivel (an assumption)", "not given", f"jitter {swivel:.0f} deg")
-    )
+    if not any("teacher" in q for q, *_ in rows):  # unless paper_table_rows names it
+        rows.insert(
+            1, ("teacher's elbow swivel (an assumption)", "not given", f"jitter {swivel:.0f} deg")
+        )
     if best is not None and not any(q.startswith("best method") for q, *_ in rows):
         at = next((i + 1 for i, row in enumerate(rows) if "held-out" in row[0]), len(rows))
         rows.insert(
