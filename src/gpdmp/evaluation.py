@@ -18,10 +18,16 @@ the usual alternatives on the same data, so that the claim can be checked:
   cameras can see (:func:`draw_heldout_targets` counts the rejected candidates);
   their endpoint (the forward kinematics of the recorded final angles, so always
   reachable) is the target;
-* the **GP with kinematic refinement** (opt-in, beyond the paper:
-  ``Skill.from_dmps(..., kinematics=HOAP3())``) next to the pure GP, which stays
-  the paper's method; the GP rows go through :func:`gpdmp.skill.reach_error` and
-  :func:`gpdmp.skill.loo_reach_error`;
+* the **kinematics-using methods** (beyond the paper) next to the pure GP, which
+  stays the paper's method: the kinematic refinement (``gp_refined``) and the
+  redundancy methods of :mod:`gpdmp.redundancy` (``gp_calibrated``,
+  ``gp_canonical``, ``gp_canonical_calibrated``). On the HOAP-3 they use an
+  **imperfect model** of it by default (:func:`gpdmp.redundancy.imperfect_hoap3`:
+  joint zeros about 1 degree off, link lengths about 2 mm off) and are scored
+  with the true HOAP-3, so that no method is scored by the kinematics it uses
+  (``model_kinematics="exact"`` gives them the true arm, labelled "exact model
+  (not a fair comparison)"); the GP rows go through :func:`gpdmp.skill.reach_error`
+  and :func:`gpdmp.skill.loo_reach_error`;
 * **baselines** on the same data: the nearest demonstration (its own DMP with its
   own goal), locally weighted regression of the parameters (Ude et al. 2010;
   bandwidth by leave-one-out) and a GP with one kernel shared by all outputs
@@ -41,8 +47,11 @@ methods use (e.g. an imperfect model of the arm,
 not scored by that same model; and the **redundancy methods** of
 :mod:`gpdmp.redundancy` get their rows (``gp_calibrated``: refinement aimed at
 the model's image of the target; ``gp_canonical``: the GP on canonical
-null-space goals; ``gp_canonical_calibrated``: both). Without ``kinematics`` (or
-with a :class:`~gpdmp.robot.HOAP3`) everything is as before.
+null-space goals; ``gp_canonical_calibrated``: both).
+
+**Sensitivity to the teacher**: :func:`swivel_sweep` teaches the paper's set at
+several elbow-swivel jitters and seeds and tabulates the GP, the best method and
+the baselines (:class:`SweepResult`).
 
 Units: metres in every array (``*_m``), millimetres only in the summaries
 (``*_mm``).
@@ -73,6 +82,7 @@ from gpdmp.skill import Skill, loo_reach_error, reach_error, refine_goals
 
 __all__ = [
     "PAPER_ERROR_MM",
+    "SWEEP_METHODS",
     "ErrorStats",
     "EvaluationResult",
     "HeldoutDraw",
@@ -81,6 +91,7 @@ __all__ = [
     "MethodResult",
     "NearestDemonstration",
     "SharedKernelGP",
+    "SweepResult",
     "draw_heldout_targets",
     "evaluate_skill",
     "explicit_gp_loo",
@@ -90,6 +101,7 @@ __all__ = [
     "integrated_variance_picks",
     "learning_curve",
     "reach_errors",
+    "swivel_sweep",
 ]
 
 #: The paper's mean generalization error (Sec. IV), millimetres.
@@ -170,8 +182,8 @@ class MethodResult:
     name
         Key: ``"gp"`` (the paper's pure GP), ``"gp_refined"`` (the GP with the
         opt-in kinematic refinement), ``"gp_calibrated"``, ``"gp_canonical"``,
-        ``"gp_canonical_calibrated"`` (the redundancy methods, for an arm other
-        than the HOAP-3), ``"nearest"``, ``"lwr"`` or ``"shared_gp"``.
+        ``"gp_canonical_calibrated"`` (the redundancy methods; all four use
+        the imperfect model by default), ``"nearest"``, ``"lwr"`` or ``"shared_gp"``.
     label
         Human-readable description (what was used).
     loo_error_m
@@ -1142,6 +1154,7 @@ def evaluate_skill(
     model_kinematics: Any | None = None,
     heldout_teacher: HeldoutTeacher | None = None,
     nullspace: bool | None = None,
+    teacher: Any | None = None,
 ) -> EvaluationResult:
     """Measure the reaching error of the GP skill and of the baselines (issue 5).
 
@@ -1199,7 +1212,13 @@ def evaluate_skill(
         The kinematic model the *methods* use (the refinement, the redundancy
         methods, LWR's bandwidth choice), when it is not the arm that scores
         them (``kinematics``): e.g. an imperfect model of the arm
-        (:func:`gpdmp.redundancy.imperfect_model`). Default: ``kinematics``.
+        (:func:`gpdmp.redundancy.imperfect_model`). Default: for the HOAP-3 (no
+        ``kinematics``, or a :class:`~gpdmp.robot.HOAP3`) an imperfect model of
+        it, :func:`gpdmp.redundancy.imperfect_hoap3` ``(seed)`` (joint zeros
+        about 1 degree off, link lengths about 2 mm off), so that no method is
+        scored by the kinematics it uses; for another arm: ``kinematics``.
+        ``"exact"``: the methods use the scoring arm itself (rows labelled
+        "exact model (not a fair comparison)").
     heldout_teacher
         Makes the held-out demonstrations for an arm that is not the HOAP-3:
         a callable ``(n, seed, exclude_m) -> (demonstrations, counts)``, e.g.
@@ -1212,7 +1231,12 @@ def evaluate_skill(
     nullspace
         Also measure the redundancy methods (:mod:`gpdmp.redundancy`; rows
         ``"gp_calibrated"``, ``"gp_canonical"``, ``"gp_canonical_calibrated"``).
-        Default: for any arm given as ``kinematics`` other than the HOAP-3.
+        Default: always (with the imperfect model of the HOAP-3, or the model
+        given).
+    teacher
+        The :class:`~gpdmp.teach.TeachingConfig` of the HOAP-3's held-out
+        demonstrations (default the realistic default teacher); pass the
+        demonstrations' own teacher.
 
     Returns
     -------
@@ -1233,6 +1257,18 @@ def evaluate_skill(
     if gp_loo not in ("auto", "closed_form", "explicit"):
         raise SkillError(f"gp_loo must be 'auto', 'closed_form' or 'explicit', got {gp_loo!r}")
     kin = kinematics or HOAP3()
+    on_hoap3 = kinematics is None or isinstance(kin, HOAP3)
+    exact_model = isinstance(model_kinematics, str) and model_kinematics == "exact"
+    if isinstance(model_kinematics, str) and not exact_model:
+        raise SkillError(
+            f"model_kinematics must be a kinematic model or 'exact', got {model_kinematics!r}"
+        )
+    if exact_model:
+        model_kinematics = None
+    elif model_kinematics is None and on_hoap3:
+        from gpdmp.redundancy import imperfect_hoap3
+
+        model_kinematics = imperfect_hoap3(int(seed), arm=kin)
     report, bar = _progress_reporter(progress)
     timing: dict[str, float] = {}
     try:
@@ -1283,10 +1319,15 @@ def evaluate_skill(
                 else:
                     robot = kin if isinstance(kin, HOAP3) else None
                     draw = draw_heldout_targets(
-                        skill.workspace, h, seed=seed, exclude_m=queries, robot=robot
+                        skill.workspace,
+                        h,
+                        seed=seed,
+                        exclude_m=queries,
+                        robot=robot,
+                        config=teacher,
                     )
                     heldout = heldout_demonstrations(
-                        skill.workspace, h, seed=seed, robot=robot, draw=draw
+                        skill.workspace, h, seed=seed, robot=robot, draw=draw, config=teacher
                     )
                     heldout_info = {
                         **draw.to_dict(),
@@ -1374,10 +1415,11 @@ def evaluate_skill(
         # --- GP + kinematic refinement (opt-in, beyond the paper), same data and GP settings
         model = kin if model_kinematics is None else model_kinematics
         model_note = (
-            {}
+            {"model": "exact (the scoring arm itself: not a fair comparison)"}
             if model_kinematics is None
             else {"model": str(getattr(model, "name", type(model).__name__))}
         )
+        exact_tag = " [exact model (not a fair comparison)]" if model_kinematics is None else ""
         if refined and hasattr(model, "jacobian"):
             t0 = time.perf_counter()
             fine = _fit_skill(
@@ -1389,9 +1431,7 @@ def evaluate_skill(
             )
             methods["gp_refined"] = MethodResult(
                 "gp_refined",
-                "GP + kinematic refinement (gpdmp, opt-in)"
-                if model_kinematics is None
-                else "GP + kinematic refinement, imperfect model",
+                "GP + kinematic refinement" + (exact_tag or ", imperfect model"),
                 fine_loo,
                 fine_held,
                 fine_fit,
@@ -1405,13 +1445,14 @@ def evaluate_skill(
             )
             timing["gp_refined"] = time.perf_counter() - t0
         if nullspace is None:
-            nullspace = kinematics is not None and not isinstance(kin, HOAP3)
+            nullspace = True
         if nullspace and hasattr(model, "jacobian"):
             t0 = time.perf_counter()
             _redundancy_rows(
                 methods,
                 model,
                 model_note,
+                exact_tag,
                 loo_kind,
                 queries,
                 dmps,
@@ -1551,11 +1592,22 @@ def evaluate_skill(
             if kinematics is None or isinstance(kin, HOAP3)
             else {"robot": str(getattr(kin, "name", type(kin).__name__))}
         ),
-        **(
-            {}
+        "model": (
+            "exact (the scoring arm itself: not a fair comparison)"
             if model_kinematics is None
-            else {"model": str(getattr(model_kinematics, "name", type(model_kinematics).__name__))}
+            else str(getattr(model_kinematics, "name", type(model_kinematics).__name__))
         ),
+        **(
+            {"model_link_errors_m": model_kinematics.link_errors_m}
+            if hasattr(model_kinematics, "link_errors_m")
+            else {}
+        ),
+        **(
+            {"model_joint_offsets_rad": np.asarray(model_kinematics.joint_offsets_rad).tolist()}
+            if hasattr(model_kinematics, "joint_offsets_rad")
+            else {}
+        ),
+        **({"teacher": teacher.to_dict()} if teacher is not None and on_hoap3 else {}),
         "error": "distance from the true endpoint to the forward kinematics of the DMP's "
         f"final state (rollout at {rate_hz:g} Hz for the predicted duration)",
     }
@@ -1607,6 +1659,7 @@ def _redundancy_rows(
     methods: dict[str, MethodResult],
     model: Any,
     model_note: dict[str, Any],
+    exact_tag: str,
     loo_kind: str,
     queries: np.ndarray,
     dmps: Sequence[DMP],
@@ -1645,7 +1698,7 @@ def _redundancy_rows(
     )
     methods["gp_calibrated"] = MethodResult(
         "gp_calibrated",
-        "GP + refinement aimed at the model's image of the target",
+        "GP + refinement aimed at the model's image of the target" + exact_tag,
         loo,
         held,
         fit,
@@ -1665,7 +1718,7 @@ def _redundancy_rows(
     loo, held = gp_errors(skill)
     methods["gp_canonical"] = MethodResult(
         "gp_canonical",
-        "GP on canonical null-space goals",
+        "GP on canonical null-space goals" + exact_tag,
         loo,
         held,
         fit,
@@ -1687,7 +1740,7 @@ def _redundancy_rows(
     )
     methods["gp_canonical_calibrated"] = MethodResult(
         "gp_canonical_calibrated",
-        "GP canonical goals + calibrated refinement",
+        "GP canonical goals + calibrated refinement" + exact_tag,
         loo,
         held,
         fit,
@@ -1704,3 +1757,213 @@ def _attr3(demo: Any, name: str) -> np.ndarray:
             + ("; run the vision step first" if name == "camera_endpoint" else "")
         )
     return np.asarray(v, dtype=float).reshape(3)
+
+
+# ----------------------------------------------------------------------------- sensitivity
+#: Methods of the sensitivity table, in column order: the paper's GP, the best
+#: method with the imperfect model, the baselines.
+SWEEP_METHODS = ("gp", "gp_calibrated", "gp_canonical_calibrated", "lwr", "nearest", "shared_gp")
+
+
+#: Column heads of the sensitivity table.
+_SHORT_LABELS = {
+    "gp": "GP (paper's method)",
+    "gp_refined": "GP + refinement (imperfect model)",
+    "gp_calibrated": "GP + calibrated refinement (imperfect model)",
+    "gp_canonical": "GP, canonical goals (imperfect model)",
+    "gp_canonical_calibrated": "canonical + calibrated (imperfect model)",
+    "nearest": "nearest demonstration",
+    "lwr": "LWR",
+    "shared_gp": "shared-kernel GP",
+}
+
+
+@dataclass(frozen=True, eq=False)
+class SweepResult:
+    """Reaching error against the teacher's elbow-swivel jitter (:func:`swivel_sweep`).
+
+    Attributes
+    ----------
+    jitters_deg
+        The swivel jitters taught (J,), degrees.
+    seeds
+        The seeds (S,): each one teaches its own set, draws its own held-out
+        targets and its own imperfect model.
+    methods
+        Method keys (M,) (:data:`METHODS`), in table order.
+    labels
+        Method key -> description.
+    loo_mean_mm, heldout_mean_mm
+        (J, S, M) mean leave-one-out and held-out errors, millimetres.
+    settings
+        The teacher (all fields but the jitter), held-out count, model, time.
+    """
+
+    jitters_deg: tuple[float, ...]
+    seeds: tuple[int, ...]
+    methods: tuple[str, ...]
+    labels: dict[str, str]
+    loo_mean_mm: np.ndarray
+    heldout_mean_mm: np.ndarray
+    settings: dict[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready (what ``docs/results/sweep.json`` holds); :meth:`from_dict` reads it."""
+        return {
+            "format": "gpdmp-swivel-sweep/1",
+            "jitters_deg": [float(j) for j in self.jitters_deg],
+            "seeds": [int(s) for s in self.seeds],
+            "methods": list(self.methods),
+            "labels": dict(self.labels),
+            "loo_mean_mm": np.round(self.loo_mean_mm, 4).tolist(),
+            "heldout_mean_mm": np.round(self.heldout_mean_mm, 4).tolist(),
+            "settings": self.settings,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Any) -> SweepResult:
+        """Read :meth:`to_dict`'s output back; :class:`SkillError` naming what is wrong."""
+        if not isinstance(data, dict) or data.get("format") != "gpdmp-swivel-sweep/1":
+            raise SkillError("not a swivel sweep (format 'gpdmp-swivel-sweep/1' expected)")
+        try:
+            jit = tuple(float(j) for j in data["jitters_deg"])
+            seeds = tuple(int(s) for s in data["seeds"])
+            methods = tuple(str(m) for m in data["methods"])
+            labels = {str(k): str(v) for k, v in data["labels"].items()}
+            loo = np.array(data["loo_mean_mm"], dtype=float)
+            held = np.array(data["heldout_mean_mm"], dtype=float)
+            settings = dict(data.get("settings") or {})
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise SkillError(f"swivel sweep: bad or missing field ({exc})") from None
+        shape = (len(jit), len(seeds), len(methods))
+        if loo.shape != shape or held.shape != shape:
+            raise SkillError(f"swivel sweep: error arrays must have shape {shape}")
+        return cls(jit, seeds, methods, labels, loo, held, settings)
+
+    def summary(self) -> dict[str, dict[str, dict[str, float]]]:
+        """Method -> ``"<jitter>"`` -> mean, min and max over the seeds (LOO and held-out), mm."""
+        out: dict[str, dict[str, dict[str, float]]] = {}
+        for m, key in enumerate(self.methods):
+            out[key] = {}
+            for j, jit in enumerate(self.jitters_deg):
+                lo, ho = self.loo_mean_mm[j, :, m], self.heldout_mean_mm[j, :, m]
+                out[key][f"{jit:g}"] = {
+                    "loo_mean_mm": float(np.mean(lo)),
+                    "loo_min_mm": float(np.min(lo)),
+                    "loo_max_mm": float(np.max(lo)),
+                    "heldout_mean_mm": float(np.mean(ho)),
+                    "heldout_min_mm": float(np.min(ho)),
+                    "heldout_max_mm": float(np.max(ho)),
+                }
+        return out
+
+    def table(self) -> str:
+        """Markdown table: one row per jitter, per method "LOO / held-out" mean over the seeds
+        and their range (min-max over the seeds), millimetres."""
+        head = ["swivel jitter"] + [
+            _SHORT_LABELS.get(m, self.labels.get(m, m)) for m in self.methods
+        ]
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for j, jit in enumerate(self.jitters_deg):
+            cells = [f"{jit:g} deg"]
+            for m in range(len(self.methods)):
+                lo, ho = self.loo_mean_mm[j, :, m], self.heldout_mean_mm[j, :, m]
+                cells.append(
+                    f"{np.mean(lo):.1f} / {np.mean(ho):.1f} "
+                    f"({np.min(lo):.1f}-{np.max(lo):.1f} / {np.min(ho):.1f}-{np.max(ho):.1f})"
+                )
+            lines.append("| " + " | ".join(cells) + " |")
+        return "\n".join(lines)
+
+
+def swivel_sweep(
+    jitters_deg: Sequence[float] = (0, 3, 5, 10, 15),
+    seeds: Sequence[int] = (0, 1, 2),
+    *,
+    base: Any | None = None,
+    methods: Sequence[str] = SWEEP_METHODS,
+    n_heldout: int = 30,
+    progress: Callable[[int, int], None] | None = None,
+    **evaluate_options: Any,
+) -> SweepResult:
+    """The reaching error of the GP, the best method and the baselines against the swivel jitter.
+
+    For each jitter and seed: teach the paper's set (:func:`gpdmp.teach.teach_paper_set`)
+    with ``base`` (default the realistic :class:`~gpdmp.teach.TeachingConfig`) but
+    ``swivel_jitter_rad`` set to the jitter, and evaluate it
+    (:func:`evaluate_skill`: no learning curve, ``n_heldout`` held-out targets
+    demonstrated by the same teacher, the kinematics-using methods with the
+    imperfect model of the HOAP-3 of that seed, no exact-model refinement).
+
+    Parameters
+    ----------
+    jitters_deg
+        Swivel jitters, degrees (finite, >= 0).
+    seeds
+        Seeds (non-negative integers).
+    base
+        The teacher of every other parameter.
+    methods
+        Method keys to keep (:data:`METHODS`; the table's columns).
+    n_heldout
+        Held-out targets per evaluation (>= 1).
+    progress
+        Called with ``(done, total)`` evaluations.
+    evaluate_options
+        Passed to :func:`evaluate_skill` (``hyperparameters``, ``shared_backend``, ...).
+
+    Returns
+    -------
+    SweepResult
+
+    Raises
+    ------
+    SkillError
+        Empty or bad jitters, seeds or methods.
+    """
+    from dataclasses import replace
+
+    from gpdmp.teach import TeachingConfig, teach_paper_set
+
+    jit = tuple(float(j) for j in jitters_deg)
+    if not jit or not all(math.isfinite(j) and j >= 0 for j in jit):
+        raise SkillError(f"jitters_deg must be finite numbers >= 0, got {list(jitters_deg)}")
+    seed_list = tuple(int(s) for s in seeds)
+    if not seed_list or any(s < 0 for s in seed_list):
+        raise SkillError(f"seeds must be non-negative integers, got {list(seeds)}")
+    keys = tuple(methods)
+    bad = [m for m in keys if m not in METHODS]
+    if not keys or bad:
+        raise SkillError(f"unknown method(s) {bad}; known: {', '.join(METHODS)}")
+    if int(n_heldout) < 1:
+        raise SkillError(f"n_heldout must be >= 1, got {n_heldout}")
+    base = base or TeachingConfig()
+    t0 = time.perf_counter()
+    loo = np.full((len(jit), len(seed_list), len(keys)), np.nan)
+    held = np.full_like(loo, np.nan)
+    labels: dict[str, str] = {}
+    total, done = len(jit) * len(seed_list), 0
+    options = {"curve_sizes": (), "refined": "gp_refined" in keys, **evaluate_options}
+    for j, deg in enumerate(jit):
+        cfg = replace(base, swivel_jitter_rad=math.radians(deg))
+        for s, seed in enumerate(seed_list):
+            demos = teach_paper_set(seed, cfg).demonstrations
+            ev = evaluate_skill(demos, seed=seed, n_heldout=int(n_heldout), teacher=cfg, **options)
+            for m, key in enumerate(keys):
+                if key in ev.methods:
+                    loo[j, s, m] = ev.methods[key].loo.mean_error_mm
+                    held[j, s, m] = ev.methods[key].heldout.mean_error_mm
+                    labels[key] = ev.methods[key].label
+            done += 1
+            if progress is not None:
+                progress(done, total)
+    teacher = base.to_dict()
+    teacher.pop("swivel_jitter_rad")
+    settings = {
+        "teacher": teacher,
+        "n_heldout": int(n_heldout),
+        "model": "gpdmp.redundancy.imperfect_hoap3(seed): joint zeros ~1 deg, links ~2 mm off",
+        "error": "mean over the demonstrations (LOO) and over the held-out targets, mm",
+        "time_s": round(time.perf_counter() - t0, 1),
+    }
+    return SweepResult(jit, seed_list, keys, labels, loo, held, settings)
