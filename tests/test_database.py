@@ -348,8 +348,8 @@ def _reseal_checksum(path: Path, ident: int) -> None:
     import gpdmp.database as m
 
     conn = sqlite3.connect(path)
-    cols = m._V2_COLUMNS
-    values = conn.execute(f"{m._select(2)} WHERE id = ?", (ident,)).fetchone()
+    cols = m._V3_COLUMNS
+    values = conn.execute(f"{m._select(3)} WHERE id = ?", (ident,)).fetchone()
     row = dict(zip(cols, values, strict=True))
     conn.execute(
         "UPDATE demonstrations SET row_checksum = ? WHERE id = ?", (m._row_checksum(row), ident)

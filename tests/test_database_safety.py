@@ -347,7 +347,7 @@ def test_version_1_file_reads_read_only_then_migrates_on_first_write(tmp_path):
     with MovementDatabase.open(path) as db:
         new = db.add_many([demos[0], make_demo(9)])  # demos[0] is already stored (id 1)
         assert new == [5] and new.duplicates == ((0, 1),)  # the deleted id 4 is not reused
-        assert db.schema_version == SCHEMA_VERSION == 2
+        assert db.schema_version == SCHEMA_VERSION == 3
         db.integrity_check()
         for old, back in zip(demos[:3], db.all(), strict=False):
             np.testing.assert_array_equal(old.positions, back.positions)
@@ -379,9 +379,9 @@ def test_upgrade_explicitly(tmp_path):
     path = tmp_path / "old.sqlite"
     make_v1_file(path, [make_demo(1)])
     with MovementDatabase.open(path) as db:
-        assert db.upgrade() == 2
+        assert db.upgrade() == 3
         db.integrity_check()
-        assert db.upgrade() == 2  # idempotent
+        assert db.upgrade() == 3  # idempotent
 
 
 # --------------------------------------------------------------------------- 3. types

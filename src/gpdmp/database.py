@@ -12,8 +12,8 @@ half-writes a demonstration:
 * readers in other threads or processes see a consistent snapshot while a writer
   appends (WAL; every read runs inside a read transaction);
 * arrays are stored as little-endian float64 BLOBs with their shape and a CRC-32,
-  and every row carries a sha256 checksum over all its stored fields (schema 2),
-  checked on every read, so a corrupted or hand-edited row is reported (naming
+  and every row carries a sha256 checksum over all its stored fields (schema 3:
+  including the robot and the task), checked on every read, so a corrupted or hand-edited row is reported (naming
   its id and, for a wrong type, the column), never returned;
 * numbers must be plausible, not just finite (:class:`PlausibilityLimits`:
   ``|q| <= 4 pi`` rad, 1 .. 10000 Hz, at most 600 s, endpoints within 10 m), in
@@ -21,7 +21,12 @@ half-writes a demonstration:
 * a demonstration whose content is already stored is skipped (content hash,
   indexed), so importing a file twice adds nothing the second time;
 * ``readonly=True`` (automatic on an unwritable file or folder) reads without
-  ever writing; opening never creates a file, only a write or :meth:`create` does.
+  ever writing; opening never creates a file, only a write or :meth:`create` does;
+* one file holds several robots and tasks: every demonstration records its
+  ``robot`` and ``task`` (indexed columns, schema 3), :meth:`MovementDatabase.select`
+  picks them, :meth:`MovementDatabase.delete_many` removes several in one
+  transaction, and :meth:`MovementDatabase.add_stream` stores a long stream in
+  bounded memory, one transaction per batch.
 
 Import and export move data to a documented CSV long format and to ``.npz``
 (see :func:`write_csv`, :func:`write_npz`, and the README section "The CSV long format").
@@ -55,7 +60,7 @@ import sqlite3
 import struct
 import threading
 import zlib
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import KW_ONLY, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -74,6 +79,7 @@ __all__ = [
     "DatabaseInfo",
     "DemoSummary",
     "Demonstration",
+    "GroupInfo",
     "MovementDatabase",
     "PlausibilityLimits",
     "read_csv",
@@ -85,7 +91,7 @@ __all__ = [
 ]
 
 #: Version of the SQLite schema (``PRAGMA user_version``); checked on open.
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 #: ``PRAGMA application_id`` of our files: ASCII "GPDM".
 APPLICATION_ID = 0x4750444D
 #: Version of the CSV long format (first line ``# gpdmp-movements-csv 1``).
@@ -101,6 +107,8 @@ _CAMERA_COLUMNS = ("camera_endpoint_x_m", "camera_endpoint_y_m", "camera_endpoin
 _TAIL_COLUMNS = (*_ENDPOINT_COLUMNS, *_CAMERA_COLUMNS, "rate_hz", "metadata_json")
 _RESERVED = frozenset(("demo_id", "time_s", *_TAIL_COLUMNS))
 _DTYPE = np.dtype("<f8")
+#: Longest robot or task label, characters.
+MAX_LABEL_CHARS = 200
 
 
 # --------------------------------------------------------------------------- plausibility
@@ -258,6 +266,21 @@ def _clean_joint_names(names: Any, n_joints: int) -> tuple[str, ...]:
     return names
 
 
+def _clean_label(value: Any, what: str) -> str | None:
+    """A robot or task label: ``None`` (unknown) or a short one-line string."""
+    if value is None:
+        return None
+    if not isinstance(value, str):
+        raise DatabaseError(f"{what} must be a string or None, got {type(value).__name__}")
+    if not value.strip() or value != value.strip():
+        raise DatabaseError(f"{what} must be a non-empty string without edge spaces: {value!r}")
+    if any(ord(c) < 32 for c in value):
+        raise DatabaseError(f"{what} {value!r} contains a control character")
+    if len(value) > MAX_LABEL_CHARS:
+        raise DatabaseError(f"{what} is longer than {MAX_LABEL_CHARS} characters")
+    return value
+
+
 def _clean_id(value: Any) -> int:
     if isinstance(value, bool):
         raise DatabaseError(f"a demonstration id must be an integer, got {value!r}")
@@ -314,6 +337,12 @@ class Demonstration:
         ``None`` until the vision step fills it in.
     metadata : dict, optional
         Free-form JSON-serializable data (stored as JSON; tuples come back as lists).
+    robot : str, optional
+        Which robot was demonstrated (``"panda"``, ``"hoap3"``, a LeRobot
+        ``robot_type``); ``None`` if unknown. Stored in an indexed column.
+    task : str, optional
+        Which task was demonstrated (``"reach"``, a LeRobot task string);
+        ``None`` if unknown. Stored in an indexed column.
     id : int, optional
         The database id; ``None`` until the demonstration is stored.
     limits : PlausibilityLimits, optional
@@ -335,6 +364,8 @@ class Demonstration:
     endpoint: np.ndarray | None = None
     camera_endpoint: np.ndarray | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
+    robot: str | None = None
+    task: str | None = None
     id: int | None = None
     limits: PlausibilityLimits = field(default=DEFAULT_LIMITS, repr=False, compare=False)
 
@@ -392,6 +423,8 @@ class Demonstration:
         set_(self, "endpoint", _vector3(self.endpoint, "endpoint", limits))
         set_(self, "camera_endpoint", _vector3(self.camera_endpoint, "camera_endpoint", limits))
         set_(self, "metadata", _clean_metadata(self.metadata))
+        set_(self, "robot", _clean_label(self.robot, "robot"))
+        set_(self, "task", _clean_label(self.task, "task"))
         if self.id is not None:
             set_(self, "id", _clean_id(self.id))
 
@@ -419,8 +452,8 @@ class Demonstration:
     def content_hash(self) -> str:
         """sha256 (hex) of the content: joint names, rate, positions, endpoint, camera endpoint.
 
-        Not the id nor the metadata: two recordings of the same movement have the
-        same hash. :meth:`MovementDatabase.add_many` uses it to skip duplicates.
+        Not the id, the metadata, the robot nor the task: two recordings of the
+        same movement have the same hash. :meth:`MovementDatabase.add_many` uses it to skip duplicates.
         """
         return _content_hash(
             self.joint_names or (),
@@ -437,7 +470,10 @@ class Demonstration:
         return (
             f"Demonstration(id={self.id}, n_samples={self.n_samples}, "
             f"n_joints={self.n_joints}, rate_hz={self.rate_hz:g}, "
-            f"duration={self.duration:.3f} s, endpoint={end})"
+            f"duration={self.duration:.3f} s, endpoint={end}"
+            + (f", robot={self.robot!r}" if self.robot is not None else "")
+            + (f", task={self.task!r}" if self.task is not None else "")
+            + ")"
         )
 
 
@@ -454,6 +490,22 @@ class DemoSummary:
     endpoint: tuple[float, float, float] | None
     camera_endpoint: tuple[float, float, float] | None
     metadata: dict[str, Any]
+    robot: str | None = None
+    task: str | None = None
+
+
+@dataclass(frozen=True)
+class GroupInfo:
+    """The demonstrations of one (robot, task) pair (from :meth:`MovementDatabase.info`).
+
+    ``robot`` / ``task`` are ``None`` for demonstrations that did not record them.
+    """
+
+    robot: str | None
+    task: str | None
+    count: int
+    joint_sets: tuple[tuple[str, ...], ...]
+    n_with_endpoint: int
 
 
 @dataclass(frozen=True)
@@ -475,6 +527,7 @@ class DatabaseInfo:
     endpoint_max: tuple[float, float, float] | None
     n_with_endpoint: int
     n_with_camera_endpoint: int
+    groups: tuple[GroupInfo, ...] = ()
 
 
 class AddResult(list):  # type: ignore[type-arg]
@@ -512,10 +565,11 @@ class AddResult(list):  # type: ignore[type-arg]
 
 # --------------------------------------------------------------------------- SQLite
 
-# Schema version 2 (new files): STRICT tables, so SQLite itself refuses text in a
-# number column; every row carries a content hash (duplicate detection, indexed)
-# and a checksum over every other stored field. Version-1 files are migrated on
-# their first write (:meth:`MovementDatabase._migrate`).
+# Schema version 3 (new files): STRICT tables, so SQLite itself refuses text in a
+# number column; every row carries a content hash (duplicate detection, indexed),
+# its robot and task (indexed; NULL when unknown) and a checksum over every other
+# stored field. Version-1 and version-2 files are migrated on their first write
+# (:meth:`MovementDatabase._migrate`).
 _SCHEMA = """
 CREATE TABLE meta (
     key   TEXT PRIMARY KEY,
@@ -535,15 +589,23 @@ CREATE TABLE demonstrations (
     metadata     TEXT    NOT NULL DEFAULT '{}' CHECK (json_valid(metadata)),
     created_utc  TEXT    NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%fZ', 'now')),
     content_hash TEXT    NOT NULL DEFAULT '',
-    row_checksum TEXT    NOT NULL DEFAULT ''
+    row_checksum TEXT    NOT NULL DEFAULT '',
+    robot        TEXT,
+    task         TEXT
 ) STRICT;
 CREATE INDEX demonstrations_content_hash ON demonstrations (content_hash);
+CREATE INDEX demonstrations_robot_task ON demonstrations (robot, task);
 """
 
 _MIGRATE_1_TO_2 = (
     "ALTER TABLE demonstrations ADD COLUMN content_hash TEXT NOT NULL DEFAULT ''",
     "ALTER TABLE demonstrations ADD COLUMN row_checksum TEXT NOT NULL DEFAULT ''",
     "CREATE INDEX demonstrations_content_hash ON demonstrations (content_hash)",
+)
+_MIGRATE_2_TO_3 = (
+    "ALTER TABLE demonstrations ADD COLUMN robot TEXT",
+    "ALTER TABLE demonstrations ADD COLUMN task TEXT",
+    "CREATE INDEX demonstrations_robot_task ON demonstrations (robot, task)",
 )
 
 # column -> SQL type; the trailing "?" marks a nullable column
@@ -565,11 +627,17 @@ _COLUMN_TYPES: dict[str, str] = {
     "metadata": "TEXT",
     "created_utc": "TEXT",
     "content_hash": "TEXT",
+    "robot": "TEXT?",
+    "task": "TEXT?",
     "row_checksum": "TEXT",
 }
-_V1_COLUMNS = tuple(c for c in _COLUMN_TYPES if c not in ("content_hash", "row_checksum"))
-_V2_COLUMNS = tuple(_COLUMN_TYPES)
-_SEALED_COLUMNS = _V2_COLUMNS[:-1]  # what row_checksum covers: every other column
+_V1_COLUMNS = tuple(
+    c for c in _COLUMN_TYPES if c not in ("content_hash", "robot", "task", "row_checksum")
+)
+_V2_COLUMNS = (*_V1_COLUMNS, "content_hash", "row_checksum")
+_V3_COLUMNS = tuple(_COLUMN_TYPES)  # row_checksum last
+# what row_checksum covers: every other column of that version
+_SEALED_COLUMNS = {2: _V2_COLUMNS[:-1], 3: _V3_COLUMNS[:-1]}
 _PY_TYPES: dict[str, tuple[type, ...]] = {
     "INTEGER": (int,),
     "REAL": (float, int),
@@ -586,7 +654,8 @@ _SQL_TYPEOF = {
 _INSERT = (
     "INSERT INTO demonstrations (n_samples, n_joints, rate_hz, duration_s, joint_names, "
     "positions, crc32, endpoint_x, endpoint_y, endpoint_z, camera_x, camera_y, camera_z, "
-    "metadata, content_hash) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
+    "metadata, robot, task, content_hash) "
+    "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
 )
 
 #: bounds so wide that only the structural checks act (used to migrate old rows as they are)
@@ -594,7 +663,7 @@ _NO_LIMITS = PlausibilityLimits(1e300, 1e-300, 1e300, 1e300, 1e300)
 
 
 def _columns(version: int, *, with_positions: bool = True) -> tuple[str, ...]:
-    cols = _V1_COLUMNS if version < 2 else _V2_COLUMNS
+    cols = _V1_COLUMNS if version < 2 else _V2_COLUMNS if version == 2 else _V3_COLUMNS
     return cols if with_positions else tuple(c for c in cols if c != "positions")
 
 
@@ -623,14 +692,20 @@ def _row_params(demo: Demonstration) -> tuple[Any, ...]:
         *_xyz_or_nones(demo.endpoint),
         *_xyz_or_nones(demo.camera_endpoint),
         json.dumps(demo.metadata, allow_nan=False, sort_keys=True),
-        demo.content_hash,
+        demo.robot,
+        demo.task,
+        demo.content_hash,  # last: add_many reads it there
     )
 
 
-def _row_checksum(row: Mapping[str, Any]) -> str:
-    """sha256 (hex) over every stored column but ``row_checksum``, typed and length-prefixed."""
-    h = hashlib.sha256(b"gpdmp-row-2\0")
-    for col in _SEALED_COLUMNS:
+def _row_checksum(row: Mapping[str, Any], version: int = SCHEMA_VERSION) -> str:
+    """sha256 (hex) over every stored column but ``row_checksum``, typed and length-prefixed.
+
+    ``version`` 3 (the current schema) also covers ``robot`` and ``task``;
+    version 2 is what schema-2 files carry (checked before their migration).
+    """
+    h = hashlib.sha256(b"gpdmp-row-3\0" if version >= 3 else b"gpdmp-row-2\0")
+    for col in _SEALED_COLUMNS[3 if version >= 3 else 2]:
         v = row[col]
         if v is None:
             h.update(b"n")
@@ -652,14 +727,14 @@ def _fetch_row(conn: sqlite3.Connection, version: int, ident: int) -> dict[str, 
 
 def _seal(conn: sqlite3.Connection, ident: int) -> None:
     """Recompute the content hash and the row checksum of a row (inside a write)."""
-    row = _fetch_row(conn, 2, ident)
+    row = _fetch_row(conn, SCHEMA_VERSION, ident)
     if row is None:  # pragma: no cover - callers pass ids they just wrote
         raise DatabaseError(f"no demonstration with id {ident}")
     demo = _decode_row("", row, 1, _NO_LIMITS)  # v1 rules: types, CRC-32 and structure
     row["content_hash"] = demo.content_hash
     conn.execute(
         "UPDATE demonstrations SET content_hash = ?, row_checksum = ? WHERE id = ?",
-        (row["content_hash"], _row_checksum(row), ident),
+        (row["content_hash"], _row_checksum(row, SCHEMA_VERSION), ident),
     )
 
 
@@ -734,6 +809,8 @@ def _summary_from_row(where: str, row: Mapping[str, Any]) -> DemoSummary:
         endpoint=None if end is None else (float(end[0]), float(end[1]), float(end[2])),
         camera_endpoint=None if cam is None else (float(cam[0]), float(cam[1]), float(cam[2])),
         metadata=metadata,
+        robot=row.get("robot"),
+        task=row.get("task"),
     )
 
 
@@ -755,10 +832,11 @@ def _decode_row(
         )
     if zlib.crc32(blob) != row["crc32"]:
         raise DatabaseError(f"{where}corrupted row (id {ident}): positions fail their CRC-32 check")
-    if version >= 2 and row["row_checksum"] != _row_checksum(row):
+    if version >= 2 and row["row_checksum"] != _row_checksum(row, version):
         raise DatabaseError(
             f"{where}corrupted row (id {ident}): the row fails its checksum (a stored field "
-            "- positions, endpoint, camera endpoint, rate, joint names, metadata, ... - "
+            "- positions, endpoint, camera endpoint, rate, joint names, metadata, robot, "
+            "task, ... - "
             "was changed or damaged)"
         )
     names, metadata = _json_fields(where, row, ident)
@@ -774,6 +852,8 @@ def _decode_row(
                 row["camera_x"], row["camera_y"], row["camera_z"], ident, "camera endpoint"
             ),
             metadata=metadata,
+            robot=row.get("robot"),
+            task=row.get("task"),
             id=ident,
             limits=limits,
         )
@@ -839,6 +919,10 @@ def _metadata_filter(
     if not clauses:
         return "", []
     return " WHERE " + " AND ".join(f"({c})" for c in clauses), params
+
+
+class _Keep:
+    """Sentinel of :meth:`MovementDatabase.set_labels`: leave this label as it is."""
 
 
 class MovementDatabase:
@@ -1100,7 +1184,7 @@ class MovementDatabase:
         except sqlite3.Error as exc:
             raise DatabaseError(f"cannot write {self._path}: {exc}") from exc
         try:
-            if self._version(conn) < 2:
+            if self._version(conn) < SCHEMA_VERSION:
                 self._migrate(conn)
             yield conn
             conn.execute("COMMIT")
@@ -1112,22 +1196,40 @@ class MovementDatabase:
             raise
 
     def _migrate(self, conn: sqlite3.Connection) -> None:
-        """Schema 1 -> 2 inside the caller's write transaction: hash and seal every row.
+        """Schema 1 or 2 -> 3 inside the caller's write transaction: check, then seal every row.
 
-        Every old row is checked first (types, positions CRC-32, finite values);
-        a damaged one stops the migration (and the write) with nothing changed.
+        Every old row is checked first (types, positions CRC-32, finite values;
+        a version-2 row also its version-2 whole-row checksum); a damaged one
+        stops the migration (and the write) with nothing changed. Then the new
+        columns are added (1 -> 2: content hash and row checksum; 2 -> 3: robot
+        and task, filled from the metadata keys ``"robot"`` / ``"task"`` when they
+        hold a valid label) and every row is sealed with the version-3 checksum.
         Plausibility limits are not applied here: old rows are kept as they are.
         """
-        where = f"{self._path}: cannot upgrade to schema version 2: "
-        rows = conn.execute(_select(1)).fetchall()
-        for values in rows:
-            _decode_row(where, dict(zip(_V1_COLUMNS, values, strict=True)), 1, _NO_LIMITS)
-        for statement in _MIGRATE_1_TO_2:
+        version = self._version(conn)
+        where = f"{self._path}: cannot upgrade to schema version {SCHEMA_VERSION}: "
+        cols = _columns(version)
+        rows = [dict(zip(cols, v, strict=True)) for v in conn.execute(_select(version))]
+        for row in rows:
+            _decode_row(where, row, version, _NO_LIMITS)
+        statements = (_MIGRATE_1_TO_2 if version < 2 else ()) + _MIGRATE_2_TO_3
+        for statement in statements:
             conn.execute(statement)
-        for values in rows:
-            _seal(conn, int(values[0]))
+        for row in rows:
+            metadata = json.loads(row["metadata"])
+            labels = []
+            for key in ("robot", "task"):
+                try:
+                    labels.append(_clean_label(metadata.get(key), key))
+                except DatabaseError:
+                    labels.append(None)
+            conn.execute(
+                "UPDATE demonstrations SET robot = ?, task = ? WHERE id = ?", (*labels, row["id"])
+            )
+            _seal(conn, int(row["id"]))
         conn.execute(
-            "INSERT OR REPLACE INTO meta (key, value) VALUES ('migrated_from_schema', '1')"
+            "INSERT OR REPLACE INTO meta (key, value) VALUES ('migrated_from_schema', ?)",
+            (str(version),),
         )
         conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
 
@@ -1274,12 +1376,128 @@ class MovementDatabase:
             if conn.execute("DELETE FROM demonstrations WHERE id = ?", (ident,)).rowcount == 0:
                 raise DatabaseError(f"no demonstration with id {ident}")
 
+    def delete_many(self, demo_ids: Iterable[int]) -> int:
+        """Remove several demonstrations in ONE transaction; return how many.
+
+        Every id is checked first: an unknown id raises DatabaseError and
+        nothing is deleted (a crash mid-way also deletes nothing). Ids are never
+        reused afterwards.
+        """
+        idents = sorted({_clean_id(i) for i in demo_ids})
+        if not idents:
+            return 0
+        with self._write("delete") as conn:
+            missing = [
+                i
+                for i in idents
+                if conn.execute("SELECT 1 FROM demonstrations WHERE id = ?", (i,)).fetchone()
+                is None
+            ]
+            if missing:
+                shown = ", ".join(map(str, missing[:10])) + (" ..." if len(missing) > 10 else "")
+                raise DatabaseError(f"no demonstration with id {shown}; nothing was deleted")
+            conn.executemany("DELETE FROM demonstrations WHERE id = ?", [(i,) for i in idents])
+        return len(idents)
+
+    def set_labels(
+        self,
+        demo_ids: Iterable[int],
+        *,
+        robot: str | None | type[_Keep] = _Keep,
+        task: str | None | type[_Keep] = _Keep,
+    ) -> int:
+        """Set the robot and/or task of several demonstrations in ONE transaction.
+
+        Leave an argument out to keep that label; pass ``None`` to clear it.
+        Every row is verified first (an update never seals damage); an unknown id
+        aborts the whole update. Returns how many rows were updated.
+        """
+        idents = sorted({_clean_id(i) for i in demo_ids})
+        sets: list[str] = []
+        params: list[Any] = []
+        if robot is not _Keep:
+            sets.append("robot = ?")
+            params.append(_clean_label(robot, "robot"))
+        if task is not _Keep:
+            sets.append("task = ?")
+            params.append(_clean_label(task, "task"))
+        if not idents or not sets:
+            return 0
+        with self._write("set labels") as conn:
+            for ident in idents:
+                self._verified(conn, ident, "; nothing was updated")
+                conn.execute(
+                    f"UPDATE demonstrations SET {', '.join(sets)} WHERE id = ?", (*params, ident)
+                )
+                _seal(conn, ident)
+        return len(idents)
+
+    def add_stream(
+        self,
+        demos: Iterable[Demonstration],
+        *,
+        batch_size: int = 64,
+        allow_duplicates: bool = False,
+        on_batch: Callable[[AddResult, int], None] | None = None,
+    ) -> AddResult:
+        """Store a stream of demonstrations in bounded memory, ONE transaction per batch.
+
+        ``demos`` is consumed lazily: at most ``batch_size`` demonstrations are
+        held at a time; each batch is validated completely and then stored by
+        :meth:`add_many` (all of it or none of it). A bad item stops the stream
+        with DatabaseError; the batches stored before it stay (per-batch
+        atomicity), and a re-run skips them as duplicates. To refuse a whole
+        import before anything is written, validate the stream first, as
+        :func:`gpdmp.formats.import_demonstrations` does.
+
+        Parameters
+        ----------
+        demos
+            Demonstrations, e.g. a generator reading a large file.
+        batch_size
+            Demonstrations per transaction (>= 1).
+        allow_duplicates
+            As in :meth:`add_many`.
+        on_batch
+            Called after each committed batch with that batch's result and the
+            number of demonstrations consumed so far.
+
+        Returns
+        -------
+        AddResult
+            The new ids in stream order; ``duplicates`` hold stream indices.
+        """
+        if isinstance(batch_size, bool) or operator.index(batch_size) < 1:
+            raise DatabaseError(f"batch_size must be a positive integer, got {batch_size!r}")
+        ids: list[int] = []
+        duplicates: list[tuple[int, int]] = []
+        batch: list[Demonstration] = []
+        consumed = 0
+
+        def flush() -> None:
+            result = self.add_many(batch, allow_duplicates=allow_duplicates)
+            ids.extend(result)
+            start = consumed - len(batch)
+            duplicates.extend((start + i, ident) for i, ident in result.duplicates)
+            batch.clear()
+            if on_batch is not None:
+                on_batch(result, consumed)
+
+        for demo in demos:
+            batch.append(demo)
+            consumed += 1
+            if len(batch) >= batch_size:
+                flush()
+        if batch:
+            flush()
+        return AddResult(ids, duplicates)
+
     def _verified(self, conn: sqlite3.Connection, ident: int, nothing: str) -> dict[str, Any]:
         """The current row (inside a write), checked so an update never seals damage."""
-        row = _fetch_row(conn, 2, ident)
+        row = _fetch_row(conn, SCHEMA_VERSION, ident)
         if row is None:
             raise DatabaseError(f"no demonstration with id {ident}{nothing}")
-        _decode_row(f"{self._path}: ", row, 2, _NO_LIMITS)
+        _decode_row(f"{self._path}: ", row, SCHEMA_VERSION, _NO_LIMITS)
         return row
 
     def set_camera_endpoint(self, demo_id: int, xyz: Any) -> None:
@@ -1368,6 +1586,47 @@ class MovementDatabase:
         with self._read() as conn:
             sql = f"SELECT id FROM demonstrations{clause} ORDER BY id"
             return [int(r[0]) for r in conn.execute(sql, params)]
+
+    def select(
+        self,
+        *,
+        robot: str | None = None,
+        task: str | None = None,
+        where: Mapping[str, Any] | None = None,
+    ) -> list[int]:
+        """Ids (increasing) of the demonstrations of one robot and/or task.
+
+        ``robot`` / ``task``: ``None`` matches any; ``""`` matches demonstrations
+        that did not record one; another string must be equal. ``where``: metadata
+        key -> value tests as in :meth:`query`.
+        """
+        clause, params = _metadata_filter(where, {})
+        tests = [clause[len(" WHERE ") :]] if clause else []
+        for col, value in (("robot", robot), ("task", task)):
+            if value is None:
+                continue
+            if not isinstance(value, str):
+                raise DatabaseError(f"{col} must be a string, got {type(value).__name__}")
+            if value == "":
+                tests.append(f"{col} IS NULL")
+            else:
+                tests.append(f"{col} = ?")
+                params.append(value)
+        sql = "SELECT id FROM demonstrations"
+        if tests:
+            sql += " WHERE " + " AND ".join(tests)
+        with self._read() as conn:
+            if self._version(conn) < 3 and (robot or task):
+                return []  # an old file records no robot or task
+            if self._version(conn) < 3:
+                sql = sql.replace("robot IS NULL", "1").replace("task IS NULL", "1")
+            return [int(r[0]) for r in conn.execute(sql + " ORDER BY id", params)]
+
+    def get_many(self, demo_ids: Iterable[int]) -> list[Demonstration]:
+        """The demonstrations with these ids, in the given order, from one snapshot."""
+        idents = [_clean_id(i) for i in demo_ids]
+        with self.snapshot():
+            return [self.get(i) for i in idents]
 
     def list(
         self,
@@ -1458,6 +1717,7 @@ class MovementDatabase:
                 float(r[0])
                 for r in conn.execute("SELECT DISTINCT rate_hz FROM demonstrations ORDER BY 1")
             )
+            groups = self._groups(conn, version)
         count = int(agg[0])
         has_end = int(agg[11]) > 0
         return DatabaseInfo(
@@ -1472,6 +1732,36 @@ class MovementDatabase:
             endpoint_max=tuple(float(v) for v in agg[8:11]) if has_end else None,
             n_with_endpoint=int(agg[11]),
             n_with_camera_endpoint=int(agg[12]),
+            groups=groups,
+        )
+
+    def _groups(self, conn: sqlite3.Connection, version: int) -> tuple[GroupInfo, ...]:
+        labels = "robot, task" if version >= 3 else "NULL, NULL"
+        rows = conn.execute(
+            f"SELECT {labels}, joint_names, count(*), count(endpoint_x), min(id) "
+            "FROM demonstrations GROUP BY 1, 2, 3 ORDER BY 1, 2, min(id)"
+        ).fetchall()
+        merged: dict[tuple[Any, Any], list[Any]] = {}
+        for robot, task, names, count, n_end, ident in rows:
+            for what, value in (("robot", robot), ("task", task)):
+                if value is not None and not isinstance(value, str):
+                    raise DatabaseError(
+                        f"{self._path}: corrupted row (id {ident}): column {what} holds "
+                        f"{_describe(value)}, expected TEXT"
+                    )
+            try:
+                joint_set = tuple(json.loads(names))
+            except (TypeError, ValueError) as exc:
+                raise DatabaseError(
+                    f"{self._path}: corrupted row (id {ident}): bad joint_names JSON ({exc})"
+                ) from exc
+            entry = merged.setdefault((robot, task), [0, [], 0])
+            entry[0] += int(count)
+            entry[1].append(joint_set)
+            entry[2] += int(n_end)
+        return tuple(
+            GroupInfo(robot, task, n, tuple(sets), n_end)
+            for (robot, task), (n, sets, n_end) in merged.items()
         )
 
     def integrity_check(self) -> None:
