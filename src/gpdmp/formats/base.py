@@ -1,0 +1,406 @@
+"""The reader interface, the registry of formats, auto-detection and the streaming import.
+
+Every format is a :class:`Reader`: constructed from a path and keyword options
+(checked at construction: a missing file, a missing optional dependency, an
+unknown feature/topic/column or joint is an error *before* anything is read),
+then iterated, possibly twice, yielding validated
+:class:`~gpdmp.database.Demonstration` objects one at a time (bounded memory).
+
+:func:`open_reader` picks the reader by name or by looking at the path
+(:func:`detect_format`); :func:`import_demonstrations` runs the streaming
+import: a first pass reads and validates every demonstration (nothing is kept
+but a count), and only if all are good a second pass writes them, one
+transaction per batch (:meth:`~gpdmp.database.MovementDatabase.add_stream`).
+So a bad episode anywhere refuses the whole import before anything is written.
+Should the source change between the two passes (or the process be killed in
+the second), the batches written so far stay and a re-run skips them as
+duplicates (content hash); nothing half-written is ever stored.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import math
+import os
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+from typing import Any, ClassVar
+
+import numpy as np
+
+from gpdmp.database import (
+    AddResult,
+    Demonstration,
+    MovementDatabase,
+    PlausibilityLimits,
+)
+from gpdmp.errors import DatabaseError
+from gpdmp.formats.resample import RESAMPLE_METHODS, estimate_rate, is_uniform, resample_uniform
+
+__all__ = [
+    "FormatError",
+    "ImportReport",
+    "MissingDependencyError",
+    "Reader",
+    "available_formats",
+    "detect_format",
+    "import_demonstrations",
+    "open_reader",
+    "register_reader",
+    "require",
+]
+
+
+class FormatError(DatabaseError):
+    """A data file of another tool that cannot be read as asked (names the file and the part)."""
+
+
+class MissingDependencyError(FormatError):
+    """A format's optional dependency is not installed; the message names the pip extra."""
+
+
+def require(module: str, extra: str, what: str) -> ModuleType:
+    """Import an optional dependency, or raise MissingDependencyError naming ``gpdmp[extra]``."""
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        raise MissingDependencyError(
+            f"{what} needs the Python package {module.split('.')[0]!r}, which is not "
+            f"installed: pip install 'gpdmp[{extra}]'"
+        ) from exc
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+class EndpointFK:
+    """The hand endpoint by the forward kinematics of a robot (``gpdmp.arm.load_arm``).
+
+    The arm's joints are looked up by name among a demonstration's joints, so the
+    order of the recorded joints does not matter; a missing joint is an error.
+    """
+
+    def __init__(self, robot: str) -> None:
+        from gpdmp.arm import load_arm
+
+        try:
+            self.arm = load_arm(robot)
+        except (ValueError, OSError) as exc:
+            raise FormatError(f"--robot {robot!r}: cannot load the arm for the endpoints: {exc}")
+        self._index: dict[tuple[str, ...], np.ndarray] = {}
+
+    def __call__(self, names: Sequence[str], q_last: np.ndarray, where: str = "") -> np.ndarray:
+        key = tuple(names)
+        index = self._index.get(key)
+        if index is None:
+            missing = [n for n in self.arm.joint_names if n not in key]
+            if missing:
+                raise FormatError(
+                    f"{where}the endpoint by forward kinematics of {self.arm.name!r} needs "
+                    f"the joints {', '.join(self.arm.joint_names)}; missing: "
+                    f"{', '.join(missing)} (have {', '.join(key)})"
+                )
+            index = np.array([key.index(n) for n in self.arm.joint_names])
+            self._index[key] = index
+        return np.asarray(self.arm.forward_kinematics(np.asarray(q_last)[index]), dtype=float)
+
+
+def robot_label(robot: str | None) -> str | None:
+    """The label stored for ``--robot``: the name, or a description file's stem."""
+    if robot is None:
+        return None
+    if "/" in robot or robot.endswith((".xml", ".urdf", ".mjcf")):
+        return Path(robot).stem
+    return robot
+
+
+def select_columns(
+    available: Sequence[str], wanted: Sequence[str] | None, where: str, what: str = "joints"
+) -> list[int]:
+    """Indices of ``wanted`` names in ``available`` (all, in order, when None)."""
+    if wanted is None:
+        return list(range(len(available)))
+    if len(set(wanted)) != len(wanted):
+        raise FormatError(f"--joints names a joint twice: {', '.join(wanted)}")
+    missing = [n for n in wanted if n not in available]
+    if missing:
+        raise FormatError(
+            f"{where}no {what} named {', '.join(missing)}; available: {', '.join(available)}"
+        )
+    return [list(available).index(n) for n in wanted]
+
+
+def build_demonstration(
+    q: np.ndarray,
+    names: Sequence[str],
+    *,
+    where: str,
+    times_s: np.ndarray | None = None,
+    rate_hz: float | None = None,
+    target_rate_hz: float | None = None,
+    resample: str = "pchip",
+    endpoint: Sequence[float] | np.ndarray | None = None,
+    fk: EndpointFK | None = None,
+    robot: str | None = None,
+    task: str | None = None,
+    metadata: Mapping[str, Any] | None = None,
+    limits: PlausibilityLimits | None = None,
+) -> Demonstration:
+    """A validated Demonstration from recorded samples, resampled when needed.
+
+    Samples at uniform times (``times_s`` following ``rate_hz``, or no times)
+    are stored as they are; otherwise they are resampled onto a uniform grid at
+    ``target_rate_hz`` (default ``rate_hz``, else the median rate) with
+    :func:`~gpdmp.formats.resample.resample_uniform`. The endpoint is given, or
+    by ``fk`` at the last sample. Every error is a FormatError starting with
+    ``where`` (the file and the demonstration).
+    """
+    meta = dict(metadata or {})
+    q = np.asarray(q, dtype=np.float64)
+    try:
+        if q.ndim != 2 or q.shape[0] < 2:
+            raise DatabaseError(f"need at least 2 samples of {len(names)} joints, got {q.shape}")
+        if times_s is not None:
+            times = np.asarray(times_s, dtype=np.float64)
+            if times.shape != (q.shape[0],):
+                raise DatabaseError(f"{times.shape[0]} time stamps for {q.shape[0]} samples")
+            rate = rate_hz if rate_hz is not None else estimate_rate(times)
+            target = float(target_rate_hz) if target_rate_hz is not None else float(rate)
+            if is_uniform(times, rate) and math.isclose(target, rate, rel_tol=1e-12):
+                rate_out = float(rate)
+            else:
+                if not np.all(np.isfinite(q)):
+                    bad = np.argwhere(~np.isfinite(q))[0]
+                    raise DatabaseError(f"sample {bad[0]}, joint {names[bad[1]]} is not finite")
+                _, q = resample_uniform(times, q, target, method=resample)  # type: ignore[arg-type]
+                rate_out = target
+                meta["resampled"] = {"method": resample, "from_samples": int(times.shape[0])}
+        else:
+            if rate_hz is None:
+                raise DatabaseError("no time stamps and no rate: give the rate (--rate HZ)")
+            rate_out = float(rate_hz)
+            if target_rate_hz is not None and not math.isclose(target_rate_hz, rate_out):
+                times = np.arange(q.shape[0]) / rate_out
+                _, q = resample_uniform(times, q, target_rate_hz, method=resample)  # type: ignore[arg-type]
+                meta["resampled"] = {"method": resample, "from_rate_hz": rate_out}
+                rate_out = float(target_rate_hz)
+        end = endpoint
+        if end is None and fk is not None and np.all(np.isfinite(q[-1])):
+            end = fk(names, q[-1])
+        return Demonstration(
+            q,
+            rate_hz=rate_out,
+            joint_names=tuple(names),
+            endpoint=None if end is None else np.asarray(end, dtype=np.float64),
+            metadata=meta,
+            robot=robot,
+            task=task,
+            limits=limits if limits is not None else PlausibilityLimits(),
+        )
+    except FormatError as exc:
+        if str(exc).startswith(where):
+            raise
+        raise FormatError(f"{where}{exc}") from exc
+    except DatabaseError as exc:
+        raise FormatError(f"{where}{exc}") from exc
+
+
+# --------------------------------------------------------------------------- readers
+
+
+class Reader(ABC):
+    """A source of demonstrations in some tool's format.
+
+    Subclasses set :attr:`name` (the ``--format`` value), :attr:`extra` (the pip
+    extra of their dependency, or None), :attr:`summary`, implement
+    :meth:`detect` and :meth:`__iter__`, and take their options as keyword
+    arguments of ``__init__`` (so :func:`open_reader` can name an option that
+    does not apply).
+
+    Common options (each reader takes those that apply):
+    ``joints`` (names, in the order to store), ``robot`` (label; with
+    ``endpoint="fk"`` also the arm whose forward kinematics gives the endpoint),
+    ``task`` (label), ``endpoint`` (``None``: unknown; ``"fk"``; or the name of
+    a feature / topic / column / dataset holding it), ``rate_hz`` (resample
+    onto this rate), ``resample`` (method), ``limits``.
+    """
+
+    name: ClassVar[str] = ""
+    extra: ClassVar[str | None] = None
+    summary: ClassVar[str] = ""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        if not self.path.exists():
+            raise FormatError(f"no such file or folder: {self.path}")
+        #: progress of the current pass, 0 .. 1 (for a progress bar)
+        self.fraction = 0.0
+        #: notes for the user (dropped segments, ...), filled while iterating
+        self.notes: list[str] = []
+
+    @classmethod
+    @abstractmethod
+    def detect(cls, path: Path) -> bool:
+        """Whether ``path`` looks like this format (cheap: names and a few bytes)."""
+
+    @abstractmethod
+    def __iter__(self) -> Iterator[Demonstration]:
+        """Read the demonstrations one at a time (a new pass on each call)."""
+
+    def count(self) -> int | None:
+        """How many demonstrations a pass yields, when known without reading them."""
+        return None
+
+
+_REGISTRY: dict[str, type[Reader]] = {}
+
+
+def register_reader(cls: type[Reader]) -> type[Reader]:
+    """Class decorator: make a Reader available as ``--format cls.name``."""
+    if not cls.name:
+        raise TypeError("a Reader needs a name")
+    _REGISTRY[cls.name] = cls
+    return cls
+
+
+def _load_builtin() -> None:
+    for module in ("lerobot", "rosbag", "hdf5", "csv_table", "gpdmp_files"):
+        importlib.import_module(f"gpdmp.formats.{module}")
+
+
+def available_formats() -> dict[str, type[Reader]]:
+    """``--format`` name -> Reader class (built-in ones plus registered ones)."""
+    _load_builtin()
+    return dict(_REGISTRY)
+
+
+#: the order in which :func:`detect_format` asks the readers
+_DETECT_ORDER = ("lerobot", "rosbag", "hdf5", "db", "npz", "csv")
+
+
+def detect_format(path: str | os.PathLike[str]) -> str:
+    """The format of ``path`` by its layout, suffix or first bytes; FormatError if unknown."""
+    p = Path(path)
+    if not p.exists():
+        raise FormatError(f"no such file or folder: {p}")
+    formats = available_formats()
+    order = [n for n in _DETECT_ORDER if n in formats] + sorted(set(formats) - set(_DETECT_ORDER))
+    for name in order:
+        if formats[name].detect(p):
+            return name
+    raise FormatError(
+        f"cannot tell the format of {p}: give --format "
+        f"({'|'.join(sorted(formats))}); a LeRobot dataset is a folder with "
+        "meta/info.json, a ROS 2 bag a folder with metadata.yaml"
+    )
+
+
+def open_reader(path: str | os.PathLike[str], format: str = "auto", **options: Any) -> Reader:
+    """The reader of ``path`` in ``format`` (``"auto"``: :func:`detect_format`).
+
+    Options that are ``None`` are left out; an option the format does not take
+    is an error naming it (``--topic`` for a LeRobot dataset, ...).
+    """
+    formats = available_formats()
+    name = detect_format(path) if format == "auto" else format
+    if name not in formats:
+        raise FormatError(f"unknown format {format!r}; use one of {', '.join(sorted(formats))}")
+    cls = formats[name]
+    given = {k: v for k, v in options.items() if v is not None}
+    accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "path"}
+    unknown = sorted(set(given) - accepted)
+    if unknown:
+        shown = ", ".join("--" + k.replace("_", "-") for k in unknown)
+        raise FormatError(f"{shown} does not apply to --format {name} ({cls.summary})")
+    if "resample" in given and given["resample"] not in RESAMPLE_METHODS:
+        raise FormatError(f"unknown resampling method {given['resample']!r}")
+    return cls(path, **given)
+
+
+# --------------------------------------------------------------------------- import
+
+
+@dataclass(frozen=True)
+class ImportReport:
+    """What :func:`import_demonstrations` did.
+
+    Attributes
+    ----------
+    result : AddResult
+        New ids (in reading order) and the skipped duplicates.
+    n_read : int
+        Demonstrations read (and validated) from the source.
+    seconds : float
+        Wall time of both passes, seconds.
+    notes : tuple of str
+        The reader's remarks (dropped short segments, resampling, ...).
+    """
+
+    result: AddResult
+    n_read: int
+    seconds: float
+    notes: tuple[str, ...] = ()
+
+
+Progress = Callable[[str, int, "int | None", float], None]
+
+
+def import_demonstrations(
+    db: MovementDatabase,
+    reader: Reader,
+    *,
+    batch_size: int = 64,
+    allow_duplicates: bool = False,
+    validate_first: bool = True,
+    progress: Progress | None = None,
+) -> ImportReport:
+    """Stream a reader's demonstrations into a database in bounded memory.
+
+    Pass 1 (``validate_first``, the default) reads and validates every
+    demonstration, keeping none: a bad one raises and nothing is written. Pass
+    2 reads them again and stores them ``batch_size`` at a time, one
+    transaction per batch. ``progress(phase, done, total, fraction)`` is called
+    after each demonstration (``phase`` "checking" or "importing").
+
+    Raises
+    ------
+    DatabaseError
+        A bad demonstration (FormatError naming the file and the episode), a
+        read-only database, or a source that changed between the passes.
+    """
+    if db.readonly:
+        raise DatabaseError(f"cannot import: {db.path} is open read-only")
+    start = time.perf_counter()
+    total = reader.count()
+    n_read = 0
+    if validate_first:
+        for _demo in reader:
+            n_read += 1
+            if progress is not None:
+                progress("checking", n_read, total, reader.fraction)
+        total = n_read
+    seen = 0
+
+    def stream() -> Iterator[Demonstration]:
+        nonlocal seen
+        for demo in reader:
+            seen += 1
+            if validate_first and seen > n_read:
+                raise FormatError(
+                    f"{reader.path} changed while importing: more demonstrations than the "
+                    f"{n_read} checked; the batches stored so far stay"
+                )
+            yield demo
+            if progress is not None:
+                progress("importing", seen, total, reader.fraction)
+
+    result = db.add_stream(stream(), batch_size=batch_size, allow_duplicates=allow_duplicates)
+    if not validate_first:
+        n_read = seen
+    notes = tuple(dict.fromkeys(reader.notes))
+    return ImportReport(result, n_read, time.perf_counter() - start, notes)
