@@ -1403,8 +1403,8 @@ class MovementDatabase:
         self,
         demo_ids: Iterable[int],
         *,
-        robot: str | None | type[_Keep] = _Keep,
-        task: str | None | type[_Keep] = _Keep,
+        robot: str | type[_Keep] | None = _Keep,
+        task: str | type[_Keep] | None = _Keep,
     ) -> int:
         """Set the robot and/or task of several demonstrations in ONE transaction.
 

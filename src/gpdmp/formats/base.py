@@ -91,7 +91,9 @@ class EndpointFK:
         try:
             self.arm = load_arm(robot)
         except (ValueError, OSError) as exc:
-            raise FormatError(f"--robot {robot!r}: cannot load the arm for the endpoints: {exc}")
+            raise FormatError(
+                f"--robot {robot!r}: cannot load the arm for the endpoints: {exc}"
+            ) from exc
         self._index: dict[tuple[str, ...], np.ndarray] = {}
 
     def __call__(self, names: Sequence[str], q_last: np.ndarray, where: str = "") -> np.ndarray:
@@ -300,6 +302,17 @@ def detect_format(path: str | os.PathLike[str]) -> str:
     )
 
 
+#: reader keyword -> the ``gpdmp db import`` option (for error messages)
+OPTION_NAMES = {
+    "rate_hz": "--rate",
+    "gap_s": "--gap",
+    "start_rad_s": "--start-speed",
+    "stop_rad_s": "--stop-speed",
+    "hold_s": "--hold",
+    "min_duration_s": "--min-duration",
+}
+
+
 def open_reader(path: str | os.PathLike[str], format: str = "auto", **options: Any) -> Reader:
     """The reader of ``path`` in ``format`` (``"auto"``: :func:`detect_format`).
 
@@ -315,7 +328,7 @@ def open_reader(path: str | os.PathLike[str], format: str = "auto", **options: A
     accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "path"}
     unknown = sorted(set(given) - accepted)
     if unknown:
-        shown = ", ".join("--" + k.replace("_", "-") for k in unknown)
+        shown = ", ".join(OPTION_NAMES.get(k, "--" + k.replace("_", "-")) for k in unknown)
         raise FormatError(f"{shown} does not apply to --format {name} ({cls.summary})")
     if "resample" in given and given["resample"] not in RESAMPLE_METHODS:
         raise FormatError(f"unknown resampling method {given['resample']!r}")

@@ -174,11 +174,14 @@ class CSVReader(Reader):
             return
         if columns is None:
             raise FormatError(
-                f"{self.path}: give the column mapping, --columns time=COL,JOINT=COL,... "
+                f"{self.path} is not a gpdmp movement CSV (no '{_MAGIC} N' line 1): for "
+                "another CSV give the column mapping, --columns time=COL,JOINT=COL,... "
                 f"(the file's columns: {', '.join(self._peek_header(','))})"
             )
         mapping = parse_column_mapping(columns)
-        self._angle = _unit(ANGLE_UNITS, angle_unit or mapping.get("angle_unit", "rad"), "angle unit")
+        self._angle = _unit(
+            ANGLE_UNITS, angle_unit or mapping.get("angle_unit", "rad"), "angle unit"
+        )
         self._time = _unit(TIME_UNITS, time_unit or mapping.get("time_unit", "s"), "time unit")
         self._length = _unit(
             LENGTH_UNITS, length_unit or mapping.get("length_unit", "m"), "length unit"
@@ -201,7 +204,9 @@ class CSVReader(Reader):
                 "endpoint_x,endpoint_y,endpoint_z in --columns"
             )
         if endpoint == "columns" and not end_cols:
-            raise FormatError("--endpoint columns: map endpoint_x,endpoint_y,endpoint_z in --columns")
+            raise FormatError(
+                "--endpoint columns: map endpoint_x,endpoint_y,endpoint_z in --columns"
+            )
         self._fk = None
         if endpoint == "fk":
             if robot is None:
@@ -313,7 +318,9 @@ class CSVReader(Reader):
             group["last_line"] = line_no
             q = [self._number(fields[c], line_no, self._header[c]) * self._angle for c in jcols]
             if tcol is not None:
-                group["t"].append(self._number(fields[tcol], line_no, self._header[tcol]) * self._time)
+                group["t"].append(
+                    self._number(fields[tcol], line_no, self._header[tcol]) * self._time
+                )
             group["q"].append(q)
         if group is None:
             raise FormatError(f"{self.path} has a header but no rows")
@@ -327,14 +334,18 @@ class CSVReader(Reader):
                 f"{self.path}: line {line}: column {column!r} is not a number: {text!r}"
             ) from None
         if not math.isfinite(value):
-            raise FormatError(f"{self.path}: line {line}: column {column!r} is not finite: {text!r}")
+            raise FormatError(
+                f"{self.path}: line {line}: column {column!r} is not finite: {text!r}"
+            )
         return value
 
     def _finish(
         self, group: dict[str, Any], names: tuple[str, ...], segmenter: Segmenter | None
     ) -> Iterator[Demonstration]:
         label = group["label"]
-        where = f"{self.path}: demo {label!r} (line {group['line']}): " if label else f"{self.path}: "
+        where = (
+            f"{self.path}: demo {label!r} (line {group['line']}): " if label else f"{self.path}: "
+        )
         q = np.array(group["q"], dtype=np.float64)
         times = np.array(group["t"], dtype=np.float64) if group["t"] else None
         if times is not None and times.shape[0]:
@@ -362,9 +373,18 @@ class CSVReader(Reader):
             pieces = []
             for t, row in zip(times, q, strict=True):
                 for seg in segmenter.push(float(t), row):
-                    pieces.append((seg.times, seg.values, f"{where}segment {seg.index}: ", {"segment": seg.index}))
+                    pieces.append(
+                        (
+                            seg.times,
+                            seg.values,
+                            f"{where}segment {seg.index}: ",
+                            {"segment": seg.index},
+                        )
+                    )
             for seg in segmenter.finish():
-                pieces.append((seg.times, seg.values, f"{where}segment {seg.index}: ", {"segment": seg.index}))
+                pieces.append(
+                    (seg.times, seg.values, f"{where}segment {seg.index}: ", {"segment": seg.index})
+                )
             if segmenter.dropped:
                 self.notes.append(f"dropped {segmenter.dropped} segments shorter than the minimum")
             if endpoint is not None and len(pieces) > 1:

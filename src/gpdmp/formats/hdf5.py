@@ -184,7 +184,9 @@ class HDF5Reader(Reader):
         if stored is not None:
             available = [_text(n) for n in np.asarray(stored).reshape(-1)]
             if len(available) != width:
-                raise FormatError(f"{self.path}: {path}: {len(available)} joint names for {width} columns")
+                raise FormatError(
+                    f"{self.path}: {path}: {len(available)} joint names for {width} columns"
+                )
             index = select_columns(available, self._joints, f"{self.path}: {path}: ")
             return [available[i] for i in index], index
         if self._joints is None:
@@ -234,7 +236,9 @@ class HDF5Reader(Reader):
                     raise FormatError(f"{where}no endpoint dataset {epath!r}")
                 e = np.asarray(f[epath][()], dtype=np.float64)
                 if e.ndim != 2 or e.shape[1] < 3 or e.shape[0] < 1:
-                    raise FormatError(f"{where}endpoint dataset {epath} has shape {e.shape}, expected (T, >=3)")
+                    raise FormatError(
+                        f"{where}endpoint dataset {epath} has shape {e.shape}, expected (T, >=3)"
+                    )
                 endpoint = e[-1, :3]
         except FormatError:
             raise

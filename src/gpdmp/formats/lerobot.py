@@ -158,13 +158,19 @@ class LeRobotReader(Reader):
         if not isinstance(features, dict):
             raise FormatError(f"{info_path}: 'features' is missing")
         if feature not in features:
-            vectors = [k for k, v in features.items() if isinstance(v, dict) and "float" in str(v.get("dtype"))]
+            vectors = [
+                k
+                for k, v in features.items()
+                if isinstance(v, dict) and "float" in str(v.get("dtype"))
+            ]
             raise FormatError(
                 f"{where}no feature {feature!r}; numeric features: {', '.join(vectors) or 'none'}"
             )
         width = _width(features[feature], feature, where)
         available = _feature_names(features[feature], feature, width)
-        chosen = select_columns(available, None if joints is None else list(joints), where, f"joints in {feature}")
+        chosen = select_columns(
+            available, None if joints is None else list(joints), where, f"joints in {feature}"
+        )
         self._feature, self._width = feature, width
         self._index = np.array(chosen)
         self._names = tuple(available[i] for i in chosen)
@@ -188,7 +194,9 @@ class LeRobotReader(Reader):
         self._rate = rate_hz
         self._resample = resample
         self._limits = limits
-        self._data_path = info.get("data_path") if isinstance(info.get("data_path"), str) else DATA_PATH
+        self._data_path = (
+            info.get("data_path") if isinstance(info.get("data_path"), str) else DATA_PATH
+        )
         self._pa, self._pq = _pyarrow()
         self._episodes = self._read_episodes()
         self._tasks: dict[int, str] | None = None
@@ -252,13 +260,17 @@ class LeRobotReader(Reader):
         self.notes = []
         by_file: dict[tuple[int, int], list[dict[str, Any]]] = {}
         for e in self._episodes:
-            by_file.setdefault((int(e["data/chunk_index"]), int(e["data/file_index"])), []).append(e)
+            by_file.setdefault((int(e["data/chunk_index"]), int(e["data/file_index"])), []).append(
+                e
+            )
         done = 0
         for (chunk, file), episodes in by_file.items():
             try:
                 rel = self._data_path.format(chunk_index=chunk, file_index=file)
             except (KeyError, IndexError, ValueError) as exc:
-                raise FormatError(f"{self.path}: bad data_path template {self._data_path!r}") from exc
+                raise FormatError(
+                    f"{self.path}: bad data_path template {self._data_path!r}"
+                ) from exc
             for demo in self._read_file(self.path / rel, episodes):
                 done += 1
                 self.fraction = done / max(len(self._episodes), 1)
@@ -267,7 +279,9 @@ class LeRobotReader(Reader):
     def _read_file(self, path: Path, episodes: list[dict[str, Any]]) -> Iterator[Demonstration]:
         pa = self._pa
         if not path.is_file():
-            raise FormatError(f"{path}: the data file of episode {episodes[0]['episode_index']} is missing")
+            raise FormatError(
+                f"{path}: the data file of episode {episodes[0]['episode_index']} is missing"
+            )
         try:
             pf = self._pq.ParquetFile(path)
         except (OSError, pa.ArrowException) as exc:
@@ -289,14 +303,26 @@ class LeRobotReader(Reader):
             batches = pf.iter_batches(batch_size=_BATCH_ROWS, columns=columns)
             for batch in batches:
                 ep = np.asarray(batch.column("episode_index").to_numpy(zero_copy_only=False))
-                state = _vectors(pa, batch.column(self._feature), self._width, f"{path}: column {self._feature!r} ")
+                state = _vectors(
+                    pa,
+                    batch.column(self._feature),
+                    self._width,
+                    f"{path}: column {self._feature!r} ",
+                )
                 times = (
-                    np.asarray(batch.column("timestamp").to_numpy(zero_copy_only=False), dtype=np.float64)
+                    np.asarray(
+                        batch.column("timestamp").to_numpy(zero_copy_only=False), dtype=np.float64
+                    )
                     if "timestamp" in columns
                     else None
                 )
                 end = (
-                    _vectors(pa, batch.column(self._endpoint_feature), self._endpoint_width, f"{path}: column {self._endpoint_feature!r} ")
+                    _vectors(
+                        pa,
+                        batch.column(self._endpoint_feature),
+                        self._endpoint_width,
+                        f"{path}: column {self._endpoint_feature!r} ",
+                    )
                     if self._endpoint_feature is not None
                     else None
                 )
@@ -316,7 +342,9 @@ class LeRobotReader(Reader):
                         current = None
                     if current is None:
                         if index in finished:
-                            raise FormatError(f"{path}: the frames of episode {index} are not contiguous")
+                            raise FormatError(
+                                f"{path}: the frames of episode {index} are not contiguous"
+                            )
                         if index not in expected:
                             raise FormatError(f"{path}: episode {index} is not in meta/episodes")
                         current = {"index": index, "q": [], "t": [], "end": None, "task": None}
@@ -328,7 +356,9 @@ class LeRobotReader(Reader):
                     if end is not None:
                         current["end"] = end[hi - 1, :3]
         except (OSError, pa.ArrowException) as exc:
-            raise FormatError(f"{path}: cannot read the data (truncated or damaged?): {exc}") from exc
+            raise FormatError(
+                f"{path}: cannot read the data (truncated or damaged?): {exc}"
+            ) from exc
         if current is not None:
             yield self._finish(path, current, expected)
             finished.add(current["index"])
@@ -336,7 +366,9 @@ class LeRobotReader(Reader):
         if absent:
             raise FormatError(f"{path}: episode {absent[0]} listed in meta/episodes has no frames")
 
-    def _finish(self, path: Path, current: dict[str, Any], expected: Mapping[int, Any]) -> Demonstration:
+    def _finish(
+        self, path: Path, current: dict[str, Any], expected: Mapping[int, Any]
+    ) -> Demonstration:
         index = current["index"]
         meta_row = expected[index]
         where = f"{self.path}: episode {index}: "
@@ -360,7 +392,11 @@ class LeRobotReader(Reader):
         robot = self._robot
         if meta_row.get("gpdmp/robot") is not None and self._robot is None:
             robot = meta_row["gpdmp/robot"]
-        metadata: dict[str, Any] = {"source": "lerobot", "dataset": self.path.name, "episode_index": index}
+        metadata: dict[str, Any] = {
+            "source": "lerobot",
+            "dataset": self.path.name,
+            "episode_index": index,
+        }
         if meta_row.get("gpdmp/metadata_json"):
             try:
                 stored = json.loads(meta_row["gpdmp/metadata_json"])
@@ -495,7 +531,9 @@ def _write_into(
     stats: dict[str, _Stats] = {}
 
     def data_path(index: int) -> Path:
-        p = root / DATA_PATH.format(chunk_index=index // CHUNKS_SIZE, file_index=index % CHUNKS_SIZE)
+        p = root / DATA_PATH.format(
+            chunk_index=index // CHUNKS_SIZE, file_index=index % CHUNKS_SIZE
+        )
         p.parent.mkdir(parents=True, exist_ok=True)
         return p
 
@@ -539,7 +577,9 @@ def _write_into(
             task = demo.task if demo.task is not None else _UNSPECIFIED_TASK
             task_index = tasks.setdefault(task, len(tasks))
             action = np.vstack([q[1:], q[-1:]])
-            end = np.full((t, 3), np.nan) if demo.endpoint is None else np.tile(demo.endpoint, (t, 1))
+            end = (
+                np.full((t, 3), np.nan) if demo.endpoint is None else np.tile(demo.endpoint, (t, 1))
+            )
             table = pa.table(
                 {
                     "episode_index": np.full(t, k, dtype=np.int64),
@@ -570,7 +610,9 @@ def _write_into(
                     "meta/episodes/file_index": 0,
                     "gpdmp/robot": demo.robot,
                     "gpdmp/task": demo.task,
-                    "gpdmp/metadata_json": json.dumps(demo.metadata, sort_keys=True, allow_nan=False),
+                    "gpdmp/metadata_json": json.dumps(
+                        demo.metadata, sort_keys=True, allow_nan=False
+                    ),
                 }
             )
             robots.add(demo.robot)
@@ -605,8 +647,20 @@ def _write_into(
         "index_columns": ["task"],
         "column_indexes": [],
         "columns": [
-            {"name": "task_index", "field_name": "task_index", "pandas_type": "int64", "numpy_type": "int64", "metadata": None},
-            {"name": "task", "field_name": "task", "pandas_type": "unicode", "numpy_type": "object", "metadata": None},
+            {
+                "name": "task_index",
+                "field_name": "task_index",
+                "pandas_type": "int64",
+                "numpy_type": "int64",
+                "metadata": None,
+            },
+            {
+                "name": "task",
+                "field_name": "task",
+                "pandas_type": "unicode",
+                "numpy_type": "object",
+                "metadata": None,
+            },
         ],
         "creator": {"library": "gpdmp"},
         "pandas_version": "2.2.0",

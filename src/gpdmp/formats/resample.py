@@ -165,7 +165,7 @@ def resample_uniform(
             f"(at {t[k - 1]:.6g} s) is longer than {limit:.6g} s: interpolating across "
             "it would invent a movement; split the recording at gaps (segmentation)"
         )
-    n = int(math.floor((t[-1] - t[0]) * rate + 1e-9)) + 1
+    n = math.floor((t[-1] - t[0]) * rate + 1e-9) + 1
     if n < 2:
         raise DatabaseError(
             f"{where}the recording lasts {t[-1] - t[0]:.6g} s: less than 2 samples at {rate:g} Hz"

@@ -83,7 +83,7 @@ class RosbagReader(Reader):
         *,
         topic: str = "/joint_states",
         joints: Iterable[str] | None = None,
-        segment: str = "none",
+        segment: str | None = None,
         gap_s: float | None = None,
         start_rad_s: float | None = None,
         stop_rad_s: float | None = None,
@@ -102,7 +102,11 @@ class RosbagReader(Reader):
         self._highlevel, typesys = _rosbags()
         self._typestore = typesys.get_typestore(typesys.Stores.ROS2_HUMBLE)
         bag = self.path
-        if bag.is_file() and bag.suffix in (".db3", ".mcap") and (bag.parent / "metadata.yaml").is_file():
+        if (
+            bag.is_file()
+            and bag.suffix in (".db3", ".mcap")
+            and (bag.parent / "metadata.yaml").is_file()
+        ):
             bag = bag.parent
         self._bag = bag
         settings = {
@@ -116,6 +120,16 @@ class RosbagReader(Reader):
             }.items()
             if v is not None
         }
+        if segment is None:  # told by the settings given: --gap, --start-speed, --marker-topic
+            segment = (
+                "marker"
+                if marker_topic is not None
+                else "gap"
+                if gap_s is not None
+                else "velocity"
+                if {"start_rad_s", "stop_rad_s", "hold_s"} & set(settings)
+                else "none"
+            )
         self._segmentation = Segmentation(segment, **settings)  # type: ignore[arg-type]
         if segment == "marker" and marker_topic is None:
             raise FormatError("--segment marker needs --marker-topic TOPIC")
@@ -150,7 +164,9 @@ class RosbagReader(Reader):
             raise FormatError(f"{where}topic {topic} is {topics[topic]}, expected {_JOINT_STATE}")
         for what, name in (("--endpoint", self._endpoint_topic), ("--marker-topic", marker_topic)):
             if name is not None and name not in topics:
-                raise FormatError(f"{where}{what}: no topic {name!r}; the bag has: {self._list(topics)}")
+                raise FormatError(
+                    f"{where}{what}: no topic {name!r}; the bag has: {self._list(topics)}"
+                )
         if self._endpoint_topic is not None and topics[self._endpoint_topic] not in _ENDPOINT_TYPES:
             raise FormatError(
                 f"{where}--endpoint topic {self._endpoint_topic} is {topics[self._endpoint_topic]}; "
@@ -238,7 +254,9 @@ class RosbagReader(Reader):
             except FormatError:
                 raise
             except Exception as exc:
-                raise FormatError(f"{where}cannot read the bag (truncated or damaged?): {exc}") from exc
+                raise FormatError(
+                    f"{where}cannot read the bag (truncated or damaged?): {exc}"
+                ) from exc
             for seg in segmenter.finish():
                 yield self._demo(seg, names_out, endpoints)
         self.fraction = 1.0
@@ -251,7 +269,10 @@ class RosbagReader(Reader):
             raise FormatError(f"{where}topic {self._topic} has no messages")
 
     def _demo(
-        self, seg: Any, names: tuple[str, ...] | None, endpoints: list[tuple[float, np.ndarray, str]]
+        self,
+        seg: Any,
+        names: tuple[str, ...] | None,
+        endpoints: list[tuple[float, np.ndarray, str]],
     ) -> Demonstration:
         assert names is not None
         where = f"{self.path}: demonstration {seg.index} ({seg.start_s:.3f} .. {seg.end_s:.3f} s): "

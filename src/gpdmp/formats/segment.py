@@ -190,7 +190,9 @@ class Segmenter:
             self._q.append(q)
         return out
 
-    def marker(self, t: float, kind: Literal["start", "stop", "boundary"] = "boundary") -> list[Segment]:
+    def marker(
+        self, t: float, kind: Literal["start", "stop", "boundary"] = "boundary"
+    ) -> list[Segment]:
         """A marker at time ``t`` (s); only the ``"marker"`` method uses markers."""
         if self.config.method != "marker":
             return []
