@@ -176,7 +176,7 @@ def test_endpoint_from_a_feature_and_joint_order_by_name(dataset):
     np.testing.assert_array_equal(demos[2].positions, q[:, [3, 0]])
     np.testing.assert_allclose(demos[2].endpoint, fk(q[-1]), atol=1e-6)  # float32 feature
     assert reader.count() == 6
-    all_joints = list(open_reader(root))[0]
+    all_joints = next(iter(open_reader(root)))
     assert all_joints.joint_names == tuple(NAMES) and all_joints.endpoint is None
 
 

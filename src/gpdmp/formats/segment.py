@@ -13,12 +13,13 @@ by the longest demonstration, not by the recording. Methods
     ``gap_s`` seconds (the recorder was paused, or the arm's driver stopped
     publishing between reaches).
 ``"velocity"``
-    Movement detection with hysteresis: the speed of a sample is the largest
+    Movement detection with hysteresis (a pause longer than ``gap_s`` also
+    ends a movement; no speed is computed across it): the speed of a sample is the largest
     joint speed ``max_j |q_j(k) - q_j(k-1)| / dt`` (rad/s). A movement starts
-    when the speed rises above ``start_rad_s`` (the sample before it, at rest,
-    is the movement's first) and ends once it has stayed below the lower
-    ``stop_rad_s`` for ``hold_s`` seconds (it ends at the first of those quiet
-    samples). The two thresholds keep sensor noise around one threshold from
+    when the speed rises above ``start_rad_s``; it begins at the last sample
+    whose speed was below the lower ``stop_rad_s`` (the rest before the slow
+    onset), and ends once the speed has stayed below ``stop_rad_s`` for
+    ``hold_s`` seconds (at the first of those quiet samples). The two thresholds keep sensor noise around one threshold from
     chopping a movement into pieces.
 ``"marker"``
     Marker messages split the recording: a ``start`` / ``stop`` marker
@@ -47,6 +48,8 @@ __all__ = ["SEGMENT_METHODS", "Segment", "Segmentation", "Segmenter"]
 SegmentMethod = Literal["none", "gap", "velocity", "marker"]
 #: The methods of :class:`Segmentation`.
 SEGMENT_METHODS: tuple[str, ...] = ("none", "gap", "velocity", "marker")
+#: velocity: at most this many samples before the threshold crossing are kept
+_MAX_PREROLL = 100_000
 
 
 @dataclass(frozen=True)
@@ -57,7 +60,8 @@ class Segmentation:
     ----------
     method : {"none", "gap", "velocity", "marker"}
     gap_s : float
-        ``"gap"``: a pause longer than this (s) separates two demonstrations.
+        ``"gap"`` and ``"velocity"``: a pause longer than this (s) separates two
+        demonstrations.
     start_rad_s, stop_rad_s : float
         ``"velocity"``: the speed (rad/s) above which a movement starts, and the
         lower one below which it may stop (``stop_rad_s < start_rad_s``).
@@ -126,7 +130,7 @@ class Segmenter:
         self._last: tuple[float, np.ndarray] | None = None
         self._open = self.config.method in ("none", "gap")  # collecting a segment?
         self._quiet_since: int | None = None  # velocity: index of the first quiet sample
-        self._boundary_seen = False
+        self._pre: list[tuple[float, np.ndarray]] = []  # velocity: samples since the last quiet one
         self._count = 0
         #: how many segments were shorter than ``min_duration_s`` and dropped
         self.dropped = 0
@@ -165,15 +169,26 @@ class Segmenter:
             self._t.append(t)
             self._q.append(q)
         elif cfg.method == "velocity":
+            if last is not None and t - last[0] > cfg.gap_s:  # a pause in the recording
+                if self._open:
+                    upto = None if self._quiet_since is None else self._quiet_since + 1
+                    out = self._emit(upto)
+                    self._open = False
+                last = None  # no speed across a gap
             speed = 0.0
             if last is not None and t > last[0]:
                 speed = float(np.max(np.abs(q - last[1]))) / (t - last[0])
             if not self._open:
-                if last is not None and speed > cfg.start_rad_s:
+                if last is None or speed < cfg.stop_rad_s:
+                    self._pre = [(t, q)]  # the last quiet sample: where a movement would start
+                elif len(self._pre) < _MAX_PREROLL:
+                    self._pre.append((t, q))
+                if speed > cfg.start_rad_s:
                     self._open = True
-                    self._t, self._q = [last[0]], [last[1]]
-                    self._t.append(t)
-                    self._q.append(q)
+                    pre = self._pre if len(self._pre) > 1 else [last, (t, q)]  # type: ignore[list-item]
+                    self._t = [s[0] for s in pre]
+                    self._q = [s[1] for s in pre]
+                    self._pre = []
             else:
                 self._t.append(t)
                 self._q.append(q)
