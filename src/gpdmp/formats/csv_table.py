@@ -168,8 +168,8 @@ class CSVReader(Reader):
             given = [k for k, v in extras.items() if v is not None]
             if given:
                 raise FormatError(
-                    f"{self.path} is gpdmp's own CSV long format: {', '.join(given)} "
-                    "do(es) not apply"
+                    f"{self.path} is gpdmp's own CSV long format, which names its own "
+                    f"columns: {', '.join(given)} does not apply"
                 )
             return
         if columns is None:
