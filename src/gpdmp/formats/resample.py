@@ -60,9 +60,11 @@ def _check_times(times: np.ndarray, where: str) -> None:
 
 
 def estimate_rate(times: np.ndarray) -> float:
-    """The sampling rate of time stamps (s), Hz: ``1 / median(diff(times))``.
+    """The sampling rate of time stamps (s), Hz.
 
-    Rounded to a whole number of Hz when that is within 1 % (a logger at
+    The mean rate ``(N - 1) / (t_end - t0)`` (jitter does not accumulate) when
+    no interval is longer than 2 median periods, else ``1 / median(diff)``.
+    Rounded to a whole number of Hz when that is within 0.2 % (a logger at
     "100 Hz" gives 100.0, not 99.97), else to 0.01 Hz.
     """
     times = np.asarray(times, dtype=np.float64)
@@ -71,9 +73,13 @@ def estimate_rate(times: np.ndarray) -> float:
     dt = dt[dt > 0]
     if dt.size == 0:
         raise DatabaseError("cannot estimate a sampling rate: the time stamps do not increase")
-    rate = 1.0 / float(np.median(dt))
+    median = float(np.median(dt))
+    if np.max(dt) < 2.0 * median:  # no dropped samples: the mean period, unbiased by jitter
+        rate = (times.shape[0] - 1) / float(times[-1] - times[0])
+    else:
+        rate = 1.0 / median
     whole = round(rate)
-    if whole >= 1 and abs(rate - whole) <= 0.01 * rate:
+    if whole >= 1 and abs(rate - whole) <= 0.002 * rate:
         return float(whole)
     return round(rate, 2)
 
