@@ -384,6 +384,82 @@ def test_upgrade_explicitly(tmp_path):
         assert db.upgrade() == 3  # idempotent
 
 
+def make_v2_file(path: Path, demos) -> None:
+    """A schema-version-2 database as gpdmp wrote it before robots and tasks (schema 3)."""
+    make_v1_file(path, demos)
+    conn = sqlite3.connect(path, isolation_level=None)
+    for statement in m._MIGRATE_1_TO_2:
+        conn.execute(statement)
+    cols = m._V2_COLUMNS
+    for values in conn.execute(f"{m._select(2)} ORDER BY id").fetchall():
+        row = dict(zip(cols, values, strict=True))
+        row["content_hash"] = m._decode_row("", row, 1, m._NO_LIMITS).content_hash
+        conn.execute(
+            "UPDATE demonstrations SET content_hash = ?, row_checksum = ? WHERE id = ?",
+            (row["content_hash"], m._row_checksum(row, 2), row["id"]),
+        )
+    conn.execute("PRAGMA user_version = 2")
+    conn.close()
+
+
+def test_version_2_file_reads_then_migrates_to_3_with_labels_from_metadata(tmp_path):
+    path = tmp_path / "v2.sqlite"
+    make_v2_file(path, [make_demo(i) for i in range(1, 4)])
+    _sql(
+        path,
+        """UPDATE demonstrations SET metadata = '{"robot": "hoap3", "seed": 2}' WHERE id = 2""",
+    )
+    conn = sqlite3.connect(path)  # reseal the edited row as version 2 did
+    row = dict(
+        zip(m._V2_COLUMNS, conn.execute(f"{m._select(2)} WHERE id = 2").fetchone(), strict=True)
+    )
+    conn.execute(
+        "UPDATE demonstrations SET row_checksum = ? WHERE id = 2", (m._row_checksum(row, 2),)
+    )
+    conn.commit()
+    conn.close()
+    with MovementDatabase.open(path, readonly=True) as db:
+        assert db.schema_version == 2
+        db.integrity_check()  # version-2 checksums verified
+        assert [d.robot for d in db.all()] == [None, None, None]
+        assert db.select(robot="hoap3") == [] and db.select(robot="") == [1, 2, 3]
+        assert db.info().groups[0].count == 3
+    with MovementDatabase.open(path) as db:
+        db.add(make_demo(7, robot="panda", task="reach"))
+        assert db.schema_version == SCHEMA_VERSION == 3
+        db.integrity_check()
+        assert [d.robot for d in db.all()] == [None, "hoap3", None, "panda"]
+        assert db.select(robot="panda", task="reach") == [4]
+    conn = sqlite3.connect(path)
+    assert conn.execute("SELECT value FROM meta WHERE key = 'migrated_from_schema'").fetchone() == (
+        "2",
+    )
+    conn.close()
+    _sql(path, "UPDATE demonstrations SET task = 'other' WHERE id = 4")
+    with MovementDatabase.open(path) as db, pytest.raises(DatabaseError, match="id 4"):
+        db.get(4)
+
+
+def test_migration_refuses_a_damaged_version_2_row(tmp_path):
+    path = tmp_path / "v2.sqlite"
+    make_v2_file(path, [make_demo(1), make_demo(2)])
+    _sql(path, "UPDATE demonstrations SET endpoint_x = 0.25 WHERE id = 2")  # checksum now wrong
+    with MovementDatabase.open(path) as db:
+        with pytest.raises(DatabaseError, match=r"upgrade.*id 2\).*checksum"):
+            db.add(make_demo(3))
+        assert db.schema_version == 2 and db.ids() == [1, 2]
+
+
+def test_delete_many_is_one_transaction(tmp_path):
+    with MovementDatabase(tmp_path / "d.sqlite") as db:
+        db.add_many([make_demo(i) for i in range(1, 6)])
+        with pytest.raises(DatabaseError, match="id 9; nothing was deleted"):
+            db.delete_many([2, 9])
+        assert db.ids() == [1, 2, 3, 4, 5]
+        assert db.delete_many([2, 4, 2]) == 2 and db.ids() == [1, 3, 5]
+        assert [d.id for d in db.get_many([5, 1])] == [5, 1]
+
+
 # --------------------------------------------------------------------------- 3. types
 
 
