@@ -54,7 +54,7 @@ CODEBASE_VERSION = "v3.0"
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 EPISODES_PATH = "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 CHUNKS_SIZE = 1000
-_BATCH_ROWS = 65536
+_BATCH_ROWS = 8192
 _UNSPECIFIED_TASK = "unspecified task"
 
 
@@ -300,7 +300,14 @@ class LeRobotReader(Reader):
         current: dict[str, Any] | None = None
         finished: set[int] = set()
         try:
-            batches = pf.iter_batches(batch_size=_BATCH_ROWS, columns=columns)
+            # one row group at a time, in batches: memory bounded by _BATCH_ROWS frames
+            batches = (
+                batch
+                for group in range(pf.num_row_groups)
+                for batch in pf.iter_batches(
+                    batch_size=_BATCH_ROWS, columns=columns, row_groups=[group], use_threads=False
+                )
+            )
             for batch in batches:
                 ep = np.asarray(batch.column("episode_index").to_numpy(zero_copy_only=False))
                 state = _vectors(
@@ -381,6 +388,11 @@ class LeRobotReader(Reader):
         times = np.concatenate(current["t"]) if current["t"] else None
         if times is not None:
             times = times - times[0]
+            # float32 time stamps (LeRobot's dtype) are k / fps within their rounding
+            expected = np.arange(times.shape[0]) / self._fps
+            tolerance = 1e-3 / self._fps + 2.5e-7 * float(np.max(np.abs(times)))
+            if np.max(np.abs(times - expected)) <= tolerance:
+                times = None  # uniform at fps: stored as they are
         task = self._task
         if task is None:
             if "gpdmp/task" in meta_row:

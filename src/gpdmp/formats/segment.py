@@ -177,7 +177,7 @@ class Segmenter:
                 last = None  # no speed across a gap
             speed = 0.0
             if last is not None and t > last[0]:
-                speed = float(np.max(np.abs(q - last[1]))) / (t - last[0])
+                speed = float(np.abs(q - last[1]).max()) / (t - last[0])
             if not self._open:
                 if last is None or speed < cfg.stop_rad_s:
                     self._pre = [(t, q)]  # the last quiet sample: where a movement would start
