@@ -49,6 +49,8 @@ def test_formats_are_registered_and_detected(tmp_path):
         open_reader(tmp_path / "x.csv", "parquet")
     with pytest.raises(FormatError, match="--rate does not apply to --format db"):
         open_reader(tmp_path / "x.sqlite", rate_hz=100.0)
+    labelled = next(iter(open_reader(tmp_path / "x.sqlite", robot="hoap3", task="reach")))
+    assert (labelled.robot, labelled.task) == ("hoap3", "reach")
 
 
 class _Listed(Reader):

@@ -126,9 +126,10 @@ def test_gpdmp_long_csv_still_imports_without_a_mapping(tmp_path):
     path = tmp_path / "long.csv"
     write_csv(demos, path)
     db = tmp_path / "demos.sqlite"
-    ok(["db", "import", "--db", db, "--in", path])
+    ok(["db", "import", "--db", db, "--in", path, "--robot", "hoap3", "--task", "reach"])
     for a, b in zip(demos, stored(db), strict=True):
         np.testing.assert_array_equal(a.positions, b.positions)
+        assert (b.robot, b.task) == ("hoap3", "reach")  # old files labelled on import
     assert "does not apply" in one_error(
         ["db", "import", "--db", db, "--in", path, "--columns", "time=t"]
     )

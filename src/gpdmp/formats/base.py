@@ -19,6 +19,7 @@ duplicates (content hash); nothing half-written is ever stored.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import inspect
 import math
@@ -119,6 +120,17 @@ def robot_label(robot: str | None) -> str | None:
     if "/" in robot or robot.endswith((".xml", ".urdf", ".mjcf")):
         return Path(robot).stem
     return robot
+
+
+def relabel(demo: Demonstration, robot: str | None, task: str | None) -> Demonstration:
+    """``demo`` with ``robot`` / ``task`` set where given (None keeps the stored label)."""
+    if robot is None and task is None:
+        return demo
+    return dataclasses.replace(
+        demo,
+        robot=demo.robot if robot is None else robot,
+        task=demo.task if task is None else task,
+    )
 
 
 def select_columns(

@@ -50,6 +50,7 @@ from gpdmp.formats.base import (
     Reader,
     build_demonstration,
     register_reader,
+    relabel,
     robot_label,
 )
 from gpdmp.formats.segment import Segmentation, Segmenter
@@ -158,19 +159,14 @@ class CSVReader(Reader):
         self._limits = limits
         self._long_format = self._is_long_format()
         if self._long_format:
-            extras = {
-                "--columns": columns,
-                "--rate": rate_hz,
-                "--endpoint": endpoint,
-                "--robot": robot,
-                "--task": task,
-            }
+            extras = {"--columns": columns, "--rate": rate_hz, "--endpoint": endpoint}
             given = [k for k, v in extras.items() if v is not None]
             if given:
                 raise FormatError(
                     f"{self.path} is gpdmp's own CSV long format, which names its own "
                     f"columns: {', '.join(given)} does not apply"
                 )
+            self._labels = (robot_label(robot), task)
             return
         if columns is None:
             raise FormatError(
@@ -277,7 +273,7 @@ class CSVReader(Reader):
             demos = read_csv(self.path, limits=self._limits)
             for i, d in enumerate(demos):
                 self.fraction = (i + 1) / len(demos)
-                yield d
+                yield relabel(d, *self._labels)
             return
         size = max(self.path.stat().st_size, 1)
         index = {c: i for i, c in enumerate(self._header)}

@@ -1,5 +1,8 @@
 """gpdmp's own files as readers: ``.npz`` archives and other movement databases.
 
+``robot`` / ``task`` (``--robot``, ``--task``) label every imported demonstration
+(old files record none).
+
 (gpdmp's CSV long format is read by the ``csv`` reader, which recognises its
 first line.)
 """
@@ -11,7 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from gpdmp.database import Demonstration, MovementDatabase, PlausibilityLimits, read_npz
-from gpdmp.formats.base import Reader, register_reader
+from gpdmp.formats.base import Reader, register_reader, relabel, robot_label
 
 __all__ = ["DatabaseFileReader", "NpzReader"]
 
@@ -26,9 +29,15 @@ class NpzReader(Reader):
     summary = "gpdmp .npz archive (gpdmp db export --out FILE.npz)"
 
     def __init__(
-        self, path: str | os.PathLike[str], *, limits: PlausibilityLimits | None = None
+        self,
+        path: str | os.PathLike[str],
+        *,
+        robot: str | None = None,
+        task: str | None = None,
+        limits: PlausibilityLimits | None = None,
     ) -> None:
         super().__init__(path)
+        self._labels = (robot_label(robot), task)
         self._demos = read_npz(self.path, limits=limits)  # validated whole, here
 
     @classmethod
@@ -41,7 +50,7 @@ class NpzReader(Reader):
     def __iter__(self) -> Iterator[Demonstration]:
         for i, demo in enumerate(self._demos):
             self.fraction = (i + 1) / len(self._demos)
-            yield demo
+            yield relabel(demo, *self._labels)
 
 
 @register_reader
@@ -52,9 +61,15 @@ class DatabaseFileReader(Reader):
     summary = "another gpdmp movement database (SQLite)"
 
     def __init__(
-        self, path: str | os.PathLike[str], *, limits: PlausibilityLimits | None = None
+        self,
+        path: str | os.PathLike[str],
+        *,
+        robot: str | None = None,
+        task: str | None = None,
+        limits: PlausibilityLimits | None = None,
     ) -> None:
         super().__init__(path)
+        self._labels = (robot_label(robot), task)
         self._limits = limits
         with MovementDatabase.open(self.path, readonly=True, limits=limits) as db:
             self._ids = db.ids()
@@ -74,4 +89,4 @@ class DatabaseFileReader(Reader):
             with db.snapshot():
                 for i, ident in enumerate(self._ids):
                     self.fraction = (i + 1) / max(len(self._ids), 1)
-                    yield db.get(ident)
+                    yield relabel(db.get(ident), *self._labels)
