@@ -161,3 +161,65 @@ def test_bad_input_is_a_clear_error(call, arg) -> None:
     with pytest.raises(RotationError):
         call(arg)
     assert issubclass(RotationError, ValueError)
+
+
+# ----------------------------------------------------------------------------- pose IK
+def test_pose_ik_round_trip_on_the_panda() -> None:
+    from gpdmp._arm.ik import solve_pose_ik
+    from gpdmp.arm import load_arm
+
+    arm = load_arm("panda")
+    lim = arm.joint_limits_rad
+    mid = lim.mean(axis=1)
+    rng = np.random.default_rng(0)
+    for _ in range(8):
+        q = rng.uniform(0.9 * lim[:, 0] + 0.1 * mid, 0.9 * lim[:, 1] + 0.1 * mid)
+        pose = arm.tip_pose(q)
+        sol = solve_pose_ik(arm, pose[:3, 3], pose[:3, :3])
+        assert bool(arm.within_limits(sol))
+        back = arm.tip_pose(sol)
+        assert np.linalg.norm(back[:3, 3] - pose[:3, 3]) < 1e-5
+        assert float(rot.geodesic_distance(back[:3, :3], pose[:3, :3])) < 1e-4
+
+
+def test_pose_ik_top_grasp_yaw_and_approach() -> None:
+    from gpdmp._arm.ik import solve_pose_ik
+    from gpdmp.arm import load_arm
+
+    arm = load_arm("panda")
+    target = np.array([0.5, 0.1, 0.2])
+    for yaw_deg in (-60.0, 0.0, 45.0, 179.5, -179.5):
+        sol = solve_pose_ik(arm, target, yaw_rad=yaw_deg * DEG)
+        pose = arm.tip_pose(sol)
+        yaw, tilt = rot.top_grasp_yaw(pose[:3, :3])
+        assert np.linalg.norm(pose[:3, 3] - target) < 1e-5
+        assert abs(float(rot.yaw_difference(yaw, yaw_deg * DEG))) < 1e-4
+        assert float(tilt) < 1e-4
+    sol = solve_pose_ik(arm, target, approach=[0.0, 0.0, -2.0])
+    pose = arm.tip_pose(sol)
+    assert np.linalg.norm(pose[:3, 3] - target) < 1e-5
+    assert np.arccos(np.clip(-pose[2, 2], -1, 1)) < 1e-4
+
+
+def test_pose_ik_errors() -> None:
+    from gpdmp._arm.ik import PoseIKSettings, solve_pose_ik
+    from gpdmp.arm import load_arm
+    from gpdmp.errors import RobotError
+
+    arm = load_arm("panda")
+    with pytest.raises(RobotError, match="exactly one"):
+        solve_pose_ik(arm, [0.5, 0, 0.2])
+    with pytest.raises(RobotError, match="exactly one"):
+        solve_pose_ik(arm, [0.5, 0, 0.2], np.eye(3), yaw_rad=0.0)
+    with pytest.raises(RobotError, match="rotation"):
+        solve_pose_ik(arm, [0.5, 0, 0.2], 2 * np.eye(3))
+    with pytest.raises(RobotError, match="out of reach"):
+        solve_pose_ik(arm, [3.0, 0, 0.2], yaw_rad=0.0, settings=PoseIKSettings(restarts=2))
+    with pytest.raises(RobotError, match="positive"):
+        PoseIKSettings(tol_rad=0.0)
+
+    class PositionOnly:
+        name = "point"
+
+    with pytest.raises(RobotError, match="orientation"):
+        solve_pose_ik(PositionOnly(), [0.5, 0, 0.2], yaw_rad=0.0)
