@@ -39,6 +39,8 @@ import numpy as np
 from gpdmp.database import Demonstration
 from gpdmp.dmp import minimum_jerk
 from gpdmp.errors import RobotError
+from gpdmp.rotation import canonical, geodesic_distance, to_quaternion, top_grasp, top_grasp_yaw
+from gpdmp.rotation import log as so3_log
 from gpdmp.teach import (
     SIDE_LABEL,
     TargetLayout,
@@ -49,6 +51,8 @@ from gpdmp.teach import (
 )
 
 __all__ = [
+    "GRASPS",
+    "NO_TOP_GRASP",
     "ArmTeachingConfig",
     "ArmTeachingResult",
     "PlateFrame",
@@ -61,6 +65,7 @@ __all__ = [
     "preferred_postures",
     "reach_with_margin",
     "sample_workspace",
+    "solve_pose_postures",
     "solve_postures",
     "teach_arm_set",
 ]
@@ -69,6 +74,10 @@ _DEG = np.pi / 180.0
 #: Reasons a layout target is not demonstrated.
 NOT_REACHABLE = "not reachable"
 NEAR_EDGE = "near the edge of the reach"
+#: Reason a target is not demonstrated as a top grasp.
+NO_TOP_GRASP = "no top grasp at this yaw"
+#: The grasps :class:`ArmTeachingConfig` knows.
+GRASPS = ("point", "top")
 
 
 @dataclass(frozen=True)
@@ -170,6 +179,28 @@ class ArmTeachingConfig:
         Quantization step of the recorded angles; 0 for none (a modern arm's
         encoders resolve far below 0.1 mrad).
 
+    Grasp (what the hand's orientation must be at the end)
+    ------------------------------------------------------
+    grasp : str
+        ``"point"`` (default: the paper's reaching; only the hand position is
+        taught, the orientation is part of the redundancy) or ``"top"``: every
+        demonstration ends in a top grasp, the tool z axis pointing straight down
+        at the target and the tool x axis at a yaw about the vertical
+        (:func:`gpdmp.rotation.top_grasp`). Needs an arm with ``tip_pose`` and
+        ``jacobian_6d`` (:class:`gpdmp.arm.OrientedArmModel`). The redundancy left
+        (for the Panda: the elbow) gets the jitter and habit as before.
+    yaw_range_rad : tuple of float
+        Top grasps: the yaw of each demonstration is drawn uniformly in this
+        range (radians), relative to the arm's front (the plate's normal; the
+        Panda's front is the base's +x, so there it is the absolute yaw). Default
+        +-60 deg: about what a parallel gripper needs for boxes and handles.
+    orientation_tolerance_rad : float
+        Top grasps: a final posture counts when its tool frame is this close
+        (geodesic angle) to the intended one.
+    orientation_weight_m : float
+        Top grasps: metres per radian weighing the orientation error against the
+        position error in the pose solves (0.1: 1 deg like 1.7 mm).
+
     Inverse kinematics
     ------------------
     ik_iterations : int
@@ -214,6 +245,11 @@ class ArmTeachingConfig:
     placement_error_m: float = 0.0015
     encoder_noise_rad: float = 0.0005
     encoder_resolution_rad: float = 0.0
+    # grasp
+    grasp: str = "point"
+    yaw_range_rad: tuple[float, float] = (-60.0 * _DEG, 60.0 * _DEG)
+    orientation_tolerance_rad: float = 1e-3
+    orientation_weight_m: float = 0.1
     # inverse kinematics
     ik_iterations: int = 3
     ik_damping: float = 1e-3
@@ -275,6 +311,29 @@ class ArmTeachingConfig:
             raise RobotError(
                 f"ArmTeachingConfig.speed_fraction must be in (0, 1], got {self.speed_fraction}"
             )
+        if self.grasp not in GRASPS:
+            raise RobotError(
+                f"ArmTeachingConfig.grasp must be one of {', '.join(GRASPS)}, got {self.grasp!r}"
+            )
+        yr = self.yaw_range_rad
+        try:
+            lo_yaw, hi_yaw = (float(v) for v in yr)
+        except (TypeError, ValueError):
+            raise RobotError(
+                f"ArmTeachingConfig.yaw_range_rad must be two angles (rad), got {yr!r}"
+            ) from None
+        if not (
+            np.isfinite(lo_yaw) and np.isfinite(hi_yaw) and -np.pi <= lo_yaw <= hi_yaw <= np.pi
+        ):
+            raise RobotError(
+                "ArmTeachingConfig.yaw_range_rad must be (low, high) with -pi <= low <= high <= pi, "
+                f"got {yr!r}"
+            )
+        object.__setattr__(self, "yaw_range_rad", (lo_yaw, hi_yaw))
+        for name in ("orientation_tolerance_rad", "orientation_weight_m"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (np.isfinite(v) and v > 0):
+                raise RobotError(f"ArmTeachingConfig.{name} must be positive, got {v!r}")
         if self.comfort_posture_rad is not None:
             c = np.asarray(self.comfort_posture_rad, dtype=float)
             if c.ndim != 1 or not np.all(np.isfinite(c)):
@@ -417,6 +476,72 @@ def solve_postures(
             break  # converged: the hand on the target, the redundancy settled
     miss = np.linalg.norm(t - np.asarray(arm.forward_kinematics(q), dtype=float), axis=-1)
     return q, miss
+
+
+def _oriented(arm: Any) -> None:
+    if not (hasattr(arm, "tip_pose") and hasattr(arm, "jacobian_6d")):
+        raise RobotError(
+            f"arm {getattr(arm, 'name', '?')!r} gives no tip orientation (tip_pose, "
+            "jacobian_6d): top grasps need an OrientedArmModel, e.g. load_arm('panda')"
+        )
+
+
+def solve_pose_postures(
+    arm: Any,
+    targets_m: Any,
+    rotations: Any,
+    q_start: Any,
+    q_pref: Any,
+    *,
+    iterations: int = 80,
+    damping_m: float = 1e-3,
+    orientation_weight_m: float = 0.1,
+    gain: float = 0.5,
+    margin_rad: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`solve_postures` with the tool frame too: position and rotation, the rest towards ``q_pref``.
+
+    The residual is ``(t - p, w log(R_goal R^T))`` (``w = orientation_weight_m``
+    metres per radian), the Jacobian the arm's geometric one (``jacobian_6d``)
+    with its angular rows times ``w``; the redundancy left (n - 6 directions)
+    is pulled towards ``q_pref``. Batched over the targets.
+
+    Returns
+    -------
+    (postures (N, n) rad, position misses (N,) m, orientation misses (N,) rad)
+    """
+    _oriented(arm)
+    lim = _limits(arm)
+    mid = 0.5 * (lim[:, 0] + lim[:, 1])
+    lo = np.minimum(lim[:, 0] + margin_rad, mid)
+    hi = np.maximum(lim[:, 1] - margin_rad, mid)
+    t = np.asarray(targets_m, dtype=float).reshape(-1, 3)
+    goal = np.broadcast_to(np.asarray(rotations, dtype=float), (len(t), 3, 3))
+    n = int(arm.n_joints)
+    q = np.clip(np.broadcast_to(np.asarray(q_start, dtype=float), (len(t), n)).copy(), lo, hi)
+    pref = np.broadcast_to(np.asarray(q_pref, dtype=float), (len(t), n))
+    w = float(orientation_weight_m)
+    eye_n, eye6, d2 = np.eye(n), np.eye(6), damping_m**2
+    for _ in range(int(iterations)):
+        pose = np.asarray(arm.tip_pose(q), dtype=float).reshape(-1, 4, 4)
+        jac6 = np.asarray(arm.jacobian_6d(q), dtype=float).reshape(-1, 6, n)
+        e_rot = so3_log(goal @ np.swapaxes(pose[:, :3, :3], -1, -2))
+        res = np.concatenate([t - pose[:, :3, 3], w * e_rot], axis=-1)
+        jac = np.concatenate([jac6[:, :3], w * jac6[:, 3:]], axis=-2)
+        jt = np.swapaxes(jac, -1, -2)
+        pinv = jt @ np.linalg.inv(jac @ jt + d2 * eye6)
+        step = (pinv @ res[..., None])[..., 0]
+        if gain:
+            step += gain * ((eye_n - pinv @ jac) @ (pref - q)[..., None])[..., 0]
+        size = np.linalg.norm(step, axis=-1, keepdims=True)
+        step *= np.minimum(1.0, 0.3 / np.maximum(size, 1e-12))
+        q = np.clip(q + step, lo, hi)
+        if float(size.max()) < 1e-9:
+            break
+    pose = np.asarray(arm.tip_pose(q), dtype=float).reshape(-1, 4, 4)
+    miss = np.linalg.norm(t - pose[:, :3, 3], axis=-1)
+    miss_rad = geodesic_distance(goal, pose[:, :3, :3])
+    return q, miss, np.asarray(miss_rad, dtype=float).reshape(len(t))
 
 
 def sample_workspace(arm: Any, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -812,18 +937,43 @@ def demonstrate_arm(
     habit = np.broadcast_to(habit, (n_t, n))
     draws = _draw(rngs, p0, targets, n, config)
     ends = targets + draws.placement_error_m
-    law, miss_law = preferred_postures(arm, ends, config)
-    q_end, miss = solve_postures(
-        arm,
-        ends,
-        law,
-        law + draws.null_jitter_rad + habit,
-        iterations=config.posture_iterations,
-        damping_m=config.ik_damping,
-    )
     tol = 10 * config.reach_tolerance_m
-    ok = (miss < tol) & (miss_law < tol)
-    reasons: list[str | None] = [None if o else NOT_REACHABLE for o in ok]
+    top = config.grasp == "top"
+    yaws = rot_goal = None
+    if top:
+        _oriented(arm)
+        # drawn after every other draw: the point teacher's streams stay as they were
+        heading = float(np.arctan2(*_front(arm)[1::-1]))
+        lo_y, hi_y = config.yaw_range_rad
+        yaws = np.array([heading + rng.uniform(lo_y, hi_y) for rng in rngs])
+        rot_goal = top_grasp(yaws)
+        comfort = _comfort(arm, config)
+        pose_opts = {
+            "iterations": config.posture_iterations,
+            "damping_m": config.ik_damping,
+            "orientation_weight_m": config.orientation_weight_m,
+        }
+        law, miss_law, ang_law = solve_pose_postures(
+            arm, ends, rot_goal, comfort, comfort, **pose_opts
+        )
+        q_end, miss, ang = solve_pose_postures(
+            arm, ends, rot_goal, law, law + draws.null_jitter_rad + habit, **pose_opts
+        )
+        tol_a = config.orientation_tolerance_rad
+        ok = (miss < tol) & (miss_law < tol) & (ang < tol_a) & (ang_law < tol_a)
+        reasons: list[str | None] = [None if o else NO_TOP_GRASP for o in ok]
+    else:
+        law, miss_law = preferred_postures(arm, ends, config)
+        q_end, miss = solve_postures(
+            arm,
+            ends,
+            law,
+            law + draws.null_jitter_rad + habit,
+            iterations=config.posture_iterations,
+            damping_m=config.ik_damping,
+        )
+        ok = (miss < tol) & (miss_law < tol)
+        reasons = [None if o else NOT_REACHABLE for o in ok]
     travel = np.linalg.norm(ends - p0, axis=-1)
     duration = movement_duration(travel, config) * draws.duration_factor  # type: ignore[arg-type]
     vmax = getattr(arm, "velocity_limits_rad_s", None)
@@ -845,14 +995,26 @@ def demonstrate_arm(
         s = minimum_jerk(np.clip(u, 0.0, 1.0) ** warp[:, None])[..., None]
         q_ref = q0[None, None, :] + (q_end[idx] - q0)[:, None, :] * s
         q_true = _track(arm, path, q_ref, lim, config)
-        settled, _ = solve_postures(
-            arm,
-            ends[idx],
-            q_true[:, -1],
-            q_end[idx],
-            iterations=20,
-            damping_m=config.ik_damping,
-        )
+        if top:
+            settled, _, _ = solve_pose_postures(
+                arm,
+                ends[idx],
+                rot_goal[idx],  # type: ignore[index]
+                q_true[:, -1],
+                q_end[idx],
+                iterations=20,
+                damping_m=config.ik_damping,
+                orientation_weight_m=config.orientation_weight_m,
+            )
+        else:
+            settled, _ = solve_postures(
+                arm,
+                ends[idx],
+                q_true[:, -1],
+                q_end[idx],
+                iterations=20,
+                damping_m=config.ik_damping,
+            )
         q_true[:, -1] = settled
         redo = []
         for j, i in enumerate(idx):
@@ -868,6 +1030,8 @@ def demonstrate_arm(
             out_meta = out[i].metadata  # type: ignore[union-attr]
             out_meta["null_space_jitter_rad"] = [float(c) for c in draws.null_jitter_rad[i]]
             out_meta["habit_rad"] = [float(c) for c in habit[i]]
+            if top:
+                out_meta.update(_grasp_metadata(arm, out[i], float(yaws[i])))  # type: ignore[index,arg-type]
             if metadata is not None:
                 out_meta.update(metadata[i])
             out[i] = Demonstration(
@@ -881,6 +1045,26 @@ def demonstrate_arm(
     for i in idx:
         reasons[int(i)] = "too fast for the joint velocity limits"
     return out, reasons
+
+
+def _grasp_metadata(arm: Any, demo: Demonstration, yaw_rad: float) -> dict[str, Any]:
+    """What a top-grasp demonstration records: the intended yaw and the final hand pose.
+
+    The final pose is the forward kinematics of the *recorded* final posture (as
+    the endpoint is): ``final_quat_wxyz`` (sign-canonical, base frame),
+    ``final_yaw_rad`` (:func:`gpdmp.rotation.yaw_of`) and ``final_tilt_rad`` (the
+    tool z axis from straight down).
+    """
+    pose = np.asarray(arm.tip_pose(demo.positions[-1]), dtype=float)
+    yaw, tilt = top_grasp_yaw(pose[:3, :3])
+    wrapped = float(np.arctan2(np.sin(yaw_rad), np.cos(yaw_rad)))
+    return {
+        "grasp": "top",
+        "grasp_yaw_rad": wrapped,
+        "final_quat_wxyz": [float(c) for c in canonical(to_quaternion(pose[:3, :3]))],
+        "final_yaw_rad": float(yaw),
+        "final_tilt_rad": float(tilt),
+    }
 
 
 def _record(
@@ -941,6 +1125,25 @@ class ArmTeachingResult(TeachingResult):
     plate: PlateFrame | None = None
     arm_name: str = ""
     failed: tuple[tuple[int, str], ...] = field(default_factory=tuple)
+
+    @property
+    def final_quat_wxyz(self) -> np.ndarray:
+        """(K, 4) the final hand orientation of each demonstration (w, x, y, z), base frame.
+
+        Recorded by top-grasp teaching (``grasp="top"``); NaN rows for
+        demonstrations without it.
+        """
+        return np.array(
+            [d.metadata.get("final_quat_wxyz", [np.nan] * 4) for d in self.demonstrations],
+            dtype=float,
+        ).reshape(-1, 4)
+
+    @property
+    def grasp_yaw_rad(self) -> np.ndarray:
+        """(K,) the final yaw of each demonstration's top grasp (rad, [-pi, pi)), NaN without."""
+        return np.array(
+            [d.metadata.get("final_yaw_rad", np.nan) for d in self.demonstrations], dtype=float
+        )
 
     def summary(self) -> str:
         base = super().summary()

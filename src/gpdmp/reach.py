@@ -107,6 +107,7 @@ __all__ = [
     "TargetEstimator",
     "TargetPath",
     "TickTiming",
+    "slow_factor",
 ]
 
 LOG_FORMAT_VERSION = 1
@@ -256,6 +257,27 @@ class ReachConfig:
         After this many ticks in a row in which the robot raised on the arm
         command (or on ``wait_tick``), the controller stops commanding it and
         ends the run (the outcome says so): it never retries forever.
+    slow_std_m, refuse_std_m
+        Uncertainty the robot acts on (metres; None, the default: off). For each
+        query the controller computes the hand-space deviation ``sigma`` of the
+        skill's answer: :func:`gpdmp.uncertainty.hand_std_m` of the predicted
+        goal and its ``goal_std_rad`` with the robot's kinematics (the 1-sigma
+        semi-axis of the hand's uncertainty ellipsoid along its worst
+        direction). Above ``refuse_std_m`` the query is refused (STOPPED,
+        ``query_refused``, the reason gives sigma in mm). Above ``slow_std_m``
+        the movement is slowed by temporal scaling of the DMP: its duration
+        becomes ``tau x (1 + slow_gain x excess)`` with ``excess = (sigma -
+        slow_std_m) / (refuse_std_m - slow_std_m)`` clipped to [0, 1] (without
+        ``refuse_std_m``: ``(sigma - slow_std_m) / slow_std_m``, capped at
+        ``max_slow_factor``). The scaling is chosen when the movement starts; a
+        later goal change keeps it (as it keeps the weights), but is refused
+        above ``refuse_std_m`` too. An answer without ``goal_std_rad`` (a bare
+        DMP) is never slowed, and is refused when ``refuse_std_m`` is set (its
+        deviation is unknown).
+    slow_gain
+        ``k`` of the slowing: 1.0 doubles the duration at ``refuse_std_m``.
+    max_slow_factor
+        The largest duration factor of the slowing (>= 1).
     """
 
     integrator: str = "euler"
@@ -292,8 +314,46 @@ class ReachConfig:
     brake_time_constant_s: float = 0.03
     phase_stop: float = 0.0
     max_command_failures: int = 5
+    slow_std_m: float | None = None
+    refuse_std_m: float | None = None
+    slow_gain: float = 1.0
+    max_slow_factor: float = 3.0
 
     def __post_init__(self) -> None:
+        for name in ("slow_std_m", "refuse_std_m"):
+            value = getattr(self, name)
+            if value is not None and not (
+                isinstance(value, int | float)
+                and not isinstance(value, bool)
+                and math.isfinite(value)
+                and value > 0
+            ):
+                raise ReachError(
+                    f"{name} must be None or a positive number of metres, got {value!r}"
+                )
+        if (
+            self.slow_std_m is not None
+            and self.refuse_std_m is not None
+            and not self.slow_std_m < self.refuse_std_m
+        ):
+            raise ReachError(
+                f"slow_std_m ({self.slow_std_m!r} m) must be below refuse_std_m "
+                f"({self.refuse_std_m!r} m)"
+            )
+        if not (
+            isinstance(self.slow_gain, int | float)
+            and math.isfinite(self.slow_gain)
+            and self.slow_gain >= 0
+        ):
+            raise ReachError(f"slow_gain must be >= 0 and finite, got {self.slow_gain!r}")
+        if not (
+            isinstance(self.max_slow_factor, int | float)
+            and math.isfinite(self.max_slow_factor)
+            and self.max_slow_factor >= 1
+        ):
+            raise ReachError(
+                f"max_slow_factor must be >= 1 and finite, got {self.max_slow_factor!r}"
+            )
         if self.integrator not in ("euler", "rk4", "exact", "dmp"):
             raise ReachError(
                 f"integrator must be 'euler', 'rk4', 'exact' or 'dmp', got {self.integrator!r}"
@@ -893,10 +953,14 @@ class AlphaBetaFilter:
 class _Movement:
     """A DMP being played one tick at a time (a thin adapter over :class:`gpdmp.dmp.DMPRunner`)."""
 
-    def __init__(self, dmp: Any, y0: np.ndarray, dt: float, config: ReachConfig) -> None:
+    def __init__(
+        self, dmp: Any, y0: np.ndarray, dt: float, config: ReachConfig, slow_factor: float = 1.0
+    ) -> None:
         integrator = dmp.integrator if config.integrator == "dmp" else config.integrator
+        duration = None if slow_factor == 1.0 else float(dmp.duration) * slow_factor
         self.runner = dmp.runner(
             dt,
+            duration=duration,
             integrator=integrator,
             goal_filter=config.goal_filter,
             alpha_g=config.alpha_g,
@@ -929,6 +993,25 @@ class _Movement:
     @property
     def t_s(self) -> float:
         return float(self.runner.t)
+
+
+def slow_factor(hand_std_m: float, config: ReachConfig) -> float:
+    """The duration factor of a movement whose hand deviation is ``hand_std_m`` (m).
+
+    ``1 + slow_gain x excess``, ``excess = (sigma - slow_std_m) / (refuse_std_m -
+    slow_std_m)`` clipped to [0, 1], or ``(sigma - slow_std_m) / slow_std_m`` without
+    ``refuse_std_m``; at most ``max_slow_factor``; 1 when ``slow_std_m`` is None or
+    sigma is not above it (see :class:`ReachConfig`).
+    """
+    lo = config.slow_std_m
+    if lo is None or not math.isfinite(hand_std_m) or hand_std_m <= lo:
+        return 1.0
+    hi = config.refuse_std_m
+    if hi is not None:
+        excess = min(1.0, (hand_std_m - lo) / (hi - lo))
+    else:
+        excess = (hand_std_m - lo) / lo
+    return float(min(1.0 + config.slow_gain * excess, config.max_slow_factor))
 
 
 def _dmp_of(result: Any) -> Any:
@@ -1535,6 +1618,9 @@ class ReachController:
         self._scan_dir = -1.0  # look right first: the right arm works there
         self._scan_row = 0
         self._estimate_now = np.full(3, np.nan)
+        #: The duration factor and the hand deviation (m) of the last query (NaN: unknown).
+        self._slow_factor = 1.0
+        self._hand_std_m = math.nan
 
     # ------------------------------------------------------------------ public
     @property
@@ -1950,7 +2036,8 @@ class ReachController:
             )
             return None
         try:
-            dmp = _dmp_of(self._skill.query(target))
+            answer = self._skill.query(target)
+            dmp = _dmp_of(answer)
         except OutsideWorkspaceError as exc:
             self._stop("outside_workspace", f"target outside the workspace: {exc}")
             return None
@@ -1964,6 +2051,38 @@ class ReachController:
         if problem is not None:
             self._stop("query_refused", f"skill answer refused: {problem}")
             return None
+        self._slow_factor, self._hand_std_m = 1.0, math.nan
+        cfg = self.config
+        if cfg.slow_std_m is None and cfg.refuse_std_m is None:
+            return dmp
+        std = getattr(answer, "goal_std_rad", None)
+        if std is None:
+            if cfg.refuse_std_m is not None:
+                self._stop(
+                    "query_refused",
+                    "the skill's answer gives no goal deviation (goal_std_rad), so its "
+                    f"hand deviation cannot be checked against refuse_std_m "
+                    f"({cfg.refuse_std_m * 1000:.1f} mm)",
+                )
+                return None
+            return dmp
+        try:
+            from gpdmp.uncertainty import hand_std_m
+
+            sigma = float(hand_std_m(self.kinematics, _goal_of(dmp), std))
+        except GpdmpError as exc:
+            self._stop("query_refused", f"the answer's deviation cannot be used: {exc}")
+            return None
+        self._hand_std_m = sigma
+        if cfg.refuse_std_m is not None and not sigma <= cfg.refuse_std_m:
+            self._stop(
+                "query_refused",
+                f"target ({target[0]:.3f}, {target[1]:.3f}, {target[2]:.3f}) m is too uncertain: "
+                f"the hand deviation is {sigma * 1000:.1f} mm, above refuse_std_m "
+                f"{cfg.refuse_std_m * 1000:.1f} mm",
+            )
+            return None
+        self._slow_factor = slow_factor(sigma, cfg)
         return dmp
 
     def _movement_problem(self, dmp: Any) -> str | None:
@@ -1998,13 +2117,28 @@ class ReachController:
         dmp = self._query(target)
         if dmp is None:
             return
-        self._movement = _Movement(dmp, self._q_cmd, self.dt, self.config)
+        problem = None
+        if self._slow_factor != 1.0:
+            slowed = float(dmp.duration) * self._slow_factor
+            if not slowed <= self.config.max_time_s:
+                problem = (
+                    f"the slowed duration {slowed:.2f} s is above the run's time limit "
+                    f"{self.config.max_time_s:g} s"
+                )
+        if problem is not None:
+            self._stop("query_refused", f"skill answer refused: {problem}")
+            return
+        self._movement = _Movement(dmp, self._q_cmd, self.dt, self.config, self._slow_factor)
         self._goal_target[:] = target
+        info: dict[str, Any] = {}
+        if math.isfinite(self._hand_std_m):
+            info = {"hand_std_m": self._hand_std_m, "slow_factor": self._slow_factor}
         self._set_phase(
             Phase.REACH,
             target_m=target.tolist(),
             goal_rad=_goal_of(dmp).tolist(),
             duration_s=self._movement.duration_s,
+            **info,
         )
 
     def _new_goal(self, target: np.ndarray, why: str) -> None:
