@@ -311,3 +311,83 @@ def test_fit_canonical_skill_removes_the_redundancy_noise(panda_arm) -> None:
     q = np.array([skill.query(t, extrapolate=True).goal for t in mid])
     err = np.linalg.norm(panda_arm.forward_kinematics(q) - mid, axis=1)
     assert err.mean() < 3e-3
+
+
+# ----------------------------------------------------------------------------- top grasps
+TOP = ArmTeachingConfig(
+    plate_rows=3, plate_columns=3, n_plates=2, side_depths=0, grasp="top", workspace_samples=1500
+)
+
+
+@pytest.fixture(scope="module")
+def top_set():
+    from gpdmp.arm import load_arm
+
+    arm = load_arm("panda")
+    return arm, teach_arm_set(arm, TOP, seed=0)
+
+
+def test_top_grasps_end_tool_down_at_their_yaw(top_set) -> None:
+    from gpdmp import rotation as rot
+
+    arm, res = top_set
+    assert len(res.demonstrations) == 18 and not res.failed
+    lo, hi = TOP.yaw_range_rad
+    intended = np.array([d.metadata["grasp_yaw_rad"] for d in res.demonstrations])
+    assert np.all((intended >= lo) & (intended <= hi))  # the Panda's front is +x: yaw 0
+    assert np.ptp(intended) > 0.5 * (hi - lo)  # spread over the range, not one yaw
+    for d in res.demonstrations:
+        pose = arm.tip_pose(d.positions[-1])
+        yaw, tilt = rot.top_grasp_yaw(pose[:3, :3])
+        m = d.metadata
+        assert m["grasp"] == "top"
+        assert float(tilt) < 0.5 * _DEG  # tool z down within the encoder noise
+        assert abs(float(rot.yaw_difference(yaw, m["grasp_yaw_rad"]))) < 0.5 * _DEG
+        # the recorded pose is the recorded posture's, as the endpoint is
+        assert m["final_yaw_rad"] == pytest.approx(float(yaw))
+        assert m["final_tilt_rad"] == pytest.approx(float(tilt))
+        q = np.array(m["final_quat_wxyz"])
+        assert np.allclose(q, rot.to_quaternion(pose[:3, :3]))
+        assert np.allclose(d.endpoint, pose[:3, 3])
+        assert np.linalg.norm(d.endpoint - np.array(m["target_m"])) < 0.01
+        assert bool(np.all(arm.within_limits(d.positions)))
+    assert res.final_quat_wxyz.shape == (18, 4)
+    assert np.allclose(res.grasp_yaw_rad, [d.metadata["final_yaw_rad"] for d in res.demonstrations])
+
+
+def test_top_grasps_are_deterministic_and_held_out_ones_too(top_set) -> None:
+    arm, res = top_set
+    again = teach_arm_set(arm, TOP, seed=0)
+    for a, b in zip(res.demonstrations, again.demonstrations, strict=True):
+        assert np.array_equal(a.positions, b.positions)
+    ho, info = heldout_arm_demonstrations(arm, res, 3, seed=5)
+    assert info["demonstrated"] == 3
+    assert all(d.metadata["grasp"] == "top" for d in ho)
+
+
+def test_point_teaching_records_no_grasp_and_keeps_its_streams(panda_set) -> None:
+    d = panda_set.demonstrations[0]
+    assert "grasp" not in d.metadata and "final_quat_wxyz" not in d.metadata
+    assert np.all(np.isnan(panda_set.final_quat_wxyz))
+
+
+def test_top_grasps_need_an_oriented_arm(panda_arm) -> None:
+    with pytest.raises(RobotError, match="orientation"):
+        teach_arm_set(panda_arm, ArmTeachingConfig(grasp="top", plate_rows=2, plate_columns=2))
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"grasp": "side"},
+        {"yaw_range_rad": (1.0, -1.0)},
+        {"yaw_range_rad": (0.0, 4.0)},
+        {"yaw_range_rad": (0.0,)},
+        {"yaw_range_rad": "wide"},
+        {"orientation_tolerance_rad": 0.0},
+        {"orientation_weight_m": float("nan")},
+    ],
+)
+def test_grasp_config_validation(kwargs) -> None:
+    with pytest.raises(RobotError, match="ArmTeachingConfig"):
+        ArmTeachingConfig(**kwargs)
