@@ -1283,7 +1283,9 @@ class DMPRunner:
             raise DMPError(f"DMPRunner needs a DMP, got {type(dmp).__name__}")
         self.dmp = dmp
         self.dt = _as_float(dt, "dt", positive=True)
-        self.tau = dmp.duration if duration is None else _as_float(duration, "duration", positive=True)
+        self.tau = (
+            dmp.duration if duration is None else _as_float(duration, "duration", positive=True)
+        )
         self.integrator = dmp.integrator if integrator is None else _check_integrator(integrator)
         if goal_filter not in GOAL_FILTERS:
             raise DMPError(
