@@ -92,6 +92,7 @@ from gpdmp.errors import (
 )
 from gpdmp.robot import HOAP3, Robot, arm_joint_count, head_joint_count
 from gpdmp.safety import GuardedRobot, guarded
+from gpdmp.uncertainty import hand_std_m
 
 __all__ = [
     "AlphaBetaFilter",
@@ -2067,8 +2068,6 @@ class ReachController:
                 return None
             return dmp
         try:
-            from gpdmp.uncertainty import hand_std_m
-
             sigma = float(hand_std_m(self.kinematics, _goal_of(dmp), std))
         except GpdmpError as exc:
             self._stop("query_refused", f"the answer's deviation cannot be used: {exc}")
