@@ -222,7 +222,10 @@ def test_protocols():
         assert len(arm.description_hash) == 64
         assert arm.joint_limits_rad.shape == (arm.n_joints, 2)
         assert arm.initial_posture_rad.shape == (arm.n_joints,)
-    assert not isinstance(HOAP3(), ArmModel)  # HOAP3 itself lacks n_joints, name, ...
+    hoap3 = HOAP3()  # the HOAP-3's own model implements the protocol itself
+    assert isinstance(hoap3, ArmModel)
+    assert hoap3.description_hash == load_arm("hoap3").description_hash
+    assert not isinstance(object(), ArmModel)
 
 
 def test_description_hash_follows_the_kinematics(panda):

@@ -224,9 +224,45 @@ def _joint_range_message(q: np.ndarray, names: Sequence[str], k: int, j: int, bo
     )
 
 
+#: How deeply metadata JSON may nest (objects and lists); deeper is refused, not recursed.
+MAX_METADATA_DEPTH = 32
+
+
+def _metadata_depth_ok(value: Any, depth: int = 0) -> bool:
+    """Whether ``value`` nests at most :data:`MAX_METADATA_DEPTH` deep (iteratively)."""
+    stack = [(value, depth)]
+    while stack:
+        v, d = stack.pop()
+        if isinstance(v, Mapping | list | tuple):
+            if d >= MAX_METADATA_DEPTH:
+                return False
+            items = v.values() if isinstance(v, Mapping) else v
+            stack.extend((item, d + 1) for item in items)
+    return True
+
+
+def parse_metadata_json(text: str, where: str) -> dict[str, Any]:
+    """A demonstration's metadata from JSON text: an object, bounded in depth and size."""
+    from gpdmp._io import load_json
+
+    try:
+        value = load_json(
+            str(text), max_depth=MAX_METADATA_DEPTH, error_cls=DatabaseError, what=where
+        )
+    except DatabaseError:
+        raise
+    except (ValueError, RecursionError) as exc:
+        raise DatabaseError(f"{where}: bad metadata JSON: {exc}") from None
+    if not isinstance(value, dict):
+        raise DatabaseError(f"{where}: metadata must be a JSON object")
+    return value
+
+
 def _clean_metadata(metadata: Any) -> dict[str, Any]:
     if metadata is None:
         return {}
+    if isinstance(metadata, Mapping) and not _metadata_depth_ok(metadata):
+        raise DatabaseError(f"metadata nests deeper than {MAX_METADATA_DEPTH} levels")
     if not isinstance(metadata, Mapping):
         raise DatabaseError(f"metadata must be a dict, got {type(metadata).__name__}")
     for key in metadata:
@@ -1059,8 +1095,8 @@ class MovementDatabase:
     def _initialise(self, create: bool) -> None:
         conn = self._connect()
         try:
-            self._configure(conn)
             try:
+                self._configure(conn)
                 app_id, version, n_objects = self._header(conn)
             except sqlite3.OperationalError:
                 # a read-only folder without the -shm file: SQLite cannot open the WAL
@@ -1638,7 +1674,11 @@ class MovementDatabase:
         clause, params = _metadata_filter(where, metadata_equals)
         suffix = f"{clause} ORDER BY id"
         if limit is not None:
-            if isinstance(limit, bool) or operator.index(limit) < 0:
+            try:
+                bad = isinstance(limit, bool) or operator.index(limit) < 0
+            except TypeError:
+                bad = True
+            if bad:
                 raise DatabaseError(f"limit must be a non-negative integer, got {limit!r}")
             suffix += f" LIMIT {operator.index(limit)}"
         with self._read() as conn:
@@ -2031,12 +2071,8 @@ def _parse_csv_rows(
                     f"{path}: line {line_no}: rows of demo_id {label} are not contiguous"
                 )
             seen.add(label)
-            try:
-                metadata = json.loads(tail[7]) if tail[7].strip() else {}
-            except ValueError as exc:
-                raise DatabaseError(f"{path}: line {line_no}: bad metadata_json: {exc}") from exc
-            if not isinstance(metadata, dict):
-                raise DatabaseError(f"{path}: line {line_no}: metadata_json must be a JSON object")
+            where = f"{path}: line {line_no}: metadata_json"
+            metadata = parse_metadata_json(tail[7], where) if tail[7].strip() else {}
             current = {
                 "label": label,
                 "line": line_no,
@@ -2199,13 +2235,24 @@ def _demos_from_npz(
     positions, offsets = a["positions"], a["offsets"]
     n = a["rate_hz"].shape[0] if a["rate_hz"].ndim == 1 else -1
     problems = []
+    n_names = names.shape[0] if names.ndim == 1 else -1
     if names.ndim != 1 or names.dtype.kind != "U":
-        problems.append("joint_names must be a 1-D string array")
-    if positions.ndim != 2 or positions.dtype.kind != "f" or positions.shape[1] != names.shape[0]:
-        problems.append(f"positions must be float (sum T, {names.shape[0]}), got {positions.shape}")
+        problems.append(f"joint_names must be a 1-D string array, got shape {names.shape}")
+    if positions.ndim != 2 or positions.dtype.kind != "f" or positions.shape[1] != n_names:
+        problems.append(f"positions must be float (sum T, {n_names}), got {positions.shape}")
+    if a["rate_hz"].dtype.kind not in "fiu":
+        problems.append("rate_hz must be numbers")
+    for key in ("endpoint_m", "camera_endpoint_m"):
+        if a[key].dtype.kind != "f":
+            problems.append(f"{key} must be floats (NaN for none)")
     if offsets.ndim != 1 or offsets.dtype.kind not in "iu" or offsets.shape[0] != n + 1 or n < 1:
         problems.append("offsets must be integers of length N + 1")
-    elif offsets[0] != 0 or offsets[-1] != positions.shape[0] or np.any(np.diff(offsets) < 2):
+    elif (
+        positions.ndim < 1
+        or offsets[0] != 0
+        or offsets[-1] != positions.shape[0]
+        or np.any(np.diff(offsets) < 2)
+    ):
         problems.append("offsets must start at 0, end at len(positions), and step by >= 2")
     for key, shape in (
         ("demo_id", (n,)),
@@ -2230,7 +2277,9 @@ def _demos_from_npz(
             return v
 
         try:
-            metadata = json.loads(str(a["metadata_json"][i]))
+            metadata = parse_metadata_json(
+                str(a["metadata_json"][i]), f"{path}: demonstration {i}: metadata_json"
+            )
             demos.append(
                 Demonstration(
                     positions[offsets[i] : offsets[i + 1]],
