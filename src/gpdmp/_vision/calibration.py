@@ -14,11 +14,12 @@ Corner detection settings are PINNED (results depend on them; see
 
 from __future__ import annotations
 
+import contextlib
 import glob as _glob
 import json
 import math
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,8 +27,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from gpdmp._io import atomic_write_text
-from gpdmp._vision.camera import CameraIntrinsics
+from gpdmp._io import atomic_write_text, load_json
+from gpdmp._vision.camera import CameraIntrinsics, _finite, _whole
 from gpdmp.errors import VisionError
 
 #: Largest number of inner corners per side of a chessboard.
@@ -41,8 +42,81 @@ SUBPIX_EPS: float = 1e-3
 #: ``findChessboardCorners`` flags, pinned.
 FIND_FLAGS: int = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
 
+#: Shortest distance between the two camera centres of a stereo calibration, metres.
+MIN_BASELINE_M: float = 1e-4
+#: Longest distance between the two camera centres of a stereo calibration, metres.
+MAX_BASELINE_M: float = 100.0
+#: Largest side of a chessboard square, metres.
+MAX_SQUARE_M: float = 10.0
+#: Largest number of views or image pairs a calibration may declare.
+MAX_VIEWS: int = 1_000_000
+#: Largest ``cornerSubPix`` window half-size, pixels.
+MAX_SUBPIX_WINDOW: int = 1000
+#: Tolerance of the rotation check: ``max |R R^T - I|`` and ``|det R - 1|``.
+ROTATION_TOLERANCE: float = 1e-6
+#: Largest calibration JSON file read by :meth:`StereoCalibration.load`, bytes.
+MAX_CALIBRATION_FILE_BYTES: int = 16 * 2**20
+
 _FORMAT = "gpdmp-stereo-calibration"
 _FORMAT_VERSION = 1
+
+
+@contextlib.contextmanager
+def _field(name: str) -> Iterator[None]:
+    """Prefix a VisionError (or a plain conversion error) raised inside with the field's name."""
+    try:
+        yield
+    except VisionError as exc:
+        raise VisionError(f"{name}: {exc}") from None
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:
+        raise VisionError(f"{name}: {type(exc).__name__}: {exc}") from None
+
+
+def _rms(value: Any, what: str) -> float:
+    v = _finite(value, what)
+    if v < 0:
+        raise VisionError(f"{what} must be >= 0 pixels, got {v}")
+    return v
+
+
+def _rotation(value: Any, what: str = "rotation") -> np.ndarray:
+    """A proper 3 x 3 rotation (finite, orthonormal, det +1), as a float array."""
+    try:
+        rot = np.array(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise VisionError(f"{what} must be a 3 x 3 matrix of numbers, got {value!r:.80}") from None
+    if rot.shape != (3, 3):
+        raise VisionError(f"{what} must be a 3 x 3 matrix, got shape {rot.shape}")
+    if not np.all(np.isfinite(rot)):
+        raise VisionError(f"{what} contains NaN or inf")
+    err = float(np.abs(rot @ rot.T - np.eye(3)).max())
+    det = float(np.linalg.det(rot))
+    if err > ROTATION_TOLERANCE or abs(det - 1.0) > ROTATION_TOLERANCE:
+        raise VisionError(
+            f"{what} is not a rotation matrix (|R R^T - I| up to {err:.3g}, det {det:.6g}; "
+            "expected an orthonormal matrix with det +1)"
+        )
+    return rot
+
+
+def _translation(value: Any, what: str = "translation_m") -> np.ndarray:
+    """A finite 3-vector, metres, of length MIN_BASELINE_M .. MAX_BASELINE_M."""
+    try:
+        t = np.array(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise VisionError(f"{what} must be 3 numbers (metres), got {value!r:.80}") from None
+    if t.shape not in ((3,), (3, 1), (1, 3)):
+        raise VisionError(f"{what} must be 3 numbers (metres), got shape {t.shape}")
+    t = t.reshape(3)
+    if not np.all(np.isfinite(t)):
+        raise VisionError(f"{what} contains NaN or inf")
+    baseline = float(np.linalg.norm(t))
+    if not MIN_BASELINE_M <= baseline <= MAX_BASELINE_M:
+        raise VisionError(
+            f"{what}: the baseline (distance between the cameras) is {baseline:.6g} m, "
+            f"outside {MIN_BASELINE_M:g} to {MAX_BASELINE_M:g} m"
+        )
+    return t
 
 
 @dataclass(frozen=True)
@@ -63,23 +137,28 @@ class Chessboard:
 
     def __post_init__(self) -> None:
         for name in ("columns", "rows"):
-            v = getattr(self, name)
-            try:
-                ok = not isinstance(v, bool) and int(v) == v and 2 <= int(v) <= MAX_BOARD_CORNERS
-            except (TypeError, ValueError, OverflowError):
-                ok = False
-            if not ok:
-                raise VisionError(
-                    f"chessboard {name} must be a whole number from 2 to {MAX_BOARD_CORNERS}, "
-                    f"got {v!r}"
-                )
-            object.__setattr__(self, name, int(v))
-        s = float(self.square_m)
-        if not math.isfinite(s) or s <= 0:
+            v = _whole(getattr(self, name), f"chessboard {name}", 2, MAX_BOARD_CORNERS)
+            object.__setattr__(self, name, v)
+        s = _finite(self.square_m, "square_m") if not isinstance(self.square_m, str) else math.nan
+        if not 0 < s <= MAX_SQUARE_M:
             raise VisionError(
-                f"square_m must be a positive length in metres, got {self.square_m!r}"
+                f"square_m must be a positive length in metres (at most {MAX_SQUARE_M:g}), "
+                f"got {self.square_m!r}"
             )
         object.__setattr__(self, "square_m", s)
+
+    @classmethod
+    def from_dict(cls, data: Any) -> Chessboard:
+        """Inverse of :meth:`to_dict`; :class:`VisionError` naming the bad field."""
+        if not isinstance(data, Mapping):
+            raise VisionError(f"a chessboard must be a JSON object, got {type(data).__name__}")
+        unknown = sorted(str(k) for k in set(data) - {"columns", "rows", "square_m"})
+        if unknown:
+            raise VisionError(f"unknown chessboard field(s) {', '.join(unknown)}")
+        missing = [k for k in ("columns", "rows", "square_m") if k not in data]
+        if missing:
+            raise VisionError(f"the chessboard lacks the field(s) {', '.join(missing)}")
+        return cls(data["columns"], data["rows"], data["square_m"])
 
     @classmethod
     def parse(cls, text: str, square_m: float) -> Chessboard:
@@ -181,6 +260,21 @@ class CameraCalibration:
     n_views: int
     per_view_rms_px: tuple[float, ...] = ()
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.intrinsics, CameraIntrinsics):
+            raise VisionError(
+                f"intrinsics must be CameraIntrinsics, got {type(self.intrinsics).__name__}"
+            )
+        object.__setattr__(self, "rms_px", _rms(self.rms_px, "rms_px"))
+        object.__setattr__(self, "n_views", _whole(self.n_views, "n_views", 1, MAX_VIEWS))
+        per = self.per_view_rms_px
+        if isinstance(per, (str, bytes, Mapping)) or not isinstance(per, (Sequence, np.ndarray)):
+            raise VisionError(f"per_view_rms_px must be a list of numbers, got {per!r:.80}")
+        if len(per) not in (0, self.n_views):
+            raise VisionError(f"per_view_rms_px has {len(per)} values for n_views = {self.n_views}")
+        values = tuple(_rms(v, f"per_view_rms_px[{i}]") for i, v in enumerate(per))
+        object.__setattr__(self, "per_view_rms_px", values)
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "intrinsics": self.intrinsics.to_dict(),
@@ -190,13 +284,18 @@ class CameraCalibration:
         }
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> CameraCalibration:
-        return cls(
-            CameraIntrinsics.from_dict(data["intrinsics"]),
-            float(data["rms_px"]),
-            int(data["n_views"]),
-            tuple(float(v) for v in data.get("per_view_rms_px", ())),
-        )
+    def from_dict(cls, data: Any) -> CameraCalibration:
+        """Inverse of :meth:`to_dict`; :class:`VisionError` naming the bad field."""
+        if not isinstance(data, Mapping):
+            raise VisionError(
+                f"a camera calibration must be a JSON object, got {type(data).__name__}"
+            )
+        missing = [k for k in ("intrinsics", "rms_px", "n_views") if k not in data]
+        if missing:
+            raise VisionError(f"the camera calibration lacks the field(s) {', '.join(missing)}")
+        with _field("intrinsics"):
+            intr = CameraIntrinsics.from_dict(data["intrinsics"])
+        return cls(intr, data["rms_px"], data["n_views"], data.get("per_view_rms_px", ()))
 
 
 def _check_views(corner_sets: Sequence[np.ndarray], board: Chessboard, what: str) -> None:
@@ -283,12 +382,34 @@ class StereoCalibration:
     subpix_window: tuple[int, int] = SUBPIX_WINDOW
 
     def __post_init__(self) -> None:
-        rot = np.array(self.rotation, dtype=float).reshape(3, 3)
-        t = np.array(self.translation_m, dtype=float).reshape(3)
+        set_ = object.__setattr__
+        for eye in ("left", "right"):
+            if not isinstance(getattr(self, eye), CameraCalibration):
+                raise VisionError(f"{eye} must be a CameraCalibration")
+        rot = _rotation(self.rotation)
+        t = _translation(self.translation_m)
         rot.setflags(write=False)
         t.setflags(write=False)
-        object.__setattr__(self, "rotation", rot)
-        object.__setattr__(self, "translation_m", t)
+        set_(self, "rotation", rot)
+        set_(self, "translation_m", t)
+        set_(self, "rms_px", _rms(self.rms_px, "rms_px"))
+        set_(self, "n_pairs", _whole(self.n_pairs, "n_pairs", 1, MAX_VIEWS))
+        if not isinstance(self.board, Chessboard):
+            raise VisionError(f"board must be a Chessboard, got {type(self.board).__name__}")
+        src = self.sources
+        if isinstance(src, (str, bytes)) or not all(isinstance(v, str) for v in src):
+            raise VisionError(f"sources must be a list of names (strings), got {src!r:.80}")
+        set_(self, "sources", tuple(src))
+        win = self.subpix_window
+        if isinstance(win, (str, bytes)) or not isinstance(win, (Sequence, np.ndarray)):
+            raise VisionError(f"subpix_window must be two whole numbers, got {win!r:.80}")
+        if len(win) != 2:
+            raise VisionError(f"subpix_window must be two whole numbers, got {len(win)}")
+        set_(
+            self,
+            "subpix_window",
+            tuple(_whole(v, "subpix_window", 1, MAX_SUBPIX_WINDOW) for v in win),
+        )
 
     @property
     def baseline_m(self) -> float:
@@ -347,27 +468,59 @@ class StereoCalibration:
         }
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> StereoCalibration:
+    def from_dict(cls, data: Any) -> StereoCalibration:
+        """Inverse of :meth:`to_dict`, every field validated.
+
+        Raises
+        ------
+        VisionError
+            Naming the bad field: a missing field, a non-finite number, intrinsics that
+            are not positive, a rotation that is not orthonormal with det +1, a
+            baseline outside :data:`MIN_BASELINE_M` .. :data:`MAX_BASELINE_M`,
+            ``n_pairs`` not a whole number >= 1, a negative or non-finite RMS error,
+            a bad chessboard or corner settings.
+        """
         if not isinstance(data, Mapping) or data.get("format") != _FORMAT:
             raise VisionError(f"not a gpdmp stereo calibration (expected format {_FORMAT!r})")
         if data.get("version") != _FORMAT_VERSION:
-            raise VisionError(f"unsupported stereo calibration version {data.get('version')!r}")
+            raise VisionError(f"unsupported stereo calibration version {data.get('version')!r:.40}")
+        required = ("board", "left", "right", "rotation", "translation_m", "rms_px", "n_pairs")
+        missing = [k for k in required if k not in data]
+        if missing:
+            raise VisionError(f"the stereo calibration lacks the field(s) {', '.join(missing)}")
+        with _field("left"):
+            left = CameraCalibration.from_dict(data["left"])
+        with _field("right"):
+            right = CameraCalibration.from_dict(data["right"])
+        with _field("board"):
+            board = Chessboard.from_dict(data["board"])
+        sources = data.get("sources", [])
+        if not isinstance(sources, list):
+            raise VisionError(f"sources must be a list of names, got {type(sources).__name__}")
+        settings = data.get("corner_settings", {})
+        if not isinstance(settings, Mapping):
+            raise VisionError(
+                f"corner_settings must be a JSON object, got {type(settings).__name__}"
+            )
+        window = settings.get("subpix_window", list(SUBPIX_WINDOW))
+        if not isinstance(window, list):
+            raise VisionError(f"corner_settings.subpix_window must be a list, got {window!r:.80}")
         try:
             return cls(
-                CameraCalibration.from_dict(data["left"]),
-                CameraCalibration.from_dict(data["right"]),
-                np.asarray(data["rotation"], dtype=float),
-                np.asarray(data["translation_m"], dtype=float),
-                float(data["rms_px"]),
-                int(data["n_pairs"]),
-                Chessboard(**data["board"]),
-                tuple(str(s) for s in data.get("sources", ())),
-                tuple(data.get("corner_settings", {}).get("subpix_window", SUBPIX_WINDOW)),
+                left,
+                right,
+                data["rotation"],
+                data["translation_m"],
+                data["rms_px"],
+                data["n_pairs"],
+                board,
+                tuple(sources),
+                tuple(window),
             )
-        except (KeyError, TypeError, ValueError) as exc:
-            if isinstance(exc, VisionError):
-                raise
-            raise VisionError(f"bad stereo calibration file: {exc!r}") from exc
+        except VisionError:
+            raise
+        except (TypeError, ValueError, OverflowError) as exc:  # pragma: no cover - defensive
+            raise VisionError(f"bad stereo calibration: {type(exc).__name__}: {exc}") from None
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write as JSON, atomically (a temporary file renamed over ``path``)."""
@@ -378,14 +531,31 @@ class StereoCalibration:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> StereoCalibration:
-        """Read a file written by :meth:`save`."""
+        """Read a file written by :meth:`save`, every field validated (see :meth:`from_dict`).
+
+        The file must be a regular file of at most :data:`MAX_CALIBRATION_FILE_BYTES`
+        of UTF-8 JSON, nested at most 64 levels.
+
+        Raises
+        ------
+        VisionError
+            Not a stereo calibration file, or a bad field (the message names the file
+            and the field).
+        OSError
+            A missing file, a folder or no permission.
+        """
+        p = Path(path)
+        data = load_json(
+            p,
+            error_cls=VisionError,
+            what="stereo calibration",
+            max_bytes=MAX_CALIBRATION_FILE_BYTES,
+            allow_nan=True,  # a NaN field is then refused by name
+        )
         try:
-            data = json.loads(Path(path).read_text(encoding="utf-8"))
-        except json.JSONDecodeError as exc:
-            raise VisionError(f"{path}: not valid JSON ({exc})") from exc
-        except UnicodeDecodeError as exc:
-            raise VisionError(f"{path}: not a stereo calibration (not UTF-8 JSON text)") from exc
-        return cls.from_dict(data)
+            return cls.from_dict(data)
+        except VisionError as exc:
+            raise VisionError(f"{str(p)!r}: bad stereo calibration: {exc}") from None
 
 
 def calibrate_stereo(

@@ -35,6 +35,25 @@ def _finite(value: Any, what: str) -> float:
     return v
 
 
+#: Largest image width or height a camera description may declare, pixels.
+MAX_CAMERA_SIDE_PX: int = 100_000
+
+
+def _whole(value: Any, what: str, lo: int, hi: int) -> int:
+    """A whole number ``lo <= value <= hi`` (an int, or a float with an integral value)."""
+    ok = False
+    if isinstance(value, (bool, np.bool_)):
+        ok = False
+    elif isinstance(value, (int, np.integer)):
+        ok = lo <= int(value) <= hi
+    elif isinstance(value, (float, np.floating)):
+        v = float(value)
+        ok = math.isfinite(v) and v == math.floor(v) and lo <= v <= hi
+    if not ok:
+        raise VisionError(f"{what} must be a whole number from {lo} to {hi}, got {value!r}")
+    return int(value)
+
+
 def _points(points: Any, dim: int, what: str) -> np.ndarray:
     arr = np.asarray(points, dtype=float)
     if arr.ndim == 0 or arr.shape[-1] != dim:
@@ -105,11 +124,13 @@ class CameraIntrinsics:
         if self.fx <= 0 or self.fy <= 0:
             raise VisionError(f"focal lengths must be positive, got fx={self.fx}, fy={self.fy}")
         for name in ("width", "height"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or int(v) != v or int(v) <= 0:
-                raise VisionError(f"{name} must be a positive whole number of pixels, got {v!r}")
-            set_(self, name, int(v))
-        dist = np.asarray(self.dist, dtype=float).ravel()
+            set_(self, name, _whole(getattr(self, name), f"{name} (pixels)", 1, MAX_CAMERA_SIDE_PX))
+        try:
+            dist = np.asarray(self.dist, dtype=float).ravel()
+        except (TypeError, ValueError, OverflowError):
+            raise VisionError(
+                f"dist must hold the 5 numbers (k1, k2, p1, p2, k3), got {self.dist!r}"
+            ) from None
         if dist.shape != (5,):
             raise VisionError(
                 f"dist must hold the 5 coefficients (k1, k2, p1, p2, k3), got {dist.size}"
@@ -273,6 +294,9 @@ class CameraIntrinsics:
         missing = [k for k in ("fx", "fy", "cx", "cy", "width", "height") if k not in data]
         if missing:
             raise VisionError(f"camera intrinsics lack the field(s) {', '.join(missing)}")
+        dist = data.get("dist", (0.0,) * 5)
+        if not isinstance(dist, (list, tuple, np.ndarray)):
+            raise VisionError(f"dist must be a list of 5 numbers, got {dist!r}")
         return cls(
             data["fx"],
             data["fy"],
@@ -280,7 +304,7 @@ class CameraIntrinsics:
             data["cy"],
             data["width"],
             data["height"],
-            tuple(data.get("dist", (0.0,) * 5)),
+            tuple(dist),
         )
 
 
@@ -528,11 +552,16 @@ class StereoRig:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> StereoRig:
-        """Inverse of :meth:`to_dict`."""
+        """Inverse of :meth:`to_dict`; :class:`VisionError` for a bad or missing field."""
         from gpdmp.robot import HOAP3Dimensions
 
+        if not isinstance(data, Mapping):
+            raise VisionError(f"a stereo rig must be a JSON object, got {type(data).__name__}")
+        dims_d = data.get("dimensions_m", {})
+        if not isinstance(dims_d, Mapping):
+            raise VisionError("dimensions_m of a stereo rig must be a JSON object")
         try:
-            dims = HOAP3Dimensions(**data.get("dimensions_m", {}))
+            dims = HOAP3Dimensions(**dims_d)
             return cls(
                 CameraIntrinsics.from_dict(data["left"]),
                 CameraIntrinsics.from_dict(data["right"]),
@@ -542,5 +571,7 @@ class StereoRig:
                 tuple(data.get("head_offset_rad", (0.0, 0.0))),  # type: ignore[arg-type]
                 str(data.get("name", "custom")),
             )
-        except (KeyError, TypeError) as exc:
-            raise VisionError(f"bad stereo rig description: {exc!r}") from exc
+        except VisionError:
+            raise
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+            raise VisionError(f"bad stereo rig description: {type(exc).__name__}: {exc}") from None

@@ -30,16 +30,27 @@ from typing import Any
 
 import numpy as np
 
-from gpdmp._io import atomic_write, atomic_write_text
+from gpdmp._io import atomic_write, atomic_write_text, load_json, load_npz
 from gpdmp._vision.active import BiasReport, chessboard_poses, move_arm, workspace_grid
 from gpdmp._vision.calibration import Chessboard, StereoCalibration, calibrate_stereo
-from gpdmp._vision.camera import CameraIntrinsics, as_pose, invert_pose, project_points
+from gpdmp._vision.camera import (
+    CameraIntrinsics,
+    _finite,
+    _whole,
+    as_pose,
+    invert_pose,
+    project_points,
+)
 from gpdmp._vision.detection import BallColor
 from gpdmp._vision.stereo import Sighting, observe
 from gpdmp.errors import VisionError
 
 _FORMAT = "gpdmp-fixed-stereo-rig"
 _VERSION = 1
+#: Farthest a fixed camera may be from the robot's base, metres.
+MAX_CAMERA_DISTANCE_M: float = 100.0
+#: Largest fixed stereo rig file read by :meth:`FixedStereoRig.load`, bytes.
+MAX_RIG_FILE_BYTES: int = 16 * 2**20
 _NO_HEAD = np.zeros(0)
 
 
@@ -57,6 +68,12 @@ def _rigid_pose(pose: Any, what: str) -> np.ndarray:
         raise VisionError(f"{what}: the rotation part is not a rotation matrix")
     if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0]):
         raise VisionError(f"{what}: the last row must be (0, 0, 0, 1)")
+    dist = float(np.linalg.norm(T[:3, 3]))
+    if dist > MAX_CAMERA_DISTANCE_M:
+        raise VisionError(
+            f"{what}: the camera is {dist:.3g} m from the base, more than "
+            f"{MAX_CAMERA_DISTANCE_M:g} m"
+        )
     T.setflags(write=False)
     return T
 
@@ -106,6 +123,18 @@ class FixedStereoRig:
             )
         if self.baseline_m < 1e-4:
             raise VisionError("the two cameras of a stereo pair must not coincide")
+        if not isinstance(self.name, str):
+            raise VisionError(f"name must be a string, got {type(self.name).__name__}")
+        for field, unit in (("stereo_rms_px", "pixels"), ("hand_eye_rms_m", "metres")):
+            v = getattr(self, field)
+            v = math.nan if v is None else v
+            if not (isinstance(v, float) and math.isnan(v)):
+                v = _finite(v, field)
+                if v < 0:
+                    raise VisionError(f"{field} must be >= 0 {unit} (or null), got {v}")
+            object.__setattr__(self, field, float(v))
+        for field in ("n_views", "n_points"):
+            object.__setattr__(self, field, _whole(getattr(self, field), field, 0, 1_000_000))
 
     # ------------------------------------------------------------ constructors
     @classmethod
@@ -191,31 +220,44 @@ class FixedStereoRig:
 
     @classmethod
     def from_dict(cls, data: Any) -> FixedStereoRig:
-        """Inverse of :meth:`to_dict`; :class:`VisionError` for anything else."""
+        """Inverse of :meth:`to_dict`; :class:`VisionError` naming the bad field.
+
+        Every field is checked: intrinsics (finite, positive focal lengths and image
+        size), both poses (finite 4 x 4 rigid transforms with an orthonormal rotation
+        of det +1, within :data:`MAX_CAMERA_DISTANCE_M` of the base), a non-zero
+        baseline, RMS errors finite and >= 0 (or null: not calibrated) and whole
+        counts >= 0.
+        """
         if not isinstance(data, dict) or data.get("format") != _FORMAT:
             raise VisionError(f"not a gpdmp fixed stereo rig (expected format {_FORMAT!r})")
         if data.get("version") != _VERSION:
-            raise VisionError(f"unsupported fixed stereo rig version {data.get('version')!r}")
-        try:
-
-            def num(v: Any) -> float:
-                return math.nan if v is None else float(v)
-
-            return cls(
-                CameraIntrinsics.from_dict(data["left"]),
-                CameraIntrinsics.from_dict(data["right"]),
-                np.asarray(data["left_pose"], dtype=float),
-                np.asarray(data["right_pose"], dtype=float),
-                str(data.get("name", "fixed")),
-                num(data.get("stereo_rms_px")),
-                num(data.get("hand_eye_rms_m")),
-                int(data.get("n_views", 0)),
-                int(data.get("n_points", 0)),
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            if isinstance(exc, VisionError):
-                raise
-            raise VisionError(f"bad fixed stereo rig: {exc!r}") from None
+            raise VisionError(f"unsupported fixed stereo rig version {data.get('version')!r:.40}")
+        missing = [k for k in ("left", "right", "left_pose", "right_pose") if k not in data]
+        if missing:
+            raise VisionError(f"the fixed stereo rig lacks the field(s) {', '.join(missing)}")
+        eyes = []
+        for eye in ("left", "right"):
+            try:
+                eyes.append(CameraIntrinsics.from_dict(data[eye]))
+            except VisionError as exc:
+                raise VisionError(f"{eye}: {exc}") from None
+        poses = []
+        for key in ("left_pose", "right_pose"):
+            try:
+                poses.append(np.asarray(data[key], dtype=float))
+            except (TypeError, ValueError, OverflowError):
+                raise VisionError(f"{key} must be a 4 x 4 matrix of numbers") from None
+        return cls(
+            eyes[0],
+            eyes[1],
+            poses[0],
+            poses[1],
+            data.get("name", "fixed"),
+            data.get("stereo_rms_px"),  # type: ignore[arg-type]
+            data.get("hand_eye_rms_m"),  # type: ignore[arg-type]
+            data.get("n_views", 0),
+            data.get("n_points", 0),
+        )
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write to ``.json`` or ``.npz`` (no pickles), atomically; returns the path."""
@@ -236,18 +278,29 @@ class FixedStereoRig:
     def load(cls, path: str | os.PathLike[str]) -> FixedStereoRig:
         """Read a file written by :meth:`save`."""
         path = Path(path)
-        if not path.is_file():
+        if not path.exists():
             raise VisionError(f"{path}: no such fixed stereo rig file")
+        what = "gpdmp fixed stereo rig"
         try:
             if path.suffix == ".npz":
-                with np.load(path, allow_pickle=False) as npz:
-                    text = str(npz["rig_json"])
+                arrays = load_npz(
+                    path, VisionError, what, required=("rig_json",), max_bytes=MAX_RIG_FILE_BYTES
+                )
+                raw = arrays["rig_json"]
+                if raw.ndim != 0 or raw.dtype.kind != "U":
+                    raise VisionError(
+                        f"{str(path)!r}: rig_json must be one string, got {raw.dtype} {raw.shape}"
+                    )
+                source: Any = str(raw)
             else:
-                text = path.read_text(encoding="utf-8")
-            data = json.loads(text)
-        except (OSError, ValueError, KeyError) as exc:
+                source = path
+            data = load_json(source, error_cls=VisionError, what=what, max_bytes=MAX_RIG_FILE_BYTES)
+        except (OSError, VisionError) as exc:
             raise VisionError(f"{path}: not a fixed stereo rig file ({exc})") from None
-        return cls.from_dict(data)
+        try:
+            return cls.from_dict(data)
+        except VisionError as exc:
+            raise VisionError(f"{str(path)!r}: bad fixed stereo rig: {exc}") from None
 
 
 # ---------------------------------------------------------------------- estimation
