@@ -521,3 +521,60 @@ def _call_in_thread(fn, timeout_s: float = 20.0) -> BaseException | None:
     t.join(timeout_s)
     assert not t.is_alive(), "the call blocked on a FIFO"
     return box[0]
+
+
+# --------------------------------------------------------------------------- bounded rollouts
+@pytest.mark.parametrize(
+    ("dt", "t_end"),
+    [(5e-324, None), (1e-300, None), (1e-9, None), (1.0, 1e300), (DT, 2e6 * DT)],
+)
+def test_rollout_longer_than_the_step_limit_is_a_dmp_error(
+    dmp_rk4: DMP, dt: float, t_end: float | None
+) -> None:
+    """More than MAX_ROLLOUT_STEPS steps (or inf of them): DMPError, never OverflowError."""
+    with pytest.raises(DMPError, match="MAX_ROLLOUT_STEPS"):
+        dmp_rk4.trajectory(dt, t_end=t_end)
+
+
+def test_step_limit_is_documented_and_reachable(dmp_rk4: DMP) -> None:
+    from gpdmp.dmp import MAX_ROLLOUT_STEPS
+
+    assert MAX_ROLLOUT_STEPS == 1_000_000
+    assert "MAX_ROLLOUT_STEPS" in (DMP.trajectory.__doc__ or "")
+    dt = dmp_rk4.duration / MAX_ROLLOUT_STEPS
+    with pytest.raises(DMPError, match="MAX_ROLLOUT_STEPS"):
+        dmp_rk4.trajectory(dt / 1.01)
+    runner = dmp_rk4.runner(DT)
+    with pytest.raises(DMPError):
+        runner.run(MAX_ROLLOUT_STEPS + 1)
+
+
+@pytest.mark.parametrize(("dt", "duration"), [(1e-300, 1e-300), (1e-310, 1e-310)])
+def test_rollout_that_overflows_is_a_dmp_error(dmp_rk4: DMP, dt: float, duration: float) -> None:
+    """A duration of 1e-300 s makes ydd = .../tau^2 overflow: an error, not inf or NaN."""
+    with pytest.raises(DMPError, match="overflowed"):
+        dmp_rk4.trajectory(dt, duration)
+
+
+def test_long_rollout_computes_the_forcing_in_chunks(
+    dmp_rk4: DMP, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Above 5000 samples the forcing is computed chunk by chunk: same result as at once."""
+    import gpdmp.dmp as dmp_module
+
+    whole = dmp_rk4.trajectory(DT / 40)  # 9560 steps, 19121 rk4 input samples
+    monkeypatch.setattr(dmp_module, "_FEATURE_CHUNK", 1000)
+    chunked = dmp_rk4.trajectory(DT / 40)
+    assert whole.y.shape == (240 * 40 - 39, 4)
+    np.testing.assert_allclose(chunked.y, whole.y, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(chunked.ydd, whole.ydd, rtol=1e-12, atol=1e-9)
+    assert np.isfinite(whole.ydd).all()
+
+
+@pytest.mark.parametrize("integrator", sorted(INTEGRATORS))
+@pytest.mark.parametrize(("dt", "duration"), [(1e-300, 1e-300), (1e300, None), (1e-310, 1e-310)])
+def test_runner_with_absurd_step_is_a_dmp_error(
+    dmp_rk4: DMP, integrator: str, dt: float, duration: float | None
+) -> None:
+    with pytest.raises(DMPError):
+        dmp_rk4.runner(dt, duration=duration, integrator=integrator)

@@ -70,6 +70,7 @@ __all__ = [
     "DMP",
     "GOAL_FILTERS",
     "INTEGRATORS",
+    "MAX_ROLLOUT_STEPS",
     "DMPRunner",
     "DMPState",
     "Trajectory",
@@ -862,15 +863,21 @@ class DMP:
         -------
         Trajectory
             Samples at ``t_k = k dt`` for ``k = 0 .. round(t_end / dt)``.
+
+        Raises
+        ------
+        DMPError
+            A non-finite or non-positive ``dt``, ``duration`` or ``t_end``; more than
+            :data:`MAX_ROLLOUT_STEPS` steps (``t_end / dt``; the memory of a rollout
+            grows with it, about 100 bytes per step and joint); fewer than one step;
+            a bad goal, start or integrator; or values so extreme (a duration of
+            1e-300 s, a goal of 1e300 rad) that the rollout overflows: a non-finite
+            result is never returned.
         """
         dt = _as_float(dt, "dt", positive=True)
         tau = self.duration if duration is None else _as_float(duration, "duration", positive=True)
         t_end = tau if t_end is None else _as_float(t_end, "t_end", positive=True)
-        n_steps = round(t_end / dt)
-        if n_steps < 1:
-            raise DMPError(f"t_end={t_end} s is shorter than one step dt={dt} s")
-        if n_steps > _MAX_STEPS:
-            raise DMPError(f"t_end / dt = {n_steps} steps is more than {_MAX_STEPS}")
+        n_steps = _step_count(t_end, dt)
         g = self.goal if goal is None else _as_vector(goal, "goal", self.n_dims)
         start = self.y0 if y0 is None else _as_vector(y0, "y0", self.n_dims)
         name = self.integrator if integrator is None else _check_integrator(integrator)
@@ -879,19 +886,31 @@ class DMP:
         if disc.euler_phase and self.alpha_x * r >= 1.0:
             raise DMPError(f"dt={dt} s is too large for the Euler phase (needs dt < tau / alpha_x)")
         sub = 2 if disc.uses_midpoint else 1  # input samples per step
-        phi, x = _rollout_features(
-            sub * n_steps + 1, r / sub, self.alpha_x, self.n_basis, disc.euler_phase
-        )
         ab = self.alpha_z * self.beta_z
-        f = phi @ self.weights  # forcing at every input sample
-        u = f + ab * g
-        y, z = _linear_rollout(disc, u, start)
-        f = f[::sub]
-        ydd = (ab * (g - y) - self.alpha_z * z + f) / (tau * tau)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+            # forcing at every input sample
+            f, x = _rollout_forcing(
+                sub * n_steps + 1,
+                r / sub,
+                self.alpha_x,
+                self.weights,
+                disc.euler_phase,
+            )
+            u = f + ab * g
+            y, z = _linear_rollout(disc, u, start)
+            f = f[::sub]
+            ydd = (ab * (g - y) - self.alpha_z * z + f) / (tau * tau)
+            yd = z / tau
+            t = np.arange(n_steps + 1) * dt
+        for name, arr in (("y", y), ("yd", yd), ("ydd", ydd), ("t", t)):
+            if not np.all(np.isfinite(arr)):
+                raise DMPError(
+                    f"the rollout overflowed (non-finite {name}): dt={dt:.3g} s, "
+                    f"duration={tau:.3g} s, t_end={t_end:.3g} s and the goal or start "
+                    "are too extreme"
+                )
         goals = np.broadcast_to(g, y.shape)
-        return Trajectory(
-            t=np.arange(n_steps + 1) * dt, y=y, yd=z / tau, ydd=ydd, x=x[::sub], goal=goals
-        )
+        return Trajectory(t=t, y=y, yd=yd, ydd=ydd, x=x[::sub], goal=goals)
 
     def rollout(
         self,
@@ -1114,8 +1133,29 @@ def _check_window(window: int | None, order: int, n_samples: int) -> tuple[int |
     return window, int(order)
 
 
-_MAX_STEPS = 10_000_000
+#: Most steps one rollout (:meth:`DMP.trajectory`, :meth:`DMP.rollout`,
+#: :meth:`DMPRunner.run`) may produce: ``t_end / dt`` above it is a DMPError, never a
+#: huge allocation. One million steps is 1000 s at 1 kHz (the experiment's movements
+#: are about 150 steps); a rollout needs about 100 bytes per step and joint.
+MAX_ROLLOUT_STEPS: int = 1_000_000
+_MAX_STEPS = MAX_ROLLOUT_STEPS
 _MAX_CACHED_POINTS = 5000  # rollout features cached up to this many samples
+_FEATURE_CHUNK = 65536  # longer rollouts compute their forcing in chunks of this many samples
+
+
+def _step_count(t_end: float, dt: float) -> int:
+    """``round(t_end / dt)``, checked to be 1 .. :data:`MAX_ROLLOUT_STEPS` (else DMPError)."""
+    steps = t_end / dt  # inf for a subnormal dt: refused below, never round(inf)
+    if not math.isfinite(steps) or steps > MAX_ROLLOUT_STEPS + 0.5:
+        raise DMPError(
+            f"t_end / dt = {t_end:.6g} s / {dt:.6g} s = {steps:.3g} steps is more than the "
+            f"{MAX_ROLLOUT_STEPS} steps a rollout may have (gpdmp.dmp.MAX_ROLLOUT_STEPS): "
+            "use a larger dt or a shorter t_end"
+        )
+    n_steps = round(steps)
+    if n_steps < 1:
+        raise DMPError(f"t_end={t_end:.6g} s is shorter than one step dt={dt:.6g} s")
+    return n_steps
 
 
 class _SeedableCache:
@@ -1177,6 +1217,28 @@ def _rollout_features(
     if n_points <= _MAX_CACHED_POINTS:
         return _rollout_features_cached(n_points, r, alpha_x, n_basis, euler)
     return _rollout_features_cached.__wrapped__(n_points, r, alpha_x, n_basis, euler)
+
+
+def _rollout_forcing(
+    n_points: int, r: float, alpha_x: float, weights: np.ndarray, euler: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """Forcing (K, D) and phases (K,) at ``n_points`` samples ``r`` of scaled time apart.
+
+    Up to :data:`_MAX_CACHED_POINTS` samples through the cached features; longer
+    rollouts in chunks, so that memory stays O(K D), never the (K, N) feature matrix.
+    """
+    n_basis = weights.shape[0]
+    if n_points <= _MAX_CACHED_POINTS:
+        phi, x = _rollout_features(n_points, r, alpha_x, n_basis, euler)
+        return phi @ weights, x
+    k = np.arange(n_points)
+    x = (1.0 - alpha_x * r) ** k if euler else np.exp(-alpha_x * r * k)
+    centres, widths = _basis(n_basis, alpha_x)
+    f = np.empty((n_points, weights.shape[1]))
+    for i in range(0, n_points, _FEATURE_CHUNK):
+        sl = slice(i, i + _FEATURE_CHUNK)
+        f[sl] = _features(x[sl], centres, widths) @ weights
+    return f, _readonly(x)
 
 
 def _linear_rollout(
@@ -1283,7 +1345,9 @@ class DMPRunner:
             raise DMPError(f"DMPRunner needs a DMP, got {type(dmp).__name__}")
         self.dmp = dmp
         self.dt = _as_float(dt, "dt", positive=True)
-        self.tau = dmp.duration if duration is None else _as_float(duration, "duration", True)
+        self.tau = (
+            dmp.duration if duration is None else _as_float(duration, "duration", positive=True)
+        )
         self.integrator = dmp.integrator if integrator is None else _check_integrator(integrator)
         if goal_filter not in GOAL_FILTERS:
             raise DMPError(
@@ -1296,8 +1360,20 @@ class DMPRunner:
             raise DMPError(f"phase_stop must be >= 0, got {self.phase_stop}")
         n = dmp.n_dims
         r = self.dt / self.tau
+        tau2 = self.tau * self.tau
+        if not (math.isfinite(r) and tau2 > 0.0 and math.isfinite(1.0 / tau2)):
+            raise DMPError(
+                f"dt={self.dt:.3g} s and duration={self.tau:.3g} s are too extreme: the "
+                "runner's step (dt / duration) or accelerations (1 / duration^2) overflow"
+            )
         self._r = r
-        disc = _discretization(self.integrator, r, dmp.alpha_z, dmp.beta_z)
+        with np.errstate(over="ignore", invalid="ignore", under="ignore"):
+            disc = _discretization(self.integrator, r, dmp.alpha_z, dmp.beta_z)
+        if not all(np.all(np.isfinite(m)) for m in (disc.a, disc.g0, disc.gh, disc.g1)):
+            raise DMPError(
+                f"dt={self.dt:.3g} s is too large for duration={self.tau:.3g} s: the "
+                f"{self.integrator} step overflows"
+            )
         if disc.euler_phase and dmp.alpha_x * r >= 1.0:
             raise DMPError(f"dt={dt} s is too large for the Euler phase (needs dt < tau / alpha_x)")
         self._euler_phase = disc.euler_phase
