@@ -16,6 +16,7 @@ import json
 import math
 import os
 import re
+import select
 import shutil
 import signal
 import sqlite3
@@ -483,17 +484,73 @@ def test_export_refuses_to_overwrite_its_own_database(tmp_path):
     assert db.read_bytes()[:16] == before[:16] == b"SQLite format 3\x00"
 
 
+_KILLED_EXPORT = """
+import os, sys, time
+import gpdmp._io
+real_fsync = os.fsync
+
+def fsync_then_hang(fd):
+    # the export's temporary file is complete but not yet renamed: tell the parent and wait
+    # to be killed (a SIGKILL now is a SIGKILL in the middle of the export)
+    name = os.path.basename(os.readlink(f"/proc/self/fd/{fd}"))
+    if name.startswith(".out.csv."):
+        print("writing", name, flush=True)
+        time.sleep(600)
+    real_fsync(fd)
+
+gpdmp._io.os.fsync = fsync_then_hang
+sys.argv = ["gpdmp", "db", "export", "--db", sys.argv[1], "--out", sys.argv[2]]
+from gpdmp.cli import main
+main()
+"""
+
+
 def test_stale_export_temp_file_is_cleaned_on_the_next_write(tmp_path):
-    db = make_db(tmp_path / "d.sqlite")
+    """A real ``gpdmp db export`` SIGKILLed before its rename: the next export removes its file."""
+    if not Path("/proc/self/fd").is_dir():
+        pytest.skip("needs /proc/self/fd to stop the export at its temporary file")
+    demos = [_demo(1.0 + 0.01 * i, n=25, seed=i) for i in range(40)]
+    db = make_db(tmp_path / "d.sqlite", demos)
     out = tmp_path / "out.csv"
-    stale = tmp_path / ".out.csv.k1ll3d_x.tmp"  # what a SIGKILL during the export leaves
-    stale.write_bytes(b"half an export" * 1000)
-    old = time.time() - 2 * 86400
-    os.utime(stale, (old, old))
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _KILLED_EXPORT, str(db), str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=subprocess_env(),
+        cwd=tmp_path,
+    )
+    try:
+        assert proc.stdout is not None
+        ready, _, _ = select.select([proc.stdout], [], [], 120)
+        line = proc.stdout.readline() if ready else ""
+        assert line.startswith("writing "), (line, proc.poll())
+    finally:
+        proc.kill()  # SIGKILL: no cleanup handler runs
+        _, err = proc.communicate(timeout=60)
+    assert proc.returncode == -signal.SIGKILL, (proc.returncode, err[-2000:])
+    leftover = tmp_path / line.split()[1]
+    assert re.fullmatch(rf"\.out\.csv\.gpdmp-{proc.pid}-\w+\.tmp", leftover.name), leftover
+    assert leftover.stat().st_size > 10_000, "the killed export had written its rows"
+    assert not out.exists(), "a killed export must not leave a half-written destination"
+    # what the next write must leave alone: a live writer's fresh temp file (this
+    # process's PID) and a file not named like gpdmp's temporaries
+    live = tmp_path / f".out.csv.gpdmp-{os.getpid()}-live1.tmp"
+    live.write_bytes(b"another export in progress")
+    foreign = tmp_path / ".out.csv.k1ll3d_x.tmp"
+    foreign.write_bytes(b"not ours")
+    # and what it must remove although its PID lives: untouched for 2 days (PID reused)
+    old = tmp_path / f".out.csv.gpdmp-{os.getpid()}-old1.tmp"
+    old.write_bytes(b"half an export" * 1000)
+    two_days_ago = time.time() - 2 * 86400
+    os.utime(old, (two_days_ago, two_days_ago))
     with MovementDatabase.open(db) as opened:
         opened.export(out)
-    assert read_movements(out)
-    assert not stale.exists(), "the stale temporary file of a killed export is still there"
+    assert len(read_movements(out)) == len(demos)
+    assert not leftover.exists(), "the temporary file of the killed export is still there"
+    assert not old.exists(), "a temporary file untouched for 2 days is still there"
+    assert live.exists(), "the fresh temporary file of a live writer was removed"
+    assert foreign.exists(), "a file not named like gpdmp's temporaries was removed"
 
 
 @contextlib.contextmanager

@@ -575,6 +575,46 @@ def test_memory_is_estimated_before_the_kernel_matrices_are_allocated(monkeypatc
     assert gp_mod.kernel_memory_bytes(6000, 3, 6, True) == 7 * 8 * 6000**2
 
 
+def test_memory_check_counts_the_address_space_limit(monkeypatch) -> None:
+    """RLIMIT_AS / RLIMIT_DATA minus what the process maps already bound a fit (GPError)."""
+    import resource
+
+    from gpdmp import gp as gp_mod
+
+    limits = {
+        resource.RLIMIT_AS: (2**30, resource.RLIM_INFINITY),
+        resource.RLIMIT_DATA: (resource.RLIM_INFINITY, resource.RLIM_INFINITY),
+    }
+    monkeypatch.setattr(resource, "getrlimit", lambda which: limits[which])
+    monkeypatch.setattr(gp_mod, "_process_vm", lambda: {"VmSize": 200 * 2**20, "VmData": 0})
+    assert gp_mod._rlimit_room() == 2**30 - 200 * 2**20
+    assert gp_mod._available_memory() <= 2**30 - 200 * 2**20
+    X = np.random.default_rng(0).uniform(size=(8000, 3))  # 2 x 0.48 GiB of kernel matrices
+    with pytest.raises(GPError, match=r"n = 8000 .*0\.8 GiB available .*RLIMIT_AS"):
+        GaussianProcess(optimize=False).fit(X, X[:, 0])
+    limits[resource.RLIMIT_AS] = (resource.RLIM_INFINITY,) * 2
+    limits[resource.RLIMIT_DATA] = (300 * 2**20, resource.RLIM_INFINITY)
+    monkeypatch.setattr(gp_mod, "_process_vm", lambda: {"VmSize": 2**40, "VmData": 100 * 2**20})
+    assert gp_mod._rlimit_room() == 200 * 2**20
+    limits[resource.RLIMIT_DATA] = (resource.RLIM_INFINITY,) * 2
+    assert gp_mod._rlimit_room() is None  # no limit: only the free memory counts
+
+
+def test_memory_error_during_a_fit_is_a_gp_error(monkeypatch) -> None:
+    from gpdmp import gp as gp_mod
+
+    def no_memory(*args, **kwargs):
+        raise MemoryError("Unable to allocate 2.98 GiB for an array")
+
+    monkeypatch.setattr(gp_mod, "_factor", no_memory)
+    X, Y = _data(30)
+    gp = GaussianProcess(optimize=False)
+    with pytest.raises(GPError, match="out of memory fitting n = 30"):
+        gp.fit(X, Y)
+    with pytest.raises(GPError, match="not fitted"):  # no half-fitted state left
+        gp.predict(X[:2])
+
+
 def test_large_problems_factorize_single_threaded(monkeypatch) -> None:
     """scipy's bundled OpenBLAS crashes in threaded dpotrf at n >= 16000: one thread there."""
     from gpdmp import gp as gp_mod

@@ -95,8 +95,11 @@ SMALL_N_SINGLE_THREAD = 1500
 #: Cholesky ``dpotrf`` for n >= 16000 (n = 20000 crashes on every fit); one thread
 #: is safe. Between the two thresholds BLAS uses its default threads.
 LARGE_N_SINGLE_THREAD = 12000
-#: Memory the kernel matrices of a fit may use, bytes; None: what the system has
-#: available (``MemAvailable`` of /proc/meminfo, the cgroup limit, ``os.sysconf``).
+#: Memory the kernel matrices of a fit may use, bytes; None: what this process can
+#: still get: the least of the memory the system has available (``MemAvailable`` of
+#: /proc/meminfo, the cgroup limit, ``os.sysconf``) and the room left under the
+#: process's address-space and data-segment limits (``RLIMIT_AS``, ``RLIMIT_DATA``
+#: minus what it already maps, ``VmSize``/``VmData`` of /proc/self/status).
 MEMORY_LIMIT_BYTES: int | None = None
 #: Inputs and outputs larger than this in magnitude are refused as absurd: their
 #: squares and variances would overflow.
@@ -151,7 +154,50 @@ def _available_memory() -> int | None:
     if not found:
         with contextlib.suppress(OSError, ValueError, AttributeError):
             found.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    room = _rlimit_room()
+    if room is not None:
+        found.append(room)
     return min(found) if found else None
+
+
+def _process_vm() -> dict[str, int]:
+    """``VmSize`` and ``VmData`` of /proc/self/status, bytes (empty where unknown)."""
+    out: dict[str, int] = {}
+    with contextlib.suppress(OSError, ValueError, IndexError):
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                key = line.split(":", 1)[0]
+                if key in ("VmSize", "VmData"):
+                    out[key] = int(line.split()[1]) * 1024
+    return out
+
+
+def _rlimit_room() -> int | None:
+    """Bytes this process can still map under ``RLIMIT_AS`` / ``RLIMIT_DATA`` (None: no limit).
+
+    The soft limit minus the current address-space size (``VmSize``) or data
+    segment (``VmData``); where the current size is unknown, the limit itself.
+    """
+    try:
+        import resource
+    except ImportError:  # not POSIX
+        return None
+    vm: dict[str, int] | None = None
+    room: list[int] = []
+    for name, key in (("RLIMIT_AS", "VmSize"), ("RLIMIT_DATA", "VmData")):
+        which = getattr(resource, name, None)
+        if which is None:
+            continue
+        try:
+            soft, _ = resource.getrlimit(which)
+        except (OSError, ValueError):
+            continue
+        if soft == resource.RLIM_INFINITY or soft < 0:
+            continue
+        if vm is None:
+            vm = _process_vm()
+        room.append(max(0, int(soft) - vm.get(key, 0)))
+    return min(room) if room else None
 
 
 def kernel_memory_bytes(n: int, n_inputs: int, n_groups: int, optimize: bool) -> int:
@@ -174,9 +220,17 @@ def _check_memory(n: int, n_inputs: int, n_groups: int, optimize: bool) -> None:
         raise GPError(
             f"n = {n} training points need ~{need / 2**30:.1f} GiB for the kernel matrices "
             f"({n_groups} group(s){', optimizing' if optimize else ''}), more than the "
-            f"{cap / 2**30:.1f} GiB available (gpdmp.gp.MEMORY_LIMIT_BYTES): use fewer "
+            f"{cap / 2**30:.1f} GiB available to this process (free memory and room "
+            "under its RLIMIT_AS/RLIMIT_DATA limits; gpdmp.gp.MEMORY_LIMIT_BYTES): use fewer "
             "points or fewer groups"
         )
+
+
+def _out_of_memory(n: int, exc: MemoryError) -> GPError:
+    return GPError(
+        f"out of memory fitting n = {n} training points ({type(exc).__name__}: {exc}): "
+        "use fewer points or fewer groups"
+    )
 
 
 def _small_blas(method: Any) -> Any:
@@ -742,6 +796,14 @@ class GaussianProcess:
         -------
         GaussianProcess
             ``self``.
+
+        Raises
+        ------
+        GPError
+            Bad or absurd inputs; kernel matrices that would not fit in the memory this
+            process can still use (checked before allocating them, see
+            :data:`MEMORY_LIMIT_BYTES`), or a ``MemoryError`` during the fit; an
+            overflow or a non-finite fitted state.
         """
         X = _inputs("X", X, None)
         if X.shape[0] < 2:
@@ -754,8 +816,12 @@ class GaussianProcess:
         _not_absurd("Y", Y)
         n_groups = len(_resolve_groups(self.groups, Y.shape[1]))
         _check_memory(X.shape[0], X.shape[1], n_groups, self.optimize)
-        with _blas_limit(X.shape[0]):
-            self._fit_checked(X.copy(), Y.copy(), single, warm=None)
+        try:
+            with _blas_limit(X.shape[0]):
+                self._fit_checked(X.copy(), Y.copy(), single, warm=None)
+        except MemoryError as exc:
+            self._fitted = False
+            raise _out_of_memory(X.shape[0], exc) from None
         return self
 
     def _fit_checked(
@@ -768,6 +834,9 @@ class GaussianProcess:
         except (OverflowError, FloatingPointError, np.linalg.LinAlgError) as exc:
             self._fitted = False
             raise GPError(f"the fit overflowed ({type(exc).__name__}: {exc})") from None
+        except MemoryError as exc:  # past the estimate of _check_memory
+            self._fitted = False
+            raise _out_of_memory(len(X), exc) from None
         bad = self._nonfinite_state()
         if bad:
             self._fitted = False
