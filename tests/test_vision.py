@@ -1018,3 +1018,134 @@ def test_chessboard_size_is_bounded(text):
 def test_chessboard_corners_must_be_whole_numbers(value):
     with pytest.raises(VisionError, match="whole number"):
         Chessboard(value, 6, 0.025)
+
+
+# --------------------------------------------------------------------------- calibration files
+def _good_calibration() -> StereoCalibration:
+    from gpdmp.vision import CameraCalibration
+
+    intr = CameraIntrinsics(300.0, 301.0, 159.5, 119.5, 320, 240, (0.01, -0.02, 0.0, 0.0, 0.0))
+    cam = CameraCalibration(intr, 0.12, 3, (0.1, 0.12, 0.13))
+    return StereoCalibration(cam, cam, np.eye(3), np.array([-0.06, 0, 0]), 0.2, 3, Chessboard())
+
+
+_C, _S = np.cos(0.1), np.sin(0.1)
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "message"),
+    [
+        (("rotation",), [[1, 0, 0], [0, 1, 0], [0, 0, -1]], "rotation is not a rotation"),
+        (("rotation",), [[1, 0, 0], [0, 1, 0], [0, 0, 1.001]], "rotation is not a rotation"),
+        (("rotation",), [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]], r"rotation must be a 3 x 3"),
+        (("rotation",), "eye", "rotation must be a 3 x 3"),
+        (("translation_m",), [1e-6, 0, 0], "baseline"),
+        (("translation_m",), [1e6, 0, 0], "baseline"),
+        (("translation_m",), [0.06, 0], "translation_m must be 3 numbers"),
+        (("rms_px",), -0.5, "rms_px must be >= 0"),
+        (("rms_px",), "0.2", "rms_px must be a number"),
+        (("n_pairs",), 0, "n_pairs must be a whole number"),
+        (("n_pairs",), 2.5, "n_pairs must be a whole number"),
+        (("n_pairs",), True, "n_pairs must be a whole number"),
+        (("board", "columns"), 1, "board: chessboard columns"),
+        (("board", "square_m"), -0.025, "board: square_m"),
+        (("board", "square_m"), "0.025", "board: square_m"),
+        (("left", "rms_px"), float("inf"), "left: rms_px must be finite"),
+        (("left", "n_views"), -1, "left: n_views"),
+        (("right", "per_view_rms_px"), [0.1, -1.0, 0.1], r"right: per_view_rms_px\[1\]"),
+        (("right", "per_view_rms_px"), [0.1], "right: per_view_rms_px has 1 values"),
+        (("left", "intrinsics", "fx"), 0.0, "left: intrinsics: focal lengths must be positive"),
+        (("left", "intrinsics", "fy"), float("nan"), "left: intrinsics: fy must be finite"),
+        (("left", "intrinsics", "width"), 1e300, "left: intrinsics: width"),
+        (("right", "intrinsics", "dist"), [0.0, 0.0], "right: intrinsics: dist must hold"),
+        (("right", "intrinsics"), None, "right: intrinsics: camera intrinsics must be"),
+        (("corner_settings", "subpix_window"), [11, 0], "subpix_window"),
+        (("sources",), "pair 0", "sources must be a list"),
+    ],
+)
+def test_calibration_file_field_checks_name_the_field(
+    tmp_path: Path, path: tuple[str, ...], value: object, message: str
+) -> None:
+    doc = _good_calibration().to_dict()
+    node = doc
+    for key in path[:-1]:
+        node = node[key]
+    node[path[-1]] = value
+    file = tmp_path / "cal.json"
+    file.write_text(json.dumps(doc), encoding="utf-8")
+    with pytest.raises(VisionError, match=message) as err:
+        StereoCalibration.load(file)
+    assert str(file) in str(err.value)
+
+
+def test_calibration_file_round_trip_and_a_real_rotation_load(tmp_path: Path) -> None:
+    rot = np.array([[_C, 0.0, _S], [0.0, 1.0, 0.0], [-_S, 0.0, _C]])  # 5.7 degrees about y
+    good = _good_calibration()
+    doc = good.to_dict()
+    doc["rotation"] = rot.tolist()
+    file = tmp_path / "cal.json"
+    file.write_text(json.dumps(doc), encoding="utf-8")
+    back = StereoCalibration.load(file)
+    np.testing.assert_array_equal(back.rotation, rot)
+    assert back.n_pairs == 3 and back.baseline_m == pytest.approx(0.06)
+    assert back.left.per_view_rms_px == (0.1, 0.12, 0.13)
+    saved = back.save(tmp_path / "again.json")
+    assert StereoCalibration.load(saved).to_dict() == back.to_dict()
+
+
+def test_calibration_constructor_checks_too() -> None:
+    good = _good_calibration()
+    with pytest.raises(VisionError, match="rotation"):
+        StereoCalibration(
+            good.left, good.right, 2 * np.eye(3), good.translation_m, 0.2, 3, good.board
+        )
+    with pytest.raises(VisionError, match="baseline"):
+        StereoCalibration(good.left, good.right, np.eye(3), np.zeros(3), 0.2, 3, good.board)
+
+
+def test_calibration_file_too_deep_or_not_a_regular_file(tmp_path: Path) -> None:
+    file = tmp_path / "cal.json"
+    doc = json.dumps({**_good_calibration().to_dict(), "left": "__DEEP__"})
+    file.write_text(doc.replace('"__DEEP__"', "[" * 5000 + "]" * 5000), encoding="utf-8")
+    with pytest.raises(VisionError, match="nested too deeply"):
+        StereoCalibration.load(file)
+    import os
+
+    fifo = tmp_path / "fifo.json"
+    os.mkfifo(fifo)
+    with pytest.raises(VisionError, match="not a regular file"):
+        StereoCalibration.load(fifo)
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("left_pose", np.diag([1.0, 1.0, -1.0, 1.0]).tolist(), "not a rotation|proper rotation"),
+        ("right_pose", [[1, 0, 0, float("nan")], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], "NaN"),
+        ("right_pose", [[1, 0, 0, 1e6], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], "from the base"),
+        ("stereo_rms_px", -1.0, "stereo_rms_px must be >= 0"),
+        ("hand_eye_rms_m", "x", "hand_eye_rms_m must be a number"),
+        ("n_views", -3, "n_views"),
+        ("n_points", 1.5, "n_points"),
+        ("name", 7, "name must be a string"),
+        ("left", {"fx": 300.0}, "left: camera intrinsics lack"),
+    ],
+)
+def test_fixed_rig_file_field_checks(tmp_path: Path, key: str, value: object, message: str) -> None:
+    from gpdmp.vision import FixedStereoRig
+
+    intr = CameraIntrinsics(300.0, 301.0, 159.5, 119.5, 320, 240)
+    right = np.eye(4)
+    right[0, 3] = 0.06
+    rig = FixedStereoRig(intr, intr, np.eye(4), right, stereo_rms_px=0.2, n_views=3)
+    for suffix in (".json", ".npz"):
+        saved = rig.save(tmp_path / f"rig{suffix}")
+        assert FixedStereoRig.load(saved).to_dict() == rig.to_dict()
+        doc = rig.to_dict()
+        doc[key] = value
+        if suffix == ".json":
+            saved.write_text(json.dumps(doc), encoding="utf-8")
+        else:
+            np.savez(saved, rig_json=np.array(json.dumps(doc)))
+        with pytest.raises(VisionError, match=message):
+            FixedStereoRig.load(saved)

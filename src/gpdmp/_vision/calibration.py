@@ -17,7 +17,6 @@ from __future__ import annotations
 import contextlib
 import glob as _glob
 import json
-import math
 import os
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -139,7 +138,7 @@ class Chessboard:
         for name in ("columns", "rows"):
             v = _whole(getattr(self, name), f"chessboard {name}", 2, MAX_BOARD_CORNERS)
             object.__setattr__(self, name, v)
-        s = _finite(self.square_m, "square_m") if not isinstance(self.square_m, str) else math.nan
+        s = _finite(self.square_m, "square_m")
         if not 0 < s <= MAX_SQUARE_M:
             raise VisionError(
                 f"square_m must be a positive length in metres (at most {MAX_SQUARE_M:g}), "

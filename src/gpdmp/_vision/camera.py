@@ -24,7 +24,7 @@ from gpdmp.robot import HOAP3, CameraSpec
 
 
 def _finite(value: Any, what: str) -> float:
-    if isinstance(value, bool):
+    if isinstance(value, (bool, str, bytes)):
         raise VisionError(f"{what} must be a number, got {value!r}")
     try:
         v = float(value)
