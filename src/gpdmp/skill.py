@@ -76,7 +76,7 @@ from gpdmp.errors import (
     UncertainQueryError,
 )
 from gpdmp.gp import GaussianProcess, GPBounds, Hyperparameters
-from gpdmp.workspace import Workspace
+from gpdmp.workspace import ContextRange, Workspace
 
 __all__ = [
     "DEFAULT_LENGTHSCALE_BOUNDS",
@@ -366,6 +366,21 @@ class SkillQuery:
         true endpoint (skills built with ``kinematics``), else None.
     refined
         Whether the goal was moved by the kinematic refinement.
+    context
+        The query's context columns beyond the position (a skill with a context:
+        (cos yaw, sin yaw), the tangent coordinates of the rotation, or the user's
+        columns), else None.
+    yaw_rad
+        The tool's yaw at the predicted goal by the skill's kinematics (an arm with
+        ``tip_pose``), rad, else None.
+    quat_wxyz
+        The tool's rotation at the predicted goal (4,), unit quaternion (w, x, y, z),
+        by the skill's kinematics, else None.
+    hand_cov_m2
+        Covariance of the hand position (3, 3), m^2: the goal deviation through the
+        kinematics' Jacobian (:func:`gpdmp.uncertainty.hand_covariance`), else None.
+    hand_std_m
+        The hand's 1-sigma deviation along its worst direction, metres, else None.
     """
 
     target_m: np.ndarray
@@ -376,6 +391,11 @@ class SkillQuery:
     inside: bool
     endpoint_m: np.ndarray | None = None
     refined: bool = False
+    context: np.ndarray | None = None
+    yaw_rad: float | None = None
+    quat_wxyz: np.ndarray | None = None
+    hand_cov_m2: np.ndarray | None = None
+    hand_std_m: float | None = None
 
     @property
     def goal(self) -> np.ndarray:
@@ -401,6 +421,11 @@ class SkillQuery:
             "weights_std_max": float(self.weights_std.max()),
             "start_rad": self.dmp.y0.tolist(),
             "dmp": self.dmp.to_dict(),
+            **({} if self.context is None else {"context": self.context.tolist()}),
+            **({} if self.yaw_rad is None else {"yaw_rad": self.yaw_rad}),
+            **({} if self.quat_wxyz is None else {"quat_wxyz": self.quat_wxyz.tolist()}),
+            **({} if self.hand_cov_m2 is None else {"hand_cov_m2": self.hand_cov_m2.tolist()}),
+            **({} if self.hand_std_m is None else {"hand_std_m": self.hand_std_m}),
         }
 
 
@@ -699,6 +724,106 @@ def _demo_query(demo: Any, kind: str) -> np.ndarray:
     return np.asarray(value, dtype=float)
 
 
+# ----------------------------------------------------------------------------- context
+#: The built-in contexts (task parameters) of :meth:`Skill.from_demonstrations`.
+CONTEXTS = ("position", "position_yaw", "pose")
+
+
+def _context_spec(context: Any) -> tuple[str, tuple[str, ...]]:
+    """(kind, keys) of a ``context=`` argument: a built-in name or a list of metadata keys."""
+    if isinstance(context, str):
+        if context not in CONTEXTS:
+            raise SkillError(
+                f"context must be 'position', 'position_yaw', 'pose' or a list of metadata "
+                f"keys, got {context!r}"
+            )
+        return context, ()
+    try:
+        keys = tuple(context)
+    except TypeError:
+        raise SkillError(
+            f"context must be a name or a list of metadata keys, got {context!r}"
+        ) from None
+    if not keys or not all(isinstance(k, str) and k for k in keys) or len(set(keys)) != len(keys):
+        raise SkillError(f"context keys must be distinct non-empty strings, got {context!r}")
+    return "keys", keys
+
+
+def _context_width(kind: str, keys: Sequence[str]) -> int:
+    return {"position": 0, "position_yaw": 2, "pose": 3}.get(kind, len(keys))
+
+
+def _demo_rotations(demos: Sequence[Any], arm: Any | None) -> np.ndarray:
+    """The final tool rotation of each demonstration (n, 3, 3): the arm's, else the metadata's."""
+    from gpdmp import rotation as rot
+
+    if arm is not None and hasattr(arm, "tip_pose"):
+        q_end = np.stack([np.asarray(d.positions, dtype=float)[-1] for d in demos])
+        return np.asarray(arm.tip_pose(q_end), dtype=float)[:, :3, :3]
+    out = []
+    for d in demos:
+        quat = (getattr(d, "metadata", None) or {}).get("final_quat_wxyz")
+        if quat is None:
+            raise SkillError(
+                f"demonstration {d.id} has no final hand orientation: its metadata lacks "
+                "'final_quat_wxyz' and no robot with tip_pose was given (robot=...)"
+            )
+        out.append(rot.to_matrix(np.asarray(quat, dtype=float)))
+    return np.stack(out)
+
+
+def _demo_yaws(demos: Sequence[Any], arm: Any | None) -> np.ndarray:
+    """The final tool yaw of each demonstration (n,), rad."""
+    from gpdmp import rotation as rot
+
+    if arm is not None and hasattr(arm, "tip_pose"):
+        return np.asarray(rot.yaw_of(_demo_rotations(demos, arm)), dtype=float)
+    out = []
+    for d in demos:
+        meta = getattr(d, "metadata", None) or {}
+        if "final_yaw_rad" in meta:
+            out.append(float(meta["final_yaw_rad"]))
+        elif "final_quat_wxyz" in meta:
+            out.append(float(rot.yaw_of(_demo_rotations([d], None)[0])))
+        else:
+            raise SkillError(
+                f"demonstration {d.id} has no final yaw: its metadata lacks 'final_yaw_rad' "
+                "and no robot with tip_pose was given (robot=...)"
+            )
+    return np.asarray(out, dtype=float)
+
+
+def _demo_keys(demos: Sequence[Any], keys: Sequence[str]) -> np.ndarray:
+    out = np.empty((len(demos), len(keys)))
+    for i, d in enumerate(demos):
+        meta = getattr(d, "metadata", None) or {}
+        for j, k in enumerate(keys):
+            v = meta.get(k)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise SkillError(
+                    f"demonstration {d.id}: the context key {k!r} must be a finite number in "
+                    f"its metadata, got {v!r}"
+                )
+            out[i, j] = float(v)
+    return out
+
+
+def _fit_context_range(
+    kind: str, keys: Sequence[str], cols: np.ndarray, chart: Any | None
+) -> ContextRange | None:
+    from gpdmp import rotation as rot
+
+    if kind == "position":
+        return None
+    if kind == "position_yaw":
+        return ContextRange.fit_yaw(rot.cs_to_yaw(cols))
+    if kind == "pose":
+        # the log map's norm is the geodesic angle from the chart's reference
+        ref = rot.to_quaternion(chart.reference)
+        return ContextRange.fit_pose(ref, np.linalg.norm(cols, axis=1))
+    return ContextRange.fit_columns(keys, cols)
+
+
 # ----------------------------------------------------------------------------- the skill
 class Skill:
     """A reaching skill: a GP from 3-D targets to DMP parameters, with its workspace.
@@ -758,8 +883,29 @@ class Skill:
         refine: bool | None = None,
         refine_steps: int = DEFAULT_REFINE_STEPS,
         robot: SkillRobot | None = None,
+        context: Any = "position",
+        context_columns: Any | None = None,
+        chart: Any | None = None,
+        context_range: ContextRange | None = None,
     ) -> None:
         self.layout = layout
+        kind, keys = _context_spec(context)
+        self.context = kind
+        self.context_keys = keys
+        width = _context_width(kind, keys)
+        n_q = len(np.asarray(queries))
+        cols = np.zeros((n_q, 0)) if context_columns is None else context_columns
+        cols = np.asarray(cols, dtype=float)
+        if cols.shape != (n_q, width) or not np.all(np.isfinite(cols)):
+            raise SkillError(
+                f"the context {kind!r} needs finite context columns of shape ({n_q}, {width}), "
+                f"got {cols.shape}"
+            )
+        if kind == "pose" and chart is None:
+            raise SkillError("a 'pose' skill needs its tangent chart")
+        self._ctx = cols
+        self.chart = chart
+        self.context_range = context_range
         if robot is not None and robot.joint_names != layout.joint_names:
             raise SkillError(
                 f"the robot record names the joints {robot.joint_names}, "
@@ -819,6 +965,9 @@ class Skill:
         kinematics: RefiningKinematics | None = None,
         refine_steps: int = DEFAULT_REFINE_STEPS,
         robot: Any | None = None,
+        context: Any = "position",
+        context_columns: Any | None = None,
+        chart: Any | None = None,
     ) -> Skill:
         """Fit a skill from queries and already fitted DMPs (the array-level entry point).
 
@@ -868,7 +1017,20 @@ class Skill:
             names, description hash); its joint names must be ``joint_names``
             and its joint count the DMPs'. Default: a record of ``joint_names``
             alone when they are given, else none.
+        context, context_columns, chart
+            The task parameters beyond the position (see
+            :meth:`from_demonstrations`): the context's name (or metadata keys),
+            its columns (n, k) (``"position_yaw"``: cos, sin of the yaw;
+            ``"pose"``: ``chart.to_vector`` of the final rotations) and, for
+            ``"pose"``, the :class:`gpdmp.rotation.TangentChart`. Default
+            ``"position"``: the paper's 3-D query.
         """
+        ctx_kind, ctx_keys = _context_spec(context)
+        ctx_cols = (
+            np.zeros((len(np.asarray(queries)), 0))
+            if context_columns is None
+            else np.asarray(context_columns, dtype=float)
+        )
         q = _checked_targets(queries)
         dmps = list(dmps)
         if len(dmps) != len(q):
@@ -942,9 +1104,11 @@ class Skill:
                 groups = {**groups, ENDPOINT_GROUP: extra}
         gp = GaussianProcess(groups=groups, optimize=optimize, init=init, **options)
         try:
-            gp.fit(q, outputs)
+            gp.fit(q if ctx_cols.shape[1] == 0 else np.hstack([q, ctx_cols]), outputs)
         except GPError as exc:
             raise SkillError(f"cannot fit the skill's Gaussian process: {exc}") from exc
+        except ValueError as exc:  # columns of the wrong length
+            raise SkillError(f"the context columns do not fit the queries: {exc}") from exc
         ws = Workspace.fit(q, **dict(workspace_options or {}))
         template = _build_dmp(first, first.goal, first.weights, first.duration)
         object.__setattr__(template, "y0", _readonly(starts.mean(axis=0)))
@@ -973,6 +1137,10 @@ class Skill:
             endpoint_outputs=kinematics is not None,
             refine_steps=refine_steps,
             robot=record,
+            context=context,
+            context_columns=None if ctx_kind == "position" else ctx_cols,
+            chart=chart,
+            context_range=_fit_context_range(ctx_kind, ctx_keys, ctx_cols, chart),
         )
 
     @classmethod
@@ -984,6 +1152,7 @@ class Skill:
         n_basis: int = 25,
         hyperparameters: HyperparameterMode | Mapping[str, Sequence[int]] = "per_group",
         dmp_options: Mapping[str, Any] | None = None,
+        context: Any = "position",
         **kwargs: Any,
     ) -> Skill:
         """Fit each demonstration's DMP, then the GP and the workspace (paper Sec. IV).
@@ -1009,7 +1178,24 @@ class Skill:
             ``max_goal_std_rad``, ``kinematics`` (the opt-in refinement),
             ``robot`` (the arm the skill is for: its joint names must be the
             demonstrations'), ...).
+        context
+            The task parameters, the GP's query (beyond the paper, which uses the
+            position only):
+
+            * ``"position"`` (default): the 3-D position, as in the paper;
+            * ``"position_yaw"``: (x, y, z, cos yaw, sin yaw), the yaw of the final
+              tool frame about the vertical, from ``robot.tip_pose`` of the final
+              posture when ``robot`` has one, else ``metadata["final_yaw_rad"]``;
+            * ``"pose"``: the position and the full final tool rotation as the
+              3 tangent coordinates of a :class:`gpdmp.rotation.TangentChart` at
+              the demonstrations' mean rotation (saved with the skill); rotations
+              from ``robot.tip_pose`` or ``metadata["final_quat_wxyz"]``;
+            * a list of metadata keys: the position and those numbers (e.g. an
+              object's size).
         """
+        from gpdmp import rotation as rot
+
+        ctx_kind, ctx_keys = _context_spec(context)
         if query not in ("endpoint", "camera_endpoint"):
             raise SkillError(f"query must be 'endpoint' or 'camera_endpoint', got {query!r}")
         demos = list(demos)
@@ -1030,6 +1216,17 @@ class Skill:
         )
         opts = dict(dmp_options or {})
         dmps = [_fit_demo(d, n_basis, opts) for d in demos]
+        arm = kwargs.get("robot")
+        chart = None
+        cols = None
+        if ctx_kind == "position_yaw":
+            cols = rot.yaw_to_cs(_demo_yaws(demos, arm))
+        elif ctx_kind == "pose":
+            rs = _demo_rotations(demos, arm)
+            chart = rot.TangentChart.fit(rs)
+            cols = chart.to_vector(rs)
+        elif ctx_kind == "keys":
+            cols = _demo_keys(demos, ctx_keys)
         skill = cls.from_dmps(
             queries,
             dmps,
@@ -1039,6 +1236,11 @@ class Skill:
             query_kind=query,
             demo_ids=[d.id for d in demos],
             **kwargs,
+            **(
+                {}
+                if ctx_kind == "position"
+                else {"context": context, "context_columns": cols, "chart": chart}
+            ),
         )
         skill.settings["n_basis"] = int(n_basis)
         skill.settings["dmp_options"] = opts
@@ -1067,7 +1269,7 @@ class Skill:
     # ------------------------------------------------------------------ thresholds
     def _update_prior(self) -> None:
         """The GP's prior deviation of every output (far from all data), for the thresholds."""
-        q = self._queries
+        q = self._gp_inputs()
         far = q.mean(axis=0) + 1e3 * (q.std(axis=0) + 1.0)
         try:
             self._prior_std = np.asarray(self.gp.predict(far, return_std=True)[1], dtype=float)
@@ -1076,6 +1278,18 @@ class Skill:
         prior = self._prior_std[self.layout.goal]
         # the relative refusal needs finite, positive limits; else every query is refused
         self._prior_ok = bool(np.all(np.isfinite(prior)) and np.all(prior > 0.0))
+
+    def _gp_inputs(self) -> np.ndarray:
+        """The GP's training inputs: the queries, then the context columns (if any)."""
+        if self._ctx.shape[1] == 0:
+            return self._queries
+        return np.hstack([self._queries, self._ctx])
+
+    @property
+    def context_columns(self) -> np.ndarray:
+        """The training context columns beyond the position (n, k) (a copy; k = 0 for
+        a position skill)."""
+        return self._ctx.copy()
 
     @property
     def goal_prior_std_rad(self) -> np.ndarray:
@@ -1176,6 +1390,9 @@ class Skill:
         max_std: float | None = None,
         start: Any | None = None,
         refine: bool | None = None,
+        yaw_rad: Any | None = None,
+        quat_wxyz: Any | None = None,
+        context: Any | None = None,
     ) -> SkillQuery:
         """Predict the DMP that reaches ``target`` (paper eq. 4), with its deviations (eq. 5).
 
@@ -1196,7 +1413,21 @@ class Skill:
         refine
             Apply the kinematic refinement to the goal (see :meth:`from_dmps`,
             ``kinematics``); default :attr:`refine` (True for a skill built with
-            ``kinematics``, else False: the paper's pure GP).
+            ``kinematics``, else False: the paper's pure GP). For a skill with an
+            orientation context and kinematics with ``tip_pose`` (an
+            :class:`~gpdmp.arm.OrientedArmModel`), the refinement is a pose IK
+            (:func:`gpdmp._arm.ik.solve_pose_ik`) started from the GP's goal.
+        yaw_rad
+            The tool's wanted yaw about the vertical, rad: required by a
+            ``"position_yaw"`` skill (or ``quat_wxyz``); for a ``"pose"`` skill it
+            means the top grasp :func:`gpdmp.rotation.top_grasp` at that yaw.
+        quat_wxyz
+            The tool's wanted rotation, a quaternion (w, x, y, z) (either sign):
+            required by a ``"pose"`` skill (or ``yaw_rad``); a ``"position_yaw"``
+            skill uses its yaw.
+        context
+            The user's context values of a skill learned with metadata keys: a
+            sequence in the keys' order or a mapping key -> value.
 
         Returns
         -------
@@ -1204,17 +1435,28 @@ class Skill:
 
         Raises
         ------
+        SkillError
+            A missing or unexpected orientation / context.
         OutsideWorkspaceError
-            The target is outside the learned workspace.
+            The target is outside the learned workspace, or its orientation outside
+            the range of the demonstrations (the message gives the yaw in degrees).
         UncertainQueryError
             The goal's predictive deviation is above ``max_std``.
         """
         x = np.asarray(target, dtype=float)
         if x.ndim == 2:
             return self.query_batch(  # type: ignore[return-value]
-                x, extrapolate=extrapolate, max_std=max_std, start=start, refine=refine
+                x,
+                extrapolate=extrapolate,
+                max_std=max_std,
+                start=start,
+                refine=refine,
+                yaw_rad=yaw_rad,
+                quat_wxyz=quat_wxyz,
+                context=context,
             )
         x = _checked_target(x)
+        cols, yaws, rots = self._context_rows(1, yaw_rad, quat_wxyz, context, batch=False)
         inside = self.workspace.contains_point(x)
         if not inside and not extrapolate:
             d = float(self.workspace.signed_distance(x))
@@ -1222,8 +1464,12 @@ class Skill:
                 f"target ({x[0]:.3f}, {x[1]:.3f}, {x[2]:.3f}) m is {d * 1000:.0f} mm outside the "
                 "learned workspace (pass extrapolate=True to answer anyway)"
             )
+        if cols is not None:
+            ok = self._context_inside(cols, yaws, rots, extrapolate, x[None, :])
+            inside = inside and bool(ok[0])
+        xin = x if cols is None else np.concatenate([x, cols[0]])
         try:
-            mean, std = self.gp.predict_one(x, return_std=True)
+            mean, std = self.gp.predict_one(xin, return_std=True)
         except GPError as exc:
             raise SkillError(f"the skill cannot answer this target: {exc}") from exc
         gstd = std[self._g]
@@ -1243,11 +1489,15 @@ class Skill:
         refined = self._refining(refine)
         if refined:
             aim = endpoint if self.query_kind != "endpoint" and endpoint is not None else x
-            goal = refine_goals(self.kinematics, goal, aim, self.refine_steps)  # type: ignore[arg-type]
+            if self._pose_refining():
+                goal = self._pose_refine(goal[None], aim[None], yaws, rots)[0]
+            else:
+                goal = refine_goals(self.kinematics, goal, aim, self.refine_steps)  # type: ignore[arg-type]
             if not np.all(np.isfinite(goal)):
                 raise SkillError("the kinematic refinement gave a non-finite goal")
         template = self._template if start is None else self._template_for(start)
         dmp = _build_dmp(template, goal, weights, mean[self._dur])
+        yaw_out, quat_out, cov, hstd = self._hand_answer(goal, gstd)
         return SkillQuery(
             x,
             dmp,
@@ -1257,7 +1507,195 @@ class Skill:
             inside,
             endpoint,
             refined,
+            None if cols is None else cols[0],
+            yaw_out,
+            quat_out,
+            cov,
+            hstd,
         )
+
+    # ------------------------------------------------------------------ context
+    def _context_rows(
+        self,
+        n: int,
+        yaw_rad: Any | None,
+        quat_wxyz: Any | None,
+        context: Any | None,
+        *,
+        batch: bool = True,
+    ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+        """(context columns (n, k), wanted yaws (n,), wanted rotations (n, 3, 3)) of a query.
+
+        None for what the skill's context does not use; a SkillError for a
+        missing or unexpected value.
+        """
+        from gpdmp import rotation as rot
+
+        kind = self.context
+        given = [
+            name
+            for name, v in (("yaw_rad", yaw_rad), ("quat_wxyz", quat_wxyz), ("context", context))
+            if v is not None
+        ]
+        if kind == "position":
+            if given:
+                raise SkillError(
+                    f"this skill was learned from positions only; it takes no {given[0]} "
+                    "(learn it with context='position_yaw' or 'pose' to reach an orientation)"
+                )
+            return None, None, None
+        if kind == "keys":
+            if yaw_rad is not None or quat_wxyz is not None:
+                raise SkillError(
+                    f"this skill's context is the metadata keys {list(self.context_keys)}; "
+                    "it takes no orientation"
+                )
+            if context is None:
+                raise SkillError(f"this skill needs context= values for {list(self.context_keys)}")
+            if isinstance(context, Mapping):
+                missing = [k for k in self.context_keys if k not in context]
+                extra = [k for k in context if k not in self.context_keys]
+                if missing or extra:
+                    raise SkillError(
+                        f"context: missing keys {missing}, unknown keys {extra}; the skill's "
+                        f"keys are {list(self.context_keys)}"
+                    )
+                context = [context[k] for k in self.context_keys]
+            try:
+                c = np.asarray(context, dtype=float)
+            except (TypeError, ValueError):
+                raise SkillError(f"context values must be numbers, got {context!r}") from None
+            k = len(self.context_keys)
+            c = c.reshape(1, k) if c.shape == (k,) and not (batch and n != 1) else c
+            if c.shape != (n, k) or not np.all(np.isfinite(c)):
+                raise SkillError(
+                    f"context must be {k} finite numbers per target ({list(self.context_keys)}), "
+                    f"got shape {np.shape(context)}"
+                )
+            return c, None, None
+        if context is not None:
+            raise SkillError(f"a {kind!r} skill takes yaw_rad or quat_wxyz, not context=")
+        if yaw_rad is not None and quat_wxyz is not None:
+            raise SkillError("give the orientation as yaw_rad or quat_wxyz, not both")
+        if yaw_rad is None and quat_wxyz is None:
+            raise SkillError(
+                f"this skill was learned with the context {kind!r}: the query needs the hand's "
+                "orientation (yaw_rad=... or quat_wxyz=...)"
+            )
+        yaws = rots = None
+        if yaw_rad is not None:
+            y = np.asarray(yaw_rad, dtype=float).reshape(-1)
+            if y.shape != (n,) or not np.all(np.isfinite(y)):
+                raise SkillError(f"yaw_rad must be {n} finite angle(s) in rad, got {yaw_rad!r}")
+            yaws = rot.wrap_angle(y)
+            if kind == "pose":
+                rots = rot.top_grasp(yaws)
+        else:
+            q = (
+                np.asarray(quat_wxyz, dtype=float).reshape(-1, 4)
+                if np.size(quat_wxyz) % 4 == 0
+                else None
+            )
+            if q is None or q.shape != (n, 4):
+                raise SkillError(f"quat_wxyz must be {n} quaternion(s) (w, x, y, z)")
+            rots = rot.to_matrix(q)  # RotationError (a GpdmpError) for a zero or NaN quaternion
+            yaws = np.asarray(rot.yaw_of(rots), dtype=float).reshape(n)
+        if kind == "position_yaw":
+            return rot.yaw_to_cs(yaws).reshape(n, 2), yaws, rots
+        return np.asarray(self.chart.to_vector(rots), dtype=float).reshape(n, 3), yaws, rots
+
+    def _context_inside(
+        self,
+        cols: np.ndarray,
+        yaws: np.ndarray | None,
+        rots: np.ndarray | None,
+        extrapolate: bool,
+        x: np.ndarray,
+    ) -> np.ndarray:
+        """Whether each query's context is inside the demonstrated range (n,); raises
+        OutsideWorkspaceError for the first outside one unless ``extrapolate``."""
+        r = self.context_range
+        if r is None:
+            return np.ones(len(cols), dtype=bool)
+        if r.kind == "position_yaw":
+            out = r.yaw_outside_rad(yaws)
+        elif r.kind == "pose":
+            out = r.angle_outside_rad(rots)
+        else:
+            out = r.columns_outside(cols)
+        out = np.asarray(out, dtype=float).reshape(len(cols))
+        ok = out <= 0.0
+        if not extrapolate and not ok.all():
+            i = int(np.argmax(~ok))
+            p = x[i]
+            where = f"target ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m"
+            if len(cols) > 1:
+                where = f"{int((~ok).sum())} of {len(cols)} targets; #{i}, {where}"
+            if r.kind in ("position_yaw", "pose"):
+                what = (
+                    f"yaw {math.degrees(float(yaws[i])):.1f} deg is "
+                    f"{math.degrees(float(out[i])):.1f} deg"
+                )
+                if r.kind == "pose":
+                    what = (
+                        f"orientation (yaw {math.degrees(float(yaws[i])):.1f} deg) is "
+                        f"{math.degrees(float(out[i])):.1f} deg"
+                    )
+            else:
+                what = f"context {cols[i].tolist()} is {float(out[i]):.3g}"
+            raise OutsideWorkspaceError(
+                f"{where}: the {what} outside the demonstrated range ({r.describe()}) "
+                "(pass extrapolate=True to answer anyway)"
+            )
+        return ok
+
+    def _pose_refining(self) -> bool:
+        return self.context in ("position_yaw", "pose") and hasattr(self.kinematics, "tip_pose")
+
+    def _pose_refine(
+        self, goals: np.ndarray, aims: np.ndarray, yaws: np.ndarray | None, rots: np.ndarray | None
+    ) -> np.ndarray:
+        """Pose IK from each GP goal to the wanted position and orientation (the refinement)."""
+        from gpdmp import rotation as rot
+        from gpdmp._arm.ik import solve_pose_ik
+        from gpdmp.errors import RobotError
+
+        kin = self.kinematics
+        out = np.empty_like(goals)
+        for i, (g, p) in enumerate(zip(goals, aims, strict=True)):
+            if self.context == "pose":
+                want = rots[i]  # type: ignore[index]
+            else:  # the predicted tool frame, turned about the vertical to the wanted yaw
+                have = np.asarray(kin.tip_pose(g), dtype=float)[:3, :3]  # type: ignore[union-attr]
+                turn = float(rot.yaw_difference(yaws[i], rot.yaw_of(have)))  # type: ignore[index]
+                want = rot.from_yaw(turn) @ have
+            try:
+                out[i] = solve_pose_ik(kin, p, want, q0=g)
+            except RobotError as exc:
+                raise SkillError(f"the pose refinement failed: {exc}") from exc
+        return out
+
+    def _hand_answer(
+        self, goal: np.ndarray, gstd: np.ndarray
+    ) -> tuple[float | None, np.ndarray | None, np.ndarray | None, float | None]:
+        """(tool yaw, quaternion, hand covariance, hand deviation) at a goal, by the kinematics."""
+        kin = self.kinematics
+        if kin is None:
+            return None, None, None, None
+        from gpdmp import rotation as rot
+        from gpdmp.uncertainty import hand_covariance
+
+        yaw = quat = None
+        if hasattr(kin, "tip_pose"):
+            r = np.asarray(kin.tip_pose(goal), dtype=float)[:3, :3]
+            yaw = float(rot.yaw_of(r))
+            quat = np.asarray(rot.to_quaternion(r), dtype=float)
+        try:
+            cov = np.asarray(hand_covariance(kin, goal, gstd), dtype=float)
+        except GpdmpError:
+            return yaw, quat, None, None
+        hstd = float(np.sqrt(max(float(np.linalg.eigvalsh(cov)[-1]), 0.0)))
+        return yaw, quat, cov, hstd
 
     def _refining(self, refine: bool | None) -> bool:
         """Whether to refine, checking that the skill can."""
@@ -1282,13 +1720,19 @@ class Skill:
         max_std: float | None = None,
         start: Any | None = None,
         refine: bool | None = None,
+        yaw_rad: Any | None = None,
+        quat_wxyz: Any | None = None,
+        context: Any | None = None,
     ) -> SkillBatch:
         """Vectorized :meth:`query` for targets (q, 3), metres.
 
         Without ``extrapolate`` the whole batch is refused when any target is outside
-        the workspace or too uncertain (the error names the first one).
+        the workspace or too uncertain (the error names the first one). ``yaw_rad``
+        (q,), ``quat_wxyz`` (q, 4) or ``context`` (q, k) as in :meth:`query`, one per
+        target.
         """
         x = _checked_targets(targets)
+        cols, yaws, rots = self._context_rows(len(x), yaw_rad, quat_wxyz, context)
         dist = self.workspace.signed_distance(x)
         inside = dist <= 0.0
         if not extrapolate and not inside.all():
@@ -1297,11 +1741,17 @@ class Skill:
                 f"{int((~inside).sum())} of {len(x)} targets are outside the learned workspace, "
                 f"the first (#{i}) by {dist[i] * 1000:.0f} mm (pass extrapolate=True)"
             )
+        xin = x
+        if cols is not None:
+            inside = inside & self._context_inside(cols, yaws, rots, extrapolate, x)
+            xin = np.hstack([x, cols])
         try:
-            mean, std = self.gp.predict(x, return_std=True)
+            mean, std = self.gp.predict(xin, return_std=True)
         except GPError as exc:
             raise SkillError(f"the skill cannot answer these targets: {exc}") from exc
-        return self._batch(x, mean, std, inside, dist, extrapolate, max_std, start, refine)
+        return self._batch(
+            x, mean, std, inside, dist, extrapolate, max_std, start, refine, yaws, rots
+        )
 
     def _batch(
         self,
@@ -1314,6 +1764,8 @@ class Skill:
         max_std: float | None,
         start: Any | None,
         refine: bool | None = None,
+        yaws: np.ndarray | None = None,
+        rots: np.ndarray | None = None,
     ) -> SkillBatch:
         goal, weights, duration = self.layout.unpack(mean)
         gstd, wstd, dstd = self.layout.unpack(std)
@@ -1332,7 +1784,10 @@ class Skill:
         refined = self._refining(refine)
         if refined and len(x):
             aim = endpoints if self.query_kind != "endpoint" and endpoints is not None else x
-            goal = refine_goals(self.kinematics, goal, aim, self.refine_steps)  # type: ignore[arg-type]
+            if self._pose_refining() and (yaws is not None or rots is not None):
+                goal = self._pose_refine(goal, aim, yaws, rots)
+            else:
+                goal = refine_goals(self.kinematics, goal, aim, self.refine_steps)  # type: ignore[arg-type]
             if not np.all(np.isfinite(goal)):
                 raise SkillError("the kinematic refinement gave a non-finite goal")
         template = self._template_for(start)
@@ -1391,7 +1846,42 @@ class Skill:
             raise SkillError(f"leave-one-out failed: {exc}") from exc
         x = self._queries
         dist = self.workspace.signed_distance(x)
-        return self._batch(x, res.mean, res.std, dist <= 0, dist, True, None, None, refine)
+        yaws, rots = self._training_orientations()
+        return self._batch(
+            x, res.mean, res.std, dist <= 0, dist, True, None, None, refine, yaws, rots
+        )
+
+    def _training_orientations(self) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The demonstrations' yaws (n,) and rotations (n, 3, 3) from the context columns."""
+        from gpdmp import rotation as rot
+
+        if self.context == "position_yaw":
+            return np.asarray(rot.cs_to_yaw(self._ctx), dtype=float), None
+        if self.context == "pose":
+            rots = self.chart.to_rotation(self._ctx)
+            return np.asarray(rot.yaw_of(rots), dtype=float), rots
+        return None, None
+
+    def demo_context(self, demos: Iterable[Any]) -> np.ndarray:
+        """The context columns (n, k) of demonstrations, as this skill computes them.
+
+        From each demonstration's metadata (``final_yaw_rad``, ``final_quat_wxyz`` or
+        the skill's keys), or from the final posture through the skill's kinematics
+        when it has ``tip_pose``; (n, 0) for a position skill.
+        """
+        from gpdmp import rotation as rot
+
+        demos = list(demos)
+        arm = self.kinematics if hasattr(self.kinematics, "tip_pose") else None
+        if self.context == "position_yaw":
+            return np.asarray(rot.yaw_to_cs(_demo_yaws(demos, arm)), dtype=float).reshape(-1, 2)
+        if self.context == "pose":
+            return np.asarray(
+                self.chart.to_vector(_demo_rotations(demos, arm)), dtype=float
+            ).reshape(-1, 3)
+        if self.context == "keys":
+            return _demo_keys(demos, self.context_keys)
+        return np.zeros((len(demos), 0))
 
     # ------------------------------------------------------------------ learning
     def add(self, demo: Any) -> int:
@@ -1435,7 +1925,10 @@ class Skill:
             )
             dmps.append(_fit_demo(d, self.layout.n_basis, opts))
             ids.append(d.id)
-        return self.add_dmps(np.stack(queries), dmps, endpoints=np.stack(ends), demo_ids=ids)
+        cols = None if self.context == "position" else self.demo_context(demos)
+        return self.add_dmps(
+            np.stack(queries), dmps, endpoints=np.stack(ends), demo_ids=ids, context_columns=cols
+        )
 
     def add_dmps(
         self,
@@ -1444,9 +1937,28 @@ class Skill:
         *,
         endpoints: Any | None = None,
         demo_ids: Sequence[int | None] | None = None,
+        context_columns: Any | None = None,
     ) -> int:
-        """:meth:`add` at the array level: queries (p, 3) metres and their fitted DMPs."""
+        """:meth:`add` at the array level: queries (p, 3) metres and their fitted DMPs.
+
+        A skill with a context also needs the new ``context_columns`` (p, k)
+        (:meth:`demo_context`).
+        """
         q = _checked_targets(queries)
+        k = self._ctx.shape[1]
+        if k:
+            if context_columns is None:
+                raise SkillError(
+                    f"this skill's context is {self.context!r}: add_dmps needs context_columns"
+                )
+            new_cols = np.asarray(context_columns, dtype=float)
+            if new_cols.shape != (len(q), k) or not np.all(np.isfinite(new_cols)):
+                raise SkillError(
+                    f"context_columns must be finite with shape ({len(q)}, {k}), "
+                    f"got {new_cols.shape}"
+                )
+        elif context_columns is not None and np.size(context_columns):
+            raise SkillError("a position skill takes no context_columns")
         dmps = list(dmps)
         if len(dmps) != len(q):
             raise SkillError(f"got {len(q)} queries but {len(dmps)} DMPs")
@@ -1473,9 +1985,14 @@ class Skill:
             )
             outputs = np.hstack([params, fk])
         try:
-            self.gp.add(q, outputs)
+            self.gp.add(q if not k else np.hstack([q, new_cols]), outputs)
         except GPError as exc:
             raise SkillError(f"cannot add to the skill's Gaussian process: {exc}") from exc
+        if k:
+            self._ctx = np.vstack([self._ctx, new_cols])
+            self.context_range = _fit_context_range(
+                self.context, self.context_keys, self._ctx, self.chart
+            )
         self._queries = np.vstack([self._queries, q])
         self._parameters = np.vstack([self._parameters, params])
         self._starts = np.vstack([self._starts, np.stack([d.y0 for d in dmps])])
@@ -1569,6 +2086,7 @@ class Skill:
         spacing_m: float = 0.015,
         groups: Sequence[str] | None = None,
         return_indices: bool = False,
+        n_context: int = 7,
     ) -> Any:
         """The next ``k`` targets to demonstrate: highest predictive variance (active learning).
 
@@ -1579,13 +2097,19 @@ class Skill:
         prior variance, averaged over the hyperparameter groups (all groups weigh
         the same, whatever their size).
 
+        For a skill with a context, the candidates and the answer are full query
+        rows (c, 3 + k): the position (metres) then the context columns
+        (``"position_yaw"``: cos, sin of the yaw, :meth:`context_description`
+        turns them into degrees); the default candidates are the grid times
+        ``n_context`` context values spread over the demonstrated range.
+
         Parameters
         ----------
         k
             Number of targets.
         candidates
-            Candidate targets (c, 3), metres, used as given; default a grid of
-            ``spacing_m`` inside the workspace.
+            Candidate targets (c, 3) (or (c, 3 + k) with a context), metres, used
+            as given; default a grid of ``spacing_m`` inside the workspace.
         spacing_m
             Spacing of the default grid, metres.
         groups
@@ -1600,9 +2124,24 @@ class Skill:
         if int(k) < 0:
             raise SkillError(f"k must be >= 0, got {k}")
         k = int(k)
-        cand = (
-            self.workspace.grid(spacing_m) if candidates is None else _checked_targets(candidates)
-        )
+        width = self._ctx.shape[1]
+        if not width:
+            cand = (
+                self.workspace.grid(spacing_m)
+                if candidates is None
+                else _checked_targets(candidates)
+            )
+        elif candidates is None:
+            grid = self.workspace.grid(spacing_m)
+            ctx = self._context_samples(int(n_context))
+            cand = np.hstack([np.repeat(grid, len(ctx), axis=0), np.tile(ctx, (len(grid), 1))])
+        else:
+            cand = np.asarray(candidates, dtype=float)
+            if cand.ndim != 2 or cand.shape[1] != 3 + width or not np.all(np.isfinite(cand)):
+                raise SkillError(
+                    f"candidates of a {self.context!r} skill must be finite rows (c, {3 + width}): "
+                    "position then context columns"
+                )
         if len(cand) == 0:
             raise SkillError("no candidate targets")
         k = min(k, len(cand))
@@ -1627,6 +2166,38 @@ class Skill:
             gp.add(cand[i], mean[i])
         idx = np.array(chosen, dtype=int)
         return (cand[idx], idx) if return_indices else cand[idx]
+
+    def _context_samples(self, m: int) -> np.ndarray:
+        """``m`` context rows spread over the demonstrated range (m, k)."""
+        from gpdmp import rotation as rot
+
+        m = max(1, m)
+        r = self.context_range
+        if self.context == "position_yaw" and r is not None:
+            half = min(r.half_span_rad - r.margin_rad, math.pi)
+            yaws = r.center_rad + np.linspace(-half, half, m, endpoint=half < math.pi)
+            return np.asarray(rot.yaw_to_cs(yaws), dtype=float).reshape(-1, 2)
+        # pose / keys: demonstrated context rows, evenly spread along the first column
+        order = np.argsort(self._ctx[:, 0], kind="stable")
+        pick = order[np.unique(np.linspace(0, len(order) - 1, m).round().astype(int))]
+        return self._ctx[pick]
+
+    def context_description(self, row: Any) -> str:
+        """A query row's context in words: the yaw (deg), the quaternion or the key values."""
+        from gpdmp import rotation as rot
+
+        c = np.asarray(row, dtype=float).reshape(-1)[3:]
+        if self.context == "position_yaw":
+            return f"yaw {math.degrees(float(rot.cs_to_yaw(c))):.1f} deg"
+        if self.context == "pose":
+            r = self.chart.to_rotation(c)
+            q = rot.to_quaternion(r)
+            return f"yaw {math.degrees(float(rot.yaw_of(r))):.1f} deg, quat " + " ".join(
+                f"{v:.4f}" for v in q
+            )
+        if self.context == "keys":
+            return ", ".join(f"{k}={v:.4g}" for k, v in zip(self.context_keys, c, strict=True))
+        return ""
 
     # ------------------------------------------------------------------ persistence
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -1668,6 +2239,14 @@ class Skill:
                 "endpoints": self._endpoints,
                 "start": self._template.y0,
             }
+            if self.context != "position":  # position skills keep the earlier layout
+                meta["context"] = {
+                    "kind": self.context,
+                    "keys": list(self.context_keys),
+                    "chart": None if self.chart is None else self.chart.to_dict(),
+                    "range": None if self.context_range is None else self.context_range.to_dict(),
+                }
+                data["context"] = self._ctx
             gp_arrays = self.gp.npz_arrays()
             meta = json.loads(json.dumps(meta))  # the form it has when read back
             meta[HASH_KEY] = content_hash(meta, data, gp_arrays)
@@ -1777,6 +2356,7 @@ class Skill:
                 refine=bool(meta.get("refine", False)) and kinematics is not None,
                 refine_steps=int(meta.get("refine_steps", DEFAULT_REFINE_STEPS)),
                 robot=None if meta.get("robot") is None else SkillRobot.from_dict(meta["robot"]),
+                **_load_context(meta, arrays),
             )
         except (KeyError, TypeError, ValueError, OSError, AttributeError) as exc:
             if isinstance(exc, GpdmpError):
@@ -1787,7 +2367,7 @@ class Skill:
             raise SkillError(f"{where!r}: the GP does not match the skill's data")
         Y = gp._Y
         if not (
-            np.array_equal(gp._X, skill._queries)
+            np.array_equal(gp._X, skill._gp_inputs())
             and np.array_equal(Y[:, : layout.n_params], skill._parameters)
         ):
             raise SkillError(f"{where!r}: the GP's training data differ from the skill's data")
@@ -1903,6 +2483,30 @@ def _validate_data(
     _check_parameters(arrays["parameters"], arrays["starts"], layout, "data.npz: demonstration")
     if not np.all(np.abs(arrays["start"]) <= MAX_ANGLE_RAD):
         raise SkillError(f"data.npz: the start posture is beyond +-{MAX_ANGLE_RAD:g} rad")
+
+
+def _load_context(meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> dict[str, Any]:
+    """The context arguments of a loaded skill (a skill saved without one: ``"position"``)."""
+    from gpdmp import rotation as rot
+
+    ctx = meta.get("context")
+    if ctx is None:
+        if "context" in arrays:
+            raise SkillError("data.npz has context columns but skill.json no context")
+        return {}
+    if not isinstance(ctx, dict):
+        raise SkillError("skill.json: 'context' must be an object")
+    kind = ctx.get("kind")
+    context: Any = list(ctx.get("keys") or []) if kind == "keys" else kind
+    _context_spec(context)
+    cols = arrays.get("context")
+    if cols is None or cols.dtype.kind != "f" or cols.ndim != 2:
+        raise SkillError("data.npz: the context columns are missing or not a 2-D float array")
+    chart = None if ctx.get("chart") is None else rot.TangentChart.from_dict(ctx["chart"])
+    rng = None if ctx.get("range") is None else ContextRange.from_dict(ctx["range"])
+    if rng is None or rng.kind != kind:
+        raise SkillError("skill.json: the context's range is missing or of another kind")
+    return {"context": context, "context_columns": cols, "chart": chart, "context_range": rng}
 
 
 def _readonly(arr: np.ndarray) -> np.ndarray:

@@ -49,7 +49,15 @@ import numpy as np
 from gpdmp._io import atomic_write_text, load_json
 from gpdmp.errors import SkillError
 
-__all__ = ["MAX_CENTER_M", "MAX_RADIUS_M", "WORKSPACE_FORMAT_VERSION", "Workspace", "kmeans"]
+__all__ = [
+    "DEFAULT_YAW_MARGIN_RAD",
+    "MAX_CENTER_M",
+    "MAX_RADIUS_M",
+    "WORKSPACE_FORMAT_VERSION",
+    "ContextRange",
+    "Workspace",
+    "kmeans",
+]
 
 #: Version of the JSON layout written by :meth:`Workspace.save`.
 WORKSPACE_FORMAT_VERSION = 1
@@ -553,3 +561,170 @@ class Workspace:
             f"Workspace({self.n_ellipsoids} ellipsoids, {self.plane_normals.shape[0]} planes, "
             f"box {size[0]} x {size[1]} x {size[2]} cm)"
         )
+
+
+# ----------------------------------------------------------------------------- context range
+#: Margin of the orientation range beyond the demonstrated orientations, radians (5 deg).
+DEFAULT_YAW_MARGIN_RAD = math.radians(5.0)
+
+
+def _wrap(a: Any) -> Any:
+    return (np.asarray(a, dtype=float) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass(frozen=True)
+class ContextRange:
+    """The range of the non-positional context a skill has seen (beside :class:`Workspace`).
+
+    * ``kind="position_yaw"``: a circular yaw interval, ``center_rad +- half_span_rad``
+      (the shortest arc holding every demonstrated yaw, wrap-safe at +-180 deg) widened
+      by ``margin_rad``; ``half_span_rad >= pi`` means every yaw.
+    * ``kind="pose"``: the geodesic ball around the tangent chart's reference
+      ``reference_quat_wxyz`` of radius ``max_angle_rad`` (the largest demonstrated
+      angle from it) plus ``margin_rad``.
+    * ``kind="keys"``: a box over the user's context columns, ``low``..``high``
+      (each widened by 5 % of its range).
+    """
+
+    kind: str
+    margin_rad: float = DEFAULT_YAW_MARGIN_RAD
+    center_rad: float = 0.0
+    half_span_rad: float = math.pi
+    reference_quat_wxyz: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0)
+    max_angle_rad: float = math.pi
+    keys: tuple[str, ...] = ()
+    low: tuple[float, ...] = ()
+    high: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("position_yaw", "pose", "keys"):
+            raise SkillError(f"context range: unknown kind {self.kind!r}")
+        nums = [self.margin_rad, self.center_rad, self.half_span_rad, self.max_angle_rad]
+        nums += [*self.reference_quat_wxyz, *self.low, *self.high]
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in nums):
+            raise SkillError("context range: every number must be finite")
+        if (
+            not 0.0 <= self.margin_rad <= math.pi
+            or self.half_span_rad < 0
+            or self.max_angle_rad < 0
+        ):
+            raise SkillError("context range: negative or too large span or margin")
+        if len(self.reference_quat_wxyz) != 4 or not (
+            abs(math.sqrt(sum(v * v for v in self.reference_quat_wxyz)) - 1.0) < 1e-6
+        ):
+            raise SkillError("context range: the reference must be a unit quaternion (w, x, y, z)")
+        if len(self.low) != len(self.high) or (
+            self.kind == "keys" and len(self.keys) != len(self.low)
+        ):
+            raise SkillError("context range: keys, low and high must have the same length")
+        if any(lo > hi for lo, hi in zip(self.low, self.high, strict=True)):
+            raise SkillError("context range: a low bound is above its high bound")
+
+    # ------------------------------------------------------------------ fitting
+    @classmethod
+    def fit_yaw(cls, yaws_rad: Any, margin_rad: float = DEFAULT_YAW_MARGIN_RAD) -> ContextRange:
+        """The shortest circular arc holding every yaw (rad), widened by ``margin_rad``."""
+        y = np.sort(_wrap(np.asarray(yaws_rad, dtype=float).ravel()))
+        if y.size == 0 or not np.all(np.isfinite(y)):
+            raise SkillError("context range: the yaws must be finite and at least one")
+        gaps = np.diff(np.concatenate([y, [y[0] + 2.0 * math.pi]]))
+        i = int(np.argmax(gaps))  # the largest empty arc goes from y[i] to y[i+1]
+        span = 2.0 * math.pi - float(gaps[i])
+        start = float(y[(i + 1) % y.size])
+        center = float(_wrap(start + span / 2.0))
+        half = span / 2.0 + margin_rad
+        return cls("position_yaw", float(margin_rad), center, min(half, math.pi))
+
+    @classmethod
+    def fit_pose(
+        cls, reference_quat_wxyz: Any, angles_rad: Any, margin_rad: float = DEFAULT_YAW_MARGIN_RAD
+    ) -> ContextRange:
+        """The ball of the largest geodesic angle (rad) from the chart's reference."""
+        a = np.asarray(angles_rad, dtype=float)
+        q = tuple(float(v) for v in np.asarray(reference_quat_wxyz, dtype=float).ravel())
+        return cls("pose", float(margin_rad), reference_quat_wxyz=q, max_angle_rad=float(a.max()))
+
+    @classmethod
+    def fit_columns(cls, keys: Any, columns: Any) -> ContextRange:
+        """The box of user context columns (n, k), each widened by 5 % of its range."""
+        c = np.asarray(columns, dtype=float)
+        lo, hi = c.min(axis=0), c.max(axis=0)
+        pad = 0.05 * (hi - lo)
+        return cls(
+            "keys",
+            keys=tuple(str(k) for k in keys),
+            low=tuple(float(v) for v in lo - pad),
+            high=tuple(float(v) for v in hi + pad),
+        )
+
+    # ------------------------------------------------------------------ tests
+    def yaw_outside_rad(self, yaw_rad: Any) -> np.ndarray:
+        """How far yaws (...) are beyond the interval, rad (<= 0 inside); wrap-safe."""
+        d = np.abs(_wrap(np.asarray(yaw_rad, dtype=float) - self.center_rad))
+        return d - self.half_span_rad
+
+    def angle_outside_rad(self, rotations: Any) -> np.ndarray:
+        """How far rotations (..., 3, 3) are beyond the ball, rad (<= 0 inside)."""
+        from gpdmp import rotation as rot
+
+        ref = rot.to_matrix(np.asarray(self.reference_quat_wxyz))
+        return rot.geodesic_distance(ref, rotations) - (self.max_angle_rad + self.margin_rad)
+
+    def columns_outside(self, columns: Any) -> np.ndarray:
+        """How far columns (..., k) are beyond the box (largest excess, <= 0 inside)."""
+        c = np.asarray(columns, dtype=float)
+        lo, hi = np.asarray(self.low), np.asarray(self.high)
+        return np.max(np.maximum(lo - c, c - hi), axis=-1)
+
+    def describe(self) -> str:
+        """The range in words (degrees for orientations)."""
+        if self.kind == "position_yaw":
+            if self.half_span_rad >= math.pi:
+                return "every yaw"
+            lo = math.degrees(float(_wrap(self.center_rad - self.half_span_rad)))
+            hi = math.degrees(float(_wrap(self.center_rad + self.half_span_rad)))
+            return f"yaws from {lo:.1f} to {hi:.1f} deg"
+        if self.kind == "pose":
+            lim = math.degrees(self.max_angle_rad + self.margin_rad)
+            return f"orientations within {lim:.1f} deg of the demonstrations' mean"
+        return ", ".join(
+            f"{k} in [{lo:.4g}, {hi:.4g}]"
+            for k, lo, hi in zip(self.keys, self.low, self.high, strict=True)
+        )
+
+    # ------------------------------------------------------------------ persistence
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {
+            "kind": self.kind,
+            "margin_rad": self.margin_rad,
+            "center_rad": self.center_rad,
+            "half_span_rad": self.half_span_rad,
+            "reference_quat_wxyz": list(self.reference_quat_wxyz),
+            "max_angle_rad": self.max_angle_rad,
+            "keys": list(self.keys),
+            "low": list(self.low),
+            "high": list(self.high),
+        }
+
+    @classmethod
+    def from_dict(cls, d: Any) -> ContextRange:
+        """From :meth:`to_dict`; anything wrong is a :class:`SkillError`."""
+        if not isinstance(d, dict):
+            raise SkillError("context range: expected a JSON object")
+        try:
+            return cls(
+                str(d["kind"]),
+                float(d["margin_rad"]),
+                float(d["center_rad"]),
+                float(d["half_span_rad"]),
+                tuple(float(v) for v in d["reference_quat_wxyz"]),
+                float(d["max_angle_rad"]),
+                tuple(str(v) for v in d["keys"]),
+                tuple(float(v) for v in d["low"]),
+                tuple(float(v) for v in d["high"]),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, SkillError):
+                raise
+            raise SkillError(f"context range: damaged ({exc})") from None
