@@ -1570,6 +1570,22 @@ def _calibrated_skill(
     show_default=True,
     help="Trajectory rate of --csv, Hz (1 to 10000).",
 )
+@click.option(
+    "--yaw",
+    "yaw_deg",
+    type=_BoundedFloat(-360.0, 360.0, unit="deg"),
+    default=None,
+    help="The hand's yaw about the vertical, degrees (a skill learned with an orientation).",
+)
+@click.option(
+    "--quat",
+    "quat",
+    type=float,
+    nargs=4,
+    default=None,
+    metavar="W X Y Z",
+    help="The hand's rotation as a quaternion (a skill learned with an orientation).",
+)
 @_robot_options(
     "Default: the built-in arm the skill was learned for, else hoap3. A skill learned for "
     "other joints is refused."
@@ -1581,13 +1597,17 @@ def query(
     as_json: bool,
     extrapolate: bool,
     rate: float,
+    yaw_deg: float | None,
+    quat: tuple[float, float, float, float] | None,
     robot_spec: str | None,
     tip: str | None,
 ) -> None:
     """Predict the movement that reaches a target: goal angles, duration, trajectory.
 
     Also prints where the robot's kinematics put the hand at the predicted goal
-    and its distance from the target (mm), when the skill's robot is known.
+    and its distance from the target (mm), when the skill's robot is known, with
+    the hand's yaw and its predicted deviation (mm). A skill learned with an
+    orientation (context position_yaw or pose) needs --yaw or --quat.
     """
     import json
 
@@ -1599,8 +1619,36 @@ def query(
         _check_output_file(csv_path, "--csv")
     # a skill learned with --refine refines again through its robot's kinematics
     skill, arm, known = _load_skill_for_robot(skill_path, robot_spec, tip, required=False)
+    if yaw_deg is not None and quat is not None:
+        raise UserError("give the hand's orientation as --yaw or --quat, not both")
+    context = getattr(skill, "context", "position")
+    if context == "position" and (yaw_deg is not None or quat is not None):
+        raise UserError(
+            f"{skill_path!r} was learned from positions only: it takes no "
+            f"{'--yaw' if yaw_deg is not None else '--quat'} (learn it with --context "
+            "position_yaw or pose)"
+        )
+    if context in ("position_yaw", "pose") and yaw_deg is None and quat is None:
+        raise UserError(
+            f"{skill_path!r} was learned with the context {context}: give the hand's "
+            "orientation with --yaw DEG or --quat W X Y Z"
+        )
+    if context == "keys":
+        raise UserError(
+            f"{skill_path!r} was learned with the metadata keys {list(skill.context_keys)} as "
+            "context; query it from Python (Skill.query(..., context=...))"
+        )
+    orientation: dict[str, Any] = {}
+    if yaw_deg is not None:
+        orientation["yaw_rad"] = float(np.deg2rad(yaw_deg))
+    if quat is not None:
+        if not (np.all(np.isfinite(quat)) and 0.5 < float(np.linalg.norm(quat)) < 2.0):
+            raise UserError(
+                f"--quat {' '.join(map(str, quat))}: not a unit quaternion (w, x, y, z)"
+            )
+        orientation["quat_wxyz"] = np.asarray(quat, dtype=float)
     try:
-        answer = skill.query(np.array(target, dtype=float), extrapolate=extrapolate)
+        answer = skill.query(np.array(target, dtype=float), extrapolate=extrapolate, **orientation)
     except (OutsideWorkspaceError, UncertainQueryError) as exc:
         raise UserError(str(exc).replace("extrapolate=True", "--extrapolate")) from exc
     n_joints = len(skill.joint_names)
@@ -1657,6 +1705,22 @@ def query(
                 "hand at the goal ({}): ({:.4f}, {:.4f}, {:.4f}) m, {:.2f} mm from the "
                 "target".format(arm.name, *hand, deviation_mm)
             )
+        yaw_out = getattr(answer, "yaw_rad", None)
+        if yaw_out is not None:
+            want = orientation.get("yaw_rad")
+            if want is None and "quat_wxyz" in orientation:
+                from gpdmp import rotation as rot
+
+                want = float(rot.yaw_of(rot.to_matrix(orientation["quat_wxyz"])))
+            miss = ""
+            if want is not None:
+                from gpdmp.rotation import yaw_difference
+
+                miss = f", {abs(np.rad2deg(float(yaw_difference(yaw_out, want)))):.2f} deg from the wanted yaw"
+            click.echo(f"hand yaw at the goal: {np.rad2deg(yaw_out):.2f} deg{miss}")
+        hand_std = getattr(answer, "hand_std_m", None)
+        if hand_std is not None:
+            click.echo(f"hand deviation (1 sigma, worst direction): {hand_std * 1e3:.2f} mm")
     if csv_path is not None:
         click.echo(f"wrote {csv_path}", err=as_json)
 
@@ -1913,3 +1977,43 @@ def experiment_command(out_dir: str, quick: bool, seed: str, no_progress: bool) 
         f"wall time {r['total_wall_time_s']:.1f} s; "
         f"wrote {result.results_path} and {result.report_path}"
     )
+
+
+# --------------------------------------------------------------------------- gpdmp suggest
+
+
+@main.command()
+@_skill_option(click.Path(exists=True, file_okay=False), "Skill folder (gpdmp learn).")
+@click.option(
+    "-n",
+    "n_targets",
+    type=click.IntRange(1, 1000),
+    default=5,
+    show_default=True,
+    help="How many targets to suggest (1 to 1000).",
+)
+@click.option(
+    "--spacing",
+    "spacing_m",
+    type=_BoundedFloat(0.002, 1.0, unit="m"),
+    default=0.015,
+    show_default=True,
+    help="Spacing of the candidate grid inside the workspace, metres.",
+)
+def suggest(skill_path: str, n_targets: int, spacing_m: float) -> None:
+    """Print the targets where a new demonstration helps the skill most (active learning).
+
+    Greedy largest predictive variance (Skill.suggest_targets), positions in metres;
+    for a skill learned with an orientation, each target's yaw (deg) too.
+    """
+    from gpdmp.skill import Skill
+
+    skill = Skill.load(skill_path)
+    rows = skill.suggest_targets(n_targets, spacing_m=spacing_m)
+    for i, row in enumerate(rows, 1):
+        extra = skill.context_description(row)
+        click.echo(
+            "{:d}: ({:.4f}, {:.4f}, {:.4f}) m{}".format(
+                i, row[0], row[1], row[2], f", {extra}" if extra else ""
+            )
+        )
