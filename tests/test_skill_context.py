@@ -210,3 +210,38 @@ def test_panda_top_grasps_heldout_position_and_yaw(panda_top):
     assert abs(float(rot.yaw_difference(rot.yaw_of(t[:3, :3]), Y[0]))) < 1e-3
     lim = arm.joint_limits_rad
     assert np.all(r.goal >= lim[:, 0] - 1e-9) and np.all(r.goal <= lim[:, 1] + 1e-9)
+
+
+@pytest.mark.slow
+def test_panda_top_per_direction_calibration(panda_top, tmp_path):
+    from gpdmp.arm_teacher import ArmTeachingConfig, heldout_arm_demonstrations, teach_arm_set
+    from gpdmp.uncertainty import coverage
+
+    arm, demos, ho = panda_top
+    res = teach_arm_set(arm, ArmTeachingConfig(grasp="top"), seed=0)
+    used = np.array([d.endpoint for d in [*demos, *ho]])
+    cal, _ = heldout_arm_demonstrations(arm, res, 60, seed=2, exclude_m=used)
+    sk = Skill.from_demonstrations(demos, context="position_yaw", robot=arm)
+    sk.kinematics = arm
+
+    def answers(s):
+        out = [
+            s.query(d.endpoint, yaw_rad=d.metadata["final_yaw_rad"], extrapolate=True) for d in ho
+        ]
+        err = np.array(
+            [arm.forward_kinematics(a.goal) - d.endpoint for a, d in zip(out, ho, strict=True)]
+        )
+        return err, np.array([a.hand_cov_m2 for a in out])
+
+    err, before = answers(sk)
+    k = sk.calibrate_hand(cal)
+    assert k.shape == (3,) and np.all(k > 0)
+    err2, after = answers(sk)
+    assert np.array_equal(err, err2)  # the goals are unchanged, only the covariance
+    c0, c1 = coverage(err, before), coverage(err, after)
+    assert c0[0.68] > 0.9  # the raw deviations are too wide on the Panda's top grasps
+    assert abs(c1[0.68] - 0.68) < 0.15 and c1[0.95] > 0.85
+    back = Skill.load(sk.save(tmp_path / "cal"), kinematics=arm)
+    assert np.allclose(back.hand_scales, k)
+    with pytest.raises(SkillError, match="kinematics"):
+        Skill.from_demonstrations(demos[:20], context="position_yaw").calibrate_hand(cal)

@@ -1694,6 +1694,9 @@ class Skill:
             cov = np.asarray(hand_covariance(kin, goal, gstd), dtype=float)
         except GpdmpError:
             return yaw, quat, None, None
+        scales = self.hand_scales
+        if scales is not None:
+            cov = _scale_eigen(cov, scales)
         hstd = float(np.sqrt(max(float(np.linalg.eigvalsh(cov)[-1]), 0.0)))
         return yaw, quat, cov, hstd
 
@@ -2167,6 +2170,70 @@ class Skill:
         idx = np.array(chosen, dtype=int)
         return (cand[idx], idx) if return_indices else cand[idx]
 
+    @property
+    def hand_scales(self) -> np.ndarray | None:
+        """The per-direction calibration of the hand covariance (3,), or None.
+
+        Factors of the covariance's eigenvalues, smallest eigenvalue first
+        (:meth:`calibrate_hand`); saved with the skill (``settings``).
+        """
+        raw = self.settings.get("hand_calibration")
+        if raw is None:
+            return None
+        k = np.asarray(raw, dtype=float)
+        if k.shape != (3,) or not np.all(np.isfinite(k)) or not np.all(k > 0):
+            raise SkillError(
+                f"settings['hand_calibration'] must be 3 positive finite factors, got {raw!r}"
+            )
+        return k
+
+    def calibrate_hand(self, demos: Iterable[Any], *, min_demos: int = 10) -> np.ndarray:
+        """Calibrate the hand covariance of the answers per direction, on held-out demonstrations.
+
+        For each demonstration (not among the training ones: its final posture is the
+        teacher's, its endpoint the target) the skill is queried (pure GP, no
+        refinement), the hand error ``FK(goal) - endpoint`` is expressed in the
+        eigenbasis of the predicted hand covariance and each direction's factor is
+        the mean squared standardized error (smallest eigenvalue first). The factors
+        are stored in ``settings["hand_calibration"]`` (saved, inside the content
+        hash) and scale every later :attr:`SkillQuery.hand_cov_m2` and
+        :attr:`SkillQuery.hand_std_m`. Needs :attr:`kinematics`.
+
+        Returns
+        -------
+        (3,) ndarray, the factors.
+        """
+        from gpdmp import rotation as rot
+        from gpdmp.uncertainty import hand_covariance
+
+        if self.kinematics is None:
+            raise SkillError("calibrate_hand needs the skill's kinematics (skill.kinematics)")
+        demos = list(demos)
+        if len(demos) < int(min_demos):
+            raise SkillError(
+                f"calibrate_hand needs at least {min_demos} held-out demonstrations, "
+                f"got {len(demos)}"
+            )
+        x = np.stack([_demo_query(d, "endpoint") for d in demos])
+        cols = self.demo_context(demos)
+        kw: dict[str, Any] = {}
+        if self.context == "position_yaw":
+            kw["yaw_rad"] = np.asarray(rot.cs_to_yaw(cols))
+        elif self.context == "pose":
+            kw["quat_wxyz"] = rot.to_quaternion(self.chart.to_rotation(cols))
+        elif self.context == "keys":
+            kw["context"] = cols
+        b = self.query_batch(x, extrapolate=True, refine=False, **kw)
+        err = np.asarray(self.kinematics.forward_kinematics(b.goals_rad), dtype=float) - x
+        cov = np.asarray(hand_covariance(self.kinematics, b.goals_rad, b.goal_std_rad))
+        w, v = np.linalg.eigh(cov)
+        z = np.einsum("nij,ni->nj", v, err) / np.sqrt(np.maximum(w, 1e-30))
+        k = np.mean(z**2, axis=0)
+        if not np.all(np.isfinite(k)) or not np.all(k > 0):
+            raise SkillError(f"calibrate_hand: the factors {k.tolist()} are not positive")
+        self.settings["hand_calibration"] = [float(v) for v in k]
+        return k
+
     def _context_samples(self, m: int) -> np.ndarray:
         """``m`` context rows spread over the demonstrated range (m, k)."""
         from gpdmp import rotation as rot
@@ -2483,6 +2550,12 @@ def _validate_data(
     _check_parameters(arrays["parameters"], arrays["starts"], layout, "data.npz: demonstration")
     if not np.all(np.abs(arrays["start"]) <= MAX_ANGLE_RAD):
         raise SkillError(f"data.npz: the start posture is beyond +-{MAX_ANGLE_RAD:g} rad")
+
+
+def _scale_eigen(cov: np.ndarray, scales: np.ndarray) -> np.ndarray:
+    """``cov`` (..., 3, 3) with its eigenvalues (ascending) multiplied by ``scales`` (3,)."""
+    w, v = np.linalg.eigh(cov)
+    return np.einsum("...ij,...j,...kj->...ik", v, np.maximum(w, 0.0) * scales, v)
 
 
 def _load_context(meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> dict[str, Any]:
