@@ -114,6 +114,11 @@ class ArmExperimentConfig:
         How many of them are also reached with the endpoint-trained skill (None: all).
     moving_distance_m, moving_time_s
         How far and for how long the ball moves during the moving-target reach.
+    lost_timeout_s
+        How long the controller may lose the ball before it holds the arm
+        (:attr:`gpdmp.reach.ReachConfig.lost_timeout_s`). A fixed pair sees the ball
+        past the arm, which can hide it for a moment as the hand closes in: 1 s
+        (the controller's default, 0.5 s, suits cameras that follow the ball).
     vision_every_ticks
         The pair's images are processed every that many control ticks (4: 30 Hz).
     gif_every_ticks
@@ -137,6 +142,7 @@ class ArmExperimentConfig:
     true_skill_targets: int | None = None
     moving_distance_m: float = 0.06
     moving_time_s: float = 0.6
+    lost_timeout_s: float = 1.0
     vision_every_ticks: int = 4
     gif_every_ticks: int = 4
 
@@ -160,6 +166,10 @@ class ArmExperimentConfig:
             raise ExperimentError("calibration_views must be at least 4")
         if self.hand_postures < 4:
             raise ExperimentError("hand_postures must be at least 4")
+        if not (0.1 <= self.lost_timeout_s <= 5.0):
+            raise ExperimentError(
+                f"lost_timeout_s must be in [0.1, 5] s, got {self.lost_timeout_s}"
+            )
         if not (0.1 <= self.locate_move_time_s <= 5.0):
             raise ExperimentError(
                 f"locate_move_time_s must be in [0.1, 5] s, got {self.locate_move_time_s}"
@@ -374,7 +384,12 @@ def _rig_errors(rig: Any, truth: Any) -> dict[str, float]:
 def _choose_targets(
     candidates: np.ndarray, n: int, skills: list[Any], rig: Any, seed: int
 ) -> np.ndarray:
-    """``n`` spread-out candidates inside every skill's workspace and seen by the pair."""
+    """``n`` spread-out candidates inside every skill's workspace and seen by the pair.
+
+    Of the usable candidates, the inner half (nearest their centroid) is kept: the
+    reaches show the controller and the vision at typical targets; the evaluation
+    scores the whole region, its edges included.
+    """
     ok = np.ones(len(candidates), dtype=bool)
     for s in skills:
         ok &= np.asarray(s.contains(candidates), dtype=bool)
@@ -384,6 +399,9 @@ def _choose_targets(
         raise ExperimentError(
             "no held-out target lies inside the learned workspaces and in the cameras' view"
         )
+    if len(pool) >= 2 * n:
+        d = np.linalg.norm(pool - pool.mean(axis=0), axis=1)
+        pool = pool[d <= np.median(d)]
     rng = np.random.default_rng(seed)
     chosen = [int(rng.integers(len(pool)))]
     while len(chosen) < min(n, len(pool)):  # farthest-point: spread over the region
@@ -423,7 +441,11 @@ def _reach(
     else:
         robot.set_ball(path)
     truth = lambda r: r.ball_position()  # noqa: E731
-    config = ReachConfig(estimate_every_ticks=cfg.vision_every_ticks, max_time_s=15.0)
+    config = ReachConfig(
+        estimate_every_ticks=cfg.vision_every_ticks,
+        lost_timeout_s=cfg.lost_timeout_s,
+        max_time_s=15.0,
+    )
     controller = ReachController(robot, skill, FixedStereoEstimator(rig), config, truth=truth)
     outcome = controller.run()
     return outcome, controller.log
@@ -943,8 +965,9 @@ def _report(r: dict[str, Any]) -> str:
         f"calibrated pair's rendered images every {r['config']['vision_every_ticks']} ticks "
         f"({num('vision_rate_hz', 0)} Hz), control at {num('control_rate_hz', 0)} Hz; each reach: "
         "estimate, check, reach, grasp, return. Targets: held-out points inside both skills' "
-        "workspaces and in both views; the error is the hand's distance to the true ball at the "
-        "end of the reach.",
+        "workspaces and in both views (the inner half of them); the error is the hand's "
+        f"distance to the true ball at the end of the reach. The ball may be lost for "
+        f"{r['config']['lost_timeout_s']} s (the arm can hide it from the fixed pair).",
         "",
         "| target (m) | camera-trained skill: error (mm) | grasped | endpoint-trained skill: error (mm) | grasped |",
         "|---|---|---|---|---|",
