@@ -82,6 +82,9 @@ __all__ = [
     "GroupInfo",
     "MovementDatabase",
     "PlausibilityLimits",
+    "describe_target",
+    "is_database_url",
+    "open_database",
     "read_csv",
     "read_movements",
     "read_npz",
@@ -957,6 +960,34 @@ def _metadata_filter(
     return " WHERE " + " AND ".join(f"({c})" for c in clauses), params
 
 
+#: URL schemes that name a PostgreSQL server instead of a SQLite file
+DATABASE_URL_SCHEMES = ("postgresql://", "postgres://")
+
+
+def is_database_url(target: Any) -> bool:
+    """Whether ``target`` is a ``postgresql://`` (or ``postgres://``) URL, not a file path."""
+    return isinstance(target, str) and target.lower().startswith(DATABASE_URL_SCHEMES)
+
+
+def open_database(target: str | os.PathLike[str], **kwargs: Any) -> MovementDatabase:
+    """Open the movement database at a SQLite path or a ``postgresql://`` URL.
+
+    The same as ``MovementDatabase(target, **kwargs)``; a URL such as
+    ``postgresql://user:password@host:5432/dbname`` opens the shared PostgreSQL
+    backend (``pip install gpdmp[postgres]``), anything else a SQLite file.
+    """
+    return MovementDatabase(target, **kwargs)
+
+
+def describe_target(target: str | os.PathLike[str]) -> str:
+    """A path as it is, a URL with its password masked (safe to print)."""
+    if is_database_url(target):
+        from gpdmp._db.postgres import mask_url
+
+        return mask_url(str(target))
+    return str(target)
+
+
 class _Keep:
     """Sentinel of :meth:`MovementDatabase.set_labels`: leave this label as it is."""
 
@@ -1004,6 +1035,21 @@ class MovementDatabase:
     transaction as that write. Opening never writes.
     """
 
+    #: builds the metadata WHERE clause (the PostgreSQL backend has its own JSON functions)
+    _filter = staticmethod(_metadata_filter)
+
+    def __new__(cls, path: str | os.PathLike[str] = "", *args: Any, **kwargs: Any) -> Any:
+        # a ``postgresql://`` URL opens the PostgreSQL backend (gpdmp._db.postgres), a
+        # subclass that shares every query, validation, checksum and row encoding
+        if cls is MovementDatabase and is_database_url(path):
+            from gpdmp._db.postgres import PostgresMovementDatabase
+
+            return super().__new__(PostgresMovementDatabase)
+        return super().__new__(cls)
+
+    def _lock_hashes(self, conn: Any, digests: Sequence[str]) -> None:
+        """Serialise writers of the same content (SQLite: BEGIN IMMEDIATE already does)."""
+
     def __init__(
         self,
         path: str | os.PathLike[str],
@@ -1043,6 +1089,15 @@ class MovementDatabase:
     @classmethod
     def create(cls, path: str | os.PathLike[str], **kwargs: Any) -> MovementDatabase:
         """Create a new, empty database; fails if ``path`` exists and is not empty."""
+        if is_database_url(path):
+            db = cls(path, create=True, **kwargs)
+            if len(db):
+                db.close()
+                raise DatabaseError(
+                    f"{describe_target(path)} already holds demonstrations; "
+                    "use MovementDatabase.open to open it"
+                )
+            return db
         p = Path(path)
         if p.exists() and (p.is_dir() or p.stat().st_size > 0):
             raise DatabaseError(f"{p} already exists; use MovementDatabase.open to open it")
@@ -1383,6 +1438,8 @@ class MovementDatabase:
         if not rows:
             return AddResult()
         with self._write() as conn:
+            if not allow_duplicates:
+                self._lock_hashes(conn, sorted({row[-1] for row in rows}))
             keep: list[tuple[Any, ...]] = []
             stored: list[tuple[int, int]] = []  # (input index, id already in the file)
             in_batch: list[tuple[int, int]] = []  # (input index, index in keep)
@@ -1618,7 +1675,7 @@ class MovementDatabase:
 
     def ids(self, where: Mapping[str, Any] | None = None, **metadata_equals: Any) -> list[int]:
         """Ids in increasing order, optionally only those whose metadata match (see :meth:`query`)."""
-        clause, params = _metadata_filter(where, metadata_equals)
+        clause, params = self._filter(where, metadata_equals)
         with self._read() as conn:
             sql = f"SELECT id FROM demonstrations{clause} ORDER BY id"
             return [int(r[0]) for r in conn.execute(sql, params)]
@@ -1636,7 +1693,7 @@ class MovementDatabase:
         that did not record one; another string must be equal. ``where``: metadata
         key -> value tests as in :meth:`query`.
         """
-        clause, params = _metadata_filter(where, {})
+        clause, params = self._filter(where, {})
         tests = [clause[len(" WHERE ") :]] if clause else []
         for col, value in (("robot", robot), ("task", task)):
             if value is None:
@@ -1671,7 +1728,7 @@ class MovementDatabase:
         **metadata_equals: Any,
     ) -> list[DemoSummary]:
         """Summaries (id, n_samples, duration, endpoints, metadata) in id order, no trajectories."""
-        clause, params = _metadata_filter(where, metadata_equals)
+        clause, params = self._filter(where, metadata_equals)
         suffix = f"{clause} ORDER BY id"
         if limit is not None:
             try:
@@ -1697,7 +1754,7 @@ class MovementDatabase:
         Types must match (``True`` does not match ``1``, ``None`` matches JSON
         null but not a missing key). Values: str, int, float, bool or None.
         """
-        clause, params = _metadata_filter(where, metadata_equals)
+        clause, params = self._filter(where, metadata_equals)
         with self._read() as conn:
             version = self._version(conn)
             rows = conn.execute(f"{_select(version)}{clause} ORDER BY id", params).fetchall()
@@ -1720,6 +1777,9 @@ class MovementDatabase:
                 f"{self._path}: corrupted row (id {ident}): column {col} holds {shown}, "
                 f"expected {expected}"
             )
+        self._check_partial_points(conn)
+
+    def _check_partial_points(self, conn: Any) -> None:
         for what, cols in (("endpoint", "endpoint_"), ("camera endpoint", "camera_")):
             x, y, z = (f"{cols}{a}" for a in "xyz")
             partial = conn.execute(
@@ -1779,7 +1839,7 @@ class MovementDatabase:
         labels = "robot, task" if version >= 3 else "NULL, NULL"
         rows = conn.execute(
             f"SELECT {labels}, joint_names, count(*), count(endpoint_x), min(id) "
-            "FROM demonstrations GROUP BY 1, 2, 3 ORDER BY 1, 2, min(id)"
+            "FROM demonstrations GROUP BY 1, 2, 3 ORDER BY 1 NULLS FIRST, 2 NULLS FIRST, min(id)"
         ).fetchall()
         merged: dict[tuple[Any, Any], list[Any]] = {}
         for robot, task, names, count, n_end, ident in rows:
