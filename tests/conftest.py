@@ -154,7 +154,9 @@ def pg_server():
         import psycopg  # noqa: F401
         import psycopg_pool  # noqa: F401
     except ImportError:
-        pytest.skip("PostgreSQL tests need psycopg 3 and psycopg-pool: pip install 'gpdmp[postgres]'")
+        pytest.skip(
+            "PostgreSQL tests need psycopg 3 and psycopg-pool: pip install 'gpdmp[postgres]'"
+        )
     bindir = _pg_bindir()
     if bindir is None:
         pytest.skip(

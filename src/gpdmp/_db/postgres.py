@@ -416,7 +416,9 @@ class PostgresMovementDatabase(MovementDatabase):
                     app_id = int(meta.get("application_id", "0"))
                     version = int(meta.get("schema_version", "0"))
                 except ValueError:
-                    raise DatabaseError(f"{self._path}: its schema version is not a number") from None
+                    raise DatabaseError(
+                        f"{self._path}: its schema version is not a number"
+                    ) from None
                 self._check_header(app_id, version)
             except psycopg.Error as exc:
                 raise self._error("open", exc) from None
@@ -454,9 +456,7 @@ class PostgresMovementDatabase(MovementDatabase):
     @contextlib.contextmanager
     def _write(self, what: str = "write") -> Iterator[Any]:
         if self._readonly:
-            raise DatabaseError(
-                f"cannot {what}: {self._path} is open read-only (readonly=True)"
-            )
+            raise DatabaseError(f"cannot {what}: {self._path} is open read-only (readonly=True)")
         if getattr(self._local, "snapshot", None) is not None:
             raise DatabaseError("cannot write inside snapshot(); leave the snapshot first")
         with self._checkout(what) as raw:
