@@ -16,8 +16,8 @@ import time
 
 import numpy as np
 import pytest
-
 from conftest import PG_PASSWORD
+
 from gpdmp.database import (
     SCHEMA_VERSION,
     Demonstration,
@@ -122,7 +122,7 @@ def test_list_info_select_query(target):
             ("r1", None): 1,
             (None, "reach"): 1,
         }
-        assert [(g.robot, g.task) for g in info.groups][0] == (None, "reach")  # NULL first
+        assert next((g.robot, g.task) for g in info.groups) == (None, "reach")  # NULL first
         with pytest.raises(DatabaseError):
             db.ids(k=float("nan"))
 
@@ -193,7 +193,7 @@ def test_schema_version_and_newer_refused(target, raw):
 
 
 def test_open_missing_and_readonly(target):
-    with pytest.raises(DatabaseError, match="no (movement )?database"):
+    with pytest.raises(DatabaseError, match=r"no (movement )?database"):
         MovementDatabase.open(target)
     with MovementDatabase(target) as db:
         ident = db.add(demo(1))
