@@ -270,10 +270,16 @@ def _check_output_file(path: str, option: str, suffixes: tuple[str, ...] | None 
         raise UserError(f"{option} {path!r}: the folder {str(parent)!r} is not writable")
 
 
+def _is_url(target: Any) -> bool:
+    from gpdmp.database import is_database_url
+
+    return is_database_url(target)
+
+
 @contextmanager
 def _new_database(path: str) -> Iterator[None]:
     """Remove the database file (and SQLite's side files) on error if it did not exist before."""
-    created = not os.path.lexists(path)
+    created = not _is_url(path) and not os.path.lexists(path)
     try:
         yield
     except BaseException:
@@ -349,12 +355,27 @@ def run() -> None:  # pragma: no cover - thin wrapper for `python -m gpdmp`
 _Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
 
 
+class _DbTarget(click.Path):
+    """A SQLite file (``click.Path``) or a ``postgresql://`` URL (a password-masking str)."""
+
+    def convert(self, value: Any, param: Any, ctx: Any) -> Any:
+        from gpdmp.database import DatabaseURL, is_database_url
+
+        if is_database_url(value):
+            return DatabaseURL(value)
+        return super().convert(value, param, ctx)
+
+
 def _db_option(
     help: str = "The movement database file (SQLite).", exists: bool = True
 ) -> _Decorator:
-    """``--db PATH`` (required) into ``db_path``; ``exists``: the file must exist."""
+    """``--db PATH|postgresql://URL`` (required) into ``db_path``; ``exists``: a file must exist."""
     return click.option(
-        "--db", "db_path", required=True, type=click.Path(exists=exists, dir_okay=False), help=help
+        "--db",
+        "db_path",
+        required=True,
+        type=_DbTarget(exists=exists, dir_okay=False),
+        help=help + " Or a postgresql://user@host/dbname URL (a shared server).",
     )
 
 
@@ -760,7 +781,9 @@ def db_import(
 
     if _same_file(in_path, db_path):
         raise UserError(f"--in and --db are the same file ({db_path!r}): nothing to import")
-    if not Path(db_path).exists():
+    if _is_url(db_path):
+        pass  # a server database: MovementDatabase creates the tables
+    elif not Path(db_path).exists():
         _check_output_file(db_path, "--db")
     elif not Path(db_path).is_file():
         raise UserError(f"--db {db_path!r} is not a regular file")
@@ -1386,6 +1409,78 @@ def _check_display() -> None:
 
 
 # ----------------------------------------------------------------------------- skill
+def _follow_options(f: Callable[..., Any]) -> Callable[..., Any]:
+    """``learn --follow``: keep learning as demonstrations arrive (gpdmp.follow)."""
+    for option in reversed(
+        [
+            click.option(
+                "--follow",
+                is_flag=True,
+                help="Keep the skill current: poll the database, add new demonstrations "
+                "incrementally and publish each new skill atomically (--out becomes a link to "
+                "the newest version in OUT.versions/). Ends on Ctrl-C, --max-updates or "
+                "--stop-file.",
+            ),
+            click.option(
+                "--poll",
+                "poll_s",
+                type=_BoundedFloat(0.0, 3600.0, lo_open=True, unit="s"),
+                default=1.0,
+                show_default=True,
+                help="--follow: seconds between polls.",
+            ),
+            click.option(
+                "--refit-drop",
+                type=_BoundedFloat(0.0, 1e9, unit="nats"),
+                default=0.05,
+                show_default=True,
+                help="--follow: refit the hyperparameters when the log marginal likelihood per "
+                "training value drops by more than this since the last fit.",
+            ),
+            click.option(
+                "--max-updates",
+                type=click.IntRange(1, None),
+                default=None,
+                help="--follow: stop after this many published skills.",
+            ),
+            click.option(
+                "--stop-file",
+                type=click.Path(dir_okay=False),
+                default=None,
+                help="--follow: stop when this file exists.",
+            ),
+        ]
+    ):
+        f = option(f)
+    return f
+
+
+def _follow(skill: Any, db_path: str, out_path: str, task: str | None, opts: dict) -> None:
+    """Publish ``skill`` and follow the database (``learn --follow``) until stopped."""
+    from gpdmp.follow import follow_database, publish_skill
+
+    publish_skill(skill, out_path, 0)
+    click.echo(f"following {db_path}: published {skill.n_demos} demonstrations at {out_path}")
+
+    def done(s: Any, path: Path) -> None:
+        click.echo(f"published {s.n_demos} demonstrations -> {path}")
+
+    updates = follow_database(
+        db_path,
+        out_path,
+        skill=skill,
+        task=task,
+        poll_s=opts["poll_s"],
+        refit_drop=opts["refit_drop"],
+        max_updates=opts["max_updates"],
+        stop_file=opts["stop_file"],
+        on_publish=done,
+        on_event=lambda msg: click.echo(msg, err=True),
+    )
+    n_refit = sum(u.refit for u in updates)
+    click.echo(f"stopped after {len(updates)} updates ({n_refit} refits); {out_path} is current")
+
+
 @main.command()
 @_db_option("Movement database (SQLite).")
 @_out_option("out_path", "Skill folder to write.", required=True, type=click.Path(file_okay=False))
@@ -1425,6 +1520,7 @@ def _check_display() -> None:
     help="Learn only from the demonstrations of this task (`gpdmp db info` lists them).",
 )
 @_gp_mean_option()
+@_follow_options
 def learn(
     db_path: str,
     out_path: str,
@@ -1436,6 +1532,7 @@ def learn(
     tip: str | None,
     task: str | None,
     gp_mean: str,
+    **follow_opts: Any,
 ) -> None:
     """Learn a reaching skill from every demonstration of a database (paper Sec. IV).
 
@@ -1479,6 +1576,8 @@ def learn(
             hyperparameters=hyperparameters,  # type: ignore[arg-type]
             **kwargs,
         )
+    if follow_opts.pop("follow"):
+        return _follow(skill, db_path, out_path, task, follow_opts)
     skill.save(out_path)
     took = time.perf_counter() - start
     lo, hi = skill.workspace.bounds()
@@ -1822,7 +1921,10 @@ def teach_command(
                 "use another database"
             )
 
-    if Path(db_path).exists():  # check an existing database before the long teaching
+    if _is_url(db_path):  # a server database: create the tables if there are none
+        with MovementDatabase(db_path) as db:
+            refuse_if_full(db)
+    elif Path(db_path).exists():  # check an existing database before the long teaching
         with MovementDatabase.open(db_path) as db:
             refuse_if_full(db)
     else:
@@ -1912,4 +2014,56 @@ def experiment_command(out_dir: str, quick: bool, seed: str, no_progress: bool) 
     console.print(
         f"wall time {r['total_wall_time_s']:.1f} s; "
         f"wrote {result.results_path} and {result.report_path}"
+    )
+
+
+# --------------------------------------------------------------------------- gpdmp db copy
+@db_group.command(name="copy")
+@click.option(
+    "--from",
+    "src",
+    required=True,
+    type=_DbTarget(exists=True, dir_okay=False),
+    help="The database to copy: a SQLite file or a postgresql:// URL.",
+)
+@click.option(
+    "--to",
+    "dst",
+    required=True,
+    type=_DbTarget(dir_okay=False),
+    help="Where to copy it: a SQLite file (created if missing) or a postgresql:// URL.",
+)
+@click.option(
+    "--batch-size",
+    type=click.IntRange(1, 100000),
+    default=256,
+    show_default=True,
+    help="Demonstrations per transaction at the destination.",
+)
+def db_copy(src: str, dst: str, batch_size: int) -> None:
+    """Copy every demonstration of one database into another (SQLite <-> PostgreSQL).
+
+    The source is read in one snapshot (writers may go on); every row is
+    verified (checksums, limits) before it is written; robots, tasks, metadata
+    and camera endpoints come along, ids are reassigned. Demonstrations already
+    in the destination are skipped, so a copy interrupted half-way can be run
+    again.
+    """
+    from gpdmp.database import MovementDatabase
+
+    if str(src) == str(dst) or (not _is_url(src) and not _is_url(dst) and _same_file(src, dst)):
+        raise UserError(f"--from and --to are the same database ({src}): nothing to copy")
+    if not _is_url(dst) and not Path(dst).exists():
+        _check_output_file(dst, "--to")
+    with MovementDatabase.open(src, readonly=True) as source, source.snapshot():
+        ids = source.ids()
+        with _new_database(dst), MovementDatabase(dst) as dest:
+            result = dest.add_stream((source.get(i) for i in ids), batch_size=batch_size)
+            total = len(dest)
+    dup = (
+        f", skipped {result.skipped_duplicates} already there" if result.skipped_duplicates else ""
+    )
+    click.echo(
+        f"copied {len(result)} of {len(ids)} demonstrations from {src} to {dst}{dup}; "
+        f"{dst} now holds {total}"
     )

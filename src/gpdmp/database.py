@@ -82,6 +82,7 @@ __all__ = [
     "GroupInfo",
     "MovementDatabase",
     "PlausibilityLimits",
+    "DatabaseURL",
     "describe_target",
     "is_database_url",
     "open_database",
@@ -967,6 +968,31 @@ DATABASE_URL_SCHEMES = ("postgresql://", "postgres://")
 def is_database_url(target: Any) -> bool:
     """Whether ``target`` is a ``postgresql://`` (or ``postgres://``) URL, not a file path."""
     return isinstance(target, str) and target.lower().startswith(DATABASE_URL_SCHEMES)
+
+
+class DatabaseURL(str):
+    """A ``postgresql://`` URL that prints with its password masked.
+
+    ``str()``, ``repr()`` and f-strings show ``postgresql://user:***@host/db``;
+    :attr:`unmasked` (what :class:`MovementDatabase` connects with) keeps the
+    password. The CLI's ``--db`` gives one, so no message can print the password.
+    """
+
+    __slots__ = ()
+
+    @property
+    def unmasked(self) -> str:
+        """The URL with its password."""
+        return str.__str__(self)
+
+    def __str__(self) -> str:
+        return describe_target(str.__str__(self))
+
+    def __repr__(self) -> str:
+        return repr(str(self))
+
+    def __format__(self, spec: str) -> str:
+        return format(str(self), spec)
 
 
 def open_database(target: str | os.PathLike[str], **kwargs: Any) -> MovementDatabase:

@@ -267,7 +267,7 @@ class PostgresMovementDatabase(MovementDatabase):
                 "a postgresql:// database needs psycopg 3 and psycopg-pool: "
                 "pip install 'gpdmp[postgres]'"
             )
-        self._url = str(path)
+        self._url = str.__str__(path)  # a DatabaseURL prints masked; connect with the real one
         self._secret = _password(self._url)
         self._path = mask_url(self._url)  # type: ignore[assignment]  # what messages show
         self._timeout_s = float(timeout_s)
