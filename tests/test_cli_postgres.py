@@ -50,6 +50,11 @@ def test_teach_learn_query_against_the_server(taught):
     assert f"learned {n} demonstrations" in out
     res = _ok("query", "--skill", skill, "--target", "0.15", "-0.12", "0.20", "--json")
     assert json.loads(res)["inside_workspace"] is True
+    # and the simulated robot reaches with it (oracle vision: no camera model needed)
+    res = _ok("reach", "--skill", skill, "--target", "0.15", "-0.12", "0.20", "--camera", "oracle")
+    assert "outcome: done" in res
+    hand_mm = float(res.split("final hand error:")[1].split("mm")[0])
+    assert hand_mm < 20.0
     # teaching again without --append is refused, naming the masked URL
     res = _run("teach", "--db", url)
     assert res.exit_code == 2 and "--append" in res.output and PG_PASSWORD not in res.output
