@@ -40,6 +40,10 @@ PG_PASSWORD = "s3cret-pw"  # the tests check it never appears in a message
 
 
 def _pg_bindir() -> str | None:
+    forced = os.environ.get("GPDMP_PG_BINDIR")  # a folder with initdb and pg_ctl
+    if forced is not None:
+        ok = os.path.isfile(os.path.join(forced, "initdb"))
+        return forced if ok and os.path.isfile(os.path.join(forced, "pg_ctl")) else None
     found = shutil.which("initdb")
     if found and shutil.which("pg_ctl"):
         return os.path.dirname(os.path.realpath(found))
@@ -160,8 +164,8 @@ def pg_server():
     bindir = _pg_bindir()
     if bindir is None:
         pytest.skip(
-            "PostgreSQL tests need the PostgreSQL server binaries (initdb, pg_ctl): "
-            "apt-get install postgresql"
+            "PostgreSQL tests need the PostgreSQL server binaries (initdb, pg_ctl on PATH, in "
+            "/usr/lib/postgresql/NN/bin or $GPDMP_PG_BINDIR): apt-get install postgresql"
         )
     server = PostgresServer(bindir)
     try:

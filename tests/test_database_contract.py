@@ -288,7 +288,7 @@ def _learner(target: str, stop: threading.Event, seen: list, problems: list) -> 
                 problems.append("get_many disagrees with ids")
             last = n
             seen.append(n)
-            time.sleep(0.05)
+            time.sleep(0.2)
 
 
 @pytest.mark.slow
@@ -448,3 +448,35 @@ def test_pg_server_stopped_mid_transaction_writes_nothing(pg_server, pg_url, mon
             pg_server.start()
     with MovementDatabase(pg_url, timeout_s=10) as db:
         assert [int(d.metadata["k"]) for d in db.all()] == [1]  # nothing of the batch
+
+
+def test_without_postgresql_the_server_tests_are_skipped_with_the_reason(tmp_path):
+    import subprocess
+    import sys
+
+    env = {**os.environ, "GPDMP_PG_BINDIR": str(tmp_path / "no-postgresql-here")}
+    here = os.path.dirname(os.path.abspath(__file__))
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-n",
+            "0",
+            "-q",
+            "-rs",
+            "-p",
+            "no:cacheprovider",
+            f"{here}/test_database_contract.py",
+            "-k",
+            "test_add_get_roundtrip",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stdout[-2000:]
+    assert "1 passed, 1 skipped" in out.stdout, out.stdout[-2000:]
+    assert "apt-get install postgresql" in out.stdout

@@ -135,3 +135,43 @@ def test_publish_is_atomic_for_readers(tmp_path, demos):
     (tmp_path / "junk" / "x").write_text("x")
     with pytest.raises(SkillError, match="not a saved gpdmp skill"):
         publish_skill(skill, tmp_path / "junk", 1)
+
+
+@pytest.mark.postgres
+def test_follow_survives_a_server_restart(pg_server, pg_url, tmp_path, demos):
+    with MovementDatabase(pg_url) as db:
+        db.add_many(demos[:5])
+    events: list[str] = []
+    result: list = []
+    stop = threading.Event()
+    with MovementDatabase.open(pg_url, readonly=True, timeout_s=2) as follower_db:
+
+        def follow() -> None:
+            result.extend(
+                follow_database(
+                    follower_db,
+                    tmp_path / "s",
+                    poll_s=0.1,
+                    max_updates=2,
+                    stop=stop,
+                    timeout_s=90,
+                    on_event=events.append,
+                )
+            )
+
+        thread = threading.Thread(target=follow)
+        thread.start()
+        deadline = time.monotonic() + 30
+        while not os.path.islink(tmp_path / "s") and time.monotonic() < deadline:
+            time.sleep(0.05)
+        pg_server.stop("fast")
+        time.sleep(1.0)  # the follower's polls fail meanwhile
+        pg_server.start()
+        with MovementDatabase(pg_url, timeout_s=10) as db:
+            db.add_many(demos[5:12])
+        thread.join(90)
+        stop.set()
+    assert [u.n_demos for u in result] == [5, 12]
+    assert any("poll failed" in e for e in events), events
+    assert all("s3cret" not in e for e in events)
+    assert load_published(tmp_path / "s").n_demos == 12

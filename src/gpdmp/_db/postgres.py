@@ -549,13 +549,8 @@ class PostgresMovementDatabase(MovementDatabase):
                 pool.close(timeout=2.0)
 
     def __repr__(self) -> str:
-        if self._closed:
-            state = "closed"
-        else:
-            try:
-                state = f"{len(self)} demonstrations"
-            except DatabaseError:
-                state = "unreachable"
+        # no query here: a repr must not wait for a server that went away
+        state = "closed" if self._closed else "PostgreSQL"
         mode = ", read-only" if self._readonly and not self._closed else ""
         return f"MovementDatabase({self._path!r}, {state}{mode})"
 
