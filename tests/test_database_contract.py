@@ -352,6 +352,32 @@ def test_concurrent_writers_of_the_same_demo_store_it_once(target):
         assert len(db) == 41
 
 
+def _metadata_writer(target: str, ident: int, writer: int, n: int, start) -> None:
+    start.wait(30)
+    with MovementDatabase(target, timeout_s=60) as db:
+        for i in range(n):
+            db.update_metadata(ident, {f"w{writer}-{i}": i})
+
+
+def test_concurrent_metadata_updates_lose_nothing(target):
+    with MovementDatabase(target) as db:
+        ident = db.add(demo(1))
+    ctx = mp.get_context("fork")
+    start = ctx.Event()
+    procs = [
+        ctx.Process(target=_metadata_writer, args=(target, ident, w, 25, start)) for w in range(4)
+    ]
+    for p in procs:
+        p.start()
+    start.set()
+    for p in procs:
+        p.join(60)
+    assert all(p.exitcode == 0 for p in procs)
+    with MovementDatabase.open(target) as db:
+        meta = db.get(ident).metadata  # checksum verified
+    assert {f"w{w}-{i}" for w in range(4) for i in range(25)} <= set(meta)
+
+
 def _killed_writer(target: str, committed, inside, n: int) -> None:
     import gpdmp.database as database
 

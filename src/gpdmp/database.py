@@ -1076,6 +1076,9 @@ class MovementDatabase:
     def _lock_hashes(self, conn: Any, digests: Sequence[str]) -> None:
         """Serialise writers of the same content (SQLite: BEGIN IMMEDIATE already does)."""
 
+    def _lock_row(self, conn: Any, ident: int) -> None:
+        """Lock a row for a read-modify-write (SQLite: BEGIN IMMEDIATE already does)."""
+
     def __init__(
         self,
         path: str | os.PathLike[str],
@@ -1613,6 +1616,7 @@ class MovementDatabase:
 
     def _verified(self, conn: sqlite3.Connection, ident: int, nothing: str) -> dict[str, Any]:
         """The current row (inside a write), checked so an update never seals damage."""
+        self._lock_row(conn, ident)
         row = _fetch_row(conn, SCHEMA_VERSION, ident)
         if row is None:
             raise DatabaseError(f"no demonstration with id {ident}{nothing}")

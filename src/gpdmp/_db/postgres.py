@@ -489,6 +489,10 @@ class PostgresMovementDatabase(MovementDatabase):
         for digest in digests:
             conn.execute("SELECT pg_advisory_xact_lock(hashtextextended(?, 0))", (digest,))
 
+    def _lock_row(self, conn: Any, ident: int) -> None:
+        """Row lock for a read-modify-write (update_metadata, set_labels): no lost update."""
+        conn.execute("SELECT 1 FROM demonstrations WHERE id = ? FOR UPDATE", (ident,))
+
     def _migrate(self, conn: Any) -> None:
         """Older schema -> :data:`SCHEMA_VERSION` inside the caller's write: check, step, re-seal."""
         conn.execute("SELECT pg_advisory_xact_lock(?)", (_CREATE_LOCK,))
