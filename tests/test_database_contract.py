@@ -506,3 +506,17 @@ def test_without_postgresql_the_server_tests_are_skipped_with_the_reason(tmp_pat
     assert out.returncode == 0, out.stdout[-2000:]
     assert "1 passed, 1 skipped" in out.stdout, out.stdout[-2000:]
     assert "apt-get install postgresql" in out.stdout
+
+
+@pytest.mark.postgres
+def test_pg_older_schema_without_a_migration_step_is_refused_on_write(pg_server, pg_url):
+    # PostgreSQL databases start at version 3; an older version has no migration step,
+    # so the write that would migrate it is refused with nothing changed
+    with MovementDatabase(pg_url) as db:
+        ident = db.add(demo(1))
+    pg_server.admin("UPDATE meta SET value = '2' WHERE key = 'schema_version'", "gpdmp_test")
+    with MovementDatabase.open(pg_url) as db:
+        assert db.schema_version == 2
+        with pytest.raises(DatabaseError, match="no migration from schema version 2"):
+            db.add(demo(2))
+        assert db.ids() == [ident]
