@@ -485,9 +485,17 @@ class PostgresMovementDatabase(MovementDatabase):
                 raise
 
     def _lock_hashes(self, conn: Any, digests: Sequence[str]) -> None:
-        """Serialise writers of the same content: one advisory lock per hash, sorted."""
-        for digest in digests:
-            conn.execute("SELECT pg_advisory_xact_lock(hashtextextended(?, 0))", (digest,))
+        """Serialise writers of the same content: one advisory lock per hash, in key order.
+
+        One statement for the whole batch; every writer takes its keys in the same
+        (sorted) order, so two batches sharing hashes cannot deadlock.
+        """
+        if digests:
+            conn.execute(
+                "SELECT count(pg_advisory_xact_lock(k)) FROM (SELECT DISTINCT "
+                "hashtextextended(h, 0) AS k FROM unnest(?::text[]) AS h ORDER BY k) AS keys",
+                (list(digests),),
+            )
 
     def _lock_row(self, conn: Any, ident: int) -> None:
         """Row lock for a read-modify-write (update_metadata, set_labels): no lost update."""
