@@ -1250,12 +1250,20 @@ class Skill:
     def from_database(cls, db: Any, *, query: QueryKind = "endpoint", **kwargs: Any) -> Skill:
         """Learn from every demonstration of a :class:`~gpdmp.database.MovementDatabase`.
 
-        ``db`` is an open database or the path of its file; other arguments as in
-        :meth:`from_demonstrations`.
+        ``db`` is an open database, the path of its SQLite file or a
+        ``postgresql://`` URL; other arguments as in :meth:`from_demonstrations`.
         """
         if isinstance(db, (str, os.PathLike)):
-            from gpdmp.database import MovementDatabase
+            from gpdmp.database import MovementDatabase, is_database_url
 
+            if is_database_url(db):
+                with MovementDatabase.open(db, readonly=True) as opened:
+                    demos = opened.all()
+                if len(demos) < 2:
+                    raise SkillError(
+                        f"the database holds {len(demos)} demonstrations; a skill needs 2"
+                    )
+                return cls.from_demonstrations(demos, query=query, **kwargs)
             if not Path(db).is_file():
                 raise SkillError(f"database file {str(db)!r} does not exist")
             with MovementDatabase.open(db, readonly=True) as opened:
