@@ -811,6 +811,7 @@ def run_experiment(
     seed: int = 0,
     progress: bool = True,
     config: ExperimentConfig | None = None,
+    calibration: str | os.PathLike[str] | None = None,
 ) -> ExperimentResult:
     """Run the paper's experiment in simulation and write every result to ``out_dir``.
 
@@ -830,6 +831,10 @@ def run_experiment(
         Show rich progress bars.
     config
         Explicit settings (overrides ``quick`` and ``seed``).
+    calibration
+        A stereo calibration file (``gpdmp calibrate``,
+        :meth:`gpdmp.vision.StereoCalibration.save`) to use instead of
+        calibrating on rendered chessboards; copied to ``calibration.json``.
 
     Returns
     -------
@@ -849,12 +854,17 @@ def run_experiment(
     cfg = config
     out = Path(out_dir)
     _check_out_dir(out)
+    given_cal = None
+    if calibration is not None:  # a bad file is an error before any work is done
+        from gpdmp.vision import StereoCalibration
+
+        given_cal = StereoCalibration.load(calibration)
     started = time.perf_counter()
     date = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     machine = _machine()
     steps = _Steps(progress)
     try:
-        r, files = _run(cfg, out, steps)
+        r, files = _run(cfg, out, steps, calibration=given_cal)
     finally:
         steps.close()
     r["step_wall_time_s"] = dict(steps.times_s)
@@ -868,7 +878,9 @@ def run_experiment(
     return ExperimentResult(out, r, files)
 
 
-def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any], dict[str, Path]]:
+def _run(
+    cfg: ExperimentConfig, out: Path, steps: _Steps, calibration: Any | None = None
+) -> tuple[dict[str, Any], dict[str, Path]]:
     from gpdmp import plots
     from gpdmp.database import MovementDatabase
     from gpdmp.evaluation import evaluate_skill, explicit_gp_loo, hand_paths, reach_errors
@@ -891,6 +903,7 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
         teaching, demos = _teach(cfg, db_path, update)
     r["demonstrations_total"] = len(teaching.layout)
     r["demonstrations_taught"] = len(teaching.demonstrations)
+    r["teacher"] = teaching.config.to_dict()
     reasons = [d.reason for d in teaching.dropped]
     r["demonstrations_dropped_not_reachable"] = sum("reach" in x for x in reasons)
     r["demonstrations_dropped_not_visible_geometry"] = sum("visible" in x for x in reasons)
@@ -909,10 +922,16 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
     scene_kwargs: dict[str, Any] = {"plate_marks": bool(cfg.marks_everywhere)}
     marked_kwargs: dict[str, Any] = {"plate_marks": True}
     look_point = points.mean(axis=0)
-    with steps.step(
-        "calibration", "calibrating the cameras (chessboards)", cfg.calibration_views
-    ) as update:
-        cal, tilts = _calibrate(cfg, scene_kwargs, out / "calibration.json", update)
+    if calibration is None:
+        with steps.step(
+            "calibration", "calibrating the cameras (chessboards)", cfg.calibration_views
+        ) as update:
+            cal, tilts = _calibrate(cfg, scene_kwargs, out / "calibration.json", update)
+        r["calibration_source"] = "rendered chessboards"
+    else:  # the user's calibration (gpdmp calibrate), kept beside the results
+        cal, tilts = calibration, []
+        cal.save(out / "calibration.json")
+        r["calibration_source"] = "given"
     files["calibration"] = out / "calibration.json"
     from gpdmp.robot import HOAP3
 
@@ -922,7 +941,7 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
     r["calibration_left_fx_px"] = float(cal.left.intrinsics.fx)
     r["calibration_true_fx_px"] = float(true_cam.camera_matrix()[0, 0])
     r["calibration_baseline_mm"] = float(cal.baseline_m * 1e3)
-    r["calibration_board_tilt_max_deg"] = float(max(tilts))
+    r["calibration_board_tilt_max_deg"] = float(max(tilts)) if tilts else None
 
     # 4. the believed (imperfect) rig ---------------------------------------------------------
     error_model = VisionErrorModel(calibration=cal)
@@ -992,6 +1011,7 @@ def _run(cfg: ExperimentConfig, out: Path, steps: _Steps) -> tuple[dict[str, Any
                 n_heldout=cfg.n_heldout,
                 curve_orders=cfg.curve_orders,
                 progress=report,
+                teacher=teaching.config,
             )
         skill_true = evaluation.skill
         if skill_true is None:  # pragma: no cover - evaluate_skill always returns it
@@ -1233,9 +1253,13 @@ def _report(r: dict[str, Any], files: dict[str, Path], out: Path) -> str:
         "",
         "## Camera calibration",
         "",
-        f"{r['calibration_views']} rendered chessboard pairs, tilts up to "
-        f"{num('calibration_board_tilt_max_deg', 0)} degrees (the paper: about 45): RMS "
-        f"{num('calibration_rms_px', 3)} px, left fx {num('calibration_left_fx_px', 2)} px "
+        (
+            f"{r['calibration_views']} rendered chessboard pairs, tilts up to "
+            f"{num('calibration_board_tilt_max_deg', 0)} degrees (the paper: about 45): RMS "
+            if r.get("calibration_source") != "given"
+            else f"The given calibration ({r['calibration_views']} chessboard pairs): RMS "
+        )
+        + f"{num('calibration_rms_px', 3)} px, left fx {num('calibration_left_fx_px', 2)} px "
         f"(true {num('calibration_true_fx_px', 2)}), baseline {num('calibration_baseline_mm', 2)} mm "
         "(true 60). Saved as `calibration.json`.",
         "",
