@@ -181,6 +181,18 @@ class _Group(click.Group):
                 raise
             raise new from exc
 
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The verbs, each with its one-line description (never cut)."""
+        rows = []
+        for name in self.list_commands(ctx):
+            cmd = self.get_command(ctx, name)
+            if cmd is None or cmd.hidden:
+                continue
+            rows.append((name, _SHORT_HELP.get(name) or cmd.get_short_help_str(limit=10_000)))
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
+
     def invoke(self, ctx: click.Context) -> Any:
         try:
             return super().invoke(ctx)
@@ -328,16 +340,205 @@ class _BoundedFloat(click.ParamType):
 
 TARGET_M = _BoundedFloat(-MAX_TARGET_M, MAX_TARGET_M, unit="m")
 
+TICK_BUDGET_S = 1.0 / 120.0
+"""The controller's tick budget at 120 Hz, seconds (8.33 ms): longer ticks are reported."""
+REACH_MAX_TIME_S = 30.0
+"""Default of ``reach --max-time``, seconds (``ReachConfig.max_time_s``; a test keeps them equal)."""
+UNIT_HINT_FACTOR = 100.0
+"""A target this many workspace sizes away (or more) gets a hint about its unit."""
 
-@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+# ----------------------------------------------------------------------------- progress, summary
+_QUIET_KEY = "gpdmp.quiet"
+_STARTED_KEY = "gpdmp.started"
+
+
+def _set_quiet(ctx: click.Context, param: click.Parameter, value: bool) -> bool:
+    if value:
+        ctx.meta[_QUIET_KEY] = True
+    return value
+
+
+def _quiet_option() -> _Decorator:
+    """``--quiet`` / ``-q`` (also before the verb: ``gpdmp --quiet VERB``): no progress display."""
+    return click.option(
+        "--quiet",
+        "-q",
+        is_flag=True,
+        expose_value=False,
+        callback=_set_quiet,
+        help="No progress display on stderr (there is none when stderr is not a terminal).",
+    )
+
+
+def _stderr_is_terminal() -> bool:
+    """Whether stderr is a terminal (progress is shown only there)."""
+    try:
+        return bool(sys.stderr.isatty())
+    except (AttributeError, ValueError, OSError):
+        return False
+
+
+def _progress_wanted() -> bool:
+    """Progress is shown on a terminal's stderr unless ``--quiet`` was given."""
+    ctx = click.get_current_context(silent=True)
+    if ctx is not None and ctx.meta.get(_QUIET_KEY):
+        return False
+    return _stderr_is_terminal()
+
+
+class _Progress:
+    """Rich progress on stderr, one line per stage; every call does nothing when not shown."""
+
+    def __init__(self, bar: Any | None) -> None:
+        self._bar = bar
+        self._tasks: dict[str, Any] = {}
+
+    @property
+    def shown(self) -> bool:
+        return self._bar is not None
+
+    def update(self, stage: str, done: float = 0, total: float | None = None) -> None:
+        """Stage ``stage``: ``done`` of ``total`` (None: a spinner without a count)."""
+        if self._bar is None:
+            return
+        if stage not in self._tasks:
+            self._tasks[stage] = self._bar.add_task(stage, total=total)
+        self._bar.update(self._tasks[stage], completed=done, total=total)
+
+    def counter(self, stage: str) -> Callable[[int, int], None]:
+        """A ``progress(done, total)`` callback for the library's long loops."""
+        return lambda done, total: self.update(stage, done, total)
+
+    def finish(self, stage: str) -> None:
+        """Mark ``stage`` complete (its spinner stops)."""
+        if self._bar is not None and stage in self._tasks:
+            task = self._tasks[stage]
+            total = self._bar.tasks[task].total if task < len(self._bar.tasks) else None
+            self._bar.update(task, total=total or 1, completed=total or 1)
+
+
+@contextmanager
+def _progress() -> Iterator[_Progress]:
+    """Progress on stderr while the block runs (transient); nothing when quiet or not a terminal."""
+    if not _progress_wanted():
+        yield _Progress(None)
+        return
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        SpinnerColumn,
+        TextColumn,
+        TimeElapsedColumn,
+    )
+
+    console = Console(file=sys.stderr, force_terminal=True)
+    with Progress(
+        SpinnerColumn(),
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+        transient=True,
+    ) as bar:
+        yield _Progress(bar)
+
+
+@contextmanager
+def _step(stage: str) -> Iterator[_Progress]:
+    """One step without a count (a spinner with the elapsed time)."""
+    with _progress() as bar:
+        bar.update(stage)
+        yield bar
+
+
+def _elapsed_s() -> float:
+    import time
+
+    ctx = click.get_current_context(silent=True)
+    started = None if ctx is None else ctx.meta.get(_STARTED_KEY)
+    return 0.0 if started is None else time.perf_counter() - float(started)
+
+
+def _summary(verb: str, text: str) -> None:
+    """The final one-line summary of a verb: ``VERB: TEXT (N.N s)``."""
+    click.echo(_one_line(f"{verb}: {text} ({_elapsed_s():.1f} s)"))
+
+
+def _echo_block(text: str, err: bool = False) -> None:
+    """Echo a multi-line text without its leading blank lines (no output starts blank)."""
+    lines = text.rstrip().splitlines()
+    while lines and not lines[0].strip():
+        lines.pop(0)
+    if lines:
+        click.echo("\n".join(lines), err=err)
+
+
+# the one-line descriptions of `gpdmp --help` and `gpdmp db --help` (each fits in 80 columns)
+_SHORT_HELP = {
+    "calibrate": "Calibrate the stereo cameras from chessboard image pairs.",
+    "db": "Inspect the movement database; import and export.",
+    "evaluate": "Score the skill and the baselines; figures, JSON.",
+    "experiment": "Reproduce the paper's experiment in simulation.",
+    "learn": "Learn a reaching skill from a database (paper Sec. IV).",
+    "locate": "Record camera-seen endpoints of the demonstrations.",
+    "query": "Predict the movement to a target: goal, duration.",
+    "reach": "Reach for a ball in the simulator and grasp it.",
+    "teach": "Create the demonstration set (HOAP-3: the paper's).",
+    "info": "Counts, joints, rates, endpoints, per robot and task.",
+    "list": "One line per demonstration.",
+    "export": "Write demonstrations to CSV, NPZ or LeRobot v3.",
+    "import": "Add the demonstrations of a dataset, bag or file.",
+    "delete": "Delete demonstrations by id (one transaction).",
+    "filter": "List (or delete) the demonstrations that match.",
+}
+
+_EPILOG = """\b
+A typical session (the HOAP-3 in the simulator):
+  gpdmp teach --db demos.db
+  gpdmp learn --db demos.db --out skill
+  gpdmp evaluate --db demos.db --out evaluation
+  gpdmp query --skill skill --target 0.15 -0.05 0.05
+  gpdmp reach --skill skill --target 0.15 -0.05 0.05
+
+\b
+With the cameras (the paper's Fig. 7: camera-seen endpoints):
+  gpdmp calibrate --left 'left/*.png' --right 'right/*.png' \\
+      --board 6x5 --square 0.02 --subpix-window 4 --out cal.json
+  gpdmp locate --db demos.db --calibration cal.json
+  gpdmp learn --db demos.db --camera --out skill-camera
+  gpdmp reach --skill skill-camera --calibration cal.json \\
+      --target 0.15 -0.05 0.05
+
+Every verb: VERB --help. Progress is shown on a terminal (not with --quiet).
+"""
+
+
+@click.group(
+    cls=_Group, context_settings={"help_option_names": ["-h", "--help"]}, epilog=_EPILOG
+)
 @click.version_option(__version__, prog_name="gpdmp")
 @click.option(
     "--debug",
     is_flag=True,
     help=f"On an error, print the full traceback (also: environment variable {DEBUG_ENV}=1).",
 )
-def main(debug: bool) -> None:
+@click.option(
+    "--quiet",
+    "-q",
+    is_flag=True,
+    expose_value=False,
+    callback=_set_quiet,
+    help="No progress display on stderr (also after the verb).",
+)
+@click.pass_context
+def main(ctx: click.Context, debug: bool) -> None:
     """gpdmp: teach a robot arm to reach by generalizing demonstrated movements."""
+    import time
+
+    ctx.meta.setdefault(_STARTED_KEY, time.perf_counter())
 
 
 def run() -> None:  # pragma: no cover - thin wrapper for `python -m gpdmp`
@@ -350,22 +551,37 @@ _Decorator = Callable[[Callable[..., Any]], Callable[..., Any]]
 
 
 def _db_option(
-    help: str = "The movement database file (SQLite).", exists: bool = True
+    help: str = "The movement database file (SQLite).", exists: bool = True, required: bool = True
 ) -> _Decorator:
-    """``--db PATH`` (required) into ``db_path``; ``exists``: the file must exist."""
+    """``--db FILE`` into ``db_path``; ``exists``: the file must exist."""
     return click.option(
-        "--db", "db_path", required=True, type=click.Path(exists=exists, dir_okay=False), help=help
+        "--db",
+        "db_path",
+        required=required,
+        metavar="FILE",
+        type=click.Path(exists=exists, dir_okay=False),
+        help=help,
     )
 
 
 def _out_option(dest: str, help: str, **kwargs: Any) -> _Decorator:
-    """``--out`` into ``dest``; ``kwargs`` (type, required, default...) go to click.option."""
+    """``--out`` into ``dest``; ``kwargs`` (type, required, default...) go to click.option.
+
+    The metavar is ``DIR`` for a folder, ``FILE`` for a file, ``FILE|DIR`` for either.
+    """
+    if "metavar" not in kwargs:
+        kind = kwargs.get("type")
+        folder = not isinstance(kind, click.Path) or kind.dir_okay
+        file = not isinstance(kind, click.Path) or kind.file_okay
+        kwargs["metavar"] = "FILE|DIR" if folder and file else "DIR" if folder else "FILE"
     return click.option("--out", dest, help=help, **kwargs)
 
 
 def _skill_option(path_type: click.Path, help: str) -> _Decorator:
-    """``--skill FOLDER`` (required) into ``skill_path``."""
-    return click.option("--skill", "skill_path", required=True, type=path_type, help=help)
+    """``--skill DIR`` (required) into ``skill_path``."""
+    return click.option(
+        "--skill", "skill_path", required=True, metavar="DIR", type=path_type, help=help
+    )
 
 
 def _target_option(help: str, required: bool = False) -> _Decorator:
@@ -387,6 +603,7 @@ def _seed_option(help: str, **kwargs: Any) -> _Decorator:
         "type": click.IntRange(min=0),
         "default": 0,
         "show_default": True,
+        "metavar": "N",
         **kwargs,
     }
     return click.option("--seed", help=help, **settings)
