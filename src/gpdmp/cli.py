@@ -516,9 +516,7 @@ Every verb: VERB --help. Progress is shown on a terminal (not with --quiet).
 """
 
 
-@click.group(
-    cls=_Group, context_settings={"help_option_names": ["-h", "--help"]}, epilog=_EPILOG
-)
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]}, epilog=_EPILOG)
 @click.version_option(__version__, prog_name="gpdmp")
 @click.option(
     "--debug",
@@ -1881,11 +1879,51 @@ def query(
 # --------------------------------------------------------------------------- gpdmp evaluate
 
 
+MAX_SWEEP_VALUES = 50
+"""Most values in ``--jitters`` or ``--seeds``."""
+
+
+def _number_list(text: str, option: str, *, integer: bool) -> tuple[float, ...] | tuple[int, ...]:
+    """``0,3,5`` -> (0.0, 3.0, 5.0) (or ints); each finite and >= 0; at most 50 values."""
+    values: list[Any] = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            v = int(part) if integer else float(part)
+        except ValueError:
+            kind = "an integer" if integer else "a number"
+            raise UserError(f"{option}: {part!r} is not {kind} (e.g. {option} 0,1,2)") from None
+        if not math.isfinite(v) or v < 0:
+            raise UserError(f"{option}: {part!r} must be a finite number >= 0")
+        values.append(v)
+    if not values:
+        raise UserError(f"{option}: give at least one value (e.g. {option} 0,1,2)")
+    if len(values) > MAX_SWEEP_VALUES:
+        raise UserError(f"{option}: at most {MAX_SWEEP_VALUES} values, got {len(values)}")
+    return tuple(values)
+
+
+def _camera_demos(demos: list[Any], db_path: str) -> tuple[list[Any], int]:
+    """The demonstrations with a camera-seen endpoint (the others are left out, as the paper did).
+
+    None at all: the vision step has not run, and the error says how to run it.
+    """
+    seen = [d for d in demos if getattr(d, "camera_endpoint", None) is not None]
+    if demos and not seen:
+        raise UserError(
+            f"{db_path}: no demonstration has a camera-seen endpoint; run the vision step "
+            f"first: gpdmp locate --db {db_path} --calibration FILE"
+        )
+    return seen, len(demos) - len(seen)
+
+
 @main.command()
-@_db_option("Movement database (SQLite).")
+@_db_option("Movement database (SQLite); not with --sweep.", required=False)
 @_out_option(
     "out_dir",
-    "Folder for the figures and evaluation.json.",
+    "Folder for the figures and evaluation.json (sweep.json with --sweep).",
     default="evaluation",
     show_default=True,
     type=click.Path(file_okay=False),
@@ -1901,7 +1939,45 @@ def query(
     "n_heldout",
     type=click.IntRange(0, 10_000),
     default=None,
-    help="Number of held-out targets [default: 60, 20 with --quick].",
+    metavar="N",
+    help="Number of held-out targets [default: 60, 20 with --quick; 30 with --sweep].",
+)
+@click.option(
+    "--teacher",
+    "teacher_path",
+    default=None,
+    metavar="FILE",
+    type=click.Path(exists=True, dir_okay=False),
+    help="The teacher of the demonstrations (a TeachingConfig JSON file, as for `gpdmp teach "
+    "--teacher`): it also demonstrates the held-out targets (HOAP-3; with --sweep: the "
+    "teacher of every setting but the swivel jitter).",
+)
+@click.option(
+    "--exact-model",
+    is_flag=True,
+    help="Give the methods that use a kinematic model the true arm (default: an imperfect "
+    "model, as a real robot's description is).",
+)
+@click.option(
+    "--sweep",
+    type=click.Choice(["swivel"]),
+    default=None,
+    help="swivel: teach the paper's set at each --jitters swivel jitter and each --seeds seed, "
+    "evaluate each (HOAP-3), print the table and write sweep.json (no --db).",
+)
+@click.option(
+    "--jitters",
+    default="0,3,5,10,15",
+    show_default=True,
+    metavar="DEG,...",
+    help="--sweep swivel: the teacher's elbow-swivel jitters, degrees.",
+)
+@click.option(
+    "--seeds",
+    default="0,1,2",
+    show_default=True,
+    metavar="N,...",
+    help="--sweep swivel: the seeds (each teaches its own set).",
 )
 @_robot_options(
     "Default: the built-in arm with the database's joints. It scores every method; the "
@@ -1909,14 +1985,20 @@ def query(
     "lengths ~2 mm off, seeded by --seed), as a real robot's description is."
 )
 @_gp_mean_option()
+@_quiet_option()
 def evaluate(
-    db_path: str,
+    db_path: str | None,
     out_dir: str,
     quick: bool,
     seed: int,
     camera: bool,
     no_curve: bool,
     n_heldout: int | None,
+    teacher_path: str | None,
+    exact_model: bool,
+    sweep: str | None,
+    jitters: str,
+    seeds: str,
     robot_spec: str | None,
     tip: str | None,
     gp_mean: str,
@@ -1928,7 +2010,8 @@ def evaluate(
     evaluation.json to --out. For an arm other than the HOAP-3 the held-out
     targets are demonstrated by that arm's teacher (gpdmp.arm_teacher), and the
     redundancy methods get their rows (gp_calibrated, gp_canonical,
-    gp_canonical_calibrated).
+    gp_canonical_calibrated). --sweep swivel measures the sensitivity to the
+    teacher instead (no --db).
     """
     import json
 
@@ -1936,15 +2019,35 @@ def evaluate(
     from gpdmp._io import atomic_write_text
     from gpdmp.evaluation import evaluate_skill, hand_paths
 
+    teacher = _teacher_config(teacher_path, False)
+    if sweep is not None:
+        _evaluate_sweep(
+            db_path, out_dir, jitters, seeds, n_heldout, teacher, exact_model, robot_spec, camera
+        )
+        return
+    if db_path is None:
+        raise UserError(
+            "missing option --db FILE (the movement database; see 'gpdmp evaluate --help')"
+        )
     out = _check_output_folder(out_dir, "--out")  # before the long computation
     demos, arm, skipped = _database_robot(db_path, robot_spec, tip, need_arm=True, what="evaluate")
+    left_out = 0
+    if camera:  # before anything is written: no empty output folder on this error
+        demos, left_out = _camera_demos(demos, db_path)
     if len(demos) < 4:
         raise UserError(f"the database holds {len(demos)} demonstrations; the evaluation needs 4")
+    if teacher is not None and arm is not None and not _is_hoap3(arm):
+        raise UserError(
+            f"--teacher is the HOAP-3's teacher; the {arm.name}'s held-out targets are "
+            "demonstrated by gpdmp.arm_teacher"
+        )
     query = "camera_endpoint" if camera else "endpoint"
     kwargs: dict[str, Any] = {}
     gp_options = _gp_options(gp_mean, arm)
     if gp_options is not None:
         kwargs["gp_options"] = gp_options
+    if teacher is not None:
+        kwargs["teacher"] = teacher
     kinematics = None
     if arm is not None and not _is_hoap3(arm):
         from gpdmp.arm_teacher import heldout_teacher
@@ -1954,24 +2057,29 @@ def evaluate(
         kwargs["kinematics"] = arm
         kwargs["model_kinematics"] = imperfect_model(arm, seed)
         kwargs["heldout_teacher"] = heldout_teacher(arm)
+    if exact_model:
+        kwargs["model_kinematics"] = "exact"
     if arm is not None and (robot_spec is not None or not _is_hoap3(arm)):
         mean = (gp_options or {}).get("mean", "linear")
         click.echo(
             f"robot: {arm.name}, {_describe_joints(tuple(arm.joint_names))}; GP mean: {mean}"
             + (f"; skipped {skipped} demonstrations of other joints" if skipped else "")
         )
-    result = evaluate_skill(
-        demos,
-        seed=seed,
-        quick=quick,
-        query=query,
-        n_heldout=n_heldout,
-        curve_sizes=() if no_curve else None,
-        progress=True,
-        **kwargs,
-    )
-    click.echo(result.table())
-    with _created_folder(out):  # removed again if nothing could be written
+    if left_out:
+        click.echo(f"note: {left_out} demonstrations have no camera-seen endpoint: left out")
+    with _progress() as bar:
+        result = evaluate_skill(
+            demos,
+            seed=seed,
+            quick=quick,
+            query=query,
+            n_heldout=n_heldout,
+            curve_sizes=() if no_curve else None,
+            progress=lambda stage, done, total: bar.update(f"evaluating: {stage}", done, total),
+            **kwargs,
+        )
+    _echo_block(result.table())
+    with _step("writing the figures"), _created_folder(out):  # removed again if nothing written
         written = [
             plots.plot_demonstrations_3d(
                 hand_paths(demos, kinematics), out / "fig2_demonstrations.png"
@@ -1994,6 +2102,104 @@ def evaluate(
         written.append(out / "evaluation.json")
     for p in written:
         click.echo(f"wrote {p}")
+    gp = result.methods.get("gp")
+    score = ""
+    if gp is not None:
+        parts = [
+            f"{name} mean {v:.1f} mm"
+            for name, v in (("held-out", gp.heldout.mean_error_mm), ("LOO", gp.loo.mean_error_mm))
+            if v is not None and math.isfinite(v)
+        ]
+        score = f"; GP {', '.join(parts)}" if parts else ""
+    _summary("evaluate", f"{len(demos)} demonstrations{score}; {len(written)} files in {out}")
+
+
+def _evaluate_sweep(
+    db_path: str | None,
+    out_dir: str,
+    jitters: str,
+    seeds: str,
+    n_heldout: int | None,
+    teacher: Any | None,
+    exact_model: bool,
+    robot_spec: str | None,
+    camera: bool,
+) -> None:
+    """``evaluate --sweep swivel``: :func:`gpdmp.evaluation.swivel_sweep`, its table, sweep.json."""
+    import json
+
+    from gpdmp._io import atomic_write_text
+    from gpdmp.evaluation import swivel_sweep
+
+    if db_path is not None:
+        raise UserError("--sweep teaches its own demonstration sets: it takes no --db")
+    if robot_spec is not None and robot_spec != "hoap3":
+        raise UserError("--sweep swivel teaches the HOAP-3 (the paper's set): it takes no --robot")
+    if camera:
+        raise UserError("--sweep swivel scores the kinematic endpoints: it takes no --camera")
+    jit = _number_list(jitters, "--jitters", integer=False)
+    seed_list = _number_list(seeds, "--seeds", integer=True)
+    if n_heldout == 0:
+        raise UserError("--heldout must be at least 1 with --sweep")
+    out = _check_output_folder(out_dir, "--out")  # before the long computation
+    options: dict[str, Any] = {"n_heldout": 30 if n_heldout is None else n_heldout}
+    if exact_model:
+        options["model_kinematics"] = "exact"
+    with _progress() as bar:
+        stage = f"swivel sweep: {len(jit)} jitters x {len(seed_list)} seeds"
+        bar.update(stage, 0, len(jit) * len(seed_list))
+        result = swivel_sweep(jit, seed_list, base=teacher, progress=bar.counter(stage), **options)
+    _echo_block(result.table())
+    with _created_folder(out):
+        path = out / "sweep.json"
+        atomic_write_text(path, json.dumps(result.to_dict(), indent=1))
+    click.echo(f"wrote {path}")
+    _summary(
+        "evaluate",
+        f"swivel sweep of {len(jit)} jitters x {len(seed_list)} seeds written to {path}",
+    )
+
+
+def _teacher_options() -> _Decorator:
+    """``--teacher FILE.json`` into ``teacher_path`` and ``--careful-teacher``."""
+
+    def decorate(f: Callable[..., Any]) -> Callable[..., Any]:
+        f = click.option(
+            "--careful-teacher",
+            is_flag=True,
+            help="The careful teacher (TeachingConfig.careful(): a steady elbow swivel, "
+            "little noise); HOAP-3 only.",
+        )(f)
+        return click.option(
+            "--teacher",
+            "teacher_path",
+            default=None,
+            metavar="FILE",
+            type=click.Path(exists=True, dir_okay=False),
+            help="The teacher's settings, a JSON file of TeachingConfig fields "
+            "(TeachingConfig.to_json; missing fields: defaults); HOAP-3 only.",
+        )(f)
+
+    return decorate
+
+
+def _teacher_config(teacher_path: str | None, careful: bool) -> Any | None:
+    """The :class:`gpdmp.teach.TeachingConfig` of ``--teacher`` / ``--careful-teacher`` (or None)."""
+    if teacher_path is not None and careful:
+        raise UserError("give --teacher FILE or --careful-teacher, not both")
+    if teacher_path is None and not careful:
+        return None
+    from gpdmp.teach import TeachingConfig
+
+    if careful:
+        return TeachingConfig.careful()
+    try:
+        return TeachingConfig.from_json(teacher_path)  # type: ignore[arg-type]
+    except GpdmpError as exc:
+        detail = str(exc)
+        raise UserError(
+            detail if str(teacher_path) in detail else f"--teacher {teacher_path}: {detail}"
+        ) from exc
 
 
 @main.command(name="teach")
@@ -2005,26 +2211,40 @@ def evaluate(
     help="Add to a database that already holds demonstrations of the same joints "
     "(default: refuse).",
 )
+@_teacher_options()
 @_robot_options(
     "Default: hoap3 (the paper's 148 targets). Any other arm: the paper's kind of layout "
     "(a plate of targets at four distances) placed in that arm's reachable workspace, "
     "demonstrated by gpdmp.arm_teacher's synthetic kinesthetic teacher."
 )
+@_quiet_option()
 def teach_command(
-    db_path: str, seed: int, append: bool, robot_spec: str | None, tip: str | None
+    db_path: str,
+    seed: int,
+    append: bool,
+    teacher_path: str | None,
+    careful_teacher: bool,
+    robot_spec: str | None,
+    tip: str | None,
 ) -> None:
     """Create a demonstration set for the robot (HOAP-3: the paper's 148 targets).
 
     The demonstrations' joint names are the robot's own (e.g. panda_joint1 ...).
+    --teacher FILE.json or --careful-teacher set the HOAP-3 teacher's settings
+    (gpdmp.teach.TeachingConfig: swivel, noise, speed ...).
     """
-    from rich.progress import Progress
-
     from gpdmp.database import MovementDatabase
 
     if tip is not None and robot_spec is None:
         raise UserError("--tip needs --robot (the description file the tip belongs to)")
+    config = _teacher_config(teacher_path, careful_teacher)
     arm = _load_robot(robot_spec or "hoap3", tip)
     names = tuple(arm.joint_names)
+    if config is not None and not _is_hoap3(arm):
+        raise UserError(
+            f"--teacher and --careful-teacher set the HOAP-3's teacher; the {arm.name} is "
+            "taught by gpdmp.arm_teacher"
+        )
 
     def refuse_if_full(db: MovementDatabase) -> None:
         if len(db) and not append:
@@ -2047,18 +2267,15 @@ def teach_command(
     if _is_hoap3(arm):
         from gpdmp.teach import teach_paper_set
 
-        with Progress(transient=True) as bar:
-            task = bar.add_task("teaching", total=None)
-
-            def report(done: int, total: int) -> None:
-                bar.update(task, completed=done, total=total)
-
-            result = teach_paper_set(seed=seed, progress=report)
+        with _progress() as bar:
+            bar.update("teaching the HOAP-3")
+            result = teach_paper_set(
+                seed=seed, config=config, progress=bar.counter("teaching the HOAP-3")
+            )
     else:
         from gpdmp.arm_teacher import teach_arm_set
 
-        with Progress(transient=True) as bar:
-            bar.add_task(f"teaching the {arm.name}", total=None)
+        with _step(f"teaching the {arm.name}"):
             result = teach_arm_set(arm, seed=seed)
         if not result.demonstrations:
             raise UserError(
@@ -2070,14 +2287,17 @@ def teach_command(
         refuse_if_full(db)
         ids = db.add_many(result.demonstrations)
         total = len(db)
-    click.echo(result.summary())
+    _echo_block(result.summary())
     for d in result.dropped:
         xyz = " ".join(f"{c:+.3f}" for c in d.position_m)
         click.echo(f"  dropped #{d.index} ({d.label}, {xyz} m): {d.reason}")
+    if config is not None:
+        click.echo(f"teacher: {'careful' if careful_teacher else teacher_path}")
     span = f" (ids {ids[0]}..{ids[-1]})" if ids else ""
     click.echo(f"stored {len(ids)} demonstrations{span}; {db_path} now holds {total}")
     if not _is_hoap3(arm):
         click.echo(f"joints: {', '.join(names)}")
+    _summary("teach", f"{len(ids)} demonstrations of the {arm.name} stored in {db_path}")
 
 
 # --------------------------------------------------------------------------- gpdmp experiment (issue 9)
