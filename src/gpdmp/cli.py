@@ -314,8 +314,10 @@ class _BoundedFloat(click.ParamType):
 
     name = "float"
 
-    def __init__(self, lo: float, hi: float, *, lo_open: bool = False, unit: str = "") -> None:
-        self.lo, self.hi, self.lo_open, self.unit = lo, hi, lo_open, unit
+    def __init__(
+        self, lo: float, hi: float, *, lo_open: bool = False, unit: str = "", hint: str = ""
+    ) -> None:
+        self.lo, self.hi, self.lo_open, self.unit, self.hint = lo, hi, lo_open, unit, hint
 
     def _interval(self) -> str:
         unit = f" {self.unit}" if self.unit else ""
@@ -334,18 +336,25 @@ class _BoundedFloat(click.ParamType):
         if not math.isfinite(v):
             self.fail(f"{v:g} is not a finite number (expected {self._interval()})", param, ctx)
         if v < self.lo or v > self.hi or (self.lo_open and v == self.lo):
-            self.fail(f"{v:g} is not in {self._interval()}", param, ctx)
+            hint = f" ({self.hint})" if self.hint else ""
+            self.fail(f"{v:g} is not in {self._interval()}{hint}", param, ctx)
         return v
 
 
-TARGET_M = _BoundedFloat(-MAX_TARGET_M, MAX_TARGET_M, unit="m")
+TARGET_M = _BoundedFloat(
+    -MAX_TARGET_M,
+    MAX_TARGET_M,
+    unit="m",
+    hint="the target is in metres: a number this large was probably typed in mm or cm",
+)
 
 TICK_BUDGET_S = 1.0 / 120.0
 """The controller's tick budget at 120 Hz, seconds (8.33 ms): longer ticks are reported."""
 REACH_MAX_TIME_S = 30.0
 """Default of ``reach --max-time``, seconds (``ReachConfig.max_time_s``; a test keeps them equal)."""
-UNIT_HINT_FACTOR = 100.0
-"""A target this many workspace sizes away (or more) gets a hint about its unit."""
+UNIT_HINT_FACTOR = 10.0
+"""A target this many workspace sizes away (or more) that a unit mix-up (x1000 mm, x100 cm)
+would explain gets a hint about its unit."""
 
 # ----------------------------------------------------------------------------- progress, summary
 _QUIET_KEY = "gpdmp.quiet"
@@ -1358,22 +1367,142 @@ def _gp_options(gp_mean: str, arm: Any | None) -> dict[str, Any] | None:
     return None if gp_mean == "linear" else {"mean": gp_mean}
 
 
+def _unit_hint(target_m: Any, workspace: Any) -> str | None:
+    """A hint when a target looks typed in millimetres or centimetres, else None.
+
+    A target :data:`UNIT_HINT_FACTOR` (10) workspace sizes or more away from
+    the workspace's box that comes within one workspace size of it when divided
+    by 1000 (typed in mm) or 100 (typed in cm) is probably in that unit: the
+    hint names the unit and the target in metres.
+
+    Parameters
+    ----------
+    target_m
+        The target (3,), as given (meant in metres).
+    workspace
+        Anything with ``bounds()`` -> (2, 3) (min, max) corners, metres, e.g. a
+        :class:`gpdmp.workspace.Workspace`.
+    """
+    import numpy as np
+
+    x = np.asarray(target_m, dtype=float).reshape(3)
+    try:
+        lo, hi = np.asarray(workspace.bounds(), dtype=float).reshape(2, 3)
+    except (AttributeError, TypeError, ValueError):
+        return None
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        return None
+    size = max(float(np.max(hi - lo)), 0.01)
+
+    def away(p: np.ndarray) -> float:
+        return float(np.linalg.norm(np.maximum(lo - p, 0.0) + np.maximum(p - hi, 0.0)))
+
+    if away(x) < UNIT_HINT_FACTOR * size:
+        return None
+    sd = getattr(workspace, "signed_distance", None)
+
+    def outside(p: np.ndarray) -> float:  # 0 inside; the workspace's own shape when known
+        if sd is not None:
+            try:
+                return max(float(np.asarray(sd(p[None, :]), dtype=float).reshape(-1)[0]), 0.0)
+            except (TypeError, ValueError):
+                pass
+        return away(p)
+
+    centre = 0.5 * (lo + hi)
+    unit, scale = min(
+        (("mm", 1000.0), ("cm", 100.0)),
+        key=lambda u: (outside(x / u[1]), float(np.linalg.norm(x / u[1] - centre))),
+    )
+    if away(x / scale) > size:
+        return None
+    metres = " ".join(f"{v:.3f}" for v in x / scale)
+    return (
+        f"--target is in metres; {' '.join(f'{v:g}' for v in x)} looks like {unit}: "
+        f"did you mean --target {metres}?"
+    )
+
+
+def _workspace_problem(skill: Any, points_m: Any) -> str | None:
+    """Why a target (or the first of a path's waypoints) is outside the skill's workspace, or None."""
+    import numpy as np
+
+    pts = np.asarray(points_m, dtype=float).reshape(-1, 3)
+    dist = np.asarray(skill.workspace.signed_distance(pts), dtype=float).reshape(-1)
+    outside = np.flatnonzero(~(dist <= 0.0))
+    if outside.size == 0:
+        return None
+    i = int(outside[0])
+    lo, hi = np.asarray(skill.workspace.bounds(), dtype=float)
+    which = "--target" if len(pts) == 1 else f"waypoint {i + 1} of --moving"
+    message = (
+        "{} ({:.3f}, {:.3f}, {:.3f}) m is {:.0f} mm outside the skill's workspace "
+        "(box ({:.3f}, {:.3f}, {:.3f}) .. ({:.3f}, {:.3f}, {:.3f}) m)".format(
+            which, *pts[i], float(dist[i]) * 1e3, *lo, *hi
+        )
+    )
+    hint = _unit_hint(pts[i], skill.workspace)
+    return f"{message}; {hint}" if hint else f"{message}; pass --extrapolate to reach for it anyway"
+
+
+class _Extrapolating:
+    """A skill that answers outside its workspace (``reach --extrapolate``).
+
+    The controller asks only ``query``; every command it sends still passes the
+    safety checks (joint limits, speed), so extrapolating changes the goal, not
+    the safety.
+    """
+
+    def __init__(self, skill: Any) -> None:
+        self._skill = skill
+
+    def query(self, target_m: Any) -> Any:
+        return self._skill.query(target_m, extrapolate=True)
+
+
+def _overruns(log: Any, budget_s: float = TICK_BUDGET_S) -> dict[str, Any]:
+    """Ticks over the budget: of the controller alone and with the estimator (count, max s)."""
+    import numpy as np
+
+    control = np.asarray(log.control_s, dtype=float)
+    estimate = np.nan_to_num(np.asarray(log.estimate_s, dtype=float), nan=0.0)
+    known = np.isfinite(control)
+    c = control[known]
+    total = c + estimate[: control.size][known]
+    out: dict[str, Any] = {"ticks": int(c.size)}
+    for name, v in (("controller", c), ("with_estimator", total)):
+        over = v[v > budget_s]
+        out[name] = (int(over.size), float(over.max()) if over.size else None)
+    return out
+
+
 @main.command()
-@_skill_option(click.Path(exists=True), "A skill saved by `gpdmp learn` (its folder).")
+@_skill_option(click.Path(exists=True, file_okay=False), "A skill saved by `gpdmp learn`.")
 @_target_option("Static ball position in the robot's base frame, metres.")
 @click.option(
     "--moving",
     "moving_path",
     type=click.Path(exists=True, dir_okay=False),
     default=None,
+    metavar="FILE",
     help="CSV of ball waypoints: header time_s,x_m,y_m,z_m, then one row per waypoint "
     "(seconds since the start, metres, base frame), linearly interpolated.",
 )
 @click.option(
-    "--video", "video_path", type=click.Path(dir_okay=False), default=None, help="Write a GIF."
+    "--video",
+    "video_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    metavar="FILE",
+    help="Write a GIF.",
 )
 @click.option(
-    "--log", "log_path", type=click.Path(dir_okay=False), default=None, help="Reach log .npz/.json."
+    "--log",
+    "log_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    metavar="FILE",
+    help="Reach log .npz/.json.",
 )
 @click.option(
     "--camera",
@@ -1382,31 +1511,50 @@ def _gp_options(gp_mean: str, arm: Any | None) -> dict[str, Any] | None:
     show_default=True,
     help="paper: the paper's imperfect camera model (pair it with a camera-trained skill, "
     "`gpdmp learn --camera`); perfect: exact camera model; oracle: no images, the true ball "
-    "position; auto: paper for a camera-trained skill, else perfect. An arm other than the "
-    "HOAP-3 has no head: it sees the ball with the scene's fixed stereo pair (auto, perfect: "
-    "its exact camera model) or uses the oracle (paper is the HOAP-3's head only).",
+    "position; auto: paper for a camera-trained skill (or with --calibration), else perfect. "
+    "An arm other than the HOAP-3 has no head: it sees the ball with the scene's fixed "
+    "stereo pair (auto, perfect: its exact camera model) or uses the oracle (paper is the "
+    "HOAP-3's head only).",
+)
+@click.option(
+    "--calibration",
+    "calibration_path",
+    type=click.Path(exists=True, dir_okay=False),
+    default=None,
+    metavar="FILE",
+    help="The cameras' calibration written by `gpdmp calibrate`: the estimator's believed "
+    "rig (HOAP-3: its intrinsics with the paper's camera model; any other arm: the fixed "
+    "pair's intrinsics and baseline from the left camera's place).",
 )
 @click.option(
     "--integrator",
     type=click.Choice(["euler", "rk4", "exact", "dmp"]),
     default="euler",
     show_default=True,
-    help="DMP integrator at 120 Hz (dmp: the one the weights were fitted for).",
+    help="DMP integrator at the control rate (dmp: the one the weights were fitted for).",
 )
 @click.option(
     "--vision-every",
     type=click.IntRange(min=1),
     default=1,
     show_default=True,
+    metavar="N",
     help="Run the vision every N ticks.",
 )
 @click.option(
     "--max-time",
     "max_time_s",
     type=_BoundedFloat(0.0, 3600.0, lo_open=True, unit="s"),
-    default=None,
-    show_default="ReachConfig.max_time_s",
+    default=REACH_MAX_TIME_S,
+    show_default=True,
+    metavar="SECONDS",
     help="Stop the run after this many seconds (at most 3600).",
+)
+@click.option(
+    "--extrapolate",
+    is_flag=True,
+    help="Reach for a target outside the skill's workspace (default: refused before the "
+    "simulator starts); the safety checks stay on.",
 )
 @click.option(
     "--rerun",
@@ -1424,6 +1572,7 @@ def _gp_options(gp_mean: str, arm: Any | None) -> dict[str, Any] | None:
     "paper's simulated humanoid (cameras in its head); any other arm is simulated from its "
     "description with a fixed stereo pair. A skill learned for other joints is refused."
 )
+@_quiet_option()
 def reach(
     skill_path: str,
     target: tuple[float, float, float] | None,
@@ -1431,9 +1580,11 @@ def reach(
     video_path: str | None,
     log_path: str | None,
     camera: str,
+    calibration_path: str | None,
     integrator: str,
     vision_every: int,
-    max_time_s: float | None,
+    max_time_s: float,
+    extrapolate: bool,
     rerun_target: str | None,
     view: bool,
     robot_spec: str | None,
@@ -1441,9 +1592,11 @@ def reach(
 ) -> None:
     """Reach for a ball in the MuJoCo simulator: look, reach, follow, grasp, return.
 
-    Prints the outcome, the final hand error (mm) and the per-tick timing. Exit
-    code 0 when the reach was done, 1 when the controller stopped safely (the
-    reason is printed), 2 on bad input.
+    Prints the outcome, the grasp, the final hand error (mm), the per-tick
+    timing and the ticks over the 8.33 ms budget. A target outside the skill's
+    workspace is refused before the simulator starts (--extrapolate reaches for
+    it). Exit code 0 when the reach was done, 1 when the controller stopped
+    safely (the reason is printed), 2 on bad input.
     """
     import numpy as np
 
@@ -1457,7 +1610,7 @@ def reach(
     from gpdmp.sim import MujocoRobot
 
     if (target is None) == (moving_path is None):
-        raise UserError("give exactly one of --target X Y Z or --moving PATH")
+        raise UserError("give exactly one of --target X Y Z or --moving FILE")
     # check the outputs before the run, not after it
     if video_path is not None:
         _check_output_file(video_path, "--video", (".gif",))
@@ -1466,11 +1619,23 @@ def reach(
     rerun_file, rerun_spawn, rerun_url = _rerun_sink(rerun_target)
     if view:
         _check_display()
-    if max_time_s is None:
-        max_time_s = ReachConfig.max_time_s
+    calibration = None
+    if calibration_path is not None:
+        if camera in ("perfect", "oracle"):
+            raise UserError(
+                f"--calibration is the believed camera model; --camera {camera} does not use "
+                "one (use --camera auto or paper)"
+            )
+        from gpdmp.vision import StereoCalibration
+
+        calibration = StereoCalibration.load(calibration_path)
     path = TargetPath.static(target) if target is not None else TargetPath.from_csv(moving_path)
     # a skill learned with --refine refines again through its robot's kinematics
     skill, arm, _ = _load_skill_for_robot(skill_path, robot_spec, tip, required=True)
+    if not extrapolate:  # at once, not after the simulator has searched for seconds
+        problem = _workspace_problem(skill, path.points_m)
+        if problem is not None:
+            raise UserError(problem)
     hoap3 = _is_hoap3(arm)
     if not hoap3 and camera == "paper":
         raise UserError(
@@ -1480,13 +1645,15 @@ def reach(
     camera_trained = (
         skill.settings.get("queries", getattr(skill, "query_kind", "endpoint")) == "camera_endpoint"
     )
-    if not hoap3 and camera == "auto":
-        camera = "perfect"
     if camera == "auto":
-        camera = "paper" if camera_trained else "perfect"
+        camera = "paper" if hoap3 and (camera_trained or calibration is not None) else "perfect"
+    if calibration is not None:
+        model = f"{camera}, calibrated ({calibration_path})"
+    else:
+        model = camera
     click.echo(
         f"skill: {skill_path} ({'camera-seen' if camera_trained else 'kinematic'} endpoints); "
-        f"camera model: {camera}"
+        f"camera model: {model}"
         + ("" if hoap3 or camera == "oracle" else " (the scene's fixed stereo pair)")
         + ("" if hoap3 else f"; robot: {arm.name}")
     )
@@ -1495,17 +1662,23 @@ def reach(
             "note: the paper's imperfect cameras with a skill learned on kinematic endpoints: "
             "expect the camera bias (several cm) in the hand error"
         )
+    if extrapolate and _workspace_problem(skill, path.points_m) is not None:
+        click.echo("note: the target is outside the skill's workspace: extrapolating")
     config = ReachConfig(
         integrator=integrator, estimate_every_ticks=vision_every, max_time_s=max_time_s
     )
     view_every = 4 if video_path else 0
     frames_every = 12 if rerun_target else 0  # eye images for the Rerun recording
-    if hoap3:
-        robot = MujocoRobot(record_view_every=view_every, record_frames_every=frames_every)
-    else:
-        from gpdmp.sim import MujocoArmRobot
+    with _step("starting the simulator"):
+        if hoap3:
+            robot = MujocoRobot(record_view_every=view_every, record_frames_every=frames_every)
+        else:
+            from gpdmp.sim import MujocoArmRobot
 
-        robot = MujocoArmRobot(arm, record_view_every=view_every, record_frames_every=frames_every)
+            robot = MujocoArmRobot(
+                arm, record_view_every=view_every, record_frames_every=frames_every
+            )
+    ball_held: bool | None = None
     try:
         robot.set_ball_path(path.position)
         truth = lambda r: r.ball_position()  # noqa: E731
@@ -1514,39 +1687,51 @@ def reach(
         elif not hoap3:
             from gpdmp.vision import FixedStereoEstimator, FixedStereoRig
 
-            estimator = FixedStereoEstimator(FixedStereoRig.from_robot(robot))
+            if calibration is not None:
+                rig = FixedStereoRig.from_calibration(calibration, robot.camera_pose("left"))
+            else:
+                rig = FixedStereoRig.from_robot(robot)
+            estimator = FixedStereoEstimator(rig)
         else:
             rig = None
-            if camera == "perfect":
+            if calibration is not None:
+                from gpdmp.vision import VisionErrorModel
+
+                rig = VisionErrorModel(calibration=calibration).rig(robot.kinematics)
+            elif camera == "perfect":
                 from gpdmp.vision import VisionErrorModel
 
                 rig = VisionErrorModel.perfect().rig(robot.kinematics)
             estimator = StereoEstimator(rig, kinematics=robot.kinematics, truth=truth)
-        controller = ReachController(robot, skill, estimator, config, truth=truth)
-        if view:
-            from gpdmp.viz import viewing
+        asked = _Extrapolating(skill) if extrapolate else skill
+        controller = ReachController(robot, asked, estimator, config, truth=truth)
+        with _step("reaching (simulated 120 Hz control)"):
+            if view:
+                from gpdmp.viz import viewing
 
-            with viewing(robot):
+                with viewing(robot):
+                    outcome = controller.run()
+            else:
                 outcome = controller.run()
-        else:
-            outcome = controller.run()
-        if log_path:
-            controller.log.save(log_path)
-        if video_path:
-            robot.recording().write_gif(video_path)
-        logged = None
-        if rerun_target is not None:
-            from gpdmp.viz import goal_answers, log_reach
+        ball_held = bool(getattr(robot, "ball_held", False))
+        with _step("writing the outputs"):
+            if log_path:
+                controller.log.save(log_path)
+            if video_path:
+                robot.recording().write_gif(video_path)
+            logged = None
+            if rerun_target is not None:
+                from gpdmp.viz import goal_answers, log_reach
 
-            logged = log_reach(
-                controller.log,
-                robot.kinematics,
-                rerun_file,
-                images=robot.recording(),
-                skill_answer=goal_answers(controller.log, skill),
-                spawn=rerun_spawn,
-                connect=rerun_url,
-            )
+                logged = log_reach(
+                    controller.log,
+                    robot.kinematics,
+                    rerun_file,
+                    images=robot.recording(),
+                    skill_answer=goal_answers(controller.log, skill),
+                    spawn=rerun_spawn,
+                    connect=rerun_url,
+                )
     finally:
         robot.close()
     status = "done" if outcome.success else f"STOPPED ({outcome.stop_kind}): {outcome.reason}"
@@ -1557,13 +1742,24 @@ def reach(
     if outcome.target_m is not None:
         click.echo("target estimate: ({:.4f}, {:.4f}, {:.4f}) m".format(*outcome.target_m))
     click.echo(f"goal changes during the reach: {outcome.goal_changes}")
+    click.echo(f"grasp: {'the ball is held' if ball_held else 'the ball is NOT held'}")
     if outcome.final_error_m is not None:
         click.echo(f"final hand error: {outcome.final_error_m * 1e3:.1f} mm (to the true ball)")
     if outcome.final_error_to_estimate_m is not None:
         click.echo(
             f"final hand error to the estimate: {outcome.final_error_to_estimate_m * 1e3:.1f} mm"
         )
-    click.echo(outcome.timing.table())
+    _echo_block(outcome.timing.table())
+    over = _overruns(controller.log)
+    budget_ms = TICK_BUDGET_S * 1e3
+
+    def overrun(n: int, worst: float | None) -> str:
+        return f"{n} (max {worst * 1e3:.2f} ms)" if worst is not None else "0"
+
+    click.echo(
+        f"ticks over the {budget_ms:.2f} ms budget: controller {overrun(*over['controller'])} "
+        f"of {over['ticks']}; with the estimator {overrun(*over['with_estimator'])}"
+    )
     if log_path:
         click.echo(f"wrote {log_path}")
     if video_path:
@@ -1571,6 +1767,17 @@ def reach(
     if logged is not None:
         where = rerun_file if rerun_file is not None else rerun_target
         click.echo(f"logged {logged.ticks} ticks and {logged.goals} goals to Rerun ({where})")
+    error = (
+        f", final hand error {outcome.final_error_m * 1e3:.1f} mm"
+        if outcome.final_error_m is not None
+        else ""
+    )
+    _summary(
+        "reach",
+        ("done" if outcome.success else f"stopped ({outcome.stop_kind})")
+        + f", ball {'held' if ball_held else 'not held'}{error}, "
+        f"{over['controller'][0]} controller ticks over {budget_ms:.2f} ms",
+    )
     if not np.isfinite(outcome.timing.control_median_s) or not outcome.success:
         sys.exit(1)
 
@@ -1640,6 +1847,7 @@ def _check_display() -> None:
     help="Learn only from the demonstrations of this task (`gpdmp db info` lists them).",
 )
 @_gp_mean_option()
+@_quiet_option()
 def learn(
     db_path: str,
     out_path: str,
@@ -1670,6 +1878,9 @@ def learn(
     demos, arm, skipped = _database_robot(
         db_path, robot_spec, tip, need_arm=refine, what="learn from", task=task
     )
+    left_out = 0
+    if camera:  # the demonstrations the cameras did not see are left out, as in the paper
+        demos, left_out = _camera_demos(demos, db_path)
     if len(demos) < 2:
         raise UserError(f"the database holds {len(demos)} demonstrations; a skill needs 2")
     query = "camera_endpoint" if camera else "endpoint"
@@ -1680,22 +1891,25 @@ def learn(
     if arm is not None:
         kwargs["robot"] = arm
     start = time.perf_counter()
-    if refine and not _is_hoap3(arm):
-        skill = _calibrated_skill(demos, arm, query, n_basis, hyperparameters, kwargs)
-    else:
-        if refine:
-            from gpdmp.robot import HOAP3
+    with _step(f"learning from {len(demos)} demonstrations"):
+        if refine and not _is_hoap3(arm):
+            skill = _calibrated_skill(demos, arm, query, n_basis, hyperparameters, kwargs)
+        else:
+            if refine:
+                from gpdmp.robot import HOAP3
 
-            kwargs["kinematics"] = HOAP3()
-        skill = Skill.from_demonstrations(
-            demos,
-            query=query,  # type: ignore[arg-type]
-            n_basis=n_basis,
-            hyperparameters=hyperparameters,  # type: ignore[arg-type]
-            **kwargs,
-        )
-    skill.save(out_path)
+                kwargs["kinematics"] = HOAP3()
+            skill = Skill.from_demonstrations(
+                demos,
+                query=query,  # type: ignore[arg-type]
+                n_basis=n_basis,
+                hyperparameters=hyperparameters,  # type: ignore[arg-type]
+                **kwargs,
+            )
+        skill.save(out_path)
     took = time.perf_counter() - start
+    if left_out:
+        click.echo(f"note: {left_out} demonstrations have no camera-seen endpoint: left out")
     lo, hi = skill.workspace.bounds()
     on = ""
     if skill.refine:
@@ -1719,6 +1933,7 @@ def learn(
         )
     )
     click.echo(f"wrote {out_path}")
+    _summary("learn", f"a skill of {skill.n_demos} demonstrations ({query}) written to {out_path}")
 
 
 def _calibrated_skill(
