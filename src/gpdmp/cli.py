@@ -960,8 +960,9 @@ _IMPORT_FORMATS = ["auto", "lerobot", "rosbag", "hdf5", "csv", "npz", "db"]
 @click.option(
     "--no-progress",
     is_flag=True,
-    help="No progress bar (there is none when stderr is not a terminal).",
+    help="No progress bar (as --quiet; there is none when stderr is not a terminal).",
 )
+@_quiet_option()
 def db_import(
     db_path: str,
     in_path: str,
@@ -993,7 +994,7 @@ def db_import(
     # the reader checks its options, the file's layout, topics and joints before reading
     reader = open_reader(in_path, fmt, **options)
     kwargs: dict[str, Any] = {"allow_duplicates": True} if allow_duplicates else {}
-    with _import_progress(not no_progress) as progress:
+    with _import_progress(not no_progress and _progress_wanted()) as progress:
         with _new_database(db_path), MovementDatabase(db_path) as db:
             report = import_demonstrations(
                 db, reader, batch_size=batch_size, progress=progress, **kwargs
@@ -1013,7 +1014,7 @@ def _import_progress(
     wanted: bool,
 ) -> Iterator[Callable[[str, int, int | None, float], None] | None]:
     """A rich progress bar on stderr while importing; none when stderr is not a terminal."""
-    if not wanted or not sys.stderr.isatty():
+    if not wanted or not _stderr_is_terminal():
         yield None
         return
     from rich.console import Console
@@ -1024,7 +1025,7 @@ def _import_progress(
         BarColumn(),
         TextColumn("{task.fields[done]} demonstrations"),
         TimeElapsedColumn(),
-        console=Console(stderr=True),
+        console=Console(file=sys.stderr, force_terminal=True),
         transient=True,
     ) as bar:
         tasks: dict[str, Any] = {}
@@ -1108,6 +1109,7 @@ def db_filter(db_path: str, where: str, delete: bool) -> None:
     show_default=True,
     help="cornerSubPix winSize (half-size); keep it below half a square in pixels.",
 )
+@_quiet_option()
 def calibrate(
     left_glob: str, right_glob: str, board: str, square_m: float, out_path: str, subpix_window: int
 ) -> None:
@@ -1125,10 +1127,16 @@ def calibrate(
     left = expand_glob(left_glob)
     right = expand_glob(right_glob)
     window = (subpix_window, subpix_window)
-    calibration = calibrate_stereo_files(left, right, chessboard, subpix_window=window)
-    calibration.save(out_path)
-    click.echo(calibration.summary())
+    with _step(f"calibrating on {len(left)} image pairs"):
+        calibration = calibrate_stereo_files(left, right, chessboard, subpix_window=window)
+        calibration.save(out_path)
+    _echo_block(calibration.summary())
     click.echo(f"wrote {out_path}")
+    _summary(
+        "calibrate",
+        f"stereo RMS {calibration.rms_px:.3f} px over {calibration.n_pairs} pairs; "
+        f"next: gpdmp locate --db FILE --calibration {out_path}",
+    )
 
 
 # --------------------------------------------------------------------------- any arm (issue 13)
@@ -2659,8 +2667,19 @@ def teach_command(
 )
 @_flag_option("--quick", "The same pipeline, smaller (well under a minute).")
 @_seed_option("Seeds every draw (integer >= 0).", type=None, default="0", metavar="N")
-@click.option("--no-progress", is_flag=True, help="No progress bars.")
-def experiment_command(out_dir: str, quick: bool, seed: str, no_progress: bool) -> None:
+@click.option(
+    "--calibration",
+    "calibration_path",
+    type=click.Path(exists=True, dir_okay=False),
+    default=None,
+    metavar="FILE",
+    help="Use this calibration (`gpdmp calibrate`) instead of calibrating on rendered chessboards.",
+)
+@click.option("--no-progress", is_flag=True, help="No progress bars (as --quiet).")
+@_quiet_option()
+def experiment_command(
+    out_dir: str, quick: bool, seed: str, calibration_path: str | None, no_progress: bool
+) -> None:
     """Reproduce the paper's experiment in simulation and print it beside the paper.
 
     Teaches the 148 demonstrations, calibrates the cameras on rendered
@@ -2682,7 +2701,13 @@ def experiment_command(out_dir: str, quick: bool, seed: str, no_progress: bool) 
 
     out = _check_output_folder(out_dir, "--out")  # before the long run, creating nothing
     with _created_folder(out, create=False):  # an empty folder is not left behind on error
-        result = run_experiment(out_dir, quick=quick, seed=seed_value, progress=not no_progress)
+        result = run_experiment(
+            out_dir,
+            quick=quick,
+            seed=seed_value,
+            progress=not no_progress and _progress_wanted(),
+            calibration=calibration_path,
+        )
     r = result.results
     table = Table(
         title=f"gpdmp experiment ({'quick' if quick else 'full'}, seed {seed_value}) beside the paper"
