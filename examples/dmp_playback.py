@@ -6,13 +6,15 @@ samples at 120 Hz (minimum-jerk curve plus a bump), 25 basis functions.
 
 Run::
 
-    python examples/dmp_playback.py            # prints the errors
-    python examples/dmp_playback.py out.png    # also saves a plot (matplotlib, Agg)
+    python examples/dmp_playback.py              # prints the errors
+    python examples/dmp_playback.py --out DIR    # also saves DIR/dmp_playback.png (matplotlib)
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -37,6 +39,11 @@ def rms(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--out", type=Path, default=None, metavar="DIR", help="save dmp_playback.png there"
+    )
+    args = parser.parse_args(argv[1:])
     demo = reference_demo()
 
     # Accurate playback: fit for RK4 (the default), play at 120 Hz.
@@ -76,7 +83,7 @@ def main(argv: list[str]) -> int:
         f"{np.abs(np.diff(np.array(accs), axis=0)).max():.3f} rad/s^2"
     )
 
-    if len(argv) > 1:
+    if args.out is not None:
         import matplotlib
 
         matplotlib.use("Agg")
@@ -95,8 +102,10 @@ def main(argv: list[str]) -> int:
             ax.set_xlabel("s")
         axes[0, 0].legend(fontsize=8)
         fig.tight_layout()
-        fig.savefig(argv[1], dpi=100)
-        print(f"saved {argv[1]}")
+        args.out.mkdir(parents=True, exist_ok=True)
+        path = args.out / "dmp_playback.png"
+        fig.savefig(path, dpi=100)
+        print(f"saved {path}")
     return 0
 
 

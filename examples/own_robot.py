@@ -15,12 +15,12 @@ script
    implements only the arm part of :class:`gpdmp.robot.Robot` (no head, no
    cameras): the controller skips SEARCH and SERVO and starts at ESTIMATE.
 
-    python examples/own_robot.py [OUT_DIR]
+    python examples/own_robot.py [--out DIR]   (default: a new temporary folder)
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -127,6 +127,9 @@ def main(out_dir: Path) -> int:
 
 
 if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder")
+    args = parser.parse_args()
     raise SystemExit(
-        main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="gpdmp-")))
+        main(args.out if args.out is not None else Path(tempfile.mkdtemp(prefix="gpdmp-")))
     )

@@ -61,7 +61,9 @@ def learn_skill(arm: Any, ball_m: np.ndarray, duration_s: float = 1.5) -> Skill:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("."), help="output directory")
+    parser.add_argument(
+        "--out", type=Path, default=Path("."), metavar="DIR", help="output folder [.]"
+    )
     parser.add_argument("--calibrate", action="store_true", help="calibrate the pair first")
     parser.add_argument("--stereo", action="store_true", help="also write the stereo images")
     parser.add_argument(

@@ -5,12 +5,12 @@ in a SQLite database, learns the reaching skill (DMP parameters by Gaussian
 process regression) and generates a movement for a new target, with the
 predictive deviation that says how far to trust it.
 
-    python examples/quickstart.py [OUT_DIR]
+    python examples/quickstart.py [--out DIR]   (default: a new temporary folder)
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
 import tempfile
 from pathlib import Path
 
@@ -54,4 +54,7 @@ def main(out_dir: Path) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp(prefix="gpdmp-")))
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=None, metavar="DIR", help="output folder")
+    args = parser.parse_args()
+    main(args.out if args.out is not None else Path(tempfile.mkdtemp(prefix="gpdmp-")))

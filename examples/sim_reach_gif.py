@@ -6,7 +6,8 @@ a 1.5 s minimum-jerk profile at 120 Hz), closes the hand, lifts the ball and
 writes the third-person view as a GIF (and, with ``--eyes``, the two eye
 cameras side by side). Prints the tracking error and the final hand error.
 
-Run: ``.venv/bin/python examples/sim_reach_gif.py [--out sim_reach.gif] [--eyes]``
+Run: ``.venv/bin/python examples/sim_reach_gif.py [--out DIR] [--eyes]`` (writes
+DIR/sim_reach.gif, and DIR/sim_reach_eyes.gif with ``--eyes``)
 (about 5-10 s on two cores, most of it rendering).
 """
 
@@ -29,9 +30,12 @@ def minimum_jerk(q0: np.ndarray, q1: np.ndarray, duration_s: float, rate_hz: flo
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=Path("sim_reach.gif"))
-    parser.add_argument("--eyes", action="store_true", help="also write <out>_eyes.gif (stereo)")
+    parser.add_argument(
+        "--out", type=Path, default=Path("."), metavar="DIR", help="output folder [.]"
+    )
+    parser.add_argument("--eyes", action="store_true", help="also write sim_reach_eyes.gif")
     args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
 
     # marked points 5 cm apart on the plate (as in the paper's Fig. 2)
     xs, ys = np.meshgrid([0.10, 0.15, 0.20], [-0.20, -0.15, -0.10, -0.05])
@@ -64,10 +68,10 @@ def main() -> None:
         f"ball held: {sim.ball_held}; lifted by {100 * (sim.ball_position()[2] - ball[2]):.1f} cm"
     )
     rec = sim.recording()
-    path = rec.write_gif(args.out, source="view")
+    path = rec.write_gif(args.out / "sim_reach.gif", source="view")
     print(f"wrote {path} ({len(rec.view_frames)} frames, {path.stat().st_size / 1e3:.0f} kB)")
     if args.eyes:
-        eyes = rec.write_gif(args.out.with_name(args.out.stem + "_eyes.gif"), source="stereo")
+        eyes = rec.write_gif(args.out / "sim_reach_eyes.gif", source="stereo")
         print(f"wrote {eyes}")
     sim.close()
 

@@ -1,7 +1,8 @@
 """Every example in ``examples/`` runs to completion (headless) and says what it shows.
 
-Add yours to ``EXAMPLES``: (script, extra arguments, text that must be printed).
-``{tmp}`` in an argument is replaced by a temporary directory.
+Add yours to ``EXAMPLES``: (script, arguments, text that must be printed, files it
+writes). Every example takes ``--out DIR``; ``{tmp}`` in an argument is replaced by
+a new folder inside a temporary directory.
 """
 
 from __future__ import annotations
@@ -15,20 +16,26 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 
-EXAMPLES: list[tuple[str, list[str], str]] = [
-    ("dmp_playback.py", ["{tmp}/dmp_playback.png"], "reproduction RMS"),
-    ("sim_reach_gif.py", ["--out", "{tmp}/sim_reach.gif"], "ball held: True"),
-    ("quickstart.py", ["{tmp}/quickstart"], "reaching error:"),
-    ("own_robot.py", ["{tmp}/own_robot"], "outcome: done"),
-    ("panda_reach_gif.py", ["--out", "{tmp}/panda"], "ball held: True"),
+EXAMPLES: list[tuple[str, list[str], str, list[str]]] = [
+    ("dmp_playback.py", ["--out", "{tmp}"], "reproduction RMS", ["dmp_playback.png"]),
+    ("sim_reach_gif.py", ["--out", "{tmp}"], "ball held: True", ["sim_reach.gif"]),
+    ("quickstart.py", ["--out", "{tmp}"], "reaching error:", ["demos.db", "reach.skill"]),
+    ("own_robot.py", ["--out", "{tmp}"], "outcome: done", ["recordings.csv", "run.npz"]),
+    ("panda_reach_gif.py", ["--out", "{tmp}"], "ball held: True", []),
 ]
+"""(script, arguments, text it must print, files it must write in --out DIR)."""
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("script", "args", "expected"), EXAMPLES, ids=[e[0] for e in EXAMPLES])
-def test_example_runs(tmp_path: Path, script: str, args: list[str], expected: str) -> None:
+@pytest.mark.parametrize(
+    ("script", "args", "expected", "files"), EXAMPLES, ids=[e[0] for e in EXAMPLES]
+)
+def test_example_runs(
+    tmp_path: Path, script: str, args: list[str], expected: str, files: list[str]
+) -> None:
+    out = tmp_path / "out"  # not there yet: every example creates its --out DIR
     env = {**os.environ, "MPLBACKEND": "Agg", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    argv = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    argv = [a.replace("{tmp}", str(out)) for a in args]
     proc = subprocess.run(
         [sys.executable, str(REPO / "examples" / script), *argv],
         capture_output=True,
@@ -39,6 +46,21 @@ def test_example_runs(tmp_path: Path, script: str, args: list[str], expected: st
     )
     assert proc.returncode == 0, proc.stderr
     assert expected in proc.stdout
-    for a in argv:
-        if a.startswith(str(tmp_path)) and Path(a).suffix:
-            assert Path(a).is_file(), f"{script} did not write {a}"
+    assert out.is_dir(), f"{script} did not create --out {out}"
+    for name in files:
+        assert (out / name).exists(), f"{script} did not write {name} in --out DIR"
+    assert any(out.iterdir()), f"{script} wrote nothing in --out DIR"
+
+
+@pytest.mark.parametrize("script", [e[0] for e in EXAMPLES])
+def test_every_example_takes_out_dir(script: str) -> None:
+    """``--help`` of every example names ``--out DIR`` (one way to give the output folder)."""
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "examples" / script), "--help"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "--out DIR" in proc.stdout
