@@ -234,12 +234,15 @@ def test_teach_refuses_a_full_database_before_teaching(hoap3_db, monkeypatch):
 
 
 def test_reach_max_time_default_is_the_config_default():
+    from gpdmp.cli import REACH_MAX_TIME_S
     from gpdmp.reach import ReachConfig
 
-    assert ReachConfig.max_time_s == ReachConfig().max_time_s
-    result = CliRunner().invoke(main, ["reach", "--help"])
+    assert ReachConfig.max_time_s == ReachConfig().max_time_s == REACH_MAX_TIME_S
+    result = CliRunner().invoke(main, ["reach", "--help"], terminal_width=200)
     assert result.exit_code == 0
-    assert "ReachConfig.max_time_s" in result.output
+    line = next(ln for ln in result.output.splitlines() if "--max-time" in ln)
+    assert f"[default: {REACH_MAX_TIME_S}]" in line
+    assert "ReachConfig" not in result.output
 
 
 # ----------------------------------------------------------------------------- --refine

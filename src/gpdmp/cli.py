@@ -1564,13 +1564,22 @@ def _unit_hint(target_m: Any, workspace: Any) -> str | None:
     )
 
 
-def _workspace_problem(skill: Any, points_m: Any) -> str | None:
-    """Why a target (or the first of a path's waypoints) is outside the skill's workspace, or None."""
+CAMERA_BIAS_MARGIN_M = 0.1
+"""The up-front workspace check's tolerance for a camera-trained skill, metres: its workspace
+is where the cameras see the demonstrated endpoints (the paper's bias: ~6 cm off the true
+ones), the target is a true position; the controller checks the seen target during the run."""
+
+
+def _workspace_problem(skill: Any, points_m: Any, margin_m: float = 0.0) -> str | None:
+    """Why a target (or the first of a path's waypoints) is outside the skill's workspace, or None.
+
+    ``margin_m``: a target at most this far outside is let through.
+    """
     import numpy as np
 
     pts = np.asarray(points_m, dtype=float).reshape(-1, 3)
     dist = np.asarray(skill.workspace.signed_distance(pts), dtype=float).reshape(-1)
-    outside = np.flatnonzero(~(dist <= 0.0))
+    outside = np.flatnonzero(~(dist <= margin_m))
     if outside.size == 0:
         return None
     i = int(outside[0])
@@ -1695,7 +1704,8 @@ def _overruns(log: Any, budget_s: float = TICK_BUDGET_S) -> dict[str, Any]:
     "--extrapolate",
     is_flag=True,
     help="Reach for a target outside the skill's workspace (default: refused before the "
-    "simulator starts); the safety checks stay on.",
+    "simulator starts) or above its deviation threshold (default: a safe stop); the safety "
+    "checks of every command stay on.",
 )
 @click.option(
     "--rerun",
@@ -1773,8 +1783,12 @@ def reach(
     path = TargetPath.static(target) if target is not None else TargetPath.from_csv(moving_path)
     # a skill learned with --refine refines again through its robot's kinematics
     skill, arm, _ = _load_skill_for_robot(skill_path, robot_spec, tip, required=True)
+    camera_trained = (
+        skill.settings.get("queries", getattr(skill, "query_kind", "endpoint")) == "camera_endpoint"
+    )
+    margin_m = CAMERA_BIAS_MARGIN_M if camera_trained else 0.0
     if not extrapolate:  # at once, not after the simulator has searched for seconds
-        problem = _workspace_problem(skill, path.points_m)
+        problem = _workspace_problem(skill, path.points_m, margin_m)
         if problem is not None:
             raise UserError(problem)
     hoap3 = _is_hoap3(arm)
@@ -1783,9 +1797,6 @@ def reach(
             f"--camera paper is the HOAP-3's head camera model; the {arm.name} sees the ball "
             "with the fixed stereo pair (--camera perfect or auto) or uses --camera oracle"
         )
-    camera_trained = (
-        skill.settings.get("queries", getattr(skill, "query_kind", "endpoint")) == "camera_endpoint"
-    )
     if camera == "auto":
         camera = "paper" if hoap3 and (camera_trained or calibration is not None) else "perfect"
     if calibration is not None:
@@ -1875,7 +1886,8 @@ def reach(
                 )
     finally:
         robot.close()
-    status = "done" if outcome.success else f"STOPPED ({outcome.stop_kind}): {outcome.reason}"
+    reason = str(outcome.reason).replace("extrapolate=True", "--extrapolate")
+    status = "done" if outcome.success else f"STOPPED ({outcome.stop_kind}): {reason}"
     click.echo(f"outcome: {status}")
     for event in controller.log.events:
         if "phase" in event:

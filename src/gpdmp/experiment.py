@@ -844,6 +844,8 @@ def run_experiment(
     ------
     ExperimentError
         Bad settings or an unwritable output folder (before any work is done).
+    VisionError
+        ``calibration`` is not a readable stereo calibration (before anything is done).
     """
     if config is None:
         if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool) or seed < 0:
@@ -853,12 +855,12 @@ def run_experiment(
         )
     cfg = config
     out = Path(out_dir)
-    _check_out_dir(out)
     given_cal = None
-    if calibration is not None:  # a bad file is an error before any work is done
+    if calibration is not None:  # a bad file is an error before anything is done
         from gpdmp.vision import StereoCalibration
 
         given_cal = StereoCalibration.load(calibration)
+    _check_out_dir(out)
     started = time.perf_counter()
     date = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     machine = _machine()
