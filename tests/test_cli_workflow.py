@@ -675,8 +675,9 @@ def test_calibrate_locate_learn_camera_reach(tmp_path):
     assert res.exit_code == 0, res.output
     assert "query: camera_endpoint" in res.stdout and "left out" in res.stdout
 
-    with MovementDatabase.open(db) as d:  # a true ball position amid the located endpoints
-        target = np.mean([x.endpoint for x in d.all() if x.camera_endpoint is not None], axis=0)
+    with MovementDatabase.open(db) as d:  # the ball where a located demonstration ended
+        ends = np.array([x.endpoint for x in d.all() if x.camera_endpoint is not None])
+    target = ends[np.argmin(np.linalg.norm(ends - ends.mean(axis=0), axis=1))]
     args = ["reach", "--skill", str(skill), "--calibration", str(cal), "--vision-every", "4"]
     res = runner.invoke(main, [*args, "--target", *[f"{v:.4f}" for v in target]])
     assert res.exit_code == 0, res.output
