@@ -685,3 +685,25 @@ def test_calibrate_locate_learn_camera_reach(tmp_path):
     err = re.search(r"^final hand error: (\d+\.\d) mm \(to the true ball\)", res.stdout, re.M)
     assert err is not None and float(err.group(1)) < 20.0, res.stdout
     assert res.stdout.splitlines()[-1].startswith("reach: done, ball held")
+
+
+@pytest.mark.slow
+def test_locate_with_the_fixed_pair_of_another_arm(tmp_path):
+    """The Panda has no head: the scene's fixed pair (exact) locates the ball in its hand."""
+    runner = CliRunner()
+    db = tmp_path / "panda.db"
+    res = runner.invoke(main, ["teach", "--db", str(db), "--robot", "panda"])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(main, ["locate", "--db", str(db), "--every", "20"])
+    assert res.exit_code == 0, res.output
+    m = re.search(
+        r"^located (\d+) of (\d+) endpoints with the cameras of the panda", res.stdout, re.M
+    )
+    assert m is not None, res.stdout
+    located, tried = int(m.group(1)), int(m.group(2))
+    assert 1 <= located <= tried
+    shift = re.search(r"kinematic endpoint: mean (\d+\.\d) mm", res.stdout)
+    assert shift is not None and float(shift.group(1)) < 10.0  # the exact pair: no bias
+    with MovementDatabase.open(db) as d:
+        assert sum(x.camera_endpoint is not None for x in d.all()) == located
+    assert res.stdout.splitlines()[-1].startswith(f"locate: {located} camera-seen endpoints")
