@@ -270,6 +270,35 @@ def test_teach_progress_summary_and_no_blank_first_line(tmp_path, fake_teach, te
     assert fake_teach == [{"seed": 4, "config": None}]
 
 
+def test_progress_object_shown_only_on_a_terminal(monkeypatch):
+    with cli._progress() as bar:  # stderr is not a terminal under pytest
+        assert not bar.shown
+        bar.update("a", 1, 2)
+        bar.finish("a")
+    monkeypatch.setattr(cli, "_stderr_is_terminal", lambda: True)
+    with cli._progress() as bar:
+        assert bar.shown
+        bar.update("starting")
+        bar.finish("starting")
+        count = bar.counter("counting")
+        count(1, 3)
+        count(3, 3)
+        bar.finish("never started")  # an unknown stage is ignored
+
+
+def test_db_export_progress_and_quiet(db, tmp_path, terminal):
+    res = CliRunner().invoke(
+        main, ["db", "export", "--db", str(db), "--out", str(tmp_path / "a.csv")]
+    )
+    assert res.exit_code == 0, res.output
+    assert "exporting to" in res.stderr
+    res = CliRunner().invoke(
+        main, ["db", "export", "-q", "--db", str(db), "--out", str(tmp_path / "b.csv")]
+    )
+    assert res.exit_code == 0 and res.stderr == ""
+    assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()
+
+
 # ----------------------------------------------------------------------------- teacher (issue 14)
 def test_teach_teacher_file_and_careful_teacher(tmp_path, fake_teach):
     cfg = TeachingConfig(swivel_jitter_rad=0.01)

@@ -785,6 +785,7 @@ def db_list(db_path: str, limit: int | None, where: str | None) -> None:
 @click.option(
     "--where", default=None, metavar="KEY=VALUE,...", help="Export only these (as db list)."
 )
+@_quiet_option()
 def db_export(db_path: str, out_path: str, fmt: str, where: str | None) -> None:
     """Write demonstrations to a .csv (long format), an .npz, or a LeRobot v3 dataset."""
     from gpdmp.database import MovementDatabase
@@ -798,14 +799,18 @@ def db_export(db_path: str, out_path: str, fmt: str, where: str | None) -> None:
         if out.exists() and (not out.is_dir() or any(out.iterdir())):
             raise UserError(f"--out {out_path!r} exists and is not an empty folder")
         _check_output_folder(out_path, "--out")
-        with MovementDatabase.open(db_path, readonly=True) as db, db.snapshot():
+        with (
+            _step("exporting to a LeRobot v3 dataset"),
+            MovementDatabase.open(db_path, readonly=True) as db,
+            db.snapshot(),
+        ):
             ids = db.ids() if where is None else _select_ids(db, where)
             n = write_lerobot((db.get(i) for i in ids), out)  # one at a time
         click.echo(f"exported {n} demonstrations to the LeRobot v3 dataset {out_path}")
         return
     suffixes = (".csv", ".npz") if fmt == "auto" else (f".{fmt}",)
     _check_output_file(out_path, "--out", suffixes)
-    with MovementDatabase.open(db_path) as db:
+    with _step(f"exporting to {out_path}"), MovementDatabase.open(db_path) as db:
         n = db.export(out_path, ids=None if where is None else _select_ids(db, where))
     click.echo(f"exported {n} demonstrations to {out_path}")
 
