@@ -181,6 +181,18 @@ class _Group(click.Group):
                 raise
             raise new from exc
 
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The verbs, each with its one-line description (never cut)."""
+        rows = []
+        for name in self.list_commands(ctx):
+            cmd = self.get_command(ctx, name)
+            if cmd is None or cmd.hidden:
+                continue
+            rows.append((name, _SHORT_HELP.get(name) or cmd.get_short_help_str(limit=10_000)))
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
+
     def invoke(self, ctx: click.Context) -> Any:
         try:
             return super().invoke(ctx)
@@ -308,8 +320,10 @@ class _BoundedFloat(click.ParamType):
 
     name = "float"
 
-    def __init__(self, lo: float, hi: float, *, lo_open: bool = False, unit: str = "") -> None:
-        self.lo, self.hi, self.lo_open, self.unit = lo, hi, lo_open, unit
+    def __init__(
+        self, lo: float, hi: float, *, lo_open: bool = False, unit: str = "", hint: str = ""
+    ) -> None:
+        self.lo, self.hi, self.lo_open, self.unit, self.hint = lo, hi, lo_open, unit, hint
 
     def _interval(self) -> str:
         unit = f" {self.unit}" if self.unit else ""
@@ -328,22 +342,218 @@ class _BoundedFloat(click.ParamType):
         if not math.isfinite(v):
             self.fail(f"{v:g} is not a finite number (expected {self._interval()})", param, ctx)
         if v < self.lo or v > self.hi or (self.lo_open and v == self.lo):
-            self.fail(f"{v:g} is not in {self._interval()}", param, ctx)
+            hint = f" ({self.hint})" if self.hint else ""
+            self.fail(f"{v:g} is not in {self._interval()}{hint}", param, ctx)
         return v
 
 
-TARGET_M = _BoundedFloat(-MAX_TARGET_M, MAX_TARGET_M, unit="m")
+TARGET_M = _BoundedFloat(
+    -MAX_TARGET_M,
+    MAX_TARGET_M,
+    unit="m",
+    hint="the target is in metres: a number this large was probably typed in mm or cm",
+)
+
+TICK_BUDGET_S = 1.0 / 120.0
+"""The controller's tick budget at 120 Hz, seconds (8.33 ms): longer ticks are reported."""
+REACH_MAX_TIME_S = 30.0
+"""Default of ``reach --max-time``, seconds (``ReachConfig.max_time_s``; a test keeps them equal)."""
+UNIT_HINT_FACTOR = 10.0
+"""A target this many workspace sizes away (or more) that a unit mix-up (x1000 mm, x100 cm)
+would explain gets a hint about its unit."""
+
+# ----------------------------------------------------------------------------- progress, summary
+_QUIET_KEY = "gpdmp.quiet"
+_STARTED_KEY = "gpdmp.started"
 
 
-@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+def _set_quiet(ctx: click.Context, param: click.Parameter, value: bool) -> bool:
+    if value:
+        ctx.meta[_QUIET_KEY] = True
+    return value
+
+
+def _quiet_option() -> _Decorator:
+    """``--quiet`` / ``-q`` (also before the verb: ``gpdmp --quiet VERB``): no progress display."""
+    return click.option(
+        "--quiet",
+        "-q",
+        is_flag=True,
+        expose_value=False,
+        callback=_set_quiet,
+        help="No progress display on stderr (there is none when stderr is not a terminal).",
+    )
+
+
+def _stderr_is_terminal() -> bool:
+    """Whether stderr is a terminal (progress is shown only there)."""
+    try:
+        return bool(sys.stderr.isatty())
+    except (AttributeError, ValueError, OSError):
+        return False
+
+
+def _progress_wanted() -> bool:
+    """Progress is shown on a terminal's stderr unless ``--quiet`` was given."""
+    ctx = click.get_current_context(silent=True)
+    if ctx is not None and ctx.meta.get(_QUIET_KEY):
+        return False
+    return _stderr_is_terminal()
+
+
+class _Progress:
+    """Rich progress on stderr, one line per stage; every call does nothing when not shown."""
+
+    def __init__(self, bar: Any | None) -> None:
+        self._bar = bar
+        self._tasks: dict[str, Any] = {}
+
+    @property
+    def shown(self) -> bool:
+        return self._bar is not None
+
+    def update(self, stage: str, done: float = 0, total: float | None = None) -> None:
+        """Stage ``stage``: ``done`` of ``total`` (None: a spinner without a count)."""
+        if self._bar is None:
+            return
+        if stage not in self._tasks:
+            self._tasks[stage] = self._bar.add_task(stage, total=total)
+        self._bar.update(self._tasks[stage], completed=done, total=total)
+
+    def counter(self, stage: str) -> Callable[[int, int], None]:
+        """A ``progress(done, total)`` callback for the library's long loops."""
+        return lambda done, total: self.update(stage, done, total)
+
+    def finish(self, stage: str) -> None:
+        """Mark ``stage`` complete (its spinner stops)."""
+        if self._bar is not None and stage in self._tasks:
+            task = self._tasks[stage]
+            total = self._bar.tasks[task].total if task < len(self._bar.tasks) else None
+            self._bar.update(task, total=total or 1, completed=total or 1)
+
+
+@contextmanager
+def _progress() -> Iterator[_Progress]:
+    """Progress on stderr while the block runs (transient); nothing when quiet or not a terminal."""
+    if not _progress_wanted():
+        yield _Progress(None)
+        return
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        SpinnerColumn,
+        TextColumn,
+        TimeElapsedColumn,
+    )
+
+    console = Console(file=sys.stderr, force_terminal=True)
+    with Progress(
+        SpinnerColumn(),
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+        transient=True,
+    ) as bar:
+        yield _Progress(bar)
+
+
+@contextmanager
+def _step(stage: str) -> Iterator[_Progress]:
+    """One step without a count (a spinner with the elapsed time)."""
+    with _progress() as bar:
+        bar.update(stage)
+        yield bar
+
+
+def _elapsed_s() -> float:
+    import time
+
+    ctx = click.get_current_context(silent=True)
+    started = None if ctx is None else ctx.meta.get(_STARTED_KEY)
+    return 0.0 if started is None else time.perf_counter() - float(started)
+
+
+def _summary(verb: str, text: str) -> None:
+    """The final one-line summary of a verb: ``VERB: TEXT (N.N s)``."""
+    click.echo(_one_line(f"{verb}: {text} ({_elapsed_s():.1f} s)"))
+
+
+def _echo_block(text: str, err: bool = False) -> None:
+    """Echo a multi-line text without its leading blank lines (no output starts blank)."""
+    lines = text.rstrip().splitlines()
+    while lines and not lines[0].strip():
+        lines.pop(0)
+    if lines:
+        click.echo("\n".join(lines), err=err)
+
+
+# the one-line descriptions of `gpdmp --help` and `gpdmp db --help` (each fits in 80 columns)
+_SHORT_HELP = {
+    "calibrate": "Calibrate the stereo cameras from chessboard image pairs.",
+    "db": "Inspect the movement database; import and export.",
+    "evaluate": "Score the skill and the baselines; figures, JSON.",
+    "experiment": "Reproduce the paper's experiment in simulation.",
+    "learn": "Learn a reaching skill from a database (paper Sec. IV).",
+    "locate": "Record camera-seen endpoints of the demonstrations.",
+    "query": "Predict the movement to a target: goal, duration.",
+    "reach": "Reach for a ball in the simulator and grasp it.",
+    "teach": "Create the demonstration set (HOAP-3: the paper's).",
+    "suggest": "Where a new demonstration helps most (active learning).",
+    "copy": "Copy a whole database (SQLite <-> PostgreSQL).",
+    "info": "Counts, joints, rates, endpoints, per robot and task.",
+    "list": "One line per demonstration.",
+    "export": "Write demonstrations to CSV, NPZ or LeRobot v3.",
+    "import": "Add the demonstrations of a dataset, bag or file.",
+    "delete": "Delete demonstrations by id (one transaction).",
+    "filter": "List (or delete) the demonstrations that match.",
+}
+
+_EPILOG = """\b
+A typical session (the HOAP-3 in the simulator):
+  gpdmp teach --db demos.db
+  gpdmp learn --db demos.db --out skill
+  gpdmp evaluate --db demos.db --out evaluation
+  gpdmp query --skill skill --target 0.15 -0.05 0.05
+  gpdmp reach --skill skill --target 0.15 -0.05 0.05
+
+\b
+With the cameras (the paper's Fig. 7: camera-seen endpoints):
+  gpdmp calibrate --left 'left/*.png' --right 'right/*.png' \\
+      --board 6x5 --square 0.02 --subpix-window 4 --out cal.json
+  gpdmp locate --db demos.db --calibration cal.json
+  gpdmp learn --db demos.db --camera --out skill-camera
+  gpdmp reach --skill skill-camera --calibration cal.json \\
+      --target 0.15 -0.05 0.05
+
+Every verb: VERB --help. Progress is shown on a terminal (not with --quiet).
+"""
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]}, epilog=_EPILOG)
 @click.version_option(__version__, prog_name="gpdmp")
 @click.option(
     "--debug",
     is_flag=True,
     help=f"On an error, print the full traceback (also: environment variable {DEBUG_ENV}=1).",
 )
-def main(debug: bool) -> None:
+@click.option(
+    "--quiet",
+    "-q",
+    is_flag=True,
+    expose_value=False,
+    callback=_set_quiet,
+    help="No progress display on stderr (also after the verb).",
+)
+@click.pass_context
+def main(ctx: click.Context, debug: bool) -> None:
     """gpdmp: teach a robot arm to reach by generalizing demonstrated movements."""
+    import time
+
+    ctx.meta.setdefault(_STARTED_KEY, time.perf_counter())
 
 
 def run() -> None:  # pragma: no cover - thin wrapper for `python -m gpdmp`
@@ -367,26 +577,37 @@ class _DbTarget(click.Path):
 
 
 def _db_option(
-    help: str = "The movement database file (SQLite).", exists: bool = True
+    help: str = "The movement database file (SQLite).", exists: bool = True, required: bool = True
 ) -> _Decorator:
-    """``--db PATH|postgresql://URL`` (required) into ``db_path``; ``exists``: a file must exist."""
+    """``--db FILE|postgresql://URL`` into ``db_path``; ``exists``: a file must exist."""
     return click.option(
         "--db",
         "db_path",
-        required=True,
+        required=required,
+        metavar="FILE|URL",
         type=_DbTarget(exists=exists, dir_okay=False),
         help=help + " Or a postgresql://user@host/dbname URL (a shared server).",
     )
 
 
 def _out_option(dest: str, help: str, **kwargs: Any) -> _Decorator:
-    """``--out`` into ``dest``; ``kwargs`` (type, required, default...) go to click.option."""
+    """``--out`` into ``dest``; ``kwargs`` (type, required, default...) go to click.option.
+
+    The metavar is ``DIR`` for a folder, ``FILE`` for a file, ``FILE|DIR`` for either.
+    """
+    if "metavar" not in kwargs:
+        kind = kwargs.get("type")
+        folder = not isinstance(kind, click.Path) or kind.dir_okay
+        file = not isinstance(kind, click.Path) or kind.file_okay
+        kwargs["metavar"] = "FILE|DIR" if folder and file else "DIR" if folder else "FILE"
     return click.option("--out", dest, help=help, **kwargs)
 
 
 def _skill_option(path_type: click.Path, help: str) -> _Decorator:
-    """``--skill FOLDER`` (required) into ``skill_path``."""
-    return click.option("--skill", "skill_path", required=True, type=path_type, help=help)
+    """``--skill DIR`` (required) into ``skill_path``."""
+    return click.option(
+        "--skill", "skill_path", required=True, metavar="DIR", type=path_type, help=help
+    )
 
 
 def _target_option(help: str, required: bool = False) -> _Decorator:
@@ -408,6 +629,7 @@ def _seed_option(help: str, **kwargs: Any) -> _Decorator:
         "type": click.IntRange(min=0),
         "default": 0,
         "show_default": True,
+        "metavar": "N",
         **kwargs,
     }
     return click.option("--seed", help=help, **settings)
@@ -582,6 +804,7 @@ def db_list(db_path: str, limit: int | None, where: str | None) -> None:
 @click.option(
     "--where", default=None, metavar="KEY=VALUE,...", help="Export only these (as db list)."
 )
+@_quiet_option()
 def db_export(db_path: str, out_path: str, fmt: str, where: str | None) -> None:
     """Write demonstrations to a .csv (long format), an .npz, or a LeRobot v3 dataset."""
     from gpdmp.database import MovementDatabase
@@ -595,14 +818,18 @@ def db_export(db_path: str, out_path: str, fmt: str, where: str | None) -> None:
         if out.exists() and (not out.is_dir() or any(out.iterdir())):
             raise UserError(f"--out {out_path!r} exists and is not an empty folder")
         _check_output_folder(out_path, "--out")
-        with MovementDatabase.open(db_path, readonly=True) as db, db.snapshot():
+        with (
+            _step("exporting to a LeRobot v3 dataset"),
+            MovementDatabase.open(db_path, readonly=True) as db,
+            db.snapshot(),
+        ):
             ids = db.ids() if where is None else _select_ids(db, where)
             n = write_lerobot((db.get(i) for i in ids), out)  # one at a time
         click.echo(f"exported {n} demonstrations to the LeRobot v3 dataset {out_path}")
         return
     suffixes = (".csv", ".npz") if fmt == "auto" else (f".{fmt}",)
     _check_output_file(out_path, "--out", suffixes)
-    with MovementDatabase.open(db_path) as db:
+    with _step(f"exporting to {out_path}"), MovementDatabase.open(db_path) as db:
         n = db.export(out_path, ids=None if where is None else _select_ids(db, where))
     click.echo(f"exported {n} demonstrations to {out_path}")
 
@@ -757,8 +984,9 @@ _IMPORT_FORMATS = ["auto", "lerobot", "rosbag", "hdf5", "csv", "npz", "db"]
 @click.option(
     "--no-progress",
     is_flag=True,
-    help="No progress bar (there is none when stderr is not a terminal).",
+    help="No progress bar (as --quiet; there is none when stderr is not a terminal).",
 )
+@_quiet_option()
 def db_import(
     db_path: str,
     in_path: str,
@@ -792,7 +1020,7 @@ def db_import(
     # the reader checks its options, the file's layout, topics and joints before reading
     reader = open_reader(in_path, fmt, **options)
     kwargs: dict[str, Any] = {"allow_duplicates": True} if allow_duplicates else {}
-    with _import_progress(not no_progress) as progress:
+    with _import_progress(not no_progress and _progress_wanted()) as progress:
         with _new_database(db_path), MovementDatabase(db_path) as db:
             report = import_demonstrations(
                 db, reader, batch_size=batch_size, progress=progress, **kwargs
@@ -812,7 +1040,7 @@ def _import_progress(
     wanted: bool,
 ) -> Iterator[Callable[[str, int, int | None, float], None] | None]:
     """A rich progress bar on stderr while importing; none when stderr is not a terminal."""
-    if not wanted or not sys.stderr.isatty():
+    if not wanted or not _stderr_is_terminal():
         yield None
         return
     from rich.console import Console
@@ -823,7 +1051,7 @@ def _import_progress(
         BarColumn(),
         TextColumn("{task.fields[done]} demonstrations"),
         TimeElapsedColumn(),
-        console=Console(stderr=True),
+        console=Console(file=sys.stderr, force_terminal=True),
         transient=True,
     ) as bar:
         tasks: dict[str, Any] = {}
@@ -907,6 +1135,7 @@ def db_filter(db_path: str, where: str, delete: bool) -> None:
     show_default=True,
     help="cornerSubPix winSize (half-size); keep it below half a square in pixels.",
 )
+@_quiet_option()
 def calibrate(
     left_glob: str, right_glob: str, board: str, square_m: float, out_path: str, subpix_window: int
 ) -> None:
@@ -924,10 +1153,16 @@ def calibrate(
     left = expand_glob(left_glob)
     right = expand_glob(right_glob)
     window = (subpix_window, subpix_window)
-    calibration = calibrate_stereo_files(left, right, chessboard, subpix_window=window)
-    calibration.save(out_path)
-    click.echo(calibration.summary())
+    with _step(f"calibrating on {len(left)} image pairs"):
+        calibration = calibrate_stereo_files(left, right, chessboard, subpix_window=window)
+        calibration.save(out_path)
+    _echo_block(calibration.summary())
     click.echo(f"wrote {out_path}")
+    _summary(
+        "calibrate",
+        f"stereo RMS {calibration.rms_px:.3f} px over {calibration.n_pairs} pairs; "
+        f"next: gpdmp locate --db FILE --calibration {out_path}",
+    )
 
 
 # --------------------------------------------------------------------------- any arm (issue 13)
@@ -1147,6 +1382,139 @@ def _load_skill_for_robot(
     return Skill.load(skill_path, kinematics=kinematics), arm, known
 
 
+# --------------------------------------------------------------------------- gpdmp locate
+@main.command()
+@_db_option(
+    "The movement database (SQLite): the camera-seen endpoints of its demonstrations are "
+    "written into it (one transaction, at the end)."
+)
+@click.option(
+    "--calibration",
+    "calibration_path",
+    type=click.Path(exists=True, dir_okay=False),
+    default=None,
+    metavar="FILE",
+    help="The cameras' calibration written by `gpdmp calibrate` (the rig the robot believes "
+    "in). Needed for the HOAP-3; any other arm: default the scene's fixed pair, exactly.",
+)
+@click.option(
+    "--every",
+    type=click.IntRange(1, 100_000),
+    default=1,
+    show_default=True,
+    metavar="N",
+    help="Locate every N-th demonstration only (1: all); `learn --camera` then learns from those.",
+)
+@_robot_options(
+    "Default: the built-in arm with the database's joints. The HOAP-3 (the paper's "
+    "simulated humanoid) looks with its head cameras and servos onto the ball in its hand; "
+    "any other arm is simulated with the scene's fixed stereo pair."
+)
+@_quiet_option()
+def locate(
+    db_path: str,
+    calibration_path: str | None,
+    every: int,
+    robot_spec: str | None,
+    tip: str | None,
+) -> None:
+    """Record the camera-seen endpoints of the demonstrations (the paper's Fig. 7), in the simulator.
+
+    Each demonstration's final posture is taken, the ball put in the hand and
+    located by the cameras; where the cameras see it is stored as the
+    demonstration's camera endpoint (None where they did not see it). A skill
+    learned on them (`gpdmp learn --camera`) carries the cameras' bias in its
+    targets, so that it cancels when reaching with the same cameras.
+    """
+    import numpy as np
+
+    from gpdmp.database import MovementDatabase
+
+    calibration = None
+    if calibration_path is not None:
+        from gpdmp.vision import StereoCalibration
+
+        calibration = StereoCalibration.load(calibration_path)
+    demos, arm, skipped = _database_robot(db_path, robot_spec, tip, need_arm=True, what="locate")
+    if not demos:
+        raise UserError(f"{db_path} holds no demonstration to locate")
+    hoap3 = _is_hoap3(arm)
+    if hoap3 and calibration is None:
+        raise UserError(
+            "--calibration FILE is needed for the HOAP-3's head cameras: write one with "
+            "`gpdmp calibrate` (see 'gpdmp --help', a typical session)"
+        )
+    if not os.access(db_path, os.W_OK):
+        raise UserError(f"--db {db_path!r} is not writable: the endpoints could not be stored")
+    chosen = demos[::every]
+    stage = f"locating {len(chosen)} endpoints with the cameras"
+    info: dict[int, dict[str, Any]] = {}
+    with _progress() as bar:
+        bar.update("starting the simulator")
+        if hoap3:
+            from gpdmp.experiment import ExperimentConfig, _locate_endpoints
+            from gpdmp.sim import MujocoRobot, SceneConfig
+            from gpdmp.vision import VisionErrorModel
+
+            sim = MujocoRobot(scene=SceneConfig.paper(plate_marks=False))
+            try:
+                bar.finish("starting the simulator")
+                rig = VisionErrorModel(calibration=calibration).rig(sim.kinematics)
+                seen, info = _locate_endpoints(
+                    sim,
+                    chosen,
+                    rig,
+                    ExperimentConfig(locate_every=1),
+                    lambda done, total: bar.update(stage, done, total),
+                )
+            finally:
+                sim.close()
+        else:
+            from gpdmp.sim import MujocoArmRobot
+            from gpdmp.vision import FixedStereoRig, locate_endpoints
+
+            robot = MujocoArmRobot(arm)
+            try:
+                bar.finish("starting the simulator")
+                if calibration is not None:
+                    rig = FixedStereoRig.from_calibration(calibration, robot.camera_pose("left"))
+                else:
+                    rig = FixedStereoRig.from_robot(robot)
+                found = locate_endpoints(robot, chosen, rig, progress=bar.counter(stage))
+            finally:
+                robot.close()
+            seen = {int(d.id): p for d, p in zip(chosen, found, strict=True)}
+    with MovementDatabase(db_path) as db:  # one transaction: all or nothing
+        db.set_camera_endpoints(seen)
+    located = [d for d in chosen if seen.get(int(d.id)) is not None]
+    not_seen = len(chosen) - len(located)
+    who = f"the {arm.name}" + (f" ({calibration_path})" if calibration_path else "")
+    click.echo(
+        f"located {len(located)} of {len(chosen)} endpoints with the cameras of {who}"
+        + (f"; {not_seen} not seen (no camera endpoint)" if not_seen else "")
+        + (f"; skipped {skipped} demonstrations of other joints" if skipped else "")
+    )
+    if info:
+        hows = [v["how"] for v in info.values()]
+        for how in sorted(set(hows)):
+            click.echo(f"  {hows.count(how):4d} {how}")
+    shifts = [
+        float(np.linalg.norm(np.asarray(seen[int(d.id)]) - np.asarray(d.endpoint))) * 1e3
+        for d in located
+        if d.endpoint is not None
+    ]
+    if shifts:
+        click.echo(
+            f"camera-seen minus kinematic endpoint: mean {np.mean(shifts):.1f} mm, "
+            f"median {np.median(shifts):.1f} mm, max {np.max(shifts):.1f} mm"
+        )
+    _summary(
+        "locate",
+        f"{len(located)} camera-seen endpoints stored in {db_path}; next: gpdmp learn "
+        f"--db {db_path} --camera --out DIR",
+    )
+
+
 def _gp_mean_option() -> _Decorator:
     return click.option(
         "--gp-mean",
@@ -1166,22 +1534,151 @@ def _gp_options(gp_mean: str, arm: Any | None) -> dict[str, Any] | None:
     return None if gp_mean == "linear" else {"mean": gp_mean}
 
 
+def _unit_hint(target_m: Any, workspace: Any) -> str | None:
+    """A hint when a target looks typed in millimetres or centimetres, else None.
+
+    A target :data:`UNIT_HINT_FACTOR` (10) workspace sizes or more away from
+    the workspace's box that comes within one workspace size of it when divided
+    by 1000 (typed in mm) or 100 (typed in cm) is probably in that unit: the
+    hint names the unit and the target in metres.
+
+    Parameters
+    ----------
+    target_m
+        The target (3,), as given (meant in metres).
+    workspace
+        Anything with ``bounds()`` -> (2, 3) (min, max) corners, metres, e.g. a
+        :class:`gpdmp.workspace.Workspace`.
+    """
+    import numpy as np
+
+    x = np.asarray(target_m, dtype=float).reshape(3)
+    try:
+        lo, hi = np.asarray(workspace.bounds(), dtype=float).reshape(2, 3)
+    except (AttributeError, TypeError, ValueError):
+        return None
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        return None
+    size = max(float(np.max(hi - lo)), 0.01)
+
+    def away(p: np.ndarray) -> float:
+        return float(np.linalg.norm(np.maximum(lo - p, 0.0) + np.maximum(p - hi, 0.0)))
+
+    if away(x) < UNIT_HINT_FACTOR * size:
+        return None
+    sd = getattr(workspace, "signed_distance", None)
+
+    def outside(p: np.ndarray) -> float:  # 0 inside; the workspace's own shape when known
+        if sd is not None:
+            try:
+                return max(float(np.asarray(sd(p[None, :]), dtype=float).reshape(-1)[0]), 0.0)
+            except (TypeError, ValueError):
+                pass
+        return away(p)
+
+    centre = 0.5 * (lo + hi)
+    unit, scale = min(
+        (("mm", 1000.0), ("cm", 100.0)),
+        key=lambda u: (outside(x / u[1]), float(np.linalg.norm(x / u[1] - centre))),
+    )
+    if away(x / scale) > size:
+        return None
+    metres = " ".join(f"{v:.3f}" for v in x / scale)
+    return (
+        f"--target is in metres; {' '.join(f'{v:g}' for v in x)} looks like {unit}: "
+        f"did you mean --target {metres}?"
+    )
+
+
+CAMERA_BIAS_MARGIN_M = 0.1
+"""The up-front workspace check's tolerance for a camera-trained skill, metres: its workspace
+is where the cameras see the demonstrated endpoints (the paper's bias: ~6 cm off the true
+ones), the target is a true position; the controller checks the seen target during the run."""
+
+
+def _workspace_problem(skill: Any, points_m: Any, margin_m: float = 0.0) -> str | None:
+    """Why a target (or the first of a path's waypoints) is outside the skill's workspace, or None.
+
+    ``margin_m``: a target at most this far outside is let through.
+    """
+    import numpy as np
+
+    pts = np.asarray(points_m, dtype=float).reshape(-1, 3)
+    dist = np.asarray(skill.workspace.signed_distance(pts), dtype=float).reshape(-1)
+    outside = np.flatnonzero(~(dist <= margin_m))
+    if outside.size == 0:
+        return None
+    i = int(outside[0])
+    lo, hi = np.asarray(skill.workspace.bounds(), dtype=float)
+    which = "--target" if len(pts) == 1 else f"waypoint {i + 1} of --moving"
+    message = (
+        "{} ({:.3f}, {:.3f}, {:.3f}) m is {:.0f} mm outside the skill's workspace "
+        "(box ({:.3f}, {:.3f}, {:.3f}) .. ({:.3f}, {:.3f}, {:.3f}) m)".format(
+            which, *pts[i], float(dist[i]) * 1e3, *lo, *hi
+        )
+    )
+    hint = _unit_hint(pts[i], skill.workspace)
+    return f"{message}; {hint}" if hint else f"{message}; pass --extrapolate to reach for it anyway"
+
+
+class _Extrapolating:
+    """A skill that answers outside its workspace (``reach --extrapolate``).
+
+    The controller asks only ``query``; every command it sends still passes the
+    safety checks (joint limits, speed), so extrapolating changes the goal, not
+    the safety.
+    """
+
+    def __init__(self, skill: Any) -> None:
+        self._skill = skill
+
+    def query(self, target_m: Any) -> Any:
+        return self._skill.query(target_m, extrapolate=True)
+
+
+def _overruns(log: Any, budget_s: float = TICK_BUDGET_S) -> dict[str, Any]:
+    """Ticks over the budget: of the controller alone and with the estimator (count, max s)."""
+    import numpy as np
+
+    control = np.asarray(log.control_s, dtype=float)
+    estimate = np.nan_to_num(np.asarray(log.estimate_s, dtype=float), nan=0.0)
+    known = np.isfinite(control)
+    c = control[known]
+    total = c + estimate[: control.size][known]
+    out: dict[str, Any] = {"ticks": int(c.size)}
+    for name, v in (("controller", c), ("with_estimator", total)):
+        over = v[v > budget_s]
+        out[name] = (int(over.size), float(over.max()) if over.size else None)
+    return out
+
+
 @main.command()
-@_skill_option(click.Path(exists=True), "A skill saved by `gpdmp learn` (its folder).")
+@_skill_option(click.Path(exists=True, file_okay=False), "A skill saved by `gpdmp learn`.")
 @_target_option("Static ball position in the robot's base frame, metres.")
 @click.option(
     "--moving",
     "moving_path",
     type=click.Path(exists=True, dir_okay=False),
     default=None,
+    metavar="FILE",
     help="CSV of ball waypoints: header time_s,x_m,y_m,z_m, then one row per waypoint "
     "(seconds since the start, metres, base frame), linearly interpolated.",
 )
 @click.option(
-    "--video", "video_path", type=click.Path(dir_okay=False), default=None, help="Write a GIF."
+    "--video",
+    "video_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    metavar="FILE",
+    help="Write a GIF.",
 )
 @click.option(
-    "--log", "log_path", type=click.Path(dir_okay=False), default=None, help="Reach log .npz/.json."
+    "--log",
+    "log_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    metavar="FILE",
+    help="Reach log .npz/.json.",
 )
 @click.option(
     "--camera",
@@ -1190,31 +1687,51 @@ def _gp_options(gp_mean: str, arm: Any | None) -> dict[str, Any] | None:
     show_default=True,
     help="paper: the paper's imperfect camera model (pair it with a camera-trained skill, "
     "`gpdmp learn --camera`); perfect: exact camera model; oracle: no images, the true ball "
-    "position; auto: paper for a camera-trained skill, else perfect. An arm other than the "
-    "HOAP-3 has no head: it sees the ball with the scene's fixed stereo pair (auto, perfect: "
-    "its exact camera model) or uses the oracle (paper is the HOAP-3's head only).",
+    "position; auto: paper for a camera-trained skill (or with --calibration), else perfect. "
+    "An arm other than the HOAP-3 has no head: it sees the ball with the scene's fixed "
+    "stereo pair (auto, perfect: its exact camera model) or uses the oracle (paper is the "
+    "HOAP-3's head only).",
+)
+@click.option(
+    "--calibration",
+    "calibration_path",
+    type=click.Path(exists=True, dir_okay=False),
+    default=None,
+    metavar="FILE",
+    help="The cameras' calibration written by `gpdmp calibrate`: the estimator's believed "
+    "rig (HOAP-3: its intrinsics with the paper's camera model; any other arm: the fixed "
+    "pair's intrinsics and baseline from the left camera's place).",
 )
 @click.option(
     "--integrator",
     type=click.Choice(["euler", "rk4", "exact", "dmp"]),
     default="euler",
     show_default=True,
-    help="DMP integrator at 120 Hz (dmp: the one the weights were fitted for).",
+    help="DMP integrator at the control rate (dmp: the one the weights were fitted for).",
 )
 @click.option(
     "--vision-every",
     type=click.IntRange(min=1),
     default=1,
     show_default=True,
+    metavar="N",
     help="Run the vision every N ticks.",
 )
 @click.option(
     "--max-time",
     "max_time_s",
     type=_BoundedFloat(0.0, 3600.0, lo_open=True, unit="s"),
-    default=None,
-    show_default="ReachConfig.max_time_s",
+    default=REACH_MAX_TIME_S,
+    show_default=True,
+    metavar="SECONDS",
     help="Stop the run after this many seconds (at most 3600).",
+)
+@click.option(
+    "--extrapolate",
+    is_flag=True,
+    help="Reach for a target outside the skill's workspace (default: refused before the "
+    "simulator starts) or above its deviation threshold (default: a safe stop); the safety "
+    "checks of every command stay on.",
 )
 @click.option(
     "--rerun",
@@ -1232,6 +1749,7 @@ def _gp_options(gp_mean: str, arm: Any | None) -> dict[str, Any] | None:
     "paper's simulated humanoid (cameras in its head); any other arm is simulated from its "
     "description with a fixed stereo pair. A skill learned for other joints is refused."
 )
+@_quiet_option()
 def reach(
     skill_path: str,
     target: tuple[float, float, float] | None,
@@ -1239,9 +1757,11 @@ def reach(
     video_path: str | None,
     log_path: str | None,
     camera: str,
+    calibration_path: str | None,
     integrator: str,
     vision_every: int,
-    max_time_s: float | None,
+    max_time_s: float,
+    extrapolate: bool,
     rerun_target: str | None,
     view: bool,
     robot_spec: str | None,
@@ -1249,9 +1769,11 @@ def reach(
 ) -> None:
     """Reach for a ball in the MuJoCo simulator: look, reach, follow, grasp, return.
 
-    Prints the outcome, the final hand error (mm) and the per-tick timing. Exit
-    code 0 when the reach was done, 1 when the controller stopped safely (the
-    reason is printed), 2 on bad input.
+    Prints the outcome, the grasp, the final hand error (mm), the per-tick
+    timing and the ticks over the 8.33 ms budget. A target outside the skill's
+    workspace is refused before the simulator starts (--extrapolate reaches for
+    it). Exit code 0 when the reach was done, 1 when the controller stopped
+    safely (the reason is printed), 2 on bad input.
     """
     import numpy as np
 
@@ -1265,7 +1787,7 @@ def reach(
     from gpdmp.sim import MujocoRobot
 
     if (target is None) == (moving_path is None):
-        raise UserError("give exactly one of --target X Y Z or --moving PATH")
+        raise UserError("give exactly one of --target X Y Z or --moving FILE")
     # check the outputs before the run, not after it
     if video_path is not None:
         _check_output_file(video_path, "--video", (".gif",))
@@ -1274,27 +1796,42 @@ def reach(
     rerun_file, rerun_spawn, rerun_url = _rerun_sink(rerun_target)
     if view:
         _check_display()
-    if max_time_s is None:
-        max_time_s = ReachConfig.max_time_s
+    calibration = None
+    if calibration_path is not None:
+        if camera in ("perfect", "oracle"):
+            raise UserError(
+                f"--calibration is the believed camera model; --camera {camera} does not use "
+                "one (use --camera auto or paper)"
+            )
+        from gpdmp.vision import StereoCalibration
+
+        calibration = StereoCalibration.load(calibration_path)
     path = TargetPath.static(target) if target is not None else TargetPath.from_csv(moving_path)
     # a skill learned with --refine refines again through its robot's kinematics
     skill, arm, _ = _load_skill_for_robot(skill_path, robot_spec, tip, required=True)
+    camera_trained = (
+        skill.settings.get("queries", getattr(skill, "query_kind", "endpoint")) == "camera_endpoint"
+    )
+    margin_m = CAMERA_BIAS_MARGIN_M if camera_trained else 0.0
+    if not extrapolate:  # at once, not after the simulator has searched for seconds
+        problem = _workspace_problem(skill, path.points_m, margin_m)
+        if problem is not None:
+            raise UserError(problem)
     hoap3 = _is_hoap3(arm)
     if not hoap3 and camera == "paper":
         raise UserError(
             f"--camera paper is the HOAP-3's head camera model; the {arm.name} sees the ball "
             "with the fixed stereo pair (--camera perfect or auto) or uses --camera oracle"
         )
-    camera_trained = (
-        skill.settings.get("queries", getattr(skill, "query_kind", "endpoint")) == "camera_endpoint"
-    )
-    if not hoap3 and camera == "auto":
-        camera = "perfect"
     if camera == "auto":
-        camera = "paper" if camera_trained else "perfect"
+        camera = "paper" if hoap3 and (camera_trained or calibration is not None) else "perfect"
+    if calibration is not None:
+        model = f"{camera}, calibrated ({calibration_path})"
+    else:
+        model = camera
     click.echo(
         f"skill: {skill_path} ({'camera-seen' if camera_trained else 'kinematic'} endpoints); "
-        f"camera model: {camera}"
+        f"camera model: {model}"
         + ("" if hoap3 or camera == "oracle" else " (the scene's fixed stereo pair)")
         + ("" if hoap3 else f"; robot: {arm.name}")
     )
@@ -1303,17 +1840,23 @@ def reach(
             "note: the paper's imperfect cameras with a skill learned on kinematic endpoints: "
             "expect the camera bias (several cm) in the hand error"
         )
+    if extrapolate and _workspace_problem(skill, path.points_m) is not None:
+        click.echo("note: the target is outside the skill's workspace: extrapolating")
     config = ReachConfig(
         integrator=integrator, estimate_every_ticks=vision_every, max_time_s=max_time_s
     )
     view_every = 4 if video_path else 0
     frames_every = 12 if rerun_target else 0  # eye images for the Rerun recording
-    if hoap3:
-        robot = MujocoRobot(record_view_every=view_every, record_frames_every=frames_every)
-    else:
-        from gpdmp.sim import MujocoArmRobot
+    with _step("starting the simulator"):
+        if hoap3:
+            robot = MujocoRobot(record_view_every=view_every, record_frames_every=frames_every)
+        else:
+            from gpdmp.sim import MujocoArmRobot
 
-        robot = MujocoArmRobot(arm, record_view_every=view_every, record_frames_every=frames_every)
+            robot = MujocoArmRobot(
+                arm, record_view_every=view_every, record_frames_every=frames_every
+            )
+    ball_held: bool | None = None
     try:
         robot.set_ball_path(path.position)
         truth = lambda r: r.ball_position()  # noqa: E731
@@ -1322,42 +1865,55 @@ def reach(
         elif not hoap3:
             from gpdmp.vision import FixedStereoEstimator, FixedStereoRig
 
-            estimator = FixedStereoEstimator(FixedStereoRig.from_robot(robot))
+            if calibration is not None:
+                rig = FixedStereoRig.from_calibration(calibration, robot.camera_pose("left"))
+            else:
+                rig = FixedStereoRig.from_robot(robot)
+            estimator = FixedStereoEstimator(rig)
         else:
             rig = None
-            if camera == "perfect":
+            if calibration is not None:
+                from gpdmp.vision import VisionErrorModel
+
+                rig = VisionErrorModel(calibration=calibration).rig(robot.kinematics)
+            elif camera == "perfect":
                 from gpdmp.vision import VisionErrorModel
 
                 rig = VisionErrorModel.perfect().rig(robot.kinematics)
             estimator = StereoEstimator(rig, kinematics=robot.kinematics, truth=truth)
-        controller = ReachController(robot, skill, estimator, config, truth=truth)
-        if view:
-            from gpdmp.viz import viewing
+        asked = _Extrapolating(skill) if extrapolate else skill
+        controller = ReachController(robot, asked, estimator, config, truth=truth)
+        with _step("reaching (simulated 120 Hz control)"):
+            if view:
+                from gpdmp.viz import viewing
 
-            with viewing(robot):
+                with viewing(robot):
+                    outcome = controller.run()
+            else:
                 outcome = controller.run()
-        else:
-            outcome = controller.run()
-        if log_path:
-            controller.log.save(log_path)
-        if video_path:
-            robot.recording().write_gif(video_path)
-        logged = None
-        if rerun_target is not None:
-            from gpdmp.viz import goal_answers, log_reach
+        ball_held = bool(getattr(robot, "ball_held", False))
+        with _step("writing the outputs"):
+            if log_path:
+                controller.log.save(log_path)
+            if video_path:
+                robot.recording().write_gif(video_path)
+            logged = None
+            if rerun_target is not None:
+                from gpdmp.viz import goal_answers, log_reach
 
-            logged = log_reach(
-                controller.log,
-                robot.kinematics,
-                rerun_file,
-                images=robot.recording(),
-                skill_answer=goal_answers(controller.log, skill),
-                spawn=rerun_spawn,
-                connect=rerun_url,
-            )
+                logged = log_reach(
+                    controller.log,
+                    robot.kinematics,
+                    rerun_file,
+                    images=robot.recording(),
+                    skill_answer=goal_answers(controller.log, skill),
+                    spawn=rerun_spawn,
+                    connect=rerun_url,
+                )
     finally:
         robot.close()
-    status = "done" if outcome.success else f"STOPPED ({outcome.stop_kind}): {outcome.reason}"
+    reason = str(outcome.reason).replace("extrapolate=True", "--extrapolate")
+    status = "done" if outcome.success else f"STOPPED ({outcome.stop_kind}): {reason}"
     click.echo(f"outcome: {status}")
     for event in controller.log.events:
         if "phase" in event:
@@ -1365,13 +1921,24 @@ def reach(
     if outcome.target_m is not None:
         click.echo("target estimate: ({:.4f}, {:.4f}, {:.4f}) m".format(*outcome.target_m))
     click.echo(f"goal changes during the reach: {outcome.goal_changes}")
+    click.echo(f"grasp: {'the ball is held' if ball_held else 'the ball is NOT held'}")
     if outcome.final_error_m is not None:
         click.echo(f"final hand error: {outcome.final_error_m * 1e3:.1f} mm (to the true ball)")
     if outcome.final_error_to_estimate_m is not None:
         click.echo(
             f"final hand error to the estimate: {outcome.final_error_to_estimate_m * 1e3:.1f} mm"
         )
-    click.echo(outcome.timing.table())
+    _echo_block(outcome.timing.table())
+    over = _overruns(controller.log)
+    budget_ms = TICK_BUDGET_S * 1e3
+
+    def overrun(n: int, worst: float | None) -> str:
+        return f"{n} (max {worst * 1e3:.2f} ms)" if worst is not None else "0"
+
+    click.echo(
+        f"ticks over the {budget_ms:.2f} ms budget: controller {overrun(*over['controller'])} "
+        f"of {over['ticks']}; with the estimator {overrun(*over['with_estimator'])}"
+    )
     if log_path:
         click.echo(f"wrote {log_path}")
     if video_path:
@@ -1379,6 +1946,17 @@ def reach(
     if logged is not None:
         where = rerun_file if rerun_file is not None else rerun_target
         click.echo(f"logged {logged.ticks} ticks and {logged.goals} goals to Rerun ({where})")
+    error = (
+        f", final hand error {outcome.final_error_m * 1e3:.1f} mm"
+        if outcome.final_error_m is not None
+        else ""
+    )
+    _summary(
+        "reach",
+        ("done" if outcome.success else f"stopped ({outcome.stop_kind})")
+        + f", ball {'held' if ball_held else 'not held'}{error}, "
+        f"{over['controller'][0]} controller ticks over {budget_ms:.2f} ms",
+    )
     if not np.isfinite(outcome.timing.control_median_s) or not outcome.success:
         sys.exit(1)
 
@@ -1521,6 +2099,7 @@ def _follow(skill: Any, db_path: str, out_path: str, task: str | None, opts: dic
 )
 @_gp_mean_option()
 @_follow_options
+@_quiet_option()
 def learn(
     db_path: str,
     out_path: str,
@@ -1552,6 +2131,9 @@ def learn(
     demos, arm, skipped = _database_robot(
         db_path, robot_spec, tip, need_arm=refine, what="learn from", task=task
     )
+    left_out = 0
+    if camera:  # the demonstrations the cameras did not see are left out, as in the paper
+        demos, left_out = _camera_demos(demos, db_path)
     if len(demos) < 2:
         raise UserError(f"the database holds {len(demos)} demonstrations; a skill needs 2")
     query = "camera_endpoint" if camera else "endpoint"
@@ -1562,24 +2144,28 @@ def learn(
     if arm is not None:
         kwargs["robot"] = arm
     start = time.perf_counter()
-    if refine and not _is_hoap3(arm):
-        skill = _calibrated_skill(demos, arm, query, n_basis, hyperparameters, kwargs)
-    else:
-        if refine:
-            from gpdmp.robot import HOAP3
+    with _step(f"learning from {len(demos)} demonstrations"):
+        if refine and not _is_hoap3(arm):
+            skill = _calibrated_skill(demos, arm, query, n_basis, hyperparameters, kwargs)
+        else:
+            if refine:
+                from gpdmp.robot import HOAP3
 
-            kwargs["kinematics"] = HOAP3()
-        skill = Skill.from_demonstrations(
-            demos,
-            query=query,  # type: ignore[arg-type]
-            n_basis=n_basis,
-            hyperparameters=hyperparameters,  # type: ignore[arg-type]
-            **kwargs,
-        )
+                kwargs["kinematics"] = HOAP3()
+            skill = Skill.from_demonstrations(
+                demos,
+                query=query,  # type: ignore[arg-type]
+                n_basis=n_basis,
+                hyperparameters=hyperparameters,  # type: ignore[arg-type]
+                **kwargs,
+            )
     if follow_opts.pop("follow"):
         return _follow(skill, db_path, out_path, task, follow_opts)
-    skill.save(out_path)
+    with _step("saving the skill"):
+        skill.save(out_path)
     took = time.perf_counter() - start
+    if left_out:
+        click.echo(f"note: {left_out} demonstrations have no camera-seen endpoint: left out")
     lo, hi = skill.workspace.bounds()
     on = ""
     if skill.refine:
@@ -1603,6 +2189,7 @@ def learn(
         )
     )
     click.echo(f"wrote {out_path}")
+    _summary("learn", f"a skill of {skill.n_demos} demonstrations ({query}) written to {out_path}")
 
 
 def _calibrated_skill(
@@ -1827,11 +2414,51 @@ def query(
 # --------------------------------------------------------------------------- gpdmp evaluate
 
 
+MAX_SWEEP_VALUES = 50
+"""Most values in ``--jitters`` or ``--seeds``."""
+
+
+def _number_list(text: str, option: str, *, integer: bool) -> tuple[float, ...] | tuple[int, ...]:
+    """``0,3,5`` -> (0.0, 3.0, 5.0) (or ints); each finite and >= 0; at most 50 values."""
+    values: list[Any] = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            v = int(part) if integer else float(part)
+        except ValueError:
+            kind = "an integer" if integer else "a number"
+            raise UserError(f"{option}: {part!r} is not {kind} (e.g. {option} 0,1,2)") from None
+        if not math.isfinite(v) or v < 0:
+            raise UserError(f"{option}: {part!r} must be a finite number >= 0")
+        values.append(v)
+    if not values:
+        raise UserError(f"{option}: give at least one value (e.g. {option} 0,1,2)")
+    if len(values) > MAX_SWEEP_VALUES:
+        raise UserError(f"{option}: at most {MAX_SWEEP_VALUES} values, got {len(values)}")
+    return tuple(values)
+
+
+def _camera_demos(demos: list[Any], db_path: str) -> tuple[list[Any], int]:
+    """The demonstrations with a camera-seen endpoint (the others are left out, as the paper did).
+
+    None at all: the vision step has not run, and the error says how to run it.
+    """
+    seen = [d for d in demos if getattr(d, "camera_endpoint", None) is not None]
+    if demos and not seen:
+        raise UserError(
+            f"{db_path}: no demonstration has a camera-seen endpoint; run the vision step "
+            f"first: gpdmp locate --db {db_path} --calibration FILE"
+        )
+    return seen, len(demos) - len(seen)
+
+
 @main.command()
-@_db_option("Movement database (SQLite).")
+@_db_option("Movement database (SQLite); not with --sweep.", required=False)
 @_out_option(
     "out_dir",
-    "Folder for the figures and evaluation.json.",
+    "Folder for the figures and evaluation.json (sweep.json with --sweep).",
     default="evaluation",
     show_default=True,
     type=click.Path(file_okay=False),
@@ -1847,7 +2474,45 @@ def query(
     "n_heldout",
     type=click.IntRange(0, 10_000),
     default=None,
-    help="Number of held-out targets [default: 60, 20 with --quick].",
+    metavar="N",
+    help="Number of held-out targets [default: 60, 20 with --quick; 30 with --sweep].",
+)
+@click.option(
+    "--teacher",
+    "teacher_path",
+    default=None,
+    metavar="FILE",
+    type=click.Path(exists=True, dir_okay=False),
+    help="The teacher of the demonstrations (a TeachingConfig JSON file, as for `gpdmp teach "
+    "--teacher`): it also demonstrates the held-out targets (HOAP-3; with --sweep: the "
+    "teacher of every setting but the swivel jitter).",
+)
+@click.option(
+    "--exact-model",
+    is_flag=True,
+    help="Give the methods that use a kinematic model the true arm (default: an imperfect "
+    "model, as a real robot's description is).",
+)
+@click.option(
+    "--sweep",
+    type=click.Choice(["swivel"]),
+    default=None,
+    help="swivel: teach the paper's set at each --jitters swivel jitter and each --seeds seed, "
+    "evaluate each (HOAP-3), print the table and write sweep.json (no --db).",
+)
+@click.option(
+    "--jitters",
+    default="0,3,5,10,15",
+    show_default=True,
+    metavar="DEG,...",
+    help="--sweep swivel: the teacher's elbow-swivel jitters, degrees.",
+)
+@click.option(
+    "--seeds",
+    default="0,1,2",
+    show_default=True,
+    metavar="N,...",
+    help="--sweep swivel: the seeds (each teaches its own set).",
 )
 @_robot_options(
     "Default: the built-in arm with the database's joints. It scores every method; the "
@@ -1855,14 +2520,20 @@ def query(
     "lengths ~2 mm off, seeded by --seed), as a real robot's description is."
 )
 @_gp_mean_option()
+@_quiet_option()
 def evaluate(
-    db_path: str,
+    db_path: str | None,
     out_dir: str,
     quick: bool,
     seed: int,
     camera: bool,
     no_curve: bool,
     n_heldout: int | None,
+    teacher_path: str | None,
+    exact_model: bool,
+    sweep: str | None,
+    jitters: str,
+    seeds: str,
     robot_spec: str | None,
     tip: str | None,
     gp_mean: str,
@@ -1874,7 +2545,8 @@ def evaluate(
     evaluation.json to --out. For an arm other than the HOAP-3 the held-out
     targets are demonstrated by that arm's teacher (gpdmp.arm_teacher), and the
     redundancy methods get their rows (gp_calibrated, gp_canonical,
-    gp_canonical_calibrated).
+    gp_canonical_calibrated). --sweep swivel measures the sensitivity to the
+    teacher instead (no --db).
     """
     import json
 
@@ -1882,15 +2554,35 @@ def evaluate(
     from gpdmp._io import atomic_write_text
     from gpdmp.evaluation import evaluate_skill, hand_paths
 
+    teacher = _teacher_config(teacher_path, False)
+    if sweep is not None:
+        _evaluate_sweep(
+            db_path, out_dir, jitters, seeds, n_heldout, teacher, exact_model, robot_spec, camera
+        )
+        return
+    if db_path is None:
+        raise UserError(
+            "missing option --db FILE (the movement database; see 'gpdmp evaluate --help')"
+        )
     out = _check_output_folder(out_dir, "--out")  # before the long computation
     demos, arm, skipped = _database_robot(db_path, robot_spec, tip, need_arm=True, what="evaluate")
+    left_out = 0
+    if camera:  # before anything is written: no empty output folder on this error
+        demos, left_out = _camera_demos(demos, db_path)
     if len(demos) < 4:
         raise UserError(f"the database holds {len(demos)} demonstrations; the evaluation needs 4")
+    if teacher is not None and arm is not None and not _is_hoap3(arm):
+        raise UserError(
+            f"--teacher is the HOAP-3's teacher; the {arm.name}'s held-out targets are "
+            "demonstrated by gpdmp.arm_teacher"
+        )
     query = "camera_endpoint" if camera else "endpoint"
     kwargs: dict[str, Any] = {}
     gp_options = _gp_options(gp_mean, arm)
     if gp_options is not None:
         kwargs["gp_options"] = gp_options
+    if teacher is not None:
+        kwargs["teacher"] = teacher
     kinematics = None
     if arm is not None and not _is_hoap3(arm):
         from gpdmp.arm_teacher import heldout_teacher
@@ -1900,24 +2592,29 @@ def evaluate(
         kwargs["kinematics"] = arm
         kwargs["model_kinematics"] = imperfect_model(arm, seed)
         kwargs["heldout_teacher"] = heldout_teacher(arm)
+    if exact_model:
+        kwargs["model_kinematics"] = "exact"
     if arm is not None and (robot_spec is not None or not _is_hoap3(arm)):
         mean = (gp_options or {}).get("mean", "linear")
         click.echo(
             f"robot: {arm.name}, {_describe_joints(tuple(arm.joint_names))}; GP mean: {mean}"
             + (f"; skipped {skipped} demonstrations of other joints" if skipped else "")
         )
-    result = evaluate_skill(
-        demos,
-        seed=seed,
-        quick=quick,
-        query=query,
-        n_heldout=n_heldout,
-        curve_sizes=() if no_curve else None,
-        progress=True,
-        **kwargs,
-    )
-    click.echo(result.table())
-    with _created_folder(out):  # removed again if nothing could be written
+    if left_out:
+        click.echo(f"note: {left_out} demonstrations have no camera-seen endpoint: left out")
+    with _progress() as bar:
+        result = evaluate_skill(
+            demos,
+            seed=seed,
+            quick=quick,
+            query=query,
+            n_heldout=n_heldout,
+            curve_sizes=() if no_curve else None,
+            progress=lambda stage, done, total: bar.update(f"evaluating: {stage}", done, total),
+            **kwargs,
+        )
+    _echo_block(result.table())
+    with _step("writing the figures"), _created_folder(out):  # removed again if nothing written
         written = [
             plots.plot_demonstrations_3d(
                 hand_paths(demos, kinematics), out / "fig2_demonstrations.png"
@@ -1940,6 +2637,104 @@ def evaluate(
         written.append(out / "evaluation.json")
     for p in written:
         click.echo(f"wrote {p}")
+    gp = result.methods.get("gp")
+    score = ""
+    if gp is not None:
+        parts = [
+            f"{name} mean {v:.1f} mm"
+            for name, v in (("held-out", gp.heldout.mean_error_mm), ("LOO", gp.loo.mean_error_mm))
+            if v is not None and math.isfinite(v)
+        ]
+        score = f"; GP {', '.join(parts)}" if parts else ""
+    _summary("evaluate", f"{len(demos)} demonstrations{score}; {len(written)} files in {out}")
+
+
+def _evaluate_sweep(
+    db_path: str | None,
+    out_dir: str,
+    jitters: str,
+    seeds: str,
+    n_heldout: int | None,
+    teacher: Any | None,
+    exact_model: bool,
+    robot_spec: str | None,
+    camera: bool,
+) -> None:
+    """``evaluate --sweep swivel``: :func:`gpdmp.evaluation.swivel_sweep`, its table, sweep.json."""
+    import json
+
+    from gpdmp._io import atomic_write_text
+    from gpdmp.evaluation import swivel_sweep
+
+    if db_path is not None:
+        raise UserError("--sweep teaches its own demonstration sets: it takes no --db")
+    if robot_spec is not None and robot_spec != "hoap3":
+        raise UserError("--sweep swivel teaches the HOAP-3 (the paper's set): it takes no --robot")
+    if camera:
+        raise UserError("--sweep swivel scores the kinematic endpoints: it takes no --camera")
+    jit = _number_list(jitters, "--jitters", integer=False)
+    seed_list = _number_list(seeds, "--seeds", integer=True)
+    if n_heldout == 0:
+        raise UserError("--heldout must be at least 1 with --sweep")
+    out = _check_output_folder(out_dir, "--out")  # before the long computation
+    options: dict[str, Any] = {"n_heldout": 30 if n_heldout is None else n_heldout}
+    if exact_model:
+        options["model_kinematics"] = "exact"
+    with _progress() as bar:
+        stage = f"swivel sweep: {len(jit)} jitters x {len(seed_list)} seeds"
+        bar.update(stage, 0, len(jit) * len(seed_list))
+        result = swivel_sweep(jit, seed_list, base=teacher, progress=bar.counter(stage), **options)
+    _echo_block(result.table())
+    with _created_folder(out):
+        path = out / "sweep.json"
+        atomic_write_text(path, json.dumps(result.to_dict(), indent=1))
+    click.echo(f"wrote {path}")
+    _summary(
+        "evaluate",
+        f"swivel sweep of {len(jit)} jitters x {len(seed_list)} seeds written to {path}",
+    )
+
+
+def _teacher_options() -> _Decorator:
+    """``--teacher FILE.json`` into ``teacher_path`` and ``--careful-teacher``."""
+
+    def decorate(f: Callable[..., Any]) -> Callable[..., Any]:
+        f = click.option(
+            "--careful-teacher",
+            is_flag=True,
+            help="The careful teacher (TeachingConfig.careful(): a steady elbow swivel, "
+            "little noise); HOAP-3 only.",
+        )(f)
+        return click.option(
+            "--teacher",
+            "teacher_path",
+            default=None,
+            metavar="FILE",
+            type=click.Path(exists=True, dir_okay=False),
+            help="The teacher's settings, a JSON file of TeachingConfig fields "
+            "(TeachingConfig.to_json; missing fields: defaults); HOAP-3 only.",
+        )(f)
+
+    return decorate
+
+
+def _teacher_config(teacher_path: str | None, careful: bool) -> Any | None:
+    """The :class:`gpdmp.teach.TeachingConfig` of ``--teacher`` / ``--careful-teacher`` (or None)."""
+    if teacher_path is not None and careful:
+        raise UserError("give --teacher FILE or --careful-teacher, not both")
+    if teacher_path is None and not careful:
+        return None
+    from gpdmp.teach import TeachingConfig
+
+    if careful:
+        return TeachingConfig.careful()
+    try:
+        return TeachingConfig.from_json(teacher_path)  # type: ignore[arg-type]
+    except GpdmpError as exc:
+        detail = str(exc)
+        raise UserError(
+            detail if str(teacher_path) in detail else f"--teacher {teacher_path}: {detail}"
+        ) from exc
 
 
 @main.command(name="teach")
@@ -1951,26 +2746,40 @@ def evaluate(
     help="Add to a database that already holds demonstrations of the same joints "
     "(default: refuse).",
 )
+@_teacher_options()
 @_robot_options(
     "Default: hoap3 (the paper's 148 targets). Any other arm: the paper's kind of layout "
     "(a plate of targets at four distances) placed in that arm's reachable workspace, "
     "demonstrated by gpdmp.arm_teacher's synthetic kinesthetic teacher."
 )
+@_quiet_option()
 def teach_command(
-    db_path: str, seed: int, append: bool, robot_spec: str | None, tip: str | None
+    db_path: str,
+    seed: int,
+    append: bool,
+    teacher_path: str | None,
+    careful_teacher: bool,
+    robot_spec: str | None,
+    tip: str | None,
 ) -> None:
     """Create a demonstration set for the robot (HOAP-3: the paper's 148 targets).
 
     The demonstrations' joint names are the robot's own (e.g. panda_joint1 ...).
+    --teacher FILE.json or --careful-teacher set the HOAP-3 teacher's settings
+    (gpdmp.teach.TeachingConfig: swivel, noise, speed ...).
     """
-    from rich.progress import Progress
-
     from gpdmp.database import MovementDatabase
 
     if tip is not None and robot_spec is None:
         raise UserError("--tip needs --robot (the description file the tip belongs to)")
+    config = _teacher_config(teacher_path, careful_teacher)
     arm = _load_robot(robot_spec or "hoap3", tip)
     names = tuple(arm.joint_names)
+    if config is not None and not _is_hoap3(arm):
+        raise UserError(
+            f"--teacher and --careful-teacher set the HOAP-3's teacher; the {arm.name} is "
+            "taught by gpdmp.arm_teacher"
+        )
 
     def refuse_if_full(db: MovementDatabase) -> None:
         if len(db) and not append:
@@ -1996,18 +2805,15 @@ def teach_command(
     if _is_hoap3(arm):
         from gpdmp.teach import teach_paper_set
 
-        with Progress(transient=True) as bar:
-            task = bar.add_task("teaching", total=None)
-
-            def report(done: int, total: int) -> None:
-                bar.update(task, completed=done, total=total)
-
-            result = teach_paper_set(seed=seed, progress=report)
+        with _progress() as bar:
+            bar.update("teaching the HOAP-3")
+            result = teach_paper_set(
+                seed=seed, config=config, progress=bar.counter("teaching the HOAP-3")
+            )
     else:
         from gpdmp.arm_teacher import teach_arm_set
 
-        with Progress(transient=True) as bar:
-            bar.add_task(f"teaching the {arm.name}", total=None)
+        with _step(f"teaching the {arm.name}"):
             result = teach_arm_set(arm, seed=seed)
         if not result.demonstrations:
             raise UserError(
@@ -2019,14 +2825,17 @@ def teach_command(
         refuse_if_full(db)
         ids = db.add_many(result.demonstrations)
         total = len(db)
-    click.echo(result.summary())
+    _echo_block(result.summary())
     for d in result.dropped:
         xyz = " ".join(f"{c:+.3f}" for c in d.position_m)
         click.echo(f"  dropped #{d.index} ({d.label}, {xyz} m): {d.reason}")
+    if config is not None:
+        click.echo(f"teacher: {'careful' if careful_teacher else teacher_path}")
     span = f" (ids {ids[0]}..{ids[-1]})" if ids else ""
     click.echo(f"stored {len(ids)} demonstrations{span}; {db_path} now holds {total}")
     if not _is_hoap3(arm):
         click.echo(f"joints: {', '.join(names)}")
+    _summary("teach", f"{len(ids)} demonstrations of the {arm.name} stored in {db_path}")
 
 
 # --------------------------------------------------------------------------- gpdmp experiment (issue 9)
@@ -2074,7 +2883,16 @@ def _arm_experiment(arm: Any, out_dir: str, quick: bool, seed: str, no_progress:
 )
 @_flag_option("--quick", "The same pipeline, smaller (well under a minute).")
 @_seed_option("Seeds every draw (integer >= 0).", type=None, default="0", metavar="N")
-@click.option("--no-progress", is_flag=True, help="No progress bars.")
+@click.option(
+    "--calibration",
+    "calibration_path",
+    type=click.Path(exists=True, dir_okay=False),
+    default=None,
+    metavar="FILE",
+    help="Use this calibration (`gpdmp calibrate`) instead of calibrating on rendered chessboards.",
+)
+@click.option("--no-progress", is_flag=True, help="No progress bars (as --quiet).")
+@_quiet_option()
 @_robot_options(
     "Default: hoap3, the paper's experiment; any other arm runs the same pipeline with "
     "its teacher, simulator and fixed stereo pair (gpdmp.arm_experiment)."
@@ -2083,6 +2901,7 @@ def experiment_command(
     out_dir: str,
     quick: bool,
     seed: str,
+    calibration_path: str | None,
     no_progress: bool,
     robot_spec: str | None = None,
     tip: str | None = None,
@@ -2102,7 +2921,12 @@ def experiment_command(
     if robot_spec is not None:
         arm = _load_robot(robot_spec, tip)
         if not _is_hoap3(arm):
-            _arm_experiment(arm, out_dir, quick, seed, no_progress)
+            if calibration_path is not None:
+                raise UserError(
+                    "--calibration is the HOAP-3's head cameras; the experiment for another "
+                    "arm calibrates its fixed stereo pair itself"
+                )
+            _arm_experiment(arm, out_dir, quick, seed, no_progress or not _progress_wanted())
             return
         if tip is not None:
             raise UserError("--tip does not apply to --robot hoap3")
@@ -2119,7 +2943,13 @@ def experiment_command(
 
     out = _check_output_folder(out_dir, "--out")  # before the long run, creating nothing
     with _created_folder(out, create=False):  # an empty folder is not left behind on error
-        result = run_experiment(out_dir, quick=quick, seed=seed_value, progress=not no_progress)
+        result = run_experiment(
+            out_dir,
+            quick=quick,
+            seed=seed_value,
+            progress=not no_progress and _progress_wanted(),
+            calibration=calibration_path,
+        )
     r = result.results
     table = Table(
         title=f"gpdmp experiment ({'quick' if quick else 'full'}, seed {seed_value}) beside the paper"
