@@ -165,7 +165,9 @@ def test_follow_survives_a_server_restart(pg_server, pg_url, tmp_path, demos):
         while not os.path.islink(tmp_path / "s") and time.monotonic() < deadline:
             time.sleep(0.05)
         pg_server.stop("fast")
-        time.sleep(1.0)  # the follower's polls fail meanwhile
+        deadline = time.monotonic() + 30  # the server stays down until a poll has failed
+        while not any("poll failed" in e for e in events) and time.monotonic() < deadline:
+            time.sleep(0.1)
         pg_server.start()
         with MovementDatabase(pg_url, timeout_s=10) as db:
             db.add_many(demos[5:12])
