@@ -73,3 +73,40 @@ def test_suggest_prints_targets(skills):
     assert r.output.count("yaw") == 2
     r = _run("suggest", "--skill", yaw, "-n", 0)
     assert r.exit_code == 2
+
+
+@pytest.mark.slow
+def test_teach_top_grasps_then_learn_with_the_yaw_context(tmp_path) -> None:
+    """`teach --grasp top` -> `learn --context position_yaw` -> `query --yaw`."""
+    from click.testing import CliRunner
+
+    from gpdmp.cli import main
+
+    runner = CliRunner()
+    db, skill = tmp_path / "top.db", tmp_path / "s"
+    assert (
+        runner.invoke(
+            main, ["teach", "--robot", "panda", "--grasp", "top", "--db", str(db)]
+        ).exit_code
+        == 0
+    )
+    learned = runner.invoke(
+        main, ["learn", "--db", str(db), "--out", str(skill), "--context", "position_yaw"]
+    )
+    assert learned.exit_code == 0, learned.output
+    out = runner.invoke(
+        main, ["query", "--skill", str(skill), "--target", "0.4", "0.0", "0.5", "--yaw", "20"]
+    )
+    assert out.exit_code == 0, out.output
+    line = next(x for x in out.output.splitlines() if x.startswith("hand yaw at the goal"))
+    assert float(line.split(",")[1].split()[0]) < 5.0  # deg from the wanted yaw
+
+
+def test_teach_top_grasps_needs_an_arm_with_orientation(tmp_path) -> None:
+    from click.testing import CliRunner
+
+    from gpdmp.cli import main
+
+    result = CliRunner().invoke(main, ["teach", "--grasp", "top", "--db", str(tmp_path / "h.db")])
+    assert result.exit_code == 2 and "--grasp top" in result.output
+    assert not (tmp_path / "h.db").exists()

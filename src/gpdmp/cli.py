@@ -2098,6 +2098,15 @@ def _follow(skill: Any, db_path: str, out_path: str, task: str | None, opts: dic
     help="Learn only from the demonstrations of this task (`gpdmp db info` lists them).",
 )
 @_gp_mean_option()
+@click.option(
+    "--context",
+    type=click.Choice(["position", "position_yaw", "pose"]),
+    default="position",
+    show_default=True,
+    help="Task parameters of the query: the position (the paper), position and tool yaw, or "
+    "position and full tool rotation (from the robot's kinematics, else the demonstrations' "
+    "metadata final_yaw_rad / final_quat_wxyz); query with --yaw or --quat.",
+)
 @_follow_options
 @_quiet_option()
 def learn(
@@ -2111,6 +2120,7 @@ def learn(
     tip: str | None,
     task: str | None,
     gp_mean: str,
+    context: str,
     **follow_opts: Any,
 ) -> None:
     """Learn a reaching skill from every demonstration of a database (paper Sec. IV).
@@ -2143,6 +2153,10 @@ def learn(
         kwargs["gp_options"] = gp_options
     if arm is not None:
         kwargs["robot"] = arm
+    if context != "position":
+        if refine:
+            raise UserError("--refine is for position skills; --context learns the orientation")
+        kwargs["context"] = context
     start = time.perf_counter()
     with _step(f"learning from {len(demos)} demonstrations"):
         if refine and not _is_hoap3(arm):
@@ -2752,6 +2766,15 @@ def _teacher_config(teacher_path: str | None, careful: bool) -> Any | None:
     "(a plate of targets at four distances) placed in that arm's reachable workspace, "
     "demonstrated by gpdmp.arm_teacher's synthetic kinesthetic teacher."
 )
+@click.option(
+    "--grasp",
+    type=click.Choice(["point", "top"]),
+    default="point",
+    show_default=True,
+    help="point: the paper's reach to a point; top: the tool straight down at yaws within "
+    "+-60 deg of the arm's front (arms with orientation, e.g. --robot panda); learn such a set "
+    "with `gpdmp learn --context position_yaw`.",
+)
 @_quiet_option()
 def teach_command(
     db_path: str,
@@ -2761,6 +2784,7 @@ def teach_command(
     careful_teacher: bool,
     robot_spec: str | None,
     tip: str | None,
+    grasp: str,
 ) -> None:
     """Create a demonstration set for the robot (HOAP-3: the paper's 148 targets).
 
@@ -2779,6 +2803,11 @@ def teach_command(
         raise UserError(
             f"--teacher and --careful-teacher set the HOAP-3's teacher; the {arm.name} is "
             "taught by gpdmp.arm_teacher"
+        )
+    if grasp == "top" and (_is_hoap3(arm) or not hasattr(arm, "tip_pose")):
+        raise UserError(
+            f"--grasp top needs an arm with a tool orientation (e.g. --robot panda), "
+            f"not the {arm.name}"
         )
 
     def refuse_if_full(db: MovementDatabase) -> None:
@@ -2811,10 +2840,10 @@ def teach_command(
                 seed=seed, config=config, progress=bar.counter("teaching the HOAP-3")
             )
     else:
-        from gpdmp.arm_teacher import teach_arm_set
+        from gpdmp.arm_teacher import ArmTeachingConfig, teach_arm_set
 
         with _step(f"teaching the {arm.name}"):
-            result = teach_arm_set(arm, seed=seed)
+            result = teach_arm_set(arm, ArmTeachingConfig(grasp=grasp), seed=seed)
         if not result.demonstrations:
             raise UserError(
                 f"the teacher could not demonstrate any target for the robot {arm.name!r} "
