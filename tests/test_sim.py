@@ -510,12 +510,6 @@ def test_depth_behind_plate() -> None:
         scene.depth_behind_plate_m([np.nan, 0, 0], 0.12)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="gpdmp.teach's hand paths at the two nearest plates pass behind the face (the "
-    "upper rows by up to 40 mm); the teacher's path model must approach from the robot's "
-    "side (issue 14)",
-)
 def test_taught_hand_paths_never_pass_through_the_plate() -> None:
     from gpdmp.teach import teach_paper_set
 
@@ -527,10 +521,14 @@ def test_taught_hand_paths_never_pass_through_the_plate() -> None:
     assert len(demos) > 100
     scene, kin = SceneConfig.paper(), HOAP3()
     r = scene.ball_radius_m
+    deepest = 0.0
     for d in demos:
         hand = kin.forward_kinematics(np.asarray(d.positions))
         depth = scene.depth_behind_plate_m(hand, d.metadata["plate_distance_m"])
         assert depth.max() <= r, (d.metadata["plate_distance_m"], depth.max())
+        deepest = max(deepest, float(depth.max()))
+    # the hand comes from the robot's side: nearly every path stays in front of the face
+    assert deepest < r / 2
 
 
 def test_set_plate_errors() -> None:

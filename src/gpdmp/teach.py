@@ -26,10 +26,13 @@ Every parameter is a field of the frozen :class:`TeachingConfig`; units are SI
 
 from __future__ import annotations
 
+import itertools
 import json
+import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -50,8 +53,10 @@ __all__ = [
     "demonstrate_many",
     "hand_path",
     "minimum_jerk",
+    "minimum_jerk_via",
     "movement_duration",
     "placement_drift",
+    "plate_via_points",
     "preferred_swivel",
     "reach_postures",
     "select_targets",
@@ -59,6 +64,7 @@ __all__ = [
     "swivel_postures",
     "target_layout",
     "teach_paper_set",
+    "via_times",
     "visible_head_posture",
 ]
 
@@ -139,6 +145,17 @@ class TeachingConfig:
         A hand path whose mid-point would pass nearer than this to the
         shoulder arcs outwards (the elbow cannot fold beyond 115 degrees; a
         teacher swings the hand around, not through, the shoulder).
+    approach_m : float
+        A plate target is approached from the robot's side: the hand passes
+        through a via point this far in front of the target's plane (towards
+        the robot) and pushes the last bit onto the mark, so it never passes
+        behind the plate's face (see :func:`plate_via_points`). Default 3 cm
+        (shortened where that point would lie nearer than ``path_clearance_m``
+        to the shoulder).
+    plate_margin_m : float
+        The plate's border around its grid of targets (the scene's plate is its
+        grid plus this margin on every side): the hand must go around the plate
+        within it, e.g. past its lower edge from the start posture.
     smoothing_s : float
         Standard deviation (seconds) of the Gaussian smoothing of the
         inverse-kinematics correction of the joint path (a human-guided arm
@@ -195,7 +212,7 @@ class TeachingConfig:
 
     # layout
     grid_spacing_m: float = 0.05
-    plate_distances_m: tuple[float, ...] = (0.09, 0.12, 0.15, 0.18)
+    plate_distances_m: tuple[float, ...] = (0.10, 0.13, 0.16, 0.19)
     plate_center_yz_m: tuple[float, float] = (-0.196, 0.10)
     plate_rows: int = 7
     plate_columns: int = 7
@@ -218,6 +235,8 @@ class TeachingConfig:
     curvature: float = 0.08
     curvature_jitter: float = 0.06
     path_clearance_m: float = 0.19
+    approach_m: float = 0.03
+    plate_margin_m: float = 0.04
     smoothing_s: float = 0.03
     swivel_rad: float = -0.19
     swivel_gradient_rad_per_m: tuple[float, float, float] = (-0.94, -2.18, 1.54)
@@ -248,6 +267,8 @@ class TeachingConfig:
             "duration_jitter": self.duration_jitter,
             "timing_warp_std": self.timing_warp_std,
             "curvature_jitter": self.curvature_jitter,
+            "approach_m": self.approach_m,
+            "plate_margin_m": self.plate_margin_m,
             "swivel_jitter_rad": self.swivel_jitter_rad,
             "swivel_placement_drift_rad": self.swivel_placement_drift_rad,
             "placement_error_m": self.placement_error_m,
@@ -872,6 +893,144 @@ def hand_path(
     return start_m[..., None, :] + (end_m - start_m)[..., None, :] * s + bulge_m[..., None, :] * b
 
 
+def _power_rows(t: np.ndarray, times: tuple[float, ...], d: int) -> np.ndarray:
+    """Rows of the d-th derivative of ``[1, t, ..., t^5, (t - t_j)^5_+ ...]`` at ``t`` (...)."""
+    t = np.asarray(t, dtype=float)
+    out = np.zeros(t.shape + (6 + len(times),))
+    for k in range(d, 6):
+        out[..., k] = math.perm(k, d) * t ** (k - d)
+    for j, tj in enumerate(times):
+        out[..., 6 + j] = math.perm(5, d) * np.clip(t - tj, 0.0, None) ** (5 - d)
+    return out
+
+
+@lru_cache(maxsize=1024)
+def _via_coefficients(times: tuple[float, ...]) -> np.ndarray:
+    """(6 + m, m + 2): the polynomial coefficients of the minimum-jerk path through ``m`` via points.
+
+    The path ``x(t) = sum_k a_k t^k + sum_j c_j (t - t_j)^5_+`` (a quintic spline,
+    continuous up to the fourth derivative at the via times: Flash and Hogan
+    1985) starts and ends at rest (zero velocity and acceleration) and passes
+    the via points at ``times``; its coefficients are this matrix times the
+    points ``[start, via_1, ..., via_m, end]``.
+    """
+    m = len(times)
+    rows = [_power_rows(np.array(0.0), times, d) for d in range(3)]
+    rows += [_power_rows(np.array(1.0), times, d) for d in range(3)]
+    rows += [_power_rows(np.array(tj), times, 0) for tj in times]
+    rhs = np.zeros((6 + m, m + 2))
+    rhs[0, 0] = rhs[3, -1] = 1.0
+    for j in range(m):
+        rhs[6 + j, 1 + j] = 1.0
+    return np.linalg.solve(np.array(rows), rhs)
+
+
+@lru_cache(maxsize=1024)
+def _jerk_gram(times: tuple[float, ...]) -> np.ndarray:
+    """(m + 2, m + 2): the integrated squared jerk of the via-point path as a quadratic form."""
+    t = (np.arange(400) + 0.5) / 400
+    jerk = _power_rows(t, times, 3) @ _via_coefficients(times)
+    return jerk.T @ jerk / len(t)
+
+
+_VIA_GRID = np.round(np.arange(0.1, 0.901, 0.05), 2)
+
+
+def via_times(points_m: np.ndarray) -> tuple[float, ...]:
+    """When a minimum-jerk path passes its via points: the times of least jerk.
+
+    ``points_m`` is (m + 2, 3): start, the via points, end. The via times (in
+    normalized time, 0.05 apart, at least 0.1 from each other and from the
+    ends) minimize the integrated squared jerk, as Flash and Hogan's model of
+    a person's via-point movement does.
+    """
+    pts = np.asarray(points_m, dtype=float)
+    m = len(pts) - 2
+    if m < 1:
+        return ()
+    best, best_cost = (), np.inf
+    for combo in itertools.combinations(_VIA_GRID, m):
+        times = tuple(float(c) for c in combo)
+        if np.any(np.diff((0.0, *times, 1.0)) < 0.1 - 1e-9):
+            continue
+        cost = float(np.einsum("ia,ij,ja->", pts, _jerk_gram(times), pts))
+        if cost < best_cost:
+            best, best_cost = times, cost
+    return best
+
+
+def minimum_jerk_via(points_m: np.ndarray, times: tuple[float, ...], tau: np.ndarray) -> np.ndarray:
+    """The minimum-jerk path from rest to rest through via points (Flash and Hogan 1985).
+
+    Parameters
+    ----------
+    points_m
+        (m + 2, 3) start, via points, end; metres.
+    times
+        The ``m`` via times in (0, 1), increasing (e.g. :func:`via_times`).
+    tau
+        (T,) normalized time, clipped to [0, 1].
+
+    Returns
+    -------
+    numpy.ndarray
+        (T, 3) positions: a quintic spline with zero velocity and acceleration
+        at both ends, passing each via point at its time.
+    """
+    pts = np.asarray(points_m, dtype=float)
+    times = tuple(float(t) for t in times)
+    if len(times) != len(pts) - 2:
+        raise RobotError(f"need one time per via point: {len(times)} for {len(pts) - 2}")
+    if len(times) == 0:
+        s = minimum_jerk(tau)[..., None]
+        return pts[0] + (pts[-1] - pts[0]) * s
+    tau = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
+    return _power_rows(tau, times, 0) @ _via_coefficients(times) @ pts
+
+
+def plate_via_points(
+    start_m: np.ndarray,
+    end_m: np.ndarray,
+    plate_x_m: float,
+    config: TeachingConfig,
+    shoulder_m: np.ndarray,
+    jitter: np.ndarray | None = None,
+) -> np.ndarray:
+    """The via points of a guided movement to a target on the upright plate, (m, 3) metres.
+
+    How a person guides the hand onto a mark on a plate facing the robot: from
+    the robot's side, never through the plate.
+
+    * The **approach point**: ``config.approach_m`` in front of the target's
+      plane ``x = plate_x_m`` (towards the robot), above the target by
+      ``config.curvature`` of the travel (the hand arcs over, it does not
+      bulge forwards), shifted by ``jitter`` (2,) times the travel (up,
+      sideways: the path's curvature varies). The hand then pushes the last
+      bit forwards onto the mark. Nearer to the shoulder than
+      ``config.path_clearance_m`` (where the elbow cannot fold enough) the
+      approach is shortened, down to nothing.
+    * If the start lies behind the target's plane (the initial posture holds
+      the hand under the nearest plate), the hand is first drawn back towards
+      the robot to the approach plane, at the start's height, below the
+      plate's lower edge: it goes around the plate, not through it.
+    """
+    start, end = np.asarray(start_m, dtype=float), np.asarray(end_m, dtype=float)
+    travel = float(np.linalg.norm(end - start))
+    j = np.zeros(2) if jitter is None else np.asarray(jitter, dtype=float)
+    approach = config.approach_m
+    lift = travel * np.array([0.0, j[1], config.curvature + j[0]])
+    clearance = min(config.path_clearance_m, float(np.linalg.norm(end - shoulder_m)))
+    for a in np.linspace(approach, 0.0, 13):
+        via = np.array([plate_x_m - a, end[1], end[2]]) + lift
+        if np.linalg.norm(via - shoulder_m) >= clearance or a == 0.0:
+            break
+    approach_x = plate_x_m - float(a)
+    vias = [np.array([approach_x, end[1], end[2]]) + lift]
+    if start[0] > plate_x_m:
+        vias.insert(0, np.array([min(approach_x, start[0]), start[1], start[2]]))
+    return np.array(vias)
+
+
 @dataclass(frozen=True)
 class _Variation:
     """The random draws of one demonstration."""
@@ -881,6 +1040,7 @@ class _Variation:
     duration_factor: float
     warp: float
     swivel_rad: float
+    via_m: np.ndarray  # (m, 3): via points of a plate target's path; (0, 3) otherwise
 
 
 def _draw(
@@ -889,6 +1049,7 @@ def _draw(
     target: np.ndarray,
     config: TeachingConfig,
     shoulder: np.ndarray,
+    plate_x: float = float("nan"),
 ) -> _Variation:
     err = rng.normal(0.0, config.placement_error_m, 3)
     end = target + err
@@ -913,7 +1074,12 @@ def _draw(
     factor = float(np.exp(rng.normal(0.0, config.duration_jitter)))
     warp = float(np.exp(rng.normal(0.0, config.timing_warp_std)))
     swivel = float(rng.normal(0.0, config.swivel_jitter_rad))
-    return _Variation(err, bulge, factor, warp, swivel)
+    if np.isfinite(plate_x):
+        vias = plate_via_points(start, end, plate_x, config, shoulder, jitter)
+        bulge = np.zeros(3)
+    else:
+        vias = np.zeros((0, 3))
+    return _Variation(err, bulge, factor, warp, swivel, vias)
 
 
 def _track(
@@ -964,6 +1130,7 @@ def demonstrate_many(
     metadata: list[dict[str, Any]] | None = None,
     progress: Callable[[float], None] | None = None,
     swivel_offset_rad: Any | None = None,
+    plate_x_m: Any | None = None,
 ) -> list[Demonstration]:
     """Kinesthetic demonstrations to several targets at once (vectorized).
 
@@ -985,6 +1152,12 @@ def demonstrate_many(
         (N,) or scalar offset added to each demonstration's elbow swivel, radians:
         the teacher's drifting habit (:func:`teach_paper_set` draws one per plate
         placement, ``config.swivel_placement_drift_rad``). Default 0.
+    plate_x_m
+        (N,) or scalar: x of the upright plate's targets (the target's plane) for
+        each target, NaN for a target with no plate (default: none). A plate
+        target is approached from the robot's side through the via points of
+        :func:`plate_via_points` (:func:`minimum_jerk_via`), so the hand never
+        passes behind the plate's face; the others follow :func:`hand_path`.
 
     Returns
     -------
@@ -1015,7 +1188,15 @@ def demonstrate_many(
     q0 = robot.clip_to_limits(np.asarray(robot.initial_posture_rad, dtype=float))
     p0 = robot.forward_kinematics(q0)
     shoulder = _right_shoulder(robot)
-    draws = [_draw(g, p0, t, config, shoulder) for g, t in zip(rngs, targets, strict=True)]
+    plate_x = np.full(n, np.nan)
+    if plate_x_m is not None:
+        plate_x = np.broadcast_to(np.asarray(plate_x_m, dtype=float), (n,)).copy()
+        if np.any(np.isinf(plate_x)):
+            raise RobotError("plate_x_m contains inf (NaN means no plate)")
+    draws = [
+        _draw(g, p0, t, config, shoulder, float(x))
+        for g, t, x in zip(rngs, targets, plate_x, strict=True)
+    ]
     ends = targets + np.array([d.placement_error_m for d in draws])
     # the final posture: the teacher holds the elbow at a swivel that varies
     # smoothly with the target, plus a little from one movement to the next
@@ -1044,6 +1225,12 @@ def demonstrate_many(
     u = np.arange(t_len)[None, :] / (n_samples[:, None] - 1.0)  # clipped to 1 past each end
     warp = np.array([d.warp for d in draws])
     path = hand_path(p0[None, :], ends, np.array([d.bulge_m for d in draws]), u, warp)
+    times: list[tuple[float, ...]] = []
+    for i, d in enumerate(draws):
+        pts = np.concatenate([p0[None], d.via_m, ends[i][None]])
+        times.append(via_times(pts))
+        if len(d.via_m):
+            path[i] = minimum_jerk_via(pts, times[i], np.clip(u[i], 0.0, 1.0) ** warp[i])
     s = minimum_jerk(np.clip(u, 0.0, 1.0) ** warp[:, None])[..., None]
     q_ref = q0[None, None, :] + (q_end - q0)[:, None, :] * s
     q_true = _track(robot, path, q_ref, config, progress)
@@ -1095,6 +1282,8 @@ def demonstrate_many(
             "placement_error_m": [float(c) for c in draws[i].placement_error_m],
             "planned_duration_s": float(duration[i]),
             "path_bulge_m": [float(c) for c in draws[i].bulge_m],
+            "path_via_m": [[float(c) for c in v] for v in draws[i].via_m],
+            "path_via_times": list(times[i]),
             "time_warp": draws[i].warp,
             "swivel_rad": float(swivel[i]),
             "swivel_jitter_rad": draws[i].swivel_rad,
@@ -1305,6 +1494,7 @@ def teach_paper_set(
                 metadata=meta,
                 progress=step,
                 swivel_offset_rad=drift[idx],
+                plate_x_m=layout.plate_distance_m[idx],
             )
     finally:
         if bar is not None:
