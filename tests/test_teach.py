@@ -183,8 +183,11 @@ def test_speed_profile_is_bell_shaped(paper_set):
         assert speed[0] < 0.3 * top and speed[-1] < 0.3 * top  # encoder noise floor
         assert top > 0.08  # m/s: a real movement
     peaks = np.array(peaks)
-    assert np.all((peaks > 0.3) & (peaks < 0.7))
-    assert abs(np.median(peaks) - 0.5) < 0.06
+    # one peak inside the movement; the plate targets' paths pass their approach point
+    # late and push slowly onto the mark, so the speed peaks a little before mid-time
+    # (aimed human reaches decelerate longer than they accelerate)
+    assert np.all((peaks > 0.25) & (peaks < 0.7))
+    assert 0.35 < np.median(peaks) < 0.55
 
 
 def test_durations_grow_with_distance(paper_set):

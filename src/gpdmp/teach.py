@@ -219,7 +219,7 @@ class TeachingConfig:
     reach_band_m: tuple[float, float] = (0.165, 0.275)
     side_x_m: tuple[float, ...] = (0.03, 0.06)
     side_y_m: tuple[float, ...] = (-0.28, -0.33)
-    side_z_m: tuple[float, ...] = (-0.05, 0.0, 0.05, 0.10)
+    side_z_m: tuple[float, ...] = (-0.025, 0.025, 0.075, 0.125)
     # visibility and reach
     ball_margin_px: float = 10.0
     min_depth_m: float = 0.05
