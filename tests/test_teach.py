@@ -13,13 +13,17 @@ from gpdmp.teach import (
     TeachingConfig,
     demonstrate,
     demonstrate_many,
+    minimum_jerk,
+    minimum_jerk_via,
     movement_duration,
+    plate_via_points,
     preferred_swivel,
     reach_postures,
     swivel_angle,
     swivel_postures,
     target_layout,
     teach_paper_set,
+    via_times,
     visible_head_posture,
 )
 
@@ -427,3 +431,82 @@ def test_teacher_json_round_trip_and_clear_errors(tmp_path):
         assert str(part) in str(info.value), body
     with pytest.raises(OSError):
         TeachingConfig.from_json(tmp_path / "missing.json")
+
+
+# ---------------------------------------------------------------------- the path onto the plate
+
+
+def test_minimum_jerk_via_passes_its_via_points_from_rest_to_rest():
+    pts = np.array([[0.0, 0.0, 0.0], [0.05, 0.1, 0.02], [0.1, 0.0, 0.3], [0.2, 0.1, 0.1]])
+    times = (0.3, 0.65)
+    tau = np.linspace(0.0, 1.0, 2001)
+    p = minimum_jerk_via(pts, times, tau)
+    np.testing.assert_allclose(p[0], pts[0], atol=1e-12)
+    np.testing.assert_allclose(p[-1], pts[-1], atol=1e-12)
+    for k, t in enumerate(times):
+        np.testing.assert_allclose(
+            minimum_jerk_via(pts, times, np.array([t]))[0], pts[1 + k], atol=1e-12
+        )
+    dt = tau[1] - tau[0]
+    v = np.gradient(p, dt, axis=0)
+    a = np.gradient(v, dt, axis=0)
+    assert np.abs(v[[0, -1]]).max() < 1e-3 and np.abs(a[[0, -1]]).max() < 0.1
+    # smooth through the via points: no jump in velocity or acceleration
+    assert np.abs(np.diff(a, axis=0)).max() < 50 * dt * np.abs(a).max()
+    # without via points it is the straight minimum-jerk movement
+    np.testing.assert_allclose(
+        minimum_jerk_via(pts[[0, -1]], (), tau),
+        pts[0] + (pts[-1] - pts[0]) * minimum_jerk(tau)[:, None],
+    )
+    with pytest.raises(RobotError, match="one time per via point"):
+        minimum_jerk_via(pts, (0.5,), tau)
+
+
+def test_via_times_minimize_the_jerk():
+    # a via point half-way on the line: passed at mid-time
+    line = np.array([[0.0, 0, 0], [0.05, 0, 0], [0.1, 0, 0]])
+    assert via_times(line) == (0.5,)
+    # a via point near the start is passed early, near the end late
+    early = via_times(np.array([[0.0, 0, 0], [0.02, 0, 0], [0.1, 0, 0]]))
+    late = via_times(np.array([[0.0, 0, 0], [0.08, 0, 0], [0.1, 0, 0]]))
+    assert early[0] < 0.5 < late[0]
+    assert via_times(line[[0, 2]]) == ()
+
+
+def test_plate_via_points_approach_from_the_robots_side():
+    cfg = TeachingConfig()
+    shoulder = ROBOT.link_frames(np.zeros(4))[2, :3, 3]
+    start = np.array([0.113, -0.15, -0.10])
+    end = np.array([0.16, -0.25, 0.15])
+    via = plate_via_points(start, end, 0.16, cfg, shoulder)
+    assert via.shape == (1, 3)
+    assert via[0, 0] == pytest.approx(0.16 - cfg.approach_m)  # in front of the mark
+    assert via[0, 2] > end[2]  # above it: the hand arcs over
+    # a start behind the target's plane is first drawn back towards the robot
+    via = plate_via_points(start, np.array([0.09, -0.3, -0.05]), 0.09, cfg, shoulder)
+    assert via.shape == (2, 3) and np.all(via[:, 0] <= 0.09 - 1e-9)
+    np.testing.assert_allclose(via[0, 1:], start[1:])
+
+
+def test_plate_paths_never_go_behind_the_targets_plane(paper_set):
+    """The hand approaches each plate mark from the robot's side (the face is a ball radius behind)."""
+    cfg = paper_set.config
+    half = (np.array([cfg.plate_columns, cfg.plate_rows]) - 1) / 2 * cfg.grid_spacing_m
+    half = half + cfg.plate_margin_m
+    yc, zc = cfg.plate_center_yz_m
+    ball_radius = 0.0175
+    worst = []
+    for demo in paper_set.demonstrations:
+        x = demo.metadata["plate_distance_m"]
+        if x is None:
+            continue
+        hand = ROBOT.forward_kinematics(demo.positions)
+        inside = (np.abs(hand[:, 1] - yc) <= half[0]) & (np.abs(hand[:, 2] - zc) <= half[1])
+        worst.append(np.max(np.where(inside, hand[:, 0] - x, -1.0)))
+        assert len(demo.metadata["path_via_m"]) >= 1
+    worst = np.array(worst)
+    assert len(worst) > 100
+    assert worst.max() < 2 * ball_radius  # never through the face by more than a ball radius
+    # almost every path stays in front of the face (the start hand is in front of every plate)
+    assert np.mean(worst < ball_radius) > 0.95
+    assert np.median(worst) < 0.005  # at most the placement error past the mark

@@ -15,7 +15,10 @@ This module rebuilds that set on the kinematic :class:`~gpdmp.robot.HOAP3`:
   posture within the pan/tilt range puts the ball inside both images) and the
   arm can reach within its joint ranges, and why the others are dropped;
 * :func:`demonstrate` / :func:`demonstrate_many` -- one guided movement each:
-  a minimum-jerk hand path with a via-point bulge, Fitts-like duration,
+  a minimum-jerk hand path with a via point (a plate target is approached
+  from the robot's side, through a point in front of its mark, so the hand
+  never passes behind the plate's face: :func:`plate_via_points`,
+  :func:`minimum_jerk_via`), Fitts-like duration,
   per-demonstration variability (path, timing, elbow swivel), a placement error
   at the end, then encoder noise and quantization of the recorded joints;
 * :func:`teach_paper_set` -- all of it, seeded.
@@ -89,8 +92,16 @@ class TeachingConfig:
     grid_spacing_m : float
         Distance between neighbouring points on the plate (paper: 5 cm).
     plate_distances_m : tuple of float
-        The four placements of the plate: x of its face in the base frame (the
-        plate stands upright, facing the robot, and is moved away step by step).
+        The four placements of the plate: x of its targets in the base frame
+        (the plate stands upright, facing the robot, its face one ball radius
+        behind the targets, and is moved away step by step, 3 cm each).
+        Default 0.10, 0.13, 0.16, 0.19 m: the paper gives only the rough
+        placement; we put the nearest plate just in front of the hand of the
+        initial posture (x = 0.113 m, face at 0.1175 m), as a teacher standing
+        in front of the robot would, so that every movement starts on the
+        robot's side of the plate and no mark is so near the shoulder that the
+        elbow cannot fold to it (at 0.09 m three plate-1 marks were out of
+        reach or out of sight and the start hand was under the plate).
     plate_center_yz_m : (float, float)
         Centre of the plate's grid (y, z) in the base frame: 8.5 cm right of
         the right shoulder (y = -0.111 m; the arm cannot reach across the
@@ -104,7 +115,11 @@ class TeachingConfig:
         very edge of the reach are not comfortable to guide to).
     side_x_m, side_y_m, side_z_m : tuple of float
         The points "at the side of the robot without the platform": the full
-        grid of these coordinates (2 x 2 x 4 = 16 points).
+        grid of these coordinates (2 x 2 x 4 = 16 points, 5 cm apart in
+        height). Default heights -0.025 to 0.125 m: 21.5 cm out to the side
+        (y = -0.33 m) the stretched arm reaches down only to about z = -0.04 m,
+        so the teacher holds the lowest side points 2.5 cm higher than a grid
+        starting at -0.05 m would (two of those were out of reach).
 
     Visibility and reach (why targets are dropped)
     ----------------------------------------------
@@ -136,6 +151,9 @@ class TeachingConfig:
     curvature : float
         Mean via-point bulge of the hand path as a fraction of the travel,
         directed upwards-perpendicular to the straight line (hands arc over).
+        For a plate target: how far above the mark its approach point lies
+        (the hand arcs over and comes down onto the mark, never forwards
+        through the plate).
     curvature_jitter : float
         Standard deviation of the bulge (fraction of the travel) in a random
         direction perpendicular to the straight line. Default 0.06: the path's
@@ -896,7 +914,7 @@ def hand_path(
 def _power_rows(t: np.ndarray, times: tuple[float, ...], d: int) -> np.ndarray:
     """Rows of the d-th derivative of ``[1, t, ..., t^5, (t - t_j)^5_+ ...]`` at ``t`` (...)."""
     t = np.asarray(t, dtype=float)
-    out = np.zeros(t.shape + (6 + len(times),))
+    out = np.zeros((*t.shape, 6 + len(times)))
     for k in range(d, 6):
         out[..., k] = math.perm(k, d) * t ** (k - d)
     for j, tj in enumerate(times):
@@ -1309,11 +1327,15 @@ def demonstrate(
     target_m: object,
     rng: np.random.Generator | int | None = None,
     config: TeachingConfig | None = None,
+    *,
+    plate_x_m: float | None = None,
 ) -> Demonstration:
     """One kinesthetic demonstration from the initial posture to ``target_m``.
 
     The hand follows :func:`hand_path` (minimum-jerk speed, a bulge of
-    ``config.curvature`` of the travel plus random jitter) for a Fitts-like
+    ``config.curvature`` of the travel plus random jitter) or, for a plate
+    target (``plate_x_m`` of :func:`demonstrate_many`), the minimum-jerk path
+    through the approach point of :func:`plate_via_points`, for a Fitts-like
     :func:`movement_duration` (randomly stretched); it ends at the target plus
     a placement error; the redundant degree of freedom (elbow swivel) varies
     per demonstration. Joint angles come from differential inverse kinematics
@@ -1331,12 +1353,16 @@ def demonstrate(
         A numpy Generator or a seed.
     config
         The teaching parameters.
+    plate_x_m
+        x of the upright plate's targets if the target is on it (approached
+        from the robot's side); ``None``: no plate.
     """
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     target = np.asarray(target_m, dtype=float)
     if target.shape != (3,):
         raise RobotError(f"target must have shape (3,) in metres, got {target.shape}")
-    return demonstrate_many(robot, target[None, :], [gen], config)[0]
+    plate = np.nan if plate_x_m is None else float(plate_x_m)
+    return demonstrate_many(robot, target[None, :], [gen], config, plate_x_m=plate)[0]
 
 
 # ---------------------------------------------------------------------- the paper's set
