@@ -482,7 +482,8 @@ def test_plate_via_points_approach_from_the_robots_side():
     assert via.shape == (1, 3)
     assert via[0, 0] == pytest.approx(0.16 - cfg.approach_m)  # in front of the mark
     assert via[0, 2] > end[2]  # above it: the hand arcs over
-    # a start behind the target's plane is first drawn back towards the robot
+    # a start behind the plate's face is first drawn back towards the robot
+    assert len(plate_via_points(start, end, 0.1, cfg, shoulder)) == 1  # face at 0.1175
     via = plate_via_points(start, np.array([0.09, -0.3, -0.05]), 0.09, cfg, shoulder)
     assert via.shape == (2, 3) and np.all(via[:, 0] <= 0.09 - 1e-9)
     np.testing.assert_allclose(via[0, 1:], start[1:])

@@ -74,6 +74,7 @@ __all__ = [
 _DEG = np.pi / 180.0
 SIDE_LABEL = "side"
 _MAX_SHORTFALL_M = 0.01  # a target the hand misses by more than this is an error
+_MAX_VIA_REACH_M = 0.25  # a path's clearance via point stays this near the shoulder
 
 
 @dataclass(frozen=True)
@@ -174,6 +175,10 @@ class TeachingConfig:
         The plate's border around its grid of targets (the scene's plate is its
         grid plus this margin on every side): the hand must go around the plate
         within it, e.g. past its lower edge from the start posture.
+    plate_standoff_m : float
+        The plate's face lies this far behind its targets (the scene's: one
+        ball radius, 17.5 mm, so a ball on a target rests on its mark). A start
+        behind the face (under the plate) is first drawn back towards the robot.
     smoothing_s : float
         Standard deviation (seconds) of the Gaussian smoothing of the
         inverse-kinematics correction of the joint path (a human-guided arm
@@ -255,6 +260,7 @@ class TeachingConfig:
     path_clearance_m: float = 0.19
     approach_m: float = 0.03
     plate_margin_m: float = 0.04
+    plate_standoff_m: float = 0.0175
     smoothing_s: float = 0.03
     swivel_rad: float = -0.19
     swivel_gradient_rad_per_m: tuple[float, float, float] = (-0.94, -2.18, 1.54)
@@ -287,6 +293,7 @@ class TeachingConfig:
             "curvature_jitter": self.curvature_jitter,
             "approach_m": self.approach_m,
             "plate_margin_m": self.plate_margin_m,
+            "plate_standoff_m": self.plate_standoff_m,
             "swivel_jitter_rad": self.swivel_jitter_rad,
             "swivel_placement_drift_rad": self.swivel_placement_drift_rad,
             "placement_error_m": self.placement_error_m,
@@ -1027,10 +1034,12 @@ def plate_via_points(
       bit forwards onto the mark. Nearer to the shoulder than
       ``config.path_clearance_m`` (where the elbow cannot fold enough) the
       approach is shortened, down to nothing.
-    * If the start lies behind the target's plane (the initial posture holds
-      the hand under the nearest plate), the hand is first drawn back towards
-      the robot to the approach plane, at the start's height, below the
-      plate's lower edge: it goes around the plate, not through it.
+    * If the start lies behind the plate's face (``config.plate_standoff_m``
+      behind the target's plane: the hand starts under the plate), the hand
+      is first drawn back towards the robot to the approach plane, at the
+      start's height, below the plate's lower edge: it goes around the plate,
+      not through it. (With the default placements the start hand is in
+      front of every plate.)
     """
     start, end = np.asarray(start_m, dtype=float), np.asarray(end_m, dtype=float)
     travel = float(np.linalg.norm(end - start))
@@ -1044,9 +1053,49 @@ def plate_via_points(
             break
     approach_x = plate_x_m - float(a)
     vias = [np.array([approach_x, end[1], end[2]]) + lift]
-    if start[0] > plate_x_m:
+    if start[0] > plate_x_m + config.plate_standoff_m:
         vias.insert(0, np.array([min(approach_x, start[0]), start[1], start[2]]))
-    return np.array(vias)
+    # around the shoulder, not through it: where the path would pass nearer than
+    # the clearance (the elbow cannot fold enough), a via point there is pushed
+    # away from the shoulder outwards / up or down (never forwards: the plate;
+    # never inwards: the right arm cannot cross the body)
+    clear = min(
+        config.path_clearance_m,
+        float(np.linalg.norm(vias[-1] - shoulder_m)),
+        float(np.linalg.norm(start - shoulder_m)),
+    )
+    tau = np.linspace(0.0, 1.0, 101)
+    extra: int | None = None
+    best, best_dist = list(vias), -np.inf
+    for _ in range(6):
+        pts = np.array([start, *vias, end])
+        times = via_times(pts)
+        path = minimum_jerk_via(pts, times, tau)
+        dist = np.linalg.norm(path - shoulder_m, axis=-1)
+        dist[tau > times[-1]] = np.inf  # past the approach point: the push onto the mark
+        k = int(np.argmin(dist))
+        if dist[k] > best_dist:  # the via points that keep the path clearest so far
+            best, best_dist = list(vias), float(dist[k])
+        if dist[k] >= clear - 1e-3:
+            break
+        rel = path[k] - shoulder_m
+        # the right arm cannot swing across the body: never inwards of the shoulder
+        side = np.array([0.0, min(rel[1], 0.0), rel[2]])
+        norm = float(np.linalg.norm(side))
+        if norm < 0.02:
+            side, norm = np.array([0.0, -1.0, 0.0]), 1.0
+        need = np.sqrt(max(clear**2 - rel[0] ** 2, 0.0)) + 0.005
+        point = shoulder_m + np.array([rel[0], 0.0, 0.0]) + side / norm * need
+        if extra is None:
+            extra = len(vias) - 1
+            vias.insert(extra, point)
+        else:
+            vias[extra] = vias[extra] + 0.5 * (point - path[k])
+        # within the arm's comfortable reach (it spans 0.16-0.28 m from the shoulder)
+        rel = vias[extra] - shoulder_m
+        r = float(np.linalg.norm(rel))
+        vias[extra] = shoulder_m + rel * min(1.0, _MAX_VIA_REACH_M / r)
+    return np.array(best)
 
 
 @dataclass(frozen=True)
