@@ -516,7 +516,7 @@ def test_taught_hand_paths_never_pass_through_the_plate() -> None:
     demos = [
         d
         for d in teach_paper_set(seed=0).demonstrations
-        if np.isfinite(d.metadata.get("plate_distance_m", np.nan))
+        if d.metadata.get("plate_distance_m") is not None
     ]
     assert len(demos) > 100
     scene, kin = SceneConfig.paper(), HOAP3()
