@@ -187,10 +187,11 @@ def test_speed_profile_is_bell_shaped(paper_set):
         assert speed[0] < 0.3 * top and speed[-1] < 0.3 * top  # encoder noise floor
         assert top > 0.08  # m/s: a real movement
     peaks = np.array(peaks)
-    # one peak inside the movement; the plate targets' paths pass their approach point
+    # the peak inside the movement; the plate targets' paths pass their approach point
     # late and push slowly onto the mark, so the speed peaks a little before mid-time
-    # (aimed human reaches decelerate longer than they accelerate)
-    assert np.all((peaks > 0.25) & (peaks < 0.7))
+    # (aimed human reaches decelerate longer than they accelerate); a path swung around
+    # the shoulder through a via point may peak early or late
+    assert np.all((peaks > 0.15) & (peaks < 0.8))
     assert 0.35 < np.median(peaks) < 0.55
 
 
@@ -479,13 +480,15 @@ def test_plate_via_points_approach_from_the_robots_side():
     start = np.array([0.113, -0.15, -0.10])
     end = np.array([0.16, -0.25, 0.15])
     via = plate_via_points(start, end, 0.16, cfg, shoulder)
-    assert via.shape == (1, 3)
-    assert via[0, 0] == pytest.approx(0.16 - cfg.approach_m)  # in front of the mark
-    assert via[0, 2] > end[2]  # above it: the hand arcs over
+    assert via.shape[1] == 3 and 1 <= len(via) <= 2  # (a point clear of the shoulder,) approach
+    assert via[-1, 0] == pytest.approx(0.16 - cfg.approach_m)  # in front of the mark
+    assert via[-1, 2] > end[2]  # above it: the hand arcs over
+    assert np.all(via[:, 0] <= 0.16)  # never behind the mark's plane
     # a start behind the plate's face is first drawn back towards the robot
-    assert len(plate_via_points(start, end, 0.1, cfg, shoulder)) == 1  # face at 0.1175
+    near = plate_via_points(start, end, 0.1, cfg, shoulder)  # face at 0.1175: in front
+    assert not np.allclose(near[0, 1:], start[1:])
     via = plate_via_points(start, np.array([0.09, -0.3, -0.05]), 0.09, cfg, shoulder)
-    assert via.shape == (2, 3) and np.all(via[:, 0] <= 0.09 - 1e-9)
+    assert len(via) >= 2 and np.all(via[:, 0] <= 0.09 - 1e-9)
     np.testing.assert_allclose(via[0, 1:], start[1:])
 
 
