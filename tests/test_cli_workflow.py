@@ -736,3 +736,50 @@ def test_locate_with_the_fixed_pair_of_another_arm(tmp_path):
     with MovementDatabase.open(db) as d:
         assert sum(x.camera_endpoint is not None for x in d.all()) == located
     assert res.stdout.splitlines()[-1].startswith(f"locate: {located} camera-seen endpoints")
+
+
+def test_query_hints_units_and_writes_at_the_skills_own_rate(tmp_path) -> None:
+    """A target typed in cm gets a unit hint; --csv defaults to the demonstrations' rate."""
+    import numpy as np
+    from click.testing import CliRunner
+
+    from gpdmp.cli import main
+    from gpdmp.database import Demonstration, MovementDatabase
+    from gpdmp.robot import HOAP3
+
+    robot, rate = HOAP3(), 100.0
+    q0 = np.asarray(robot.initial_posture_rad)
+    rng = np.random.default_rng(0)
+    demos = []
+    for _ in range(12):
+        g = q0 + rng.uniform([-0.3, -0.2, -0.1, -0.6], [0.1, 0.0, 0.1, -0.2])
+        s = np.linspace(0.0, 1.0, 101)[:, None]
+        q = q0 + (g - q0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+        demos.append(Demonstration(q, rate_hz=rate, endpoint=robot.forward_kinematics(q[-1])))
+    db, skill = tmp_path / "d.db", tmp_path / "s"
+    with MovementDatabase(db) as d:
+        d.add_many(demos)
+    runner = CliRunner()
+    learned = runner.invoke(main, ["learn", "--db", str(db), "--out", str(skill), "--n-basis", "5"])
+    assert learned.exit_code == 0, learned.output
+    target = demos[0].endpoint
+    cm = [f"{100 * v:.2f}" for v in target]
+    hinted = runner.invoke(main, ["query", "--skill", str(skill), "--target", *cm])
+    assert hinted.exit_code == 2 and "cm" in hinted.output, hinted.output
+    csv = tmp_path / "q.csv"
+    ok = runner.invoke(
+        main,
+        [
+            "query",
+            "--skill",
+            str(skill),
+            "--target",
+            *map(str, target),
+            "--csv",
+            str(csv),
+            "--extrapolate",
+        ],
+    )
+    assert ok.exit_code == 0, ok.output
+    t = np.loadtxt(csv, delimiter=",", skiprows=1)[:, 0]
+    np.testing.assert_allclose(np.diff(t), 1.0 / rate, rtol=1e-6)

@@ -2241,6 +2241,7 @@ def _calibrated_skill(
     )
     skill.settings["n_basis"] = int(n_basis)
     skill.settings["dmp_options"] = {}
+    skill.settings["rate_hz"] = float(np.median([float(d.rate_hz) for d in demos]))
     skill.settings["queries"] = query
     skill.settings["refinement"] = "calibrated"
     return skill
@@ -2266,8 +2267,8 @@ def _calibrated_skill(
 @click.option(
     "--rate",
     type=_BoundedFloat(1.0, 10_000.0, unit="Hz"),
-    default=120.0,
-    show_default=True,
+    default=None,
+    show_default="the skill's demonstrations' rate, else 120",
     help="Trajectory rate of --csv, Hz (1 to 10000).",
 )
 @click.option(
@@ -2296,7 +2297,7 @@ def query(
     csv_path: str | None,
     as_json: bool,
     extrapolate: bool,
-    rate: float,
+    rate: float | None,
     yaw_deg: float | None,
     quat: tuple[float, float, float, float] | None,
     robot_spec: str | None,
@@ -2350,7 +2351,11 @@ def query(
     try:
         answer = skill.query(np.array(target, dtype=float), extrapolate=extrapolate, **orientation)
     except (OutsideWorkspaceError, UncertainQueryError) as exc:
-        raise UserError(str(exc).replace("extrapolate=True", "--extrapolate")) from exc
+        message = str(exc).replace("extrapolate=True", "--extrapolate")
+        hint = _unit_hint(np.array(target, dtype=float), skill.workspace)
+        raise UserError(message + (f"; {hint}" if hint else "")) from exc
+    if rate is None:
+        rate = float(skill.settings.get("rate_hz", 120.0))
     n_joints = len(skill.joint_names)
     goal = np.asarray(answer.goal, dtype=float)
     if goal.shape != (n_joints,) or not np.all(np.isfinite(goal)):

@@ -1244,6 +1244,8 @@ class Skill:
         )
         skill.settings["n_basis"] = int(n_basis)
         skill.settings["dmp_options"] = opts
+        rates = [float(d.rate_hz) for d in demos]
+        skill.settings["rate_hz"] = float(np.median(rates))  # the demonstrations' own rate
         return skill
 
     @classmethod
