@@ -76,6 +76,7 @@ from gpdmp.errors import (
     UncertainQueryError,
 )
 from gpdmp.gp import GaussianProcess, GPBounds, Hyperparameters
+from gpdmp.gp_sparse import choose_gp_kind, gp_from_npz_arrays, make_gp
 from gpdmp.workspace import Workspace
 
 __all__ = [
@@ -718,6 +719,7 @@ class Skill:
         optimize: bool = True,
         kinematics: RefiningKinematics | None = None,
         refine_steps: int = DEFAULT_REFINE_STEPS,
+        gp: str = "auto",
     ) -> Skill:
         """Fit a skill from queries and already fitted DMPs (the array-level entry point).
 
@@ -761,8 +763,18 @@ class Skill:
             the paper's pure GP.
         refine_steps
             Gauss-Newton steps of the refinement.
+        gp
+            ``"auto"`` (default): the exact GP for up to
+            :data:`gpdmp.gp_sparse.EXACT_MAX_N` demonstrations, the sparse GP
+            (:class:`~gpdmp.gp_sparse.SparseGaussianProcess`) above; ``"exact"`` or
+            ``"sparse"`` force one. ``gp_options`` may then also hold ``n_inducing``,
+            ``subset_size`` and ``kmeans_iter`` (used by the sparse GP only).
         """
         q = _checked_targets(queries)
+        try:
+            gp_kind = choose_gp_kind(len(q), gp)
+        except GPError as exc:
+            raise SkillError(str(exc)) from None
         dmps = list(dmps)
         if len(dmps) != len(q):
             raise SkillError(f"got {len(q)} queries but {len(dmps)} DMPs")
@@ -819,8 +831,8 @@ class Skill:
                 if ENDPOINT_GROUP in groups:
                     raise SkillError(f"the group name {ENDPOINT_GROUP!r} is reserved")
                 groups = {**groups, ENDPOINT_GROUP: extra}
-        gp = GaussianProcess(groups=groups, optimize=optimize, init=init, **options)
         try:
+            gp = make_gp(len(q), gp_kind, groups=groups, optimize=optimize, init=init, **options)
             gp.fit(q, outputs)
         except GPError as exc:
             raise SkillError(f"cannot fit the skill's Gaussian process: {exc}") from exc
@@ -833,6 +845,7 @@ class Skill:
             else {k: list(v) for k, v in hyperparameters.items()},
             "gp_options": {k: v for k, v in options.items() if _jsonable(v)},
             "workspace_options": dict(workspace_options or {}),
+            "gp": gp_kind,
         }
         return cls(
             layout=layout,
@@ -1577,7 +1590,7 @@ class Skill:
             lay = meta["layout"]
             layout = ParameterLayout(lay["n_joints"], lay["n_basis"], tuple(lay["joint_names"]))
             _validate_data(arrays, layout, meta)
-            gp = GaussianProcess.from_npz_arrays(gp_arrays, str(path / "gp.npz"))
+            gp = gp_from_npz_arrays(gp_arrays, str(path / "gp.npz"))
             base = DMP.from_dict(meta["template"])
             if (base.n_dims, base.n_basis) != (layout.n_joints, layout.n_basis):
                 raise SkillError("the template DMP does not match the layout")
