@@ -42,7 +42,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_gp import machine, make_data
+from bench_gp import BOX_HI, BOX_LO, M_OUT, machine
+from bench_gp import make_data as _bench_gp_data
 
 N_JOINTS, N_BASIS = 4, 25
 GROUPS = {
@@ -56,23 +57,46 @@ GROUPS = {
 N_TEST = 2000
 
 
+def make_data(n: int, seed: int = 0, noise: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """``bench_gp.make_data`` (uniform points), optionally without its 1 % noise."""
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(BOX_LO, BOX_HI, size=(n, 3))
+    frng = np.random.default_rng(1234)  # the function is the same for every n
+    k = frng.normal(size=(3, M_OUT)) * np.array([6.0, 6.0, 15.0])[:, None]  # rad/m
+    phase = frng.uniform(0, 2 * np.pi, M_OUT)
+    amp = np.concatenate([np.full(4, 0.6), frng.uniform(1.0, 200.0, 100), [0.3]])
+    lin = frng.normal(size=(3, M_OUT)) * amp / 0.3
+    off = np.concatenate([frng.uniform(-1, 1, 4), frng.normal(0, 20, 100), [1.5]])
+    Xc = X - (BOX_LO + BOX_HI) / 2
+    Y = off + amp * np.sin(Xc @ k + phase) + 0.3 * Xc @ lin
+    if noise:
+        Y += 0.01 * Y.std(axis=0) * rng.standard_normal(Y.shape)
+    return X, Y
+
+
 def _maxrss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # KiB on Linux
 
 
-def _errors(pred: np.ndarray, Yt: np.ndarray, goal_only: bool = False) -> dict[str, float]:
+def _errors(
+    pred: np.ndarray, Yt: np.ndarray, Ft: np.ndarray, goal_only: bool = False
+) -> dict[str, float]:
+    """Held-out errors against the noisy observations Yt and the noiseless function Ft."""
     from gpdmp.robot import HOAP3
 
     sd = Yt.std(axis=0)
     nr = np.sqrt(np.mean((pred - Yt) ** 2, axis=0)) / sd
+    lat = np.sqrt(np.mean((pred - Ft) ** 2, axis=0)) / sd
     arm = HOAP3()
     g = slice(0, N_JOINTS)
-    hand = arm.forward_kinematics(pred[:, g]) - arm.forward_kinematics(Yt[:, g])
+    hand = arm.forward_kinematics(pred[:, g]) - arm.forward_kinematics(Ft[:, g])
     out = {
         "goal": float(np.mean(nr[g])),
+        "goal_latent": float(np.mean(lat[g])),
         "hand_mm": float(np.mean(np.linalg.norm(hand, axis=1)) * 1e3),
     }
     out["nrmse"] = math.nan if goal_only else float(np.mean(nr))
+    out["latent"] = math.nan if goal_only else float(np.mean(lat))
     return out
 
 
@@ -83,7 +107,8 @@ def worker(method: str, n: int, args: argparse.Namespace) -> dict[str, float]:
     threadpool_limits(1)
     X, Y = make_data(n, seed=0)
     Xt, Yt = make_data(N_TEST, seed=99)
-    Xt = Xt[:N_TEST]
+    Ft = make_data(N_TEST, seed=99, noise=False)[1]
+    assert np.array_equal(X, _bench_gp_data(n, seed=0)[0]) or n == 140
     base = _maxrss_mib()
     row: dict[str, float] = {"n": n}
     if method in ("exact", "sparse"):
@@ -101,20 +126,20 @@ def worker(method: str, n: int, args: argparse.Namespace) -> dict[str, float]:
         row["fit_s"] = time.perf_counter() - t0
         row["mem_mib"] = _maxrss_mib() - base
         pred, std = gp.predict(Xt, return_std=True)
-        row.update(_errors(pred, Yt))
+        row.update(_errors(pred, Yt, Ft))
         row["std_median"] = float(np.median(std[:, :N_JOINTS]))
         t0 = time.perf_counter()
         for x in Xt[:200]:
             gp.predict_one(x, return_std=True)
         row["query_us"] = (time.perf_counter() - t0) / 200 * 1e6
     elif method == "gpytorch":
-        row.update(_gpytorch(X, Y, Xt, Yt, args, base))
+        row.update(_gpytorch(X, Y, Xt, Yt, Ft, args, base))
     else:
         raise SystemExit(f"unknown method {method!r}")
     return row
 
 
-def _gpytorch(X, Y, Xt, Yt, args, base) -> dict[str, float]:
+def _gpytorch(X, Y, Xt, Yt, Ft, args, base) -> dict[str, float]:
     import gpytorch
     import torch
 
@@ -175,11 +200,7 @@ def _gpytorch(X, Y, Xt, Yt, args, base) -> dict[str, float]:
             o = model(torch.tensor(((x - mu) / sd)[None, :]))
             o.mean, o.variance  # noqa: B018
         q_us = (time.perf_counter() - t0) / 200 * 1e6
-    full = np.zeros((len(Xt), Y.shape[1]))
-    full[:, :N_JOINTS] = pred
-    yt = np.zeros_like(full)
-    yt[:, :N_JOINTS] = Yt[:, :N_JOINTS]
-    err = _errors(full[:, :N_JOINTS], Yt[:, :N_JOINTS], goal_only=True)
+    err = _errors(pred, Yt[:, :N_JOINTS], Ft[:, :N_JOINTS], goal_only=True)
     return {
         "fit_s": fit,
         "mem_mib": mem,
@@ -245,20 +266,21 @@ def main() -> None:
     exact = {r["n"]: r for r in rows if r["method"] == "exact"}
     print()
     print(
-        "| method | n | fit s | query us | nrmse % | goal nrmse % | hand mm | peak MiB "
-        "| error / exact |"
+        "| method | n | fit s | query us | nrmse % | latent % | goal latent % | hand mm "
+        "| peak MiB | latent error / exact |"
     )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         e = exact.get(r["n"])
         rel = ""
         if e is not None and r["method"] != "exact":
-            key = "nrmse" if math.isfinite(r.get("nrmse", math.nan)) else "goal"
-            rel = f"{r[key] / e[key]:.3f} ({key})"
+            key = "latent" if math.isfinite(r.get("latent", math.nan)) else "goal_latent"
+            rel = f"{r[key] / e[key]:.3f}" + ("" if key == "latent" else " (goal)")
         print(
             f"| {r['method']} | {r['n']} | {fmt(r['fit_s'], '.1f')} | {fmt(r['query_us'], '.0f')} "
-            f"| {fmt(100 * r.get('nrmse', math.nan), '.3f')} | {fmt(100 * r['goal'], '.3f')} "
-            f"| {fmt(r['hand_mm'], '.3f')} | {fmt(r['mem_mib'], '.0f')} | {rel} |"
+            f"| {fmt(100 * r['nrmse'], '.3f')} | {fmt(100 * r['latent'], '.3f')} "
+            f"| {fmt(100 * r['goal_latent'], '.3f')} | {fmt(r['hand_mm'], '.3f')} "
+            f"| {fmt(r['mem_mib'], '.0f')} | {rel} |"
         )
 
 
