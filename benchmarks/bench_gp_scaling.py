@@ -9,8 +9,10 @@ baseline after making the data, is its own), BLAS and torch single-threaded:
 
 - fit time (hyperparameters included), one-query time (``predict_one`` mean + std),
 - held-out error on 2000 fresh points: RMSE per output over that output's standard
-  deviation, averaged over the 105 outputs (``nrmse``) and over the 4 goal outputs
-  (``goal``), and the goal error as a hand position through the HOAP-3 forward
+  deviation, averaged over the 105 outputs, against the noisy observations (``nrmse``;
+  1 % is the noise floor) and against the noiseless function (``latent``; where the
+  approximation's cost shows), the same over the 4 goal outputs (``goal``,
+  ``goal_latent``), and the goal error as a hand position through the HOAP-3 forward
   kinematics, ``|FK(predicted goal) - FK(true goal)|`` (mean, mm),
 - peak memory.
 
@@ -19,11 +21,15 @@ Methods: ``exact`` (:class:`gpdmp.gp.GaussianProcess`, up to ``--exact-max``),
 ``--subset`` points for the hyperparameters), ``gpytorch`` (SGPR,
 ``gpytorch.kernels.InducingPointKernel``, the 4 goal outputs only as a batch of 4
 independent GPs, ARD RBF, m inducing points initialised at k-means centres, Adam on the
-exact SGPR marginal likelihood; needs ``pip install torch==2.13.0 gpytorch``).
+exact SGPR marginal likelihood; needs ``pip install torch==2.13.0 gpytorch``, CPU build;
+up to ``--torch-max``).
+
+``--json FILE`` appends each row to FILE; ``--table FILE`` prints the table of such a
+file again.
 
 Usage::
 
-    python benchmarks/bench_gp_scaling.py                      # everything (~30 min)
+    python benchmarks/bench_gp_scaling.py                      # everything (~45 min)
     python benchmarks/bench_gp_scaling.py --sizes 1000 3000 --methods exact sparse
 """
 
