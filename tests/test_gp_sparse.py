@@ -338,6 +338,18 @@ def test_skill_uses_the_chosen_gp(tmp_path) -> None:
 
 
 # ----------------------------------------------------------------------------- memory
+def test_memory_limit_refuses_before_fitting(monkeypatch, train) -> None:
+    import gpdmp.gp as gpmod
+
+    X, Y = train
+    need = sparse_memory_bytes(10**6, 3, 6, 5000, 3)
+    assert need > 2**28
+    monkeypatch.setattr(gpmod, "MEMORY_LIMIT_BYTES", need - 1)
+    big_X = np.repeat(X, 2500, axis=0)[: 10**6]
+    with pytest.raises(GPError, match="GiB"):
+        SparseGaussianProcess(groups=GROUPS, n_inducing=5000).fit(big_X, Y[np.arange(10**6) % 400])
+
+
 def test_memory_is_linear_in_n() -> None:
     est = [sparse_memory_bytes(n, 3, 105, 500, 6) for n in (10**4, 2 * 10**4, 3 * 10**4)]
     assert est[1] - est[0] == est[2] - est[1] > 0  # O(n) for fixed m

@@ -57,6 +57,7 @@ from typing import Any, Literal
 import numpy as np
 from scipy.linalg import blas, lapack, solve_triangular
 
+from gpdmp import gp as _gp
 from gpdmp._io import atomic_write, load_json, load_npz
 from gpdmp.errors import GPError
 from gpdmp.gp import (
@@ -400,7 +401,22 @@ class SparseGaussianProcess:
         Y = _targets(Y, X.shape[0], None)
         _not_absurd("X", X)
         _not_absurd("Y", Y)
-        _resolve_groups(self.groups, Y.shape[1])
+        n_groups = len(_resolve_groups(self.groups, Y.shape[1]))
+        need = sparse_memory_bytes(
+            X.shape[0], X.shape[1], Y.shape[1], min(self.n_inducing, X.shape[0]), n_groups
+        )
+        if need >= 2**28:
+            cap = (
+                _gp.MEMORY_LIMIT_BYTES
+                if _gp.MEMORY_LIMIT_BYTES is not None
+                else _gp._available_memory()
+            )
+            if cap is not None and need > cap:
+                raise GPError(
+                    f"n = {X.shape[0]} training points with {self.n_inducing} inducing points "
+                    f"need ~{need / 2**30:.1f} GiB, more than the {cap / 2**30:.1f} GiB "
+                    "available (gpdmp.gp.MEMORY_LIMIT_BYTES): use fewer inducing points"
+                )
         self._fit_checked(X.copy(), Y.copy(), single, warm=None)
         return self
 
