@@ -97,9 +97,10 @@ __all__ = [
 ]
 
 GPKind = Literal["auto", "exact", "sparse"]
-#: Largest training set :func:`make_gp` gives to the exact GP in ``"auto"`` mode (the
-#: exact fit of a 105-output skill takes ~1 min and ~0.7 GiB there; above it the
-#: sparse GP is faster and its accuracy cost is small, see the module docstring).
+#: Largest training set :func:`make_gp` gives to the exact GP in ``"auto"`` mode. Measured
+#: (``benchmarks/bench_gp_scaling.py``, 105 outputs in 6 groups, 2 shared cores): at
+#: n = 3000 the exact fit takes 400-600 s and 0.8 GiB, the sparse one 25-50 s and
+#: 0.16 GiB, with 1.028 x the exact GP's held-out error of the latent function.
 EXACT_MAX_N = 3000
 #: Default number of inducing inputs.
 DEFAULT_N_INDUCING = 600
