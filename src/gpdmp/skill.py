@@ -76,6 +76,7 @@ from gpdmp.errors import (
     UncertainQueryError,
 )
 from gpdmp.gp import GaussianProcess, GPBounds, Hyperparameters
+from gpdmp.gp_sparse import choose_gp_kind, gp_from_npz_arrays, make_gp
 from gpdmp.workspace import ContextRange, Workspace
 
 __all__ = [
@@ -968,6 +969,7 @@ class Skill:
         context: Any = "position",
         context_columns: Any | None = None,
         chart: Any | None = None,
+        gp: str = "auto",
     ) -> Skill:
         """Fit a skill from queries and already fitted DMPs (the array-level entry point).
 
@@ -1024,6 +1026,12 @@ class Skill:
             ``"pose"``: ``chart.to_vector`` of the final rotations) and, for
             ``"pose"``, the :class:`gpdmp.rotation.TangentChart`. Default
             ``"position"``: the paper's 3-D query.
+        gp
+            ``"auto"`` (default): the exact GP for up to
+            :data:`gpdmp.gp_sparse.EXACT_MAX_N` demonstrations, the sparse GP
+            (:class:`~gpdmp.gp_sparse.SparseGaussianProcess`) above; ``"exact"`` or
+            ``"sparse"`` force one. ``gp_options`` may then also hold ``n_inducing``,
+            ``subset_size`` and ``kmeans_iter`` (used by the sparse GP only).
         """
         ctx_kind, ctx_keys = _context_spec(context)
         ctx_cols = (
@@ -1032,6 +1040,10 @@ class Skill:
             else np.asarray(context_columns, dtype=float)
         )
         q = _checked_targets(queries)
+        try:
+            gp_kind = choose_gp_kind(len(q), gp)
+        except GPError as exc:
+            raise SkillError(str(exc)) from None
         dmps = list(dmps)
         if len(dmps) != len(q):
             raise SkillError(f"got {len(q)} queries but {len(dmps)} DMPs")
@@ -1102,8 +1114,8 @@ class Skill:
                 if ENDPOINT_GROUP in groups:
                     raise SkillError(f"the group name {ENDPOINT_GROUP!r} is reserved")
                 groups = {**groups, ENDPOINT_GROUP: extra}
-        gp = GaussianProcess(groups=groups, optimize=optimize, init=init, **options)
         try:
+            gp = make_gp(len(q), gp_kind, groups=groups, optimize=optimize, init=init, **options)
             gp.fit(q if ctx_cols.shape[1] == 0 else np.hstack([q, ctx_cols]), outputs)
         except GPError as exc:
             raise SkillError(f"cannot fit the skill's Gaussian process: {exc}") from exc
@@ -1118,6 +1130,7 @@ class Skill:
             else {k: list(v) for k, v in hyperparameters.items()},
             "gp_options": {k: v for k, v in options.items() if _jsonable(v)},
             "workspace_options": dict(workspace_options or {}),
+            "gp": gp_kind,
         }
         return cls(
             layout=layout,
@@ -2408,7 +2421,7 @@ class Skill:
             lay = meta["layout"]
             layout = ParameterLayout(lay["n_joints"], lay["n_basis"], tuple(lay["joint_names"]))
             _validate_data(arrays, layout, meta)
-            gp = GaussianProcess.from_npz_arrays(gp_arrays, str(path / "gp.npz"))
+            gp = gp_from_npz_arrays(gp_arrays, str(path / "gp.npz"))
             base = DMP.from_dict(meta["template"])
             if (base.n_dims, base.n_basis) != (layout.n_joints, layout.n_basis):
                 raise SkillError("the template DMP does not match the layout")
