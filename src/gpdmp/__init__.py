@@ -61,6 +61,7 @@ _LAZY: dict[str, str] = {
     "select_targets": "gpdmp.teach",
     "demonstrate": "gpdmp.teach",
     "GaussianProcess": "gpdmp.gp",
+    "SparseGaussianProcess": "gpdmp.gp_sparse",
     "Hyperparameters": "gpdmp.gp",
     "GPBounds": "gpdmp.gp",
     "GPPriors": "gpdmp.gp",
