@@ -191,7 +191,11 @@ def experiment_section(results: Mapping[str, Any]) -> str:
                 "; the plain kinematic refinement with that model: "
                 f"{_method(r, 'gp_refined')} (it needs exact kinematics)"
             )
-        out.append(line + ".")
+        out.append(
+            line + ". It learns where the imperfect model puts each demonstrated hand, so it "
+            "needs the demonstrated hand positions measured independently of that model (in "
+            "the simulation the true ones; on a real robot the plate's marks or the cameras)."
+        )
     out.append(
         f"- **Stereo error {_num(r.get('stereo_error_mean_mm'), 0)} mm** (paper 63 mm) from the "
         "believed camera rig. Trained on camera-seen endpoints the skill reaches within "
