@@ -877,6 +877,33 @@ _IMPORT_FORMATS = ["auto", "lerobot", "rosbag", "hdf5", "csv", "npz", "db"]
     "feature (lerobot), topic (rosbag), dataset (hdf5); csv: map endpoint_x,... in --columns.",
 )
 @click.option(
+    "--pose",
+    default=None,
+    metavar="SOURCE",
+    help="rosbag: the final hand orientation from a topic (PoseStamped, Pose, "
+    "TransformStamped, QuaternionStamped, Quaternion) or fk (tip_pose of --robot); csv: fk, "
+    "or map qw,qx,qy,qz in --columns. An --endpoint pose topic gives it too.",
+)
+@click.option(
+    "--pose-feature",
+    default=None,
+    metavar="NAME|fk",
+    help="lerobot: the feature of the final hand orientation: a quaternion [4], position + "
+    "quaternion [7] or a rotation matrix [9] / [3, 3]; or fk.",
+)
+@click.option(
+    "--pose-dataset",
+    default=None,
+    metavar="PATH|fk",
+    help="hdf5: the dataset (per demo group) of the hand orientation, rows as --pose-feature.",
+)
+@click.option(
+    "--quat-order",
+    type=click.Choice(["xyzw", "wxyz"]),
+    default=None,
+    help="lerobot/hdf5: the quaternion's component order [xyzw, as ROS and scipy].",
+)
+@click.option(
     "--rate",
     "rate_hz",
     type=_BoundedFloat(1.0, 10_000.0, unit="Hz"),
@@ -1003,6 +1030,8 @@ def db_import(
     --format rosbag --in BAG --joints j1,j2 --segment velocity --endpoint /target;
     --format hdf5 --in demo.hdf5 --dataset 'data/demo_*/obs/joint_pos' --rate 20;
     --format csv --in log.csv --columns time=t,shoulder=q1,elbow=q2 --angle-unit deg.
+    The final hand orientation (for learn --context position_yaw|pose): --pose-feature
+    (lerobot), --pose TOPIC|fk (rosbag), --pose-dataset (hdf5), qw,qx,qy,qz in --columns (csv).
     """
     from gpdmp.database import MovementDatabase
     from gpdmp.formats import import_demonstrations, open_reader

@@ -44,6 +44,8 @@ from gpdmp.errors import DatabaseError
 from gpdmp.formats.resample import RESAMPLE_METHODS, estimate_rate, is_uniform, resample_uniform
 
 __all__ = [
+    "POSE_SHAPES",
+    "QUAT_ORDERS",
     "FormatError",
     "ImportReport",
     "MissingDependencyError",
@@ -52,6 +54,7 @@ __all__ = [
     "detect_format",
     "import_demonstrations",
     "open_reader",
+    "pose_metadata",
     "register_reader",
     "require",
 ]
@@ -74,6 +77,91 @@ def require(module: str, extra: str, what: str) -> ModuleType:
             f"{what} needs the Python package {module.split('.')[0]!r}, which is not "
             f"installed: pip install 'gpdmp[{extra}]'"
         ) from exc
+
+
+#: the quaternion component orders a pose source may use (ROS: x, y, z, w)
+QUAT_ORDERS = ("xyzw", "wxyz")
+
+#: the shapes of a pose value accepted by :func:`pose_metadata`
+POSE_SHAPES = (
+    "4: a quaternion (in --quat-order)",
+    "7: a position (x, y, z, metres) then a quaternion (in --quat-order)",
+    "9 or 3x3: a rotation matrix (row-major)",
+)
+
+#: how far from 1 the norm of a stored quaternion may be (after the conversion)
+POSE_NORM_TOLERANCE = 1e-3
+
+
+def check_quat_order(quat_order: str) -> str:
+    """``quat_order`` if it is one of :data:`QUAT_ORDERS`, else a FormatError."""
+    if quat_order not in QUAT_ORDERS:
+        raise FormatError(f"--quat-order must be xyzw or wxyz, got {quat_order!r}")
+    return quat_order
+
+
+def pose_metadata(value: Any, *, quat_order: str = "xyzw", where: str = "") -> dict[str, Any]:
+    """The final hand orientation of a demonstration as metadata.
+
+    Parameters
+    ----------
+    value : array_like
+        A quaternion (4,), a position and a quaternion (7,), or a rotation
+        matrix (9,) row-major or (3, 3), in the robot's base frame.
+    quat_order : {"xyzw", "wxyz"}
+        The order of the quaternion's components (ROS and scipy: ``xyzw``).
+    where : str
+        The start of an error message (the file and the demonstration).
+
+    Returns
+    -------
+    dict
+        ``final_quat_wxyz`` (unit, sign-canonical, :func:`gpdmp.rotation.canonical`)
+        and ``final_yaw_rad`` (:func:`gpdmp.rotation.yaw_of`, radians in [-pi, pi)).
+
+    Raises
+    ------
+    FormatError
+        Non-finite values, another shape, a quaternion whose norm is not within
+        :data:`POSE_NORM_TOLERANCE` of 1, a matrix that is not a rotation (within
+        1e-3), or a tool x axis that is vertical (no yaw).
+    """
+    from gpdmp import rotation as rot
+
+    check_quat_order(quat_order)
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise FormatError(f"{where}the hand pose is not numeric: {exc}") from None
+    if not np.all(np.isfinite(a)):
+        raise FormatError(f"{where}the hand pose {a.ravel().tolist()} is not finite")
+    shape = a.shape
+    a = a.ravel()
+    try:
+        if a.size in (4, 7) and len(shape) == 1:
+            q = a[-4:]
+            wxyz = q if quat_order == "wxyz" else q[[3, 0, 1, 2]]
+            norm = float(np.linalg.norm(wxyz))
+            if abs(norm - 1.0) > POSE_NORM_TOLERANCE:
+                raise FormatError(
+                    f"{where}the hand quaternion ({quat_order}) {q.tolist()} has norm "
+                    f"{norm:.6f}, not a unit quaternion (within {POSE_NORM_TOLERANCE:g}); "
+                    "wrong --quat-order or not a quaternion?"
+                )
+            quat = rot.canonical(wxyz)
+            R = rot.to_matrix(quat)
+        elif a.size == 9 and shape in ((9,), (3, 3)):
+            R = rot.check_rotation(a.reshape(3, 3), tol=POSE_NORM_TOLERANCE / 10)
+            quat = rot.to_quaternion(R)
+            R = rot.to_matrix(quat)
+        else:
+            raise FormatError(
+                f"{where}the hand pose has shape {shape}; accepted: {'; '.join(POSE_SHAPES)}"
+            )
+        yaw = float(rot.yaw_of(R))
+    except rot.RotationError as exc:
+        raise FormatError(f"{where}the hand pose: {exc}") from None
+    return {"final_quat_wxyz": [float(c) for c in quat], "final_yaw_rad": yaw}
 
 
 # --------------------------------------------------------------------------- helpers
@@ -111,6 +199,18 @@ class EndpointFK:
             index = np.array([key.index(n) for n in self.arm.joint_names])
             self._index[key] = index
         return np.asarray(self.arm.forward_kinematics(np.asarray(q_last)[index]), dtype=float)
+
+    def pose(self, names: Sequence[str], q_last: np.ndarray, where: str = "") -> np.ndarray:
+        """The tool's rotation (3, 3) in the base frame at ``q_last`` (``arm.tip_pose``)."""
+        if not hasattr(self.arm, "tip_pose"):
+            raise FormatError(
+                f"{where}--pose fk: the arm {self.arm.name!r} gives no tool orientation "
+                "(no tip_pose); take the pose from the data instead"
+            )
+        self(names, q_last, where)  # checks the joints
+        index = self._index[tuple(names)]
+        pose = np.asarray(self.arm.tip_pose(np.asarray(q_last)[index]), dtype=float)
+        return pose[:3, :3]
 
 
 def robot_label(robot: str | None) -> str | None:
@@ -164,6 +264,9 @@ def build_demonstration(
     task: str | None = None,
     metadata: Mapping[str, Any] | None = None,
     limits: PlausibilityLimits | None = None,
+    pose: Any | None = None,
+    quat_order: str = "xyzw",
+    pose_fk: EndpointFK | None = None,
 ) -> Demonstration:
     """A validated Demonstration from recorded samples, resampled when needed.
 
@@ -171,8 +274,12 @@ def build_demonstration(
     are stored as they are; otherwise they are resampled onto a uniform grid at
     ``target_rate_hz`` (default ``rate_hz``, else the median rate) with
     :func:`~gpdmp.formats.resample.resample_uniform`. The endpoint is given, or
-    by ``fk`` at the last sample. Every error is a FormatError starting with
-    ``where`` (the file and the demonstration).
+    by ``fk`` at the last sample. The final hand orientation (metadata
+    ``final_quat_wxyz`` and ``final_yaw_rad``, :func:`pose_metadata`) is ``pose``
+    (a quaternion in ``quat_order``, position + quaternion, or a rotation
+    matrix), or by ``pose_fk`` (the arm's ``tip_pose``) at the last sample, or
+    not recorded. Every error is a FormatError starting with ``where`` (the
+    file and the demonstration).
     """
     meta = dict(metadata or {})
     q = np.asarray(q, dtype=np.float64)
@@ -206,6 +313,11 @@ def build_demonstration(
         end = endpoint
         if end is None and fk is not None and np.all(np.isfinite(q[-1])):
             end = fk(names, q[-1])
+        if pose is not None:
+            meta.update(pose_metadata(pose, quat_order=quat_order, where=where))
+        elif pose_fk is not None and np.all(np.isfinite(q[-1])):
+            R = pose_fk.pose(names, q[-1], where)
+            meta.update(pose_metadata(R, where=where))
         return Demonstration(
             q,
             rate_hz=rate_out,

@@ -18,6 +18,11 @@ or a JSON / TOML file with the same keys (``{"time": "t", "joints": {"shoulder":
 ``endpoint_x``, ``endpoint_y``, ``endpoint_z``
     Optional: the endpoint (unit ``length_unit``: m, cm or mm), read from the
     last row of each demonstration.
+``qw``, ``qx``, ``qy``, ``qz``
+    Optional: the final hand orientation, a unit quaternion read from the last
+    row of each demonstration (stored as metadata ``final_quat_wxyz`` and
+    ``final_yaw_rad``); ``pose="fk"`` computes it by ``robot``'s ``tip_pose``
+    instead.
 ``robot``, ``task``
     Optional: columns with the labels (first row of each demonstration).
 any other key
@@ -63,7 +68,17 @@ TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
 #: metres per unit
 LENGTH_UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
-_SPECIAL = ("time", "demo", "endpoint_x", "endpoint_y", "endpoint_z", "robot", "task")
+_QUAT_KEYS = ("qw", "qx", "qy", "qz")
+_SPECIAL = (
+    "time",
+    "demo",
+    "endpoint_x",
+    "endpoint_y",
+    "endpoint_z",
+    *_QUAT_KEYS,
+    "robot",
+    "task",
+)
 _SETTINGS = ("angle_unit", "time_unit", "length_unit", "rate_hz", "delimiter")
 _MAGIC = "# gpdmp-movements-csv"
 
@@ -152,6 +167,7 @@ class CSVReader(Reader):
         robot: str | None = None,
         task: str | None = None,
         limits: PlausibilityLimits | None = None,
+        pose: str | None = None,
     ) -> None:
         super().__init__(path)
         if not self.path.is_file():
@@ -159,7 +175,12 @@ class CSVReader(Reader):
         self._limits = limits
         self._long_format = self._is_long_format()
         if self._long_format:
-            extras = {"--columns": columns, "--rate": rate_hz, "--endpoint": endpoint}
+            extras = {
+                "--columns": columns,
+                "--rate": rate_hz,
+                "--endpoint": endpoint,
+                "--pose": pose,
+            }
             given = [k for k, v in extras.items() if v is not None]
             if given:
                 raise FormatError(
@@ -209,6 +230,22 @@ class CSVReader(Reader):
                 raise FormatError("--endpoint fk needs --robot NAME (the arm's kinematics)")
             self._fk = EndpointFK(robot)
         self._use_end_cols = bool(end_cols) and endpoint != "fk"
+        quat_cols = [k for k in _QUAT_KEYS if k in self._special]
+        if quat_cols and len(quat_cols) != 4:
+            raise FormatError("--columns: give all of qw, qx, qy, qz (the hand quaternion) or none")
+        if pose not in (None, "none", "fk", "columns"):
+            raise FormatError(
+                f"--pose {pose!r}: for a CSV use 'fk' (with --robot), or map qw,qx,qy,qz in "
+                "--columns"
+            )
+        if pose == "columns" and not quat_cols:
+            raise FormatError("--pose columns: map qw,qx,qy,qz in --columns")
+        self._pose_fk: EndpointFK | None = None
+        if pose == "fk":
+            if robot is None:
+                raise FormatError("--pose fk needs --robot NAME (the arm's kinematics)")
+            self._pose_fk = self._fk if self._fk is not None else EndpointFK(robot)
+        self._use_quat_cols = bool(quat_cols) and pose not in ("fk", "none")
         if "time" not in self._special and self._rate is None:
             raise FormatError("--columns maps no time column: give --rate HZ (uniform rows)")
         if gap_s is not None and "demo" in self._special:
@@ -356,6 +393,15 @@ class CSVReader(Reader):
                 * self._length
                 for k in ("endpoint_x", "endpoint_y", "endpoint_z")
             ]
+        quat = None
+        if self._use_quat_cols:
+            index = {c: i for i, c in enumerate(self._header)}
+            quat = [
+                self._number(
+                    group["last"][index[self._special[k]]], group["last_line"], self._special[k]
+                )
+                for k in _QUAT_KEYS
+            ]
         labels: dict[str, str | None] = {"robot": self._robot, "task": self._task}
         for key in ("robot", "task"):
             if key in self._special and labels[key] is None:
@@ -385,6 +431,8 @@ class CSVReader(Reader):
                 self.notes.append(f"dropped {segmenter.dropped} segments shorter than the minimum")
             if endpoint is not None and len(pieces) > 1:
                 raise FormatError(f"{where}endpoint columns with --gap: one endpoint per file only")
+            if quat is not None and len(pieces) > 1:
+                raise FormatError(f"{where}quaternion columns with --gap: one pose per file only")
         else:
             pieces = [(times, q, where, {})]
         for t, values, where_, extra in pieces:
@@ -404,4 +452,7 @@ class CSVReader(Reader):
                 task=labels["task"],
                 metadata={**meta, **extra},
                 limits=self._limits,
+                pose=quat,
+                quat_order="wxyz",
+                pose_fk=self._pose_fk,
             )

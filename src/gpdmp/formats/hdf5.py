@@ -33,10 +33,12 @@ import numpy as np
 
 from gpdmp.database import Demonstration, PlausibilityLimits
 from gpdmp.formats.base import (
+    POSE_SHAPES,
     EndpointFK,
     FormatError,
     Reader,
     build_demonstration,
+    check_quat_order,
     register_reader,
     require,
     robot_label,
@@ -81,6 +83,8 @@ class HDF5Reader(Reader):
         rate_hz: float | None = None,
         resample: str = "pchip",
         limits: PlausibilityLimits | None = None,
+        pose_dataset: str | None = None,
+        quat_order: str = "xyzw",
     ) -> None:
         super().__init__(path)
         self._h5 = _h5py()
@@ -100,6 +104,15 @@ class HDF5Reader(Reader):
             self._fk = EndpointFK(robot)
         elif endpoint not in (None, "none"):
             self._endpoint = endpoint.strip("/")
+        self._quat_order = check_quat_order(quat_order)
+        self._pose: str | None = None
+        self._pose_fk: EndpointFK | None = None
+        if pose_dataset == "fk":
+            if robot is None:
+                raise FormatError("--pose-dataset fk needs --robot NAME (the arm's kinematics)")
+            self._pose_fk = self._fk if self._fk is not None else EndpointFK(robot)
+        elif pose_dataset not in (None, "none"):
+            self._pose = pose_dataset.strip("/")
         self._robot, self._task = robot_label(robot), task
         with self._file() as f:
             self._matches = self._find(f)
@@ -240,6 +253,18 @@ class HDF5Reader(Reader):
                         f"{where}endpoint dataset {epath} has shape {e.shape}, expected (T, >=3)"
                     )
                 endpoint = e[-1, :3]
+            pose = None
+            if self._pose is not None:
+                ppath = f"{group}/{self._pose}" if group else self._pose
+                if ppath not in f:
+                    raise FormatError(f"{where}no pose dataset {ppath!r}")
+                e = np.asarray(f[ppath][()], dtype=np.float64)
+                if e.ndim < 2 or e.shape[0] < 1 or e.shape[1:] not in ((4,), (7,), (9,), (3, 3)):
+                    raise FormatError(
+                        f"{where}pose dataset {ppath} has shape {e.shape}; accepted per row: "
+                        f"{'; '.join(POSE_SHAPES)}"
+                    )
+                pose = e[-1]
         except FormatError:
             raise
         except (OSError, KeyError, ValueError, TypeError) as exc:
@@ -258,4 +283,7 @@ class HDF5Reader(Reader):
             task=self._task if self._task is not None else self._env_name,
             metadata={"source": "hdf5", "file": self.path.name, "dataset": path},
             limits=self._limits,
+            pose=pose,
+            quat_order=self._quat_order,
+            pose_fk=self._pose_fk,
         )

@@ -15,7 +15,11 @@ Each episode becomes one demonstration: the joint positions are a feature
 (default ``observation.state``), optionally only some of its joints (``joints``,
 by the names in ``meta/info.json``); the endpoint comes from a feature (its first
 three values at the last frame, metres), from the forward kinematics of
-``robot`` (``endpoint="fk"``) or is unknown. The robot label is ``robot`` or the
+``robot`` (``endpoint="fk"``) or is unknown. The final hand orientation
+(metadata ``final_quat_wxyz``, ``final_yaw_rad``) comes from ``pose_feature``
+at the last frame -- a quaternion ``[4]`` (in ``quat_order``, default ``xyzw``),
+a position and quaternion ``[7]``, or a rotation matrix ``[9]`` (row-major) or
+``[3, 3]`` -- or from ``robot``'s ``tip_pose`` (``pose_feature="fk"``). The robot label is ``robot`` or the
 dataset's ``robot_type``; the task label is the episode's first task. The data
 files are read in record batches, so memory is bounded by the longest episode.
 
@@ -37,10 +41,12 @@ import numpy as np
 from gpdmp._io import atomic_write_text, load_json, make_temp_dir
 from gpdmp.database import Demonstration, PlausibilityLimits
 from gpdmp.formats.base import (
+    POSE_SHAPES,
     EndpointFK,
     FormatError,
     Reader,
     build_demonstration,
+    check_quat_order,
     register_reader,
     require,
     robot_label,
@@ -132,6 +138,8 @@ class LeRobotReader(Reader):
         rate_hz: float | None = None,
         resample: str = "pchip",
         limits: PlausibilityLimits | None = None,
+        pose_feature: str | None = None,
+        quat_order: str = "xyzw",
     ) -> None:
         super().__init__(path)
         root = self.path
@@ -187,6 +195,25 @@ class LeRobotReader(Reader):
             if self._endpoint_width < 3:
                 raise FormatError(f"{where}--endpoint feature {endpoint!r} has fewer than 3 values")
             self._endpoint_feature = endpoint
+        self._quat_order = check_quat_order(quat_order)
+        self._pose_feature: str | None = None
+        self._pose_shape: tuple[int, ...] = ()
+        self._pose_fk: EndpointFK | None = None
+        if pose_feature == "fk":
+            if robot is None:
+                raise FormatError("--pose-feature fk needs --robot NAME (the arm's kinematics)")
+            self._pose_fk = self._fk if self._fk is not None else EndpointFK(robot)
+        elif pose_feature not in (None, "none"):
+            if pose_feature not in features:
+                raise FormatError(f"{where}--pose-feature: no feature {pose_feature!r}")
+            spec = features[pose_feature]
+            shape = spec.get("shape") if isinstance(spec, Mapping) else None
+            if shape not in ([4], [7], [9], [3, 3]):
+                raise FormatError(
+                    f"{where}--pose-feature {pose_feature!r} has shape {shape!r}; accepted: "
+                    f"{'; '.join(POSE_SHAPES)}"
+                )
+            self._pose_feature, self._pose_shape = pose_feature, tuple(shape)
         self._robot = robot_label(robot) if robot is not None else info.get("robot_type")
         if self._robot is not None and not isinstance(self._robot, str):
             self._robot = None
@@ -293,6 +320,8 @@ class LeRobotReader(Reader):
                 columns.append(optional)
         if self._endpoint_feature is not None:
             columns.append(self._endpoint_feature)
+        if self._pose_feature is not None and self._pose_feature not in columns:
+            columns.append(self._pose_feature)
         missing = [c for c in columns if c not in names]
         if missing:
             raise FormatError(f"{path}: no column {', '.join(missing)}")
@@ -333,6 +362,21 @@ class LeRobotReader(Reader):
                     if self._endpoint_feature is not None
                     else None
                 )
+                pose = None
+                if self._pose_feature is not None:
+                    what = f"{path}: column {self._pose_feature!r} "
+                    column = batch.column(self._pose_feature)
+                    if self._pose_shape == (3, 3):
+                        if isinstance(column, pa.ChunkedArray):
+                            column = column.combine_chunks()
+                        if column.null_count:
+                            raise FormatError(f"{what}has missing (null) frames")
+                        inner = column.flatten()
+                        if len(inner) != 3 * len(column):
+                            raise FormatError(f"{what}has frames that are not 3 x 3 matrices")
+                        pose = _vectors(pa, inner, 3, what).reshape(len(column), 9)
+                    else:
+                        pose = _vectors(pa, column, self._pose_shape[0], what)
                 tasks = (
                     np.asarray(batch.column("task_index").to_numpy(zero_copy_only=False))
                     if "task_index" in columns
@@ -354,7 +398,14 @@ class LeRobotReader(Reader):
                             )
                         if index not in expected:
                             raise FormatError(f"{path}: episode {index} is not in meta/episodes")
-                        current = {"index": index, "q": [], "t": [], "end": None, "task": None}
+                        current = {
+                            "index": index,
+                            "q": [],
+                            "t": [],
+                            "end": None,
+                            "task": None,
+                            "pose": None,
+                        }
                         if tasks is not None:
                             current["task"] = int(tasks[lo])
                     current["q"].append(state[lo:hi][:, self._index])
@@ -362,6 +413,8 @@ class LeRobotReader(Reader):
                         current["t"].append(times[lo:hi])
                     if end is not None:
                         current["end"] = end[hi - 1, :3]
+                    if pose is not None:
+                        current["pose"] = pose[hi - 1]
         except (OSError, pa.ArrowException) as exc:
             raise FormatError(
                 f"{path}: cannot read the data (truncated or damaged?): {exc}"
@@ -433,6 +486,9 @@ class LeRobotReader(Reader):
             task=task,
             metadata=metadata,
             limits=self._limits,
+            pose=current["pose"],
+            quat_order=self._quat_order,
+            pose_fk=self._pose_fk,
         )
 
 

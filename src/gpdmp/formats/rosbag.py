@@ -16,6 +16,13 @@ The endpoint is the latest message on ``endpoint`` (a topic of
 frame) received up to the end of the demonstration, or the forward kinematics of
 ``robot`` at the last sample (``endpoint="fk"``).
 
+The final hand orientation (metadata ``final_quat_wxyz``, ``final_yaw_rad``) is
+the orientation of the latest message on ``pose`` (``PoseStamped``, ``Pose``,
+``TransformStamped``, ``QuaternionStamped`` or ``Quaternion``) up to the end of
+the demonstration, or ``robot``'s ``tip_pose`` at the last sample
+(``pose="fk"``); without ``pose``, an ``endpoint`` topic that carries an
+orientation (PoseStamped, Pose, TransformStamped) gives it too.
+
 Messages are read one at a time in time order: memory is bounded by the longest
 demonstration, not by the bag. Needs rosbags: ``pip install 'gpdmp[ros]'``.
 """
@@ -35,6 +42,7 @@ from gpdmp.formats.base import (
     FormatError,
     Reader,
     build_demonstration,
+    pose_metadata,
     register_reader,
     require,
     robot_label,
@@ -51,6 +59,14 @@ _ENDPOINT_TYPES = {
     "geometry_msgs/msg/Point": lambda m: m,
     "geometry_msgs/msg/TransformStamped": lambda m: m.transform.translation,
     "geometry_msgs/msg/Vector3Stamped": lambda m: m.vector,
+}
+#: message type -> its orientation (a geometry_msgs/Quaternion, fields x, y, z, w)
+_POSE_TYPES = {
+    "geometry_msgs/msg/PoseStamped": lambda m: m.pose.orientation,
+    "geometry_msgs/msg/Pose": lambda m: m.orientation,
+    "geometry_msgs/msg/TransformStamped": lambda m: m.transform.rotation,
+    "geometry_msgs/msg/QuaternionStamped": lambda m: m.quaternion,
+    "geometry_msgs/msg/Quaternion": lambda m: m,
 }
 
 
@@ -97,6 +113,7 @@ class RosbagReader(Reader):
         resample: str = "pchip",
         time_source: str = "header",
         limits: PlausibilityLimits | None = None,
+        pose: str | None = None,
     ) -> None:
         super().__init__(path)
         self._highlevel, typesys = _rosbags()
@@ -150,6 +167,19 @@ class RosbagReader(Reader):
             self._fk = EndpointFK(robot)
         elif endpoint not in (None, "none"):
             self._endpoint_topic = endpoint
+        self._pose_fk: EndpointFK | None = None
+        self._pose_topic: str | None = None
+        if pose == "fk":
+            if robot is None:
+                raise FormatError("--pose fk needs --robot NAME (the arm's kinematics)")
+            self._pose_fk = self._fk if self._fk is not None else EndpointFK(robot)
+            if not hasattr(self._pose_fk.arm, "tip_pose"):
+                raise FormatError(
+                    f"--pose fk: the arm {self._pose_fk.arm.name!r} gives no tool orientation "
+                    "(no tip_pose); take the pose from a topic instead"
+                )
+        elif pose not in (None, "none"):
+            self._pose_topic = pose
         self._robot, self._task = robot_label(robot), task
         self._rate, self._resample, self._limits = rate_hz, resample, limits
         with self._open() as reader:  # check the topics now, before any reading
@@ -162,7 +192,12 @@ class RosbagReader(Reader):
             raise FormatError(f"{where}no topic {topic!r}; the bag has: {self._list(topics)}")
         if topics[topic] != _JOINT_STATE:
             raise FormatError(f"{where}topic {topic} is {topics[topic]}, expected {_JOINT_STATE}")
-        for what, name in (("--endpoint", self._endpoint_topic), ("--marker-topic", marker_topic)):
+        named = (
+            ("--endpoint", self._endpoint_topic),
+            ("--pose", self._pose_topic),
+            ("--marker-topic", marker_topic),
+        )
+        for what, name in named:
             if name is not None and name not in topics:
                 raise FormatError(
                     f"{where}{what}: no topic {name!r}; the bag has: {self._list(topics)}"
@@ -172,6 +207,17 @@ class RosbagReader(Reader):
                 f"{where}--endpoint topic {self._endpoint_topic} is {topics[self._endpoint_topic]}; "
                 f"expected one of {', '.join(t.split('/')[-1] for t in _ENDPOINT_TYPES)}"
             )
+        if self._pose_topic is not None and topics[self._pose_topic] not in _POSE_TYPES:
+            raise FormatError(
+                f"{where}--pose topic {self._pose_topic} is {topics[self._pose_topic]}; "
+                f"expected one of {', '.join(t.split('/')[-1] for t in _POSE_TYPES)}"
+            )
+        if (
+            pose is None
+            and self._endpoint_topic is not None
+            and topics[self._endpoint_topic] in _POSE_TYPES
+        ):
+            self._pose_topic = self._endpoint_topic  # its orientation too
 
     @staticmethod
     def _list(topics: dict[str, str]) -> str:
@@ -197,12 +243,18 @@ class RosbagReader(Reader):
         self.notes = []
         segmenter = Segmenter(self._segmentation)
         endpoints: list[tuple[float, np.ndarray, str]] = []  # (time s, xyz m, frame)
+        poses: list[tuple[float, np.ndarray, int]] = []  # (time s, wxyz, message number)
         index_of: dict[tuple[str, ...], np.ndarray] = {}
         names_out: tuple[str, ...] | None = self._joints
         where = f"{self.path}: "
         count = 0
         with self._open() as reader:
-            wanted = {self._topic, self._endpoint_topic, self._marker_topic} - {None}
+            wanted = {
+                self._topic,
+                self._endpoint_topic,
+                self._pose_topic,
+                self._marker_topic,
+            } - {None}
             connections = [c for c in reader.connections if c.topic in wanted]
             try:
                 messages = reader.messages(connections=connections)
@@ -241,16 +293,25 @@ class RosbagReader(Reader):
                                 f"but {position.shape[0]} positions"
                             )
                         for seg in segmenter.push(t, position[index]):
-                            yield self._demo(seg, names_out, endpoints)
-                    elif connection.topic == self._endpoint_topic:
+                            yield self._demo(seg, names_out, endpoints, poses)
+                        continue
+                    used = False
+                    if connection.topic == self._endpoint_topic:
                         p = _ENDPOINT_TYPES[connection.msgtype](msg)
                         frame = getattr(getattr(msg, "header", None), "frame_id", "") or ""
                         endpoints.append((t, np.array([p.x, p.y, p.z], dtype=np.float64), frame))
                         if len(endpoints) > 64:  # keep the recent ones only (bounded)
                             del endpoints[:-64]
-                    else:
+                        used = True
+                    if connection.topic == self._pose_topic:
+                        o = _POSE_TYPES[connection.msgtype](msg)
+                        poses.append((t, np.array([o.w, o.x, o.y, o.z], dtype=np.float64), count))
+                        if len(poses) > 64:
+                            del poses[:-64]
+                        used = True
+                    if not used:
                         for seg in segmenter.marker(t, _marker_kind(msg)):
-                            yield self._demo(seg, names_out, endpoints)
+                            yield self._demo(seg, names_out, endpoints, poses)
             except FormatError:
                 raise
             except Exception as exc:
@@ -258,7 +319,7 @@ class RosbagReader(Reader):
                     f"{where}cannot read the bag (truncated or damaged?): {exc}"
                 ) from exc
             for seg in segmenter.finish():
-                yield self._demo(seg, names_out, endpoints)
+                yield self._demo(seg, names_out, endpoints, poses)
         self.fraction = 1.0
         if segmenter.dropped:
             self.notes.append(
@@ -273,6 +334,7 @@ class RosbagReader(Reader):
         seg: Any,
         names: tuple[str, ...] | None,
         endpoints: list[tuple[float, np.ndarray, str]],
+        poses: list[tuple[float, np.ndarray, int]],
     ) -> Demonstration:
         assert names is not None
         where = f"{self.path}: demonstration {seg.index} ({seg.start_s:.3f} .. {seg.end_s:.3f} s): "
@@ -293,6 +355,21 @@ class RosbagReader(Reader):
             endpoint = before[-1][1]
             if before[-1][2]:
                 metadata["endpoint_frame"] = before[-1][2]
+        if self._pose_topic is not None:
+            latest = [p for p in poses if p[0] <= seg.end_s + 1e-9]
+            if not latest:
+                raise FormatError(
+                    f"{where}no message on {self._pose_topic} before its end (the hand pose)"
+                )
+            t_pose, quat, number = latest[-1]
+            metadata.update(
+                pose_metadata(
+                    quat,
+                    quat_order="wxyz",
+                    where=f"{where}the {self._pose_topic} message at {t_pose:.6f} s "
+                    f"(bag message {number}): ",
+                )
+            )
         return build_demonstration(
             seg.values,
             names,
@@ -306,6 +383,7 @@ class RosbagReader(Reader):
             task=self._task,
             metadata=metadata,
             limits=self._limits,
+            pose_fk=self._pose_fk,
         )
 
 
