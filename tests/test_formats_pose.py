@@ -501,6 +501,20 @@ def test_rosbag_bad_quaternion_refused_nothing_written(front, tmp_path):
     assert not db.exists() or stored(db) == []
 
 
+def test_rosbag_bad_endpoint_orientation_names_pose_none(front, tmp_path):
+    # /tool_tf as the --endpoint: its (bad) orientation is taken too unless --pose none
+    trajectories, poses = front
+    bag = write_pose_bag(tmp_path / "bag", trajectories[:3], poses[:3], bad={1: [0, 0, 0, 0]})
+    db = tmp_path / "demos.sqlite"
+    args = ["db", "import", "--db", db, "--in", bag, "--gap", "0.5", "--endpoint", "/tool_tf"]
+    line = one_error(args)
+    assert "demonstration 1" in line and "--pose none imports without it" in line
+    assert not db.exists() or stored(db) == []
+    ok([*args, "--pose", "none"])
+    demos = stored(db)
+    assert len(demos) == 3 and all("final_quat_wxyz" not in d.metadata for d in demos)
+
+
 @pytest.mark.parametrize(
     "options, message",
     [

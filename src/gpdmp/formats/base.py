@@ -134,7 +134,8 @@ def pose_metadata(value: Any, *, quat_order: str = "xyzw", where: str = "") -> d
     except (TypeError, ValueError) as exc:
         raise FormatError(f"{where}the hand pose is not numeric: {exc}") from None
     if not np.all(np.isfinite(a)):
-        raise FormatError(f"{where}the hand pose {a.ravel().tolist()} is not finite")
+        shown = ", ".join(f"{v:.4g}" for v in a.ravel())
+        raise FormatError(f"{where}the hand pose [{shown}] is not finite")
     shape = a.shape
     a = a.ravel()
     try:
@@ -143,10 +144,10 @@ def pose_metadata(value: Any, *, quat_order: str = "xyzw", where: str = "") -> d
             wxyz = q if quat_order == "wxyz" else q[[3, 0, 1, 2]]
             norm = float(np.linalg.norm(wxyz))
             if abs(norm - 1.0) > POSE_NORM_TOLERANCE:
+                shown = ", ".join(f"{v:.4g}" for v in q)
                 raise FormatError(
-                    f"{where}the hand quaternion ({quat_order}) {q.tolist()} has norm "
-                    f"{norm:.6f}, not a unit quaternion (within {POSE_NORM_TOLERANCE:g}); "
-                    "wrong --quat-order or not a quaternion?"
+                    f"{where}the hand quaternion ({quat_order}) [{shown}] has norm "
+                    f"{norm:.6f}: not a unit quaternion (within {POSE_NORM_TOLERANCE:g})"
                 )
             quat = rot.canonical(wxyz)
             R = rot.to_matrix(quat)

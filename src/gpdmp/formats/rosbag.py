@@ -169,6 +169,7 @@ class RosbagReader(Reader):
             self._endpoint_topic = endpoint
         self._pose_fk: EndpointFK | None = None
         self._pose_topic: str | None = None
+        self._pose_auto = False  # the orientation of the --endpoint topic, not asked for
         if pose == "fk":
             if robot is None:
                 raise FormatError("--pose fk needs --robot NAME (the arm's kinematics)")
@@ -218,6 +219,7 @@ class RosbagReader(Reader):
             and topics[self._endpoint_topic] in _POSE_TYPES
         ):
             self._pose_topic = self._endpoint_topic  # its orientation too
+            self._pose_auto = True
 
     @staticmethod
     def _list(topics: dict[str, str]) -> str:
@@ -361,15 +363,21 @@ class RosbagReader(Reader):
                 raise FormatError(
                     f"{where}no message on {self._pose_topic} before its end (the hand pose)"
                 )
-            t_pose, quat, number = latest[-1]
-            metadata.update(
-                pose_metadata(
+            t_pose, quat, _number = latest[-1]
+            try:
+                pose = pose_metadata(
                     quat,
                     quat_order="wxyz",
-                    where=f"{where}the {self._pose_topic} message at {t_pose:.6f} s "
-                    f"(bag message {number}): ",
+                    where=f"{where}the {self._pose_topic} message at {t_pose:.6f} s: ",
                 )
-            )
+            except FormatError as exc:
+                if not self._pose_auto:
+                    raise
+                raise FormatError(
+                    f"{exc} (the orientation of the --endpoint topic; --pose none imports "
+                    "without it)"
+                ) from None
+            metadata.update(pose)
         return build_demonstration(
             seg.values,
             names,
