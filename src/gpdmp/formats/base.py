@@ -354,7 +354,10 @@ class Reader(ABC):
     ``endpoint="fk"`` also the arm whose forward kinematics gives the endpoint),
     ``task`` (label), ``endpoint`` (``None``: unknown; ``"fk"``; or the name of
     a feature / topic / column / dataset holding it), ``rate_hz`` (resample
-    onto this rate), ``resample`` (method), ``limits``.
+    onto this rate), ``resample`` (method), ``limits``; the final hand
+    orientation: ``pose_feature`` (lerobot), ``pose`` (rosbag: a topic or
+    ``"fk"``; csv: ``"fk"`` or ``"columns"``), ``pose_dataset`` (hdf5), with
+    ``quat_order`` (``"xyzw"`` or ``"wxyz"``) where the numbers are unnamed.
     """
 
     name: ClassVar[str] = ""

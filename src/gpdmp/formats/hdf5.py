@@ -12,6 +12,11 @@ relative to it:
   ``env_args`` ``control_freq``);
 * ``endpoint``: a dataset (T, >= 3) whose first three values at the last row are
   the endpoint, metres (e.g. ``obs/robot0_eef_pos``), or ``"fk"`` with ``robot``.
+* ``pose_dataset``: a dataset whose last row is the final hand orientation -- a
+  quaternion (T, 4) in ``quat_order`` (default ``xyzw``, robomimic's
+  ``obs/robot0_eef_quat``), a position and quaternion (T, 7), or rotation
+  matrices (T, 9) / (T, 3, 3) -- or ``"fk"`` (``robot``'s ``tip_pose``); stored as
+  metadata ``final_quat_wxyz`` and ``final_yaw_rad``.
 
 Joint names: the dataset's ``joint_names`` (or ``names``) attribute, selected
 by ``joints``; without the attribute ``joints`` names the columns. The task
