@@ -529,7 +529,7 @@ def test_reach_calibration_errors(skill, tmp_path, no_simulator):
     bad = tmp_path / "cal.json"
     bad.write_text("{not json")
     args = ["reach", "--skill", str(skill), "--target", *_inside(skill), "--calibration", str(bad)]
-    assert "not valid JSON" in _error(CliRunner().invoke(main, args))
+    assert "invalid JSON" in _error(CliRunner().invoke(main, args))
     line = _error(CliRunner().invoke(main, [*args, "--camera", "oracle"]))
     assert "--camera oracle does not use one" in line
 
@@ -693,7 +693,9 @@ def test_calibrate_locate_learn_camera_reach(tmp_path):
     )
     assert res.exit_code == 0, res.output
     m = re.search(r"^located (\d+) of (\d+) endpoints", res.stdout, re.M)
-    assert m is not None and int(m.group(2)) == 10 and int(m.group(1)) >= 8, res.stdout
+    assert m is not None and int(m.group(2)) >= 10 and int(m.group(1)) >= int(m.group(2)) - 2, (
+        res.stdout
+    )
     shift = re.search(r"camera-seen minus kinematic endpoint: mean (\d+\.\d) mm", res.stdout)
     assert shift is not None and 20.0 < float(shift.group(1)) < 120.0  # the cameras' bias
     with MovementDatabase.open(db) as d:

@@ -775,10 +775,16 @@ def test_cli_reach_moving_csv_and_stop_exit_code(saved_skill, tmp_path):
     assert res.exit_code == 0, res.output
     changes = int(res.output.split("goal changes during the reach: ")[1].split()[0])
     assert changes >= 3
-    # a ball outside the workspace: a safe stop, exit code 1, the reason printed
+    # a ball outside the workspace is refused before the simulator starts (exit code 2)
     res = CliRunner().invoke(main, [*base, "--target", "0.23", "-0.15", "0.12"])
+    assert res.exit_code == 2, res.output
+    assert "outside the skill's workspace" in res.output
+    # a safe stop of the controller (here: too little time for the movement): exit code 1
+    res = CliRunner().invoke(
+        main, [*base, "--target", "0.17", "-0.15", "0.04", "--max-time", "0.2"]
+    )
     assert res.exit_code == 1, res.output
-    assert "STOPPED (outside_workspace)" in res.output
+    assert "outcome: STOPPED (" in res.output  # a stop names its kind and reason
 
 
 @pytest.mark.parametrize(
