@@ -25,6 +25,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 # ----------------------------------------------------------------------------- bad settings
 
+# the quick Panda run is a module fixture: keep the module on one xdist worker
+pytestmark = pytest.mark.xdist_group("arm_experiment")
+
 
 def test_out_dir_that_is_a_file_is_an_experiment_error(tmp_path: Path) -> None:
     f = tmp_path / "results"

@@ -22,7 +22,8 @@ import gpdmp
 from gpdmp.cli import main
 from gpdmp.experiment import ExperimentConfig, ExperimentError, paper_table_rows, run_experiment
 
-pytestmark = pytest.mark.slow
+# slow, and on one xdist worker (the run is shared by the module; no worker waits for it)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("experiment")]
 
 FIGURES = (
     "fig2_demonstrations.png",
