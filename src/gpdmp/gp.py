@@ -1419,8 +1419,15 @@ class GaussianProcess:
             d = np.diag(Kinv).copy()
             mu[:, g.cols] = self._Ys[:, g.cols] - g.alpha / d[:, None]
             var[:, g.cols] = (1.0 / d)[:, None]
+        return self._loo_result(mu, var)
+
+    def _loo_result(self, mu: np.ndarray, var: np.ndarray) -> LOOResult:
+        """The :class:`LOOResult` from leave-one-out means and variances (n, m) in the
+        standardised output space: back to the data's units, with the log predictive
+        density. Shared by the exact and the sparse GP."""
         if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(var))):
             raise _nonfinite_prediction("leave-one-out prediction")
+        n = self._Y.shape[0]
         ys = self._pre.y_scale
         r_s = self._Ys - mu
         lpd = float(np.sum(-0.5 * np.log(var) - 0.5 * r_s**2 / var - 0.5 * _LOG_2PI))

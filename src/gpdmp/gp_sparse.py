@@ -824,18 +824,10 @@ class SparseGaussianProcess:
                     alpha = (Yc - (A.T @ t) * sn) / g.sn2
                     mu[a:e, g.cols] = Yc - alpha / d[:, None]
                     var[a:e, g.cols] = (1.0 / d)[:, None]
-        if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(var)) and np.all(var > 0)):
+        if not np.all(var > 0):  # the approximation's variances: positive, or no answer
             raise _nonfinite_prediction("leave-one-out prediction")
-        ys = self._pre.y_scale
-        r_s = self._Ys - mu
-        lpd = float(np.sum(-0.5 * np.log(var) - 0.5 * r_s**2 / var - 0.5 * _LOG_2PI))
-        lpd -= n * float(np.sum(np.log(ys)))
-        mean = self._pre.prior_mean(self._Xn) + mu * ys
-        std = np.sqrt(var) * ys
-        res = self._Y - mean
-        if self._single:
-            mean, std, res = mean[:, 0], std[:, 0], res[:, 0]
-        return LOOResult(mean=mean, std=std, residual=res, log_predictive=lpd)
+        # the same assembly as the exact GP's (same attribute names for the data)
+        return GaussianProcess._loo_result(self, mu, var)  # type: ignore[arg-type]
 
     # ------------------------------------------------------------------ properties
 
