@@ -67,6 +67,7 @@ from gpdmp.experiment import (
     _Steps,
     _versions,
     _write_text,
+    learning_curve_lines,
 )
 
 __all__ = [
@@ -948,16 +949,7 @@ def _report(r: dict[str, Any]) -> str:
         f"![workspace]({r['figures']['workspace']})",
         "",
     ]
-    if r.get("learning_curve"):
-        lines += ["### Learning curve (held-out mean error, mm)", ""]
-        for order, c in r["learning_curve"].items():
-            pairs = ", ".join(
-                f"{n}: {_fmt(e, 1)}" for n, e in zip(c["n_demos"], c["mean_error_mm"], strict=True)
-            )
-            lines.append(f"- {order}: {pairs} (to 8 mm: {c['demos_to_8mm'] or 'never'})")
-        if "learning_curve" in r["figures"]:
-            lines += ["", f"![learning curve]({r['figures']['learning_curve']})"]
-        lines.append("")
+    lines += learning_curve_lines(r)
     lines += [
         "## Reaching in the simulator, the fixed pair in the loop",
         "",

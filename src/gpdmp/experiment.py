@@ -1202,6 +1202,22 @@ def _known(points: Any) -> np.ndarray:
 # ----------------------------------------------------------------------------- report
 
 
+def learning_curve_lines(r: dict[str, Any]) -> list[str]:
+    """The report's learning-curve section (markdown lines) from the results, or none."""
+    if not r.get("learning_curve"):
+        return []
+    lines = ["### Learning curve (held-out mean error, mm)", ""]
+    for order, c in r["learning_curve"].items():
+        pairs = ", ".join(
+            f"{n}: {_fmt(e, 1)}" for n, e in zip(c["n_demos"], c["mean_error_mm"], strict=True)
+        )
+        lines.append(f"- {order}: {pairs} (to 8 mm: {c['demos_to_8mm'] or 'never'})")
+    if "learning_curve" in r["figures"]:
+        lines += ["", f"![learning curve]({r['figures']['learning_curve']})"]
+    lines.append("")
+    return lines
+
+
 def _report(r: dict[str, Any], files: dict[str, Path], out: Path) -> str:
     def num(key: str, digits: int = 1) -> str:
         return _fmt(r.get(key), digits)
@@ -1302,16 +1318,7 @@ def _report(r: dict[str, Any], files: dict[str, Path], out: Path) -> str:
         f"![Fig. 4]({r['figures']['fig4_workspace']})",
         "",
     ]
-    if r.get("learning_curve"):
-        lines += ["### Learning curve (held-out mean error, mm)", ""]
-        for order, c in r["learning_curve"].items():
-            pairs = ", ".join(
-                f"{n}: {_fmt(e, 1)}" for n, e in zip(c["n_demos"], c["mean_error_mm"], strict=True)
-            )
-            lines.append(f"- {order}: {pairs} (to 8 mm: {c['demos_to_8mm'] or 'never'})")
-        if "learning_curve" in r["figures"]:
-            lines += ["", f"![learning curve]({r['figures']['learning_curve']})"]
-        lines.append("")
+    lines += learning_curve_lines(r)
     lines += [
         "## Reaching in the simulator, vision in the loop",
         "",
