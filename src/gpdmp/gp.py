@@ -688,7 +688,65 @@ class _Group:
         )
 
 
-class GaussianProcess:
+class _FittedGP:
+    """What the exact and the sparse GP share once fitted: the training data and each
+    group's hyperparameters (attributes ``_fitted``, ``_X``, ``_Y``, ``_single``,
+    ``_groups``, ``_pre``)."""
+
+    def _check_fitted(self) -> None:
+        if not self._fitted:
+            raise GPError("the Gaussian process is not fitted yet: call fit(X, Y) first")
+
+    @property
+    def n_train(self) -> int:
+        """Number of training points."""
+        self._check_fitted()
+        return len(self._X)
+
+    @property
+    def n_inputs(self) -> int:
+        """Input dimension D."""
+        self._check_fitted()
+        return self._X.shape[1]
+
+    @property
+    def n_outputs(self) -> int:
+        """Number of outputs m."""
+        self._check_fitted()
+        return self._Y.shape[1]
+
+    @property
+    def X_train(self) -> np.ndarray:
+        """Training inputs (a copy)."""
+        self._check_fitted()
+        return self._X.copy()
+
+    @property
+    def Y_train(self) -> np.ndarray:
+        """Training outputs (a copy, (n,) for a single-output process)."""
+        self._check_fitted()
+        return self._Y[:, 0].copy() if self._single else self._Y.copy()
+
+    @property
+    def group_columns(self) -> dict[str, np.ndarray]:
+        """Output columns of each group."""
+        self._check_fitted()
+        return {g.name: g.cols.copy() for g in self._groups}
+
+    @property
+    def hyperparameters(self) -> dict[str, Hyperparameters]:
+        """Fitted hyperparameters per group (lengthscales in input units)."""
+        self._check_fitted()
+        out = {}
+        for g in self._groups:
+            ell = g.ell * self._pre.x_scale
+            out[g.name] = Hyperparameters(
+                math.exp(g.theta[0]), math.exp(g.theta[1]), tuple(ell.tolist())
+            )
+        return out
+
+
+class GaussianProcess(_FittedGP):
     """Multi-output Gaussian-process regression with the ARD SE kernel (paper eqs. 1-5).
 
     Parameters
@@ -1151,10 +1209,6 @@ class GaussianProcess:
         self._ys2 = pre.y_scale**2
         self._ys = pre.y_scale.copy()
 
-    def _check_fitted(self) -> None:
-        if not self._fitted:
-            raise GPError("the Gaussian process is not fitted yet: call fit(X, Y) first")
-
     def predict_one(self, x: Any, return_std: bool = False) -> Any:
         """Fast path for one query (the 120 Hz control loop).
 
@@ -1440,54 +1494,6 @@ class GaussianProcess:
         return LOOResult(mean=mean, std=std, residual=res, log_predictive=lpd)
 
     # ------------------------------------------------------------------ properties
-
-    @property
-    def n_train(self) -> int:
-        """Number of training points."""
-        self._check_fitted()
-        return len(self._X)
-
-    @property
-    def n_inputs(self) -> int:
-        """Input dimension D."""
-        self._check_fitted()
-        return self._X.shape[1]
-
-    @property
-    def n_outputs(self) -> int:
-        """Number of outputs m."""
-        self._check_fitted()
-        return self._Y.shape[1]
-
-    @property
-    def X_train(self) -> np.ndarray:
-        """Training inputs (a copy)."""
-        self._check_fitted()
-        return self._X.copy()
-
-    @property
-    def Y_train(self) -> np.ndarray:
-        """Training outputs (a copy, (n,) for a single-output process)."""
-        self._check_fitted()
-        return self._Y[:, 0].copy() if self._single else self._Y.copy()
-
-    @property
-    def group_columns(self) -> dict[str, np.ndarray]:
-        """Output columns of each group."""
-        self._check_fitted()
-        return {g.name: g.cols.copy() for g in self._groups}
-
-    @property
-    def hyperparameters(self) -> dict[str, Hyperparameters]:
-        """Fitted hyperparameters per group (lengthscales in input units)."""
-        self._check_fitted()
-        out = {}
-        for g in self._groups:
-            ell = g.ell * self._pre.x_scale
-            out[g.name] = Hyperparameters(
-                math.exp(g.theta[0]), math.exp(g.theta[1]), tuple(ell.tolist())
-            )
-        return out
 
     @property
     def n_iter(self) -> int:

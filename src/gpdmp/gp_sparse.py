@@ -73,6 +73,7 @@ from gpdmp.gp import (
     _as_array,
     _blas_limit,
     _cholesky,
+    _FittedGP,
     _inputs,
     _nonfinite_prediction,
     _nonzero_scale,
@@ -292,7 +293,7 @@ def _statistics(
 # ----------------------------------------------------------------------------- the process
 
 
-class SparseGaussianProcess:
+class SparseGaussianProcess(_FittedGP):
     """Sparse multi-output GP regression (inducing points, Titsias 2009); see the module.
 
     Parameters
@@ -672,10 +673,6 @@ class SparseGaussianProcess:
         self._C = C
         self._sf2 = np.array([g.sf2 for g in self._groups])
 
-    def _check_fitted(self) -> None:
-        if not self._fitted:
-            raise GPError("the Gaussian process is not fitted yet: call fit(X, Y) first")
-
     def predict_one(self, x: Any, return_std: bool = False) -> Any:
         """One query (shape (D,)): mean (m,), and std (m,) when ``return_std``."""
         self._check_fitted()
@@ -832,24 +829,6 @@ class SparseGaussianProcess:
     # ------------------------------------------------------------------ properties
 
     @property
-    def n_train(self) -> int:
-        """Number of training points."""
-        self._check_fitted()
-        return len(self._X)
-
-    @property
-    def n_inputs(self) -> int:
-        """Input dimension D."""
-        self._check_fitted()
-        return self._X.shape[1]
-
-    @property
-    def n_outputs(self) -> int:
-        """Number of outputs."""
-        self._check_fitted()
-        return self._Y.shape[1]
-
-    @property
     def n_inducing_points(self) -> int:
         """Number m of inducing inputs actually used."""
         self._check_fitted()
@@ -860,37 +839,6 @@ class SparseGaussianProcess:
         """The inducing inputs in input units (a copy), shape (m, D)."""
         self._check_fitted()
         return self._Z * self._pre.x_scale + self._pre.x_offset
-
-    @property
-    def X_train(self) -> np.ndarray:
-        """Training inputs (a copy)."""
-        self._check_fitted()
-        return self._X.copy()
-
-    @property
-    def Y_train(self) -> np.ndarray:
-        """Training outputs (a copy, (n,) for a single-output process)."""
-        self._check_fitted()
-        return self._Y[:, 0].copy() if self._single else self._Y.copy()
-
-    @property
-    def group_columns(self) -> dict[str, np.ndarray]:
-        """Output columns of each group."""
-        self._check_fitted()
-        return {g.name: g.cols.copy() for g in self._groups}
-
-    @property
-    def hyperparameters(self) -> dict[str, Hyperparameters]:
-        """Hyperparameters per group (lengthscales in input units)."""
-        self._check_fitted()
-        return {
-            g.name: Hyperparameters(
-                math.exp(g.theta[0]),
-                math.exp(g.theta[1]),
-                tuple((g.ell * self._pre.x_scale).tolist()),
-            )
-            for g in self._groups
-        }
 
     @property
     def n_iter(self) -> int:
