@@ -26,13 +26,13 @@ from gpdmp._sim.arm_scene import (
 )
 from gpdmp._sim.mjcf import CHESSBOARD_GROUP, CV_TO_MJ_CAMERA
 from gpdmp._sim.recording import _ARRAYS, _OPTIONAL, SimRecording
-from gpdmp._sim.robot import BallPath, _as_vec, _close_renderers
+from gpdmp._sim.robot import BallPath, _as_vec, _close_renderers, _SimulatedRobot
 from gpdmp.errors import RobotError, SimulationError
 
 _REC_KEYS = _ARRAYS + _OPTIONAL
 
 
-class MujocoArmRobot:
+class MujocoArmRobot(_SimulatedRobot):
     """Any arm loaded from its description, simulated in MuJoCo with a fixed stereo pair.
 
     The scene is :func:`gpdmp.sim.build_arm_scene`: the arm's own MJCF/URDF with
@@ -239,21 +239,6 @@ class MujocoArmRobot:
         return self._scene_built
 
     @property
-    def substeps(self) -> int:
-        """Physics steps per control tick."""
-        return self._substeps
-
-    @property
-    def physics_dt_s(self) -> float:
-        """MuJoCo's time step, seconds."""
-        return float(self.model.opt.timestep)
-
-    @property
-    def hand_closed(self) -> bool:
-        """Whether the hand is commanded closed."""
-        return self._hand_closed
-
-    @property
     def ball_held(self) -> bool:
         """Whether the hand holds the ball."""
         return self._held_offset is not None
@@ -365,24 +350,9 @@ class MujocoArmRobot:
         self._sync()
         self._ball_static = self.ball_position()
 
-    def ball_position(self) -> np.ndarray:
-        """The ball's centre in the base frame, (3,) metres."""
-        return self.data.mocap_pos[self._ball_mocap].copy()
-
     def hand_position(self) -> np.ndarray:
         """The tip (the arm model's forward kinematics point) in the base frame, (3,) metres."""
         return self.data.site_xpos[self._hand_site].copy()
-
-    def _update_ball(self) -> None:
-        d = self.data
-        if self._held_offset is not None:
-            R = d.site_xmat[self._hand_site].reshape(3, 3)
-            d.mocap_pos[self._ball_mocap] = d.site_xpos[self._hand_site] + R @ self._held_offset
-        elif self._ball_path is not None:
-            p = _as_vec(self._ball_path(float(d.time) - self._ball_t0), 3, "ball path output")
-            d.mocap_pos[self._ball_mocap] = p
-        else:
-            d.mocap_pos[self._ball_mocap] = self._ball_static
 
     def _sync(self) -> None:
         mujoco.mj_kinematics(self.model, self.data)
@@ -424,11 +394,6 @@ class MujocoArmRobot:
         self.data.mocap_quat[self._board_mocap] = (1.0, 0.0, 0.0, 0.0)
         self._option.geomgroup[CHESSBOARD_GROUP] = 0
         mujoco.mj_kinematics(self.model, self.data)
-
-    @property
-    def chessboard_visible(self) -> bool:
-        """Whether the chessboard is posed and drawn."""
-        return bool(self._option.geomgroup[CHESSBOARD_GROUP])
 
     def chessboard_corners(self) -> np.ndarray:
         """The board's inner corners in the base frame, (nx * ny, 3) metres, x index fastest."""
@@ -480,15 +445,8 @@ class MujocoArmRobot:
             self._renderers[(width, height)] = r
         return r
 
-    def close(self) -> None:
-        """Free the off-screen renderers (also done when the object is collected)."""
-        _close_renderers(self._renderers)
-
     def __enter__(self) -> MujocoArmRobot:
         return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     # ------------------------------------------------------------ recording
     def _record(self) -> None:

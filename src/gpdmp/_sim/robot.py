@@ -123,7 +123,58 @@ def _close_renderers(renderers: dict[Any, mujoco.Renderer]) -> None:
     renderers.clear()
 
 
-class MujocoRobot:
+class _SimulatedRobot:
+    """What the two simulated robots (:class:`MujocoRobot`, the HOAP-3, and
+    :class:`gpdmp.sim.MujocoArmRobot`, any arm) share: the physics step count, the
+    hand flag, the scripted, resting or held ball, the chessboard's visibility and the
+    renderers (attributes ``model``, ``data``, ``_substeps``, ``_hand_closed``,
+    ``_ball_mocap``, ``_hand_site``, ``_held_offset``, ``_ball_path``, ``_ball_t0``,
+    ``_ball_static``, ``_option``, ``_renderers``)."""
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control tick."""
+        return self._substeps
+
+    @property
+    def physics_dt_s(self) -> float:
+        """MuJoCo's time step, seconds."""
+        return float(self.model.opt.timestep)
+
+    @property
+    def hand_closed(self) -> bool:
+        """Whether the hand is commanded closed."""
+        return self._hand_closed
+
+    def ball_position(self) -> np.ndarray:
+        """The ball's centre in the base frame, (3,) metres."""
+        return self.data.mocap_pos[self._ball_mocap].copy()
+
+    def _update_ball(self) -> None:
+        d = self.data
+        if self._held_offset is not None:
+            R = d.site_xmat[self._hand_site].reshape(3, 3)
+            d.mocap_pos[self._ball_mocap] = d.site_xpos[self._hand_site] + R @ self._held_offset
+        elif self._ball_path is not None:
+            p = _as_vec(self._ball_path(float(d.time) - self._ball_t0), 3, "ball path output")
+            d.mocap_pos[self._ball_mocap] = p
+        else:
+            d.mocap_pos[self._ball_mocap] = self._ball_static
+
+    @property
+    def chessboard_visible(self) -> bool:
+        """Whether the chessboard is posed and drawn."""
+        return bool(self._option.geomgroup[CHESSBOARD_GROUP])
+
+    def close(self) -> None:
+        """Free the off-screen renderers (also done when the object is collected)."""
+        _close_renderers(self._renderers)
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class MujocoRobot(_SimulatedRobot):
     """The HOAP-3 upper body simulated in MuJoCo, behind the :class:`~gpdmp.robot.Robot` interface.
 
     The model is generated from ``kinematics`` by :func:`gpdmp.sim.build_mjcf`,
@@ -332,15 +383,6 @@ class MujocoRobot:
         self._record()
 
     # ------------------------------------------------------------ extras
-    @property
-    def substeps(self) -> int:
-        """Physics steps per control tick."""
-        return self._substeps
-
-    @property
-    def physics_dt_s(self) -> float:
-        """MuJoCo's time step, seconds."""
-        return float(self.model.opt.timestep)
 
     @property
     def scene(self) -> SceneConfig:
@@ -351,11 +393,6 @@ class MujocoRobot:
     def servo(self) -> ServoConfig:
         """The servo settings the model was built with."""
         return self._servo
-
-    @property
-    def hand_closed(self) -> bool:
-        """Whether the hand is commanded closed."""
-        return self._hand_closed
 
     @property
     def ball_held(self) -> bool:
@@ -580,24 +617,9 @@ class MujocoRobot:
         self._sync()
         self._retake_start()
 
-    def ball_position(self) -> np.ndarray:
-        """The ball's centre in the base frame, (3,) metres."""
-        return self.data.mocap_pos[self._ball_mocap].copy()
-
     def hand_position(self) -> np.ndarray:
         """The hand site (the kinematic model's hand point) in the base frame, (3,) metres."""
         return self.data.site_xpos[self._hand_site].copy()
-
-    def _update_ball(self) -> None:
-        d = self.data
-        if self._held_offset is not None:
-            R = d.site_xmat[self._hand_site].reshape(3, 3)
-            d.mocap_pos[self._ball_mocap] = d.site_xpos[self._hand_site] + R @ self._held_offset
-        elif self._ball_path is not None:
-            p = _as_vec(self._ball_path(float(d.time) - self._ball_t0), 3, "ball path output")
-            d.mocap_pos[self._ball_mocap] = p
-        else:
-            d.mocap_pos[self._ball_mocap] = self._ball_static
 
     def _sync(self) -> None:
         """Make everything (hand site, held or scripted ball, cameras) consistent with qpos."""
@@ -640,11 +662,6 @@ class MujocoRobot:
         self.data.mocap_quat[self._board_mocap] = (1.0, 0.0, 0.0, 0.0)
         self._option.geomgroup[CHESSBOARD_GROUP] = 0
         mujoco.mj_kinematics(self.model, self.data)
-
-    @property
-    def chessboard_visible(self) -> bool:
-        """Whether the chessboard is posed and drawn."""
-        return bool(self._option.geomgroup[CHESSBOARD_GROUP])
 
     def chessboard_corners(self) -> np.ndarray:
         """The board's inner corners in the base frame, (nx * ny, 3) metres, x index fastest."""
@@ -711,15 +728,8 @@ class MujocoRobot:
             self._renderers[(width, height)] = r
         return r
 
-    def close(self) -> None:
-        """Free the off-screen renderers (also done when the object is collected)."""
-        _close_renderers(self._renderers)
-
     def __enter__(self) -> MujocoRobot:
         return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     # ------------------------------------------------------------ recording
     def _retake_start(self) -> None:
