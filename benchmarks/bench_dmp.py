@@ -35,7 +35,7 @@ from datetime import UTC, datetime  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from gpdmp import dmp as gdmp  # noqa: E402
+from gpdmp.core import dmp as gdmp  # noqa: E402
 
 DT = 1.0 / 120.0
 N_SAMPLES = 240

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gpdmp.gp import GaussianProcess, log_marginal_likelihood_and_gradient
+from gpdmp.core.gp import GaussianProcess, log_marginal_likelihood_and_gradient
 
 M_OUT = 105
 BOX_LO = np.array([0.10, -0.15, 0.00])  # metres, in front of the robot

@@ -16,8 +16,8 @@ baseline after making the data, is its own), BLAS and torch single-threaded:
   kinematics, ``|FK(predicted goal) - FK(true goal)|`` (mean, mm),
 - peak memory.
 
-Methods: ``exact`` (:class:`gpdmp.gp.GaussianProcess`, up to ``--exact-max``),
-``sparse`` (:class:`gpdmp.gp_sparse.SparseGaussianProcess` with ``--inducing`` m and
+Methods: ``exact`` (:class:`gpdmp.core.gp.GaussianProcess`, up to ``--exact-max``),
+``sparse`` (:class:`gpdmp.core.gp_sparse.SparseGaussianProcess` with ``--inducing`` m and
 ``--subset`` points for the hyperparameters), ``gpytorch`` (SGPR,
 ``gpytorch.kernels.InducingPointKernel``, the 4 goal outputs only as a batch of 4
 independent GPs, ARD RBF, m inducing points initialised at k-means centres, Adam on the
@@ -88,7 +88,7 @@ def _errors(
     pred: np.ndarray, Yt: np.ndarray, Ft: np.ndarray, goal_only: bool = False
 ) -> dict[str, float]:
     """Held-out errors against the noisy observations Yt and the noiseless function Ft."""
-    from gpdmp.robot import HOAP3
+    from gpdmp.robot.hoap3 import HOAP3
 
     sd = Yt.std(axis=0)
     nr = np.sqrt(np.mean((pred - Yt) ** 2, axis=0)) / sd
@@ -118,8 +118,8 @@ def worker(method: str, n: int, args: argparse.Namespace) -> dict[str, float]:
     base = _maxrss_mib()
     row: dict[str, float] = {"n": n}
     if method in ("exact", "sparse"):
-        from gpdmp.gp import GaussianProcess
-        from gpdmp.gp_sparse import SparseGaussianProcess
+        from gpdmp.core.gp import GaussianProcess
+        from gpdmp.core.gp_sparse import SparseGaussianProcess
 
         opts = {"groups": GROUPS, "mean": "linear", "n_restarts": 0}
         t0 = time.perf_counter()
@@ -149,7 +149,7 @@ def _gpytorch(X, Y, Xt, Yt, Ft, args, base) -> dict[str, float]:
     import gpytorch
     import torch
 
-    from gpdmp.gp_sparse import _kmeans
+    from gpdmp.core.gp_sparse import _kmeans
 
     torch.set_num_threads(1)
     torch.manual_seed(0)
@@ -235,7 +235,7 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=None, help="append the rows to this file")
     ap.add_argument("--worker", nargs=2, metavar=("METHOD", "N"), help=argparse.SUPPRESS)
     args = ap.parse_args()
-    from gpdmp.gp_sparse import DEFAULT_N_INDUCING, DEFAULT_SUBSET_SIZE
+    from gpdmp.core.gp_sparse import DEFAULT_N_INDUCING, DEFAULT_SUBSET_SIZE
 
     args.inducing = args.inducing or DEFAULT_N_INDUCING
     args.subset = args.subset or DEFAULT_SUBSET_SIZE

@@ -38,8 +38,8 @@ def _reach(t: np.ndarray, q0: np.ndarray, g: np.ndarray, duration: float) -> np.
 
 
 def make_lerobot(folder: Path, episodes: int, fps: int = 50, seconds: float = 30.0) -> int:
-    from gpdmp.database import Demonstration
     from gpdmp.formats import write_lerobot
+    from gpdmp.learning.database import Demonstration
 
     rng = np.random.default_rng(0)
     t = np.arange(round(seconds * fps) + 1) / fps
@@ -97,7 +97,7 @@ import resource, sys, time
 {imports}
 took = 0.0
 if {run}:
-    from gpdmp.cli import main
+    from gpdmp.apps.cli import main
     start = time.perf_counter()
     main({args!r}, standalone_mode=False)
     took = time.perf_counter() - start
@@ -124,7 +124,7 @@ def measure(label: str, args: list[str], imports: str, samples: int, db: Path) -
     # each in its own interpreter: the baseline (the modules only), then the import
     _, base = _child([], False, imports)
     took, peak = _child(args, True, imports)
-    from gpdmp.database import MovementDatabase
+    from gpdmp.learning.database import MovementDatabase
 
     with MovementDatabase.open(db, readonly=True) as d:
         n = len(d)
@@ -162,7 +162,7 @@ def main() -> None:
             "LeRobot",
             ["db", "import", "--db", str(db1), "--in", str(work / "lerobot"),
              "--endpoint", "observation.endpoint", "--no-progress"],
-            "import gpdmp.cli, gpdmp.formats.lerobot, pyarrow.parquet",
+            "import gpdmp.apps.cli, gpdmp.formats.lerobot, pyarrow.parquet",
             frames,
             db1,
         )  # fmt: skip
@@ -171,7 +171,7 @@ def main() -> None:
             "rosbag",
             ["db", "import", "--db", str(db2), "--in", str(work / "bag"), "--joints",
              ",".join(NAMES), "--segment", "velocity", "--rate", str(a.rate), "--no-progress"],
-            "import gpdmp.cli, gpdmp.formats.rosbag, rosbags.highlevel",
+            "import gpdmp.apps.cli, gpdmp.formats.rosbag, rosbags.highlevel",
             msgs,
             db2,
         )  # fmt: skip

@@ -6,7 +6,7 @@ controller's own work per tick (median, 99th percentile, max), in wall-clock
 time and in the thread's CPU time (on a shared machine the wall-clock tail holds
 the time the OS gave to other processes):
 
-1. ``kinematic``: :class:`gpdmp.robot.KinematicRobot` and a known target
+1. ``kinematic``: :class:`gpdmp.robot.hoap3.KinematicRobot` and a known target
    (no images), static and moving targets; all ticks, the REACH ticks, and the
    ticks that queried the skill for a new goal.
 1b. ``panda``: the same on a 7-joint arm, the Franka Panda (``load_arm("panda")``,
@@ -14,7 +14,7 @@ the time the OS gave to other processes):
    32 synthetic demonstrations (inverse kinematics of a 4 x 4 x 2 grid of
    targets, minimum-jerk joint paths of 1.5 s). Aim: median <= 0.5 ms.
 2. ``mujoco + vision``: :class:`gpdmp.sim.MujocoRobot` with rendered stereo
-   images and :class:`gpdmp.reach.StereoEstimator` (detection and
+   images and :class:`gpdmp.reach.controller.StereoEstimator` (detection and
    triangulation); the estimator (rendering, vision) and the physics step are
    timed separately from the controller.
 3. Side by side with the peers, the two parts of a tick that a peer library
@@ -43,16 +43,16 @@ from datetime import UTC, datetime  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from gpdmp.database import Demonstration  # noqa: E402
-from gpdmp.reach import (  # noqa: E402
+from gpdmp.learning.database import Demonstration  # noqa: E402
+from gpdmp.learning.skill import Skill  # noqa: E402
+from gpdmp.reach.controller import (  # noqa: E402
     KnownTargetEstimator,
     Phase,
     ReachController,
     StereoEstimator,
     TargetPath,
 )
-from gpdmp.robot import HOAP3, KinematicRobot  # noqa: E402
-from gpdmp.skill import Skill  # noqa: E402
+from gpdmp.robot.hoap3 import HOAP3, KinematicRobot  # noqa: E402
 
 KIN = HOAP3()
 Q0 = np.array(KIN.initial_posture_rad)
@@ -172,8 +172,8 @@ def kinematic_runs(skill: Skill, runs: int) -> dict[str, list[np.ndarray]]:
 
 def panda_skill() -> tuple[object, Skill, np.ndarray]:
     """The Panda and a skill from 32 synthetic reaches (IK of a grid + minimum-jerk paths)."""
-    from gpdmp.arm import load_arm
-    from gpdmp.dmp import minimum_jerk
+    from gpdmp.core.dmp import minimum_jerk
+    from gpdmp.robot.arm import load_arm
 
     arm = load_arm("panda")
     q0 = np.asarray(arm.initial_posture_rad, dtype=float)
@@ -262,8 +262,8 @@ class TimedEstimator(StereoEstimator):
 
 
 def sim_runs(skill: Skill) -> dict[str, np.ndarray]:
+    from gpdmp.perception import VisionErrorModel
     from gpdmp.sim import MujocoRobot
-    from gpdmp.vision import VisionErrorModel
 
     rig = VisionErrorModel.perfect().rig(KIN)
     samples: dict[str, list[float]] = {
@@ -311,7 +311,7 @@ def median_time(fn, n: int) -> float:  # type: ignore[no-untyped-def]
 
 def dmp_step_peers(n_steps: int = 240, repeats: int = 30) -> dict[str, float]:
     """Seconds per DMP step at 120 Hz, 4 joints, 25 basis functions."""
-    from gpdmp.dmp import DMP
+    from gpdmp.core.dmp import DMP
 
     t = np.arange(n_steps) * DT
     s = (t / t[-1])[:, None]
@@ -414,9 +414,9 @@ def main() -> None:
     if args.synthetic:
         demos, source = demonstrations(), "synthetic 5 cm grid (tests/test_reach.py)"
     else:
-        from gpdmp.teach import teach_paper_set
+        from gpdmp.teach.hoap3 import teach_paper_set
 
-        demos, source = list(teach_paper_set(seed=0).demonstrations), "gpdmp.teach paper set"
+        demos, source = list(teach_paper_set(seed=0).demonstrations), "gpdmp.teach.hoap3 paper set"
     skill = Skill.from_demonstrations(demos, dmp_options={"integrator": "euler"})
     print(f"# skill: {skill.n_demos} demonstrations ({source}), taught and fitted in "
           f"{time.perf_counter() - t0:.1f} s; tick budget 8.333 ms\n")  # fmt: skip

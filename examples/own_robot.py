@@ -1,18 +1,18 @@
 """Bring your own robot: a 6-joint arm from its URDF, its own CSV demonstrations, the controller.
 
 A robot that is not the HOAP-3: the arm of ``examples/arm6.urdf`` (6 revolute
-joints, no head, no cameras), loaded with :func:`gpdmp.arm.load_arm`. This
+joints, no head, no cameras), loaded with :func:`gpdmp.robot.arm.load_arm`. This
 script
 
 1. records 16 reaches of that arm (synthetic here: inverse kinematics of points
    on a plate at two distances, minimum-jerk joint paths of 1.5 s at 120 Hz) and
    writes them as a CSV file in gpdmp's long format, as a recording tool of
    yours would;
-2. reads the CSV back as a user would (:func:`gpdmp.database.read_csv`, with its
+2. reads the CSV back as a user would (:func:`gpdmp.learning.database.read_csv`, with its
    checks), stores it in a movement database, learns a skill from it and
    queries the skill for a new target;
 3. runs the 120 Hz reaching controller on a robot of that arm: ``LaggyArm``
-   implements only the arm part of :class:`gpdmp.robot.Robot` (no head, no
+   implements only the arm part of :class:`gpdmp.robot.hoap3.Robot` (no head, no
    cameras): the controller skips SEARCH and SERVO and starts at ESTIMATE.
 
     python examples/own_robot.py [--out DIR]   (default: a new temporary folder)
@@ -28,9 +28,9 @@ from typing import Any
 import numpy as np
 
 import gpdmp
-from gpdmp.arm import load_arm
-from gpdmp.database import Demonstration, read_csv, write_csv
-from gpdmp.dmp import minimum_jerk
+from gpdmp.core.dmp import minimum_jerk
+from gpdmp.learning.database import Demonstration, read_csv, write_csv
+from gpdmp.robot.arm import load_arm
 
 HERE = Path(__file__).resolve().parent
 RATE_HZ = 120.0
@@ -113,7 +113,7 @@ def main(out_dir: Path) -> int:
 
     # 3. the 120 Hz controller on the arm (no head: straight to ESTIMATE)
     robot = LaggyArm(arm)
-    assert isinstance(robot, gpdmp.robot.Robot)
+    assert isinstance(robot, gpdmp.robot.hoap3.Robot)
     estimator = gpdmp.KnownTargetEstimator(target)
     controller = gpdmp.ReachController(robot, skill, estimator)
     outcome = controller.run(max_time_s=15.0)

@@ -5,7 +5,7 @@ hand, a ball on a plate, a fixed stereo pair in front of the workspace), learns
 a skill from 50 synthetic reaches (inverse kinematics of a 5 x 5 grid around the
 ball at two heights, minimum-jerk joint paths of 1.5 s at 120 Hz), then runs
 :class:`gpdmp.ReachController` on the simulated robot with
-:class:`gpdmp.vision.FixedStereoEstimator`: the arm has no head, so the
+:class:`gpdmp.perception.FixedStereoEstimator`: the arm has no head, so the
 controller goes straight to ESTIMATE (the pair's images, every tick), then
 CHECK, REACH (the DMP at 120 Hz, following the ball), GRASP (the hand closes)
 and RETURN (back to the start posture, carrying the ball). The cameras are the
@@ -31,14 +31,14 @@ from typing import Any
 import numpy as np
 
 from gpdmp import ReachController
-from gpdmp.arm import load_arm
-from gpdmp.database import Demonstration
-from gpdmp.dmp import minimum_jerk
+from gpdmp.core.dmp import minimum_jerk
 from gpdmp.errors import GpdmpError
-from gpdmp.reach import Phase
+from gpdmp.learning.database import Demonstration
+from gpdmp.learning.skill import Skill
+from gpdmp.perception import FixedStereoEstimator, FixedStereoRig, calibrate_fixed_pair
+from gpdmp.reach.controller import Phase
+from gpdmp.robot.arm import load_arm
 from gpdmp.sim import ArmSceneConfig, MujocoArmRobot, write_gif
-from gpdmp.skill import Skill
-from gpdmp.vision import FixedStereoEstimator, FixedStereoRig, calibrate_fixed_pair
 
 RATE_HZ = 120.0
 EVERY = 4  # a view frame every 4 ticks: 30 frames per second of simulated time

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 import gpdmp
-from gpdmp.robot import HOAP3
+from gpdmp.robot.hoap3 import HOAP3
 
 
 def main(out_dir: Path) -> None:

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 from click.testing import CliRunner
 
-from gpdmp.arm import load_arm
-from gpdmp.cli import main
-from gpdmp.database import MovementDatabase
+from gpdmp.apps.cli import main
+from gpdmp.learning.database import MovementDatabase
+from gpdmp.robot.arm import load_arm
 
 ARM = load_arm("hoap3")
 JOINTS = tuple(ARM.joint_names)  # shoulder_pitch, shoulder_roll, shoulder_yaw, elbow

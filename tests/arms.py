@@ -1,6 +1,6 @@
 """Test arms: a small pure-numpy arm from a modified (Craig) DH table.
 
-:class:`DHArm` implements the arm protocol of ``gpdmp.arm`` (name, joint names,
+:class:`DHArm` implements the arm protocol of ``gpdmp.robot.arm`` (name, joint names,
 limits, batched forward kinematics and geometric Jacobian of a tip point, damped
 least-squares inverse kinematics with limits and restarts, a description hash)
 independently of gpdmp, so that the teacher and the evaluation can be tested on

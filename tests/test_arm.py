@@ -1,4 +1,4 @@
-"""Arms from MJCF / URDF (gpdmp.arm): the Panda against its published DH table, a
+"""Arms from MJCF / URDF (gpdmp.robot.arm): the Panda against its published DH table, a
 generic 6-joint URDF against its own transform chain, the HOAP-3 adapter, errors."""
 
 import math
@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gpdmp.arm import (
+from gpdmp.errors import ArmDescriptionError, GpdmpError, RobotError
+from gpdmp.robot.arm import (
     ARMS,
     ArmModel,
     HOAP3Arm,
@@ -17,8 +18,7 @@ from gpdmp.arm import (
     builtin_arms,
     load_arm,
 )
-from gpdmp.errors import ArmDescriptionError, GpdmpError, RobotError
-from gpdmp.robot import HOAP3, HOAP3Dimensions
+from gpdmp.robot.hoap3 import HOAP3, HOAP3Dimensions
 
 DATA = Path(__file__).resolve().parent / "data"
 ARM6_URDF = DATA / "arm6.urdf"

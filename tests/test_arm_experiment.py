@@ -1,4 +1,4 @@
-"""The experiment for any arm (`gpdmp experiment --robot`, :mod:`gpdmp.arm_experiment`)."""
+"""The experiment for any arm (`gpdmp experiment --robot`, :mod:`gpdmp.apps.arm_experiment`)."""
 
 from __future__ import annotations
 
@@ -11,14 +11,14 @@ from typing import Any
 import pytest
 from click.testing import CliRunner
 
-from gpdmp.arm import load_arm
-from gpdmp.arm_experiment import (
+from gpdmp.apps.arm_experiment import (
     ArmExperimentConfig,
     arm_table_rows,
     run_arm_experiment,
 )
-from gpdmp.cli import main
+from gpdmp.apps.cli import main
 from gpdmp.errors import ExperimentError, GpdmpError
+from gpdmp.robot.arm import load_arm
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 

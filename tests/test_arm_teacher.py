@@ -1,4 +1,4 @@
-"""Tests of gpdmp.arm_teacher (the teacher for any arm) and gpdmp.redundancy, on DH test arms."""
+"""Tests of gpdmp.teach.arm (the teacher for any arm) and gpdmp.robot.redundancy, on DH test arms."""
 
 from __future__ import annotations
 
@@ -6,7 +6,10 @@ import numpy as np
 import pytest
 from arms import panda, six_joint_arm
 
-from gpdmp.arm_teacher import (
+from gpdmp.errors import GpdmpError, RobotError
+from gpdmp.learning.skill import Skill
+from gpdmp.robot.redundancy import canonical_goals, imperfect_model
+from gpdmp.teach.arm import (
     NEAR_EDGE,
     NOT_REACHABLE,
     ArmTeachingConfig,
@@ -16,9 +19,6 @@ from gpdmp.arm_teacher import (
     preferred_postures,
     teach_arm_set,
 )
-from gpdmp.errors import GpdmpError, RobotError
-from gpdmp.redundancy import canonical_goals, imperfect_model
-from gpdmp.skill import Skill
 
 _DEG = np.pi / 180.0
 #: a small set (3 plates of 4 x 4, no side points) for the tests that only need some demonstrations
@@ -248,7 +248,7 @@ def test_canonical_goals_keep_the_model_hand_and_remove_the_jitter(panda_arm) ->
     rng = np.random.default_rng(0)
     jittered = []
     for _k in range(6):  # the same hand positions, elbows elsewhere (self-motion)
-        from gpdmp.arm_teacher import solve_postures
+        from gpdmp.teach.arm import solve_postures
 
         q, miss = solve_postures(panda_arm, pts, law, law + rng.normal(0, 7 * _DEG, law.shape))
         assert miss.max() < 1e-6
@@ -290,8 +290,8 @@ def test_imperfect_model_is_seeded_consistent_and_off_by_millimetres(panda_arm) 
 
 
 def test_fit_canonical_skill_removes_the_redundancy_noise(panda_arm) -> None:
-    from gpdmp.dmp import DMP
-    from gpdmp.redundancy import fit_canonical_skill
+    from gpdmp.core.dmp import DMP
+    from gpdmp.robot.redundancy import fit_canonical_skill
 
     res = teach_arm_set(panda_arm, SMALL, seed=2)
     demos = res.demonstrations
@@ -321,14 +321,14 @@ TOP = ArmTeachingConfig(
 
 @pytest.fixture(scope="module")
 def top_set():
-    from gpdmp.arm import load_arm
+    from gpdmp.robot.arm import load_arm
 
     arm = load_arm("panda")
     return arm, teach_arm_set(arm, TOP, seed=0)
 
 
 def test_top_grasps_end_tool_down_at_their_yaw(top_set) -> None:
-    from gpdmp import rotation as rot
+    from gpdmp.core import rotation as rot
 
     arm, res = top_set
     assert len(res.demonstrations) == 18 and not res.failed

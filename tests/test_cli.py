@@ -10,12 +10,12 @@ import pytest
 from click.testing import CliRunner
 
 from gpdmp import __version__
-from gpdmp.cli import main
-from gpdmp.database import Demonstration, MovementDatabase
-from gpdmp.dmp import DMP
+from gpdmp.apps.cli import main
+from gpdmp.core.dmp import DMP
 from gpdmp.errors import GpdmpError
-from gpdmp.robot import HOAP3
-from gpdmp.skill import Skill
+from gpdmp.learning.database import Demonstration, MovementDatabase
+from gpdmp.learning.skill import Skill
+from gpdmp.robot.hoap3 import HOAP3
 
 RATE = 120.0
 
@@ -210,12 +210,12 @@ def test_evaluate_checks_the_output_folder_before_computing(hoap3_db, tmp_path):
 
 
 def test_teach_failure_leaves_no_database_file(tmp_path, monkeypatch):
-    import gpdmp.teach
+    import gpdmp.teach.hoap3
 
     def failing_teach(**_kwargs):
         raise GpdmpError("the teacher fell over")
 
-    monkeypatch.setattr(gpdmp.teach, "teach_paper_set", failing_teach)
+    monkeypatch.setattr(gpdmp.teach.hoap3, "teach_paper_set", failing_teach)
     db = tmp_path / "demos.sqlite"
     line = _one_error_line(CliRunner().invoke(main, ["teach", "--db", str(db)]))
     assert "fell over" in line
@@ -223,19 +223,19 @@ def test_teach_failure_leaves_no_database_file(tmp_path, monkeypatch):
 
 
 def test_teach_refuses_a_full_database_before_teaching(hoap3_db, monkeypatch):
-    import gpdmp.teach
+    import gpdmp.teach.hoap3
 
     def must_not_run(**_kwargs):
         raise AssertionError("taught although the database is full")
 
-    monkeypatch.setattr(gpdmp.teach, "teach_paper_set", must_not_run)
+    monkeypatch.setattr(gpdmp.teach.hoap3, "teach_paper_set", must_not_run)
     line = _one_error_line(CliRunner().invoke(main, ["teach", "--db", str(hoap3_db)]))
     assert "--append" in line
 
 
 def test_reach_max_time_default_is_the_config_default():
-    from gpdmp.cli import REACH_MAX_TIME_S
-    from gpdmp.reach import ReachConfig
+    from gpdmp.apps.cli import REACH_MAX_TIME_S
+    from gpdmp.reach.controller import ReachConfig
 
     assert ReachConfig.max_time_s == ReachConfig().max_time_s == REACH_MAX_TIME_S
     result = CliRunner().invoke(main, ["reach", "--help"], terminal_width=200)

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from gpdmp.arm import load_arm
-from gpdmp.cli import main
-from gpdmp.database import MovementDatabase
+from gpdmp.apps.cli import main
 from gpdmp.errors import SkillError
-from gpdmp.skill import HASH_KEY, Skill, SkillRobot, content_hash
+from gpdmp.learning.database import MovementDatabase
+from gpdmp.learning.skill import HASH_KEY, Skill, SkillRobot, content_hash
+from gpdmp.robot.arm import load_arm
 
 ARM6 = Path(__file__).resolve().parent / "data" / "arm6.urdf"
 PANDA_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
@@ -241,8 +241,8 @@ def test_bad_robot_and_tip_are_one_line_errors(panda_skill, tmp_path):
 
 def _hoap3_demos(n: int = 12) -> list:
     """Minimum-jerk HOAP-3 reaches to a spread of goals, endpoints by forward kinematics."""
-    from gpdmp.database import Demonstration
-    from gpdmp.robot import HOAP3
+    from gpdmp.learning.database import Demonstration
+    from gpdmp.robot.hoap3 import HOAP3
 
     robot = HOAP3()
     rng = np.random.default_rng(0)

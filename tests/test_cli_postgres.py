@@ -10,9 +10,9 @@ import pytest
 from click.testing import CliRunner
 from conftest import PG_PASSWORD
 
-from gpdmp.cli import main
-from gpdmp.database import MovementDatabase
-from gpdmp.follow import load_published
+from gpdmp.apps.cli import main
+from gpdmp.learning.database import MovementDatabase
+from gpdmp.learning.follow import load_published
 
 pytestmark = [pytest.mark.postgres, pytest.mark.slow]
 

@@ -6,17 +6,17 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from gpdmp import rotation as rot
-from gpdmp.cli import main
-from gpdmp.skill import Skill
+from gpdmp.apps.cli import main
+from gpdmp.core import rotation as rot
+from gpdmp.learning.skill import Skill
 
 pytestmark = pytest.mark.slow  # the module's fixture teaches and fits two Panda skills (~15 s)
 
 
 @pytest.fixture(scope="module")
 def skills(tmp_path_factory):
-    from gpdmp.arm import load_arm
-    from gpdmp.arm_teacher import ArmTeachingConfig, teach_arm_set
+    from gpdmp.robot.arm import load_arm
+    from gpdmp.teach.arm import ArmTeachingConfig, teach_arm_set
 
     arm = load_arm("panda")
     demos = list(teach_arm_set(arm, ArmTeachingConfig(grasp="top"), seed=0).demonstrations)
@@ -80,7 +80,7 @@ def test_teach_top_grasps_then_learn_with_the_yaw_context(tmp_path) -> None:
     """`teach --grasp top` -> `learn --context position_yaw` -> `query --yaw`."""
     from click.testing import CliRunner
 
-    from gpdmp.cli import main
+    from gpdmp.apps.cli import main
 
     runner = CliRunner()
     db, skill = tmp_path / "top.db", tmp_path / "s"
@@ -105,7 +105,7 @@ def test_teach_top_grasps_then_learn_with_the_yaw_context(tmp_path) -> None:
 def test_teach_top_grasps_needs_an_arm_with_orientation(tmp_path) -> None:
     from click.testing import CliRunner
 
-    from gpdmp.cli import main
+    from gpdmp.apps.cli import main
 
     result = CliRunner().invoke(main, ["teach", "--grasp", "top", "--db", str(tmp_path / "h.db")])
     assert result.exit_code == 2 and "--grasp top" in result.output

@@ -20,10 +20,10 @@ from click.testing import CliRunner
 from legacy_db import make_v1_file
 
 import gpdmp
-from gpdmp.cli import MAX_MESSAGE_CHARS, main
-from gpdmp.database import Demonstration, MovementDatabase
+from gpdmp.apps.cli import MAX_MESSAGE_CHARS, main
 from gpdmp.errors import GpdmpError
-from gpdmp.robot import HOAP3
+from gpdmp.learning.database import Demonstration, MovementDatabase
+from gpdmp.robot.hoap3 import HOAP3
 
 RATE = 120.0
 SRC = str(Path(gpdmp.__file__).resolve().parents[1])  # the gpdmp under test, for subprocesses
@@ -118,12 +118,12 @@ def test_unexpected_exception_is_one_line_internal_error(db_file, monkeypatch):
 
 
 def test_unexpected_exception_in_a_top_level_verb(db_file, tmp_path, monkeypatch):
-    import gpdmp.skill
+    import gpdmp.learning.skill
 
     def broken(*_args, **_kwargs):
         raise KeyError("layout")
 
-    monkeypatch.setattr(gpdmp.skill.Skill, "from_demonstrations", broken)
+    monkeypatch.setattr(gpdmp.learning.skill.Skill, "from_demonstrations", broken)
     line = _one_error_line(_run(["learn", "--db", str(db_file), "--out", str(tmp_path / "s")]))
     assert "internal error: KeyError: 'layout'" in line
     assert list(tmp_path.iterdir()) == []
@@ -394,20 +394,20 @@ def test_a_missing_input_does_not_exist(skill_dir, tmp_path, args):
 # ----------------------------------------------------------------------------- outputs
 def _no_long_work(monkeypatch) -> None:
     """Make every long computation fail the test if it starts."""
-    import gpdmp.evaluation
-    import gpdmp.experiment
-    import gpdmp.skill
-    import gpdmp.teach
-    import gpdmp.vision
+    import gpdmp.apps.evaluation
+    import gpdmp.apps.experiment
+    import gpdmp.learning.skill
+    import gpdmp.perception
+    import gpdmp.teach.hoap3
 
     def must_not_run(*_args, **_kwargs):
         raise AssertionError("the long work started before the output was checked")
 
-    monkeypatch.setattr(gpdmp.skill.Skill, "from_database", must_not_run)
-    monkeypatch.setattr(gpdmp.evaluation, "evaluate_skill", must_not_run)
-    monkeypatch.setattr(gpdmp.experiment, "run_experiment", must_not_run)
-    monkeypatch.setattr(gpdmp.teach, "teach_paper_set", must_not_run)
-    monkeypatch.setattr(gpdmp.vision, "calibrate_stereo_files", must_not_run)
+    monkeypatch.setattr(gpdmp.learning.skill.Skill, "from_database", must_not_run)
+    monkeypatch.setattr(gpdmp.apps.evaluation, "evaluate_skill", must_not_run)
+    monkeypatch.setattr(gpdmp.apps.experiment, "run_experiment", must_not_run)
+    monkeypatch.setattr(gpdmp.teach.hoap3, "teach_paper_set", must_not_run)
+    monkeypatch.setattr(gpdmp.perception, "calibrate_stereo_files", must_not_run)
     monkeypatch.setattr(MovementDatabase, "export", must_not_run)
 
 
@@ -484,12 +484,12 @@ def test_learn_does_not_create_parent_folders(db_file, tmp_path):
 
 
 def test_evaluate_failure_leaves_no_empty_folder(db_file, tmp_path, monkeypatch):
-    import gpdmp.evaluation
+    import gpdmp.apps.evaluation
 
     def failing(*_args, **_kwargs):
         raise GpdmpError("the evaluation fell over")
 
-    monkeypatch.setattr(gpdmp.evaluation, "evaluate_skill", failing)
+    monkeypatch.setattr(gpdmp.apps.evaluation, "evaluate_skill", failing)
     out = tmp_path / "eval"
     line = _one_error_line(_run(["evaluate", "--db", str(db_file), "--out", str(out)]))
     assert "fell over" in line
@@ -499,8 +499,8 @@ def test_evaluate_failure_leaves_no_empty_folder(db_file, tmp_path, monkeypatch)
 def test_evaluate_failure_while_writing_removes_the_new_empty_folder(
     db_file, tmp_path, monkeypatch
 ):
-    import gpdmp.evaluation
-    import gpdmp.plots
+    import gpdmp.apps.evaluation
+    import gpdmp.apps.plots
 
     class Result:
         skill = None
@@ -513,8 +513,8 @@ def test_evaluate_failure_while_writing_removes_the_new_empty_folder(
     def plot_fails(*_args, **_kwargs):
         raise GpdmpError("cannot draw")
 
-    monkeypatch.setattr(gpdmp.evaluation, "evaluate_skill", lambda *a, **k: Result())
-    monkeypatch.setattr(gpdmp.plots, "plot_demonstrations_3d", plot_fails)
+    monkeypatch.setattr(gpdmp.apps.evaluation, "evaluate_skill", lambda *a, **k: Result())
+    monkeypatch.setattr(gpdmp.apps.plots, "plot_demonstrations_3d", plot_fails)
     out = tmp_path / "eval"
     result = _run(["evaluate", "--db", str(db_file), "--out", str(out)])
     assert result.exit_code == 2 and "cannot draw" in result.stderr
@@ -522,13 +522,13 @@ def test_evaluate_failure_while_writing_removes_the_new_empty_folder(
 
 
 def test_experiment_failure_leaves_no_empty_folder(tmp_path, monkeypatch):
-    import gpdmp.experiment
+    import gpdmp.apps.experiment
 
     def failing(out_dir, **_kwargs):
         Path(out_dir).mkdir()
         raise GpdmpError("the experiment fell over")
 
-    monkeypatch.setattr(gpdmp.experiment, "run_experiment", failing)
+    monkeypatch.setattr(gpdmp.apps.experiment, "run_experiment", failing)
     out = tmp_path / "results"
     line = _one_error_line(_run(["experiment", "--out", str(out), "--no-progress"]))
     assert "fell over" in line
@@ -544,12 +544,12 @@ def test_experiment_out_must_not_be_a_file(tmp_path, monkeypatch):
 
 
 def test_query_csv_checked_before_the_query(skill_dir, tmp_path, monkeypatch):
-    import gpdmp.skill
+    import gpdmp.learning.skill
 
     def must_not_load(*_args, **_kwargs):
         raise AssertionError("the skill was loaded before --csv was checked")
 
-    monkeypatch.setattr(gpdmp.skill.Skill, "load", must_not_load)
+    monkeypatch.setattr(gpdmp.learning.skill.Skill, "load", must_not_load)
     csv = tmp_path / "missing" / "t.csv"
     line = _one_error_line(
         _run(["query", "--skill", str(skill_dir), "--target", "0.1", "0", "0.1", "--csv", str(csv)])
@@ -758,7 +758,7 @@ def test_subprocess_ctrl_c_exits_130_with_one_line(tmp_path):
 
 @pytest.mark.parametrize("verb", ["db import", "teach"])
 def test_a_failed_store_leaves_no_new_database(db_file, tmp_path, monkeypatch, verb):
-    import gpdmp.teach
+    import gpdmp.teach.hoap3
 
     def failing_add(self, demos, **_kwargs):
         raise GpdmpError("the disk said no")
@@ -767,7 +767,7 @@ def test_a_failed_store_leaves_no_new_database(db_file, tmp_path, monkeypatch, v
         demonstrations = _demos(2)
 
     monkeypatch.setattr(MovementDatabase, "add_many", failing_add)
-    monkeypatch.setattr(gpdmp.teach, "teach_paper_set", lambda **_k: Taught())
+    monkeypatch.setattr(gpdmp.teach.hoap3, "teach_paper_set", lambda **_k: Taught())
     db = tmp_path / "new.sqlite"
     args = ["--in", str(db_file)] if verb == "db import" else []
     line = _one_error_line(_run([*verb.split(), "--db", str(db), *args]))

@@ -21,12 +21,12 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-import gpdmp.cli as cli
-from gpdmp.cli import main
-from gpdmp.database import Demonstration, MovementDatabase
+import gpdmp.apps.cli as cli
+from gpdmp.apps.cli import main
 from gpdmp.errors import GpdmpError
-from gpdmp.robot import HOAP3
-from gpdmp.teach import TeachingConfig
+from gpdmp.learning.database import Demonstration, MovementDatabase
+from gpdmp.robot.hoap3 import HOAP3
+from gpdmp.teach.hoap3 import TeachingConfig
 
 RATE = 120.0
 VERBS = ["calibrate", "db", "evaluate", "experiment", "learn", "locate", "query", "reach", "teach"]
@@ -74,7 +74,7 @@ def skill(db, tmp_path_factory) -> Path:
 
 def _inside(skill_path: Path) -> list[str]:
     """A target inside the skill's workspace: the mean of its demonstrated endpoints."""
-    from gpdmp.skill import Skill
+    from gpdmp.learning.skill import Skill
 
     q = Skill.load(skill_path).queries
     return [f"{v:.4f}" for v in q.mean(axis=0)]
@@ -244,7 +244,7 @@ class _FakeTeaching:
 @pytest.fixture
 def fake_teach(monkeypatch):
     """``teach_paper_set`` replaced: records its arguments, reports progress, returns 12 demos."""
-    import gpdmp.teach
+    import gpdmp.teach.hoap3
 
     calls: list[dict[str, Any]] = []
 
@@ -256,7 +256,7 @@ def fake_teach(monkeypatch):
                 time.sleep(0.01)
         return _FakeTeaching(_hoap3_demos(), config)
 
-    monkeypatch.setattr(gpdmp.teach, "teach_paper_set", fake)
+    monkeypatch.setattr(gpdmp.teach.hoap3, "teach_paper_set", fake)
     return calls
 
 
@@ -336,7 +336,7 @@ class _Stop(GpdmpError):
 
 
 def test_evaluate_passes_the_teacher_and_the_exact_model(db, tmp_path, monkeypatch):
-    import gpdmp.evaluation
+    import gpdmp.apps.evaluation
 
     seen: dict[str, Any] = {}
 
@@ -344,7 +344,7 @@ def test_evaluate_passes_the_teacher_and_the_exact_model(db, tmp_path, monkeypat
         seen.update(kwargs, n=len(demos))
         raise _Stop("stopped after the call")
 
-    monkeypatch.setattr(gpdmp.evaluation, "evaluate_skill", fake)
+    monkeypatch.setattr(gpdmp.apps.evaluation, "evaluate_skill", fake)
     path = tmp_path / "teacher.json"
     TeachingConfig.careful().to_json(path)
     args = ["evaluate", "--db", str(db), "--out", str(tmp_path / "ev"), "--teacher", str(path)]
@@ -372,8 +372,8 @@ def test_evaluate_camera_without_camera_endpoints_says_run_locate(db, tmp_path):
 
 
 def test_evaluate_sweep_swivel(tmp_path, monkeypatch):
-    import gpdmp.evaluation
-    from gpdmp.evaluation import SweepResult
+    import gpdmp.apps.evaluation
+    from gpdmp.apps.evaluation import SweepResult
 
     calls: list[tuple[Any, ...]] = []
 
@@ -387,7 +387,7 @@ def test_evaluate_sweep_swivel(tmp_path, monkeypatch):
             tuple(jitters), tuple(seeds), ("gp",), {"gp": "GP"}, loo, loo * 2, {"n": 1}
         )
 
-    monkeypatch.setattr(gpdmp.evaluation, "swivel_sweep", fake)
+    monkeypatch.setattr(gpdmp.apps.evaluation, "swivel_sweep", fake)
     teacher = tmp_path / "t.json"
     TeachingConfig.careful().to_json(teacher)
     out = tmp_path / "sweep"
@@ -434,9 +434,9 @@ def test_evaluate_sweep_swivel(tmp_path, monkeypatch):
     ],
 )
 def test_evaluate_sweep_errors(extra, needle, tmp_path, db, monkeypatch):
-    import gpdmp.evaluation
+    import gpdmp.apps.evaluation
 
-    monkeypatch.setattr(gpdmp.evaluation, "swivel_sweep", lambda *a, **k: pytest.fail("ran"))
+    monkeypatch.setattr(gpdmp.apps.evaluation, "swivel_sweep", lambda *a, **k: pytest.fail("ran"))
     extra = [str(db) if a == "DB" else a for a in extra]
     out = tmp_path / "o"
     line = _error(
@@ -487,7 +487,7 @@ def test_no_unit_hint_when_no_unit_slip_explains_the_target():
 
 
 def test_unit_hint_with_a_real_workspace(skill):
-    from gpdmp.skill import Skill
+    from gpdmp.learning.skill import Skill
 
     ws = Skill.load(skill).workspace
     centre = ws.bounds().mean(axis=0)
@@ -588,7 +588,7 @@ def test_reach_without_extrapolate_stops_safely_and_says_which_option(skill):
 
 
 def test_experiment_passes_the_calibration(tmp_path, monkeypatch):
-    import gpdmp.experiment
+    import gpdmp.apps.experiment
 
     seen: dict[str, Any] = {}
 
@@ -596,7 +596,7 @@ def test_experiment_passes_the_calibration(tmp_path, monkeypatch):
         seen.update(kwargs)
         raise _Stop("stopped")
 
-    monkeypatch.setattr(gpdmp.experiment, "run_experiment", fake)
+    monkeypatch.setattr(gpdmp.apps.experiment, "run_experiment", fake)
     cal = tmp_path / "cal.json"
     cal.write_text("{}")
     res = CliRunner().invoke(
@@ -608,8 +608,8 @@ def test_experiment_passes_the_calibration(tmp_path, monkeypatch):
 
 
 def test_run_experiment_refuses_a_bad_calibration_before_anything(tmp_path):
+    from gpdmp.apps.experiment import run_experiment
     from gpdmp.errors import VisionError
-    from gpdmp.experiment import run_experiment
 
     bad = tmp_path / "cal.json"
     bad.write_text("[1, 2]")
@@ -638,8 +638,8 @@ def _render_chessboards(folder: Path, n: int) -> tuple[tuple[int, int], float]:
     """Chessboard pairs as the HOAP-3's eyes see them in the simulator, written as PNG files."""
     import cv2
 
+    from gpdmp.perception import Chessboard, StereoRig, chessboard_poses
     from gpdmp.sim import MujocoRobot, SceneConfig
-    from gpdmp.vision import Chessboard, StereoRig, chessboard_poses
 
     scene = SceneConfig.paper(antialias_samples=4, plate_distance_m=None, plate_marks=False)
     sim = MujocoRobot(scene=scene)
@@ -745,9 +745,9 @@ def test_query_hints_units_and_writes_at_the_skills_own_rate(tmp_path) -> None:
     import numpy as np
     from click.testing import CliRunner
 
-    from gpdmp.cli import main
-    from gpdmp.database import Demonstration, MovementDatabase
-    from gpdmp.robot import HOAP3
+    from gpdmp.apps.cli import main
+    from gpdmp.learning.database import Demonstration, MovementDatabase
+    from gpdmp.robot.hoap3 import HOAP3
 
     robot, rate = HOAP3(), 100.0
     q0 = np.asarray(robot.initial_posture_rad)

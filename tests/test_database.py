@@ -18,8 +18,9 @@ import pytest
 from click.testing import CliRunner
 
 import gpdmp
-from gpdmp.cli import main
-from gpdmp.database import (
+from gpdmp.apps.cli import main
+from gpdmp.errors import DatabaseError, GpdmpError
+from gpdmp.learning.database import (
     SCHEMA_VERSION,
     Demonstration,
     MovementDatabase,
@@ -29,7 +30,6 @@ from gpdmp.database import (
     write_csv,
     write_npz,
 )
-from gpdmp.errors import DatabaseError, GpdmpError
 
 NAMES = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow")
 
@@ -239,7 +239,7 @@ def test_add_many_is_all_or_nothing(db, monkeypatch):
     assert db.ids() == [1]
 
     # a failure after some rows were inserted inside the transaction rolls all back
-    import gpdmp.database as module
+    import gpdmp.learning.database as module
 
     def insert_then_fail(conn, rows):
         module_insert(conn, rows)
@@ -345,7 +345,7 @@ def _tamper(path: Path, sql: str, params=()) -> None:
 
 def _reseal_checksum(path: Path, ident: int) -> None:
     """Recompute a row's whole-row checksum as gpdmp would (a deliberate forgery)."""
-    import gpdmp.database as m
+    import gpdmp.learning.database as m
 
     conn = sqlite3.connect(path)
     cols = m._V3_COLUMNS
@@ -408,7 +408,7 @@ _KILLED_WRITER = textwrap.dedent(
     """
     import sys, time
     import numpy as np
-    import gpdmp.database as m
+    import gpdmp.learning.database as m
 
     original = m._insert_demos
 
@@ -463,7 +463,7 @@ _APPENDER = textwrap.dedent(
     """
     import sys, time
     import numpy as np
-    from gpdmp.database import Demonstration, MovementDatabase
+    from gpdmp.learning.database import Demonstration, MovementDatabase
 
     def demo(seed):
         rng = np.random.default_rng(seed)

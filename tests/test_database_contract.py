@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 from conftest import PG_PASSWORD
 
-from gpdmp.database import (
+from gpdmp.errors import DatabaseError
+from gpdmp.learning.database import (
     SCHEMA_VERSION,
     Demonstration,
     MovementDatabase,
@@ -26,7 +27,6 @@ from gpdmp.database import (
     is_database_url,
     open_database,
 )
-from gpdmp.errors import DatabaseError
 
 
 @pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])
@@ -379,7 +379,7 @@ def test_concurrent_metadata_updates_lose_nothing(target):
 
 
 def _killed_writer(target: str, committed, inside, n: int) -> None:
-    import gpdmp.database as database
+    import gpdmp.learning.database as database
 
     seal = database._seal
     sealed = [0]
@@ -451,7 +451,7 @@ def test_pg_server_restart_clear_errors_then_recovery(pg_server, pg_url):
 
 @pytest.mark.postgres
 def test_pg_server_stopped_mid_transaction_writes_nothing(pg_server, pg_url, monkeypatch):
-    import gpdmp.database as database
+    import gpdmp.learning.database as database
 
     seal = database._seal
     sealed = [0]

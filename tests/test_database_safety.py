@@ -17,8 +17,9 @@ import pytest
 from legacy_db import make_v1_file
 
 import gpdmp._io
-import gpdmp.database as m
-from gpdmp.database import (
+import gpdmp.learning.database as m
+from gpdmp.errors import DatabaseError
+from gpdmp.learning.database import (
     DEFAULT_LIMITS,
     SCHEMA_VERSION,
     AddResult,
@@ -31,8 +32,7 @@ from gpdmp.database import (
     write_csv,
     write_npz,
 )
-from gpdmp.errors import DatabaseError
-from gpdmp.robot import HOAP3
+from gpdmp.robot.hoap3 import HOAP3
 
 NAMES = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow")
 

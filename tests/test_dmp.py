@@ -15,7 +15,7 @@ import pytest
 
 import gpdmp
 from gpdmp import DMP, DMPError, DMPRunner, DMPState
-from gpdmp.dmp import INTEGRATORS
+from gpdmp.core.dmp import INTEGRATORS
 
 DT = 1.0 / 120.0
 Y0 = np.array([0.1, -0.3, 0.2, -0.5])
@@ -252,7 +252,7 @@ def test_runner_matches_vectorized_rollout(dmp_rk4: DMP, integrator: str) -> Non
 def test_first_rollout_after_fit_reuses_fit_features_bit_identically(
     demo: np.ndarray, integrator: str
 ) -> None:
-    from gpdmp import dmp as dmp_module
+    from gpdmp.core import dmp as dmp_module
 
     cache = dmp_module._rollout_features_cached
     dmp_module._fit_operator.cache_clear()
@@ -477,8 +477,8 @@ def test_runner_and_loading_reject_bad_input(tmp_path, dmp_rk4: DMP) -> None:
 
 
 def test_minimum_jerk_profile():
-    from gpdmp.dmp import minimum_jerk
-    from gpdmp.teach import minimum_jerk as teach_minimum_jerk
+    from gpdmp.core.dmp import minimum_jerk
+    from gpdmp.teach.hoap3 import minimum_jerk as teach_minimum_jerk
 
     assert teach_minimum_jerk is minimum_jerk  # one definition, re-exported
     u = np.linspace(0.0, 1.0, 1001)
@@ -537,7 +537,7 @@ def test_rollout_longer_than_the_step_limit_is_a_dmp_error(
 
 
 def test_step_limit_is_documented_and_reachable(dmp_rk4: DMP) -> None:
-    from gpdmp.dmp import MAX_ROLLOUT_STEPS
+    from gpdmp.core.dmp import MAX_ROLLOUT_STEPS
 
     assert MAX_ROLLOUT_STEPS == 1_000_000
     assert "MAX_ROLLOUT_STEPS" in (DMP.trajectory.__doc__ or "")
@@ -560,7 +560,7 @@ def test_long_rollout_computes_the_forcing_in_chunks(
     dmp_rk4: DMP, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Above 5000 samples the forcing is computed chunk by chunk: same result as at once."""
-    import gpdmp.dmp as dmp_module
+    import gpdmp.core.dmp as dmp_module
 
     whole = dmp_rk4.trajectory(DT / 40)  # 9560 steps, 19121 rk4 input samples
     monkeypatch.setattr(dmp_module, "_FEATURE_CHUNK", 1000)

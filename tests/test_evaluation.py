@@ -1,4 +1,4 @@
-"""Tests of gpdmp.evaluation: the numbers are computed, only bounds a broken skill fails."""
+"""Tests of gpdmp.apps.evaluation: the numbers are computed, only bounds a broken skill fails."""
 
 from __future__ import annotations
 
@@ -8,10 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from gpdmp.database import Demonstration
-from gpdmp.dmp import DMP
-from gpdmp.errors import SkillError
-from gpdmp.evaluation import (
+from gpdmp.apps.evaluation import (
     ErrorStats,
     LocallyWeightedRegression,
     NearestDemonstration,
@@ -24,8 +21,11 @@ from gpdmp.evaluation import (
     learning_curve,
     reach_errors,
 )
-from gpdmp.robot import HOAP3
-from gpdmp.skill import Skill
+from gpdmp.core.dmp import DMP
+from gpdmp.errors import SkillError
+from gpdmp.learning.database import Demonstration
+from gpdmp.learning.skill import Skill
+from gpdmp.robot.hoap3 import HOAP3
 
 ROBOT = HOAP3()
 LO = np.array([0.13, -0.19, 0.02])
@@ -129,7 +129,7 @@ def test_refined_row_with_the_exact_model_is_labelled_unfair(demos, heldout) -> 
 
 def test_hoap3_methods_use_an_imperfect_model_by_default(result) -> None:
     """The refinement aimed at the query needs exact kinematics; the calibrated one does not."""
-    from gpdmp.redundancy import imperfect_hoap3
+    from gpdmp.robot.redundancy import imperfect_hoap3
 
     gp = result.methods["gp"]
     fine, cal = result.methods["gp_refined"], result.methods["gp_calibrated"]
@@ -288,7 +288,7 @@ def test_shared_kernel_gp_backends_and_loo(demos) -> None:
 
 
 def test_shared_kernel_gp_falls_back_to_gpdmp_and_says_so(demos, monkeypatch) -> None:
-    import gpdmp.evaluation as ev
+    import gpdmp.apps.evaluation as ev
 
     monkeypatch.setattr(ev, "_sklearn_available", lambda: False)
     x = np.stack([d.endpoint for d in demos])
@@ -369,8 +369,8 @@ def test_integrated_variance_picks_where_the_reference_is(demos) -> None:
 
 
 def test_heldout_draw_rejects_and_counts_unreachable_points() -> None:
-    from gpdmp.teach import reach_postures
-    from gpdmp.workspace import Workspace
+    from gpdmp.learning.workspace import Workspace
+    from gpdmp.teach.hoap3 import reach_postures
 
     # an envelope reaching beyond the arm (upper arm + forearm + hand are about 0.3 m):
     # a cloud from the body out to 40 cm in front
@@ -421,8 +421,8 @@ def test_cli_evaluate_writes_table_figures_and_json(tmp_path, demos) -> None:
 
     from click.testing import CliRunner
 
-    from gpdmp.cli import main
-    from gpdmp.database import MovementDatabase
+    from gpdmp.apps.cli import main
+    from gpdmp.learning.database import MovementDatabase
 
     db_path = tmp_path / "demos.db"
     shift = np.array([0.03, -0.02, 0.01])  # a camera bias: the skill learns from where it is seen
@@ -473,7 +473,7 @@ def test_cli_evaluate_writes_table_figures_and_json(tmp_path, demos) -> None:
 def six_arm_result():
     from arms import six_joint_arm
 
-    from gpdmp.arm_teacher import ArmTeachingConfig, heldout_teacher, teach_arm_set
+    from gpdmp.teach.arm import ArmTeachingConfig, heldout_teacher, teach_arm_set
 
     arm = six_joint_arm()
     cfg = ArmTeachingConfig(plate_rows=4, plate_columns=4, n_plates=3, side_depths=0)
@@ -509,7 +509,7 @@ def test_evaluation_for_any_arm_scores_with_the_arm_and_uses_the_model(six_arm_r
         assert m.loo_error_m.shape == (n,) and m.heldout_error_m.shape == (10,)
         assert np.all(np.isfinite(m.heldout_error_m))
     assert r.settings["robot"] == arm.name and r.settings["model"] == model.name
-    assert "arm_teacher" in r.settings["heldout_selection"]["source"]
+    assert "gpdmp.teach.arm" in r.settings["heldout_selection"]["source"]
     # the held-out targets lie in the arm's plate region, not the HOAP-3's
     frame = taught.plate
     depth = r.heldout_targets_m @ frame.normal
@@ -548,7 +548,7 @@ def test_evaluation_refuses_held_out_targets_for_an_unknown_arm(six_arm_result) 
 
 
 def test_hand_paths_use_the_given_arm(six_arm_result) -> None:
-    from gpdmp.evaluation import hand_paths
+    from gpdmp.apps.evaluation import hand_paths
 
     arm, _, taught, _ = six_arm_result
     paths = hand_paths(taught.demonstrations[:3], kinematics=arm)
@@ -559,8 +559,8 @@ def test_hand_paths_use_the_given_arm(six_arm_result) -> None:
 
 # ----------------------------------------------------------------------------- sensitivity
 def test_swivel_sweep_tiny_measures_every_method_and_round_trips() -> None:
-    from gpdmp.evaluation import SweepResult, swivel_sweep
-    from gpdmp.teach import TeachingConfig
+    from gpdmp.apps.evaluation import SweepResult, swivel_sweep
+    from gpdmp.teach.hoap3 import TeachingConfig
 
     small = TeachingConfig(
         plate_distances_m=(0.12, 0.15),

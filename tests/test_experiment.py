@@ -19,8 +19,13 @@ import pytest
 from click.testing import CliRunner
 
 import gpdmp
-from gpdmp.cli import main
-from gpdmp.experiment import ExperimentConfig, ExperimentError, paper_table_rows, run_experiment
+from gpdmp.apps.cli import main
+from gpdmp.apps.experiment import (
+    ExperimentConfig,
+    ExperimentError,
+    paper_table_rows,
+    run_experiment,
+)
 
 # slow, and on one xdist worker (the run is shared by the module; no worker waits for it)
 pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("experiment")]
@@ -259,9 +264,9 @@ def test_the_hand_stays_in_front_of_the_plate_when_reaching(run) -> None:
 
 
 def test_files_are_written(run) -> None:
-    from gpdmp.database import MovementDatabase
-    from gpdmp.skill import Skill
-    from gpdmp.vision import StereoCalibration
+    from gpdmp.learning.database import MovementDatabase
+    from gpdmp.learning.skill import Skill
+    from gpdmp.perception import StereoCalibration
 
     out, r, _ = run
     for name in FIGURES:

@@ -39,17 +39,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import gpdmp
-from gpdmp.cli import main
-from gpdmp.database import (
-    Demonstration,
-    MovementDatabase,
-    read_csv,
-    read_movements,
-    read_npz,
-    write_csv,
-    write_npz,
-)
-from gpdmp.dmp import DMP
+from gpdmp.apps.cli import main
+from gpdmp.core.dmp import DMP
+from gpdmp.core.gp import GaussianProcess
 from gpdmp.errors import (
     DatabaseError,
     GpdmpError,
@@ -58,8 +50,17 @@ from gpdmp.errors import (
     SkillError,
     VisionError,
 )
-from gpdmp.gp import GaussianProcess
-from gpdmp.reach import (
+from gpdmp.learning.database import (
+    Demonstration,
+    MovementDatabase,
+    read_csv,
+    read_movements,
+    read_npz,
+    write_csv,
+    write_npz,
+)
+from gpdmp.learning.skill import Skill
+from gpdmp.reach.controller import (
     KnownTargetEstimator,
     Phase,
     ReachConfig,
@@ -67,8 +68,7 @@ from gpdmp.reach import (
     ReachLog,
     TargetPath,
 )
-from gpdmp.robot import HOAP3, KinematicRobot
-from gpdmp.skill import Skill
+from gpdmp.robot.hoap3 import HOAP3, KinematicRobot
 
 settings.register_profile(
     "gpdmp-faults",
@@ -129,7 +129,7 @@ def run_gpdmp(*args: Any, timeout: float = 120, limit_gib: float | None = None, 
     """``python -m gpdmp ARGS`` in a subprocess (for hangs, crashes and memory limits)."""
     argv = [str(a) for a in args]
     return run_python(
-        f"import sys\nsys.argv = ['gpdmp', *{argv!r}]\nfrom gpdmp.cli import main\nmain()\n",
+        f"import sys\nsys.argv = ['gpdmp', *{argv!r}]\nfrom gpdmp.apps.cli import main\nmain()\n",
         timeout=timeout,
         limit_gib=limit_gib,
         **kw,
@@ -500,7 +500,7 @@ def fsync_then_hang(fd):
 
 gpdmp._io.os.fsync = fsync_then_hang
 sys.argv = ["gpdmp", "db", "export", "--db", sys.argv[1], "--out", sys.argv[2]]
-from gpdmp.cli import main
+from gpdmp.apps.cli import main
 main()
 """
 
@@ -792,8 +792,8 @@ def test_npz_declaring_12_gb_is_refused_quickly_and_cheaply(tmp_path):
     _declared_npz(gp, "X", (1_600_000_000,), data_bytes=12 * 2**20)
     code = f"""
         import time
-        from gpdmp.database import read_npz
-        from gpdmp.gp import GaussianProcess
+        from gpdmp.learning.database import read_npz
+        from gpdmp.core.gp import GaussianProcess
         from gpdmp.errors import GpdmpError
         for load, p in ((read_npz, {str(path)!r}), (GaussianProcess.load, {str(gp)!r})):
             t = time.perf_counter()
@@ -842,7 +842,7 @@ def test_large_fit_is_a_clear_error_not_a_crash():
     env["OMP_NUM_THREADS"] = "2"
     code = """
         import numpy as np
-        from gpdmp.gp import GaussianProcess
+        from gpdmp.core.gp import GaussianProcess
         from gpdmp.errors import GPError
         X = np.random.default_rng(0).uniform(-0.2, 0.2, (20000, 3))
         try:
@@ -875,7 +875,7 @@ def test_png_declaring_60000_squared_is_refused(tmp_path):
     shutil.copy(big, tmp_path / "right_01.png")
     code = f"""
         from gpdmp.errors import VisionError
-        from gpdmp.vision import read_image
+        from gpdmp.perception import read_image
         try:
             read_image({str(big)!r})
             print("read")
@@ -916,7 +916,7 @@ def test_png_declaring_60000_squared_is_refused(tmp_path):
     ],
 )
 def test_bad_calibration_file_is_a_vision_error(tmp_path, field, value):
-    from gpdmp.vision import CameraCalibration, CameraIntrinsics, Chessboard, StereoCalibration
+    from gpdmp.perception import CameraCalibration, CameraIntrinsics, Chessboard, StereoCalibration
 
     intr = CameraIntrinsics(300.0, 301.0, 159.5, 119.5, 320, 240)
     cam = CameraCalibration(intr, 0.12, 5)
@@ -1073,9 +1073,9 @@ def test_max_time_does_not_allocate_up_front():
     """max_time_s = 1e7 s (26.8 GiB of log at 120 Hz): refused, or runs in 3 GiB of address space."""
     code = """
         import numpy as np
-        from gpdmp.dmp import DMP
-        from gpdmp.reach import KnownTargetEstimator, ReachConfig, ReachController
-        from gpdmp.robot import KinematicRobot
+        from gpdmp.core.dmp import DMP
+        from gpdmp.reach.controller import KnownTargetEstimator, ReachConfig, ReachController
+        from gpdmp.robot.hoap3 import KinematicRobot
         robot = KinematicRobot()
         target = np.array([0.2, -0.15, 0.05])
         q0, goal = robot.read_arm(), robot.kinematics.inverse_kinematics(target)
@@ -1131,7 +1131,7 @@ def test_db_list_into_a_closed_pipe_is_quiet(tmp_path):
     demos = small_demos(1) * 1500  # > 64 KB of listing: the writer meets the closed pipe
     db = make_db(tmp_path / "big.sqlite", demos)
     code = f"import sys\nsys.argv = ['gpdmp', 'db', 'list', '--db', {str(db)!r}]\n"
-    code += "from gpdmp.cli import main\nmain()\n"
+    code += "from gpdmp.apps.cli import main\nmain()\n"
     proc = subprocess.Popen(
         [sys.executable, "-c", code],
         stdout=subprocess.PIPE,

@@ -1,4 +1,4 @@
-"""gpdmp.follow: a skill that follows a growing database (SQLite and PostgreSQL)."""
+"""gpdmp.learning.follow: a skill that follows a growing database (SQLite and PostgreSQL)."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from test_skill import goal_postures, make_demos
 
-from gpdmp.database import MovementDatabase
 from gpdmp.errors import SkillError
-from gpdmp.follow import follow_database, load_published, publish_skill
-from gpdmp.skill import Skill
+from gpdmp.learning.database import MovementDatabase
+from gpdmp.learning.follow import follow_database, load_published, publish_skill
+from gpdmp.learning.skill import Skill
 
 
 @pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])

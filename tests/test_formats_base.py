@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from _formats_helpers import JOINTS, fk, ok, one_error, reaches, run
 
-from gpdmp.database import Demonstration, MovementDatabase
 from gpdmp.errors import DatabaseError
 from gpdmp.formats import (
     FormatError,
@@ -21,6 +20,7 @@ from gpdmp.formats import (
     open_reader,
     register_reader,
 )
+from gpdmp.learning.database import Demonstration, MovementDatabase
 
 
 def _demo(q: np.ndarray, **kw) -> Demonstration:

@@ -20,9 +20,9 @@ from _formats_helpers import (
     stored,
 )
 
-from gpdmp.database import Demonstration, MovementDatabase, write_csv
 from gpdmp.formats import FormatError, open_reader
 from gpdmp.formats.csv_table import parse_column_mapping
+from gpdmp.learning.database import Demonstration, MovementDatabase, write_csv
 
 RATE = 100.0
 COLS = ["a", "b", "c", "d"]  # the logger's names of the 4 joints

@@ -14,9 +14,9 @@ pq = pytest.importorskip("pyarrow.parquet")
 
 from _formats_helpers import JOINTS, fk, learn_and_query, ok, one_error, reaches, stored  # noqa: E402
 
-from gpdmp.database import Demonstration, MovementDatabase  # noqa: E402
 from gpdmp.formats import FormatError, MissingDependencyError, open_reader  # noqa: E402
 from gpdmp.formats.lerobot import write_lerobot  # noqa: E402
+from gpdmp.learning.database import Demonstration, MovementDatabase  # noqa: E402
 
 FPS = 30
 NAMES = [*JOINTS, "gripper"]  # the dataset's state has one more joint than the arm

@@ -26,12 +26,12 @@ from _formats_helpers import min_jerk, ok, one_error, stored  # noqa: E402
 from rosbags.rosbag2 import StoragePlugin, Writer  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
-from gpdmp import rotation as rot  # noqa: E402
-from gpdmp.arm import load_arm  # noqa: E402
-from gpdmp.arm_teacher import solve_pose_postures  # noqa: E402
+from gpdmp.core import rotation as rot  # noqa: E402
 from gpdmp.formats import FormatError, open_reader  # noqa: E402
 from gpdmp.formats.base import pose_metadata  # noqa: E402
-from gpdmp.skill import Skill  # noqa: E402
+from gpdmp.learning.skill import Skill  # noqa: E402
+from gpdmp.robot.arm import load_arm  # noqa: E402
+from gpdmp.teach.arm import solve_pose_postures  # noqa: E402
 
 ARM = load_arm("panda")
 NAMES = tuple(ARM.joint_names)

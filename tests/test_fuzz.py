@@ -38,7 +38,10 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from gpdmp.database import (
+from gpdmp.core.dmp import DMP
+from gpdmp.core.gp import GaussianProcess
+from gpdmp.errors import GpdmpError, OutsideWorkspaceError, UncertainQueryError
+from gpdmp.learning.database import (
     Demonstration,
     MovementDatabase,
     read_csv,
@@ -47,14 +50,17 @@ from gpdmp.database import (
     write_csv,
     write_npz,
 )
-from gpdmp.dmp import DMP
-from gpdmp.errors import GpdmpError, OutsideWorkspaceError, UncertainQueryError
-from gpdmp.gp import GaussianProcess
-from gpdmp.reach import KnownTargetEstimator, ReachConfig, ReachController, ReachLog, TargetPath
-from gpdmp.robot import KinematicRobot
-from gpdmp.skill import Skill
-from gpdmp.vision import CameraCalibration, CameraIntrinsics, Chessboard, StereoCalibration
-from gpdmp.workspace import Workspace
+from gpdmp.learning.skill import Skill
+from gpdmp.learning.workspace import Workspace
+from gpdmp.perception import CameraCalibration, CameraIntrinsics, Chessboard, StereoCalibration
+from gpdmp.reach.controller import (
+    KnownTargetEstimator,
+    ReachConfig,
+    ReachController,
+    ReachLog,
+    TargetPath,
+)
+from gpdmp.robot.hoap3 import KinematicRobot
 
 # ----------------------------------------------------------------------------- settings
 settings.register_profile(
@@ -1021,7 +1027,7 @@ def test_stereo_calibration_load(calibration_dict, data):
 def test_read_image_damaged(data):
     import cv2
 
-    from gpdmp.vision import read_image
+    from gpdmp.perception import read_image
 
     img = (np.arange(24 * 32 * 3) % 251).astype(np.uint8).reshape(24, 32, 3)
     ok_png, png = cv2.imencode(".png", img)

@@ -1,4 +1,4 @@
-"""Tests of the Gaussian-process engine (gpdmp.gp) against scikit-learn and the maths."""
+"""Tests of the Gaussian-process engine (gpdmp.core.gp) against scikit-learn and the maths."""
 
 from __future__ import annotations
 
@@ -13,8 +13,7 @@ import sklearn.gaussian_process as sk_gp
 import sklearn.gaussian_process.kernels as sk_kernels
 import threadpoolctl
 
-from gpdmp.errors import GPError
-from gpdmp.gp import (
+from gpdmp.core.gp import (
     GaussianProcess,
     GPBounds,
     GPJitterWarning,
@@ -24,6 +23,7 @@ from gpdmp.gp import (
     log_marginal_likelihood_and_gradient,
     se_kernel,
 )
+from gpdmp.errors import GPError
 
 HP = Hyperparameters(signal_std=1.3, noise_std=0.07, lengthscales=(0.08, 0.11, 0.05))
 RAW = {"mean": "zero", "standardize": False, "normalize_x": False, "optimize": False}
@@ -492,7 +492,7 @@ def test_jitter_is_added_and_reported() -> None:
 def test_import_gpdmp_does_not_import_sklearn() -> None:
     code = (
         "import sys, gpdmp; gp = gpdmp.GaussianProcess; "
-        "print('sklearn' in sys.modules, 'gpdmp.gp' in sys.modules)"
+        "print('sklearn' in sys.modules, 'gpdmp.core.gp' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "True"]
@@ -501,10 +501,10 @@ def test_import_gpdmp_does_not_import_sklearn() -> None:
 def test_docstring_examples_run() -> None:
     import doctest
 
-    import gpdmp.gp
-    import gpdmp.gp_sklearn
+    import gpdmp.core.gp
+    import gpdmp.core.gp_sklearn
 
-    for mod in (gpdmp.gp, gpdmp.gp_sklearn):
+    for mod in (gpdmp.core.gp, gpdmp.core.gp_sklearn):
         result = doctest.testmod(mod, optionflags=doctest.NORMALIZE_WHITESPACE)
         assert result.failed == 0 and result.attempted > 0, mod.__name__
 
@@ -513,9 +513,9 @@ def test_public_names_resolve_lazily() -> None:
     import gpdmp
 
     for name in ("GaussianProcess", "Hyperparameters", "GPBounds", "GPPriors"):
-        assert getattr(gpdmp, name) is getattr(__import__("gpdmp.gp").gp, name)
+        assert getattr(gpdmp, name) is getattr(__import__("gpdmp.core.gp").core.gp, name)
     for name in ("LogNormalPrior", "LOOResult", "GPJitterWarning"):
-        assert getattr(gpdmp, name) is getattr(__import__("gpdmp.gp").gp, name)
+        assert getattr(gpdmp, name) is getattr(__import__("gpdmp.core.gp").core.gp, name)
 
 
 # ----------------------------------------------------------------------------- finite boundaries
@@ -563,7 +563,7 @@ def test_a_nonfinite_prediction_is_never_returned(groups: str, part: str) -> Non
 
 
 def test_memory_is_estimated_before_the_kernel_matrices_are_allocated(monkeypatch) -> None:
-    from gpdmp import gp as gp_mod
+    from gpdmp.core import gp as gp_mod
 
     X = np.random.default_rng(0).uniform(size=(200_000, 3))
     with pytest.raises(GPError, match=r"n = 200000 training points need ~\d+\.\d GiB"):
@@ -579,7 +579,7 @@ def test_memory_check_counts_the_address_space_limit(monkeypatch) -> None:
     """RLIMIT_AS / RLIMIT_DATA minus what the process maps already bound a fit (GPError)."""
     import resource
 
-    from gpdmp import gp as gp_mod
+    from gpdmp.core import gp as gp_mod
 
     limits = {
         resource.RLIMIT_AS: (2**30, resource.RLIM_INFINITY),
@@ -601,7 +601,7 @@ def test_memory_check_counts_the_address_space_limit(monkeypatch) -> None:
 
 
 def test_memory_error_during_a_fit_is_a_gp_error(monkeypatch) -> None:
-    from gpdmp import gp as gp_mod
+    from gpdmp.core import gp as gp_mod
 
     def no_memory(*args, **kwargs):
         raise MemoryError("Unable to allocate 2.98 GiB for an array")
@@ -617,7 +617,7 @@ def test_memory_error_during_a_fit_is_a_gp_error(monkeypatch) -> None:
 
 def test_large_problems_factorize_single_threaded(monkeypatch) -> None:
     """scipy's bundled OpenBLAS crashes in threaded dpotrf at n >= 16000: one thread there."""
-    from gpdmp import gp as gp_mod
+    from gpdmp.core import gp as gp_mod
 
     seen: list[int] = []
     real = gp_mod._cholesky

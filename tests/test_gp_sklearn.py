@@ -12,8 +12,8 @@ from sklearn.model_selection import cross_val_score
 from sklearn.utils.estimator_checks import check_estimator
 
 import gpdmp
-from gpdmp.gp import Hyperparameters
-from gpdmp.gp_sklearn import GPRegressor
+from gpdmp.core.gp import Hyperparameters
+from gpdmp.core.gp_sklearn import GPRegressor
 
 
 def _data(n: int = 40, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

@@ -8,9 +8,8 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from gpdmp.errors import GPError, SkillError
-from gpdmp.gp import GaussianProcess, Hyperparameters, kernel_memory_bytes
-from gpdmp.gp_sparse import (
+from gpdmp.core.gp import GaussianProcess, Hyperparameters, kernel_memory_bytes
+from gpdmp.core.gp_sparse import (
     EXACT_MAX_N,
     SparseGaussianProcess,
     choose_gp_kind,
@@ -19,6 +18,7 @@ from gpdmp.gp_sparse import (
     make_gp,
     sparse_memory_bytes,
 )
+from gpdmp.errors import GPError, SkillError
 
 GROUPS = {"goal": [0, 1], "weights": [2, 3, 4], "duration": [5]}
 HP = {
@@ -311,8 +311,8 @@ def test_automatic_choice_threshold() -> None:
 
 
 def test_skill_uses_the_chosen_gp(tmp_path) -> None:
-    from gpdmp.dmp import DMP
-    from gpdmp.skill import Skill
+    from gpdmp.core.dmp import DMP
+    from gpdmp.learning.skill import Skill
 
     rng = np.random.default_rng(0)
     q = rng.uniform([0.1, -0.1, 0.0], [0.25, 0.1, 0.1], size=(40, 3))
@@ -339,7 +339,7 @@ def test_skill_uses_the_chosen_gp(tmp_path) -> None:
 
 # ----------------------------------------------------------------------------- memory
 def test_memory_limit_refuses_before_fitting(monkeypatch, train) -> None:
-    import gpdmp.gp as gpmod
+    import gpdmp.core.gp as gpmod
 
     X, Y = train
     need = sparse_memory_bytes(10**6, 3, 6, 5000, 3)

@@ -12,9 +12,8 @@ import numpy as np
 import pytest
 
 from gpdmp import _io
-from gpdmp._sim.recording import SimRecording, write_gif
-from gpdmp.database import read_npz, write_npz
-from gpdmp.dmp import DMP
+from gpdmp.core.dmp import DMP
+from gpdmp.core.gp import GaussianProcess
 from gpdmp.errors import (
     DatabaseError,
     DMPError,
@@ -25,11 +24,12 @@ from gpdmp.errors import (
     SkillError,
     VisionError,
 )
-from gpdmp.gp import GaussianProcess
-from gpdmp.reach import ReachLog, TargetPath
-from gpdmp.skill import Skill
-from gpdmp.vision import StereoCalibration
-from gpdmp.workspace import Workspace
+from gpdmp.learning.database import read_npz, write_npz
+from gpdmp.learning.skill import Skill
+from gpdmp.learning.workspace import Workspace
+from gpdmp.perception import StereoCalibration
+from gpdmp.reach.controller import ReachLog, TargetPath
+from gpdmp.sim.recording import SimRecording, write_gif
 
 
 def _toy_skill() -> Skill:
@@ -72,7 +72,7 @@ def _recording() -> SimRecording:
 
 
 def _demo_npz(path: Path) -> None:
-    from gpdmp.database import Demonstration
+    from gpdmp.learning.database import Demonstration
 
     q = np.linspace(0.0, 1.0, 20)[:, None] * np.ones((1, 4))
     write_npz([Demonstration(q, rate_hz=120.0, joint_names=("a", "b", "c", "d"))], path)
@@ -198,7 +198,7 @@ def _mode(path: Path) -> int:
 
 
 def _save_figure(path: Path) -> None:
-    from gpdmp import plots
+    from gpdmp.apps import plots
 
     plots._save(plots._figure(1.0, 1.0), path)
 

@@ -1,4 +1,4 @@
-"""Tests of gpdmp.plots: every figure is a non-empty PNG showing its data, bad data refused."""
+"""Tests of gpdmp.apps.plots: every figure is a non-empty PNG showing its data, bad data refused."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gpdmp import plots
+from gpdmp.apps import plots
+from gpdmp.apps.evaluation import LearningCurve
 from gpdmp.errors import PlotError
-from gpdmp.evaluation import LearningCurve
-from gpdmp.workspace import Workspace
+from gpdmp.learning.workspace import Workspace
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -126,7 +126,7 @@ def test_moving_target(tmp_path: Path, projections: bool) -> None:
 
 
 def test_moving_target_from_reach_logs(tmp_path: Path) -> None:
-    class Log:  # what gpdmp.reach.ReachLog offers: hand_m and true_target_m per tick
+    class Log:  # what gpdmp.reach.controller.ReachLog offers: hand_m and true_target_m per tick
         def __init__(self, hand: np.ndarray, target: np.ndarray) -> None:
             self.hand_m, self.true_target_m = hand, target
 
@@ -140,7 +140,7 @@ def test_moving_target_from_reach_logs(tmp_path: Path) -> None:
 
 
 def test_learning_curve_axis_is_logarithmic_when_the_errors_span_decades() -> None:
-    from gpdmp.plots import wants_log_axis
+    from gpdmp.apps.plots import wants_log_axis
 
     assert wants_log_axis([0.19, 0.03, 0.0042])  # grid order from one plate, 200 mm -> 4 mm
     assert not wants_log_axis([0.0176, 0.0084, 0.0042])

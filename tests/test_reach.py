@@ -1,4 +1,4 @@
-"""Tests of the reaching controller (gpdmp.reach)."""
+"""Tests of the reaching controller (gpdmp.reach.controller)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import time
 import numpy as np
 import pytest
 
-from gpdmp.dmp import DMP
+from gpdmp.core.dmp import DMP
 from gpdmp.errors import OutsideWorkspaceError, ReachError
-from gpdmp.reach import (
+from gpdmp.reach.controller import (
     AlphaBetaFilter,
     HeadCamera,
     KnownTargetEstimator,
@@ -21,7 +21,7 @@ from gpdmp.reach import (
     StereoEstimator,
     TargetPath,
 )
-from gpdmp.robot import HOAP3, KinematicRobot
+from gpdmp.robot.hoap3 import HOAP3, KinematicRobot
 
 KIN = HOAP3()
 Q0 = np.array(KIN.initial_posture_rad)
@@ -31,7 +31,7 @@ BOX = (np.array([0.12, -0.24, -0.04]), np.array([0.22, -0.04, 0.10]))
 
 
 class IKSkill:
-    """A test stand-in for gpdmp.skill.Skill: IK goal + a DMP fitted to a min-jerk demo.
+    """A test stand-in for gpdmp.learning.skill.Skill: IK goal + a DMP fitted to a min-jerk demo.
 
     The shape is a minimum-jerk joint path with a bump (in the spirit of the DMP
     notes' reference demonstration), so the goal error is ~0 (IK) and the controller's
@@ -76,7 +76,7 @@ def make_demonstrations(seed: int = 0, joint_noise_rad: float = 0.03) -> list:
     the recorded final posture, as in the paper. The GP's goal error on this set
     is a few millimetres.
     """
-    from gpdmp.database import Demonstration
+    from gpdmp.learning.database import Demonstration
 
     rng = np.random.default_rng(seed)
     grid = np.array(
@@ -543,7 +543,7 @@ def test_timing_is_recorded(static_run):
 
 @pytest.fixture(scope="module")
 def skill():
-    from gpdmp.skill import Skill
+    from gpdmp.learning.skill import Skill
 
     return Skill.from_demonstrations(
         make_demonstrations(), dmp_options={"integrator": "euler"}, gp_options={"n_restarts": 0}
@@ -625,7 +625,7 @@ def camera_seen(points_m: np.ndarray, rig) -> np.ndarray:
     cameras project it, the believed rig triangulates the pixels. (The reach
     itself renders, detects and triangulates for real.)
     """
-    from gpdmp.vision import StereoRig, triangulate_rig
+    from gpdmp.perception import StereoRig, triangulate_rig
 
     true_rig = StereoRig.perfect(KIN)
     cam = HeadCamera(KIN)
@@ -658,7 +658,7 @@ def sim_run(skill, target_path, rig, config=None):
 
 @pytest.fixture(scope="module")
 def paper_rig():
-    from gpdmp.vision import VisionErrorModel
+    from gpdmp.perception import VisionErrorModel
 
     return VisionErrorModel().rig(KIN)
 
@@ -666,8 +666,8 @@ def paper_rig():
 @pytest.fixture(scope="module")
 def camera_skill(paper_rig):
     """The paper's bias cancellation: the skill learned on camera-seen endpoints (Fig. 7)."""
-    from gpdmp.database import Demonstration
-    from gpdmp.skill import Skill
+    from gpdmp.learning.database import Demonstration
+    from gpdmp.learning.skill import Skill
 
     demos = make_demonstrations()
     seen = camera_seen(np.array([d.endpoint for d in demos]), paper_rig)
@@ -691,7 +691,7 @@ def camera_skill(paper_rig):
 
 @pytest.mark.slow
 def test_sim_vision_static_reach_with_perfect_cameras(skill, skill_targets):
-    from gpdmp.vision import VisionErrorModel
+    from gpdmp.perception import VisionErrorModel
 
     target = skill_targets[0]
     ctl, out = sim_run(skill, TargetPath.static(target), VisionErrorModel.perfect().rig(KIN))
@@ -749,7 +749,7 @@ def saved_skill(skill, tmp_path_factory):
 def test_cli_reach_static_oracle(saved_skill, tmp_path):
     from click.testing import CliRunner
 
-    from gpdmp.cli import main
+    from gpdmp.apps.cli import main
 
     log = tmp_path / "run.npz"
     args = ["reach", "--skill", str(saved_skill), "--target", "0.17", "-0.15", "0.04"]
@@ -766,7 +766,7 @@ def test_cli_reach_static_oracle(saved_skill, tmp_path):
 def test_cli_reach_moving_csv_and_stop_exit_code(saved_skill, tmp_path):
     from click.testing import CliRunner
 
-    from gpdmp.cli import main
+    from gpdmp.apps.cli import main
 
     csv = tmp_path / "moving.csv"
     csv.write_text("time_s,x_m,y_m,z_m\n0.5,0.17,-0.17,0.03\n1.1,0.17,-0.11,0.05\n")
@@ -799,7 +799,7 @@ def test_cli_reach_moving_csv_and_stop_exit_code(saved_skill, tmp_path):
 def test_cli_reach_bad_input(saved_skill, tmp_path, extra, match):
     from click.testing import CliRunner
 
-    from gpdmp.cli import main
+    from gpdmp.apps.cli import main
 
     bad = tmp_path / "bad.csv"
     bad.write_text("t,x,y,z\n0,0,0,0\n")

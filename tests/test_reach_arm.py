@@ -1,7 +1,7 @@
 """The robot layer and the reaching controller for any arm: a 6-joint arm and the Panda.
 
 A 6-joint arm defined here (modified DH, pure numpy, implementing the
-:class:`gpdmp.arm.ArmModel` protocol; neither the HOAP-3 nor the Panda) and the
+:class:`gpdmp.robot.arm.ArmModel` protocol; neither the HOAP-3 nor the Panda) and the
 Panda (``load_arm("panda")``) go through synthetic demonstrations (inverse
 kinematics of targets + minimum-jerk joint paths) -> ``Skill.from_demonstrations``
 -> the 120 Hz controller on a headless :class:`KinematicRobot` with a known
@@ -16,11 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from gpdmp.arm import ArmModel, load_arm
-from gpdmp.database import Demonstration
-from gpdmp.dmp import minimum_jerk
+from gpdmp.core.dmp import minimum_jerk
 from gpdmp.errors import ReachError, RobotError
-from gpdmp.reach import (
+from gpdmp.learning.database import Demonstration
+from gpdmp.learning.skill import Skill
+from gpdmp.reach.controller import (
     KnownTargetEstimator,
     Phase,
     ReachConfig,
@@ -28,9 +28,9 @@ from gpdmp.reach import (
     ReachLog,
     TargetPath,
 )
-from gpdmp.robot import ActiveHead, KinematicRobot, Robot, StereoCameras
-from gpdmp.safety import GuardedRobot
-from gpdmp.skill import Skill
+from gpdmp.robot.arm import ArmModel, load_arm
+from gpdmp.robot.hoap3 import ActiveHead, KinematicRobot, Robot, StereoCameras
+from gpdmp.robot.safety import GuardedRobot
 
 RATE_HZ = 120.0
 
@@ -323,7 +323,7 @@ class _OneMovement:
     """A skill with a fixed movement and no joint information."""
 
     def __init__(self, arm: ArmModel) -> None:
-        from gpdmp.dmp import DMP
+        from gpdmp.core.dmp import DMP
 
         q0 = np.asarray(arm.initial_posture_rad, dtype=float)
         s = minimum_jerk(np.linspace(0, 1, 121))[:, None]
@@ -399,8 +399,8 @@ def panda_sim_skill() -> tuple[Skill, np.ndarray]:
 
 
 def _sim_reach(skill: Skill, ball_path=None):  # type: ignore[no-untyped-def]
+    from gpdmp.perception import FixedStereoEstimator, FixedStereoRig
     from gpdmp.sim import ArmSceneConfig, MujocoArmRobot
-    from gpdmp.vision import FixedStereoEstimator, FixedStereoRig
 
     robot = MujocoArmRobot(PANDA, ArmSceneConfig(view_size_px=(64, 48)))
     if ball_path is not None:
@@ -472,7 +472,7 @@ class _OtherHeadedArm:
     """The HOAP-3's kinematics behind a class of another type: the generic head-camera path."""
 
     def __init__(self) -> None:
-        from gpdmp.robot import HOAP3
+        from gpdmp.robot.hoap3 import HOAP3
 
         self._kin = HOAP3()
 
@@ -481,8 +481,8 @@ class _OtherHeadedArm:
 
 
 def test_a_head_from_any_kinematics_searches_and_servos() -> None:
-    from gpdmp.dmp import DMP
-    from gpdmp.reach import HeadCamera
+    from gpdmp.core.dmp import DMP
+    from gpdmp.reach.controller import HeadCamera
 
     kin = _OtherHeadedArm()
     head_q = np.array([0.3, -0.4])

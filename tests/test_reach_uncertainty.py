@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from gpdmp.database import Demonstration
+from gpdmp.core.uncertainty import hand_std_m
 from gpdmp.errors import ReachError
-from gpdmp.reach import KnownTargetEstimator, ReachConfig, ReachController, slow_factor
-from gpdmp.robot import HOAP3, KinematicRobot
-from gpdmp.skill import Skill
-from gpdmp.uncertainty import hand_std_m
+from gpdmp.learning.database import Demonstration
+from gpdmp.learning.skill import Skill
+from gpdmp.reach.controller import KnownTargetEstimator, ReachConfig, ReachController, slow_factor
+from gpdmp.robot.hoap3 import HOAP3, KinematicRobot
 
 KIN = HOAP3()
 Q0 = np.array(KIN.initial_posture_rad)
@@ -144,7 +144,7 @@ def test_slow_factor_law() -> None:
 
 
 def test_a_bare_dmp_is_refused_when_refusal_is_on() -> None:
-    from gpdmp.dmp import DMP
+    from gpdmp.core.dmp import DMP
 
     target = np.array([0.2, -0.15, 0.05])
     goal = KIN.inverse_kinematics(target)

@@ -27,7 +27,7 @@ def test_readme_equals_what_the_script_writes_for_the_committed_results(tool) ->
 
 
 def test_the_generated_sections_carry_the_results_numbers(tool) -> None:
-    from gpdmp.experiment import paper_table_rows
+    from gpdmp.apps.experiment import paper_table_rows
 
     results = json.loads((ROOT / "docs/results/experiment.json").read_text())
     text = tool.experiment_section(results)

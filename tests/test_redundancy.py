@@ -1,20 +1,20 @@
-"""Tests of gpdmp.redundancy on the HOAP-3: the imperfect model, the canonical goals."""
+"""Tests of gpdmp.robot.redundancy on the HOAP-3: the imperfect model, the canonical goals."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from gpdmp.arm import HOAP3Arm
 from gpdmp.errors import SkillError
-from gpdmp.redundancy import (
+from gpdmp.robot.arm import HOAP3Arm
+from gpdmp.robot.hoap3 import HOAP3
+from gpdmp.robot.redundancy import (
     HOAP3_ARM_LINKS,
     ImperfectModel,
     canonical_goals,
     imperfect_hoap3,
     imperfect_model,
 )
-from gpdmp.robot import HOAP3
 
 ROBOT = HOAP3()
 
@@ -89,7 +89,7 @@ def test_imperfect_hoap3_refuses_bad_input() -> None:
 
 
 def test_canonical_goals_keep_the_hand_in_the_model_and_remove_the_swivel() -> None:
-    from gpdmp.teach import preferred_swivel, swivel_postures
+    from gpdmp.teach.hoap3 import preferred_swivel, swivel_postures
 
     model = imperfect_hoap3(1)
     pts = np.array([[0.12, -0.2, 0.05], [0.15, -0.2, 0.1], [0.15, -0.15, 0.12]])

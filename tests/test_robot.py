@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from gpdmp.errors import RobotError
-from gpdmp.robot import HOAP3, HOAP3Dimensions, KinematicRobot, Robot
+from gpdmp.robot.hoap3 import HOAP3, HOAP3Dimensions, KinematicRobot, Robot
 
 DEG = np.pi / 180
 # (q in degrees, hand in metres) from ../shared/reference/hoap3.md
@@ -134,8 +134,8 @@ def test_ik_strict_tolerance_is_in_metres(robot):
 
 
 def test_camera_spec_project_matches_the_vision_pinhole():
-    from gpdmp.robot import CameraSpec
-    from gpdmp.vision import CameraIntrinsics
+    from gpdmp.perception import CameraIntrinsics
+    from gpdmp.robot.hoap3 import CameraSpec
 
     spec = CameraSpec()
     rng = np.random.default_rng(3)
@@ -155,8 +155,8 @@ def test_camera_spec_project_matches_the_vision_pinhole():
 
 
 def test_hoap3_implements_the_arm_model_protocol() -> None:
-    from gpdmp.arm import ArmModel, HOAP3Arm
-    from gpdmp.robot import ActiveHead, Robot, StereoCameras
+    from gpdmp.robot.arm import ArmModel, HOAP3Arm
+    from gpdmp.robot.hoap3 import ActiveHead, Robot, StereoCameras
 
     kin = HOAP3()
     assert isinstance(kin, ArmModel)

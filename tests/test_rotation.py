@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gpdmp import rotation as rot
-from gpdmp.rotation import RotationError
+from gpdmp.core import rotation as rot
+from gpdmp.core.rotation import RotationError
 
 DEG = np.pi / 180
 
@@ -165,8 +165,8 @@ def test_bad_input_is_a_clear_error(call, arg) -> None:
 
 # ----------------------------------------------------------------------------- pose IK
 def test_pose_ik_round_trip_on_the_panda() -> None:
-    from gpdmp._arm.ik import solve_pose_ik
-    from gpdmp.arm import load_arm
+    from gpdmp.robot.arm import load_arm
+    from gpdmp.robot.ik import solve_pose_ik
 
     arm = load_arm("panda")
     lim = arm.joint_limits_rad
@@ -183,8 +183,8 @@ def test_pose_ik_round_trip_on_the_panda() -> None:
 
 
 def test_pose_ik_top_grasp_yaw_and_approach() -> None:
-    from gpdmp._arm.ik import solve_pose_ik
-    from gpdmp.arm import load_arm
+    from gpdmp.robot.arm import load_arm
+    from gpdmp.robot.ik import solve_pose_ik
 
     arm = load_arm("panda")
     target = np.array([0.5, 0.1, 0.2])
@@ -202,9 +202,9 @@ def test_pose_ik_top_grasp_yaw_and_approach() -> None:
 
 
 def test_pose_ik_errors() -> None:
-    from gpdmp._arm.ik import PoseIKSettings, solve_pose_ik
-    from gpdmp.arm import load_arm
     from gpdmp.errors import RobotError
+    from gpdmp.robot.arm import load_arm
+    from gpdmp.robot.ik import PoseIKSettings, solve_pose_ik
 
     arm = load_arm("panda")
     with pytest.raises(RobotError, match="exactly one"):

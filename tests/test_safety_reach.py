@@ -1,4 +1,4 @@
-"""The safety envelope: the guard (gpdmp.safety) and the reach controller's braking stops.
+"""The safety envelope: the guard (gpdmp.robot.safety) and the reach controller's braking stops.
 
 Every reach here runs against a recording robot that keeps every arm command it
 actually received; the safety claims (finite, inside the joint ranges, within the
@@ -15,9 +15,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gpdmp.dmp import DMP
+from gpdmp.core.dmp import DMP
 from gpdmp.errors import GpdmpError, ReachError, RobotError, SafetyViolation
-from gpdmp.reach import (
+from gpdmp.reach.controller import (
     LOG_INITIAL_ROWS,
     KnownTargetEstimator,
     Phase,
@@ -25,8 +25,8 @@ from gpdmp.reach import (
     ReachController,
     ReachLog,
 )
-from gpdmp.robot import HOAP3, KinematicRobot, Robot
-from gpdmp.safety import (
+from gpdmp.robot.hoap3 import HOAP3, KinematicRobot, Robot
+from gpdmp.robot.safety import (
     DEFAULT_MAX_ACCELERATION_RAD_S2,
     DEFAULT_MAX_VELOCITY_RAD_S,
     GuardedRobot,

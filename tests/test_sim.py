@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gpdmp.errors import RobotError, SimulationError
-from gpdmp.robot import HOAP3, Robot
+from gpdmp.robot.hoap3 import HOAP3, Robot
 from gpdmp.sim import (
     ChessboardSpec,
     MujocoRobot,
@@ -95,7 +95,7 @@ def test_hand_site_equals_forward_kinematics(sim: MujocoRobot) -> None:
 
 def test_model_follows_the_kinematic_module() -> None:
     # one source of truth: other link lengths and eye placement give a matching simulator
-    from gpdmp.robot import HOAP3Dimensions
+    from gpdmp.robot.hoap3 import HOAP3Dimensions
 
     kin = HOAP3(
         dimensions=HOAP3Dimensions(arm_link2_m=0.13, arm_link3_m=0.2, eye_half_baseline_m=0.04)
@@ -448,7 +448,7 @@ def paper_sim():
 
 
 def test_upright_plate_stands_in_front_at_the_teachers_distances(paper_sim: MujocoRobot) -> None:
-    from gpdmp.teach import TeachingConfig, target_layout
+    from gpdmp.teach.hoap3 import TeachingConfig, target_layout
 
     sim, scene = paper_sim, paper_sim.scene
     sim.reset()
@@ -511,7 +511,7 @@ def test_depth_behind_plate() -> None:
 
 
 def test_taught_hand_paths_never_pass_through_the_plate() -> None:
-    from gpdmp.teach import teach_paper_set
+    from gpdmp.teach.hoap3 import teach_paper_set
 
     demos = [
         d

@@ -7,9 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gpdmp.arm import HOAP3Arm, load_arm
-from gpdmp.dmp import minimum_jerk
+from gpdmp.core.dmp import minimum_jerk
 from gpdmp.errors import RobotError, SimulationError
+from gpdmp.perception import detect_ball, project_points
+from gpdmp.robot.arm import HOAP3Arm, load_arm
 from gpdmp.sim import (
     ArmSceneConfig,
     ArmServoConfig,
@@ -18,7 +19,6 @@ from gpdmp.sim import (
     build_arm_scene,
     description_spec,
 )
-from gpdmp.vision import detect_ball, project_points
 
 DATA = Path(__file__).resolve().parent / "data"
 

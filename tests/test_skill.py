@@ -8,12 +8,11 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from gpdmp.cli import main
-from gpdmp.database import Demonstration, MovementDatabase
-from gpdmp.dmp import DMP
+from gpdmp.apps.cli import main
+from gpdmp.core.dmp import DMP
 from gpdmp.errors import OutsideWorkspaceError, SkillError, UncertainQueryError
-from gpdmp.robot import HOAP3
-from gpdmp.skill import (
+from gpdmp.learning.database import Demonstration, MovementDatabase
+from gpdmp.learning.skill import (
     ParameterLayout,
     Skill,
     _build_dmp,
@@ -21,6 +20,7 @@ from gpdmp.skill import (
     reach_error,
     refine_goals,
 )
+from gpdmp.robot.hoap3 import HOAP3
 
 RATE = 120.0
 ROBOT = HOAP3()

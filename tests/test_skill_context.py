@@ -7,11 +7,11 @@ import json
 import numpy as np
 import pytest
 
-from gpdmp import rotation as rot
-from gpdmp.database import Demonstration
+from gpdmp.core import rotation as rot
 from gpdmp.errors import OutsideWorkspaceError, SkillError
-from gpdmp.skill import Skill
-from gpdmp.workspace import ContextRange
+from gpdmp.learning.database import Demonstration
+from gpdmp.learning.skill import Skill
+from gpdmp.learning.workspace import ContextRange
 
 RNG = np.random.default_rng(7)
 
@@ -175,8 +175,8 @@ def test_suggest_targets_of_a_yaw_skill_are_inside_its_range():
 # ----------------------------------------------------------------------------- the Panda
 @pytest.fixture(scope="module")
 def panda_top():
-    from gpdmp.arm import load_arm
-    from gpdmp.arm_teacher import ArmTeachingConfig, heldout_arm_demonstrations, teach_arm_set
+    from gpdmp.robot.arm import load_arm
+    from gpdmp.teach.arm import ArmTeachingConfig, heldout_arm_demonstrations, teach_arm_set
 
     arm = load_arm("panda")
     res = teach_arm_set(arm, ArmTeachingConfig(grasp="top"), seed=0)
@@ -214,8 +214,8 @@ def test_panda_top_grasps_heldout_position_and_yaw(panda_top):
 
 @pytest.mark.slow
 def test_panda_top_per_direction_calibration(panda_top, tmp_path):
-    from gpdmp.arm_teacher import ArmTeachingConfig, heldout_arm_demonstrations, teach_arm_set
-    from gpdmp.uncertainty import coverage
+    from gpdmp.core.uncertainty import coverage
+    from gpdmp.teach.arm import ArmTeachingConfig, heldout_arm_demonstrations, teach_arm_set
 
     arm, demos, ho = panda_top
     res = teach_arm_set(arm, ArmTeachingConfig(grasp="top"), seed=0)

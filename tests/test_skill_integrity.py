@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gpdmp.database import Demonstration
-from gpdmp.dmp import DMP
+from gpdmp.core.dmp import DMP
 from gpdmp.errors import SkillError, UncertainQueryError
-from gpdmp.skill import HASH_KEY, Skill, content_hash
+from gpdmp.learning.database import Demonstration
+from gpdmp.learning.skill import HASH_KEY, Skill, content_hash
 
 TARGET = np.array([0.16, 0.02, 0.1])
 

@@ -8,8 +8,8 @@ import pytest
 from click.testing import CliRunner
 
 from gpdmp.errors import RobotError
-from gpdmp.robot import HOAP3
-from gpdmp.teach import (
+from gpdmp.robot.hoap3 import HOAP3
+from gpdmp.teach.hoap3 import (
     TeachingConfig,
     demonstrate,
     demonstrate_many,
@@ -281,8 +281,8 @@ def test_bad_input_is_refused():
 
 
 def test_cli_teach_fills_the_database_and_refuses_to_overwrite(tmp_path, paper_set):
-    from gpdmp.cli import main
-    from gpdmp.database import MovementDatabase
+    from gpdmp.apps.cli import main
+    from gpdmp.learning.database import MovementDatabase
 
     db = tmp_path / "demos.sqlite"
     runner = CliRunner()

@@ -1,13 +1,11 @@
-"""Hand-space deviation, coverage and recalibration (gpdmp.uncertainty)."""
+"""Hand-space deviation, coverage and recalibration (gpdmp.core.uncertainty)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from gpdmp.arm import load_arm
-from gpdmp.robot import HOAP3
-from gpdmp.uncertainty import (
+from gpdmp.core.uncertainty import (
     UncertaintyError,
     calibrate_levels,
     calibrate_scale,
@@ -17,6 +15,8 @@ from gpdmp.uncertainty import (
     hand_std_m,
     mahalanobis_sq,
 )
+from gpdmp.robot.arm import load_arm
+from gpdmp.robot.hoap3 import HOAP3
 
 
 def test_hand_covariance_is_the_jacobian_propagation_and_matches_sampling() -> None:

@@ -1,4 +1,4 @@
-"""Tests of gpdmp.vision on synthetic images (drawn from the projection model) and OpenCV's samples."""
+"""Tests of gpdmp.perception on synthetic images (drawn from the projection model) and OpenCV's samples."""
 
 from __future__ import annotations
 
@@ -11,10 +11,9 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from gpdmp.cli import main
+from gpdmp.apps.cli import main
 from gpdmp.errors import VisionError
-from gpdmp.robot import HOAP3, KinematicRobot
-from gpdmp.vision import (
+from gpdmp.perception import (
     BallColor,
     CameraIntrinsics,
     Chessboard,
@@ -45,6 +44,7 @@ from gpdmp.vision import (
     triangulate,
     workspace_grid,
 )
+from gpdmp.robot.hoap3 import HOAP3, KinematicRobot
 
 DEG = np.pi / 180
 ROBOT = HOAP3()
@@ -818,7 +818,7 @@ def test_training_on_camera_endpoints_cancels_the_bias() -> None:
     = distance from the hand (forward kinematics of the predicted posture) to
     the true target.
     """
-    from gpdmp.gp import GaussianProcess
+    from gpdmp.core.gp import GaussianProcess
 
     grid = workspace_grid()
     q = ROBOT.inverse_kinematics(grid, strict=False, max_iterations=40)
@@ -867,8 +867,8 @@ def test_bias_tools_validate_their_input() -> None:
 
 
 def test_record_camera_endpoints_in_a_database(tmp_path: Path) -> None:
-    from gpdmp.database import Demonstration, MovementDatabase
-    from gpdmp.vision import record_camera_endpoints
+    from gpdmp.learning.database import Demonstration, MovementDatabase
+    from gpdmp.perception import record_camera_endpoints
 
     world = _BallWorld()
     finals = np.array([[0.3, -0.3, 0.0, -1.0], [0.5, -0.2, 0.2, -1.3], [-1.5, -0.1, 0.0, -0.1]])
@@ -926,7 +926,7 @@ def _png_with_header(width: int, height: int) -> bytes:
     ],
 )
 def test_header_size_matches_the_decoded_image(tmp_path, suffix, params, channels):
-    from gpdmp._vision.calibration import image_size_from_header
+    from gpdmp.perception.calibration import image_size_from_header
 
     rng = np.random.default_rng(len(suffix) + channels)
     shape = (37, 53) if channels == 1 else (37, 53, 3)
@@ -963,7 +963,7 @@ def test_read_image_refuses_a_huge_jpeg_header(tmp_path, monkeypatch):
 
 
 def test_check_image_file_limits(tmp_path):
-    from gpdmp._vision.calibration import MAX_IMAGE_SIDE_PX, check_image_file
+    from gpdmp.perception.calibration import MAX_IMAGE_SIDE_PX, check_image_file
 
     edge = tmp_path / "edge.png"
     edge.write_bytes(_png_with_header(MAX_IMAGE_SIDE_PX, MAX_IMAGE_SIDE_PX))
@@ -1022,7 +1022,7 @@ def test_chessboard_corners_must_be_whole_numbers(value):
 
 # --------------------------------------------------------------------------- calibration files
 def _good_calibration() -> StereoCalibration:
-    from gpdmp.vision import CameraCalibration
+    from gpdmp.perception import CameraCalibration
 
     intr = CameraIntrinsics(300.0, 301.0, 159.5, 119.5, 320, 240, (0.01, -0.02, 0.0, 0.0, 0.0))
     cam = CameraCalibration(intr, 0.12, 3, (0.1, 0.12, 0.13))
@@ -1132,7 +1132,7 @@ def test_calibration_file_too_deep_or_not_a_regular_file(tmp_path: Path) -> None
     ],
 )
 def test_fixed_rig_file_field_checks(tmp_path: Path, key: str, value: object, message: str) -> None:
-    from gpdmp.vision import FixedStereoRig
+    from gpdmp.perception import FixedStereoRig
 
     intr = CameraIntrinsics(300.0, 301.0, 159.5, 119.5, 320, 240)
     right = np.eye(4)

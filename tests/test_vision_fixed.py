@@ -7,10 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from gpdmp.arm import load_arm
 from gpdmp.errors import VisionError
-from gpdmp.sim import ArmSceneConfig, MujocoArmRobot
-from gpdmp.vision import (
+from gpdmp.perception import (
     CameraIntrinsics,
     FixedStereoEstimator,
     FixedStereoRig,
@@ -19,6 +17,8 @@ from gpdmp.vision import (
     locate_endpoints,
     measure_fixed_accuracy,
 )
+from gpdmp.robot.arm import load_arm
+from gpdmp.sim import ArmSceneConfig, MujocoArmRobot
 
 
 @pytest.fixture(scope="module")

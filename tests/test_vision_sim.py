@@ -1,4 +1,4 @@
-"""gpdmp.vision on images rendered by the MuJoCo simulator (gpdmp.sim).
+"""gpdmp.perception on images rendered by the MuJoCo simulator (gpdmp.sim).
 
 One simulator is shared by the module (plus one with anti-aliasing for the
 chessboard calibration, as real cameras blur their edges too).
@@ -13,10 +13,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from gpdmp.cli import main
-from gpdmp.robot import HOAP3
-from gpdmp.sim import MujocoRobot, SceneConfig, look_at_angles
-from gpdmp.vision import (
+from gpdmp.apps.cli import main
+from gpdmp.perception import (
     Chessboard,
     StereoCalibration,
     StereoRig,
@@ -33,6 +31,8 @@ from gpdmp.vision import (
     triangulate_rig,
     workspace_grid,
 )
+from gpdmp.robot.hoap3 import HOAP3
+from gpdmp.sim import MujocoRobot, SceneConfig, look_at_angles
 
 FAR_AWAY = np.array([2.0, 2.0, -2.0])
 
@@ -308,7 +308,7 @@ def test_sim_bias_measured_with_servoing_matches_the_geometry(sim: MujocoRobot) 
 
 
 def test_aim_head_shows_a_known_point_in_both_images(truth: StereoRig) -> None:
-    from gpdmp._vision.active import aim_head
+    from gpdmp.perception.active import aim_head
 
     believed = VisionErrorModel().rig(truth.kinematics)
     for rig in (truth, believed):
@@ -329,7 +329,7 @@ def test_aim_head_shows_a_known_point_in_both_images(truth: StereoRig) -> None:
 
 @pytest.mark.parametrize("max_tilt", [45.0, 30.0])
 def test_chessboard_tilt_as_seen_respects_its_limit(truth: StereoRig, max_tilt: float) -> None:
-    from gpdmp._vision.active import board_tilt_deg
+    from gpdmp.perception.active import board_tilt_deg
 
     board = Chessboard(9, 6, 0.02)
     head = np.array([0.0, -0.3])

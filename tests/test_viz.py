@@ -1,4 +1,4 @@
-"""Tests of gpdmp.viz: a reach logged to Rerun, read back from the .rrd; the viewer helpers."""
+"""Tests of gpdmp.apps.viz: a reach logged to Rerun, read back from the .rrd; the viewer helpers."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import sys
 import numpy as np
 import pytest
 
+from gpdmp.apps.viz import arm_points, goal_answers, goal_ellipsoid, log_reach, view_in_mujoco
 from gpdmp.errors import GpdmpError, VizError
-from gpdmp.reach import KnownTargetEstimator, ReachController, ReachLog
-from gpdmp.robot import HOAP3, KinematicRobot
-from gpdmp.viz import arm_points, goal_answers, goal_ellipsoid, log_reach, view_in_mujoco
+from gpdmp.reach.controller import KnownTargetEstimator, ReachController, ReachLog
+from gpdmp.robot.hoap3 import HOAP3, KinematicRobot
 
 KIN = HOAP3()
 Q0 = np.array(KIN.initial_posture_rad)
@@ -28,7 +28,7 @@ needs_rerun = pytest.mark.skipif(
 
 def light_demonstrations(seed: int = 0) -> list:
     """A light version of test_reach's synthetic set: 3 x 3 x 2 grid, min-jerk + bump, 120 Hz."""
-    from gpdmp.database import Demonstration
+    from gpdmp.learning.database import Demonstration
 
     rng = np.random.default_rng(seed)
     grid = np.array(
@@ -63,7 +63,7 @@ def light_demonstrations(seed: int = 0) -> list:
 
 @pytest.fixture(scope="module")
 def skill():
-    from gpdmp.skill import Skill
+    from gpdmp.learning.skill import Skill
 
     return Skill.from_demonstrations(
         light_demonstrations(), dmp_options={"integrator": "euler"}, gp_options={"n_restarts": 0}
@@ -96,13 +96,13 @@ def test_arm_points_run_from_the_base_to_the_hand(reach):
     np.testing.assert_array_equal(pts[:, 0], 0.0)
     np.testing.assert_allclose(pts[:, -1], KIN.forward_kinematics(q), atol=1e-12)
     np.testing.assert_allclose(pts[:, 1:-1], KIN.link_frames(q)[..., :3, 3], atol=1e-12)
-    from gpdmp.arm import HOAP3Arm
+    from gpdmp.robot.arm import HOAP3Arm
 
     np.testing.assert_allclose(arm_points(HOAP3Arm(KIN), q[:3]), pts[:3])
 
 
 def test_arm_points_of_a_mujoco_arm_and_a_tip_only_arm():
-    from gpdmp.arm import load_arm
+    from gpdmp.robot.arm import load_arm
 
     panda = load_arm("panda")
     q = np.stack([panda.initial_posture_rad, panda.initial_posture_rad + 0.1])
@@ -163,13 +163,13 @@ def test_goal_ellipsoid_refuses_bad_input(goal, std, match):
 
 @needs_rerun
 def test_the_rrd_holds_the_reach(reach, skill, tmp_path):
-    from gpdmp.viz import read_rrd
+    from gpdmp.apps.viz import read_rrd
 
     answers = goal_answers(reach, skill)
     assert len(answers) >= 1
     detections = []
     images = []
-    from gpdmp.vision import detect_ball
+    from gpdmp.perception import detect_ball
 
     for k, t in enumerate([0.1, 0.5]):
         left, right = ball_image(140 + 10 * k, 100), ball_image(170, 110 + 5 * k)
@@ -257,8 +257,8 @@ def test_the_rrd_holds_the_reach(reach, skill, tmp_path):
 
 @needs_rerun
 def test_a_sim_recording_gives_images_with_detections_and_the_scene(reach, tmp_path):
-    from gpdmp._sim.recording import SimRecording
-    from gpdmp.viz import read_rrd
+    from gpdmp.apps.viz import read_rrd
+    from gpdmp.sim.recording import SimRecording
 
     n = 3
     frames = np.stack([ball_image(120 + 20 * k, 120) for k in range(n)])
@@ -304,7 +304,7 @@ def test_bad_paths_and_inputs_give_clear_errors(reach, tmp_path):
         log_reach(reach, KIN)
     with pytest.raises(VizError, match="empty"):
         log_reach(ReachLog(8, 120.0), KIN, tmp_path / "e.rrd")
-    from gpdmp.arm import load_arm
+    from gpdmp.robot.arm import load_arm
 
     with pytest.raises(VizError, match="4 arm joints but the kinematics 7"):
         log_reach(reach, load_arm("panda"), tmp_path / "p.rrd")
@@ -318,7 +318,7 @@ def test_bad_paths_and_inputs_give_clear_errors(reach, tmp_path):
     assert keep.read_bytes() == b"old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.rrd", "keep.rrd"]
 
-    from gpdmp.viz import read_rrd
+    from gpdmp.apps.viz import read_rrd
 
     with pytest.raises(VizError, match="does not exist"):
         read_rrd(tmp_path / "nope.rrd")
@@ -330,7 +330,7 @@ def test_bad_paths_and_inputs_give_clear_errors(reach, tmp_path):
 def test_logging_into_a_given_recording(reach, tmp_path):
     import rerun as rr
 
-    from gpdmp.viz import read_rrd
+    from gpdmp.apps.viz import read_rrd
 
     rec = rr.RecordingStream("gpdmp-test")
     with pytest.raises(VizError, match="own sinks"):
@@ -348,21 +348,21 @@ def test_logging_into_a_given_recording(reach, tmp_path):
 
 
 def test_without_rerun_the_error_says_how_to_install(reach, tmp_path, monkeypatch):
-    import gpdmp.viz
+    import gpdmp.apps.viz
 
     monkeypatch.setitem(sys.modules, "rerun", None)  # "import rerun" raises ImportError
     monkeypatch.setitem(sys.modules, "rerun.chunk", None)
     with pytest.raises(VizError, match=r"pip install gpdmp\[viz\]"):
-        gpdmp.viz.log_reach(reach, KIN, tmp_path / "r.rrd")
+        gpdmp.apps.viz.log_reach(reach, KIN, tmp_path / "r.rrd")
     with pytest.raises(VizError, match=r"pip install gpdmp\[viz\]"):
-        gpdmp.viz.read_rrd(tmp_path / "r.rrd")
+        gpdmp.apps.viz.read_rrd(tmp_path / "r.rrd")
     assert not (tmp_path / "r.rrd").exists()
 
 
 def test_importing_gpdmp_viz_needs_no_rerun():
     code = (
         "import sys; sys.modules['rerun'] = None\n"
-        "import gpdmp.viz\n"
+        "import gpdmp.apps.viz\n"
         "print('rerun' in sys.modules and sys.modules['rerun'] is not None)\n"
     )
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
@@ -418,8 +418,8 @@ def test_viewing_syncs_the_viewer_every_tick_and_restores_the_robot(monkeypatch)
 
     monkeypatch.setenv("DISPLAY", ":99")
     monkeypatch.setattr(mujoco.viewer, "launch_passive", launch_passive)
-    from gpdmp.safety import GuardedRobot
-    from gpdmp.viz import viewing
+    from gpdmp.apps.viz import viewing
+    from gpdmp.robot.safety import GuardedRobot
 
     sim = Sim()
     with viewing(sim) as handle:
@@ -443,7 +443,7 @@ def test_cli_reach_writes_a_rerun_recording(tmp_path) -> None:
     pytest.importorskip("rerun", reason="rerun-sdk is not installed (pip install gpdmp[viz])")
     from click.testing import CliRunner
 
-    from gpdmp.cli import main
+    from gpdmp.apps.cli import main
 
     runner = CliRunner()
     db, skill, rrd = tmp_path / "d.db", tmp_path / "s", tmp_path / "reach.rrd"
@@ -468,7 +468,7 @@ def test_cli_reach_writes_a_rerun_recording(tmp_path) -> None:
         ],
     )
     assert "logged" in result.output and rrd.is_file(), result.output
-    from gpdmp.viz import read_rrd
+    from gpdmp.apps.viz import read_rrd
 
     entities = read_rrd(rrd)
     assert "world/arm" in entities
@@ -477,7 +477,7 @@ def test_cli_reach_writes_a_rerun_recording(tmp_path) -> None:
 def test_cli_rerun_and_view_are_checked_before_the_run(tmp_path, monkeypatch) -> None:
     from click.testing import CliRunner
 
-    from gpdmp.cli import main
+    from gpdmp.apps.cli import main
 
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gpdmp.errors import GpdmpError, SkillError
-from gpdmp.workspace import Workspace, kmeans
+from gpdmp.learning.workspace import Workspace, kmeans
 
 
 def plate_points(jitter_m: float = 0.0, seed: int = 0) -> np.ndarray:

@@ -5,9 +5,9 @@ The README's experiment table, its bullet figures and the sensitivity table are
 never typed: this script renders them from
 
 * ``docs/results/experiment.json``: the ``results.json`` that ``gpdmp experiment``
-  writes (the table rows are :func:`gpdmp.experiment.paper_table_rows`), and
-* ``docs/results/sweep.json``: :meth:`gpdmp.evaluation.SweepResult.to_dict` of
-  :func:`gpdmp.evaluation.swivel_sweep`,
+  writes (the table rows are :func:`gpdmp.apps.experiment.paper_table_rows`), and
+* ``docs/results/sweep.json``: :meth:`gpdmp.apps.evaluation.SweepResult.to_dict` of
+  :func:`gpdmp.apps.evaluation.swivel_sweep`,
 
 and replaces what lies between the marker comments
 ``<!-- experiment-table:begin -->`` / ``<!-- experiment-table:end -->`` and
@@ -69,10 +69,10 @@ def teacher_of(results: Mapping[str, Any]) -> tuple[dict[str, Any], str]:
     """The teacher's settings of a run and where they come from.
 
     ``results["teacher"]`` (a :meth:`TeachingConfig.to_dict`) when the experiment
-    recorded it; else the default :class:`~gpdmp.teach.TeachingConfig` of this
+    recorded it; else the default :class:`~gpdmp.teach.hoap3.TeachingConfig` of this
     checkout (what ``gpdmp experiment`` teaches with).
     """
-    from gpdmp.teach import TeachingConfig
+    from gpdmp.teach.hoap3 import TeachingConfig
 
     rec = results.get("teacher")
     if isinstance(rec, Mapping):
@@ -130,7 +130,7 @@ def _method(results: Mapping[str, Any], key: str, digits: int = 1) -> str:
 # ----------------------------------------------------------------------------- sections
 def experiment_section(results: Mapping[str, Any]) -> str:
     """The experiment table and its bullet figures, markdown."""
-    from gpdmp.experiment import paper_table_rows
+    from gpdmp.apps.experiment import paper_table_rows
 
     r = results
     teacher, source = teacher_of(r)
@@ -223,8 +223,8 @@ def experiment_section(results: Mapping[str, Any]) -> str:
 
 def sweep_section(sweep: Mapping[str, Any]) -> str:
     """The sensitivity table with its caption, markdown."""
+    from gpdmp.apps.evaluation import SweepResult
     from gpdmp.errors import GpdmpError
-    from gpdmp.evaluation import SweepResult
 
     try:
         result = SweepResult.from_dict(dict(sweep))
@@ -239,7 +239,7 @@ def sweep_section(sweep: Mapping[str, Any]) -> str:
             f"mean over seeds {seeds} (in brackets: the range over the seeds). Every row is "
             f"the default teacher ({teacher_phrase(teacher, with_jitter=False)}) with the "
             "swivel jitter of the row; the kinematics-using methods use an imperfect model of "
-            "the HOAP-3 drawn per seed (`gpdmp.redundancy.imperfect_hoap3`) and are scored "
+            "the HOAP-3 drawn per seed (`gpdmp.robot.redundancy.imperfect_hoap3`) and are scored "
             "with the true one. Written by `tools/update_readme.py` from "
             "`docs/results/sweep.json`.",
             "",

@@ -2,8 +2,8 @@
 
 The reach (HOAP-3 kinematic robot, a ball moving during the reach, a skill
 learned from a small synthetic demonstration set) is logged with
-:func:`gpdmp.viz.log_reach`; the picture is drawn only from what
-:func:`gpdmp.viz.read_rrd` reads back from the file.
+:func:`gpdmp.apps.viz.log_reach`; the picture is drawn only from what
+:func:`gpdmp.apps.viz.read_rrd` reads back from the file.
 
 Run from the repository root (needs ``pip install gpdmp[viz]``)::
 
@@ -32,10 +32,10 @@ sys.path.insert(0, str(ROOT / "tests"))
 def record(path_rrd: Path) -> None:
     from test_reach import make_demonstrations
 
-    from gpdmp.reach import KnownTargetEstimator, ReachController, TargetPath
-    from gpdmp.robot import HOAP3, KinematicRobot
-    from gpdmp.skill import Skill
-    from gpdmp.viz import goal_answers, log_reach
+    from gpdmp.reach.controller import KnownTargetEstimator, ReachController, TargetPath
+    from gpdmp.robot.hoap3 import HOAP3, KinematicRobot
+    from gpdmp.learning.skill import Skill
+    from gpdmp.apps.viz import goal_answers, log_reach
 
     skill = Skill.from_demonstrations(
         make_demonstrations(), dmp_options={"integrator": "euler"}, gp_options={"n_restarts": 0}
@@ -60,7 +60,7 @@ def ellipsoid_surface(centre, half, quat_xyzw, n=24):
 
 
 def draw(path_rrd: Path, path_png: Path) -> None:
-    from gpdmp.viz import read_rrd
+    from gpdmp.apps.viz import read_rrd
 
     data = read_rrd(path_rrd)
     arm = data["world/arm"]

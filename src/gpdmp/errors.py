@@ -12,11 +12,11 @@ class GpdmpError(ValueError):
 
 
 class DMPError(GpdmpError):
-    """Bad input to the movement-primitive engine (:mod:`gpdmp.dmp`)."""
+    """Bad input to the movement-primitive engine (:mod:`gpdmp.core.dmp`)."""
 
 
 class GPError(GpdmpError):
-    """Bad input to the Gaussian-process engine (:mod:`gpdmp.gp`)."""
+    """Bad input to the Gaussian-process engine (:mod:`gpdmp.core.gp`)."""
 
 
 class DatabaseError(GpdmpError):
@@ -32,7 +32,7 @@ class ArmDescriptionError(RobotError):
 
 
 class SafetyViolation(RobotError):
-    """A command the safety guard (:class:`gpdmp.safety.GuardedRobot`) refused to send.
+    """A command the safety guard (:class:`gpdmp.robot.safety.GuardedRobot`) refused to send.
 
     The command was not sent. The message names the joint, its value and the
     limit; the same facts are kept as attributes.
@@ -103,7 +103,7 @@ class ExperimentError(GpdmpError):
 
 
 class VizError(GpdmpError):
-    """A reach that cannot be shown or logged as asked (:mod:`gpdmp.viz`): no rerun-sdk
+    """A reach that cannot be shown or logged as asked (:mod:`gpdmp.apps.viz`): no rerun-sdk
     ("pip install gpdmp[viz]"), a bad ``.rrd`` path, no display for the viewer."""
 
 

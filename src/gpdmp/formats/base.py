@@ -4,13 +4,13 @@ Every format is a :class:`Reader`: constructed from a path and keyword options
 (checked at construction: a missing file, a missing optional dependency, an
 unknown feature/topic/column or joint is an error *before* anything is read),
 then iterated, possibly twice, yielding validated
-:class:`~gpdmp.database.Demonstration` objects one at a time (bounded memory).
+:class:`~gpdmp.learning.database.Demonstration` objects one at a time (bounded memory).
 
 :func:`open_reader` picks the reader by name or by looking at the path
 (:func:`detect_format`); :func:`import_demonstrations` runs the streaming
 import: a first pass reads and validates every demonstration (nothing is kept
 but a count), and only if all are good a second pass writes them, one
-transaction per batch (:meth:`~gpdmp.database.MovementDatabase.add_stream`).
+transaction per batch (:meth:`~gpdmp.learning.database.MovementDatabase.add_stream`).
 So a bad episode anywhere refuses the whole import before anything is written.
 Should the source change between the two passes (or the process be killed in
 the second), the batches written so far stay and a re-run skips them as
@@ -34,14 +34,14 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from gpdmp.database import (
+from gpdmp.errors import DatabaseError
+from gpdmp.formats.resample import RESAMPLE_METHODS, estimate_rate, is_uniform, resample_uniform
+from gpdmp.learning.database import (
     AddResult,
     Demonstration,
     MovementDatabase,
     PlausibilityLimits,
 )
-from gpdmp.errors import DatabaseError
-from gpdmp.formats.resample import RESAMPLE_METHODS, estimate_rate, is_uniform, resample_uniform
 
 __all__ = [
     "POSE_SHAPES",
@@ -116,8 +116,8 @@ def pose_metadata(value: Any, *, quat_order: str = "xyzw", where: str = "") -> d
     Returns
     -------
     dict
-        ``final_quat_wxyz`` (unit, sign-canonical, :func:`gpdmp.rotation.canonical`)
-        and ``final_yaw_rad`` (:func:`gpdmp.rotation.yaw_of`, radians in [-pi, pi)).
+        ``final_quat_wxyz`` (unit, sign-canonical, :func:`gpdmp.core.rotation.canonical`)
+        and ``final_yaw_rad`` (:func:`gpdmp.core.rotation.yaw_of`, radians in [-pi, pi)).
 
     Raises
     ------
@@ -126,7 +126,7 @@ def pose_metadata(value: Any, *, quat_order: str = "xyzw", where: str = "") -> d
         :data:`POSE_NORM_TOLERANCE` of 1, a matrix that is not a rotation (within
         1e-3), or a tool x axis that is vertical (no yaw).
     """
-    from gpdmp import rotation as rot
+    from gpdmp.core import rotation as rot
 
     check_quat_order(quat_order)
     try:
@@ -169,14 +169,14 @@ def pose_metadata(value: Any, *, quat_order: str = "xyzw", where: str = "") -> d
 
 
 class EndpointFK:
-    """The hand endpoint by the forward kinematics of a robot (``gpdmp.arm.load_arm``).
+    """The hand endpoint by the forward kinematics of a robot (``gpdmp.robot.arm.load_arm``).
 
     The arm's joints are looked up by name among a demonstration's joints, so the
     order of the recorded joints does not matter; a missing joint is an error.
     """
 
     def __init__(self, robot: str) -> None:
-        from gpdmp.arm import load_arm
+        from gpdmp.robot.arm import load_arm
 
         try:
             self.arm = load_arm(robot)

@@ -48,7 +48,6 @@ from typing import Any
 import numpy as np
 
 from gpdmp._io import load_json
-from gpdmp.database import Demonstration, PlausibilityLimits, read_csv
 from gpdmp.formats.base import (
     EndpointFK,
     FormatError,
@@ -59,6 +58,7 @@ from gpdmp.formats.base import (
     robot_label,
 )
 from gpdmp.formats.segment import Segmentation, Segmenter
+from gpdmp.learning.database import Demonstration, PlausibilityLimits, read_csv
 
 __all__ = ["ANGLE_UNITS", "LENGTH_UNITS", "TIME_UNITS", "CSVReader", "parse_column_mapping"]
 

@@ -13,8 +13,8 @@ import os
 from collections.abc import Iterator
 from pathlib import Path
 
-from gpdmp.database import Demonstration, MovementDatabase, PlausibilityLimits, read_npz
 from gpdmp.formats.base import Reader, register_reader, relabel, robot_label
+from gpdmp.learning.database import Demonstration, MovementDatabase, PlausibilityLimits, read_npz
 
 __all__ = ["DatabaseFileReader", "NpzReader"]
 
@@ -23,7 +23,7 @@ _SQLITE_MAGIC = b"SQLite format 3\x00"
 
 @register_reader
 class NpzReader(Reader):
-    """A ``.npz`` written by ``gpdmp db export`` (:func:`gpdmp.database.write_npz`)."""
+    """A ``.npz`` written by ``gpdmp db export`` (:func:`gpdmp.learning.database.write_npz`)."""
 
     name = "npz"
     summary = "gpdmp .npz archive (gpdmp db export --out FILE.npz)"

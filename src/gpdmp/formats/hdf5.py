@@ -36,7 +36,6 @@ from typing import Any
 
 import numpy as np
 
-from gpdmp.database import Demonstration, PlausibilityLimits
 from gpdmp.formats.base import (
     POSE_SHAPES,
     EndpointFK,
@@ -49,6 +48,7 @@ from gpdmp.formats.base import (
     robot_label,
     select_columns,
 )
+from gpdmp.learning.database import Demonstration, PlausibilityLimits
 
 __all__ = ["HDF5Reader"]
 

@@ -39,7 +39,6 @@ from typing import Any
 import numpy as np
 
 from gpdmp._io import atomic_write_text, load_json, make_temp_dir
-from gpdmp.database import Demonstration, PlausibilityLimits
 from gpdmp.formats.base import (
     POSE_SHAPES,
     EndpointFK,
@@ -52,6 +51,7 @@ from gpdmp.formats.base import (
     robot_label,
     select_columns,
 )
+from gpdmp.learning.database import Demonstration, PlausibilityLimits
 
 __all__ = ["CODEBASE_VERSION", "LeRobotReader", "write_lerobot"]
 

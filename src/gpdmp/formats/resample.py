@@ -1,6 +1,6 @@
 """Uniform resampling of time-stamped joint samples (loggers' jittered timestamps).
 
-A :class:`~gpdmp.database.Demonstration` is sampled at one fixed rate; recordings
+A :class:`~gpdmp.learning.database.Demonstration` is sampled at one fixed rate; recordings
 are not: a ROS ``/joint_states`` topic, a CSV logger or a teleoperation rig
 timestamps each sample when it arrives, a little early or late. This module puts
 such samples onto a uniform grid.

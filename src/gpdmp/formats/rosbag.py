@@ -36,7 +36,6 @@ from typing import Any
 
 import numpy as np
 
-from gpdmp.database import Demonstration, PlausibilityLimits
 from gpdmp.formats.base import (
     EndpointFK,
     FormatError,
@@ -48,6 +47,7 @@ from gpdmp.formats.base import (
     robot_label,
 )
 from gpdmp.formats.segment import Segmentation, Segmenter
+from gpdmp.learning.database import Demonstration, PlausibilityLimits
 
 __all__ = ["RosbagReader"]
 

@@ -1,1 +1,0 @@
-"""Implementation of :mod:`gpdmp.vision` (import from there)."""

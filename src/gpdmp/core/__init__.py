@@ -1,0 +1,1 @@
+"""Layer 1, the engines: DMPs, Gaussian processes, rotations; pure numpy/scipy, no robot knowledge."""
