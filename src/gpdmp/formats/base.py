@@ -46,6 +46,7 @@ from gpdmp.learning.database import (
 __all__ = [
     "POSE_SHAPES",
     "QUAT_ORDERS",
+    "DemoBuilder",
     "FormatError",
     "ImportReport",
     "MissingDependencyError",
@@ -250,91 +251,148 @@ def select_columns(
     return [list(available).index(n) for n in wanted]
 
 
-def build_demonstration(
-    q: np.ndarray,
-    names: Sequence[str],
-    *,
-    where: str,
-    times_s: np.ndarray | None = None,
-    rate_hz: float | None = None,
-    target_rate_hz: float | None = None,
-    resample: str = "pchip",
-    endpoint: Sequence[float] | np.ndarray | None = None,
-    fk: EndpointFK | None = None,
-    robot: str | None = None,
-    task: str | None = None,
-    metadata: Mapping[str, Any] | None = None,
-    limits: PlausibilityLimits | None = None,
-    pose: Any | None = None,
-    quat_order: str = "xyzw",
-    pose_fk: EndpointFK | None = None,
-) -> Demonstration:
-    """A validated Demonstration from recorded samples, resampled when needed.
+def endpoint_fk(
+    option: str, value: str | None, robot: str | None, reuse: EndpointFK | None = None
+) -> EndpointFK | None:
+    """The forward kinematics an option asks for with ``fk`` (``--endpoint fk``), else None.
 
-    Samples at uniform times (``times_s`` following ``rate_hz``, or no times)
-    are stored as they are; otherwise they are resampled onto a uniform grid at
-    ``target_rate_hz`` (default ``rate_hz``, else the median rate) with
-    :func:`~gpdmp.formats.resample.resample_uniform`. The endpoint is given, or
-    by ``fk`` at the last sample. The final hand orientation (metadata
-    ``final_quat_wxyz`` and ``final_yaw_rad``, :func:`pose_metadata`) is ``pose``
-    (a quaternion in ``quat_order``, position + quaternion, or a rotation
-    matrix), or by ``pose_fk`` (the arm's ``tip_pose``) at the last sample, or
-    not recorded. Every error is a FormatError starting with ``where`` (the
-    file and the demonstration).
+    ``fk`` needs the robot (``--robot NAME``); ``reuse`` is an EndpointFK of the
+    same robot already loaded (the endpoint's, for the pose), used instead of a second.
     """
-    meta = dict(metadata or {})
-    q = np.asarray(q, dtype=np.float64)
-    try:
+    if value != "fk":
+        return None
+    if robot is None:
+        raise FormatError(f"{option} fk needs --robot NAME (the arm's kinematics)")
+    return reuse if reuse is not None else EndpointFK(robot)
+
+
+@dataclass(frozen=True)
+class DemoBuilder:
+    """How a reader turns recorded samples into demonstrations: the options all readers share.
+
+    Attributes
+    ----------
+    rate_hz : float or None
+        The rate to store, Hz (``--rate``): samples at other or non-uniform
+        times are resampled onto it; None keeps a uniform recording's own rate.
+    resample : str
+        The resampling method (:data:`~gpdmp.formats.resample.RESAMPLE_METHODS`).
+    robot, task : str or None
+        The labels stored with every demonstration (a reader may relabel one, :meth:`labelled`).
+    limits : PlausibilityLimits or None
+        The plausibility limits every demonstration is checked against (None: the defaults).
+    quat_order : str
+        The order of a recorded quaternion's components, ``"xyzw"`` or ``"wxyz"``.
+    fk, pose_fk : EndpointFK or None
+        The forward kinematics giving the endpoint / the final hand orientation
+        at the last sample, when the data does not record them.
+    """
+
+    rate_hz: float | None = None
+    resample: str = "pchip"
+    robot: str | None = None
+    task: str | None = None
+    limits: PlausibilityLimits | None = None
+    quat_order: str = "xyzw"
+    fk: EndpointFK | None = None
+    pose_fk: EndpointFK | None = None
+
+    def __post_init__(self) -> None:
+        check_quat_order(self.quat_order)
+
+    def labelled(self, robot: str | None, task: str | None) -> DemoBuilder:
+        """This builder with other robot and task labels."""
+        return dataclasses.replace(self, robot=robot, task=task)
+
+    def build(
+        self,
+        q: np.ndarray,
+        names: Sequence[str],
+        *,
+        where: str,
+        times_s: np.ndarray | None = None,
+        rate_hz: float | None = None,
+        endpoint: Sequence[float] | np.ndarray | None = None,
+        pose: Any | None = None,
+        metadata: Mapping[str, Any] | None = None,
+    ) -> Demonstration:
+        """A validated Demonstration from recorded samples, resampled when needed.
+
+        Samples at uniform times (``times_s`` following the recorded ``rate_hz``,
+        or no times) are stored as they are; otherwise they are resampled onto a
+        uniform grid at :attr:`rate_hz` (default the recorded rate, else the
+        median rate) with :func:`~gpdmp.formats.resample.resample_uniform`. The
+        endpoint is given, or by :attr:`fk` at the last sample. The final hand
+        orientation (metadata ``final_quat_wxyz`` and ``final_yaw_rad``,
+        :func:`pose_metadata`) is ``pose`` (a quaternion in :attr:`quat_order`,
+        position + quaternion, or a rotation matrix), or by :attr:`pose_fk` at the
+        last sample, or not recorded. Every error is a FormatError starting with
+        ``where`` (the file and the demonstration).
+        """
+        meta = dict(metadata or {})
+        try:
+            q, rate_out = self._uniform(
+                np.asarray(q, dtype=np.float64), names, times_s, rate_hz, meta
+            )
+            end = endpoint
+            if end is None and self.fk is not None and np.all(np.isfinite(q[-1])):
+                end = self.fk(names, q[-1])
+            if pose is not None:
+                meta.update(pose_metadata(pose, quat_order=self.quat_order, where=where))
+            elif self.pose_fk is not None and np.all(np.isfinite(q[-1])):
+                meta.update(pose_metadata(self.pose_fk.pose(names, q[-1], where), where=where))
+            return Demonstration(
+                q,
+                rate_hz=rate_out,
+                joint_names=tuple(names),
+                endpoint=None if end is None else np.asarray(end, dtype=np.float64),
+                metadata=meta,
+                robot=self.robot,
+                task=self.task,
+                limits=self.limits if self.limits is not None else PlausibilityLimits(),
+            )
+        except FormatError as exc:
+            if str(exc).startswith(where):
+                raise
+            raise FormatError(f"{where}{exc}") from exc
+        except DatabaseError as exc:
+            raise FormatError(f"{where}{exc}") from exc
+
+    def _uniform(
+        self,
+        q: np.ndarray,
+        names: Sequence[str],
+        times_s: np.ndarray | None,
+        rate_hz: float | None,
+        meta: dict[str, Any],
+    ) -> tuple[np.ndarray, float]:
+        """The samples on a uniform grid and its rate, Hz; a resampling is noted in ``meta``."""
         if q.ndim != 2 or q.shape[0] < 2:
             raise DatabaseError(f"need at least 2 samples of {len(names)} joints, got {q.shape}")
-        if times_s is not None:
-            times = np.asarray(times_s, dtype=np.float64)
-            if times.shape != (q.shape[0],):
-                raise DatabaseError(f"{times.shape[0]} time stamps for {q.shape[0]} samples")
-            rate = rate_hz if rate_hz is not None else estimate_rate(times)
-            target = float(target_rate_hz) if target_rate_hz is not None else float(rate)
-            if is_uniform(times, rate) and math.isclose(target, rate, rel_tol=1e-12):
-                rate_out = float(rate)
-            else:
-                if not np.all(np.isfinite(q)):
-                    bad = np.argwhere(~np.isfinite(q))[0]
-                    raise DatabaseError(f"sample {bad[0]}, joint {names[bad[1]]} is not finite")
-                _, q = resample_uniform(times, q, target, method=resample)  # type: ignore[arg-type]
-                rate_out = target
-                meta["resampled"] = {"method": resample, "from_samples": int(times.shape[0])}
-        else:
+        target_rate_hz = self.rate_hz
+        if times_s is None:
             if rate_hz is None:
                 raise DatabaseError("no time stamps and no rate: give the rate (--rate HZ)")
             rate_out = float(rate_hz)
             if target_rate_hz is not None and not math.isclose(target_rate_hz, rate_out):
                 times = np.arange(q.shape[0]) / rate_out
-                _, q = resample_uniform(times, q, target_rate_hz, method=resample)  # type: ignore[arg-type]
-                meta["resampled"] = {"method": resample, "from_rate_hz": rate_out}
+                _, q = resample_uniform(times, q, target_rate_hz, method=self.resample)  # type: ignore[arg-type]
+                meta["resampled"] = {"method": self.resample, "from_rate_hz": rate_out}
                 rate_out = float(target_rate_hz)
-        end = endpoint
-        if end is None and fk is not None and np.all(np.isfinite(q[-1])):
-            end = fk(names, q[-1])
-        if pose is not None:
-            meta.update(pose_metadata(pose, quat_order=quat_order, where=where))
-        elif pose_fk is not None and np.all(np.isfinite(q[-1])):
-            R = pose_fk.pose(names, q[-1], where)
-            meta.update(pose_metadata(R, where=where))
-        return Demonstration(
-            q,
-            rate_hz=rate_out,
-            joint_names=tuple(names),
-            endpoint=None if end is None else np.asarray(end, dtype=np.float64),
-            metadata=meta,
-            robot=robot,
-            task=task,
-            limits=limits if limits is not None else PlausibilityLimits(),
-        )
-    except FormatError as exc:
-        if str(exc).startswith(where):
-            raise
-        raise FormatError(f"{where}{exc}") from exc
-    except DatabaseError as exc:
-        raise FormatError(f"{where}{exc}") from exc
+            return q, rate_out
+        times = np.asarray(times_s, dtype=np.float64)
+        if times.shape != (q.shape[0],):
+            raise DatabaseError(f"{times.shape[0]} time stamps for {q.shape[0]} samples")
+        rate = rate_hz if rate_hz is not None else estimate_rate(times)
+        target = float(target_rate_hz) if target_rate_hz is not None else float(rate)
+        if is_uniform(times, rate) and math.isclose(target, rate, rel_tol=1e-12):
+            return q, float(rate)
+        if not np.all(np.isfinite(q)):
+            bad = np.argwhere(~np.isfinite(q))[0]
+            raise DatabaseError(f"sample {bad[0]}, joint {names[bad[1]]} is not finite")
+        _, q = resample_uniform(times, q, target, method=self.resample)  # type: ignore[arg-type]
+        meta["resampled"] = {"method": self.resample, "from_samples": int(times.shape[0])}
+        return q, target
 
 
 # --------------------------------------------------------------------------- readers

@@ -49,10 +49,10 @@ import numpy as np
 
 from gpdmp._io import load_json
 from gpdmp.formats.base import (
-    EndpointFK,
+    DemoBuilder,
     FormatError,
     Reader,
-    build_demonstration,
+    endpoint_fk,
     register_reader,
     relabel,
     robot_label,
@@ -206,7 +206,6 @@ class CSVReader(Reader):
         self._delimiter = delimiter or mapping.get("delimiter") or self._sniff()
         rate = rate_hz if rate_hz is not None else mapping.get("rate_hz")
         self._rate = None if rate is None else float(rate)
-        self._resample = resample
         self._gap = gap_s
         self._joints = {k: v for k, v in mapping.items() if k not in _SPECIAL + _SETTINGS}
         if not self._joints:
@@ -224,11 +223,7 @@ class CSVReader(Reader):
             raise FormatError(
                 "--endpoint columns: map endpoint_x,endpoint_y,endpoint_z in --columns"
             )
-        self._fk = None
-        if endpoint == "fk":
-            if robot is None:
-                raise FormatError("--endpoint fk needs --robot NAME (the arm's kinematics)")
-            self._fk = EndpointFK(robot)
+        fk = endpoint_fk("--endpoint", endpoint, robot)
         self._use_end_cols = bool(end_cols) and endpoint != "fk"
         quat_cols = [k for k in _QUAT_KEYS if k in self._special]
         if quat_cols and len(quat_cols) != 4:
@@ -240,18 +235,22 @@ class CSVReader(Reader):
             )
         if pose == "columns" and not quat_cols:
             raise FormatError("--pose columns: map qw,qx,qy,qz in --columns")
-        self._pose_fk: EndpointFK | None = None
-        if pose == "fk":
-            if robot is None:
-                raise FormatError("--pose fk needs --robot NAME (the arm's kinematics)")
-            self._pose_fk = self._fk if self._fk is not None else EndpointFK(robot)
+        pose_fk = endpoint_fk("--pose", pose, robot, reuse=fk)
         self._use_quat_cols = bool(quat_cols) and pose not in ("fk", "none")
         if "time" not in self._special and self._rate is None:
             raise FormatError("--columns maps no time column: give --rate HZ (uniform rows)")
         if gap_s is not None and "demo" in self._special:
             raise FormatError("--gap splits a file without a demo column; the mapping has one")
-        self._robot = robot_label(robot)
-        self._task = task
+        self._builder = DemoBuilder(
+            rate_hz=self._rate,
+            resample=resample,
+            robot=robot_label(robot),
+            task=task,
+            limits=limits,
+            quat_order="wxyz",
+            fk=fk,
+            pose_fk=pose_fk,
+        )
         header = self._peek_header(self._delimiter)
         wanted = list(self._joints.values()) + list(self._special.values())
         missing = [c for c in wanted if c not in header]
@@ -402,7 +401,10 @@ class CSVReader(Reader):
                 )
                 for k in _QUAT_KEYS
             ]
-        labels: dict[str, str | None] = {"robot": self._robot, "task": self._task}
+        labels: dict[str, str | None] = {
+            "robot": self._builder.robot,
+            "task": self._builder.task,
+        }
         for key in ("robot", "task"):
             if key in self._special and labels[key] is None:
                 index = self._header.index(self._special[key])
@@ -438,21 +440,13 @@ class CSVReader(Reader):
         for t, values, where_, extra in pieces:
             if t is not None:
                 t = t - t[0]
-            yield build_demonstration(
+            yield self._builder.labelled(labels["robot"], labels["task"]).build(
                 values,
                 names,
                 where=where_,
                 times_s=t,
                 rate_hz=self._rate if t is None else None,
-                target_rate_hz=self._rate,
-                resample=self._resample,
                 endpoint=endpoint,
-                fk=self._fk,
-                robot=labels["robot"],
-                task=labels["task"],
-                metadata={**meta, **extra},
-                limits=self._limits,
                 pose=quat,
-                quat_order="wxyz",
-                pose_fk=self._pose_fk,
+                metadata={**meta, **extra},
             )

@@ -38,11 +38,11 @@ import numpy as np
 
 from gpdmp.formats.base import (
     POSE_SHAPES,
-    EndpointFK,
+    DemoBuilder,
     FormatError,
     Reader,
-    build_demonstration,
     check_quat_order,
+    endpoint_fk,
     register_reader,
     require,
     robot_label,
@@ -99,26 +99,22 @@ class HDF5Reader(Reader):
         wild = [i for i, p in enumerate(parts) if any(c in p for c in "*?[")]
         self._parts = parts
         self._group_depth = (wild[-1] + 1) if wild else len(parts) - 1
-        self._time, self._rate, self._resample, self._limits = time, rate_hz, resample, limits
+        self._time = time
         self._joints = None if joints is None else list(joints)
-        self._fk = None
-        self._endpoint = None
-        if endpoint == "fk":
-            if robot is None:
-                raise FormatError("--endpoint fk needs --robot NAME (the arm's kinematics)")
-            self._fk = EndpointFK(robot)
-        elif endpoint not in (None, "none"):
-            self._endpoint = endpoint.strip("/")
-        self._quat_order = check_quat_order(quat_order)
-        self._pose: str | None = None
-        self._pose_fk: EndpointFK | None = None
-        if pose_dataset == "fk":
-            if robot is None:
-                raise FormatError("--pose-dataset fk needs --robot NAME (the arm's kinematics)")
-            self._pose_fk = self._fk if self._fk is not None else EndpointFK(robot)
-        elif pose_dataset not in (None, "none"):
-            self._pose = pose_dataset.strip("/")
-        self._robot, self._task = robot_label(robot), task
+        fk = endpoint_fk("--endpoint", endpoint, robot)
+        self._endpoint = None if endpoint in (None, "none", "fk") else endpoint.strip("/")
+        pose_fk = endpoint_fk("--pose-dataset", pose_dataset, robot, reuse=fk)
+        self._pose = None if pose_dataset in (None, "none", "fk") else pose_dataset.strip("/")
+        self._builder = DemoBuilder(
+            rate_hz=rate_hz,
+            resample=resample,
+            robot=robot_label(robot),
+            task=task,
+            limits=limits,
+            quat_order=check_quat_order(quat_order),
+            fk=fk,
+            pose_fk=pose_fk,
+        )
         with self._file() as f:
             self._matches = self._find(f)
             if not self._matches:
@@ -131,7 +127,7 @@ class HDF5Reader(Reader):
             self._env_name = self._env(attrs)
             first = f[self._matches[0]]
             self._columns = self._names(first, self._matches[0])
-        if self._rate is None and self._time is None and self._file_rate is None:
+        if rate_hz is None and self._time is None and self._file_rate is None:
             raise FormatError(
                 f"{self.path}: no time stamps and no rate: give --rate HZ or --time DATASET"
             )
@@ -274,21 +270,16 @@ class HDF5Reader(Reader):
             raise
         except (OSError, KeyError, ValueError, TypeError) as exc:
             raise FormatError(f"{where}cannot read (truncated or damaged?): {exc}") from exc
-        return build_demonstration(
+        builder = self._builder
+        if builder.task is None and self._env_name is not None:
+            builder = builder.labelled(builder.robot, self._env_name)
+        return builder.build(
             q,
             names,
             where=where,
             times_s=times,
-            rate_hz=None if times is not None else (self._rate or self._file_rate),
-            target_rate_hz=self._rate,
-            resample=self._resample,
+            rate_hz=None if times is not None else (builder.rate_hz or self._file_rate),
             endpoint=endpoint,
-            fk=self._fk,
-            robot=self._robot,
-            task=self._task if self._task is not None else self._env_name,
-            metadata={"source": "hdf5", "file": self.path.name, "dataset": path},
-            limits=self._limits,
             pose=pose,
-            quat_order=self._quat_order,
-            pose_fk=self._pose_fk,
+            metadata={"source": "hdf5", "file": self.path.name, "dataset": path},
         )

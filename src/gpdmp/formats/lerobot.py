@@ -41,11 +41,11 @@ import numpy as np
 from gpdmp._io import atomic_write_text, load_json, make_temp_dir
 from gpdmp.formats.base import (
     POSE_SHAPES,
-    EndpointFK,
+    DemoBuilder,
     FormatError,
     Reader,
-    build_demonstration,
     check_quat_order,
+    endpoint_fk,
     register_reader,
     require,
     robot_label,
@@ -182,28 +182,20 @@ class LeRobotReader(Reader):
         self._feature, self._width = feature, width
         self._index = np.array(chosen)
         self._names = tuple(available[i] for i in chosen)
+        fk = endpoint_fk("--endpoint", endpoint, robot)
         self._endpoint_feature: str | None = None
-        self._fk: EndpointFK | None = None
-        if endpoint == "fk":
-            if robot is None:
-                raise FormatError("--endpoint fk needs --robot NAME (the arm's kinematics)")
-            self._fk = EndpointFK(robot)
-        elif endpoint not in (None, "none"):
+        if endpoint not in (None, "none", "fk"):
             if endpoint not in features:
                 raise FormatError(f"{where}--endpoint: no feature {endpoint!r}")
             self._endpoint_width = _width(features[endpoint], endpoint, where)
             if self._endpoint_width < 3:
                 raise FormatError(f"{where}--endpoint feature {endpoint!r} has fewer than 3 values")
             self._endpoint_feature = endpoint
-        self._quat_order = check_quat_order(quat_order)
+        quat_order = check_quat_order(quat_order)
+        pose_fk = endpoint_fk("--pose-feature", pose_feature, robot, reuse=fk)
         self._pose_feature: str | None = None
         self._pose_shape: tuple[int, ...] = ()
-        self._pose_fk: EndpointFK | None = None
-        if pose_feature == "fk":
-            if robot is None:
-                raise FormatError("--pose-feature fk needs --robot NAME (the arm's kinematics)")
-            self._pose_fk = self._fk if self._fk is not None else EndpointFK(robot)
-        elif pose_feature not in (None, "none"):
+        if pose_feature not in (None, "none", "fk"):
             if pose_feature not in features:
                 raise FormatError(f"{where}--pose-feature: no feature {pose_feature!r}")
             spec = features[pose_feature]
@@ -214,13 +206,17 @@ class LeRobotReader(Reader):
                     f"{'; '.join(POSE_SHAPES)}"
                 )
             self._pose_feature, self._pose_shape = pose_feature, tuple(shape)
-        self._robot = robot_label(robot) if robot is not None else info.get("robot_type")
-        if self._robot is not None and not isinstance(self._robot, str):
-            self._robot = None
-        self._task = task
-        self._rate = rate_hz
-        self._resample = resample
-        self._limits = limits
+        label = robot_label(robot) if robot is not None else info.get("robot_type")
+        self._builder = DemoBuilder(
+            rate_hz=rate_hz,
+            resample=resample,
+            robot=label if isinstance(label, str) else None,
+            task=task,
+            limits=limits,
+            quat_order=quat_order,
+            fk=fk,
+            pose_fk=pose_fk,
+        )
         self._data_path = (
             info.get("data_path") if isinstance(info.get("data_path"), str) else DATA_PATH
         )
@@ -446,7 +442,7 @@ class LeRobotReader(Reader):
             tolerance = 1e-3 / self._fps + 2.5e-7 * float(np.max(np.abs(times)))
             if np.max(np.abs(times - expected)) <= tolerance:
                 times = None  # uniform at fps: stored as they are
-        task = self._task
+        task = self._builder.task
         if task is None:
             if "gpdmp/task" in meta_row:
                 task = meta_row["gpdmp/task"]
@@ -454,8 +450,8 @@ class LeRobotReader(Reader):
                 task = str(meta_row["tasks"][0])
             elif current["task"] is not None:
                 task = self._task_names().get(current["task"])
-        robot = self._robot
-        if meta_row.get("gpdmp/robot") is not None and self._robot is None:
+        robot = self._builder.robot
+        if meta_row.get("gpdmp/robot") is not None and robot is None:
             robot = meta_row["gpdmp/robot"]
         metadata: dict[str, Any] = {
             "source": "lerobot",
@@ -472,23 +468,15 @@ class LeRobotReader(Reader):
         end = current["end"]
         if end is not None and np.all(np.isnan(end)):
             end = None
-        return build_demonstration(
+        return self._builder.labelled(robot, task).build(
             q,
             self._names,
             where=where,
             times_s=times,
             rate_hz=self._fps,
-            target_rate_hz=self._rate,
-            resample=self._resample,
             endpoint=end,
-            fk=self._fk if end is None else None,
-            robot=robot,
-            task=task,
-            metadata=metadata,
-            limits=self._limits,
             pose=current["pose"],
-            quat_order=self._quat_order,
-            pose_fk=self._pose_fk,
+            metadata=metadata,
         )
 
 

@@ -37,10 +37,10 @@ from typing import Any
 import numpy as np
 
 from gpdmp.formats.base import (
-    EndpointFK,
+    DemoBuilder,
     FormatError,
     Reader,
-    build_demonstration,
+    endpoint_fk,
     pose_metadata,
     register_reader,
     require,
@@ -159,30 +159,25 @@ class RosbagReader(Reader):
         if self._joints is not None and len(set(self._joints)) != len(self._joints):
             raise FormatError(f"--joints names a joint twice: {', '.join(self._joints)}")
         self._topic, self._marker_topic = topic, marker_topic
-        self._fk = None
-        self._endpoint_topic = None
-        if endpoint == "fk":
-            if robot is None:
-                raise FormatError("--endpoint fk needs --robot NAME (the arm's kinematics)")
-            self._fk = EndpointFK(robot)
-        elif endpoint not in (None, "none"):
-            self._endpoint_topic = endpoint
-        self._pose_fk: EndpointFK | None = None
-        self._pose_topic: str | None = None
+        fk = endpoint_fk("--endpoint", endpoint, robot)
+        self._endpoint_topic = None if endpoint in (None, "none", "fk") else endpoint
+        pose_fk = endpoint_fk("--pose", pose, robot, reuse=fk)
+        if pose_fk is not None and not hasattr(pose_fk.arm, "tip_pose"):
+            raise FormatError(
+                f"--pose fk: the arm {pose_fk.arm.name!r} gives no tool orientation "
+                "(no tip_pose); take the pose from a topic instead"
+            )
+        self._pose_topic: str | None = None if pose in (None, "none", "fk") else pose
         self._pose_auto = False  # the orientation of the --endpoint topic, not asked for
-        if pose == "fk":
-            if robot is None:
-                raise FormatError("--pose fk needs --robot NAME (the arm's kinematics)")
-            self._pose_fk = self._fk if self._fk is not None else EndpointFK(robot)
-            if not hasattr(self._pose_fk.arm, "tip_pose"):
-                raise FormatError(
-                    f"--pose fk: the arm {self._pose_fk.arm.name!r} gives no tool orientation "
-                    "(no tip_pose); take the pose from a topic instead"
-                )
-        elif pose not in (None, "none"):
-            self._pose_topic = pose
-        self._robot, self._task = robot_label(robot), task
-        self._rate, self._resample, self._limits = rate_hz, resample, limits
+        self._builder = DemoBuilder(
+            rate_hz=rate_hz,
+            resample=resample,
+            robot=robot_label(robot),
+            task=task,
+            limits=limits,
+            fk=fk,
+            pose_fk=pose_fk,
+        )
         with self._open() as reader:  # check the topics now, before any reading
             topics = {c.topic: c.msgtype for c in reader.connections}
             self._duration = max(int(reader.duration), 1)
@@ -378,20 +373,13 @@ class RosbagReader(Reader):
                     "without it)"
                 ) from None
             metadata.update(pose)
-        return build_demonstration(
+        return self._builder.build(
             seg.values,
             names,
             where=where,
             times_s=seg.times - seg.times[0],
-            target_rate_hz=self._rate,
-            resample=self._resample,
             endpoint=endpoint,
-            fk=self._fk,
-            robot=self._robot,
-            task=self._task,
             metadata=metadata,
-            limits=self._limits,
-            pose_fk=self._pose_fk,
         )
 
 
