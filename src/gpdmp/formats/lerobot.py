@@ -576,192 +576,235 @@ def _write_into(
     endpoint_feature: str,
     frames_per_file: int,
 ) -> int:
-    names: tuple[str, ...] | None = None
-    fps: float | None = None
-    schema = None
-    writer = None
-    file_index, frames_in_file, total = 0, 0, 0
-    episodes: list[dict[str, Any]] = []
-    tasks: dict[str, int] = {}
-    robots: set[str | None] = set()
-    stats: dict[str, _Stats] = {}
+    writer = _DatasetWriter(pa, pq, root, (feature, endpoint_feature), frames_per_file)
+    try:
+        for k, demo in enumerate(demos):
+            writer.add(k, demo)
+    finally:
+        writer.close()
+    writer.write_meta(robot_type)
+    return len(writer.episodes)
 
-    def data_path(index: int) -> Path:
-        p = root / DATA_PATH.format(
+
+_EPISODE_COLUMNS = (
+    ("episode_index", "int64"),
+    ("tasks", "list<string>"),
+    ("length", "int64"),
+    ("data/chunk_index", "int64"),
+    ("data/file_index", "int64"),
+    ("dataset_from_index", "int64"),
+    ("dataset_to_index", "int64"),
+    ("meta/episodes/chunk_index", "int64"),
+    ("meta/episodes/file_index", "int64"),
+    ("gpdmp/robot", "string"),
+    ("gpdmp/task", "string"),
+    ("gpdmp/metadata_json", "string"),
+)
+
+#: pandas metadata of meta/tasks.parquet, so that pandas.read_parquet gives LeRobot's
+#: task-indexed frame
+_TASKS_PANDAS_META = {
+    "index_columns": ["task"],
+    "column_indexes": [],
+    "columns": [
+        {
+            "name": "task_index",
+            "field_name": "task_index",
+            "pandas_type": "int64",
+            "numpy_type": "int64",
+            "metadata": None,
+        },
+        {
+            "name": "task",
+            "field_name": "task",
+            "pandas_type": "unicode",
+            "numpy_type": "object",
+            "metadata": None,
+        },
+    ],
+    "creator": {"library": "gpdmp"},
+    "pandas_version": "2.2.0",
+}
+
+
+class _DatasetWriter:
+    """Streams episodes into a LeRobotDataset v3 folder: data files first, metadata last."""
+
+    def __init__(
+        self, pa: Any, pq: Any, root: Path, features: tuple[str, str], frames_per_file: int
+    ) -> None:
+        self.pa, self.pq, self.root = pa, pq, root
+        self.feature, self.endpoint_feature = features
+        self.frames_per_file = frames_per_file
+        self.names: tuple[str, ...] | None = None
+        self.fps: float | None = None
+        self.schema: Any = None
+        self.writer: Any = None
+        self.file_index, self.frames_in_file, self.total = 0, 0, 0
+        self.episodes: list[dict[str, Any]] = []
+        self.tasks: dict[str, int] = {}
+        self.robots: set[str | None] = set()
+        self.stats: dict[str, _Stats] = {}
+
+    def _data_path(self, index: int) -> Path:
+        p = self.root / DATA_PATH.format(
             chunk_index=index // CHUNKS_SIZE, file_index=index % CHUNKS_SIZE
         )
         p.parent.mkdir(parents=True, exist_ok=True)
         return p
 
-    try:
-        for k, demo in enumerate(demos):
-            if names is None:
-                names, fps = demo.joint_names, demo.rate_hz
-                d = len(names)
-                schema = pa.schema(
-                    [
-                        ("episode_index", pa.int64()),
-                        ("frame_index", pa.int64()),
-                        ("timestamp", pa.float32()),
-                        ("index", pa.int64()),
-                        ("task_index", pa.int64()),
-                        (feature, pa.list_(pa.float64())),
-                        ("action", pa.list_(pa.float64())),
-                        (endpoint_feature, pa.list_(pa.float64())),
-                    ]
-                )
-                stats = {feature: _Stats(d), "action": _Stats(d), endpoint_feature: _Stats(3)}
-            if demo.joint_names != names:
-                raise FormatError(
-                    f"cannot export demonstration {demo.id or k + 1} to one LeRobot dataset: its "
-                    f"joints {demo.joint_names} differ from {names}; export them separately "
-                    "(gpdmp db filter)"
-                )
-            if demo.rate_hz != fps:
-                raise FormatError(
-                    f"cannot export demonstration {demo.id or k + 1}: its rate {demo.rate_hz:g} Hz "
-                    f"differs from {fps:g} Hz and a LeRobot dataset has one fps"
-                )
-            if writer is None or frames_in_file >= frames_per_file:
-                if writer is not None:
-                    writer.close()
-                    file_index += 1
-                writer = pq.ParquetWriter(data_path(file_index), schema)
-                frames_in_file = 0
-            q = demo.positions
-            t = demo.n_samples
-            task = demo.task if demo.task is not None else _UNSPECIFIED_TASK
-            task_index = tasks.setdefault(task, len(tasks))
-            action = np.vstack([q[1:], q[-1:]])
-            end = (
-                np.full((t, 3), np.nan) if demo.endpoint is None else np.tile(demo.endpoint, (t, 1))
+    def _start(self, demo: Demonstration) -> None:
+        """The schema and statistics, from the first demonstration's joints and rate."""
+        pa = self.pa
+        self.names, self.fps = demo.joint_names, demo.rate_hz
+        d = len(self.names)
+        self.schema = pa.schema(
+            [
+                ("episode_index", pa.int64()),
+                ("frame_index", pa.int64()),
+                ("timestamp", pa.float32()),
+                ("index", pa.int64()),
+                ("task_index", pa.int64()),
+                (self.feature, pa.list_(pa.float64())),
+                ("action", pa.list_(pa.float64())),
+                (self.endpoint_feature, pa.list_(pa.float64())),
+            ]
+        )
+        self.stats = {
+            self.feature: _Stats(d),
+            "action": _Stats(d),
+            self.endpoint_feature: _Stats(3),
+        }
+
+    def _check(self, k: int, demo: Demonstration) -> None:
+        if demo.joint_names != self.names:
+            raise FormatError(
+                f"cannot export demonstration {demo.id or k + 1} to one LeRobot dataset: its "
+                f"joints {demo.joint_names} differ from {self.names}; export them separately "
+                "(gpdmp db filter)"
             )
-            table = pa.table(
-                {
-                    "episode_index": np.full(t, k, dtype=np.int64),
-                    "frame_index": np.arange(t, dtype=np.int64),
-                    "timestamp": (np.arange(t) / demo.rate_hz).astype(np.float32),
-                    "index": np.arange(total, total + t, dtype=np.int64),
-                    "task_index": np.full(t, task_index, dtype=np.int64),
-                    feature: pa.array(list(q)),
-                    "action": pa.array(list(action)),
-                    endpoint_feature: pa.array(list(end)),
-                },
-                schema=schema,
+        if demo.rate_hz != self.fps:
+            raise FormatError(
+                f"cannot export demonstration {demo.id or k + 1}: its rate {demo.rate_hz:g} Hz "
+                f"differs from {self.fps:g} Hz and a LeRobot dataset has one fps"
             )
-            writer.write_table(table)
-            stats[feature].add(q)
-            stats["action"].add(action)
-            stats[endpoint_feature].add(end)
-            episodes.append(
-                {
-                    "episode_index": k,
-                    "tasks": [task],
-                    "length": t,
-                    "data/chunk_index": file_index // CHUNKS_SIZE,
-                    "data/file_index": file_index % CHUNKS_SIZE,
-                    "dataset_from_index": total,
-                    "dataset_to_index": total + t,
-                    "meta/episodes/chunk_index": 0,
-                    "meta/episodes/file_index": 0,
-                    "gpdmp/robot": demo.robot,
-                    "gpdmp/task": demo.task,
-                    "gpdmp/metadata_json": json.dumps(
-                        demo.metadata, sort_keys=True, allow_nan=False
-                    ),
-                }
-            )
-            robots.add(demo.robot)
-            total += t
-            frames_in_file += t
-    finally:
-        if writer is not None:
-            writer.close()
-    if names is None or fps is None:
-        raise FormatError("nothing to export: no demonstrations")
-    ep_schema = pa.schema(
-        [
-            ("episode_index", pa.int64()),
-            ("tasks", pa.list_(pa.string())),
-            ("length", pa.int64()),
-            ("data/chunk_index", pa.int64()),
-            ("data/file_index", pa.int64()),
-            ("dataset_from_index", pa.int64()),
-            ("dataset_to_index", pa.int64()),
-            ("meta/episodes/chunk_index", pa.int64()),
-            ("meta/episodes/file_index", pa.int64()),
-            ("gpdmp/robot", pa.string()),
-            ("gpdmp/task", pa.string()),
-            ("gpdmp/metadata_json", pa.string()),
-        ]
-    )
-    ep_path = root / EPISODES_PATH.format(chunk_index=0, file_index=0)
-    ep_path.parent.mkdir(parents=True, exist_ok=True)
-    pq.write_table(pa.Table.from_pylist(episodes, schema=ep_schema), ep_path)
-    task_rows = sorted(tasks.items(), key=lambda kv: kv[1])
-    pandas_meta = {  # so that pandas.read_parquet gives LeRobot's task-indexed frame
-        "index_columns": ["task"],
-        "column_indexes": [],
-        "columns": [
+
+    def add(self, k: int, demo: Demonstration) -> None:
+        """Write episode ``k``'s frames (a new data file when the current one is full)."""
+        if self.names is None:
+            self._start(demo)
+        self._check(k, demo)
+        if self.writer is None or self.frames_in_file >= self.frames_per_file:
+            if self.writer is not None:
+                self.writer.close()
+                self.file_index += 1
+            self.writer = self.pq.ParquetWriter(self._data_path(self.file_index), self.schema)
+            self.frames_in_file = 0
+        q, t = demo.positions, demo.n_samples
+        task = demo.task if demo.task is not None else _UNSPECIFIED_TASK
+        task_index = self.tasks.setdefault(task, len(self.tasks))
+        action = np.vstack([q[1:], q[-1:]])
+        end = np.full((t, 3), np.nan) if demo.endpoint is None else np.tile(demo.endpoint, (t, 1))
+        table = self.pa.table(
             {
-                "name": "task_index",
-                "field_name": "task_index",
-                "pandas_type": "int64",
-                "numpy_type": "int64",
-                "metadata": None,
+                "episode_index": np.full(t, k, dtype=np.int64),
+                "frame_index": np.arange(t, dtype=np.int64),
+                "timestamp": (np.arange(t) / demo.rate_hz).astype(np.float32),
+                "index": np.arange(self.total, self.total + t, dtype=np.int64),
+                "task_index": np.full(t, task_index, dtype=np.int64),
+                self.feature: self.pa.array(list(q)),
+                "action": self.pa.array(list(action)),
+                self.endpoint_feature: self.pa.array(list(end)),
             },
-            {
-                "name": "task",
-                "field_name": "task",
-                "pandas_type": "unicode",
-                "numpy_type": "object",
-                "metadata": None,
+            schema=self.schema,
+        )
+        self.writer.write_table(table)
+        self.stats[self.feature].add(q)
+        self.stats["action"].add(action)
+        self.stats[self.endpoint_feature].add(end)
+        self.episodes.append(self._episode_row(k, demo, task, t))
+        self.robots.add(demo.robot)
+        self.total += t
+        self.frames_in_file += t
+
+    def _episode_row(self, k: int, demo: Demonstration, task: str, t: int) -> dict[str, Any]:
+        return {
+            "episode_index": k,
+            "tasks": [task],
+            "length": t,
+            "data/chunk_index": self.file_index // CHUNKS_SIZE,
+            "data/file_index": self.file_index % CHUNKS_SIZE,
+            "dataset_from_index": self.total,
+            "dataset_to_index": self.total + t,
+            "meta/episodes/chunk_index": 0,
+            "meta/episodes/file_index": 0,
+            "gpdmp/robot": demo.robot,
+            "gpdmp/task": demo.task,
+            "gpdmp/metadata_json": json.dumps(demo.metadata, sort_keys=True, allow_nan=False),
+        }
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = None
+
+    def write_meta(self, robot_type: str | None) -> None:
+        """meta/episodes, meta/tasks.parquet, meta/info.json and meta/stats.json."""
+        if self.names is None or self.fps is None:
+            raise FormatError("nothing to export: no demonstrations")
+        pa, pq = self.pa, self.pq
+        types = {"int64": pa.int64(), "string": pa.string(), "list<string>": pa.list_(pa.string())}
+        ep_schema = pa.schema([(name, types[kind]) for name, kind in _EPISODE_COLUMNS])
+        ep_path = self.root / EPISODES_PATH.format(chunk_index=0, file_index=0)
+        ep_path.parent.mkdir(parents=True, exist_ok=True)
+        pq.write_table(pa.Table.from_pylist(self.episodes, schema=ep_schema), ep_path)
+        task_rows = sorted(self.tasks.items(), key=lambda kv: kv[1])
+        task_table = pa.table(
+            {"task_index": [i for _, i in task_rows], "task": [t for t, _ in task_rows]},
+            schema=pa.schema([("task_index", pa.int64()), ("task", pa.string())]),
+        ).replace_schema_metadata({"pandas": json.dumps(_TASKS_PANDAS_META)})
+        pq.write_table(task_table, self.root / "meta" / "tasks.parquet")
+        if robot_type is None and len(self.robots) == 1:
+            robot_type = next(iter(self.robots))
+        info = self._info(robot_type)
+        atomic_write_text(self.root / "meta" / "info.json", json.dumps(info, indent=4) + "\n")
+        atomic_write_text(
+            self.root / "meta" / "stats.json",
+            json.dumps({k: s.to_json() for k, s in self.stats.items()}, indent=2) + "\n",
+        )
+
+    def _info(self, robot_type: str | None) -> dict[str, Any]:
+        """meta/info.json: the dataset's size, rate and features."""
+        names = list(self.names or ())
+        fps = float(self.fps or 0.0)
+
+        def vector(width: int, labels: list[str]) -> dict[str, Any]:
+            return {"dtype": "float64", "shape": [width], "names": labels}
+
+        def scalar(dtype: str) -> dict[str, Any]:
+            return {"dtype": dtype, "shape": [1], "names": None}
+
+        return {
+            "codebase_version": CODEBASE_VERSION,
+            "robot_type": robot_type,
+            "total_episodes": len(self.episodes),
+            "total_frames": self.total,
+            "total_tasks": len(self.tasks),
+            "chunks_size": CHUNKS_SIZE,
+            "data_files_size_in_mb": 100,
+            "video_files_size_in_mb": 200,
+            "fps": int(fps) if fps.is_integer() else fps,
+            "splits": {"train": f"0:{len(self.episodes)}"},
+            "data_path": DATA_PATH,
+            "video_path": None,
+            "features": {
+                self.feature: vector(len(names), names),
+                "action": vector(len(names), names),
+                self.endpoint_feature: vector(3, ["x", "y", "z"]),
+                "timestamp": scalar("float32"),
+                "frame_index": scalar("int64"),
+                "episode_index": scalar("int64"),
+                "index": scalar("int64"),
+                "task_index": scalar("int64"),
             },
-        ],
-        "creator": {"library": "gpdmp"},
-        "pandas_version": "2.2.0",
-    }
-    task_table = pa.table(
-        {"task_index": [i for _, i in task_rows], "task": [t for t, _ in task_rows]},
-        schema=pa.schema([("task_index", pa.int64()), ("task", pa.string())]),
-    ).replace_schema_metadata({"pandas": json.dumps(pandas_meta)})
-    pq.write_table(task_table, root / "meta" / "tasks.parquet")
-    if robot_type is None and len(robots) == 1:
-        robot_type = next(iter(robots))
-    fps_out: float | int = int(fps) if float(fps).is_integer() else fps
-    vector = lambda width, labels, dtype="float64": {  # noqa: E731
-        "dtype": dtype,
-        "shape": [width],
-        "names": labels,
-    }
-    scalar = lambda dtype: {"dtype": dtype, "shape": [1], "names": None}  # noqa: E731
-    info = {
-        "codebase_version": CODEBASE_VERSION,
-        "robot_type": robot_type,
-        "total_episodes": len(episodes),
-        "total_frames": total,
-        "total_tasks": len(tasks),
-        "chunks_size": CHUNKS_SIZE,
-        "data_files_size_in_mb": 100,
-        "video_files_size_in_mb": 200,
-        "fps": fps_out,
-        "splits": {"train": f"0:{len(episodes)}"},
-        "data_path": DATA_PATH,
-        "video_path": None,
-        "features": {
-            feature: vector(len(names), list(names)),
-            "action": vector(len(names), list(names)),
-            endpoint_feature: vector(3, ["x", "y", "z"]),
-            "timestamp": scalar("float32"),
-            "frame_index": scalar("int64"),
-            "episode_index": scalar("int64"),
-            "index": scalar("int64"),
-            "task_index": scalar("int64"),
-        },
-    }
-    atomic_write_text(root / "meta" / "info.json", json.dumps(info, indent=4) + "\n")
-    atomic_write_text(
-        root / "meta" / "stats.json",
-        json.dumps({k: s.to_json() for k, s in stats.items()}, indent=2) + "\n",
-    )
-    return len(episodes)
+        }
