@@ -1,4 +1,4 @@
-"""Property-based fuzz tests of every loader and public entry point (issue 12).
+"""Property-based fuzz tests of every loader and public entry point.
 
 Every property feeds random and adversarial values (NaN, inf, 1e300, -0.0,
 subnormals, wrong shapes and dtypes, random bytes, truncated files, random and
@@ -86,7 +86,7 @@ def examples(n: int) -> settings:
 #: how many bad inputs each property tried (printed by the last test of the module)
 TRIED: collections.Counter[str] = collections.Counter()
 
-# the physical bounds an imported movement must respect (issue 12: |q| <= 4 pi rad,
+# the physical bounds an imported movement must respect (|q| <= 4 pi rad,
 # rates 1 Hz .. 10 kHz, endpoints within a few metres: here each coordinate within 10 m)
 MAX_ABS_Q_RAD = 4 * math.pi
 RATE_RANGE_HZ = (1.0, 1e4)
