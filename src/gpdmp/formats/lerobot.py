@@ -301,6 +301,48 @@ class LeRobotReader(Reader):
 
     def _read_file(self, path: Path, episodes: list[dict[str, Any]]) -> Iterator[Demonstration]:
         pa = self._pa
+        pf, columns = self._open_data(path, episodes)
+        expected = {int(e["episode_index"]): e for e in episodes}
+        current: dict[str, Any] | None = None
+        finished: set[int] = set()
+        try:
+            # one row group at a time, in batches: memory bounded by _BATCH_ROWS frames
+            batches = (
+                batch
+                for group in range(pf.num_row_groups)
+                for batch in pf.iter_batches(
+                    batch_size=_BATCH_ROWS, columns=columns, row_groups=[group], use_threads=False
+                )
+            )
+            for batch in batches:
+                cols = self._batch_columns(batch, path, columns)
+                ep = cols["episode_index"]
+                cuts = np.flatnonzero(np.diff(ep)) + 1
+                for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, len(ep)], strict=True):
+                    if hi <= lo:
+                        continue
+                    index = int(ep[lo])
+                    if current is not None and current["index"] != index:
+                        yield self._finish(path, current, expected)
+                        finished.add(current["index"])
+                        current = None
+                    if current is None:
+                        current = self._new_episode(path, index, expected, finished, cols, lo)
+                    self._extend(current, cols, lo, hi)
+        except (OSError, pa.ArrowException) as exc:
+            raise FormatError(
+                f"{path}: cannot read the data (truncated or damaged?): {exc}"
+            ) from exc
+        if current is not None:
+            yield self._finish(path, current, expected)
+            finished.add(current["index"])
+        absent = sorted(set(expected) - finished)
+        if absent:
+            raise FormatError(f"{path}: episode {absent[0]} listed in meta/episodes has no frames")
+
+    def _open_data(self, path: Path, episodes: list[dict[str, Any]]) -> tuple[Any, list[str]]:
+        """The Parquet file and the columns to read from it (each checked to be there)."""
+        pa = self._pa
         if not path.is_file():
             raise FormatError(
                 f"{path}: the data file of episode {episodes[0]['episode_index']} is missing"
@@ -321,106 +363,88 @@ class LeRobotReader(Reader):
         missing = [c for c in columns if c not in names]
         if missing:
             raise FormatError(f"{path}: no column {', '.join(missing)}")
-        expected = {int(e["episode_index"]): e for e in episodes}
-        current: dict[str, Any] | None = None
-        finished: set[int] = set()
-        try:
-            # one row group at a time, in batches: memory bounded by _BATCH_ROWS frames
-            batches = (
-                batch
-                for group in range(pf.num_row_groups)
-                for batch in pf.iter_batches(
-                    batch_size=_BATCH_ROWS, columns=columns, row_groups=[group], use_threads=False
-                )
+        return pf, columns
+
+    def _batch_columns(self, batch: Any, path: Path, columns: list[str]) -> dict[str, Any]:
+        """One batch's columns as arrays (None for a column not read)."""
+        pa = self._pa
+
+        def plain(name: str, dtype: Any = None) -> np.ndarray | None:
+            if name not in columns:
+                return None
+            return np.asarray(batch.column(name).to_numpy(zero_copy_only=False), dtype=dtype)
+
+        state = _vectors(
+            pa, batch.column(self._feature), self._width, f"{path}: column {self._feature!r} "
+        )
+        end = None
+        if self._endpoint_feature is not None:
+            end = _vectors(
+                pa,
+                batch.column(self._endpoint_feature),
+                self._endpoint_width,
+                f"{path}: column {self._endpoint_feature!r} ",
             )
-            for batch in batches:
-                ep = np.asarray(batch.column("episode_index").to_numpy(zero_copy_only=False))
-                state = _vectors(
-                    pa,
-                    batch.column(self._feature),
-                    self._width,
-                    f"{path}: column {self._feature!r} ",
-                )
-                times = (
-                    np.asarray(
-                        batch.column("timestamp").to_numpy(zero_copy_only=False), dtype=np.float64
-                    )
-                    if "timestamp" in columns
-                    else None
-                )
-                end = (
-                    _vectors(
-                        pa,
-                        batch.column(self._endpoint_feature),
-                        self._endpoint_width,
-                        f"{path}: column {self._endpoint_feature!r} ",
-                    )
-                    if self._endpoint_feature is not None
-                    else None
-                )
-                pose = None
-                if self._pose_feature is not None:
-                    what = f"{path}: column {self._pose_feature!r} "
-                    column = batch.column(self._pose_feature)
-                    if self._pose_shape == (3, 3):
-                        if isinstance(column, pa.ChunkedArray):
-                            column = column.combine_chunks()
-                        if column.null_count:
-                            raise FormatError(f"{what}has missing (null) frames")
-                        inner = column.flatten()
-                        if len(inner) != 3 * len(column):
-                            raise FormatError(f"{what}has frames that are not 3 x 3 matrices")
-                        pose = _vectors(pa, inner, 3, what).reshape(len(column), 9)
-                    else:
-                        pose = _vectors(pa, column, self._pose_shape[0], what)
-                tasks = (
-                    np.asarray(batch.column("task_index").to_numpy(zero_copy_only=False))
-                    if "task_index" in columns
-                    else None
-                )
-                cuts = np.flatnonzero(np.diff(ep)) + 1
-                for lo, hi in zip(np.r_[0, cuts], np.r_[cuts, len(ep)], strict=True):
-                    if hi <= lo:
-                        continue
-                    index = int(ep[lo])
-                    if current is not None and current["index"] != index:
-                        yield self._finish(path, current, expected)
-                        finished.add(current["index"])
-                        current = None
-                    if current is None:
-                        if index in finished:
-                            raise FormatError(
-                                f"{path}: the frames of episode {index} are not contiguous"
-                            )
-                        if index not in expected:
-                            raise FormatError(f"{path}: episode {index} is not in meta/episodes")
-                        current = {
-                            "index": index,
-                            "q": [],
-                            "t": [],
-                            "end": None,
-                            "task": None,
-                            "pose": None,
-                        }
-                        if tasks is not None:
-                            current["task"] = int(tasks[lo])
-                    current["q"].append(state[lo:hi][:, self._index])
-                    if times is not None:
-                        current["t"].append(times[lo:hi])
-                    if end is not None:
-                        current["end"] = end[hi - 1, :3]
-                    if pose is not None:
-                        current["pose"] = pose[hi - 1]
-        except (OSError, pa.ArrowException) as exc:
-            raise FormatError(
-                f"{path}: cannot read the data (truncated or damaged?): {exc}"
-            ) from exc
-        if current is not None:
-            yield self._finish(path, current, expected)
-            finished.add(current["index"])
-        absent = sorted(set(expected) - finished)
-        if absent:
-            raise FormatError(f"{path}: episode {absent[0]} listed in meta/episodes has no frames")
+        return {
+            "episode_index": plain("episode_index"),
+            "state": state,
+            "times": plain("timestamp", np.float64),
+            "end": end,
+            "pose": self._pose_column(batch, path),
+            "tasks": plain("task_index"),
+        }
+
+    def _pose_column(self, batch: Any, path: Path) -> np.ndarray | None:
+        """The hand pose of every frame of a batch, (n, 4 | 7 | 9), or None when not read."""
+        if self._pose_feature is None:
+            return None
+        pa = self._pa
+        what = f"{path}: column {self._pose_feature!r} "
+        column = batch.column(self._pose_feature)
+        if self._pose_shape != (3, 3):
+            return _vectors(pa, column, self._pose_shape[0], what)
+        if isinstance(column, pa.ChunkedArray):
+            column = column.combine_chunks()
+        if column.null_count:
+            raise FormatError(f"{what}has missing (null) frames")
+        inner = column.flatten()
+        if len(inner) != 3 * len(column):
+            raise FormatError(f"{what}has frames that are not 3 x 3 matrices")
+        return _vectors(pa, inner, 3, what).reshape(len(column), 9)
+
+    @staticmethod
+    def _new_episode(
+        path: Path,
+        index: int,
+        expected: Mapping[int, Any],
+        finished: set[int],
+        cols: Mapping[str, Any],
+        lo: int,
+    ) -> dict[str, Any]:
+        """The record of episode ``index`` whose first frame is row ``lo`` of the batch."""
+        if index in finished:
+            raise FormatError(f"{path}: the frames of episode {index} are not contiguous")
+        if index not in expected:
+            raise FormatError(f"{path}: episode {index} is not in meta/episodes")
+        tasks = cols["tasks"]
+        return {
+            "index": index,
+            "q": [],
+            "t": [],
+            "end": None,
+            "task": None if tasks is None else int(tasks[lo]),
+            "pose": None,
+        }
+
+    def _extend(self, current: dict[str, Any], cols: Mapping[str, Any], lo: int, hi: int) -> None:
+        """Append rows ``lo:hi`` of a batch to the episode being read."""
+        current["q"].append(cols["state"][lo:hi][:, self._index])
+        if cols["times"] is not None:
+            current["t"].append(cols["times"][lo:hi])
+        if cols["end"] is not None:
+            current["end"] = cols["end"][hi - 1, :3]
+        if cols["pose"] is not None:
+            current["pose"] = cols["pose"][hi - 1]
 
     def _finish(
         self, path: Path, current: dict[str, Any], expected: Mapping[int, Any]
