@@ -118,6 +118,53 @@ def _vectors(pa: Any, column: Any, width: int, where: str) -> np.ndarray:
     return values.reshape(len(column), width)
 
 
+def _read_info(root: Path) -> dict[str, Any]:
+    """A LeRobotDataset v3's meta/info.json, checked (version, fps); else a FormatError."""
+    where = f"{root}: "
+    if not root.is_dir():
+        raise FormatError(f"{root} is not a folder: a LeRobot dataset is a folder")
+    info_path = root / "meta" / "info.json"
+    if not info_path.is_file():
+        raise FormatError(f"{where}not a LeRobot dataset: meta/info.json is missing")
+    info = load_json(info_path, error_cls=FormatError, what="LeRobot meta/info.json")
+    if not isinstance(info, dict):
+        raise FormatError(f"{info_path}: expected a JSON object")
+    version = info.get("codebase_version")
+    if not isinstance(version, str) or not version.startswith("v3"):
+        raise FormatError(
+            f"{info_path}: codebase_version {version!r}: only LeRobotDataset v3 is read "
+            "(convert an older dataset with LeRobot's v2.1 -> v3.0 converter)"
+        )
+    fps = info.get("fps")
+    if isinstance(fps, bool) or not isinstance(fps, int | float) or not fps > 0:
+        raise FormatError(f"{info_path}: fps must be a positive number, got {fps!r}")
+    return info
+
+
+def _endpoint_width(features: Mapping[str, Any], endpoint: str, where: str) -> int:
+    """The width of the ``--endpoint`` feature (at least 3 values); else a FormatError."""
+    if endpoint not in features:
+        raise FormatError(f"{where}--endpoint: no feature {endpoint!r}")
+    width = _width(features[endpoint], endpoint, where)
+    if width < 3:
+        raise FormatError(f"{where}--endpoint feature {endpoint!r} has fewer than 3 values")
+    return width
+
+
+def _pose_shape(features: Mapping[str, Any], pose_feature: str, where: str) -> tuple[int, ...]:
+    """The shape of the ``--pose-feature`` feature (one of :data:`POSE_SHAPES`)."""
+    if pose_feature not in features:
+        raise FormatError(f"{where}--pose-feature: no feature {pose_feature!r}")
+    spec = features[pose_feature]
+    shape = spec.get("shape") if isinstance(spec, Mapping) else None
+    if shape not in ([4], [7], [9], [3, 3]):
+        raise FormatError(
+            f"{where}--pose-feature {pose_feature!r} has shape {shape!r}; accepted: "
+            f"{'; '.join(POSE_SHAPES)}"
+        )
+    return tuple(shape)
+
+
 @register_reader
 class LeRobotReader(Reader):
     """A LeRobotDataset v3 folder: one demonstration per episode."""
@@ -144,24 +191,9 @@ class LeRobotReader(Reader):
         super().__init__(path)
         root = self.path
         where = f"{root}: "
-        if not root.is_dir():
-            raise FormatError(f"{root} is not a folder: a LeRobot dataset is a folder")
+        info = _read_info(root)
         info_path = root / "meta" / "info.json"
-        if not info_path.is_file():
-            raise FormatError(f"{where}not a LeRobot dataset: meta/info.json is missing")
-        info = load_json(info_path, error_cls=FormatError, what="LeRobot meta/info.json")
-        if not isinstance(info, dict):
-            raise FormatError(f"{info_path}: expected a JSON object")
-        version = info.get("codebase_version")
-        if not isinstance(version, str) or not version.startswith("v3"):
-            raise FormatError(
-                f"{info_path}: codebase_version {version!r}: only LeRobotDataset v3 is read "
-                "(convert an older dataset with LeRobot's v2.1 -> v3.0 converter)"
-            )
-        fps = info.get("fps")
-        if isinstance(fps, bool) or not isinstance(fps, int | float) or not fps > 0:
-            raise FormatError(f"{info_path}: fps must be a positive number, got {fps!r}")
-        self._fps = float(fps)
+        self._fps = float(info["fps"])
         features = info.get("features")
         if not isinstance(features, dict):
             raise FormatError(f"{info_path}: 'features' is missing")
@@ -185,27 +217,15 @@ class LeRobotReader(Reader):
         fk = endpoint_fk("--endpoint", endpoint, robot)
         self._endpoint_feature: str | None = None
         if endpoint not in (None, "none", "fk"):
-            if endpoint not in features:
-                raise FormatError(f"{where}--endpoint: no feature {endpoint!r}")
-            self._endpoint_width = _width(features[endpoint], endpoint, where)
-            if self._endpoint_width < 3:
-                raise FormatError(f"{where}--endpoint feature {endpoint!r} has fewer than 3 values")
+            self._endpoint_width = _endpoint_width(features, endpoint, where)
             self._endpoint_feature = endpoint
         quat_order = check_quat_order(quat_order)
         pose_fk = endpoint_fk("--pose-feature", pose_feature, robot, reuse=fk)
         self._pose_feature: str | None = None
         self._pose_shape: tuple[int, ...] = ()
         if pose_feature not in (None, "none", "fk"):
-            if pose_feature not in features:
-                raise FormatError(f"{where}--pose-feature: no feature {pose_feature!r}")
-            spec = features[pose_feature]
-            shape = spec.get("shape") if isinstance(spec, Mapping) else None
-            if shape not in ([4], [7], [9], [3, 3]):
-                raise FormatError(
-                    f"{where}--pose-feature {pose_feature!r} has shape {shape!r}; accepted: "
-                    f"{'; '.join(POSE_SHAPES)}"
-                )
-            self._pose_feature, self._pose_shape = pose_feature, tuple(shape)
+            self._pose_shape = _pose_shape(features, pose_feature, where)
+            self._pose_feature = pose_feature
         label = robot_label(robot) if robot is not None else info.get("robot_type")
         self._builder = DemoBuilder(
             rate_hz=rate_hz,
