@@ -30,7 +30,7 @@ demonstration, not by the bag. Needs rosbags: ``pip install 'gpdmp[ros]'``.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -85,6 +85,28 @@ def _stamp_s(msg: Any) -> float | None:
     return value if value > 0 else None
 
 
+def _segmentation(
+    segment: str | None, marker_topic: str | None, **given: float | None
+) -> Segmentation:
+    """The segmentation asked for: ``segment``, or told by the settings given.
+
+    ``--gap`` means ``gap``, ``--start-speed``/``--stop-speed``/``--hold`` mean
+    ``velocity``, ``--marker-topic`` means ``marker``; none of them, ``none``.
+    """
+    settings = {k: v for k, v in given.items() if v is not None}
+    if segment is None:
+        segment = (
+            "marker"
+            if marker_topic is not None
+            else "gap"
+            if "gap_s" in settings
+            else "velocity"
+            if {"start_rad_s", "stop_rad_s", "hold_s"} & set(settings)
+            else "none"
+        )
+    return Segmentation(segment, **settings)  # type: ignore[arg-type]
+
+
 @register_reader
 class RosbagReader(Reader):
     """A ROS 2 bag folder (or its .db3 / .mcap file): JointState samples -> demonstrations."""
@@ -126,28 +148,16 @@ class RosbagReader(Reader):
         ):
             bag = bag.parent
         self._bag = bag
-        settings = {
-            k: v
-            for k, v in {
-                "gap_s": gap_s,
-                "start_rad_s": start_rad_s,
-                "stop_rad_s": stop_rad_s,
-                "hold_s": hold_s,
-                "min_duration_s": min_duration_s,
-            }.items()
-            if v is not None
-        }
-        if segment is None:  # told by the settings given: --gap, --start-speed, --marker-topic
-            segment = (
-                "marker"
-                if marker_topic is not None
-                else "gap"
-                if gap_s is not None
-                else "velocity"
-                if {"start_rad_s", "stop_rad_s", "hold_s"} & set(settings)
-                else "none"
-            )
-        self._segmentation = Segmentation(segment, **settings)  # type: ignore[arg-type]
+        self._segmentation = _segmentation(
+            segment,
+            marker_topic,
+            gap_s=gap_s,
+            start_rad_s=start_rad_s,
+            stop_rad_s=stop_rad_s,
+            hold_s=hold_s,
+            min_duration_s=min_duration_s,
+        )
+        segment = self._segmentation.method
         if segment == "marker" and marker_topic is None:
             raise FormatError("--segment marker needs --marker-topic TOPIC")
         if marker_topic is not None and segment != "marker":
@@ -183,7 +193,12 @@ class RosbagReader(Reader):
             self._duration = max(int(reader.duration), 1)
             self._start = int(reader.start_time)
             self._message_count = int(reader.message_count)
+        self._check_topics(topics, pose)
+
+    def _check_topics(self, topics: Mapping[str, str], pose: str | None) -> None:
+        """Every topic asked for is in the bag with a message type we read."""
         where = f"{self.path}: "
+        topic = self._topic
         if topic not in topics:
             raise FormatError(f"{where}no topic {topic!r}; the bag has: {self._list(topics)}")
         if topics[topic] != _JOINT_STATE:
@@ -191,16 +206,17 @@ class RosbagReader(Reader):
         named = (
             ("--endpoint", self._endpoint_topic),
             ("--pose", self._pose_topic),
-            ("--marker-topic", marker_topic),
+            ("--marker-topic", self._marker_topic),
         )
         for what, name in named:
             if name is not None and name not in topics:
                 raise FormatError(
                     f"{where}{what}: no topic {name!r}; the bag has: {self._list(topics)}"
                 )
-        if self._endpoint_topic is not None and topics[self._endpoint_topic] not in _ENDPOINT_TYPES:
+        end = self._endpoint_topic
+        if end is not None and topics[end] not in _ENDPOINT_TYPES:
             raise FormatError(
-                f"{where}--endpoint topic {self._endpoint_topic} is {topics[self._endpoint_topic]}; "
+                f"{where}--endpoint topic {end} is {topics[end]}; "
                 f"expected one of {', '.join(t.split('/')[-1] for t in _ENDPOINT_TYPES)}"
             )
         if self._pose_topic is not None and topics[self._pose_topic] not in _POSE_TYPES:
@@ -208,12 +224,8 @@ class RosbagReader(Reader):
                 f"{where}--pose topic {self._pose_topic} is {topics[self._pose_topic]}; "
                 f"expected one of {', '.join(t.split('/')[-1] for t in _POSE_TYPES)}"
             )
-        if (
-            pose is None
-            and self._endpoint_topic is not None
-            and topics[self._endpoint_topic] in _POSE_TYPES
-        ):
-            self._pose_topic = self._endpoint_topic  # its orientation too
+        if pose is None and end is not None and topics[end] in _POSE_TYPES:
+            self._pose_topic = end  # its orientation too
             self._pose_auto = True
 
     @staticmethod
