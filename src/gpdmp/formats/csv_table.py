@@ -41,7 +41,7 @@ import csv
 import math
 import os
 import tomllib
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -144,6 +144,34 @@ def _unit(table: Mapping[str, float], value: str, what: str) -> float:
     return table[value]
 
 
+#: what each option-with-columns maps, for its error messages
+_GROUP_TEXT = {
+    "--endpoint": ("endpoint_x, endpoint_y, endpoint_z", "endpoint_x,endpoint_y,endpoint_z"),
+    "--pose": ("qw, qx, qy, qz (the hand quaternion)", "qw,qx,qy,qz"),
+}
+
+
+def _mapped_group(
+    special: Mapping[str, str], keys: Sequence[str], option: str, value: str | None
+) -> bool:
+    """Whether the mapping maps all of a column group (endpoint or quaternion) for ``option``.
+
+    A group is mapped whole or not at all; ``option`` is ``fk`` (with ``--robot``),
+    ``columns`` (then the group must be mapped), ``none`` or not given.
+    """
+    listed, short = _GROUP_TEXT[option]
+    mapped = [k for k in keys if k in special]
+    if mapped and len(mapped) != len(keys):
+        raise FormatError(f"--columns: give all of {listed} or none")
+    if value not in (None, "none", "fk", "columns"):
+        raise FormatError(
+            f"{option} {value!r}: for a CSV use 'fk' (with --robot), or map {short} in --columns"
+        )
+    if value == "columns" and not mapped:
+        raise FormatError(f"{option} columns: map {short} in --columns")
+    return bool(mapped)
+
+
 @register_reader
 class CSVReader(Reader):
     """Any CSV of joint samples with a column mapping (or gpdmp's own long format)."""
@@ -211,32 +239,14 @@ class CSVReader(Reader):
         if not self._joints:
             raise FormatError("--columns maps no joint (give JOINT=COLUMN for each joint)")
         self._special = {k: mapping[k] for k in _SPECIAL if k in mapping}
-        end_cols = [k for k in ("endpoint_x", "endpoint_y", "endpoint_z") if k in self._special]
-        if end_cols and len(end_cols) != 3:
-            raise FormatError("--columns: give all of endpoint_x, endpoint_y, endpoint_z or none")
-        if endpoint not in (None, "none", "fk", "columns"):
-            raise FormatError(
-                f"--endpoint {endpoint!r}: for a CSV use 'fk' (with --robot), or map "
-                "endpoint_x,endpoint_y,endpoint_z in --columns"
-            )
-        if endpoint == "columns" and not end_cols:
-            raise FormatError(
-                "--endpoint columns: map endpoint_x,endpoint_y,endpoint_z in --columns"
-            )
+        end_cols = _mapped_group(
+            self._special, ("endpoint_x", "endpoint_y", "endpoint_z"), "--endpoint", endpoint
+        )
         fk = endpoint_fk("--endpoint", endpoint, robot)
-        self._use_end_cols = bool(end_cols) and endpoint != "fk"
-        quat_cols = [k for k in _QUAT_KEYS if k in self._special]
-        if quat_cols and len(quat_cols) != 4:
-            raise FormatError("--columns: give all of qw, qx, qy, qz (the hand quaternion) or none")
-        if pose not in (None, "none", "fk", "columns"):
-            raise FormatError(
-                f"--pose {pose!r}: for a CSV use 'fk' (with --robot), or map qw,qx,qy,qz in "
-                "--columns"
-            )
-        if pose == "columns" and not quat_cols:
-            raise FormatError("--pose columns: map qw,qx,qy,qz in --columns")
+        self._use_end_cols = end_cols and endpoint != "fk"
+        quat_cols = _mapped_group(self._special, _QUAT_KEYS, "--pose", pose)
         pose_fk = endpoint_fk("--pose", pose, robot, reuse=fk)
-        self._use_quat_cols = bool(quat_cols) and pose not in ("fk", "none")
+        self._use_quat_cols = quat_cols and pose not in ("fk", "none")
         if "time" not in self._special and self._rate is None:
             raise FormatError("--columns maps no time column: give --rate HZ (uniform rows)")
         if gap_s is not None and "demo" in self._special:
