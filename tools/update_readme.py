@@ -1,22 +1,23 @@
 #!/usr/bin/env python3
-"""Rewrite the README's generated sections from the committed results files.
+"""Rewrite the generated sections of the README and the docs from the committed results.
 
-The README's experiment table, its bullet figures and the sensitivity table are
-never typed: this script renders them from
+The headline table of ``README.md``, and the experiment table, its bullet figures and
+the sensitivity table of ``docs/paper.md`` are never typed: this script renders them
+from
 
 * ``docs/results/experiment.json``: the ``results.json`` that ``gpdmp experiment``
   writes (the table rows are :func:`gpdmp.apps.experiment.paper_table_rows`), and
 * ``docs/results/sweep.json``: :meth:`gpdmp.apps.evaluation.SweepResult.to_dict` of
   :func:`gpdmp.apps.evaluation.swivel_sweep`,
 
-and replaces what lies between the marker comments
-``<!-- experiment-table:begin -->`` / ``<!-- experiment-table:end -->`` and
-``<!-- sweep-table:begin -->`` / ``<!-- sweep-table:end -->`` in ``README.md``.
+and replaces what lies between the marker comments ``<!-- NAME:begin -->`` and
+``<!-- NAME:end -->``: ``headline-table`` in ``README.md``; ``experiment-table`` and
+``sweep-table`` in ``docs/paper.md``.
 
 Usage::
 
-    python tools/update_readme.py            # rewrite README.md
-    python tools/update_readme.py --check    # exit 1 if README.md is not what it would write
+    python tools/update_readme.py            # rewrite README.md and docs/paper.md
+    python tools/update_readme.py --check    # exit 1 if either is not what it would write
 
 Exit codes: 0 done (or up to date), 1 ``--check`` found a difference, 2 an error
 (a missing file or marker, a results file that is not what it should be), with
@@ -37,9 +38,9 @@ if str(ROOT / "src") not in sys.path:
     sys.path.insert(0, str(ROOT / "src"))
 
 README = ROOT / "README.md"
+PAPER = ROOT / "docs" / "paper.md"
 EXPERIMENT_JSON = ROOT / "docs" / "results" / "experiment.json"
 SWEEP_JSON = ROOT / "docs" / "results" / "sweep.json"
-SECTIONS = ("experiment-table", "sweep-table")
 _DEG = 180.0 / math.pi
 
 
@@ -128,12 +129,18 @@ def _method(results: Mapping[str, Any], key: str, digits: int = 1) -> str:
 
 
 # ----------------------------------------------------------------------------- sections
-def experiment_section(results: Mapping[str, Any]) -> str:
-    """The experiment table and its bullet figures, markdown."""
+def run_of(results: Mapping[str, Any]) -> tuple[Any, str]:
+    """(seed, "full" or "quick") of a run."""
+    seed = results.get("seed", (results.get("config") or {}).get("seed"))
+    return seed, "quick" if results.get("quick") else "full"
+
+
+def experiment_rows(results: Mapping[str, Any]) -> list[tuple[str, ...]]:
+    """The rows (quantity, paper, gpdmp) of the experiment table."""
     from gpdmp.apps.experiment import paper_table_rows
 
     r = results
-    teacher, source = teacher_of(r)
+    teacher, _ = teacher_of(r)
     swivel = float(teacher.get("swivel_jitter_rad", math.nan)) * _DEG
     best = best_method(r)
     rows = [tuple(map(str, row)) for row in paper_table_rows(dict(r))]
@@ -151,8 +158,31 @@ def experiment_section(results: Mapping[str, Any]) -> str:
                 f"{_num(r.get(f'{best}_heldout_mean_error_mm'), 2)} mm ({_SHORT.get(best, best)})",
             ),
         )
-    seed = r.get("seed", (r.get("config") or {}).get("seed"))
-    mode = "quick" if r.get("quick") else "full"
+    return rows
+
+
+def headline_section(results: Mapping[str, Any]) -> str:
+    """The README's headline table, markdown."""
+    seed, mode = run_of(results)
+    return "\n".join(
+        [
+            f"From `gpdmp experiment` ({mode}, seed {seed}), written by `tools/update_readme.py` "
+            "from `docs/results/experiment.json`; every figure explained, the teacher and the "
+            "sensitivity study: [the paper comparison](docs/paper.md).",
+            "",
+            markdown_table(("quantity", "paper", "gpdmp (simulation)"), experiment_rows(results)),
+        ]
+    )
+
+
+def experiment_section(results: Mapping[str, Any]) -> str:
+    """The experiment table and its bullet figures, markdown."""
+    r = results
+    teacher, source = teacher_of(r)
+    swivel = float(teacher.get("swivel_jitter_rad", math.nan)) * _DEG
+    best = best_method(r)
+    rows = experiment_rows(r)
+    seed, mode = run_of(r)
     out = [
         f"From `gpdmp experiment` ({mode}, seed {seed}); the teacher: "
         f"{teacher_phrase(teacher)} ({source}). The table and the figures below are "
@@ -248,24 +278,34 @@ def sweep_section(sweep: Mapping[str, Any]) -> str:
     )
 
 
-def replace_section(text: str, name: str, body: str) -> str:
+def replace_section(text: str, name: str, body: str, where: str = "README.md") -> str:
     """``text`` with what lies between the markers of ``name`` replaced by ``body``."""
     begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
     if text.count(begin) != 1 or text.count(end) != 1:
-        raise ReadmeError(f"README.md must hold exactly one {begin} and one {end}")
+        raise ReadmeError(f"{where} must hold exactly one {begin} and one {end}")
     head, rest = text.split(begin)
     _, tail = rest.split(end)
     if end in head or begin in tail:
-        raise ReadmeError(f"the markers of {name} are out of order in README.md")
+        raise ReadmeError(f"the markers of {name} are out of order in {where}")
     return f"{head}{begin}\n{body}\n{end}{tail}"
 
 
-def render(readme: str, results: Mapping[str, Any], sweep: Mapping[str, Any]) -> str:
-    """The README with both generated sections rewritten."""
+def _check_results(results: Any) -> None:
     if not isinstance(results, Mapping) or "demonstrations_kept" not in results:
         raise ReadmeError(f"{EXPERIMENT_JSON.name} is not the results.json of gpdmp experiment")
-    text = replace_section(readme, "experiment-table", experiment_section(results))
-    return replace_section(text, "sweep-table", sweep_section(sweep))
+
+
+def render(readme: str, results: Mapping[str, Any], sweep: Mapping[str, Any]) -> str:
+    """The README with its generated section (the headline table) rewritten."""
+    _check_results(results)
+    return replace_section(readme, "headline-table", headline_section(results))
+
+
+def render_paper(paper: str, results: Mapping[str, Any], sweep: Mapping[str, Any]) -> str:
+    """``docs/paper.md`` with both generated sections rewritten."""
+    _check_results(results)
+    text = replace_section(paper, "experiment-table", experiment_section(results), "paper.md")
+    return replace_section(text, "sweep-table", sweep_section(sweep), "paper.md")
 
 
 def _load(path: Path) -> Any:
@@ -278,45 +318,65 @@ def _load(path: Path) -> Any:
         raise ReadmeError(f"cannot read {path}: {exc}") from None
 
 
+def _read(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ReadmeError(f"cannot read {path}: {exc}") from None
+
+
 def expected_readme(
     readme: Path = README, results: Path = EXPERIMENT_JSON, sweep: Path = SWEEP_JSON
 ) -> tuple[str, str]:
     """(current README text, the text this script would write)."""
-    try:
-        current = readme.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ReadmeError(f"cannot read {readme}: {exc}") from None
+    current = _read(readme)
     return current, render(current, _load(results), _load(sweep))
+
+
+def expected_files(
+    readme: Path = README,
+    paper: Path = PAPER,
+    results: Path = EXPERIMENT_JSON,
+    sweep: Path = SWEEP_JSON,
+) -> list[tuple[Path, str, str]]:
+    """(path, current text, the text this script would write) of every generated file."""
+    res, swp = _load(results), _load(sweep)
+    out = []
+    for path, fn in ((readme, render), (paper, render_paper)):
+        current = _read(path)
+        out.append((path, current, fn(current, res, swp)))
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--check", action="store_true", help="exit 1 if README.md is stale")
+    parser.add_argument("--check", action="store_true", help="exit 1 if a file is stale")
     parser.add_argument("--readme", type=Path, default=README)
+    parser.add_argument("--paper", type=Path, default=PAPER)
     parser.add_argument("--results", type=Path, default=EXPERIMENT_JSON)
     parser.add_argument("--sweep", type=Path, default=SWEEP_JSON)
     args = parser.parse_args(argv)
     try:
-        current, new = expected_readme(args.readme, args.results, args.sweep)
+        files = expected_files(args.readme, args.paper, args.results, args.sweep)
     except ReadmeError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     if args.check:
-        if current != new:
+        stale = [path for path, current, new in files if current != new]
+        for path in stale:
             print(
-                f"{args.readme} differs from its generated sections; "
-                "run python tools/update_readme.py",
+                f"{path} differs from its generated sections; run python tools/update_readme.py",
                 file=sys.stderr,
             )
-            return 1
-        return 0
-    if current != new:
-        from gpdmp._io import atomic_write_text
+        return 1 if stale else 0
+    for path, current, new in files:
+        if current != new:
+            from gpdmp._io import atomic_write_text
 
-        atomic_write_text(args.readme, new)
-        print(f"rewrote {args.readme}")
-    else:
-        print(f"{args.readme} is up to date")
+            atomic_write_text(path, new)
+            print(f"rewrote {path}")
+        else:
+            print(f"{path} is up to date")
     return 0
 
 
