@@ -121,7 +121,7 @@ def _hoap3_demos() -> list:
     for d1 in np.radians([-12, -4, 4, 12]):
         for d2 in np.radians([-10, 0, 10]):
             for d4 in np.radians([-10, 0, 10]):
-                goal = centre + [d1, d2, 0.0, d4]
+                goal = centre + np.array([d1, d2, 0.0, d4])
                 demos.append(
                     gpdmp.Demonstration(
                         q0 + s * (goal - q0),
@@ -135,11 +135,12 @@ def _hoap3_demos() -> list:
 
 @pytest.fixture(scope="session")
 def hoap3_cache(tmp_path_factory) -> Path:
-    """A folder with the small HOAP-3 set: demos.db, demos.sqlite, reach.skill (per worker)."""
+    """A folder with the small HOAP-3 set (35 demonstrations): demos.db, demos.sqlite,
+    reach.skill (once per worker)."""
     import gpdmp
 
     folder = tmp_path_factory.mktemp("hoap3-skill")
-    demos = _hoap3_demos()
+    demos = _hoap3_demos()[:-1]  # the last one is the setup's new_demo
     with gpdmp.MovementDatabase(folder / "demos.db") as db:
         db.add_many(demos)
     shutil.copy(folder / "demos.db", folder / "demos.sqlite")
@@ -149,7 +150,8 @@ def hoap3_cache(tmp_path_factory) -> Path:
 
 def _setup_hoap3_skill(ns: dict, cache: Path) -> None:
     """``demos``, ``new_demo``, ``skill``, ``target``, ``targets``; files demos.db,
-    demos.sqlite (the same 35 demonstrations) and the skill folder reach.skill."""
+    demos.sqlite (the same 35 demonstrations), the skill folder reach.skill and
+    reach.npy (one demonstration's joint angles, (T, 4) rad at 120 Hz)."""
     import numpy as np
 
     import gpdmp
@@ -159,6 +161,7 @@ def _setup_hoap3_skill(ns: dict, cache: Path) -> None:
         shutil.copy(cache / name, name)
     shutil.copytree(cache / "reach.skill", "reach.skill")
     demos = _hoap3_demos()
+    np.save("reach.npy", demos[0].positions)
     robot = HOAP3()
     ns.update(
         demos=demos[:-1],
@@ -171,13 +174,52 @@ def _setup_hoap3_skill(ns: dict, cache: Path) -> None:
     )
 
 
-SETUPS: dict[str, Callable[[dict, Path], None]] = {"hoap3-skill": _setup_hoap3_skill}
+def _setup_my_arm(ns: dict, cache: Path) -> None:
+    """``my_arm.urdf``: the 6-joint arm of examples/arm6.urdf (tip link ``tool0``)."""
+    shutil.copy(ROOT / "examples" / "arm6.urdf", "my_arm.urdf")
+
+
+def _setup_recordings_csv(ns: dict, cache: Path) -> None:
+    """``long_recordings.csv``: the small HOAP-3 set in the CSV long format."""
+    import gpdmp
+
+    with gpdmp.MovementDatabase.open(cache / "demos.db", readonly=True) as db:
+        db.export("long_recordings.csv")
+
+
+def _setup_bad_calibration(ns: dict, cache: Path) -> None:
+    """``cal.json``: a stereo calibration whose rotation is a reflection."""
+    import json
+
+    import numpy as np
+
+    from gpdmp.perception import CameraCalibration, CameraIntrinsics, Chessboard, StereoCalibration
+
+    intr = CameraIntrinsics(300.0, 301.0, 159.5, 119.5, 320, 240, (0.01, -0.02, 0.0, 0.0, 0.0))
+    cam = CameraCalibration(intr, 0.12, 3, (0.1, 0.12, 0.13))
+    cal = StereoCalibration(cam, cam, np.eye(3), np.array([-0.06, 0, 0]), 0.2, 3, Chessboard())
+    cal.save("cal.json")
+    data = json.loads(Path("cal.json").read_text())
+    data["rotation"] = [[1, 0, 0], [0, 1, 0], [0, 0, -1]]
+    Path("cal.json").write_text(json.dumps(data))
+
+
+SETUPS: dict[str, Callable[[dict, Path], None]] = {
+    "hoap3-skill": _setup_hoap3_skill,
+    "my-arm": _setup_my_arm,
+    "recordings-csv": _setup_recordings_csv,
+    "bad-calibration": _setup_bad_calibration,
+}
 """name -> function(namespace, cache folder) run in the page's folder first."""
 
 
 # ----------------------------------------------------------------------------- python
 def _python_pages() -> list[Path]:
-    return [p for p in PAGES if any(b.lang in RUN_LANGS and not b.no_run for b in blocks_of(p))]
+    return [
+        p
+        for p in PAGES
+        if any(b.lang in RUN_LANGS and not b.no_run and not b.source for b in blocks_of(p))
+    ]
 
 
 @pytest.mark.parametrize("page", _python_pages(), ids=_rel)
@@ -188,10 +230,12 @@ def test_python_snippets_of_page_run(page: Path, tmp_path, monkeypatch, request)
     ns: dict = {"__name__": "__docs__"}
     for name in setups_of(page):
         assert name in SETUPS, f"{_rel(page)}: unknown snippet-setup {name!r}"
-        cache = request.getfixturevalue("hoap3_cache") if name.startswith("hoap3") else tmp_path
+        cache = request.getfixturevalue("hoap3_cache") if name != "my-arm" else tmp_path
         SETUPS[name](ns, cache)
     with warnings.catch_warnings():
-        warnings.filterwarnings("error", message=r".* moved to gpdmp\.", category=DeprecationWarning)
+        warnings.filterwarnings(
+            "error", message=r".* moved to gpdmp\.", category=DeprecationWarning
+        )
         for block in blocks_of(page):
             if block.lang not in RUN_LANGS or block.no_run or block.source:
                 continue
