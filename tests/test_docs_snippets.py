@@ -10,6 +10,8 @@
   and ``pytest FILE`` must name files of the repository; ``pip install`` extras must
   be extras of ``pyproject.toml``. Other commands (``rerun``, ``createdb``, ...) are
   listed in the inventory.
+* A python block that is ``--8<-- "PATH"`` (the site includes the file PATH) counts as
+  the whole file PATH, which must be an example that ``tests/test_examples.py`` runs.
 * A block that cannot run has ``<!-- no-run: REASON -->`` on the line before it; it
   becomes a skipped test with its reason (pytest's ``-ra`` lists them), never a
   silent pass. A block with ``<!-- snippet: PATH -->`` before it must be a slice of
@@ -45,6 +47,7 @@ OTHER_LANGS = {"", "text", "json", "toml", "yaml", "csv", "markdown"}
 
 _FENCE = re.compile(r"^(?P<indent> *)(?P<fence>```+)(?P<lang>[\w+-]*)\s*$")
 _MARK = re.compile(r"^\s*<!--\s*(?P<kind>no-run|snippet):\s*(?P<arg>.*?)\s*-->\s*$")
+_INCLUDE = re.compile(r'^--8<-- "(?P<path>[^"]+)"\n$')
 _SETUP = re.compile(r"<!--\s*snippet-setup:\s*(?P<names>[\w, -]+?)\s*-->")
 
 
@@ -85,6 +88,10 @@ def blocks_of(page: Path) -> list[Block]:
         mark = _MARK.match(lines[k]) if k >= 0 else None
         no_run = mark["arg"] if mark and mark["kind"] == "no-run" else None
         source = mark["arg"] if mark and mark["kind"] == "snippet" else None
+        include = _INCLUDE.match(code) if m["lang"].lower() in RUN_LANGS else None
+        if include:  # the site includes the whole file (pymdownx.snippets)
+            source = include["path"]
+            code = (ROOT / source).read_text(encoding="utf-8") if (ROOT / source).is_file() else ""
         out.append(Block(page, i + 1, m["lang"].lower(), code, no_run, source))
         i = j + 1
     return out
@@ -256,6 +263,8 @@ def test_marked_no_run(block: Block) -> None:
     assert block.no_run.strip(), f"{block.where}: a no-run marker needs a reason"
     assert block.lang in RUN_LANGS, f"{block.where}: only python blocks run, no marker needed"
     compile(block.code, block.where, "exec")  # it is python, at least
+    for named in re.findall(r"tests/\w+\.py", block.no_run):
+        assert (ROOT / named).is_file(), f"{block.where}: the reason names a missing {named}"
     pytest.skip(f"no-run: {block.no_run}")
 
 
@@ -508,6 +517,22 @@ def test_the_api_reference_lists_every_public_name() -> None:
         if f"{module}.{name}" not in names:
             missing.append(f"{module}.{name}")
     assert not missing, f"public names missing from docs/api/: {missing}"
+
+
+def test_the_readme_starts_with_the_two_commands_and_ci_ends_with_the_test_command() -> None:
+    first = next(b for b in blocks_of(ROOT / "README.md") if b.lang in COMMAND_LANGS)
+    main_job, tests = command_lines(first)
+    assert main_job.startswith("pip install -e . && gpdmp experiment")
+    test_command = tests.split("#")[0].strip()
+    assert test_command == 'pip install -e ".[test]" && pytest'
+    ci = [ln for ln in (ROOT / ".ci" / "run").read_text().splitlines() if ln.strip()]
+    assert ci[-1].strip() == test_command, ".ci/run must end with the README's test command"
+    assert any("mkdocs build --strict" in ln for ln in ci), ".ci/run builds the docs strictly"
+
+
+def test_the_readme_stays_short() -> None:
+    size = len((ROOT / "README.md").read_bytes())
+    assert size <= 15 * 1024, f"README.md is {size} bytes: move detail to docs/"
 
 
 # ----------------------------------------------------------------------------- inventory
