@@ -17,7 +17,10 @@ validation:
   anchors: warn
 not_in_nav: |
   /results/
+hooks:
+  - docs/hooks.py
 exclude_docs: |
+  hooks.py
   images/*.py
 markdown_extensions:
   - admonition

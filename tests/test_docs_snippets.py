@@ -504,6 +504,43 @@ def test_snippets_use_the_new_module_paths() -> None:
     assert not old, f"old module paths (they warn): {old}"
 
 
+OLD_PATHS_NAMED_ON = {"docs/api/index.md"}
+"""Pages that name old module paths on purpose (to say where they went)."""
+
+
+def test_every_dotted_gpdmp_name_in_the_docs_exists() -> None:
+    """``gpdmp.a.b.Name`` in any page's text is a module (not a deprecated path) or an
+    attribute of one: the docs follow the code when it moves."""
+    import importlib
+
+    refs: dict[str, str] = {}
+    for page in PAGES:
+        for m in re.finditer(r"\b(gpdmp(?:\.[A-Za-z_]\w*)+)", page.read_text(encoding="utf-8")):
+            refs.setdefault(m[1], _rel(page))
+    bad = []
+    for ref, page in sorted(refs.items()):
+        parts = ref.split(".")
+        for i in range(len(parts), 0, -1):
+            name = ".".join(parts[:i])
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", DeprecationWarning)
+                try:
+                    obj = importlib.import_module(name)
+                except ImportError:
+                    continue
+            if any("moved to" in str(w.message) for w in caught) and page not in (
+                OLD_PATHS_NAMED_ON
+            ):
+                bad.append(f"{page}: {ref} (a deprecated path)")
+            break
+        try:
+            for attr in parts[i:]:
+                obj = getattr(obj, attr)
+        except AttributeError:
+            bad.append(f"{page}: {ref} (no such name)")
+    assert not bad, "; ".join(bad)
+
+
 def test_the_api_reference_lists_every_public_name() -> None:
     import gpdmp
 
