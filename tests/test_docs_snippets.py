@@ -265,7 +265,7 @@ def test_marked_no_run(block: Block) -> None:
     compile(block.code, block.where, "exec")  # it is python, at least
     for named in re.findall(r"tests/\w+\.py", block.no_run):
         assert (ROOT / named).is_file(), f"{block.where}: the reason names a missing {named}"
-    pytest.skip(f"no-run: {block.no_run}")
+    pytest.skip(f"{block.where}: no-run: {block.no_run}")
 
 
 @pytest.mark.parametrize(
