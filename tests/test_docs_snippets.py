@@ -348,6 +348,19 @@ def _click_command(words: list[str]):
     return cmd, rest
 
 
+_HELP: dict[int, str] = {}
+
+
+def _help_of(cmd) -> str:
+    """What ``gpdmp ... VERB --help`` prints (rendered once per command)."""
+    import click
+
+    if id(cmd) not in _HELP:
+        with click.Context(cmd, info_name=cmd.name, terminal_width=200) as ctx:
+            _HELP[id(cmd)] = cmd.get_help(ctx)
+    return _HELP[id(cmd)]
+
+
 def check_gpdmp(words: list[str]) -> str | None:
     """None when ``gpdmp WORDS`` names an existing verb with existing options (and
     valid choice values); else what is wrong."""
@@ -368,6 +381,8 @@ def check_gpdmp(words: list[str]) -> str | None:
             name, _, value = word.partition("=")
             if name not in params:
                 return f"gpdmp {cmd.name}: no option {name}"
+            if name not in _help_of(cmd):
+                return f"gpdmp {cmd.name} --help does not show {name}"
             p = params[name]
             if p is not None and not p.is_flag and p.nargs == 1 and not value:
                 value = rest[i + 1] if i + 1 < len(rest) else ""
