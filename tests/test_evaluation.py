@@ -288,7 +288,7 @@ def test_shared_kernel_gp_backends_and_loo(demos) -> None:
 
 
 def test_shared_kernel_gp_falls_back_to_gpdmp_and_says_so(demos, monkeypatch) -> None:
-    import gpdmp.apps.evaluation as ev
+    import gpdmp.apps.evaluation.baselines as ev
 
     monkeypatch.setattr(ev, "_sklearn_available", lambda: False)
     x = np.stack([d.endpoint for d in demos])
@@ -466,6 +466,56 @@ def test_cli_evaluate_writes_table_figures_and_json(tmp_path, demos) -> None:
     assert (out / "fig7_camera_shift.png").stat().st_size > 10_000
     res = runner.invoke(main, ["evaluate", "--db", str(tmp_path / "missing.db")])
     assert res.exit_code == 2 and "error:" in res.output
+
+
+# ----------------------------------------------------------------------------- the registry
+def test_a_registered_method_is_evaluated_without_editing_evaluate_skill(
+    demos, heldout, monkeypatch
+) -> None:
+    """One class in the registry: a row scored like every other, in the table and the JSON."""
+    import gpdmp.apps.evaluation.methods as registry
+    from gpdmp.apps.evaluation import (
+        EvaluationMethod,
+        EvaluationOptions,
+        Fitted,
+        register_method,
+        registered_methods,
+    )
+
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))  # restored afterwards
+    first = DMP.fit(demos[0].positions, 1 / 120, 25)
+
+    class FirstDemonstration(Fitted):  # plays demonstration 0 whatever the query
+        def loo(self):
+            return [first] * len(demos)
+
+        def predict(self, queries_m):
+            return [first] * len(queries_m)
+
+    @register_method
+    class AlwaysFirst(EvaluationMethod):
+        name = "always_first"
+
+        def fit(self, data):
+            assert len(data.dmps) == len(demos) and data.queries_m.shape == (len(demos), 3)
+            return FirstDemonstration("always the first demonstration", {"index": 0})
+
+    assert registered_methods()[-1] == "always_first"
+    options = EvaluationOptions(heldout=heldout[:3], curve_sizes=(), n_loo_check=0)
+    r = evaluate_skill(demos, options, methods=("nearest", "always_first"))
+    assert list(r.methods) == ["gp", "nearest", "always_first"]
+    row = r.methods["always_first"]
+    ends = np.stack([d.endpoint for d in demos])
+    np.testing.assert_array_equal(row.loo_error_m, reach_errors([first] * len(demos), ends, ROBOT))
+    truth = np.stack([d.endpoint for d in heldout[:3]])
+    np.testing.assert_array_equal(row.heldout_error_m, reach_errors([first] * 3, truth, ROBOT))
+    assert row.loo.mean_error_mm > r.methods["nearest"].loo.mean_error_mm
+    assert "always the first demonstration" in r.table()
+    assert r.to_dict()["methods"]["always_first"]["details"] == {"index": 0}
+    with pytest.raises(SkillError, match="already registered"):
+        register_method(AlwaysFirst)
+    with pytest.raises(SkillError, match="unknown method 'magic'"):
+        evaluate_skill(demos, options, methods=("magic",))
 
 
 # ----------------------------------------------------------------------------- any arm
