@@ -26,8 +26,9 @@ the usual alternatives on the same data, so that the claim can be checked:
   joint zeros about 1 degree off, link lengths about 2 mm off) and are scored
   with the true HOAP-3, so that no method is scored by the kinematics it uses
   (``model_kinematics="exact"`` gives them the true arm, labelled "exact model
-  (not a fair comparison)"); the GP rows go through :func:`gpdmp.learning.skill.reach_error`
-  and :func:`gpdmp.learning.skill.loo_reach_error`;
+  (not a fair comparison)"); every row is scored as
+  :func:`gpdmp.learning.skill.reach_error` and :func:`gpdmp.learning.skill.loo_reach_error`
+  score a skill (:func:`reach_errors` of the movements each method plays);
 * **baselines** on the same data: the nearest demonstration (its own DMP with its
   own goal), locally weighted regression of the parameters (Ude et al. 2010;
   bandwidth by leave-one-out) and a GP with one kernel shared by all outputs

@@ -152,8 +152,8 @@ class EvaluationResult:
     Attributes
     ----------
     methods
-        Method key -> :class:`MethodResult` (``"gp"`` first, then ``"gp_refined"``
-        when measured, then the baselines).
+        Method key -> :class:`MethodResult`, in the registry's order (``"gp"``
+        first, then the kinematics-using GPs when measured, then the baselines).
     curves
         Order -> :class:`LearningCurve` (empty when the curve was not asked for).
     loo_targets_m
@@ -165,7 +165,8 @@ class EvaluationResult:
         The held-out targets (h, 3), metres.
     timing_s
         Seconds per stage (``fit_dmps``, ``heldout_demos``, ``gp``, ``gp_refined``,
-        ``baselines``, ``learning_curve``, ``total``).
+        ``gp_redundancy``, ``baselines``, ``learning_curve``, ``total``; a method's
+        time goes to its :attr:`EvaluationMethod.stage`).
     settings
         Seed, quick mode, query kind, sizes, backends, the GP's LOO check, and
         ``heldout_selection``: how many workspace candidates were drawn and

@@ -47,13 +47,13 @@ def _dmp_from(skill: Skill, params: np.ndarray, limits: tuple[float, float]) -> 
 def reach_errors(
     dmps: Sequence[DMP], truths_m: Any, kinematics: Any, *, rate_hz: float = 120.0
 ) -> np.ndarray:
-    """Reaching error of each DMP (q,), metres, for DMPs that are not a skill's answer.
+    """Reaching error of each DMP (q,), metres: how every evaluation method is scored.
 
     The distance between ``truths_m[i]`` and the forward kinematics of the final
     state of ``dmps[i]`` rolled out at ``rate_hz`` for its duration: the error of
-    :func:`gpdmp.learning.skill.reach_error`, for a list of DMPs (the baselines, explicit
-    leave-one-out refits). A skill's own answers are measured with
-    :func:`gpdmp.learning.skill.reach_error` / :func:`gpdmp.learning.skill.loo_reach_error`.
+    :func:`gpdmp.learning.skill.reach_error` and
+    :func:`gpdmp.learning.skill.loo_reach_error`, for any list of DMPs (a skill's
+    answers, a baseline's, explicit leave-one-out refits).
     """
     truth = np.asarray(truths_m, dtype=float).reshape(-1, 3)
     if len(dmps) != len(truth):
