@@ -2,27 +2,20 @@
 
 from __future__ import annotations
 
-import os
-import weakref
-from collections.abc import Callable
-from typing import Any
-
 import mujoco
 import numpy as np
 
 from gpdmp.errors import RobotError, SimulationError
 from gpdmp.robot.hoap3 import HOAP3
+from gpdmp.sim.base import _SimulatedRobot, control_substeps, recorder
 from gpdmp.sim.hoap3_scene import (
-    CHESSBOARD_GROUP,
-    CV_TO_MJ_CAMERA,
     PLATE_PARKED_Z_M,
     SceneConfig,
     ServoConfig,
+    _check_plate_distance,
     build_mjcf,
 )
-from gpdmp.sim.recording import _ARRAYS, _OPTIONAL, SimRecording
-
-BallPath = Callable[[float], Any]
+from gpdmp.sim.props import as_vec
 
 
 def look_at_angles(kinematics: HOAP3, point_m: object, *, iterations: int = 20) -> np.ndarray:
@@ -91,7 +84,7 @@ def sphere_image_centre(
     """
     T = np.asarray(camera_pose, dtype=float)
     A = np.asarray(camera_matrix, dtype=float)
-    p = T[:3, :3].T @ (_as_vec(centre_m, 3, "sphere centre") - T[:3, 3])
+    p = T[:3, :3].T @ (as_vec(centre_m, 3, "sphere centre") - T[:3, 3])
     d = float(np.linalg.norm(p))
     if not (0 < radius_m < d) or p[2] <= 0:
         raise SimulationError("the sphere must lie in front of the camera and not contain it")
@@ -103,75 +96,6 @@ def sphere_image_centre(
     radial = p[:2] / lateral if lateral > 0 else np.zeros(2)
     rho = 0.5 * (np.tan(theta + alpha) + np.tan(theta - alpha))
     return A[:2, 2] + np.array([A[0, 0], A[1, 1]]) * rho * radial
-
-
-def _as_vec(x: object, n: int, what: str, err: type[Exception] = SimulationError) -> np.ndarray:
-    arr = np.asarray(x, dtype=float)
-    if arr.shape != (n,):
-        raise err(f"{what} must have shape ({n},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise err(f"{what} contains NaN or inf")
-    return arr
-
-
-def _close_renderers(renderers: dict[Any, mujoco.Renderer]) -> None:
-    for r in list(renderers.values()):
-        try:
-            r.close()
-        except Exception:
-            pass
-    renderers.clear()
-
-
-class _SimulatedRobot:
-    """What the two simulated robots (:class:`MujocoRobot`, the HOAP-3, and
-    :class:`gpdmp.sim.MujocoArmRobot`, any arm) share: the physics step count, the
-    hand flag, the scripted, resting or held ball, the chessboard's visibility and the
-    renderers (attributes ``model``, ``data``, ``_substeps``, ``_hand_closed``,
-    ``_ball_mocap``, ``_hand_site``, ``_held_offset``, ``_ball_path``, ``_ball_t0``,
-    ``_ball_static``, ``_option``, ``_renderers``)."""
-
-    @property
-    def substeps(self) -> int:
-        """Physics steps per control tick."""
-        return self._substeps
-
-    @property
-    def physics_dt_s(self) -> float:
-        """MuJoCo's time step, seconds."""
-        return float(self.model.opt.timestep)
-
-    @property
-    def hand_closed(self) -> bool:
-        """Whether the hand is commanded closed."""
-        return self._hand_closed
-
-    def ball_position(self) -> np.ndarray:
-        """The ball's centre in the base frame, (3,) metres."""
-        return self.data.mocap_pos[self._ball_mocap].copy()
-
-    def _update_ball(self) -> None:
-        d = self.data
-        if self._held_offset is not None:
-            R = d.site_xmat[self._hand_site].reshape(3, 3)
-            d.mocap_pos[self._ball_mocap] = d.site_xpos[self._hand_site] + R @ self._held_offset
-        elif self._ball_path is not None:
-            p = _as_vec(self._ball_path(float(d.time) - self._ball_t0), 3, "ball path output")
-            d.mocap_pos[self._ball_mocap] = p
-        else:
-            d.mocap_pos[self._ball_mocap] = self._ball_static
-
-    @property
-    def chessboard_visible(self) -> bool:
-        """Whether the chessboard is posed and drawn."""
-        return bool(self._option.geomgroup[CHESSBOARD_GROUP])
-
-    def close(self) -> None:
-        """Free the off-screen renderers (also done when the object is collected)."""
-        _close_renderers(self._renderers)
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 class MujocoRobot(_SimulatedRobot):
@@ -215,6 +139,11 @@ class MujocoRobot(_SimulatedRobot):
     >>> left, right = sim.grab_images()                      # doctest: +SKIP
     """
 
+    _RENDER_HINT = (
+        "Headless Linux needs Mesa (apt: libegl1 libegl-mesa0 libgl1-mesa-dri "
+        "libopengl0 libosmesa6); try MUJOCO_GL=osmesa (set it before importing gpdmp.sim)."
+    )
+
     def __init__(
         self,
         kinematics: HOAP3 | None = None,
@@ -229,31 +158,14 @@ class MujocoRobot(_SimulatedRobot):
         record_frames_every: int = 0,
         record_view_every: int = 0,
     ) -> None:
-        if not (np.isfinite(control_rate_hz) and control_rate_hz > 0):
-            raise SimulationError(f"control_rate_hz must be positive, got {control_rate_hz}")
-        if not (np.isfinite(physics_dt_s) and physics_dt_s > 0):
-            raise SimulationError(f"physics_dt_s must be positive, got {physics_dt_s}")
-        period = 1.0 / control_rate_hz
-        n = round(period / physics_dt_s)
-        if n < 1 or abs(n * physics_dt_s - period) > 1e-9 * period:
-            raise SimulationError(
-                f"the control period {period:.6g} s must be a whole number of physics steps "
-                f"({physics_dt_s:.6g} s)"
-            )
-        for name, v in (
-            ("record_frames_every", record_frames_every),
-            ("record_view_every", record_view_every),
-        ):
-            if int(v) != v or v < 0:
-                raise SimulationError(f"{name} must be a non-negative integer, got {v}")
+        period, n = control_substeps(control_rate_hz, physics_dt_s)
+        self._recorder = recorder(record_frames_every, record_view_every)
         self._kin = kinematics or HOAP3()
         self._scene = scene or SceneConfig()
         self._servo = servo or ServoConfig()
         self._rate = float(control_rate_hz)
         self._substeps = n
         self._interpolate = bool(interpolate)
-        self._frames_every = int(record_frames_every)
-        self._view_every = int(record_view_every)
         self.mjcf = build_mjcf(self._kin, self._scene, self._servo, physics_dt_s)
         try:
             self.model = mujoco.MjModel.from_xml_string(self.mjcf)
@@ -261,64 +173,43 @@ class MujocoRobot(_SimulatedRobot):
             raise SimulationError(f"the generated MJCF does not compile: {err}") from err
         self.model.opt.timestep = period / n
         self.data = mujoco.MjData(self.model)
+        self._find_servos()
+        self._init_props("ball", "hand", "chessboard", self._scene.chessboard)
         m = self.model
-        self._arm_qadr = np.array([m.jnt_qposadr[m.joint(j).id] for j in self._kin.joint_names])
-        self._arm_dadr = np.array([m.jnt_dofadr[m.joint(j).id] for j in self._kin.joint_names])
-        self._arm_act = np.array([m.actuator(j).id for j in self._kin.joint_names])
-        self._head_qadr = np.array(
-            [m.jnt_qposadr[m.joint(j).id] for j in self._kin.head_joint_names]
-        )
-        self._head_dadr = np.array(
-            [m.jnt_dofadr[m.joint(j).id] for j in self._kin.head_joint_names]
-        )
-        self._head_act = np.array([m.actuator(j).id for j in self._kin.head_joint_names])
-        self._finger_qadr = np.array(
-            [m.jnt_qposadr[m.joint(j).id] for j in ("finger_a", "finger_b")]
-        )
-        self._finger_dadr = np.array(
-            [m.jnt_dofadr[m.joint(j).id] for j in ("finger_a", "finger_b")]
-        )
-        self._finger_act = np.array([m.actuator(j).id for j in ("finger_a", "finger_b")])
-        self._finger_travel = float(m.jnt_range[m.joint("finger_a").id][1])
-        self._ball_mocap = int(m.body_mocapid[m.body("ball").id])
-        self._board_mocap = int(m.body_mocapid[m.body("chessboard").id])
-        self._board_parked = m.body_pos[m.body("chessboard").id].copy()
         self._plate_mocap = (
             int(m.body_mocapid[m.body("plate").id]) if self._scene.plate_upright else None
         )
-        self._hand_site = m.site("hand").id
-        self._cam_ids = {eye: m.camera(f"{eye}_eye").id for eye in ("left", "right")}
+        self._eye_ids = {eye: m.camera(f"{eye}_eye").id for eye in ("left", "right")}
+        self._grasp_radius_m = self._servo.grasp_radius_m
         self._ff_gain = np.asarray(self._servo.arm_kv_nms_per_rad) / np.asarray(
             self._servo.arm_kp_nm_per_rad
         )
-        self._option = mujoco.MjvOption()
-        self._renderers: dict[Any, mujoco.Renderer] = {}
-        self._finalizer = weakref.finalize(self, _close_renderers, self._renderers)
+        self._init_rendering()
         self.reset(q0_rad, head0_rad)
+
+    def _find_servos(self) -> None:
+        """The qpos/qvel addresses and actuator ids of the arm, head and finger joints."""
+        m = self.model
+
+        def addresses(names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            return (
+                np.array([m.jnt_qposadr[m.joint(j).id] for j in names]),
+                np.array([m.jnt_dofadr[m.joint(j).id] for j in names]),
+                np.array([m.actuator(j).id for j in names]),
+            )
+
+        self._arm_qadr, self._arm_dadr, self._arm_act = addresses(tuple(self._kin.joint_names))
+        self._head_qadr, self._head_dadr, self._head_act = addresses(
+            tuple(self._kin.head_joint_names)
+        )
+        self._finger_qadr, self._finger_dadr, self._finger_act = addresses(("finger_a", "finger_b"))
+        self._finger_travel = float(m.jnt_range[m.joint("finger_a").id][1])
 
     # ------------------------------------------------------------ Robot protocol
     @property
     def kinematics(self) -> HOAP3:
         """The kinematic model the simulation was built from."""
         return self._kin
-
-    @property
-    def control_rate_hz(self) -> float:
-        """Control ticks per second (120 Hz by default)."""
-        return self._rate
-
-    @property
-    def time_s(self) -> float:
-        """Simulated time since :meth:`reset`, seconds (ticks / rate)."""
-        return self._ticks / self._rate
-
-    def read_arm(self) -> np.ndarray:
-        """Measured arm joint angles (4,), radians (MuJoCo's qpos, no noise)."""
-        return self.data.qpos[self._arm_qadr].copy()
-
-    def read_arm_velocity(self) -> np.ndarray:
-        """Measured arm joint velocities (4,), rad/s."""
-        return self.data.qvel[self._arm_dadr].copy()
 
     def command_arm(self, q_rad: np.ndarray) -> None:
         """Command arm positions (4,) radians for the end of the next tick; clipped into the ranges."""
@@ -339,48 +230,20 @@ class MujocoRobot(_SimulatedRobot):
         self._head_cmd = self._kin.clip_head(head)
         self.data.ctrl[self._head_act] = self._head_cmd
 
+    def _head_command(self) -> np.ndarray:
+        return self._head_cmd
+
     def set_hand(self, closed: bool) -> None:
         """Close (True) or open (False) the two-jaw hand; opening releases a held ball."""
         self._hand_closed = bool(closed)
         self.data.ctrl[self._finger_act] = self._finger_travel if self._hand_closed else 0.0
-        if not self._hand_closed and self._held_offset is not None:
-            self._held_offset = None
-            self._ball_static = self.ball_position()
-            self._ball_path = None
+        if not self._hand_closed:
+            self._ball.release()
 
     def grab_images(self) -> tuple[np.ndarray, np.ndarray]:
         """Render the left and right eye images, each (240, 320, 3) uint8 RGB (row 0 at the top)."""
         cam = self._kin.camera
-        r = self._renderer(cam.width_px, cam.height_px)
-        images = []
-        for eye in ("left", "right"):
-            r.update_scene(self.data, camera=self._cam_ids[eye], scene_option=self._option)
-            images.append(r.render())
-        return images[0], images[1]
-
-    def wait_tick(self) -> None:
-        """Advance the physics by one control period (``substeps`` MuJoCo steps)."""
-        m, d = self.model, self.data
-        n = self._substeps
-        q0, q1 = self._q_prev, self._q_cmd
-        if self._interpolate:
-            v_ff = self._ff_gain * (q1 - q0) * self._rate
-            for k in range(1, n + 1):
-                d.ctrl[self._arm_act] = q0 + (k / n) * (q1 - q0) + v_ff
-                self._update_ball()
-                mujoco.mj_step(m, d)
-        else:
-            d.ctrl[self._arm_act] = q1
-            for _ in range(n):
-                self._update_ball()
-                mujoco.mj_step(m, d)
-        if not np.all(np.isfinite(d.qpos)):
-            raise SimulationError("the simulation diverged (non-finite joint values)")
-        self._q_prev = q1.copy()
-        self._ticks += 1
-        self._sync()
-        self._check_grasp()
-        self._record()
+        return self._render_pair(cam.width_px, cam.height_px)
 
     # ------------------------------------------------------------ extras
 
@@ -394,21 +257,9 @@ class MujocoRobot(_SimulatedRobot):
         """The servo settings the model was built with."""
         return self._servo
 
-    @property
-    def ball_held(self) -> bool:
-        """Whether the hand holds the ball (it then follows the hand)."""
-        return self._held_offset is not None
-
     def hand_closure(self) -> float:
         """How far the fingers are closed: 0 open, 1 touching a ball of the scene's radius."""
         return float(np.mean(self.data.qpos[self._finger_qadr]) / self._finger_travel)
-
-    def step(self, duration_s: float) -> None:
-        """Hold the current commands for ``duration_s`` seconds (whole ticks, rounded)."""
-        if not (np.isfinite(duration_s) and duration_s >= 0):
-            raise SimulationError(f"duration_s must be >= 0, got {duration_s}")
-        for _ in range(round(duration_s * self._rate)):
-            self.wait_tick()
 
     def play(self, q_rad: object, head_rad: object | None = None) -> np.ndarray:
         """Command a joint trajectory, one row per tick, and return the measured joints.
@@ -500,12 +351,9 @@ class MujocoRobot(_SimulatedRobot):
         self._plate_distance = self._scene.plate_distance_m if self._scene.plate_upright else None
         self._ticks = 0
         self._hand_closed = False
-        self._held_offset: np.ndarray | None = None
-        self._ball_path: BallPath | None = None
-        self._ball_t0 = 0.0
-        self._ball_static = self._scene.default_ball_position()
+        self._ball.reset(self._scene.default_ball_position())
         self.hide_chessboard()
-        self._rec: dict[str, list[Any]] = {k: [] for k in _REC_KEYS}
+        self._recorder.clear()
         self.data.ctrl[self._finger_act] = 0.0
         q0 = self._kin.initial_posture_rad if q0_rad is None else q0_rad
         self.set_arm_joints(self._kin.clip_to_limits(np.asarray(q0, dtype=float)))
@@ -521,34 +369,6 @@ class MujocoRobot(_SimulatedRobot):
         self._retake_start()
 
     # ------------------------------------------------------------ ball
-    def set_ball(self, position_m: object) -> None:
-        """Put the ball at ``position_m`` (3,) metres and keep it there.
-
-        This ends a scripted path and takes the ball out of the hand (a closed
-        hand grasps it again at the next tick if it is within reach).
-        """
-        p = _as_vec(position_m, 3, "ball position")
-        self._ball_path = None
-        self._held_offset = None
-        self._ball_static = p
-        self._sync()
-        self._retake_start()
-
-    def set_ball_path(self, path: BallPath) -> None:
-        """Script the ball: ``path(t)`` -> (3,) metres, ``t`` seconds since this call.
-
-        Evaluated at every physics step until :meth:`set_ball`, a grasp or the
-        hand opening. Takes the ball out of the hand.
-        """
-        if not callable(path):
-            raise SimulationError("ball path must be a callable t -> (x, y, z)")
-        _as_vec(path(0.0), 3, "ball path output")
-        self._ball_t0 = float(self.data.time)
-        self._ball_path = path
-        self._held_offset = None
-        self._sync()
-        self._retake_start()
-
     def place_ball_in_hand(self, offset_m: object | None = None) -> None:
         """Teleport the ball into the hand: jaws closed, held, centre on the hand site.
 
@@ -565,18 +385,17 @@ class MujocoRobot(_SimulatedRobot):
             the palm hides the jaws); the hand frame times the offset is then
             the ball's place relative to the hand point.
         """
-        off = np.zeros(3) if offset_m is None else _as_vec(offset_m, 3, "ball offset in the hand")
+        off = np.zeros(3) if offset_m is None else as_vec(offset_m, 3, "ball offset in the hand")
         if np.linalg.norm(off) > 0.1:
             raise SimulationError(f"the ball offset in the hand must be within 10 cm, got {off}")
         d = self.data
-        self._ball_path = None
         d.qpos[self._finger_qadr] = self._finger_travel
         d.qvel[self._finger_dadr] = 0.0
         self._hand_closed = True
         d.ctrl[self._finger_act] = self._finger_travel
-        self._held_offset = off.copy()
+        self._ball.hold(off.copy())
         self._sync()
-        self._ball_static = self.ball_position()
+        self._ball.rest_here()
         self._retake_start()
 
     # ------------------------------------------------------------ upright plate
@@ -604,8 +423,6 @@ class MujocoRobot(_SimulatedRobot):
             raise SimulationError(
                 "set_plate needs the upright plate (SceneConfig(plate_upright=True))"
             )
-        from gpdmp.sim.hoap3_scene import _check_plate_distance
-
         if distance_m is not None:
             distance_m = float(distance_m)
         _check_plate_distance(distance_m)
@@ -617,71 +434,6 @@ class MujocoRobot(_SimulatedRobot):
         self._sync()
         self._retake_start()
 
-    def hand_position(self) -> np.ndarray:
-        """The hand site (the kinematic model's hand point) in the base frame, (3,) metres."""
-        return self.data.site_xpos[self._hand_site].copy()
-
-    def _sync(self) -> None:
-        """Make everything (hand site, held or scripted ball, cameras) consistent with qpos."""
-        mujoco.mj_kinematics(self.model, self.data)
-        self._update_ball()
-        mujoco.mj_forward(self.model, self.data)
-
-    def _check_grasp(self) -> None:
-        if not self._hand_closed or self._held_offset is not None:
-            return
-        if self.hand_closure() < 0.8:
-            return
-        d = self.data
-        hand = d.site_xpos[self._hand_site]
-        ball = d.mocap_pos[self._ball_mocap]
-        if np.linalg.norm(ball - hand) <= self._servo.grasp_radius_m:
-            R = d.site_xmat[self._hand_site].reshape(3, 3)
-            self._held_offset = R.T @ (ball - hand)
-            self._ball_path = None
-
-    # ------------------------------------------------------------ chessboard
-    def pose_chessboard(self, T_base_board: object) -> None:
-        """Show the chessboard at pose ``T_base_board`` (4, 4) (base <- board, see :class:`ChessboardSpec`)."""
-        T = np.asarray(T_base_board, dtype=float)
-        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-            raise SimulationError(f"chessboard pose must be a finite (4, 4) matrix, got {T.shape}")
-        R = T[:3, :3]
-        if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
-            raise SimulationError("chessboard pose's rotation is not a rotation matrix")
-        q = np.zeros(4)
-        mujoco.mju_mat2Quat(q, np.ascontiguousarray(R).ravel())
-        self.data.mocap_pos[self._board_mocap] = T[:3, 3]
-        self.data.mocap_quat[self._board_mocap] = q
-        self._option.geomgroup[CHESSBOARD_GROUP] = 1
-        mujoco.mj_kinematics(self.model, self.data)
-
-    def hide_chessboard(self) -> None:
-        """Hide the chessboard (park it below the floor and stop drawing it)."""
-        self.data.mocap_pos[self._board_mocap] = self._board_parked
-        self.data.mocap_quat[self._board_mocap] = (1.0, 0.0, 0.0, 0.0)
-        self._option.geomgroup[CHESSBOARD_GROUP] = 0
-        mujoco.mj_kinematics(self.model, self.data)
-
-    def chessboard_corners(self) -> np.ndarray:
-        """The board's inner corners in the base frame, (nx * ny, 3) metres, x index fastest."""
-        pts = self._scene.chessboard.corners_in_board()
-        R = self.data.mocap_quat[self._board_mocap]
-        mat = np.zeros(9)
-        mujoco.mju_quat2Mat(mat, R)
-        return pts @ mat.reshape(3, 3).T + self.data.mocap_pos[self._board_mocap]
-
-    # ------------------------------------------------------------ cameras
-    def camera_pose(self, eye: str) -> np.ndarray:
-        """Pose of an eye camera in the base frame as simulated, (4, 4), OpenCV axes."""
-        if eye not in self._cam_ids:
-            raise SimulationError(f"eye must be 'left' or 'right', got {eye!r}")
-        cid = self._cam_ids[eye]
-        T = np.eye(4)
-        T[:3, :3] = self.data.cam_xmat[cid].reshape(3, 3) @ CV_TO_MJ_CAMERA
-        T[:3, 3] = self.data.cam_xpos[cid]
-        return T
-
     def render(
         self, camera: str = "view", width: int | None = None, height: int | None = None
     ) -> np.ndarray:
@@ -691,45 +443,14 @@ class MujocoRobot(_SimulatedRobot):
         the eye cameras' resolution for the eyes.
         """
         if camera in ("left", "right"):
-            cid = self._cam_ids[camera]
+            cid = self._eye_ids[camera]
             dw, dh = self._kin.camera.width_px, self._kin.camera.height_px
         elif camera == "view":
             cid = self.model.camera("view").id
             dw, dh = self._scene.view_size_px
         else:
             raise SimulationError(f"camera must be 'view', 'left' or 'right', got {camera!r}")
-        w, h = int(width or dw), int(height or dh)
-        if (
-            w > self.model.vis.global_.offwidth
-            or h > self.model.vis.global_.offheight
-            or w < 1
-            or h < 1
-        ):
-            raise SimulationError(
-                f"render size {w} x {h} exceeds the offscreen buffer "
-                f"{self.model.vis.global_.offwidth} x {self.model.vis.global_.offheight}"
-            )
-        r = self._renderer(w, h)
-        r.update_scene(self.data, camera=cid, scene_option=self._option)
-        return r.render()
-
-    def _renderer(self, width: int, height: int) -> mujoco.Renderer:
-        r = self._renderers.get((width, height))
-        if r is None:
-            try:
-                r = mujoco.Renderer(self.model, height=height, width=width)
-            except Exception as err:
-                backend = os.environ.get("MUJOCO_GL", "(unset)")
-                raise SimulationError(
-                    f"off-screen rendering failed with MUJOCO_GL={backend}: {err}. "
-                    "Headless Linux needs Mesa (apt: libegl1 libegl-mesa0 libgl1-mesa-dri "
-                    "libopengl0 libosmesa6); try MUJOCO_GL=osmesa (set it before importing gpdmp.sim)."
-                ) from err
-            self._renderers[(width, height)] = r
-        return r
-
-    def __enter__(self) -> MujocoRobot:
-        return self
+        return self._render_camera(cid, int(width or dw), int(height or dh))
 
     # ------------------------------------------------------------ recording
     def _retake_start(self) -> None:
@@ -740,38 +461,5 @@ class MujocoRobot(_SimulatedRobot):
         """
         if getattr(self, "_resetting", True) or self._ticks != 0:
             return
-        for v in self._rec.values():
-            v.clear()
+        self._recorder.clear()
         self._record()
-
-    def _record(self) -> None:
-        rec = self._rec
-        t = self.time_s
-        rec["time_s"].append(t)
-        rec["q_command_rad"].append(self._q_cmd.copy())
-        rec["q_measured_rad"].append(self.read_arm())
-        rec["head_command_rad"].append(self._head_cmd.copy())
-        rec["head_measured_rad"].append(self.read_head())
-        rec["ball_m"].append(self.ball_position())
-        rec["hand_m"].append(self.hand_position())
-        rec["hand_closed"].append(self._hand_closed)
-        rec["ball_held"].append(self.ball_held)
-        if self._frames_every and self._ticks % self._frames_every == 0:
-            left, right = self.grab_images()
-            rec["frame_time_s"].append(t)
-            rec["frames_left"].append(left)
-            rec["frames_right"].append(right)
-        if self._view_every and self._ticks % self._view_every == 0:
-            rec["view_time_s"].append(t)
-            rec["view_frames"].append(self.render("view"))
-
-    def recording(self) -> SimRecording:
-        """Everything recorded since :meth:`reset` (one row per tick, plus the start)."""
-        rec = self._rec
-        kw: dict[str, Any] = {k: np.asarray(rec[k]) for k in _ARRAYS}
-        for k in _OPTIONAL:
-            kw[k] = np.asarray(rec[k]) if rec[k] else None
-        return SimRecording(**kw)
-
-
-_REC_KEYS = _ARRAYS + _OPTIONAL  # every field of a SimRecording, required ones first

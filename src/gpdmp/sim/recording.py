@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -22,6 +23,7 @@ _ARRAYS = (
     "ball_held",
 )
 _OPTIONAL = ("frame_time_s", "frames_left", "frames_right", "view_time_s", "view_frames")
+_REC_KEYS = _ARRAYS + _OPTIONAL  # every field of a SimRecording, required ones first
 
 
 @dataclass(frozen=True)
@@ -132,6 +134,60 @@ class SimRecording:
                 f"no {source} frames were recorded (set record_view_every / record_frames_every)"
             )
         return write_gif(path, frames, fps=fps if fps is not None else _fps(times))
+
+
+class Recorder:
+    """Collects a simulated run tick by tick and hands it out as a :class:`SimRecording`.
+
+    Parameters
+    ----------
+    frames_every, view_every
+        Store the eye images / third-person renders every that many ticks (0: never).
+    """
+
+    def __init__(self, frames_every: int = 0, view_every: int = 0) -> None:
+        self.frames_every = int(frames_every)
+        self.view_every = int(view_every)
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget every row."""
+        self._rows: dict[str, list[Any]] = {k: [] for k in _REC_KEYS}
+
+    def record(
+        self, robot: Any, tick: int, q_command: np.ndarray, head_command: np.ndarray
+    ) -> None:
+        """Append the row of ``robot`` (a simulator) at control tick ``tick``."""
+        rec = self._rows
+        t = robot.time_s
+        rec["time_s"].append(t)
+        rec["q_command_rad"].append(q_command.copy())
+        rec["q_measured_rad"].append(robot.read_arm())
+        rec["head_command_rad"].append(head_command.copy())
+        rec["head_measured_rad"].append(robot.read_head())
+        rec["ball_m"].append(robot.ball_position())
+        rec["hand_m"].append(robot.hand_position())
+        rec["hand_closed"].append(robot.hand_closed)
+        rec["ball_held"].append(robot.ball_held)
+        if self.frames_every and tick % self.frames_every == 0:
+            left, right = robot.grab_images()
+            rec["frame_time_s"].append(t)
+            rec["frames_left"].append(left)
+            rec["frames_right"].append(right)
+        if self.view_every and tick % self.view_every == 0:
+            rec["view_time_s"].append(t)
+            rec["view_frames"].append(robot.render("view"))
+
+    def recording(self, *, no_head: bool = False) -> SimRecording:
+        """The rows so far; ``no_head``: the head columns are (T, 0)."""
+        rec = self._rows
+        kw: dict[str, Any] = {k: np.asarray(rec[k]) for k in _ARRAYS}
+        if no_head:
+            kw["head_command_rad"] = np.zeros((len(rec["time_s"]), 0))
+            kw["head_measured_rad"] = np.zeros((len(rec["time_s"]), 0))
+        for k in _OPTIONAL:
+            kw[k] = np.asarray(rec[k]) if rec[k] else None
+        return SimRecording(**kw)
 
 
 def _fps(times: np.ndarray | None) -> float:
