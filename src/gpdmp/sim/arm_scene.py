@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
@@ -43,8 +43,29 @@ from gpdmp.robot.description import (
     _prepare_meshes,
     _read_xml,
 )
-from gpdmp.sim.hoap3_scene import CHESSBOARD_GROUP, CV_TO_MJ_CAMERA, HIDDEN_GROUP, ChessboardSpec
+from gpdmp.sim.arm_config import ArmSceneConfig, ArmServoConfig
+from gpdmp.sim.arm_workspace import ArmWorkspace, arm_workspace
+from gpdmp.sim.hoap3_config import CHESSBOARD_GROUP, HIDDEN_GROUP, ChessboardSpec
+from gpdmp.sim.hoap3_scene import CV_TO_MJ_CAMERA
 from gpdmp.sim.hoap3_scene import look_at_rotation as _look_at
+
+__all__ = [
+    "BALL_BODY",
+    "BOARD_BODY",
+    "HAND_SITE",
+    "JAW_JOINTS",
+    "LEFT_CAMERA",
+    "PREFIX",
+    "RIGHT_CAMERA",
+    "VIEW_CAMERA",
+    "ArmScene",
+    "ArmSceneConfig",
+    "ArmServoConfig",
+    "ArmWorkspace",
+    "arm_workspace",
+    "build_arm_scene",
+    "description_spec",
+]
 
 #: Prefix of every element the scene builder adds to the arm's description.
 PREFIX = "gpdmp_"
@@ -57,375 +78,6 @@ BOARD_BODY = PREFIX + "chessboard"
 JAW_JOINTS = (PREFIX + "jaw_a", PREFIX + "jaw_b")
 
 _MOVABLE = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
-
-
-def _vec(value: object, n: int, what: str, *, positive: bool = False) -> tuple[float, ...]:
-    arr = np.asarray(value, dtype=float).ravel()
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
-        raise SimulationError(f"{what} must be {n} finite numbers, got {value!r}")
-    if positive and np.any(arr <= 0):
-        raise SimulationError(f"{what} must be positive, got {value!r}")
-    return tuple(float(v) for v in arr)
-
-
-def _positive(value: float, what: str) -> float:
-    v = float(value)
-    if not (math.isfinite(v) and v > 0):
-        raise SimulationError(f"{what} must be positive, got {value!r}")
-    return v
-
-
-def _size(value: object, what: str) -> tuple[int, int]:
-    try:
-        w, h = value  # type: ignore[misc]
-    except (TypeError, ValueError):
-        raise SimulationError(f"{what} must be (width, height) in pixels, got {value!r}") from None
-    if int(w) != w or int(h) != h or w < 16 or h < 16 or w > 4096 or h > 4096:
-        raise SimulationError(f"{what} must be two integers in [16, 4096], got {value!r}")
-    return int(w), int(h)
-
-
-@dataclass(frozen=True)
-class ArmSceneConfig:
-    """The scene around any arm: fixed stereo pair, ball, plate, chessboard, view camera.
-
-    Every position left at ``None`` is placed automatically from the arm's
-    workspace (:func:`arm_workspace`): the "task region" is the part of the
-    reachable workspace in front of the arm (within 40 degrees of the direction
-    of its tip in the initial posture, within 80 % of the reach, above the floor
-    and not higher than the tip in the initial posture), its centre the median
-    of the sampled tip positions there.
-
-    Attributes
-    ----------
-    camera_size_px
-        Width and height of the stereo images, pixels (320 x 240, the HOAP-3's).
-    camera_fovy_deg
-        Vertical field of view of both stereo cameras, degrees (square pixels).
-    baseline_m
-        Distance between the two stereo cameras' centres, metres.
-    camera_elevation_deg, camera_azimuth_deg
-        Direction from the task centre to the pair's midpoint: elevation above
-        the horizontal, and azimuth from the arm's front direction (0: straight
-        in front, facing the arm; positive: towards the arm's left, +z turn).
-    camera_distance_m
-        Distance from the task centre to the pair's midpoint; ``None`` fits the
-        task region (the largest side of its 20-80 % box) into the view.
-    camera_position_m, camera_target_m
-        Overrides: the pair's midpoint and the point both cameras look at
-        (base frame, metres); ``camera_target_m`` defaults to the task centre.
-    ball_radius_m, ball_rgba
-        The ball (saturated red: the only red in the scene; the description's
-        sites are hidden).
-    ball_position_m
-        The ball's start; ``None``: resting on the plate centre (at the task
-        centre's height).
-    plate
-        Draw the plate (on a post) under the task centre.
-    plate_size_m
-        Plate size (x, y); ``None``: 40 % of the task region, at least 0.2 m, or
-        the marked points' extent plus ``plate_margin_m``.
-    plate_top_z_m
-        Height of the plate's top face; ``None``: the task centre's height minus
-        the ball radius (the ball at rest on it is at the task centre).
-    marked_points_m
-        Points drawn on the plate as small dark discs, (N, 3) metres (e.g. the
-        teacher's target layout); the plate covers their x-y extent.
-    plate_margin_m
-        Plate border around the marked points.
-    chessboard
-        The calibration board (:class:`gpdmp.sim.ChessboardSpec`).
-    view_position_m, view_target_m
-        The third-person camera; ``None``: beside and in front of the arm,
-        looking at the middle between the base and the task centre.
-    view_size_px
-        Size of third-person renders.
-    floor_z_m
-        Height of the floor (the arm's base is assumed to stand on it).
-    workspace_samples, seed
-        Random postures sampled (seeded) to find the workspace.
-    antialias_samples
-        MuJoCo ``offsamples`` (0, 1, 2, 4, 8); 0 is the fastest with Mesa.
-    """
-
-    camera_size_px: tuple[int, int] = (320, 240)
-    camera_fovy_deg: float = 50.0
-    baseline_m: float = 0.12
-    camera_elevation_deg: float = 40.0
-    camera_azimuth_deg: float = 0.0
-    camera_distance_m: float | None = None
-    camera_position_m: tuple[float, float, float] | None = None
-    camera_target_m: tuple[float, float, float] | None = None
-    ball_radius_m: float = 0.025
-    ball_rgba: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 1.0)
-    ball_position_m: tuple[float, float, float] | None = None
-    plate: bool = True
-    plate_size_m: tuple[float, float] | None = None
-    plate_top_z_m: float | None = None
-    marked_points_m: tuple[tuple[float, float, float], ...] | None = None
-    plate_margin_m: float = 0.04
-    chessboard: ChessboardSpec = field(
-        default_factory=lambda: ChessboardSpec((9, 6), square_m=0.03, margin_m=0.03)
-    )
-    view_position_m: tuple[float, float, float] | None = None
-    view_target_m: tuple[float, float, float] | None = None
-    view_size_px: tuple[int, int] = (480, 360)
-    floor_z_m: float = 0.0
-    workspace_samples: int = 2000
-    seed: int = 0
-    antialias_samples: int = 0
-
-    def __post_init__(self) -> None:
-        set_ = object.__setattr__
-        set_(self, "camera_size_px", _size(self.camera_size_px, "camera_size_px"))
-        set_(self, "view_size_px", _size(self.view_size_px, "view_size_px"))
-        if not (math.isfinite(self.camera_fovy_deg) and 5.0 <= self.camera_fovy_deg <= 120.0):
-            raise SimulationError(
-                f"camera_fovy_deg must be in [5, 120] degrees, got {self.camera_fovy_deg}"
-            )
-        if not (math.isfinite(self.baseline_m) and 0.005 <= self.baseline_m <= 2.0):
-            raise SimulationError(f"baseline_m must be in [0.005, 2] m, got {self.baseline_m}")
-        if not (math.isfinite(self.camera_elevation_deg) and -10 <= self.camera_elevation_deg < 89):
-            raise SimulationError(
-                f"camera_elevation_deg must be in [-10, 89) degrees, got {self.camera_elevation_deg}"
-            )
-        if not math.isfinite(self.camera_azimuth_deg):
-            raise SimulationError("camera_azimuth_deg must be finite")
-        if self.camera_distance_m is not None:
-            _positive(self.camera_distance_m, "camera_distance_m")
-        for name in (
-            "camera_position_m",
-            "camera_target_m",
-            "ball_position_m",
-            "view_position_m",
-            "view_target_m",
-        ):
-            if getattr(self, name) is not None:
-                set_(self, name, _vec(getattr(self, name), 3, name))
-        if not (math.isfinite(self.ball_radius_m) and 0.005 <= self.ball_radius_m <= 0.1):
-            raise SimulationError(
-                f"ball_radius_m must be in [0.005, 0.1] m, got {self.ball_radius_m}"
-            )
-        rgba = _vec(self.ball_rgba, 4, "ball_rgba")
-        if any(not 0 <= c <= 1 for c in rgba):
-            raise SimulationError(f"ball_rgba must lie in [0, 1], got {self.ball_rgba}")
-        set_(self, "ball_rgba", rgba)
-        if self.plate_size_m is not None:
-            set_(self, "plate_size_m", _vec(self.plate_size_m, 2, "plate_size_m", positive=True))
-        if self.plate_top_z_m is not None and not math.isfinite(self.plate_top_z_m):
-            raise SimulationError("plate_top_z_m must be finite")
-        if self.marked_points_m is not None:
-            pts = np.asarray(self.marked_points_m, dtype=float)
-            if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0 or not np.all(np.isfinite(pts)):
-                raise SimulationError(
-                    f"marked_points_m must be finite with shape (N, 3), got {pts.shape}"
-                )
-            set_(self, "marked_points_m", tuple(tuple(map(float, p)) for p in pts))
-        if not (math.isfinite(self.plate_margin_m) and self.plate_margin_m >= 0):
-            raise SimulationError(f"plate_margin_m must be >= 0, got {self.plate_margin_m}")
-        if not isinstance(self.chessboard, ChessboardSpec):
-            raise SimulationError("chessboard must be a ChessboardSpec")
-        if not math.isfinite(self.floor_z_m):
-            raise SimulationError("floor_z_m must be finite")
-        if int(self.workspace_samples) != self.workspace_samples or self.workspace_samples < 100:
-            raise SimulationError(
-                f"workspace_samples must be an integer >= 100, got {self.workspace_samples}"
-            )
-        if self.antialias_samples not in (0, 1, 2, 4, 8):
-            raise SimulationError(
-                f"antialias_samples must be 0, 1, 2, 4 or 8, got {self.antialias_samples}"
-            )
-
-    def intrinsics(self) -> CameraIntrinsics:
-        """The true intrinsics of each stereo camera (ideal pinhole, square pixels)."""
-        w, h = self.camera_size_px
-        f = (h / 2.0) / math.tan(math.radians(self.camera_fovy_deg) / 2.0)
-        return CameraIntrinsics(f, f, (w - 1) / 2.0, (h - 1) / 2.0, w, h)
-
-
-@dataclass(frozen=True)
-class ArmServoConfig:
-    """Servos, hand and physics options of the simulated arm.
-
-    Each arm joint is a PD position servo, ``tau = kp (q_ref - q) + kv (dq_ref -
-    dq)`` plus gravity compensation (MuJoCo ``gravcomp`` routed through the
-    actuators, so it counts against the force range). By default the gains come
-    from the joint's inertia ``m`` (mass matrix diagonal plus armature) at the
-    initial posture: ``kp = m (2 pi bandwidth_hz)^2``, ``kv = 2 damping_ratio
-    sqrt(kp m)``.
-
-    Attributes
-    ----------
-    bandwidth_hz
-        Natural frequency of each arm servo at the initial posture, Hz.
-    damping_ratio
-        Damping ratio of each arm servo.
-    kp_nm_per_rad, kv_nms_per_rad
-        Overrides: one value for every arm joint or one per joint (N m/rad and
-        N m s/rad; N/m and N s/m for slides).
-    torque_limit_nm
-        Force range of the arm servos (symmetric): one value or one per joint;
-        ``None``: the largest gravity torque over the sampled postures plus
-        ``kp`` times 0.35 rad.
-    armature_kgm2
-        Rotor inertia given to arm joints whose description has none.
-    joint_damping_nms_per_rad
-        Passive viscous damping given to arm joints whose description has none.
-    gravity_compensation
-        Cancel gravity through the servos (see above).
-    hold_kp
-        Stiffness of the servos holding the description's other joints (fingers,
-        other branches) at the ``"home"`` keyframe; their damping is critical.
-    hand
-        ``"jaws"``: two small jaws at the tip, closing along the tip frame's y
-        axis; ``"none"``: no geometry (the ball still attaches).
-    finger_open_gap_m
-        Gap between the open jaws; they close on a ball of the scene's radius.
-    grasp_radius_m
-        A closing hand picks up the ball if its centre is this close to the tip.
-    """
-
-    bandwidth_hz: float = 8.0
-    damping_ratio: float = 1.0
-    kp_nm_per_rad: float | tuple[float, ...] | None = None
-    kv_nms_per_rad: float | tuple[float, ...] | None = None
-    torque_limit_nm: float | tuple[float, ...] | None = None
-    armature_kgm2: float = 0.02
-    joint_damping_nms_per_rad: float = 0.05
-    gravity_compensation: bool = True
-    hold_kp: float = 50.0
-    hand: str = "jaws"
-    finger_open_gap_m: float = 0.08
-    grasp_radius_m: float = 0.03
-
-    def __post_init__(self) -> None:
-        _positive(self.bandwidth_hz, "bandwidth_hz")
-        _positive(self.damping_ratio, "damping_ratio")
-        _positive(self.hold_kp, "hold_kp")
-        _positive(self.finger_open_gap_m, "finger_open_gap_m")
-        _positive(self.grasp_radius_m, "grasp_radius_m")
-        for name in ("kp_nm_per_rad", "kv_nms_per_rad", "torque_limit_nm"):
-            v = getattr(self, name)
-            if v is None:
-                continue
-            arr = np.atleast_1d(np.asarray(v, dtype=float))
-            if arr.ndim != 1 or not np.all(np.isfinite(arr)) or np.any(arr <= 0):
-                raise SimulationError(f"{name} must be positive (one value or one per joint)")
-            object.__setattr__(self, name, float(arr[0]) if np.ndim(v) == 0 else tuple(arr))
-        for name in ("armature_kgm2", "joint_damping_nms_per_rad"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise SimulationError(f"{name} must be >= 0, got {v}")
-        if self.hand not in ("jaws", "none"):
-            raise SimulationError(f"hand must be 'jaws' or 'none', got {self.hand!r}")
-
-
-@dataclass(frozen=True, eq=False)
-class ArmWorkspace:
-    """Where an arm reaches, from forward kinematics of random postures (base frame, metres).
-
-    Attributes
-    ----------
-    points_m
-        The sampled tip positions, (N, 3).
-    postures_rad
-        The sampled postures, (N, n).
-    front
-        Unit horizontal direction of the tip in the initial posture (+x if none).
-    reach_m
-        Largest distance of a sample from the base origin.
-    task_index
-        Indices of the samples in the task region (see :class:`ArmSceneConfig`).
-    centre_m
-        Median of the task region.
-    box_lo_m, box_hi_m
-        20 % and 80 % quantiles of the task region per axis.
-    """
-
-    points_m: np.ndarray
-    postures_rad: np.ndarray
-    front: np.ndarray
-    reach_m: float
-    task_index: np.ndarray
-    centre_m: np.ndarray
-    box_lo_m: np.ndarray
-    box_hi_m: np.ndarray
-
-    @property
-    def task_points_m(self) -> np.ndarray:
-        """The samples of the task region, (K, 3)."""
-        return self.points_m[self.task_index]
-
-    @property
-    def task_postures_rad(self) -> np.ndarray:
-        """The postures of the task region's samples, (K, n)."""
-        return self.postures_rad[self.task_index]
-
-
-def arm_workspace(
-    arm: object,
-    n: int = 2000,
-    *,
-    seed: int = 0,
-    floor_z_m: float = 0.0,
-    wedge_deg: float = 40.0,
-) -> ArmWorkspace:
-    """Sample an arm's reachable workspace and find its task region in front.
-
-    Parameters
-    ----------
-    arm
-        An :class:`gpdmp.robot.arm.ArmModel`.
-    n
-        Random postures, uniform within the joint limits (seeded).
-    floor_z_m
-        Samples less than 5 % of the reach above this height are left out of
-        the task region.
-    wedge_deg
-        Half-angle of the task region around the front direction, degrees.
-    """
-    limits = np.asarray(arm.joint_limits_rad, dtype=float)  # type: ignore[attr-defined]
-    rng = np.random.default_rng(seed)
-    q = rng.uniform(limits[:, 0], limits[:, 1], size=(int(n), len(limits)))
-    pts = np.asarray(arm.forward_kinematics(q), dtype=float)  # type: ignore[attr-defined]
-    home = np.asarray(
-        arm.forward_kinematics(arm.initial_posture_rad),  # type: ignore[attr-defined]
-        dtype=float,
-    )
-    front = np.array([home[0], home[1], 0.0])
-    if np.linalg.norm(front) < 1e-6:
-        front = np.array([1.0, 0.0, 0.0])
-    front /= np.linalg.norm(front)
-    reach = float(np.max(np.linalg.norm(pts, axis=1)))
-    horiz = pts[:, :2]
-    dist_h = np.linalg.norm(horiz, axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        cos_az = (horiz @ front[:2]) / dist_h
-    dist = np.linalg.norm(pts, axis=1)
-    ok = (
-        (cos_az >= math.cos(math.radians(wedge_deg)))
-        & (dist_h >= 0.15 * reach)
-        & (dist <= 0.8 * reach)
-        & (pts[:, 2] >= floor_z_m + 0.05 * reach)
-        & (pts[:, 2] <= max(home[2], floor_z_m + 0.2 * reach))
-    )
-    idx = np.flatnonzero(ok)
-    if len(idx) < 20:
-        raise SimulationError(
-            f"the arm reaches too little in front of it ({len(idx)} of {n} sampled postures "
-            "in the task region); place the scene by hand (camera_position_m, ball_position_m)"
-        )
-    task = pts[idx]
-    return ArmWorkspace(
-        pts,
-        q,
-        front,
-        reach,
-        idx,
-        np.median(task, axis=0),
-        np.quantile(task, 0.2, axis=0),
-        np.quantile(task, 0.8, axis=0),
-    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -557,7 +209,6 @@ def _geom(body: mujoco.MjsBody, **kw: object) -> mujoco.MjsGeom:
     return body.add_geom(**kw)
 
 
-# ---------------------------------------------------------------------- builder
 def build_arm_scene(
     arm: object,
     scene: ArmSceneConfig | None = None,
@@ -594,6 +245,56 @@ def build_arm_scene(
     """
     scene = scene or ArmSceneConfig()
     servo = servo or ArmServoConfig()
+    source = _check_inputs(arm, scene, servo, physics_dt_s)
+    spec = description_spec(source, mesh_dirs)
+    base = _compile(spec, f"arm description {source}")
+    arm_joints = tuple(str(j) for j in arm.joint_names)  # type: ignore[attr-defined]
+    hold = _held_joints(base, source, arm_joints)
+    tip_body, tip_pos, tip_quat = _tip_in_body(arm, base, source)
+    ws = arm_workspace(arm, scene.workspace_samples, seed=scene.seed, floor_z_m=scene.floor_z_m)
+    _clean_description(spec, arm_joints, hold)
+    _set_options(spec, scene, physics_dt_s, ws)
+    _tune_arm_joints(spec, tip_body, arm_joints, servo, ws.reach_m)
+    travel = _add_hand(spec, tip_body, tip_pos, tip_quat, scene, servo)
+    _add_room(spec, scene, ws.reach_m)
+    world = spec.worldbody
+    plate_centre, plate_size = _add_plate(world, scene, ws) if scene.plate else (None, None)
+    ball0 = _add_ball(world, scene, ws.centre_m.copy(), plate_centre)
+    _add_chessboard(world, scene.chessboard, scene.floor_z_m - 1.0)
+    poses = _add_stereo_pair(world, scene, ws)
+    _add_view_camera(world, scene, ws)
+    _add_actuators(spec, arm_joints, hold, servo, travel)
+    model = _compile(spec, f"the scene for arm description {source}")
+    kp, kv, limit = _servo_gains(model, arm, arm_joints, hold, servo, ws)
+    for k, name in enumerate(arm_joints):
+        act = spec.actuator(PREFIX + name)
+        act.set_to_position(kp=float(kp[k]), kv=float(kv[k]))
+        act.forcerange = [-float(limit[k]), float(limit[k])]
+    model = _compile(spec, f"the scene for arm description {source}")
+    return ArmScene(
+        model=model,
+        spec=spec,
+        config=scene,
+        servo=servo,
+        workspace=ws,
+        arm_joints=arm_joints,
+        hold_joints=hold,
+        kp=np.asarray(kp, dtype=float),
+        kv=np.asarray(kv, dtype=float),
+        force_limit=np.asarray(limit, dtype=float),
+        camera_poses=poses,
+        intrinsics=scene.intrinsics(),
+        ball_start_m=ball0,
+        plate_centre_m=plate_centre,
+        plate_size_m=plate_size,
+        jaw_travel_m=travel,
+    )
+
+
+def _check_inputs(
+    arm: object, scene: ArmSceneConfig, servo: ArmServoConfig, physics_dt_s: float
+) -> Path:
+    """The arm's description file, after checking the settings and the arm."""
     if not isinstance(scene, ArmSceneConfig):
         raise SimulationError(f"scene must be an ArmSceneConfig, got {type(scene).__name__}")
     if not isinstance(servo, ArmServoConfig):
@@ -609,10 +310,13 @@ def build_arm_scene(
             "(build_arm_scene takes a MujocoArm from gpdmp.robot.arm.load_arm; the HOAP-3 has its "
             "own simulator, gpdmp.sim.MujocoRobot)"
         )
-    spec = description_spec(Path(str(source)), mesh_dirs)
-    base = _compile(spec, f"arm description {source}")
-    arm_joints = tuple(str(j) for j in joints)
-    n = len(arm_joints)
+    return Path(str(source))
+
+
+def _held_joints(
+    base: mujoco.MjModel, source: Path, arm_joints: tuple[str, ...]
+) -> dict[str, float]:
+    """The description's other hinge/slide joints and their ``"home"`` values (checking the arm's)."""
     for j in arm_joints:
         if mujoco.mj_name2id(base, mujoco.mjtObj.mjOBJ_JOINT, j) < 0:
             raise SimulationError(f"arm description {source} has no joint {j!r} (the arm has)")
@@ -627,23 +331,29 @@ def build_arm_scene(
         name = mujoco.mj_id2name(base, mujoco.mjtObj.mjOBJ_JOINT, j)
         if base.jnt_type[j] in _MOVABLE and name not in arm_joints and name:
             hold[name] = float(ref_qpos[base.jnt_qposadr[j]])
-    # where the tip is in its body
-    tip_kind = getattr(arm, "tip_kind", "site")
-    if tip_kind == "site":
+    return hold
+
+
+def _tip_in_body(
+    arm: object, base: mujoco.MjModel, source: Path
+) -> tuple[str, np.ndarray, np.ndarray]:
+    """The tip's body, and its position and orientation (w, x, y, z) in that body."""
+    tip = arm.tip  # type: ignore[attr-defined]
+    if getattr(arm, "tip_kind", "site") == "site":
         sid = mujoco.mj_name2id(base, mujoco.mjtObj.mjOBJ_SITE, tip)
         if sid < 0:
             raise SimulationError(f"arm description {source} has no site {tip!r} (the arm's tip)")
         tip_body = mujoco.mj_id2name(base, mujoco.mjtObj.mjOBJ_BODY, int(base.site_bodyid[sid]))
-        tip_pos, tip_quat = base.site_pos[sid].copy(), base.site_quat[sid].copy()
-    else:
-        if mujoco.mj_name2id(base, mujoco.mjtObj.mjOBJ_BODY, tip) < 0:
-            raise SimulationError(f"arm description {source} has no body {tip!r} (the arm's tip)")
-        tip_body, tip_pos, tip_quat = tip, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
+        return tip_body, base.site_pos[sid].copy(), base.site_quat[sid].copy()
+    if mujoco.mj_name2id(base, mujoco.mjtObj.mjOBJ_BODY, tip) < 0:
+        raise SimulationError(f"arm description {source} has no body {tip!r} (the arm's tip)")
+    return tip, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
 
-    ws = arm_workspace(arm, scene.workspace_samples, seed=scene.seed, floor_z_m=scene.floor_z_m)
-    reach = ws.reach_m
 
-    # --- clean the description: keys (sizes change), sites hidden, contacts off
+def _clean_description(
+    spec: mujoco.MjSpec, arm_joints: tuple[str, ...], hold: dict[str, float]
+) -> None:
+    """Drop the keys (sizes change) and the servos on the arm's and held joints; hide the sites."""
     for k in list(spec.keys):
         spec.delete(k)
     for s in spec.sites:
@@ -651,14 +361,18 @@ def build_arm_scene(
     for a in list(spec.actuators):
         if a.target in arm_joints or a.target in hold:
             spec.delete(a)
+
+
+def _set_options(
+    spec: mujoco.MjSpec, scene: ArmSceneConfig, physics_dt_s: float, ws: ArmWorkspace
+) -> None:
+    """Physics (time step, integrator, contacts off, gravity) and the renderer's settings."""
     spec.option.timestep = float(physics_dt_s)
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     spec.option.gravity = [0.0, 0.0, -9.81]
-    cfg_w = max(scene.camera_size_px[0], scene.view_size_px[0], 640)
-    cfg_h = max(scene.camera_size_px[1], scene.view_size_px[1], 480)
-    spec.visual.global_.offwidth = cfg_w
-    spec.visual.global_.offheight = cfg_h
+    spec.visual.global_.offwidth = max(scene.camera_size_px[0], scene.view_size_px[0], 640)
+    spec.visual.global_.offheight = max(scene.camera_size_px[1], scene.view_size_px[1], 480)
     spec.visual.quality.offsamples = scene.antialias_samples
     spec.visual.quality.shadowsize = 0
     spec.visual.map.znear = 0.002
@@ -666,10 +380,18 @@ def build_arm_scene(
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
     spec.visual.headlight.diffuse = [0.3, 0.3, 0.3]
     spec.visual.headlight.specular = [0.05, 0.05, 0.05]
-    spec.stat.extent = 2.0 * reach
+    spec.stat.extent = 2.0 * ws.reach_m
     spec.stat.center = ws.centre_m / 2.0
 
-    # --- arm joints: armature, damping, gravity compensation; visible stand-ins
+
+def _tune_arm_joints(
+    spec: mujoco.MjSpec,
+    tip_body: str,
+    arm_joints: tuple[str, ...],
+    servo: ArmServoConfig,
+    reach_m: float,
+) -> None:
+    """Armature, damping and gravity compensation of the arm's joints; visible stand-ins."""
     chain_bodies = _chain(spec, tip_body)
     for body in chain_bodies:
         if servo.gravity_compensation:
@@ -683,47 +405,56 @@ def build_arm_scene(
                 damping[0] = servo.joint_damping_nms_per_rad
                 j.damping = damping if damping.size > 1 else float(damping[0])
             j.actgravcomp = bool(servo.gravity_compensation)
-    _add_stand_ins(spec, chain_bodies, reach)
+    _add_stand_ins(spec, chain_bodies, reach_m)
 
-    # --- the hand at the tip
-    travel = 0.0
-    hand_parent = spec.body(tip_body)
-    hand = hand_parent.add_body(name=PREFIX + "hand_frame", pos=tip_pos, quat=tip_quat)
+
+def _add_hand(
+    spec: mujoco.MjSpec,
+    tip_body: str,
+    tip_pos: np.ndarray,
+    tip_quat: np.ndarray,
+    scene: ArmSceneConfig,
+    servo: ArmServoConfig,
+) -> float:
+    """The hand frame and site at the tip, and the two jaws; returns the jaws' travel (m)."""
+    hand = spec.body(tip_body).add_body(name=PREFIX + "hand_frame", pos=tip_pos, quat=tip_quat)
     hand.gravcomp = 1.0 if servo.gravity_compensation else 0.0
     hand.add_site(name=HAND_SITE, size=[0.004, 0, 0], group=HIDDEN_GROUP)
+    if servo.hand != "jaws":
+        return 0.0
     r = scene.ball_radius_m
-    if servo.hand == "jaws":
-        half_open = servo.finger_open_gap_m / 2.0
-        travel = half_open - r
-        if travel <= 0.002:
-            raise SimulationError(
-                "finger_open_gap_m must exceed the ball's diameter by more than 4 mm"
-            )
-        jaw = 0.004
-        length = max(0.02, 1.2 * r)
-        for name, side in zip(JAW_JOINTS, (1.0, -1.0), strict=True):
-            b = hand.add_body(name=name, pos=[0.0, side * (half_open + jaw), 0.0])
-            b.gravcomp = hand.gravcomp
-            b.add_joint(
-                name=name,
-                type=mujoco.mjtJoint.mjJNT_SLIDE,
-                axis=[0.0, -side, 0.0],
-                range=[0.0, travel],
-                armature=0.01,
-                damping=0.2,
-            )
-            b.mass = 0.02
-            b.inertia = [4e-6, 4e-6, 4e-6]
-            b.explicitinertial = True
-            _geom(
-                b,
-                type=mujoco.mjtGeom.mjGEOM_BOX,
-                size=[0.7 * r, jaw, length],
-                pos=[0.0, 0.0, -0.3 * length],
-                rgba=[0.2, 0.2, 0.24, 1.0],
-            )
+    half_open = servo.finger_open_gap_m / 2.0
+    travel = half_open - r
+    if travel <= 0.002:
+        raise SimulationError("finger_open_gap_m must exceed the ball's diameter by more than 4 mm")
+    jaw = 0.004
+    length = max(0.02, 1.2 * r)
+    for name, side in zip(JAW_JOINTS, (1.0, -1.0), strict=True):
+        b = hand.add_body(name=name, pos=[0.0, side * (half_open + jaw), 0.0])
+        b.gravcomp = hand.gravcomp
+        b.add_joint(
+            name=name,
+            type=mujoco.mjtJoint.mjJNT_SLIDE,
+            axis=[0.0, -side, 0.0],
+            range=[0.0, travel],
+            armature=0.01,
+            damping=0.2,
+        )
+        b.mass = 0.02
+        b.inertia = [4e-6, 4e-6, 4e-6]
+        b.explicitinertial = True
+        _geom(
+            b,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=[0.7 * r, jaw, length],
+            pos=[0.0, 0.0, -0.3 * length],
+            rgba=[0.2, 0.2, 0.24, 1.0],
+        )
+    return travel
 
-    # --- world: lights, floor, plate, ball, chessboard, cameras
+
+def _add_room(spec: mujoco.MjSpec, scene: ArmSceneConfig, reach_m: float) -> None:
+    """Sky, lights, floor and the materials of the ball and the chessboard."""
     world = spec.worldbody
     spec.add_texture(
         name=PREFIX + "sky",
@@ -734,29 +465,24 @@ def build_arm_scene(
         width=64,
         height=64,
     )
-    world.add_light(
-        name=PREFIX + "key",
-        pos=[0.6, -0.4, 2.0],
-        dir=[-0.3, 0.2, -1.0],
-        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
-        diffuse=[0.5, 0.5, 0.5],
-        castshadow=False,
-    )
-    world.add_light(
-        name=PREFIX + "fill",
-        pos=[-0.5, 0.6, 1.5],
-        dir=[0.4, -0.5, -1.0],
-        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
-        diffuse=[0.2, 0.2, 0.2],
-        castshadow=False,
-    )
-    fz = scene.floor_z_m
+    for name, pos, direction, diffuse in (
+        ("key", [0.6, -0.4, 2.0], [-0.3, 0.2, -1.0], [0.5, 0.5, 0.5]),
+        ("fill", [-0.5, 0.6, 1.5], [0.4, -0.5, -1.0], [0.2, 0.2, 0.2]),
+    ):
+        world.add_light(
+            name=PREFIX + name,
+            pos=pos,
+            dir=direction,
+            type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+            diffuse=diffuse,
+            castshadow=False,
+        )
     _geom(
         world,
         name=PREFIX + "floor",
         type=mujoco.mjtGeom.mjGEOM_PLANE,
-        pos=[0.0, 0.0, fz],
-        size=[4.0 * reach + 2.0, 4.0 * reach + 2.0, 0.1],
+        pos=[0.0, 0.0, scene.floor_z_m],
+        size=[4.0 * reach_m + 2.0, 4.0 * reach_m + 2.0, 0.1],
         rgba=[0.62, 0.64, 0.66, 1.0],
     )
     spec.add_material(name=PREFIX + "ball", rgba=list(scene.ball_rgba), specular=0.0,
@@ -764,51 +490,70 @@ def build_arm_scene(
     spec.add_material(name=PREFIX + "white", rgba=[1, 1, 1, 1], specular=0.0, emission=0.35)
     spec.add_material(name=PREFIX + "black", rgba=[0.02, 0.02, 0.02, 1], specular=0.0)
 
-    centre = ws.centre_m.copy()
-    plate_centre = plate_size = None
-    if scene.plate:
-        top = centre[2] - r if scene.plate_top_z_m is None else scene.plate_top_z_m
-        if scene.marked_points_m is not None:
-            pts = np.asarray(scene.marked_points_m)[:, :2]
-            lo, hi = pts.min(axis=0) - scene.plate_margin_m, pts.max(axis=0) + scene.plate_margin_m
-            pc, ps = (lo + hi) / 2, hi - lo
-        elif scene.plate_size_m is not None:
-            pc, ps = centre[:2], np.asarray(scene.plate_size_m)
-        else:
-            extent = np.maximum(ws.box_hi_m[:2] - ws.box_lo_m[:2], 0.0)
-            pc, ps = centre[:2], np.maximum(0.4 * extent, 0.2)
-        if top <= fz + 0.02:
-            raise SimulationError(
-                f"the plate's top ({top:.3f} m) must be above the floor ({fz:.3f} m)"
-            )
-        plate_centre = np.array([pc[0], pc[1], top])
-        plate_size = np.asarray(ps, dtype=float)
-        _geom(
-            world,
-            name=PREFIX + "plate",
-            type=mujoco.mjtGeom.mjGEOM_BOX,
-            pos=[pc[0], pc[1], top - 0.005],
-            size=[ps[0] / 2, ps[1] / 2, 0.005],
-            rgba=[0.78, 0.79, 0.76, 1.0],
+
+def _plate_box(scene: ArmSceneConfig, ws: ArmWorkspace) -> tuple[np.ndarray, np.ndarray, float]:
+    """The plate's centre (x, y), size (x, y) and top height, metres."""
+    centre = ws.centre_m
+    top = centre[2] - scene.ball_radius_m if scene.plate_top_z_m is None else scene.plate_top_z_m
+    if scene.marked_points_m is not None:
+        pts = np.asarray(scene.marked_points_m)[:, :2]
+        lo, hi = pts.min(axis=0) - scene.plate_margin_m, pts.max(axis=0) + scene.plate_margin_m
+        pc, ps = (lo + hi) / 2, hi - lo
+    elif scene.plate_size_m is not None:
+        pc, ps = centre[:2], np.asarray(scene.plate_size_m)
+    else:
+        extent = np.maximum(ws.box_hi_m[:2] - ws.box_lo_m[:2], 0.0)
+        pc, ps = centre[:2], np.maximum(0.4 * extent, 0.2)
+    if top <= scene.floor_z_m + 0.02:
+        raise SimulationError(
+            f"the plate's top ({top:.3f} m) must be above the floor ({scene.floor_z_m:.3f} m)"
         )
-        post = (top - 0.01 - fz) / 2
+    return pc, ps, top
+
+
+def _add_plate(
+    world: mujoco.MjsBody, scene: ArmSceneConfig, ws: ArmWorkspace
+) -> tuple[np.ndarray, np.ndarray]:
+    """The plate on its post and its marked points; returns its centre (x, y, top z) and size."""
+    pc, ps, top = _plate_box(scene, ws)
+    fz = scene.floor_z_m
+    _geom(
+        world,
+        name=PREFIX + "plate",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        pos=[pc[0], pc[1], top - 0.005],
+        size=[ps[0] / 2, ps[1] / 2, 0.005],
+        rgba=[0.78, 0.79, 0.76, 1.0],
+    )
+    post = (top - 0.01 - fz) / 2
+    _geom(
+        world,
+        name=PREFIX + "plate_post",
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        pos=[pc[0], pc[1], fz + post],
+        size=[0.02, post, 0],
+        rgba=[0.5, 0.5, 0.52, 1.0],
+    )
+    for k, p in enumerate(scene.marked_points_m or ()):
         _geom(
             world,
-            name=PREFIX + "plate_post",
+            name=f"{PREFIX}mark{k}",
             type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-            pos=[pc[0], pc[1], fz + post],
-            size=[0.02, post, 0],
-            rgba=[0.5, 0.5, 0.52, 1.0],
+            pos=[p[0], p[1], p[2] - 0.0004],
+            size=[0.006, 0.0005, 0],
+            rgba=[0.08, 0.08, 0.12, 1.0],
         )
-        for k, p in enumerate(scene.marked_points_m or ()):
-            _geom(
-                world,
-                name=f"{PREFIX}mark{k}",
-                type=mujoco.mjtGeom.mjGEOM_CYLINDER,
-                pos=[p[0], p[1], p[2] - 0.0004],
-                size=[0.006, 0.0005, 0],
-                rgba=[0.08, 0.08, 0.12, 1.0],
-            )
+    return np.array([pc[0], pc[1], top]), np.asarray(ps, dtype=float)
+
+
+def _add_ball(
+    world: mujoco.MjsBody,
+    scene: ArmSceneConfig,
+    centre: np.ndarray,
+    plate_centre: np.ndarray | None,
+) -> np.ndarray:
+    """The ball (a mocap body) at its start: given, on the plate or at the task centre."""
+    r = scene.ball_radius_m
     if scene.ball_position_m is not None:
         ball0 = np.asarray(scene.ball_position_m, dtype=float)
     elif plate_centre is not None:
@@ -818,9 +563,12 @@ def build_arm_scene(
     ball = world.add_body(name=BALL_BODY, mocap=True, pos=ball0)
     _geom(ball, name=BALL_BODY, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[r, 0, 0],
           material=PREFIX + "ball", rgba=list(scene.ball_rgba))  # fmt: skip
-    _add_chessboard(world, scene.chessboard, fz - 1.0)
+    return ball0
 
-    # --- cameras
+
+def _stereo_midpoint(scene: ArmSceneConfig, ws: ArmWorkspace) -> tuple[np.ndarray, np.ndarray]:
+    """The stereo pair's midpoint and the point it looks at, metres."""
+    centre = ws.centre_m
     target = centre if scene.camera_target_m is None else np.asarray(scene.camera_target_m)
     if scene.camera_position_m is not None:
         mid = np.asarray(scene.camera_position_m, dtype=float)
@@ -839,6 +587,14 @@ def build_arm_scene(
         mid = target + dist * direction
     if np.linalg.norm(target - mid) < 0.05:
         raise SimulationError("the stereo pair must be at least 5 cm from its target")
+    return mid, target
+
+
+def _add_stereo_pair(
+    world: mujoco.MjsBody, scene: ArmSceneConfig, ws: ArmWorkspace
+) -> dict[str, np.ndarray]:
+    """The two cameras with their housings, a bar and a mast; returns their poses (OpenCV axes)."""
+    mid, target = _stereo_midpoint(scene, ws)
     rot = _look_at(mid, target)
     right_vec = rot[:, 0]
     poses: dict[str, np.ndarray] = {}
@@ -860,16 +616,10 @@ def build_arm_scene(
         )
     # a bar joining the housings and a mast to the floor: the pair stands on something
     back = mid + 0.05 * rot[:, 2]
-    _geom(
-        world,
-        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-        fromto=[
-            *(back - 0.5 * scene.baseline_m * right_vec),
-            *(back + 0.5 * scene.baseline_m * right_vec),
-        ],
-        size=[0.01, 0, 0],
-        rgba=[0.3, 0.3, 0.33, 1.0],
-    )
+    half_bar = 0.5 * scene.baseline_m * right_vec
+    _geom(world, type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[*(back - half_bar), *(back + half_bar)],
+          size=[0.01, 0, 0], rgba=[0.3, 0.3, 0.33, 1.0])  # fmt: skip
+    fz = scene.floor_z_m
     if back[2] > fz + 0.05:
         _geom(
             world,
@@ -878,6 +628,12 @@ def build_arm_scene(
             size=[0.012, 0, 0],
             rgba=[0.3, 0.3, 0.33, 1.0],
         )
+    return poses
+
+
+def _add_view_camera(world: mujoco.MjsBody, scene: ArmSceneConfig, ws: ArmWorkspace) -> None:
+    """The third-person camera (for GIFs): given, or beside and above the arm."""
+    fz, reach, centre = scene.floor_z_m, ws.reach_m, ws.centre_m
     if scene.view_position_m is not None:
         vp = np.asarray(scene.view_position_m, dtype=float)
     else:
@@ -894,7 +650,15 @@ def build_arm_scene(
     )
     world.add_camera(name=VIEW_CAMERA, pos=vp, quat=_quat(_look_at(vp, vt)), fovy=45.0)
 
-    # --- actuators (gains set from the compiled model's inertia below)
+
+def _add_actuators(
+    spec: mujoco.MjSpec,
+    arm_joints: tuple[str, ...],
+    hold: dict[str, float],
+    servo: ArmServoConfig,
+    travel: float,
+) -> None:
+    """Position servos: the arm's (gains set later from the inertia), the held joints', the jaws'."""
     for name in arm_joints:
         a = spec.add_actuator(name=PREFIX + name, target=name)
         a.trntype = mujoco.mjtTrn.mjTRN_JOINT
@@ -913,9 +677,18 @@ def build_arm_scene(
         a.forcerange = [-5.0, 5.0]
         a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
         a.ctrlrange = [0.0, travel]
-    model = _compile(spec, f"the scene for arm description {source}")
 
-    # --- gains from the inertia at the initial posture; force range from gravity
+
+def _servo_gains(
+    model: mujoco.MjModel,
+    arm: object,
+    arm_joints: tuple[str, ...],
+    hold: dict[str, float],
+    servo: ArmServoConfig,
+    ws: ArmWorkspace,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """kp, kv from the inertia at the initial posture, and the force range from gravity."""
+    n = len(arm_joints)
     data = mujoco.MjData(model)
     qadr = np.array([model.jnt_qposadr[model.joint(j).id] for j in arm_joints])
     dadr = np.array([model.jnt_dofadr[model.joint(j).id] for j in arm_joints])
@@ -940,29 +713,7 @@ def build_arm_scene(
             mujoco.mj_forward(model, data)
             grav = np.maximum(grav, np.abs(data.qfrc_bias[dadr]))
         limit = grav + 0.35 * kp
-    for k, name in enumerate(arm_joints):
-        act = spec.actuator(PREFIX + name)
-        act.set_to_position(kp=float(kp[k]), kv=float(kv[k]))
-        act.forcerange = [-float(limit[k]), float(limit[k])]
-    model = _compile(spec, f"the scene for arm description {source}")
-    return ArmScene(
-        model=model,
-        spec=spec,
-        config=scene,
-        servo=servo,
-        workspace=ws,
-        arm_joints=arm_joints,
-        hold_joints=hold,
-        kp=np.asarray(kp, dtype=float),
-        kv=np.asarray(kv, dtype=float),
-        force_limit=np.asarray(limit, dtype=float),
-        camera_poses=poses,
-        intrinsics=scene.intrinsics(),
-        ball_start_m=ball0,
-        plate_centre_m=plate_centre,
-        plate_size_m=plate_size,
-        jaw_travel_m=travel,
-    )
+    return kp, kv, limit
 
 
 def _chain(spec: mujoco.MjSpec, tip_body: str) -> list[mujoco.MjsBody]:
