@@ -15,7 +15,6 @@ Corner detection settings are PINNED (results depend on them; see
 from __future__ import annotations
 
 import contextlib
-import glob as _glob
 import json
 import os
 from collections.abc import Iterator, Mapping, Sequence
@@ -29,6 +28,15 @@ import numpy as np
 from gpdmp._io import atomic_write_text, load_json
 from gpdmp.errors import VisionError
 from gpdmp.perception.camera import CameraIntrinsics, _finite, _whole
+from gpdmp.perception.image_files import (  # noqa: F401  (their old home)
+    MAX_IMAGE_FILE_BYTES,
+    MAX_IMAGE_PIXELS,
+    MAX_IMAGE_SIDE_PX,
+    check_image_file,
+    expand_glob,
+    image_size_from_header,
+    read_image,
+)
 
 #: Largest number of inner corners per side of a chessboard.
 MAX_BOARD_CORNERS: int = 1000
@@ -594,18 +602,56 @@ def calibrate_stereo(
     VisionError
         Different counts or image sizes, bad images, too few boards found.
     """
-    n = len(left_images)
-    if n != len(right_images):
-        raise VisionError(f"{n} left images but {len(right_images)} right images")
+    names = _pair_names(len(left_images), len(right_images), names)
+    size, found_l, found_r = _find_boards(left_images, right_images, board, names, subpix_window)
+    both = _pairs_with_both(found_l, found_r, board, names, max_missing_fraction)
+    left = calibrate_camera_from_corners([c for c in found_l if c is not None], board, size, flags)
+    right = calibrate_camera_from_corners([c for c in found_r if c is not None], board, size, flags)
+    rot, trans, rms = _stereo_extrinsics(
+        left.intrinsics,
+        right.intrinsics,
+        board,
+        [found_l[i] for i in both],
+        [found_r[i] for i in both],
+        size,
+    )
+    return StereoCalibration(
+        left,
+        right,
+        rot,
+        np.ravel(trans),
+        rms,
+        len(both),
+        board,
+        tuple(names[i] for i in both),
+        (int(subpix_window[0]), int(subpix_window[1])),
+    )
+
+
+def _pair_names(n: int, n_right: int, names: Sequence[str] | None) -> list[str]:
+    """The pairs' names (default ``"pair i"``), after checking the counts."""
+    if n != n_right:
+        raise VisionError(f"{n} left images but {n_right} right images")
     if n == 0:
         raise VisionError("no calibration images")
-    names = list(names) if names is not None else [f"pair {i}" for i in range(n)]
-    if len(names) != n:
-        raise VisionError(f"{len(names)} names for {n} image pairs")
+    out = list(names) if names is not None else [f"pair {i}" for i in range(n)]
+    if len(out) != n:
+        raise VisionError(f"{len(out)} names for {n} image pairs")
+    return out
+
+
+def _find_boards(
+    left_images: Sequence[np.ndarray],
+    right_images: Sequence[np.ndarray],
+    board: Chessboard,
+    names: list[str],
+    subpix_window: tuple[int, int],
+) -> tuple[tuple[int, int], list[np.ndarray | None], list[np.ndarray | None]]:
+    """The image size and the corners found in each left and right image (None: not found)."""
     size: tuple[int, int] | None = None
     found_l: list[np.ndarray | None] = []
     found_r: list[np.ndarray | None] = []
-    for i in range(n):
+    for i in range(len(names)):
         for eye, img, found in (
             ("left", left_images[i], found_l),
             ("right", right_images[i], found_r),
@@ -620,6 +666,18 @@ def calibrate_stereo(
                 )
             found.append(find_chessboard(gray, board, subpix_window))
     assert size is not None
+    return size, found_l, found_r
+
+
+def _pairs_with_both(
+    found_l: list[np.ndarray | None],
+    found_r: list[np.ndarray | None],
+    board: Chessboard,
+    names: list[str],
+    max_missing_fraction: float,
+) -> list[int]:
+    """The pairs in which both images show the board; raise if too many lack it."""
+    n = len(names)
     both = [i for i in range(n) if found_l[i] is not None and found_r[i] is not None]
     missing = n - len(both)
     if missing > max_missing_fraction * n or len(both) < 3:
@@ -628,14 +686,23 @@ def calibrate_stereo(
             f"chessboard {board.columns}x{board.rows} not found in {missing} of {n} image pairs "
             f"({', '.join(bad[:6])}{', ...' if len(bad) > 6 else ''}); check --board and the images"
         )
-    left = calibrate_camera_from_corners([c for c in found_l if c is not None], board, size, flags)
-    right = calibrate_camera_from_corners([c for c in found_r if c is not None], board, size, flags)
+    return both
+
+
+def _stereo_extrinsics(
+    kl: CameraIntrinsics,
+    kr: CameraIntrinsics,
+    board: Chessboard,
+    corners_l: list[Any],
+    corners_r: list[Any],
+    size: tuple[int, int],
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Right <- left rotation and translation, and the RMS reprojection error (fixed intrinsics)."""
     obj = board.object_points()
-    img_l = [np.asarray(found_l[i], np.float32).reshape(-1, 1, 2) for i in both]
-    img_r = [np.asarray(found_r[i], np.float32).reshape(-1, 1, 2) for i in both]
-    kl, kr = left.intrinsics, right.intrinsics
+    img_l = [np.asarray(c, np.float32).reshape(-1, 1, 2) for c in corners_l]
+    img_r = [np.asarray(c, np.float32).reshape(-1, 1, 2) for c in corners_r]
     out = cv2.stereoCalibrate(
-        [obj] * len(both),
+        [obj] * len(img_l),
         img_l,
         img_r,
         kl.matrix,
@@ -646,185 +713,7 @@ def calibrate_stereo(
         flags=cv2.CALIB_FIX_INTRINSIC,
         criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-6),
     )
-    rms, rot, trans = float(out[0]), out[5], out[6]
-    return StereoCalibration(
-        left,
-        right,
-        rot,
-        np.ravel(trans),
-        rms,
-        len(both),
-        board,
-        tuple(names[i] for i in both),
-        (int(subpix_window[0]), int(subpix_window[1])),
-    )
-
-
-#: Largest width or height of an image file, pixels (checked in the header, before decoding).
-MAX_IMAGE_SIDE_PX: int = 10_000
-#: Largest number of pixels of an image file (checked in the header, before decoding).
-MAX_IMAGE_PIXELS: int = 100_000_000
-#: Largest image file, bytes.
-MAX_IMAGE_FILE_BYTES: int = 1 << 30
-
-_JPEG_SOF = {0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF}
-_JPEG_NO_LENGTH = {0x01, 0xD8, *range(0xD0, 0xD8)}
-
-
-def _jpeg_size(fh: Any, name: str) -> tuple[int, int]:
-    """(width, height) from a JPEG's first SOF segment."""
-    fh.seek(2)
-    while True:
-        byte = fh.read(1)
-        if not byte:
-            raise VisionError(f"{name}: JPEG without a frame header (truncated?)")
-        if byte != b"\xff":
-            continue
-        marker = fh.read(1)
-        while marker == b"\xff":  # fill bytes
-            marker = fh.read(1)
-        if not marker:
-            raise VisionError(f"{name}: JPEG without a frame header (truncated?)")
-        m = marker[0]
-        if m in _JPEG_NO_LENGTH or m == 0x00:
-            continue
-        if m in (0xD9, 0xDA):  # end of image / start of scan before any frame header
-            raise VisionError(f"{name}: JPEG without a frame header before its data")
-        raw = fh.read(2)
-        if len(raw) != 2:
-            raise VisionError(f"{name}: truncated JPEG header")
-        length = int.from_bytes(raw, "big")
-        if length < 2:
-            raise VisionError(f"{name}: bad JPEG segment length {length}")
-        if m in _JPEG_SOF:
-            seg = fh.read(5)
-            if len(seg) != 5:
-                raise VisionError(f"{name}: truncated JPEG frame header")
-            height, width = int.from_bytes(seg[1:3], "big"), int.from_bytes(seg[3:5], "big")
-            return width, height
-        fh.seek(length - 2, os.SEEK_CUR)
-
-
-def _pnm_size(head: bytes, name: str) -> tuple[int, int]:
-    """(width, height) from a PBM/PGM/PPM header (``P1`` .. ``P6``)."""
-    tokens: list[bytes] = []
-    for line in head[2:].split(b"\n"):
-        tokens.extend(line.split(b"#", 1)[0].split())
-        if len(tokens) >= 2:
-            break
-    try:
-        return int(tokens[0]), int(tokens[1])
-    except (IndexError, ValueError):
-        raise VisionError(f"{name}: bad PNM header") from None
-
-
-def image_size_from_header(path: str | os.PathLike[str]) -> tuple[int, int]:
-    """(width, height) of an image file in pixels, read from its header without decoding it.
-
-    Supports PNG, JPEG, BMP and PBM/PGM/PPM, the formats :func:`read_image` accepts.
-
-    Raises
-    ------
-    VisionError
-        Not a regular file, an unsupported format or a damaged header.
-    """
-    p = Path(path)
-    name = str(p)
-    if not p.is_file():
-        raise VisionError(
-            f"{name}: no such image file" if not p.exists() else f"{name}: not a regular file"
-        )
-    try:
-        with p.open("rb") as fh:
-            head = fh.read(64)
-            if head.startswith(b"\x89PNG\r\n\x1a\n"):
-                if len(head) < 24 or head[12:16] != b"IHDR":
-                    raise VisionError(f"{name}: damaged PNG header")
-                return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
-            if head.startswith(b"\xff\xd8"):
-                return _jpeg_size(fh, name)
-            if head.startswith(b"BM") and len(head) >= 26:
-                dib = int.from_bytes(head[14:18], "little")
-                if dib == 12:
-                    w, h = (
-                        int.from_bytes(head[18:20], "little"),
-                        int.from_bytes(head[20:22], "little"),
-                    )
-                else:
-                    w = int.from_bytes(head[18:22], "little", signed=True)
-                    h = int.from_bytes(head[22:26], "little", signed=True)
-                return abs(w), abs(h)
-            if len(head) >= 3 and head[:1] == b"P" and head[1:2] in b"123456":
-                return _pnm_size(head + fh.read(1024), name)
-    except OSError as exc:
-        raise VisionError(f"{name}: cannot read the image ({exc.strerror or exc})") from exc
-    raise VisionError(f"{name}: not a readable image (not a PNG, JPEG, BMP or PPM/PGM file)")
-
-
-def check_image_file(path: str | os.PathLike[str]) -> tuple[int, int]:
-    """Check an image file before decoding it: regular, not empty, not too large; (width, height).
-
-    Raises
-    ------
-    VisionError
-        Not a regular file, empty or larger than :data:`MAX_IMAGE_FILE_BYTES`, an
-        unsupported format, or a header declaring more than
-        :data:`MAX_IMAGE_SIDE_PX` per side or :data:`MAX_IMAGE_PIXELS` pixels.
-    """
-    p = Path(path)
-    if not p.exists():
-        raise VisionError(f"{p}: no such image file")
-    if not p.is_file():
-        raise VisionError(f"{p}: not a regular file")
-    size = p.stat().st_size
-    if size == 0:
-        raise VisionError(f"{p}: empty file")
-    if size > MAX_IMAGE_FILE_BYTES:
-        raise VisionError(f"{p}: {size / 2**20:.0f} MiB is too large for an image")
-    width, height = image_size_from_header(p)
-    if width <= 0 or height <= 0:
-        raise VisionError(f"{p}: the header declares a {width} x {height} image")
-    if max(width, height) > MAX_IMAGE_SIDE_PX or width * height > MAX_IMAGE_PIXELS:
-        raise VisionError(
-            f"{p}: the header declares a {width} x {height} image, larger than the "
-            f"{MAX_IMAGE_SIDE_PX} x {MAX_IMAGE_SIDE_PX} pixels allowed"
-        )
-    return width, height
-
-
-def read_image(path: str | os.PathLike[str]) -> np.ndarray:
-    """Read an image file as uint8 (grey stays grey, colour becomes RGB).
-
-    The file is checked first (:func:`check_image_file`): its header must declare
-    at most :data:`MAX_IMAGE_SIDE_PX` pixels per side, so that a damaged or
-    hostile header never makes the decoder allocate gigabytes.
-    """
-    p = Path(path)
-    width, height = check_image_file(p)
-    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-    if img is None or img.size == 0:
-        raise VisionError(f"{p}: not a readable image")
-    if img.shape[:2] not in ((height, width), (width, height)):  # (EXIF rotation)
-        raise VisionError(
-            f"{p}: the header declares {width} x {height} pixels, the image has "
-            f"{img.shape[1]} x {img.shape[0]}"
-        )
-    if img.dtype != np.uint8:
-        raise VisionError(f"{p}: only 8-bit images are supported, got {img.dtype}")
-    if img.ndim == 3 and img.shape[2] == 4:
-        img = cv2.cvtColor(img, cv2.COLOR_BGRA2RGB)
-    elif img.ndim == 3:
-        img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-    return img
-
-
-def expand_glob(pattern: str) -> list[Path]:
-    """Sorted files matching a glob pattern (``~`` expanded); raise if none."""
-    files = sorted(Path(p) for p in _glob.glob(os.path.expanduser(pattern)))
-    files = [f for f in files if f.is_file()]
-    if not files:
-        raise VisionError(f"no files match {pattern!r}")
-    return files
+    return out[5], out[6], float(out[0])
 
 
 def calibrate_stereo_files(

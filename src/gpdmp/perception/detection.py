@@ -12,7 +12,7 @@ never a wrong point.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import cv2
@@ -324,33 +324,12 @@ def _arc_span_deg(points: np.ndarray, u: float, v: float) -> float:
     return float(360.0 - np.degrees(gaps.max()))
 
 
-def detect_ball(
-    image: np.ndarray,
-    color: BallColor | None = None,
-    *,
-    min_area_px: float = 12.0,
-    min_roundness: float = 0.7,
-    min_solidity: float = 0.7,
-    min_arc_points: int = 12,
-    min_arc_deg: float = 100.0,
-    min_inlier_fraction: float = 0.4,
-    max_fit_residual_px: float = 0.6,
-    min_visible_fraction: float = 0.15,
-) -> Detection | None:
-    """Find the ball in an RGB image.
+@dataclass(frozen=True)
+class DetectionSettings:
+    """The checks a blob must pass to be taken for the ball (each also a keyword of :func:`detect_ball`).
 
-    A round blob clear of the image border gives its centroid. A blob cut by
-    the border or partly hidden (the ball held in the hand) is fitted with a
-    circle through its outline by RANSAC, so that the border and straight
-    occluding edges do not count; the circle must cover at least
-    ``min_arc_deg`` of outline.
-
-    Parameters
+    Attributes
     ----------
-    image
-        (H, W, 3) uint8 RGB.
-    color
-        The ball's colour (default :class:`BallColor`, saturated red).
     min_area_px
         Smallest visible blob taken for a ball, pixels.
     min_roundness
@@ -368,63 +347,149 @@ def detect_ball(
         (scaled up for big balls: ``max(max_fit_residual_px, 0.08 * radius)``).
     min_visible_fraction
         A partly visible ball must show at least this fraction of its disc.
+    """
+
+    min_area_px: float = 12.0
+    min_roundness: float = 0.7
+    min_solidity: float = 0.7
+    min_arc_points: int = 12
+    min_arc_deg: float = 100.0
+    min_inlier_fraction: float = 0.4
+    max_fit_residual_px: float = 0.6
+    min_visible_fraction: float = 0.15
+
+
+_SETTING_NAMES = tuple(f.name for f in fields(DetectionSettings))
+
+
+def detect_ball(
+    image: np.ndarray,
+    color: BallColor | None = None,
+    *,
+    settings: DetectionSettings | None = None,
+    **thresholds: float,
+) -> Detection | None:
+    """Find the ball in an RGB image.
+
+    A round blob clear of the image border gives its centroid. A blob cut by
+    the border or partly hidden (the ball held in the hand) is fitted with a
+    circle through its outline by RANSAC, so that the border and straight
+    occluding edges do not count; the circle must cover at least
+    ``min_arc_deg`` of outline.
+
+    Parameters
+    ----------
+    image
+        (H, W, 3) uint8 RGB.
+    color
+        The ball's colour (default :class:`BallColor`, saturated red).
+    settings
+        The blob checks (default :class:`DetectionSettings`).
+    **thresholds
+        Any field of :class:`DetectionSettings` (``min_area_px``, ``min_roundness``,
+        ``min_solidity``, ``min_arc_points``, ``min_arc_deg``, ``min_inlier_fraction``,
+        ``max_fit_residual_px``, ``min_visible_fraction``), overriding ``settings``.
 
     Returns
     -------
     Detection or None
         ``None`` when no blob of the colour passes the checks.
     """
+    unknown = sorted(set(thresholds) - set(_SETTING_NAMES))
+    if unknown:
+        raise TypeError(f"detect_ball() got an unexpected keyword argument {unknown[0]!r}")
+    s = replace(settings or DetectionSettings(), **thresholds)
     check_rgb(image)
-    color = color or BallColor()
+    blob = _largest_blob(image, color or BallColor(), s)
+    if blob is None:
+        return None
+    h, w = image.shape[:2]
+    best, filled, (x0, y0), area = blob
+    edge = edge_points(filled) + np.array([x0, y0], dtype=float)
+    pts = best.reshape(-1, 2)
+    on_border = (pts[:, 0] <= 0) | (pts[:, 0] >= w - 1) | (pts[:, 1] <= 0) | (pts[:, 1] >= h - 1)
+    if not np.any(on_border):
+        whole = _whole_ball(best, filled, (x0, y0), area, edge, s)
+        if whole is not None:
+            return whole
+    return _partial_ball(filled, (x0, y0), area, edge, (h, w), s)
+
+
+def _largest_blob(
+    image: np.ndarray, color: BallColor, s: DetectionSettings
+) -> tuple[np.ndarray, np.ndarray, tuple[int, int], float] | None:
+    """The largest blob of the colour: contour, filled mask of its box (plus a pixel),
+    the box's corner (x0, y0) and its area; None if there is none, too small or hollow."""
     h, w = image.shape[:2]
     mask = color.mask(image)
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     if not contours:
         return None
     best = max(contours, key=cv2.contourArea)
-    # work in the blob's bounding box (plus a pixel) from here on
     bx, by, bw, bh = cv2.boundingRect(best)
     x0, y0 = max(bx - 1, 0), max(by - 1, 0)
     x1, y1 = min(bx + bw + 1, w), min(by + bh + 1, h)
     filled = np.zeros((y1 - y0, x1 - x0), np.uint8)
     cv2.drawContours(filled, [best], -1, 255, thickness=cv2.FILLED, offset=(-x0, -y0))
     area = float(np.count_nonzero(filled))
-    if area < min_area_px:
+    if area < s.min_area_px:
         return None
     # holes (a highlight) are filled, but a hollow blob is no ball
-    if np.count_nonzero(mask[y0:y1, x0:x1] & filled) < min_solidity * area:
+    if np.count_nonzero(mask[y0:y1, x0:x1] & filled) < s.min_solidity * area:
         return None
-    edge = edge_points(filled) + np.array([x0, y0], dtype=float)
-    pts = best.reshape(-1, 2)
-    on_border = (pts[:, 0] <= 0) | (pts[:, 0] >= w - 1) | (pts[:, 1] <= 0) | (pts[:, 1] >= h - 1)
-    if not np.any(on_border):
-        (_, _), r_enc = cv2.minEnclosingCircle(best)
-        roundness = area / (math.pi * (r_enc + 0.5) ** 2)
-        # a whole ball's outline is an ellipse (a circle seen in perspective);
-        # a ball cut by an occluding edge's is not
-        whole = _ellipse_misfit_px(edge) <= max(0.75, 0.04 * r_enc)
-        if roundness >= min_roundness and whole:
-            m = cv2.moments(filled, binaryImage=True)
-            u, v = m["m10"] / m["m00"] + x0, m["m01"] / m["m00"] + y0
-            radius = math.sqrt(area / math.pi)
-            return Detection(float(u), float(v), radius, area, float(roundness), False, edge)
-    # partly visible: a circle through the outline, the border and occluders left out
+    return best, filled, (x0, y0), area
+
+
+def _whole_ball(
+    best: np.ndarray,
+    filled: np.ndarray,
+    corner: tuple[int, int],
+    area: float,
+    edge: np.ndarray,
+    s: DetectionSettings,
+) -> Detection | None:
+    """A round blob clear of the border: its centroid, or None if it looks cut."""
+    x0, y0 = corner
+    (_, _), r_enc = cv2.minEnclosingCircle(best)
+    roundness = area / (math.pi * (r_enc + 0.5) ** 2)
+    # a whole ball's outline is an ellipse (a circle seen in perspective);
+    # a ball cut by an occluding edge's is not
+    whole = _ellipse_misfit_px(edge) <= max(0.75, 0.04 * r_enc)
+    if not (roundness >= s.min_roundness and whole):
+        return None
+    m = cv2.moments(filled, binaryImage=True)
+    u, v = m["m10"] / m["m00"] + x0, m["m01"] / m["m00"] + y0
+    radius = math.sqrt(area / math.pi)
+    return Detection(float(u), float(v), radius, area, float(roundness), False, edge)
+
+
+def _partial_ball(
+    filled: np.ndarray,
+    corner: tuple[int, int],
+    area: float,
+    edge: np.ndarray,
+    image_hw: tuple[int, int],
+    s: DetectionSettings,
+) -> Detection | None:
+    """A partly visible ball: a circle through the outline, the border and occluders left out."""
+    x0, y0 = corner
+    h, w = image_hw
     fit = _robust_circle(edge, tol_px=0.8)
     if fit is None:
         return None
     u, v, r, inliers = fit
     arc = edge[inliers]
-    if len(arc) < min_arc_points or len(arc) < min_inlier_fraction * len(edge):
+    if len(arc) < s.min_arc_points or len(arc) < s.min_inlier_fraction * len(edge):
         return None
     if not (2.0 <= r <= 2.0 * max(h, w)):
         return None
     resid = float(np.sqrt(np.mean((np.hypot(arc[:, 0] - u, arc[:, 1] - v) - r) ** 2)))
-    if resid > max(max_fit_residual_px, 0.08 * r) or _arc_span_deg(arc, u, v) < min_arc_deg:
+    if resid > max(s.max_fit_residual_px, 0.08 * r) or _arc_span_deg(arc, u, v) < s.min_arc_deg:
         return None
     # the blob must lie inside its circle (up to a pixel) and show enough of it
     ys, xs = np.nonzero(filled)
     outside = np.hypot(xs + x0 - u, ys + y0 - v) > r + 1.0
-    if np.count_nonzero(outside) > 0.03 * area or area < min_visible_fraction * math.pi * r * r:
+    if np.count_nonzero(outside) > 0.03 * area or area < s.min_visible_fraction * math.pi * r * r:
         return None
     disc = np.zeros((h, w), np.uint8)
     shift = 4

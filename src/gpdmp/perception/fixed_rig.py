@@ -24,7 +24,7 @@ import json
 import math
 import os
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -397,24 +397,66 @@ def kabsch(source: Any, target: Any) -> tuple[np.ndarray, float]:
     return T, float(np.sqrt(np.mean(np.sum(res**2, axis=1))))
 
 
+@dataclass(frozen=True, eq=False)
+class FixedPairSettings:
+    """The views, postures and marker of :func:`calibrate_fixed_pair` (each also a keyword of it).
+
+    Attributes
+    ----------
+    board_poses
+        Base <- board poses (4, 4) to show the chessboard at; default ``n_views``
+        poses ``distance_m`` in front of the pair, planned with ``planning_rig``.
+    n_views, distance_m
+        How many board poses to plan, and their distance range from the pair, metres.
+    subpix_window
+        ``cornerSubPix`` window for 320 x 240 images (see :func:`find_chessboard`).
+    hand_postures_rad
+        Arm postures (N, n) at which the marker is seen; default ``n_hand``
+        postures reaching spread-out points of the task region the pair sees.
+    n_hand
+        How many hand postures to plan.
+    marker_offset_m
+        Where the ball sits on the tool, metres in the tip frame (default 4 cm
+        beyond the tip along its z axis; zeros: the tip itself, for arms
+        without :meth:`tip_pose`).
+    move_time_s
+        Duration of each arm move (minimum jerk), seconds.
+    planning_rig
+        Where the cameras roughly are, to plan board poses and hand postures
+        (default :meth:`FixedStereoRig.from_robot`, the simulated truth; on a
+        real robot, give rough poses or give the poses and postures yourself).
+        The result does not depend on it beyond that choice.
+    color
+        The ball's colour.
+    seed
+        Seed of the planned board poses and of the spread of hand positions.
+    """
+
+    board_poses: Sequence[np.ndarray] | None = None
+    n_views: int = 24
+    distance_m: tuple[float, float] = (0.25, 0.36)
+    subpix_window: tuple[int, int] = (4, 4)
+    hand_postures_rad: Any = None
+    n_hand: int = 14
+    marker_offset_m: Sequence[float] = (0.0, 0.0, 0.04)
+    move_time_s: float = 0.8
+    planning_rig: FixedStereoRig | None = None
+    color: BallColor | None = None
+    seed: int = 0
+
+
+_FIXED_PAIR_NAMES = tuple(f.name for f in fields(FixedPairSettings))
+
+
 def calibrate_fixed_pair(
     robot: Any,
     board: Chessboard | None = None,
     *,
-    board_poses: Sequence[np.ndarray] | None = None,
-    n_views: int = 24,
-    distance_m: tuple[float, float] = (0.25, 0.36),
-    hand_postures_rad: Any = None,
-    n_hand: int = 14,
+    settings: FixedPairSettings | None = None,
     show_board: Callable[[np.ndarray], None] | None = None,
     hide_board: Callable[[], None] | None = None,
     place_ball: Callable[[Any], None] | None = None,
-    marker_offset_m: Sequence[float] = (0.0, 0.0, 0.04),
-    planning_rig: FixedStereoRig | None = None,
-    move_time_s: float = 0.8,
-    color: BallColor | None = None,
-    subpix_window: tuple[int, int] = (4, 4),
-    seed: int = 0,
+    **keywords: Any,
 ) -> FixedStereoRig:
     """Calibrate a fixed stereo pair on the robot: intrinsics, stereo extrinsics, pose in the base frame.
 
@@ -444,19 +486,20 @@ def calibrate_fixed_pair(
         ``set_hand``, ``scene`` (:class:`gpdmp.sim.MujocoArmRobot`).
     board
         The chessboard (default the simulated scene's).
-    marker_offset_m
-        Where the ball sits on the tool for step 2, metres in the tip frame
-        (default 4 cm beyond the tip along its z axis; zeros: the tip itself,
-        for arms without :meth:`tip_pose`).
-    planning_rig
-        Where the cameras roughly are, to plan board poses and hand postures
-        (default :meth:`FixedStereoRig.from_robot`, the simulated truth; on a
-        real robot, give rough poses or give the poses and postures yourself).
-        The result does not depend on it beyond that choice.
-    move_time_s
-        Duration of each arm move (minimum jerk), seconds.
-    subpix_window
-        ``cornerSubPix`` window for 320 x 240 images (see :func:`find_chessboard`).
+    settings
+        The views, postures and marker (:class:`FixedPairSettings`; default
+        ``FixedPairSettings()``).
+    show_board, hide_board
+        ``show_board(T_base_board)`` poses the chessboard, ``hide_board()`` hides
+        it (default the robot's ``pose_chessboard`` and ``hide_chessboard``).
+    place_ball
+        ``place_ball(robot)`` fixes the ball to the tool (default
+        ``robot.attach_ball(marker_offset_m)``).
+    **keywords
+        Any field of :class:`FixedPairSettings` (``board_poses``, ``n_views``,
+        ``distance_m``, ``subpix_window``, ``hand_postures_rad``, ``n_hand``,
+        ``marker_offset_m``, ``move_time_s``, ``planning_rig``, ``color``,
+        ``seed``), overriding ``settings``.
 
     Returns
     -------
@@ -469,25 +512,56 @@ def calibrate_fixed_pair(
         Too few boards found (see :func:`calibrate_stereo`), fewer than 4 hand
         positions seen, or bad arguments.
     """
+    unknown = sorted(set(keywords) - set(_FIXED_PAIR_NAMES))
+    if unknown:
+        raise TypeError(f"calibrate_fixed_pair() got an unexpected keyword argument {unknown[0]!r}")
+    s = replace(settings or FixedPairSettings(), **keywords)
     board = board or _board_of(robot)
     show = show_board or getattr(robot, "pose_chessboard", None)
     hide = hide_board or getattr(robot, "hide_chessboard", None)
-    offset = np.asarray(marker_offset_m, dtype=float)
-    if offset.shape != (3,) or not np.all(np.isfinite(offset)):
-        raise VisionError(f"marker_offset_m must be 3 finite numbers, got {marker_offset_m!r}")
-    if np.any(offset != 0) and not hasattr(robot.kinematics, "tip_pose"):
-        raise VisionError("marker_offset_m needs an arm model with tip_pose (orientation)")
+    offset = _marker_offset(robot, s.marker_offset_m)
     place = place_ball or (lambda r: r.attach_ball(offset))
     if show is None:
         raise VisionError("give show_board= (the robot cannot pose a chessboard)")
     if not callable(place):
         raise VisionError("place_ball must be a callable place_ball(robot)")
-    if not (math.isfinite(move_time_s) and move_time_s > 0):
-        raise VisionError(f"move_time_s must be positive, got {move_time_s}")
-    plan = planning_rig or FixedStereoRig.from_robot(robot)
+    if not (math.isfinite(s.move_time_s) and s.move_time_s > 0):
+        raise VisionError(f"move_time_s must be positive, got {s.move_time_s}")
+    plan = s.planning_rig or FixedStereoRig.from_robot(robot)
+    stereo = _stereo_from_boards(robot, board, show, hide, plan, s)
+    # the pair in the left camera's frame, for triangulating the ball on the tool
+    cam_rig = FixedStereoRig.from_calibration(stereo, np.eye(4), name="camera frame")
+    estimator = FixedStereoEstimator(cam_rig, s.color)
+    postures = _hand_postures(robot, plan, s)
+    cam_pts, base_pts = _marker_points(robot, postures, estimator, place, offset, s.move_time_s)
+    T, rms, n_points = _hand_eye(np.array(cam_pts), np.array(base_pts))
+    return FixedStereoRig.from_calibration(
+        stereo, T, name="calibrated", hand_eye_rms_m=rms, n_points=n_points
+    )
+
+
+def _marker_offset(robot: Any, marker_offset_m: Sequence[float]) -> np.ndarray:
+    offset = np.asarray(marker_offset_m, dtype=float)
+    if offset.shape != (3,) or not np.all(np.isfinite(offset)):
+        raise VisionError(f"marker_offset_m must be 3 finite numbers, got {marker_offset_m!r}")
+    if np.any(offset != 0) and not hasattr(robot.kinematics, "tip_pose"):
+        raise VisionError("marker_offset_m needs an arm model with tip_pose (orientation)")
+    return offset
+
+
+def _stereo_from_boards(
+    robot: Any,
+    board: Chessboard,
+    show: Callable[[np.ndarray], None],
+    hide: Callable[[], None] | None,
+    plan: FixedStereoRig,
+    s: FixedPairSettings,
+) -> StereoCalibration:
+    """Step 1: the board shown at each pose, the image pairs grabbed, :func:`calibrate_stereo`."""
+    board_poses = s.board_poses
     if board_poses is None:
         board_poses = chessboard_poses(
-            plan, _NO_HEAD, board, n_views, distance_m=distance_m, seed=seed
+            plan, _NO_HEAD, board, s.n_views, distance_m=s.distance_m, seed=s.seed
         )  # type: ignore[arg-type]
     lefts, rights = [], []
     for pose in board_poses:
@@ -497,17 +571,18 @@ def calibrate_fixed_pair(
         rights.append(right)
     if hide is not None:
         hide()
-    stereo = calibrate_stereo(
+    return calibrate_stereo(
         lefts,
         rights,
         board,
         names=[f"view {i}" for i in range(len(lefts))],
-        subpix_window=subpix_window,
+        subpix_window=s.subpix_window,
     )
-    # the pair in the left camera's frame, for triangulating the held ball
-    cam_rig = FixedStereoRig.from_calibration(stereo, np.eye(4), name="camera frame")
-    estimator = FixedStereoEstimator(cam_rig, color)
 
+
+def _hand_postures(robot: Any, plan: FixedStereoRig, s: FixedPairSettings) -> np.ndarray:
+    """The given hand postures, or ``n_hand`` reaching spread-out task points the pair sees."""
+    hand_postures_rad = s.hand_postures_rad
     if hand_postures_rad is None:
         try:
             ws = robot.scene.workspace
@@ -519,10 +594,22 @@ def calibrate_fixed_pair(
         if np.count_nonzero(seen) < 4:
             raise VisionError("the cameras see fewer than 4 sampled hand positions")
         pts = ws.task_points_m[seen]
-        hand_postures_rad = _natural_postures(robot.kinematics, pts[_spread(pts, n_hand, seed)])
+        hand_postures_rad = _natural_postures(robot.kinematics, pts[_spread(pts, s.n_hand, s.seed)])
     postures = np.asarray(robot.kinematics.check_joints(hand_postures_rad), dtype=float)
     if postures.ndim != 2:
         raise VisionError(f"hand_postures_rad must have shape (N, n), got {postures.shape}")
+    return postures
+
+
+def _marker_points(
+    robot: Any,
+    postures: np.ndarray,
+    estimator: FixedStereoEstimator,
+    place: Callable[[Any], None],
+    offset: np.ndarray,
+    move_time_s: float,
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Step 2: the marker in the left camera's frame and in the base frame, at each posture seen."""
     cam_pts, base_pts = [], []
     for q in postures:
         move_arm(robot, q, move_time_s)
@@ -542,17 +629,19 @@ def calibrate_fixed_pair(
             f"the cameras saw the ball on the tool at only {len(cam_pts)} of {len(postures)} "
             "postures (need 4); choose postures in view"
         )
-    a, b = np.array(cam_pts), np.array(base_pts)
+    return cam_pts, base_pts
+
+
+def _hand_eye(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float, int]:
+    """Base <- left camera by :func:`kabsch`, refitted once without the outliers (more than
+    three times the median residual, and 2 mm); the pose, its RMS (m) and the points kept."""
     T, rms = kabsch(a, b)
     residual = np.linalg.norm(a @ T[:3, :3].T + T[:3, 3] - b, axis=1)
     keep = residual <= max(3.0 * float(np.median(residual)), 2e-3)
     if not np.all(keep) and np.count_nonzero(keep) >= 4:
         a, b = a[keep], b[keep]
         T, rms = kabsch(a, b)
-    cam_pts = list(a)
-    return FixedStereoRig.from_calibration(
-        stereo, T, name="calibrated", hand_eye_rms_m=rms, n_points=len(cam_pts)
-    )
+    return T, rms, len(a)
 
 
 # ---------------------------------------------------------------------- endpoints, accuracy
