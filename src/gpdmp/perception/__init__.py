@@ -33,7 +33,6 @@ from __future__ import annotations
 from gpdmp.perception.active import (
     DEFAULT_HEAD_OFFSET_RAD,
     BiasReport,
-    TrackResult,
     VisionErrorModel,
     calibrate_on_robot,
     camera_endpoints,
@@ -43,7 +42,6 @@ from gpdmp.perception.active import (
     move_arm,
     record_camera_endpoints,
     servo_onto_points,
-    track_and_locate,
     workspace_grid,
 )
 from gpdmp.perception.calibration import (
@@ -71,12 +69,14 @@ from gpdmp.perception.camera import (
 from gpdmp.perception.detection import (
     BallColor,
     Detection,
+    DetectionSettings,
     ball_direction,
     detect_ball,
     edge_points,
     fit_circle,
 )
 from gpdmp.perception.fixed_rig import (
+    FixedPairSettings,
     FixedStereoEstimator,
     FixedStereoRig,
     calibrate_fixed_pair,
@@ -100,6 +100,7 @@ from gpdmp.perception.stereo import (
     triangulate,
     triangulate_rig,
 )
+from gpdmp.perception.tracking import TrackResult, TrackSettings, track_and_locate
 
 __all__ = [
     "DEFAULT_HEAD_OFFSET_RAD",
@@ -113,6 +114,8 @@ __all__ = [
     "CameraIntrinsics",
     "Chessboard",
     "Detection",
+    "DetectionSettings",
+    "FixedPairSettings",
     "FixedStereoEstimator",
     "FixedStereoRig",
     "HeadServo",
@@ -121,6 +124,7 @@ __all__ = [
     "StereoCalibration",
     "StereoRig",
     "TrackResult",
+    "TrackSettings",
     "VisionErrorModel",
     "ball_direction",
     "calibrate_camera_from_corners",
