@@ -183,7 +183,7 @@ def test_minimum_jerk_reach_tracked_at_120hz(sim: MujocoRobot) -> None:
     assert sim.time_s == pytest.approx(len(traj) / 120.0)
     assert sim.data.time == pytest.approx(sim.time_s, abs=1e-9)
     err = np.abs(measured - traj)
-    # measured on this model: 0.22 deg worst joint (README, "The simulated HOAP-3")
+    # the servos track the planned path closely, but not perfectly
     assert np.max(err) < np.radians(0.3)
     assert np.max(err) > np.radians(0.01)  # it is a physical servo, not a teleport
     assert np.linalg.norm(sim.hand_position() - BALL) < 2e-3
@@ -320,8 +320,7 @@ def test_chessboard_renders_and_is_found(sim: MujocoRobot) -> None:
         nearest = np.linalg.norm(corners[:, None, :] - expected[None, :, :], axis=-1).argmin(axis=1)
         assert len(set(nearest.tolist())) == 54
         diff = corners - expected[nearest]
-        # every found corner is a true corner: within a pixel (0.6 px measured without
-        # anti-aliasing, 0.2 px with 4 samples) and unbiased
+        # every found corner is a true corner: within a pixel and unbiased
         assert np.max(np.linalg.norm(diff, axis=1)) < 1.0
         assert np.all(np.abs(diff.mean(axis=0)) < 0.3)
     sim.hide_chessboard()

@@ -591,8 +591,8 @@ class _JitteryBallWorld(_BallWorld):
 def test_track_and_locate_takes_the_ball_where_it_is_at_the_end_of_the_heads_range() -> None:
     """A ball below the lowest tilt: seen by both cameras, never centred; accepted once settled.
 
-    The detection's noise makes the command tremble: the old settle test (command
-    unchanged to 1e-6 rad) never fired and the loop ran all its updates.
+    The detection's noise makes the command tremble: a settle test on the command
+    (unchanged to 1e-6 rad) would never fire and the loop would run all its updates.
     """
     world = _JitteryBallWorld()
     world.ball = np.array([0.10, -0.15, 0.0])
@@ -602,7 +602,7 @@ def test_track_and_locate_takes_the_ball_where_it_is_at_the_end_of_the_heads_ran
     world.robot.wait_tick()
     res = track_and_locate(world.robot, TRUTH, ticks_per_update=1, max_updates=60)
     assert res.position_m is not None and not res.centred
-    assert res.n_updates <= 15, res.n_updates  # the old settle test ran all 60
+    assert res.n_updates <= 15, res.n_updates  # not all 60
     assert res.head_q[1] == pytest.approx(ROBOT.head_limits[1, 0], abs=1e-6)
     assert res.error_px is not None and res.error_px > 10
     assert np.linalg.norm(res.position_m - world.ball) < 3e-3

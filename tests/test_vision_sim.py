@@ -234,7 +234,7 @@ def test_sim_ball_beyond_the_heads_range_is_taken_where_it_is(
 ) -> None:
     """A ball below the lowest tilt: the head rests on its limit (sagging a little under
     gravity, the command trembling with the detection's noise) and the ball is taken
-    where it is, not centred, in a few updates (the old settle test ran all of them)."""
+    where it is, not centred, in a few updates (not after all of them)."""
     p = np.array([0.10, -0.15, 0.0])
     sim.set_ball(p)
     sim.look_at(p, teleport=True)

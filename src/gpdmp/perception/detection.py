@@ -107,8 +107,7 @@ class Detection:
         integers): the blob's centroid, or for a ball cut by the image border
         the centre of a circle fitted to its edge (it may lie outside the image).
         Under perspective the centroid of a sphere's image is slightly off the
-        image of the sphere's centre (up to about 0.5 px here);
-        :func:`ball_direction` corrects for that.
+        image of the sphere's centre; :func:`ball_direction` corrects for that.
     radius_px
         Apparent radius, pixels.
     area_px

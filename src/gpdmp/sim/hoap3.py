@@ -69,9 +69,7 @@ def sphere_image_centre(
     tangent cone of half-angle ``alpha = arcsin(r / d)`` around the viewing
     direction (angle ``theta`` to the optical axis) cuts the image plane in an
     ellipse whose centre lies radially at ``f (tan(theta + alpha) + tan(theta - alpha)) / 2``
-    instead of ``f tan(theta)``. For the simulated 1.75 cm ball at 25-35 cm the
-    difference is up to about 1.4 pixels near the image corners. The centroid
-    of the rendered ball agrees with this centre to 0.1 pixel.
+    instead of ``f tan(theta)``; the difference grows towards the image corners.
 
     Parameters
     ----------

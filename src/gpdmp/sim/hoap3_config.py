@@ -121,8 +121,8 @@ class SceneConfig:
         not need them).
     antialias_samples
         Multisampling of the off-screen renders (MuJoCo ``offsamples``). 0 (the
-        default) is about 3 times faster with Mesa's software renderer; 4 gives
-        smoother edges (chessboard corners about twice as precise).
+        default) renders fastest; 4 gives smoother edges (more precise
+        chessboard corners).
     """
 
     marked_points_m: tuple[tuple[float, float, float], ...] | None = None
