@@ -18,10 +18,12 @@ from gpdmp.perception import (
     CameraIntrinsics,
     Chessboard,
     Detection,
+    DetectionSettings,
     HeadServo,
     ServoGains,
     StereoCalibration,
     StereoRig,
+    TrackSettings,
     VisionErrorModel,
     ball_direction,
     calibrate_camera_from_corners,
@@ -564,6 +566,35 @@ class _BallWorld:
         self.ball = ROBOT.forward_kinematics(q)
 
 
+def test_detection_settings_are_the_keywords() -> None:
+    """A DetectionSettings object and the same thresholds as keywords give the same answer."""
+    img = disc_image(160.3, 120.7, 4.0)  # about 50 pixels
+    assert detect_ball(img) is not None
+    strict = DetectionSettings(min_area_px=80.0)
+    assert detect_ball(img, settings=strict) is None
+    assert detect_ball(img, min_area_px=80.0) is None
+    # a keyword overrides the settings object
+    a, b = detect_ball(img, settings=strict, min_area_px=12.0), detect_ball(img)
+    assert a is not None and b is not None and (a.u_px, a.v_px) == (b.u_px, b.v_px)
+    with pytest.raises(TypeError, match="min_area"):
+        detect_ball(img, min_area=3.0)
+
+
+def test_track_settings_are_the_keywords() -> None:
+    world = _BallWorld()
+    world.ball = np.array([0.2, -0.1, 0.04])
+    by_keyword = track_and_locate(world.robot, TRUTH, ticks_per_update=1, n_average=2)
+    world = _BallWorld()
+    world.ball = np.array([0.2, -0.1, 0.04])
+    by_settings = track_and_locate(
+        world.robot, TRUTH, settings=TrackSettings(ticks_per_update=1, n_average=2)
+    )
+    assert by_keyword.n_updates == by_settings.n_updates
+    np.testing.assert_array_equal(by_keyword.position_m, by_settings.position_m)
+    with pytest.raises(VisionError, match="at least 1"):
+        TrackSettings(n_average=0)
+
+
 def test_track_and_locate_on_a_robot() -> None:
     world = _BallWorld()
     world.ball = np.array([0.2, -0.1, 0.04])
@@ -926,7 +957,7 @@ def _png_with_header(width: int, height: int) -> bytes:
     ],
 )
 def test_header_size_matches_the_decoded_image(tmp_path, suffix, params, channels):
-    from gpdmp.perception.calibration import image_size_from_header
+    from gpdmp.perception.image_files import image_size_from_header
 
     rng = np.random.default_rng(len(suffix) + channels)
     shape = (37, 53) if channels == 1 else (37, 53, 3)
@@ -963,7 +994,7 @@ def test_read_image_refuses_a_huge_jpeg_header(tmp_path, monkeypatch):
 
 
 def test_check_image_file_limits(tmp_path):
-    from gpdmp.perception.calibration import MAX_IMAGE_SIDE_PX, check_image_file
+    from gpdmp.perception.image_files import MAX_IMAGE_SIDE_PX, check_image_file
 
     edge = tmp_path / "edge.png"
     edge.write_bytes(_png_with_header(MAX_IMAGE_SIDE_PX, MAX_IMAGE_SIDE_PX))

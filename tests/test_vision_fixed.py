@@ -10,6 +10,7 @@ import pytest
 from gpdmp.errors import VisionError
 from gpdmp.perception import (
     CameraIntrinsics,
+    FixedPairSettings,
     FixedStereoEstimator,
     FixedStereoRig,
     calibrate_fixed_pair,
@@ -124,6 +125,12 @@ def test_calibration_without_visible_boards_is_a_vision_error(sim):
         calibrate_fixed_pair(sim, board_poses=[far] * 4)
     with pytest.raises(VisionError, match="marker_offset_m"):
         calibrate_fixed_pair(sim, board_poses=[far] * 4, marker_offset_m=(0.0, 0.0))
+    with pytest.raises(VisionError, match="marker_offset_m"):  # the same through the settings
+        calibrate_fixed_pair(
+            sim, settings=FixedPairSettings(board_poses=[far] * 4, marker_offset_m=(0.0, 0.0))
+        )
+    with pytest.raises(TypeError, match="n_view"):
+        calibrate_fixed_pair(sim, n_view=3)
     sim.reset()
 
 

@@ -327,6 +327,38 @@ def test_bad_paths_and_inputs_give_clear_errors(reach, tmp_path):
 
 
 @needs_rerun
+def test_rerun_options_are_the_keywords(reach, tmp_path):
+    from gpdmp.apps.viz import RerunOptions, read_rrd
+
+    img = ball_image(100, 120)
+    pairs = [(0.0, img, img, None)]
+    by_keyword = log_reach(reach, KIN, tmp_path / "k.rrd", images=pairs, jpeg_quality=None)
+    by_options = log_reach(
+        reach, KIN, tmp_path / "o.rrd", images=pairs, options=RerunOptions(jpeg_quality=None)
+    )
+    jpeg = log_reach(reach, KIN, tmp_path / "j.rrd", images=pairs)
+
+    def image_rows(path):
+        entity = read_rrd(path)["world/camera/left/image"]
+        return {
+            c: [
+                v.tobytes() if getattr(v, "dtype", None) not in (None, object) else repr(v)
+                for v in values
+            ]
+            for c, values in entity.components.items()
+        }
+
+    assert by_keyword.entities == by_options.entities
+    assert image_rows(by_keyword.path) == image_rows(by_options.path)
+    assert image_rows(by_keyword.path) != image_rows(jpeg.path)  # the option took effect
+    with pytest.raises(VizError, match="jpeg_quality"):  # a keyword overrides the options
+        log_reach(reach, KIN, tmp_path / "x.rrd", options=RerunOptions(), jpeg_quality=0)
+    with pytest.raises(TypeError, match="jpeg"):
+        log_reach(reach, KIN, tmp_path / "x.rrd", jpeg=50)
+    assert not (tmp_path / "x.rrd").exists()
+
+
+@needs_rerun
 def test_logging_into_a_given_recording(reach, tmp_path):
     import rerun as rr
 
