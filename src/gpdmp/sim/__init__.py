@@ -13,6 +13,12 @@ Any arm: :class:`MujocoArmRobot` simulates an arm loaded from its MJCF/URDF
 description (:func:`gpdmp.robot.arm.load_arm`) in a scene built by
 :func:`build_arm_scene` (servos, a two-jaw hand, ball, plate, chessboard and a
 fixed stereo pair placed in front of the arm's workspace).
+
+Both simulators compose the same props (:mod:`gpdmp.sim.props`: :class:`Ball`, a
+mocap ball that rests, follows a scripted path or is held by the hand, and
+:class:`ChessboardProp`, the calibration board) and the same :class:`Recorder`
+(:mod:`gpdmp.sim.recording`), and share their timing, servo tick, cameras and
+renderers (:mod:`gpdmp.sim.base`).
 """
 
 from __future__ import annotations
@@ -36,7 +42,8 @@ from gpdmp.sim.hoap3_scene import (
     build_mjcf,
     look_at_rotation,
 )
-from gpdmp.sim.recording import SimRecording, write_gif
+from gpdmp.sim.props import Ball, BallPath, ChessboardProp
+from gpdmp.sim.recording import Recorder, SimRecording, write_gif
 
 __all__ = [
     "CV_TO_MJ_CAMERA",
@@ -44,9 +51,13 @@ __all__ = [
     "ArmSceneConfig",
     "ArmServoConfig",
     "ArmWorkspace",
+    "Ball",
+    "BallPath",
+    "ChessboardProp",
     "ChessboardSpec",
     "MujocoArmRobot",
     "MujocoRobot",
+    "Recorder",
     "SceneConfig",
     "ServoConfig",
     "SimRecording",
