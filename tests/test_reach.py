@@ -1,4 +1,4 @@
-"""Tests of the reaching controller (gpdmp.reach.controller)."""
+"""Tests of the reaching controller (gpdmp.reach): its parts, its phases, its runs."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 
 from gpdmp.core.dmp import DMP
 from gpdmp.errors import OutsideWorkspaceError, ReachError
-from gpdmp.reach.controller import (
+from gpdmp.reach import (
     AlphaBetaFilter,
     HeadCamera,
     KnownTargetEstimator,
@@ -18,10 +18,12 @@ from gpdmp.reach.controller import (
     ReachConfig,
     ReachController,
     ReachLog,
+    ReachTick,
     StereoEstimator,
     TargetPath,
 )
-from gpdmp.robot.hoap3 import HOAP3, KinematicRobot
+from gpdmp.robot.hoap3 import HOAP3
+from gpdmp.robot.protocols import KinematicRobot
 
 KIN = HOAP3()
 Q0 = np.array(KIN.initial_posture_rad)
@@ -527,6 +529,71 @@ def test_failed_run_is_not_a_demonstration():
     ctl, _out = run(KnownTargetEstimator(np.array([0.30, -0.15, 0.05])))
     with pytest.raises(ReachError, match="successful"):
         ctl.log.to_demonstration()
+
+
+def _tick(i: int, **changes) -> ReachTick:
+    values = dict(
+        time_s=i * DT,
+        phase=Phase.REACH,
+        estimate_m=np.full(3, float(i)),
+        filtered_m=None,
+        true_target_m=TARGET,
+        goal_target_m=TARGET,
+        q_cmd_rad=Q0 + i,
+        q_meas_rad=Q0,
+        goal_rad=None,
+        head_rad=np.array([0.1, -0.2]),
+        target_speed_m_s=0.0,
+        control_s=1e-4,
+        control_cpu_s=1e-4,
+        estimate_s=0.0,
+    )
+    values.update(changes)
+    return ReachTick(**values)
+
+
+def test_log_records_typed_ticks_and_grows():
+    log = ReachLog(2, 120.0)
+    for i in range(3):
+        log.record(_tick(i, filtered_m=TARGET if i == 2 else None))
+    assert len(log) == 3 and log.capacity == 4  # doubled once
+    np.testing.assert_array_equal(log.phase, [int(Phase.REACH)] * 3)
+    np.testing.assert_array_equal(log.q_cmd_rad, [Q0, Q0 + 1, Q0 + 2])
+    np.testing.assert_array_equal(log.estimate_m[:, 0], [0.0, 1.0, 2.0])
+    assert np.all(np.isnan(log.filtered_m[:2])) and np.array_equal(log.filtered_m[2], TARGET)
+    assert np.all(np.isnan(log.goal_rad))  # None: not moving to the target
+    with pytest.raises(ValueError):
+        log.record(_tick(3, q_cmd_rad=np.zeros(7)))  # not this arm's joints
+
+
+def test_phases_say_what_they_do():
+    vision = {p for p in Phase if p.uses_vision}
+    assert vision == {Phase.SEARCH, Phase.SERVO, Phase.ESTIMATE, Phase.CHECK, Phase.REACH}
+    speed = {p for p in Phase if p.checks_target_speed}
+    assert speed == {Phase.ESTIMATE, Phase.CHECK, Phase.REACH}
+    assert {p for p in Phase if p.moves_to_target} == {Phase.REACH}
+    assert {p for p in Phase if p.is_final} == {Phase.DONE, Phase.STOPPED}
+    assert [int(p) for p in Phase] == list(range(9))  # the log's phase codes
+
+
+def test_every_phase_has_its_own_handler():
+    from gpdmp.reach.phases import phase_handlers
+
+    handlers = phase_handlers(KIN.joint_limits_rad)
+    assert set(handlers) == set(Phase)
+    assert all(h.phase is p for p, h in handlers.items())
+    assert len({id(h) for h in handlers.values()}) == len(Phase)
+    assert handlers is not phase_handlers(KIN.joint_limits_rad)  # fresh state per run
+
+
+def test_the_controller_module_keeps_its_names():
+    import gpdmp.reach
+    import gpdmp.reach.controller
+
+    for name in gpdmp.reach.controller.__all__:
+        assert getattr(gpdmp.reach, name) is getattr(gpdmp.reach.controller, name), name
+    for name in ("LOG_INITIAL_ROWS", "MAX_RUN_TIME_S", "STOP_KINDS", "slow_factor", "Phase"):
+        assert hasattr(gpdmp.reach.controller, name), name
 
 
 def test_timing_is_recorded(static_run):

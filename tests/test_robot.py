@@ -1,10 +1,11 @@
-"""HOAP-3 kinematics against the manual's test vectors, and the kinematic robot."""
+"""HOAP-3 kinematics against the manual's test vectors, the robot protocols and the kinematic robot."""
 
 import numpy as np
 import pytest
 
 from gpdmp.errors import RobotError
-from gpdmp.robot.hoap3 import HOAP3, HOAP3Dimensions, KinematicRobot, Robot
+from gpdmp.robot.hoap3 import HOAP3, HOAP3Dimensions
+from gpdmp.robot.protocols import KinematicRobot, Robot
 
 DEG = np.pi / 180
 # (q in degrees, hand in metres) from ../shared/reference/hoap3.md
@@ -156,7 +157,7 @@ def test_camera_spec_project_matches_the_vision_pinhole():
 
 def test_hoap3_implements_the_arm_model_protocol() -> None:
     from gpdmp.robot.arm import ArmModel, HOAP3Arm
-    from gpdmp.robot.hoap3 import ActiveHead, Robot, StereoCameras
+    from gpdmp.robot.protocols import ActiveHead, StereoCameras
 
     kin = HOAP3()
     assert isinstance(kin, ArmModel)
@@ -175,3 +176,48 @@ def test_hoap3_implements_the_arm_model_protocol() -> None:
     robot.command_head([5.0, -5.0])  # clipped into the head ranges
     robot.wait_tick()
     np.testing.assert_allclose(robot.read_head(), [kin.head_limits[0, 1], kin.head_limits[1, 0]])
+
+
+def test_the_protocols_live_in_one_place_and_import_from_the_old_paths() -> None:
+    import gpdmp.robot
+    import gpdmp.robot.hoap3
+    import gpdmp.robot.protocols
+
+    names = (
+        "Robot",
+        "ActiveHead",
+        "StereoCameras",
+        "HeadKinematics",
+        "SinglePoseHeadKinematics",
+        "KinematicRobot",
+        "head_joint_count",
+        "arm_joint_count",
+        "arm_limits_rad",
+    )
+    for name in names:
+        obj = getattr(gpdmp.robot.protocols, name)
+        assert getattr(gpdmp.robot, name) is obj, name
+        assert getattr(gpdmp.robot.hoap3, name) is obj, name
+        assert obj.__module__ == "gpdmp.robot.protocols", name
+
+
+def test_hoap3_poses_a_camera_for_one_posture_as_its_batched_chain() -> None:
+    from gpdmp.robot.protocols import HeadKinematics, SinglePoseHeadKinematics
+
+    kin = HOAP3()
+    assert isinstance(kin, HeadKinematics) and isinstance(kin, SinglePoseHeadKinematics)
+    rng = np.random.default_rng(4)
+    lim = kin.head_limits
+    for eye in ("left", "right"):
+        for head in rng.uniform(lim[:, 0], lim[:, 1], size=(25, 2)):
+            np.testing.assert_allclose(
+                kin.camera_pose_single(head, eye), kin.camera_pose(head, eye), rtol=0, atol=1e-12
+            )
+    other = HOAP3(dimensions=HOAP3Dimensions(head_link1_m=0.2))  # its own rows, not the default's
+    head = np.array([0.3, -0.2])
+    np.testing.assert_allclose(
+        other.camera_pose_single(head, "right"), other.camera_pose(head, "right"), atol=1e-12
+    )
+    assert not np.allclose(other.camera_pose_single(head), kin.camera_pose_single(head))
+    with pytest.raises(RobotError, match="eye"):
+        kin.camera_pose_single(head, "middle")

@@ -17,15 +17,17 @@ from hypothesis import strategies as st
 
 from gpdmp.core.dmp import DMP
 from gpdmp.errors import GpdmpError, ReachError, RobotError, SafetyViolation
-from gpdmp.reach.controller import (
+from gpdmp.reach import (
     LOG_INITIAL_ROWS,
     KnownTargetEstimator,
     Phase,
     ReachConfig,
     ReachController,
     ReachLog,
+    ReachTick,
 )
-from gpdmp.robot.hoap3 import HOAP3, KinematicRobot, Robot
+from gpdmp.robot.hoap3 import HOAP3
+from gpdmp.robot.protocols import KinematicRobot, Robot
 from gpdmp.robot.safety import (
     DEFAULT_MAX_ACCELERATION_RAD_S2,
     DEFAULT_MAX_VELOCITY_RAD_S,
@@ -748,9 +750,12 @@ def test_log_does_not_allocate_the_time_limit_up_front():
     with pytest.raises(ReachError, match="capacity"):
         ReachLog(10**9, 120.0)
     log = ReachLog(4, 120.0)
-    for _ in range(3):
-        log._grow()
-    assert log.capacity == 32  # doubling
+    nan3 = np.full(3, np.nan)
+    tick = ReachTick(0.0, Phase.SEARCH, nan3, None, None, nan3, Q0, Q0, None, np.zeros(2),
+                     0.0, 0.0, 0.0, 0.0)  # fmt: skip
+    for _ in range(17):
+        log.record(tick)
+    assert (len(log), log.capacity) == (17, 32)  # doubling: 4, 8, 16, 32
 
 
 def test_run_argument_is_bounded():

@@ -1,5 +1,4 @@
-"""The HOAP-3 humanoid's kinematics and the robot protocols (:class:`Robot`, :class:`ActiveHead`,
-:class:`StereoCameras`).
+"""The HOAP-3 humanoid's kinematics: the right arm and the pan-tilt head with its two cameras.
 
 The right arm (shoulder pitch, roll, yaw and elbow) and the pan-tilt head are
 built from the modified (Craig) Denavit-Hartenberg table of the HOAP-3 manual
@@ -11,38 +10,12 @@ shape ``(..., 3)`` (positions), ``(..., 4, 4)`` (frames) or ``(..., 3, 4)``
 (Jacobians). It implements the :class:`gpdmp.robot.arm.ArmModel` protocol (``name``,
 ``joint_names``, ``n_joints``, ``joint_limits_rad``, ``velocity_limits_rad_s``,
 ``initial_posture_rad``, ``description_hash`` and the kinematics methods), so
-it can be used wherever any arm can.
+it can be used wherever any arm can, and the head protocol
+:class:`gpdmp.robot.protocols.SinglePoseHeadKinematics`.
 
-Bring your own robot
---------------------
-The reaching controller (:class:`gpdmp.reach.controller.ReachController`) talks to three
-separate, runtime-checkable protocols; implement the ones your robot has:
-
-* :class:`Robot` (required), the arm: ``kinematics`` (any
-  :class:`gpdmp.robot.arm.ArmModel`), ``control_rate_hz``, ``time_s``, ``read_arm()``
-  -> (n,), ``command_arm(q (n,))``, ``set_hand(closed)``, ``wait_tick()``. These
-  work on one posture at a time (not batched). The kinematics must give
-  ``joint_names`` (n names), ``n_joints``, ``joint_limits_rad`` (n, 2),
-  ``velocity_limits_rad_s`` ((n,) or None: the guard's default 6 rad/s),
-  ``initial_posture_rad`` (n,), ``description_hash``, ``check_joints``,
-  ``within_limits``, ``clip_to_limits``, ``inverse_kinematics(target_m, q0)``,
-  and *batched* ``forward_kinematics(q (..., n)) -> (..., 3)``,
-  ``jacobian(q) -> (..., 3, n)`` and ``forward_kinematics_and_jacobian`` (the
-  skill's refinement and the log call them on many postures at once).
-* :class:`ActiveHead` (optional), a moving head with the cameras: ``read_head()``
-  -> (h,), ``command_head(head (h,))``; the kinematics then gives
-  ``head_limits`` (h, 2) and ``camera_pose(head_q, eye)`` (4, 4) (base <-
-  camera, OpenCV axes), and optionally ``camera`` (a :class:`CameraSpec`, for the
-  field of view). **No head**: leave ``head_limits`` out of the kinematics and
-  either omit the head methods or return an empty ``(0,)`` reading and accept an
-  empty command (:class:`KinematicRobot` and :class:`gpdmp.sim.MujocoArmRobot`
-  do the latter). The controller then skips SEARCH and SERVO.
-* :class:`StereoCameras` (optional): ``grab_images()`` -> (left, right) RGB
-  images, for the vision estimators (head cameras or a fixed pair).
-
-:class:`KinematicRobot` implements them without physics for any arm
-(commands are reached exactly at the next tick); the MuJoCo implementations
-live in :mod:`gpdmp.sim`.
+The robot protocols (:class:`Robot`, :class:`ActiveHead`, :class:`StereoCameras`,
+:class:`KinematicRobot` and the joint-count helpers) live in
+:mod:`gpdmp.robot.protocols`; they are re-exported here.
 """
 
 from __future__ import annotations
@@ -50,11 +23,42 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import numpy as np
 
 from gpdmp.errors import RobotError
+from gpdmp.robot.protocols import (
+    ActiveHead,
+    HeadKinematics,
+    KinematicRobot,
+    Robot,
+    SinglePoseHeadKinematics,
+    StereoCameras,
+    arm_joint_count,
+    arm_limits_rad,
+    head_joint_count,
+)
+
+__all__ = [
+    "ARM_JOINT_NAMES",
+    "HEAD_JOINT_NAMES",
+    "HOAP3",
+    "ActiveHead",
+    "CameraSpec",
+    "DHRow",
+    "HOAP3Dimensions",
+    "HeadKinematics",
+    "JointLimits",
+    "KinematicRobot",
+    "Robot",
+    "SinglePoseHeadKinematics",
+    "StereoCameras",
+    "arm_joint_count",
+    "arm_limits_rad",
+    "dh_transform",
+    "head_joint_count",
+]
 
 ARM_JOINT_NAMES: tuple[str, ...] = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow")
 HEAD_JOINT_NAMES: tuple[str, ...] = ("head_pan", "head_tilt")
@@ -209,6 +213,19 @@ def dh_transform(a: np.ndarray, alpha: np.ndarray, d: np.ndarray, theta: np.ndar
     out[..., 2, 3] = ca * d
     out[..., 3, 3] = 1.0
     return out
+
+
+def _dh_single(a: float, alpha: float, d: float, theta: float) -> np.ndarray:
+    """One modified-DH transform (4, 4) in scalar maths: the same matrix as :func:`dh_transform`."""
+    ca, sa, ct, st = math.cos(alpha), math.sin(alpha), math.cos(theta), math.sin(theta)
+    return np.array(
+        [
+            [ct, -st, 0.0, a],
+            [ca * st, ca * ct, -sa, -sa * d],
+            [sa * st, sa * ct, ca, ca * d],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
 
 
 def _chain(rows: tuple[DHRow, ...], q: np.ndarray, joint_order: tuple[str, ...]) -> np.ndarray:
@@ -422,8 +439,8 @@ class HOAP3:
         """Hand position (..., 3) metres and positional Jacobian (..., 3, 4) m/rad together.
 
         The same values as :meth:`forward_kinematics` and :meth:`jacobian`; for one
-        posture (shape (4,)) a lean scalar path (a few tens of microseconds instead
-        of hundreds), for the skill's kinematic refinement in the control loop.
+        posture (shape (4,)) a scalar path without the batched array machinery, for
+        the skill's kinematic refinement in the control loop.
         """
         qa = np.asarray(q, dtype=float)
         if qa.shape != (4,) or not np.all(np.isfinite(qa)):
@@ -449,7 +466,7 @@ class HOAP3:
         hand = frame[:3, 3] + frame[:3, :3] @ np.array([0.0, self.dimensions.arm_link3_m, 0.0])
         u = np.array(axes)
         v = hand - np.array(origins)
-        # the cross products u x v by hand (np.cross costs tens of microseconds)
+        # the cross products u x v by hand (np.cross is slow on single vectors)
         jac = (u[:, [1, 2, 0]] * v[:, [2, 0, 1]] - u[:, [2, 0, 1]] * v[:, [1, 2, 0]]).T
         return hand, jac
 
@@ -527,7 +544,29 @@ class HOAP3:
             q = np.broadcast_to(natural, (*lead, 4)).copy()
         else:
             q = np.broadcast_to(self.check_joints(q_start), (*lead, 4)).copy()
-        q = self.clip_to_limits(q)
+        q = self._damped_least_squares(
+            target, self.clip_to_limits(q), natural, (posture_gain, damping, tol_m), max_iterations
+        )
+        if strict:
+            miss = np.linalg.norm(target - self.forward_kinematics(q), axis=-1)
+            if np.any(miss > strict_tol_m):
+                worst = float(np.max(miss))
+                raise RobotError(
+                    f"target out of reach: inverse kinematics misses by {worst * 1000:.1f} mm "
+                    "within the joint ranges"
+                )
+        return q
+
+    def _damped_least_squares(
+        self,
+        target: np.ndarray,
+        q: np.ndarray,
+        natural: np.ndarray,
+        gains: tuple[float, float, float],
+        max_iterations: int,
+    ) -> np.ndarray:
+        """The iteration of :meth:`inverse_kinematics` from ``q``; ``gains``: (posture gain, damping, tolerance)."""
+        posture_gain, damping, tol_m = gains
         lim = self.joint_limits
         eye3 = np.eye(3)
         eye4 = np.eye(4)
@@ -542,14 +581,6 @@ class HOAP3:
             null = eye4 - pinv @ jac
             step = step + (null @ (posture_gain * (natural - q))[..., None])[..., 0]
             q = np.clip(q + step, lim[:, 0], lim[:, 1])
-        if strict:
-            miss = np.linalg.norm(target - self.forward_kinematics(q), axis=-1)
-            if np.any(miss > strict_tol_m):
-                worst = float(np.max(miss))
-                raise RobotError(
-                    f"target out of reach: inverse kinematics misses by {worst * 1000:.1f} mm "
-                    "within the joint ranges"
-                )
         return q
 
     # ------------------------------------------------------------------ head
@@ -585,6 +616,45 @@ class HOAP3:
         """Pose of one eye's camera in the base frame (base <- camera), shape (..., 4, 4)."""
         return self.head_frame(head_q) @ self.camera_in_head(eye)
 
+    @functools.cached_property
+    def _head_chains(self) -> dict[str, tuple[np.ndarray, DHRow, DHRow, np.ndarray]]:
+        """Per eye: the fixed chest transform, the pan and tilt rows and the camera in the tilt frame."""
+        chest, pan, tilt = self.head_dh
+        chest_tf = _dh_single(chest.a_m, chest.alpha_rad, chest.d_m, chest.theta_offset_rad)
+        chest_tf.flags.writeable = False
+        chains = {}
+        for eye in ("left", "right"):
+            cam = self.camera_in_head(eye)
+            cam.flags.writeable = False
+            chains[eye] = (chest_tf, pan, tilt, cam)
+        return chains
+
+    def camera_pose_single(self, head_q: Any, eye: str = "right") -> np.ndarray:
+        """Pose of one eye's camera (4, 4) for one head posture (pan, tilt) in radians, unchecked.
+
+        The same transform as :meth:`camera_pose` (:attr:`head_dh` and
+        :meth:`camera_in_head`), written out in scalar maths for one posture: what
+        the reaching controller's head camera evaluates every control tick
+        (:class:`gpdmp.robot.protocols.SinglePoseHeadKinematics`).
+        """
+        chain = self._head_chains.get(eye)
+        if chain is None:
+            raise RobotError(f"eye must be 'left' or 'right', got {eye!r}")
+        chest, pan_row, tilt_row, cam = chain
+        pan = _dh_single(
+            pan_row.a_m,
+            pan_row.alpha_rad,
+            pan_row.d_m,
+            pan_row.theta_offset_rad + pan_row.sign * float(head_q[0]),
+        )
+        tilt = _dh_single(
+            tilt_row.a_m,
+            tilt_row.alpha_rad,
+            tilt_row.d_m,
+            tilt_row.theta_offset_rad + tilt_row.sign * float(head_q[1]),
+        )
+        return chest @ pan @ tilt @ cam
+
     def camera_poses(self, head_q: object) -> tuple[np.ndarray, np.ndarray]:
         """Poses (left, right) of both cameras in the base frame, each (..., 4, 4)."""
         head = self.head_frame(head_q)
@@ -595,224 +665,3 @@ class HOAP3:
         head_q = self.check_head(head_q)
         lim = self.head_limits
         return np.clip(head_q, lim[:, 0], lim[:, 1])
-
-
-@runtime_checkable
-class Robot(Protocol):
-    """The arm part of a robot: what the reaching controller needs; implement it for yours.
-
-    The controller runs one loop iteration per control tick: it reads the arm,
-    commands the arm (and the head, when there is one), then calls
-    :meth:`wait_tick`, which returns when the next tick starts (a real robot
-    sleeps until its deadline; a simulator advances its physics by one tick).
-    Units: radians (metres for slide joints) and seconds. Every method works on
-    one posture (shape ``(n,)``); nothing here is batched.
-    """
-
-    @property
-    def kinematics(self) -> Any:
-        """The arm's kinematic model: any :class:`gpdmp.robot.arm.ArmModel` (e.g. :class:`HOAP3`)."""
-        ...
-
-    @property
-    def control_rate_hz(self) -> float:
-        """The fixed control rate (the HOAP-3 runs at 120 Hz)."""
-        ...
-
-    @property
-    def time_s(self) -> float:
-        """Time since the robot was started, seconds (one control period per tick)."""
-        ...
-
-    def read_arm(self) -> np.ndarray:
-        """Measured arm joint angles (n,), radians."""
-        ...
-
-    def command_arm(self, q_rad: np.ndarray) -> None:
-        """Command arm joint positions (n,), radians, to be reached at the next tick."""
-        ...
-
-    def set_hand(self, closed: bool) -> None:
-        """Close (True) or open (False) the hand."""
-        ...
-
-    def wait_tick(self) -> None:
-        """Block until the next control tick (simulators advance time here)."""
-        ...
-
-
-@runtime_checkable
-class ActiveHead(Protocol):
-    """A moving head carrying the cameras (the HOAP-3's pan-tilt head).
-
-    Its joint ranges come from the kinematics (``kinematics.head_limits``, (h, 2)
-    radians) and its camera poses from ``kinematics.camera_pose(head_q, eye)``.
-    A robot without a head either lacks these methods or returns an empty
-    reading: ``read_head()`` of shape ``(0,)`` and ``command_head`` accepting only
-    an empty array (the convention of :class:`KinematicRobot` and
-    :class:`gpdmp.sim.MujocoArmRobot`).
-    """
-
-    def read_head(self) -> np.ndarray:
-        """Measured head joint angles (h,), radians (h = 0: no head)."""
-        ...
-
-    def command_head(self, head_rad: np.ndarray) -> None:
-        """Command head joint angles (h,), radians."""
-        ...
-
-
-@runtime_checkable
-class StereoCameras(Protocol):
-    """A stereo camera pair (on a head, or fixed in the world)."""
-
-    def grab_images(self) -> tuple[np.ndarray, np.ndarray]:
-        """The current left and right camera images, each (H, W, 3) uint8 RGB."""
-        ...
-
-
-def head_joint_count(kinematics: Any) -> int:
-    """Number of head joints of a kinematic model: rows of ``head_limits`` (0 when it has none)."""
-    lim = getattr(kinematics, "head_limits", None)
-    if lim is None:
-        return 0
-    arr = np.asarray(lim, dtype=float)
-    if arr.ndim != 2 or arr.shape[1] != 2:
-        raise RobotError(f"kinematics.head_limits must have shape (h, 2), got {arr.shape}")
-    return int(arr.shape[0])
-
-
-def arm_joint_count(kinematics: Any) -> int:
-    """Number of arm joints of a kinematic model (``n_joints``, else the rows of its limits)."""
-    n = getattr(kinematics, "n_joints", None)
-    if n is not None:
-        return int(n)
-    lim = getattr(kinematics, "joint_limits_rad", None)
-    if lim is None:
-        lim = kinematics.joint_limits
-    return int(np.asarray(lim).shape[0])
-
-
-def arm_limits_rad(kinematics: Any) -> np.ndarray:
-    """The arm's (n, 2) joint ranges: ``joint_limits_rad``, else ``joint_limits`` (older models)."""
-    lim = getattr(kinematics, "joint_limits_rad", None)
-    if lim is None:
-        lim = kinematics.joint_limits
-    return np.asarray(lim, dtype=float)
-
-
-class KinematicRobot:
-    """A robot without physics: commanded positions are reached at the next tick.
-
-    Works for any arm (any :class:`gpdmp.robot.arm.ArmModel`, n joints). It has a head
-    only when the kinematics describes one (``head_limits`` and ``camera_pose``,
-    as :class:`HOAP3` does); otherwise :meth:`read_head` returns an empty array
-    ``(0,)`` and :meth:`command_head` accepts only an empty array. It has no
-    cameras unless ``render`` is given: a callable ``render(robot) -> (left, right)``.
-    Useful to test controllers, and as a template for real robots.
-
-    Parameters
-    ----------
-    kinematics
-        The kinematic model (default :class:`HOAP3`): any ``ArmModel``.
-    control_rate_hz
-        The control rate; :meth:`wait_tick` advances time by one period.
-    q0_rad
-        Initial arm posture (n,) (default the model's ``initial_posture_rad``),
-        clipped into the joint ranges.
-    render
-        Optional ``render(robot) -> (left, right)`` images for :meth:`grab_images`.
-
-    Raises
-    ------
-    RobotError
-        A bad control rate, or an initial posture of the wrong shape or not finite.
-    """
-
-    def __init__(
-        self,
-        kinematics: Any | None = None,
-        control_rate_hz: float = 120.0,
-        q0_rad: np.ndarray | None = None,
-        render: object | None = None,
-    ) -> None:
-        if not (np.isfinite(control_rate_hz) and control_rate_hz > 0):
-            raise RobotError(f"control_rate_hz must be positive, got {control_rate_hz}")
-        self._kin = kinematics if kinematics is not None else HOAP3()
-        self._rate = float(control_rate_hz)
-        self._n = arm_joint_count(self._kin)
-        q0 = self._kin.initial_posture_rad if q0_rad is None else q0_rad
-        q0 = self._kin.check_joints(np.asarray(q0, dtype=float))
-        if q0.shape != (self._n,):
-            raise RobotError(f"q0_rad must have shape ({self._n},), got {q0.shape}")
-        self._q = np.array(self._kin.clip_to_limits(q0), dtype=float)
-        self._q_cmd = self._q.copy()
-        self._h = head_joint_count(self._kin) if hasattr(self._kin, "camera_pose") else 0
-        self._head = np.zeros(self._h)
-        self._head_cmd = np.zeros(self._h)
-        self._ticks = 0
-        self._render = render
-        self.hand_closed = False
-
-    @property
-    def kinematics(self) -> Any:
-        return self._kin
-
-    @property
-    def control_rate_hz(self) -> float:
-        return self._rate
-
-    @property
-    def time_s(self) -> float:
-        return self._ticks / self._rate
-
-    @property
-    def n_joints(self) -> int:
-        """Number of arm joints."""
-        return self._n
-
-    @property
-    def has_head(self) -> bool:
-        """Whether the robot has a moving head (the kinematics describes one)."""
-        return self._h > 0
-
-    def read_arm(self) -> np.ndarray:
-        return self._q.copy()
-
-    def command_arm(self, q_rad: np.ndarray) -> None:
-        q = self._kin.check_joints(q_rad)
-        if q.shape != (self._n,):
-            raise RobotError(f"arm command must have shape ({self._n},), got {q.shape}")
-        self._q_cmd = np.array(self._kin.clip_to_limits(q), dtype=float)
-
-    def read_head(self) -> np.ndarray:
-        return self._head.copy()
-
-    def command_head(self, pan_tilt_rad: np.ndarray) -> None:
-        if self._h == 0:
-            head = np.asarray(pan_tilt_rad, dtype=float)
-            if head.size != 0:
-                raise RobotError(
-                    f"this robot has no head: head command must be empty, got shape {head.shape}"
-                )
-            return
-        head = np.asarray(pan_tilt_rad, dtype=float)
-        if head.shape != (self._h,):
-            raise RobotError(f"head command must have shape ({self._h},), got {head.shape}")
-        if not np.all(np.isfinite(head)):
-            raise RobotError("head joint angles contain NaN or inf")
-        lim = np.asarray(self._kin.head_limits, dtype=float)
-        self._head_cmd = np.clip(head, lim[:, 0], lim[:, 1])
-
-    def set_hand(self, closed: bool) -> None:
-        self.hand_closed = bool(closed)
-
-    def grab_images(self) -> tuple[np.ndarray, np.ndarray]:
-        if self._render is None:
-            raise RobotError("this KinematicRobot has no cameras (pass render=...)")
-        return self._render(self)  # type: ignore[operator]
-
-    def wait_tick(self) -> None:
-        self._q = self._q_cmd.copy()
-        self._head = self._head_cmd.copy()
-        self._ticks += 1
