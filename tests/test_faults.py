@@ -1,4 +1,4 @@
-"""One test per fault of issue 12, plus the CLI's bad values (Hypothesis) and the reach faults.
+"""One test per fault the library must survive, plus the CLI's bad values (Hypothesis) and the reach faults.
 
 Each case expects a clear gpdmp error (a ``GpdmpError`` subclass in the API; one
 line ``error: ...`` on stderr and exit code 2 in the CLI, never a traceback) or
@@ -60,7 +60,7 @@ from gpdmp.learning.database import (
     write_npz,
 )
 from gpdmp.learning.skill import Skill
-from gpdmp.reach.controller import (
+from gpdmp.reach import (
     KnownTargetEstimator,
     Phase,
     ReachConfig,
@@ -68,7 +68,8 @@ from gpdmp.reach.controller import (
     ReachLog,
     TargetPath,
 )
-from gpdmp.robot.hoap3 import HOAP3, KinematicRobot
+from gpdmp.robot.hoap3 import HOAP3
+from gpdmp.robot.protocols import KinematicRobot
 
 settings.register_profile(
     "gpdmp-faults",

@@ -577,13 +577,16 @@ def test_phases_say_what_they_do():
 
 
 def test_every_phase_has_its_own_handler():
-    from gpdmp.reach.phases import phase_handlers
+    from gpdmp.reach.phases import ReachHandler, phase_handlers
 
-    handlers = phase_handlers(KIN.joint_limits_rad)
+    reach = ReachHandler(KIN.joint_limits_rad)
+    handlers = phase_handlers(reach)
     assert set(handlers) == set(Phase)
     assert all(h.phase is p for p, h in handlers.items())
+    assert handlers[Phase.REACH] is reach
     assert len({id(h) for h in handlers.values()}) == len(Phase)
-    assert handlers is not phase_handlers(KIN.joint_limits_rad)  # fresh state per run
+    again = phase_handlers(ReachHandler(KIN.joint_limits_rad))  # fresh state per run
+    assert all(again[p] is not handlers[p] for p in Phase)
 
 
 def test_the_controller_module_keeps_its_names():

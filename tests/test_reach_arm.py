@@ -20,7 +20,8 @@ from gpdmp.core.dmp import minimum_jerk
 from gpdmp.errors import ReachError, RobotError
 from gpdmp.learning.database import Demonstration
 from gpdmp.learning.skill import Skill
-from gpdmp.reach.controller import (
+from gpdmp.reach import (
+    HeadCamera,
     KnownTargetEstimator,
     Phase,
     ReachConfig,
@@ -29,7 +30,7 @@ from gpdmp.reach.controller import (
     TargetPath,
 )
 from gpdmp.robot.arm import ArmModel, load_arm
-from gpdmp.robot.hoap3 import ActiveHead, KinematicRobot, Robot, StereoCameras
+from gpdmp.robot.protocols import ActiveHead, KinematicRobot, Robot, StereoCameras
 from gpdmp.robot.safety import GuardedRobot
 
 RATE_HZ = 120.0
@@ -469,7 +470,10 @@ def test_logs_written_before_the_joint_counts_load_as_hoap3(tmp_path) -> None:
 
 
 class _OtherHeadedArm:
-    """The HOAP-3's kinematics behind a class of another type: the generic head-camera path."""
+    """The HOAP-3's kinematics behind a class of another type: the generic head-camera path.
+
+    It offers ``camera_pose`` (batched) but not the HOAP-3's ``camera_pose_single``.
+    """
 
     def __init__(self) -> None:
         from gpdmp.robot.hoap3 import HOAP3
@@ -477,14 +481,17 @@ class _OtherHeadedArm:
         self._kin = HOAP3()
 
     def __getattr__(self, name: str):  # type: ignore[no-untyped-def]
+        if name == "camera_pose_single":
+            raise AttributeError(name)
         return getattr(self.__dict__["_kin"], name)
 
 
 def test_a_head_from_any_kinematics_searches_and_servos() -> None:
     from gpdmp.core.dmp import DMP
-    from gpdmp.reach.controller import HeadCamera
+    from gpdmp.robot.protocols import HeadKinematics, SinglePoseHeadKinematics
 
     kin = _OtherHeadedArm()
+    assert isinstance(kin, HeadKinematics) and not isinstance(kin, SinglePoseHeadKinematics)
     head_q = np.array([0.3, -0.4])
     np.testing.assert_allclose(
         HeadCamera(kin).pose(head_q), kin._kin.camera_pose(head_q, "right"), atol=1e-12

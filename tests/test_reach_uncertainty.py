@@ -11,8 +11,9 @@ from gpdmp.core.uncertainty import hand_std_m
 from gpdmp.errors import ReachError
 from gpdmp.learning.database import Demonstration
 from gpdmp.learning.skill import Skill
-from gpdmp.reach.controller import KnownTargetEstimator, ReachConfig, ReachController, slow_factor
-from gpdmp.robot.hoap3 import HOAP3, KinematicRobot
+from gpdmp.reach import KnownTargetEstimator, ReachConfig, ReachController, slow_factor
+from gpdmp.robot.hoap3 import HOAP3
+from gpdmp.robot.protocols import KinematicRobot
 
 KIN = HOAP3()
 Q0 = np.array(KIN.initial_posture_rad)

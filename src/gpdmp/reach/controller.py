@@ -218,10 +218,8 @@ class ReachController:
         self.log.meta["has_head"] = n_head > 0
         tracker = TargetTracker(estimator, self.config)
         self._ctx = ReachContext(self.robot, self.kinematics, self.config, self.log, tracker, skill)
-        self._handlers = phase_handlers(self.robot.arm_range_rad)
-        reach = self._handlers[ReachPhase.REACH]
-        assert isinstance(reach, ReachHandler)
-        self._reach = reach
+        self._reach = ReachHandler(self.robot.arm_range_rad)
+        self._handlers = phase_handlers(self._reach)
         self.outcome: ReachOutcome | None = None
         self._q_meas_prev = self._ctx.commands.q_start.copy()
         self._nan_q = _nan_vector(self.robot.n_joints)

@@ -454,9 +454,8 @@ class GraspHandler(PhaseHandler):
         return to(ReachPhase.RETURN, samples=int(path.shape[0]))
 
 
-def phase_handlers(arm_range_rad: np.ndarray) -> dict[ReachPhase, PhaseHandler]:
-    """A fresh handler for every phase of one run (``arm_range_rad``: the guard's (n, 2) range)."""
-    reach = ReachHandler(arm_range_rad)
+def phase_handlers(reach: ReachHandler) -> dict[ReachPhase, PhaseHandler]:
+    """A fresh handler for every phase of one run, around its REACH handler."""
     back = ReturnHandler()
     handlers: list[PhaseHandler] = [
         SearchHandler(),
