@@ -33,13 +33,16 @@ class Movement:
         self._phase_stop = config.phase_stop > 0
 
     def step(self, q_measured: np.ndarray) -> np.ndarray:
+        """One tick: the planned joint angles (rad); ``q_measured`` feeds the phase stopping."""
         return self.runner.step(q_measured if self._phase_stop else None)
 
     def set_goal(self, goal: np.ndarray) -> None:
+        """A new goal (rad); it reaches the DMP through the goal filter."""
         self.runner.set_goal(goal)
 
     @property
     def velocity(self) -> np.ndarray:
+        """The planned joint velocity (rad/s)."""
         return self.runner.yd
 
     @property
@@ -54,6 +57,7 @@ class Movement:
 
     @property
     def t_s(self) -> float:
+        """Time since the movement started (s)."""
         return float(self.runner.t)
 
 
