@@ -379,54 +379,71 @@ def solve_pose_ik(
     s = settings or PoseIKSettings()
     target = as_targets(target_m)
     lead = target.shape[:-1]
+    mode, goals = _orientation_goals(lead, rotation, yaw_rad, approach)
+    n = int(arm.n_joints)
+    limits = np.asarray(arm.joint_limits_rad, dtype=float)
+    start = arm.initial_posture_rad if q0 is None else q0
+    starts = np.broadcast_to(arm.check_joints(start), (*lead, n)).reshape(-1, n)
+    out = np.empty((len(starts), n))
+    rng = np.random.default_rng(s.seed)
+    for i, (t, g, q_start) in enumerate(zip(target.reshape(-1, 3), goals, starts, strict=True)):
+        out[i] = _solve_one_pose(arm, t, g, mode, q_start, limits, s, rng)
+    return out.reshape(*lead, n)
+
+
+def _orientation_goals(
+    lead: tuple[int, ...], rotation: object | None, yaw_rad: object | None, approach: object | None
+) -> tuple[str, np.ndarray]:
+    """The IK mode (``"full"`` or ``"axis"``) and one goal per target: (m, 3, 3) or (m, 3)."""
     try:
         if approach is not None:
-            mode = "axis"
             a = np.asarray(approach, dtype=float)
             if a.ndim == 0 or a.shape[-1] != 3 or not np.all(np.isfinite(a)):
                 raise RobotError("approach must be finite direction(s) of shape (..., 3)")
             n_a = np.linalg.norm(a, axis=-1, keepdims=True)
             if np.any(n_a < 1e-9):
                 raise RobotError("approach direction of zero length")
-            goals = np.broadcast_to(a / n_a, (*lead, 3)).reshape(-1, 3)
-        else:
-            mode = "full"
-            R = top_grasp(yaw_rad) if yaw_rad is not None else check_rotation(rotation)
-            goals = np.broadcast_to(R, (*lead, 3, 3)).reshape(-1, 3, 3)
+            return "axis", np.broadcast_to(a / n_a, (*lead, 3)).reshape(-1, 3)
+        R = top_grasp(yaw_rad) if yaw_rad is not None else check_rotation(rotation)
+        return "full", np.broadcast_to(R, (*lead, 3, 3)).reshape(-1, 3, 3)
     except RotationError as exc:
         raise RobotError(f"target orientation: {exc}") from None
     except ValueError as exc:  # broadcasting
         raise RobotError(f"target orientation does not match the targets: {exc}") from None
-    n = int(arm.n_joints)
-    limits = np.asarray(arm.joint_limits_rad, dtype=float)
-    start = arm.initial_posture_rad if q0 is None else q0
-    starts = np.broadcast_to(arm.check_joints(start), (*lead, n)).reshape(-1, n)
+
+
+def _solve_one_pose(
+    arm: Any,
+    target: np.ndarray,
+    goal: np.ndarray,
+    mode: str,
+    q_start: np.ndarray,
+    limits: np.ndarray,
+    s: PoseIKSettings,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """One target's pose IK: from ``q_start``, then random starts; the solution nearest it."""
     lo, hi = limits[:, 0], limits[:, 1]
-    out = np.empty((len(starts), n))
-    rng = np.random.default_rng(s.seed)
-    for i, (t, g, q_start) in enumerate(zip(target.reshape(-1, 3), goals, starts, strict=True)):
-        q_start = np.clip(np.array(q_start), lo, hi)
-        q, mp, mr = _descend_pose(arm, t, g, mode, q_start, limits, s)
-        best = (mp, mr)
+    q_start = np.clip(np.array(q_start), lo, hi)
+    q, mp, mr = _descend_pose(arm, target, goal, mode, q_start, limits, s)
+    best = (mp, mr)
+    if mp < s.tol_m and mr < s.tol_rad:
+        return q
+    found: list[np.ndarray] = []
+    for _ in range(s.restarts):
+        q, mp, mr = _descend_pose(arm, target, goal, mode, rng.uniform(lo, hi), limits, s)
+        if mp + s.orientation_weight_m * mr < best[0] + s.orientation_weight_m * best[1]:
+            best = (mp, mr)
         if mp < s.tol_m and mr < s.tol_rad:
-            out[i] = q
-            continue
-        found: list[np.ndarray] = []
-        for _ in range(s.restarts):
-            q, mp, mr = _descend_pose(arm, t, g, mode, rng.uniform(lo, hi), limits, s)
-            if mp + s.orientation_weight_m * mr < best[0] + s.orientation_weight_m * best[1]:
-                best = (mp, mr)
-            if mp < s.tol_m and mr < s.tol_rad:
-                found.append(q)
-                if len(found) >= s.solutions:
-                    break
-        if not found:
-            raise RobotError(
-                f"pose at {np.round(t, 4).tolist()} m out of reach of "
-                f"{getattr(arm, 'name', 'the arm')}: inverse kinematics misses by "
-                f"{best[0] * 1000:.2f} mm and {math.degrees(best[1]):.3f} deg at best "
-                f"within the joint limits ({s.restarts + 1} starts)"
-            )
-        d = [float(np.linalg.norm(f - q_start)) for f in found]
-        out[i] = found[int(np.argmin(d))]
-    return out.reshape(*lead, n)
+            found.append(q)
+            if len(found) >= s.solutions:
+                break
+    if not found:
+        raise RobotError(
+            f"pose at {np.round(target, 4).tolist()} m out of reach of "
+            f"{getattr(arm, 'name', 'the arm')}: inverse kinematics misses by "
+            f"{best[0] * 1000:.2f} mm and {math.degrees(best[1]):.3f} deg at best "
+            f"within the joint limits ({s.restarts + 1} starts)"
+        )
+    d = [float(np.linalg.norm(f - q_start)) for f in found]
+    return found[int(np.argmin(d))]
