@@ -72,7 +72,7 @@ def imported_modules(path: Path) -> set[str]:
 
 
 #: upward imports still to be removed: (module, imported module)
-KNOWN_UPWARD = {("gpdmp.learning.skill", "gpdmp.robot.ik")}
+KNOWN_UPWARD: set[tuple[str, str]] = set()
 
 MODULES = sorted(p for p in SRC.rglob("*.py") if p.name != "__init__.py" or p.parent != SRC)
 

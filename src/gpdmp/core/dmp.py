@@ -825,6 +825,60 @@ class DMP:
         set_(self, "_widths", widths)
         return self
 
+    @classmethod
+    def from_parameters(
+        cls,
+        template: DMP,
+        *,
+        y0: Any = None,
+        goal: Any = None,
+        weights: Any = None,
+        duration: float | None = None,
+    ) -> DMP:
+        """A DMP with the gains, basis and integrator of ``template`` and new parameters.
+
+        What a regressor of DMP parameters needs (the skill's GP predicts a goal,
+        weights and a duration for every query): each given parameter is checked
+        for its shape (``y0`` and ``goal`` (D,), ``weights`` (N, D)) and for
+        finite values (``duration`` positive); an omitted one is the template's.
+        The gains, the integrator and the basis are the template's, already
+        validated, so this is cheaper than the constructor.
+
+        Raises
+        ------
+        DMPError
+            A parameter of the wrong shape, non-finite, or a non-positive duration.
+        """
+        n_basis, n_dims = template.weights.shape
+        start = template.y0 if y0 is None else _as_vector(y0, "y0", n_dims)
+        g = template.goal if goal is None else _as_vector(goal, "goal", n_dims)
+        if weights is None:
+            w = template.weights
+        else:
+            try:
+                w = np.array(weights, dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise DMPError("weights must be an array of numbers") from exc
+            if w.shape != (n_basis, n_dims):
+                raise DMPError(f"weights must have shape ({n_basis}, {n_dims}), got {w.shape}")
+            if not np.all(np.isfinite(w)):
+                raise DMPError("weights contain NaN or inf")
+        tau = (
+            template.duration
+            if duration is None
+            else _as_float(duration, "duration", positive=True)
+        )
+        return cls._trusted(
+            start,
+            g,
+            tau,
+            w,
+            template.alpha_z,
+            template.beta_z,
+            template.alpha_x,
+            template.integrator,
+        )
+
     # ------------------------------------------------------------------ forcing
 
     def forcing(self, x: Any) -> np.ndarray:

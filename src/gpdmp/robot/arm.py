@@ -46,7 +46,7 @@ from gpdmp.robot.description import (
     compile_description,
 )
 from gpdmp.robot.hoap3 import HOAP3
-from gpdmp.robot.ik import IKSettings, solve_ik
+from gpdmp.robot.ik import IKSettings, solve_ik, solve_pose_ik
 from gpdmp.robot.mujoco_arm import MujocoArm
 
 __all__ = [
@@ -218,6 +218,12 @@ class HOAP3Arm(JointLimitsMixin):
             [s * frames[..., k, :3, 2] for k, s in zip(joint_rows, signs, strict=True)], axis=-1
         )
         return np.concatenate([self._robot.jacobian(q), angular], axis=-2)
+
+    def pose_inverse_kinematics(
+        self, target_m: object, rotation: object, q0: object | None = None
+    ) -> np.ndarray:
+        """Joint values putting the tip at a position and rotation (:func:`gpdmp.robot.ik.solve_pose_ik`)."""
+        return solve_pose_ik(self, target_m, rotation, q0=q0)
 
     def inverse_kinematics(
         self,

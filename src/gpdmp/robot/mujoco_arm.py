@@ -11,7 +11,7 @@ import numpy as np
 
 from gpdmp.errors import ArmDescriptionError
 from gpdmp.robot.common import JointLimitsMixin, description_hash
-from gpdmp.robot.ik import IKSettings, solve_ik
+from gpdmp.robot.ik import IKSettings, solve_ik, solve_pose_ik
 
 _MOVABLE = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
 _JOINT_TYPES = {0: "free", 1: "ball", 2: "slide", 3: "hinge"}
@@ -391,6 +391,12 @@ class MujocoArm(JointLimitsMixin):
             out[i, :3] = self._jacp[:, self._dofadr]
             out[i, 3:] = self._jacr[:, self._dofadr]
         return out.reshape(*lead, 6, self.n_joints)
+
+    def pose_inverse_kinematics(
+        self, target_m: object, rotation: object, q0: object | None = None
+    ) -> np.ndarray:
+        """Joint values putting the tip at a position and rotation (:func:`gpdmp.robot.ik.solve_pose_ik`)."""
+        return solve_pose_ik(self, target_m, rotation, q0=q0)
 
     def forward_kinematics_and_jacobian(self, q: object) -> tuple[np.ndarray, np.ndarray]:
         """Tip position (..., 3) metres and positional Jacobian (..., 3, n) in one pass."""
