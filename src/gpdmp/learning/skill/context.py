@@ -205,29 +205,7 @@ class SkillContext:
                     f"this skill's context is the metadata keys {list(self.keys)}; "
                     "it takes no orientation"
                 )
-            if context is None:
-                raise SkillError(f"this skill needs context= values for {list(self.keys)}")
-            if isinstance(context, Mapping):
-                missing = [k for k in self.keys if k not in context]
-                extra = [k for k in context if k not in self.keys]
-                if missing or extra:
-                    raise SkillError(
-                        f"context: missing keys {missing}, unknown keys {extra}; the skill's "
-                        f"keys are {list(self.keys)}"
-                    )
-                context = [context[k] for k in self.keys]
-            try:
-                c = np.asarray(context, dtype=float)
-            except (TypeError, ValueError):
-                raise SkillError(f"context values must be numbers, got {context!r}") from None
-            k = len(self.keys)
-            c = c.reshape(1, k) if c.shape == (k,) and not (batch and n != 1) else c
-            if c.shape != (n, k) or not np.all(np.isfinite(c)):
-                raise SkillError(
-                    f"context must be {k} finite numbers per target ({list(self.keys)}), "
-                    f"got shape {np.shape(context)}"
-                )
-            return c, None, None
+            return self._key_rows(n, context, batch), None, None
         if context is not None:
             raise SkillError(f"a {kind!r} skill takes yaw_rad or quat_wxyz, not context=")
         if yaw_rad is not None and quat_wxyz is not None:
@@ -258,6 +236,32 @@ class SkillContext:
         if kind == "position_yaw":
             return rot.yaw_to_cs(yaws).reshape(n, 2), yaws, rots
         return np.asarray(self.chart.to_vector(rots), dtype=float).reshape(n, 3), yaws, rots
+
+    def _key_rows(self, n: int, context: Any | None, batch: bool) -> np.ndarray:
+        """The context columns (n, k) of a ``"keys"`` query (a sequence or a mapping)."""
+        if context is None:
+            raise SkillError(f"this skill needs context= values for {list(self.keys)}")
+        if isinstance(context, Mapping):
+            missing = [k for k in self.keys if k not in context]
+            extra = [k for k in context if k not in self.keys]
+            if missing or extra:
+                raise SkillError(
+                    f"context: missing keys {missing}, unknown keys {extra}; the skill's "
+                    f"keys are {list(self.keys)}"
+                )
+            context = [context[k] for k in self.keys]
+        try:
+            c = np.asarray(context, dtype=float)
+        except (TypeError, ValueError):
+            raise SkillError(f"context values must be numbers, got {context!r}") from None
+        k = len(self.keys)
+        c = c.reshape(1, k) if c.shape == (k,) and not (batch and n != 1) else c
+        if c.shape != (n, k) or not np.all(np.isfinite(c)):
+            raise SkillError(
+                f"context must be {k} finite numbers per target ({list(self.keys)}), "
+                f"got shape {np.shape(context)}"
+            )
+        return c
 
     def inside(
         self,
