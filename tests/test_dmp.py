@@ -1,4 +1,4 @@
-"""Tests of the DMP engine (issue 2) on the reference demonstration of the notes.
+"""Tests of the DMP engine on the reference demonstration of the notes.
 
 4 joints, 240 samples at 120 Hz, minimum-jerk curve plus a bump
 (the formulation notes of the project), 25 basis functions.
@@ -66,7 +66,7 @@ def test_accurate_reproduction_rms_below_1e4(demo: np.ndarray, dmp_rk4: DMP) -> 
         y = dmp_rk4.rollout(DT, integrator=integrator)
         assert y.shape == demo.shape
         assert rms(y, demo) <= 1e-4, integrator
-    # measured 8.7e-6 rad; the bound above is the issue's, keep a tighter guard too
+    # measured 8.7e-6 rad; the bound above is the specification's, keep a tighter guard too
     assert rms(dmp_rk4.rollout(DT), demo) <= 3e-5
 
 
@@ -560,7 +560,7 @@ def test_long_rollout_computes_the_forcing_in_chunks(
     dmp_rk4: DMP, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Above 5000 samples the forcing is computed chunk by chunk: same result as at once."""
-    import gpdmp.core.dmp as dmp_module
+    import gpdmp.core.dmp.rollout as dmp_module
 
     whole = dmp_rk4.trajectory(DT / 40)  # 9560 steps, 19121 rk4 input samples
     monkeypatch.setattr(dmp_module, "_FEATURE_CHUNK", 1000)

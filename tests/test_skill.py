@@ -1,4 +1,4 @@
-"""Tests of the reaching skill (issue 5): GP from targets to DMP parameters, workspace, CLI."""
+"""Tests of the reaching skill: GP from targets to DMP parameters, workspace, CLI."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""A saved skill is what was saved, and nothing non-finite ever leaves a skill (issue 12).
+"""A saved skill is what was saved, and nothing non-finite ever leaves a skill.
 
 Every test here edits a saved skill the way a damaged disk or a user with an editor
 would, or breaks a skill's state in memory, and checks that the skill refuses with a
@@ -147,7 +147,7 @@ def test_a_wrong_typed_hash_is_refused(saved) -> None:
     ],
 )
 def test_a_rehashed_edit_of_the_gp_is_refused(saved, edit, message) -> None:
-    """Issue 12: NaN in g0_alpha/g0_theta gave NaN goals; NaN in g0_L or y_scale = 0 gave
+    """NaN in g0_alpha/g0_theta gave NaN goals; NaN in g0_L or y_scale = 0 gave
     zero deviations (the refusal off). Refused even when the editor recomputes the hash."""
     _edit_npz(saved, "gp.npz", edit, rehash=True)
     with pytest.raises(SkillError, match=message):
