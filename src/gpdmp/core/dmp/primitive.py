@@ -234,25 +234,15 @@ class DMP:
         y = _check_positions(positions)
         dt = _as_float(dt, "dt", positive=True)
         name = _check_integrator(integrator)
-        if isinstance(n_basis, bool) or not isinstance(n_basis, (int, np.integer)):
-            raise DMPError(f"n_basis must be an integer, got {n_basis!r}")
-        n_basis = int(n_basis)
-        if n_basis < 1:
-            raise DMPError(f"n_basis must be at least 1, got {n_basis}")
-        n_samples = y.shape[0]
-        if n_samples < max(n_basis, 3):
-            raise DMPError(
-                f"demonstration has {n_samples} samples, fewer than the "
-                f"{max(n_basis, 3)} needed for {n_basis} basis functions"
-            )
+        n_basis = _check_n_basis(n_basis, y.shape[0])
         alpha_z = _as_float(alpha_z, "alpha_z", positive=True)
         beta_z = alpha_z / 4 if beta_z is None else _as_float(beta_z, "beta_z", positive=True)
         alpha_x = _as_float(alpha_x, "alpha_x", positive=True)
         regularization = _as_float(regularization, "regularization")
         if regularization < 0:
             raise DMPError(f"regularization must be >= 0, got {regularization}")
+        n_samples = y.shape[0]
         window, order = _check_window(window, order, n_samples)
-
         steps = n_samples - 1  # tau / dt
         if name == "euler" and alpha_x >= steps:
             raise DMPError(
@@ -265,17 +255,7 @@ class DMP:
             y_fit = y
         op = _fit_operator(n_samples, n_basis, alpha_x, regularization, name, alpha_z, beta_z)
         goal = y_fit[-1]
-        ab = alpha_z * beta_z
-        padded = np.empty((n_samples + op.n_tail, y.shape[1]))
-        padded[:n_samples] = y_fit
-        padded[n_samples:] = goal
-        rhs = np.empty((padded.shape[0] - 1, y.shape[1]))
-        rhs[0] = y_fit[1] - op.a00 * y_fit[0] - (ab * op.first_sum) * goal
-        body = rhs[1:]  # (p2 - tr p1) + det p0 - c g, written in place
-        np.multiply(padded[1:-1], op.tr, out=body)
-        np.subtract(padded[2:], body, out=body)
-        body += op.det * padded[:-2]
-        body -= (ab * op.taps_sum) * goal
+        rhs = _fit_rhs(op, y_fit, alpha_z * beta_z)
         return cls._trusted(
             y_fit[0].copy(),
             goal.copy(),
@@ -642,3 +622,39 @@ class DMP:
         )
 
     __hash__ = None  # type: ignore[assignment]
+
+
+def _check_n_basis(n_basis: Any, n_samples: int) -> int:
+    """The number of basis functions, an integer >= 1 that ``n_samples`` samples can fit."""
+    if isinstance(n_basis, bool) or not isinstance(n_basis, (int, np.integer)):
+        raise DMPError(f"n_basis must be an integer, got {n_basis!r}")
+    n_basis = int(n_basis)
+    if n_basis < 1:
+        raise DMPError(f"n_basis must be at least 1, got {n_basis}")
+    if n_samples < max(n_basis, 3):
+        raise DMPError(
+            f"demonstration has {n_samples} samples, fewer than the "
+            f"{max(n_basis, 3)} needed for {n_basis} basis functions"
+        )
+    return n_basis
+
+
+def _fit_rhs(op: Any, y_fit: np.ndarray, ab: float) -> np.ndarray:
+    """The right-hand side of the fit's recursion, one row per sample (and the resting tail).
+
+    ``(p2 - tr p1) + det p0 - c g`` on the positions padded with the goal
+    (``ab = alpha_z beta_z``).
+    """
+    n_samples = y_fit.shape[0]
+    goal = y_fit[-1]
+    padded = np.empty((n_samples + op.n_tail, y_fit.shape[1]))
+    padded[:n_samples] = y_fit
+    padded[n_samples:] = goal
+    rhs = np.empty((padded.shape[0] - 1, y_fit.shape[1]))
+    rhs[0] = y_fit[1] - op.a00 * y_fit[0] - (ab * op.first_sum) * goal
+    body = rhs[1:]  # (p2 - tr p1) + det p0 - c g, written in place
+    np.multiply(padded[1:-1], op.tr, out=body)
+    np.subtract(padded[2:], body, out=body)
+    body += op.det * padded[:-2]
+    body -= (ab * op.taps_sum) * goal
+    return rhs
