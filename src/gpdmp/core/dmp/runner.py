@@ -34,6 +34,25 @@ def _goal_coefficients(kind: str, alpha_g: float, sigma: float) -> np.ndarray:
     return np.array([[c, sigma * e, 1.0 - c], [-k, e * (1.0 - alpha_g * sigma), k]])
 
 
+def _step_matrix(
+    disc: Any, goal_filter: str, alpha_g: float, r: float, ab: float, n: int
+) -> np.ndarray:
+    """The matrix of one step of the linear state for ``n`` joints (goal filter included)."""
+    # one step: ext' = S ext, ext = (y, z, g, tau g', target, f0, fh, f1)
+    gh = _goal_coefficients(goal_filter, alpha_g, 0.5 * r)
+    g1 = _goal_coefficients(goal_filter, alpha_g, r)
+    small = np.zeros((5, 8))
+    small[:2, :2] = disc.a
+    small[:2, 2] += ab * disc.g0
+    small[:2, 2:5] += ab * (np.outer(disc.gh, gh[0]) + np.outer(disc.g1, g1[0]))
+    small[:2, 5] = disc.g0
+    small[:2, 6] = disc.gh
+    small[:2, 7] = disc.g1
+    small[2:4, 2:5] = g1
+    small[4, 4] = 1.0
+    return np.kron(small, np.eye(n))
+
+
 class DMPRunner:
     """Step-by-step execution of a :class:`DMP` for a control loop.
 
@@ -111,19 +130,24 @@ class DMPRunner:
         ab = dmp.alpha_z * dmp.beta_z
         self._ab = ab
         self._alpha_x = dmp.alpha_x
-        # one step: ext' = S ext, ext = (y, z, g, tau g', target, f0, fh, f1)
-        gh = _goal_coefficients(goal_filter, self.alpha_g, 0.5 * r)
-        g1 = _goal_coefficients(goal_filter, self.alpha_g, r)
-        small = np.zeros((5, 8))
-        small[:2, :2] = disc.a
-        small[:2, 2] += ab * disc.g0
-        small[:2, 2:5] += ab * (np.outer(disc.gh, gh[0]) + np.outer(disc.g1, g1[0]))
-        small[:2, 5] = disc.g0
-        small[:2, 6] = disc.gh
-        small[:2, 7] = disc.g1
-        small[2:4, 2:5] = g1
-        small[4, 4] = 1.0
-        self._big = np.kron(small, np.eye(n))
+        self._big = _step_matrix(disc, goal_filter, self.alpha_g, r, ab, n)
+        self._allocate(dmp)
+        self._cur = 0
+        self._n = n
+        blocks = self._blocks[0]
+        if state is not None:
+            self._restore(state)
+        else:
+            self._t = 0.0
+            self._x = 1.0
+            blocks[0][:] = dmp.y0 if y0 is None else _as_vector(y0, "y0", n)
+            blocks[4][:] = dmp.goal if goal is None else _as_vector(goal, "goal", n)
+            blocks[2][:] = blocks[4]
+        self._forcing_into(self._x, self._blocks[self._cur][5])
+
+    def _allocate(self, dmp: DMP) -> None:
+        """The forcing coefficients and the preallocated buffers of the steps."""
+        n = dmp.n_dims
         # forcing: psi_i = exp(-h_i (x - c_i)^2) = exp(q_i . (1, x, x^2))
         c, h = dmp._centres, dmp._widths
         self._quad = np.stack([-h * c * c, 2.0 * h * c, -h], axis=1)
@@ -151,18 +175,6 @@ class DMPRunner:
             self._y_views.append(view)
         # (D, 2) views of the (fh, f1) blocks of each buffer
         self._pair_views = [b[6 * n : 8 * n].reshape(2, n).T for b in self._bufs]
-        self._cur = 0
-        self._n = n
-        blocks = self._blocks[0]
-        if state is not None:
-            self._restore(state)
-        else:
-            self._t = 0.0
-            self._x = 1.0
-            blocks[0][:] = dmp.y0 if y0 is None else _as_vector(y0, "y0", n)
-            blocks[4][:] = dmp.goal if goal is None else _as_vector(goal, "goal", n)
-            blocks[2][:] = blocks[4]
-        self._forcing_into(self._x, self._blocks[self._cur][5])
 
     # ------------------------------------------------------------------ internals
 
