@@ -43,7 +43,7 @@ from typing import Any
 
 from gpdmp.errors import DatabaseError, SkillError
 
-__all__ = ["FollowUpdate", "follow_database", "load_published", "publish_skill"]
+__all__ = ["FollowSettings", "FollowUpdate", "follow_database", "load_published", "publish_skill"]
 
 #: default refit threshold: nats per training value (see :func:`follow_database`)
 DEFAULT_REFIT_DROP = 0.05
@@ -130,23 +130,156 @@ def load_published(out: str | os.PathLike[str], **kwargs: Any) -> Any:
     return Skill.load(os.path.realpath(out), **kwargs)
 
 
+@dataclass(frozen=True)
+class FollowSettings:
+    """What :func:`follow_database` follows, how often, and when it stops.
+
+    The fields are the keywords of :func:`follow_database` of the same names.
+    """
+
+    task: str | None = None
+    robot: str | None = None
+    poll_s: float = 1.0
+    refit_drop: float = DEFAULT_REFIT_DROP
+    max_updates: int | None = None
+    stop_file: str | os.PathLike[str] | None = None
+    stop: threading.Event | None = None
+    keep: int = 3
+    timeout_s: float | None = None
+
+    def __post_init__(self) -> None:
+        poll_s, refit_drop, max_updates = self.poll_s, self.refit_drop, self.max_updates
+        if not (isinstance(poll_s, int | float) and 0 < poll_s < math.inf):
+            raise SkillError(f"poll_s must be a positive number of seconds, got {poll_s!r}")
+        if not (isinstance(refit_drop, int | float) and refit_drop >= 0):
+            raise SkillError(f"refit_drop must be >= 0 nats, got {refit_drop!r}")
+        if max_updates is not None and (isinstance(max_updates, bool) or int(max_updates) < 1):
+            raise SkillError(f"max_updates must be a positive integer, got {max_updates!r}")
+
+
+class _Follower:
+    """The state of one :func:`follow_database` run: the skill, the ids learned, the updates."""
+
+    def __init__(
+        self,
+        database: Any,
+        out: Path,
+        skill: Any | None,
+        settings: FollowSettings,
+        hooks: tuple[Mapping[str, Any], Callable[[str], None], Callable[[Any, Path], None] | None],
+    ) -> None:
+        self.database = database
+        self.out = out
+        self.skill = skill
+        self.settings = settings
+        self.learn, self.say, self.on_publish = hooks
+        self.updates: list[FollowUpdate] = []
+        self.known: set[int] = (
+            set() if skill is None else {i for i in skill.demo_ids if i is not None}
+        )
+        self.baseline = None if skill is None else _lml_per_value(skill)
+        self.version = 0
+        self.started = time.monotonic()
+
+    def should_stop(self) -> bool:
+        cfg = self.settings
+        if cfg.stop is not None and cfg.stop.is_set():
+            return True
+        if cfg.stop_file is not None and os.path.exists(cfg.stop_file):
+            return True
+        if cfg.timeout_s is not None and time.monotonic() - self.started > cfg.timeout_s:
+            return True
+        return cfg.max_updates is not None and len(self.updates) >= int(cfg.max_updates)
+
+    def poll(self) -> list[Any] | None:
+        """The new demonstrations, read in one snapshot (None after a database error)."""
+        cfg = self.settings
+        try:
+            with self.database.snapshot():
+                ids = self.database.select(robot=cfg.robot, task=cfg.task)
+                new = [i for i in ids if i not in self.known]
+                return self.database.get_many(new) if new else []
+        except DatabaseError as exc:
+            self.say(f"poll failed, retrying in {cfg.poll_s:g} s: {exc}")
+            return None
+
+    def learn_from(self, demos: list[Any]) -> tuple[Any, list[Any], int, bool] | None:
+        """(next skill, demonstrations learned, skipped, refit), None to wait for more."""
+        from gpdmp.learning.skill import Skill
+
+        skill = self.skill
+        if skill is None:
+            if len(demos) + len(self.known) < 2:
+                return None
+            return Skill.from_demonstrations(demos, **dict(self.learn)), demos, 0, True
+        names = tuple(skill.joint_names)
+        learned = [d for d in demos if tuple(d.joint_names) == names]
+        skipped = len(demos) - len(learned)
+        if skipped:
+            self.say(f"skipped {skipped} new demonstrations of other joints than {names}")
+        next_skill = skill.copy()
+        refit = False
+        if learned:
+            next_skill.add_many(learned)
+            assert self.baseline is not None
+            if self.baseline - _lml_per_value(next_skill) > self.settings.refit_drop:
+                next_skill.refit()
+                refit = True
+        return next_skill, learned, skipped, refit
+
+    def publish(
+        self, skill: Any, learned: list[Any], skipped: int, refit: bool, t_poll: float
+    ) -> None:
+        """Publish a new version and record its update."""
+        self.skill = skill
+        lml = _lml_per_value(skill)
+        if refit:
+            self.baseline = lml
+        self.version += 1
+        path = publish_skill(skill, self.out, self.version, keep=self.settings.keep)
+        self.updates.append(
+            FollowUpdate(
+                self.version,
+                skill.n_demos,
+                len(learned),
+                skipped,
+                refit,
+                lml,
+                path,
+                time.monotonic() - t_poll,
+            )
+        )
+        if self.on_publish is not None:
+            self.on_publish(skill, path)
+
+    def run(self) -> None:
+        poll_s = self.settings.poll_s
+        while not self.should_stop():
+            t_poll = time.monotonic()
+            demos = self.poll()
+            if demos:
+                step = self.learn_from(demos)
+                if step is None:
+                    _sleep(poll_s, self.should_stop)
+                    continue
+                next_skill, learned, skipped, refit = step
+                self.known.update(d.id for d in demos)
+                if learned:
+                    self.publish(next_skill, learned, skipped, refit, t_poll)
+                    continue  # poll again at once: more may have arrived meanwhile
+            _sleep(poll_s, self.should_stop)
+
+
 def follow_database(
     db: Any,
     out: str | os.PathLike[str],
     *,
     skill: Any | None = None,
     learn: Mapping[str, Any] | None = None,
-    task: str | None = None,
-    robot: str | None = None,
-    poll_s: float = 1.0,
-    refit_drop: float = DEFAULT_REFIT_DROP,
-    max_updates: int | None = None,
-    stop_file: str | os.PathLike[str] | None = None,
-    stop: threading.Event | None = None,
-    keep: int = 3,
-    timeout_s: float | None = None,
     on_publish: Callable[[Any, Path], None] | None = None,
     on_event: Callable[[str], None] | None = None,
+    settings: FollowSettings | None = None,
+    **keywords: Any,
 ) -> list[FollowUpdate]:
     """Keep a skill current while demonstrations arrive in ``db``; return the updates.
 
@@ -165,6 +298,12 @@ def follow_database(
     learn
         Keyword arguments of :meth:`Skill.from_demonstrations` for that first
         skill (``query``, ``n_basis``, ``hyperparameters``, ``robot``, ...).
+    on_publish
+        Called with each published skill and its folder.
+    on_event
+        Called with one-line messages (a failed poll, skipped demonstrations).
+    settings
+        The keywords below as one :class:`FollowSettings` (not together with them).
     task, robot
         Follow only these demonstrations (as :meth:`MovementDatabase.select`).
     poll_s
@@ -184,10 +323,6 @@ def follow_database(
         Versions kept on disk (>= 1).
     timeout_s
         Stop after this many seconds (``None``: no limit).
-    on_publish
-        Called with each published skill and its folder.
-    on_event
-        Called with one-line messages (a failed poll, skipped demonstrations).
 
     Returns
     -------
@@ -202,97 +337,22 @@ def follow_database(
         The database cannot be opened at all.
     """
     from gpdmp.learning.database import MovementDatabase
-    from gpdmp.learning.skill import Skill
 
-    if not (isinstance(poll_s, int | float) and 0 < poll_s < math.inf):
-        raise SkillError(f"poll_s must be a positive number of seconds, got {poll_s!r}")
-    if not (isinstance(refit_drop, int | float) and refit_drop >= 0):
-        raise SkillError(f"refit_drop must be >= 0 nats, got {refit_drop!r}")
-    if max_updates is not None and (isinstance(max_updates, bool) or int(max_updates) < 1):
-        raise SkillError(f"max_updates must be a positive integer, got {max_updates!r}")
+    if settings is not None and keywords:
+        raise TypeError("give follow_database either settings= or its keywords, not both")
+    cfg = FollowSettings(**keywords) if settings is None else settings
     say = on_event or (lambda _msg: None)
     owned = not hasattr(db, "snapshot")
     database = MovementDatabase.open(db, readonly=True) if owned else db
-    updates: list[FollowUpdate] = []
-    known: set[int] = set() if skill is None else {i for i in skill.demo_ids if i is not None}
-    baseline = None if skill is None else _lml_per_value(skill)
-    version = 0
-    out = Path(out)
-    started = time.monotonic()
-
-    def should_stop() -> bool:
-        if stop is not None and stop.is_set():
-            return True
-        if stop_file is not None and os.path.exists(stop_file):
-            return True
-        if timeout_s is not None and time.monotonic() - started > timeout_s:
-            return True
-        return max_updates is not None and len(updates) >= int(max_updates)
-
+    follower = _Follower(database, Path(out), skill, cfg, (learn or {}, say, on_publish))
     try:
-        while not should_stop():
-            t_poll = time.monotonic()
-            try:
-                with database.snapshot():
-                    ids = database.select(robot=robot, task=task)
-                    new = [i for i in ids if i not in known]
-                    demos = database.get_many(new) if new else []
-            except DatabaseError as exc:
-                say(f"poll failed, retrying in {poll_s:g} s: {exc}")
-                _sleep(poll_s, should_stop)
-                continue
-            if demos:
-                refit = False
-                skipped = 0
-                if skill is None:
-                    if len(demos) + len(known) < 2:
-                        _sleep(poll_s, should_stop)
-                        continue
-                    next_skill = Skill.from_demonstrations(demos, **dict(learn or {}))
-                    refit = True
-                    learned = demos
-                else:
-                    names = tuple(skill.joint_names)
-                    learned = [d for d in demos if tuple(d.joint_names) == names]
-                    skipped = len(demos) - len(learned)
-                    if skipped:
-                        say(f"skipped {skipped} new demonstrations of other joints than {names}")
-                    next_skill = skill.copy()
-                    if learned:
-                        next_skill.add_many(learned)
-                        assert baseline is not None
-                        if baseline - _lml_per_value(next_skill) > refit_drop:
-                            next_skill.refit()
-                            refit = True
-                known.update(d.id for d in demos)
-                if learned:
-                    skill = next_skill
-                    lml = _lml_per_value(skill)
-                    if refit:
-                        baseline = lml
-                    version += 1
-                    path = publish_skill(skill, out, version, keep=keep)
-                    update = FollowUpdate(
-                        version,
-                        skill.n_demos,
-                        len(learned),
-                        skipped,
-                        refit,
-                        lml,
-                        path,
-                        time.monotonic() - t_poll,
-                    )
-                    updates.append(update)
-                    if on_publish is not None:
-                        on_publish(skill, path)
-                    continue  # poll again at once: more may have arrived meanwhile
-            _sleep(poll_s, should_stop)
+        follower.run()
     except KeyboardInterrupt:  # Ctrl-C ends following cleanly; the last skill stays published
         say("interrupted")
     finally:
         if owned:
             database.close()
-    return updates
+    return follower.updates
 
 
 def _sleep(seconds: float, should_stop: Callable[[], bool]) -> None:

@@ -56,6 +56,7 @@ __all__ = [
     "WORKSPACE_FORMAT_VERSION",
     "ContextRange",
     "Workspace",
+    "WorkspaceOptions",
     "kmeans",
 ]
 
@@ -284,17 +285,7 @@ class Workspace:
     # ------------------------------------------------------------------ fitting
     @classmethod
     def fit(
-        cls,
-        points: Any,
-        *,
-        n_ellipsoids: int = 4,
-        margin_m: float = 0.01,
-        regularization_m: float = 0.01,
-        plane_normal: Any | None = None,
-        n_planes: int = 2,
-        seed: int = 0,
-        bridge_m: float | None = None,
-        min_points: int = 8,
+        cls, points: Any, *, options: WorkspaceOptions | None = None, **keywords: Any
     ) -> Workspace:
         """Fit the region to endpoints (paper Fig. 4: four ellipsoids and two planes).
 
@@ -302,6 +293,8 @@ class Workspace:
         ----------
         points
             The learned endpoints, shape (n, 3), metres, n >= 1.
+        options
+            The keywords below as one :class:`WorkspaceOptions` (not together with them).
         n_ellipsoids
             Number of ellipsoids K (k-means clusters); at most the number of
             distinct points.
@@ -339,66 +332,25 @@ class Workspace:
         pts = _check_points(points, "workspace points")
         if pts.ndim != 2 or pts.shape[0] < 1:
             raise SkillError(f"workspace points must have shape (n, 3), n >= 1, got {pts.shape}")
-        if int(n_ellipsoids) < 1:
-            raise SkillError(f"n_ellipsoids must be >= 1, got {n_ellipsoids}")
-        if not (np.isfinite(margin_m) and margin_m >= 0):
-            raise SkillError(f"margin_m must be a finite number >= 0, got {margin_m}")
-        if not (np.isfinite(regularization_m) and regularization_m > 0):
-            raise SkillError(f"regularization_m must be > 0 (metres), got {regularization_m}")
-        if n_planes not in (0, 2):
-            raise SkillError(f"n_planes must be 0 or 2, got {n_planes}")
-        if bridge_m is not None and not (np.isfinite(bridge_m) and bridge_m >= 0):
-            raise SkillError(f"bridge_m must be a finite number >= 0 (metres), got {bridge_m}")
-        if int(min_points) < 1:
-            raise SkillError(f"min_points must be >= 1, got {min_points}")
-        k_eff = max(1, min(int(n_ellipsoids), len(pts) // int(min_points)))
-        labels = kmeans(pts, k_eff, seed=seed)
-        centers, rotations, radii = [], [], []
-        for j in range(int(labels.max()) + 1):
-            members = pts[labels == j]
-            c = members.mean(axis=0)
-            d = members - c
-            cov = d.T @ d / len(members) + regularization_m**2 * np.eye(3)
-            evals, evecs = np.linalg.eigh(cov)
-            if np.linalg.det(evecs) < 0:
-                evecs[:, 0] = -evecs[:, 0]
-            sd = np.sqrt(evals)
-            maha = np.linalg.norm((d @ evecs) / sd, axis=1)
-            scale = max(1.0, float(maha.max()) * (1 + 1e-9))
-            centers.append(c)
-            rotations.append(evecs)
-            radii.append(scale * sd + margin_m)
-        if n_planes == 0:
-            normals = np.zeros((0, 3))
-            offsets = np.zeros(0)
-        else:
-            if plane_normal is None:
-                centred = pts - pts.mean(axis=0)
-                _, evecs = np.linalg.eigh(centred.T @ centred + 1e-18 * np.eye(3))
-                normal = evecs[:, 0]
-                normal = normal * (1.0 if normal[np.argmax(np.abs(normal))] > 0 else -1.0)
-            else:
-                normal = np.asarray(_check_points(plane_normal, "plane_normal"), dtype=float)
-                if normal.shape != (3,) or np.linalg.norm(normal) < 1e-12:
-                    raise SkillError("plane_normal must be a non-zero vector of shape (3,)")
-                normal = normal / np.linalg.norm(normal)
-            proj = pts @ normal
-            normals = np.stack([normal, -normal])
-            # + 1 nm so that rounding never puts an extreme point outside when margin_m = 0
-            offsets = np.array([proj.max() + margin_m, -proj.min() + margin_m]) + 1e-9
-        radii_arr = np.array(radii)
-        _bridge(pts, np.array(centers), np.array(rotations), radii_arr, bridge_m)
+        if options is not None and keywords:
+            raise TypeError("give Workspace.fit either options= or its keywords, not both")
+        opt = WorkspaceOptions(**keywords) if options is None else options
+        k_eff = max(1, min(int(opt.n_ellipsoids), len(pts) // int(opt.min_points)))
+        labels = kmeans(pts, k_eff, seed=opt.seed)
+        centers, rotations, radii = _fit_ellipsoids(pts, labels, opt)
+        normal, normals, offsets = _fit_planes(pts, opt)
+        _bridge(pts, centers, rotations, radii, opt.bridge_m)
         settings = {
-            "bridge_m": None if bridge_m is None else float(bridge_m),
-            "n_ellipsoids": int(n_ellipsoids),
-            "min_points": int(min_points),
-            "margin_m": float(margin_m),
-            "regularization_m": float(regularization_m),
-            "plane_normal": None if plane_normal is None else [float(v) for v in normal],
-            "n_planes": int(n_planes),
-            "seed": int(seed),
+            "bridge_m": None if opt.bridge_m is None else float(opt.bridge_m),
+            "n_ellipsoids": int(opt.n_ellipsoids),
+            "min_points": int(opt.min_points),
+            "margin_m": float(opt.margin_m),
+            "regularization_m": float(opt.regularization_m),
+            "plane_normal": None if opt.plane_normal is None else [float(v) for v in normal],
+            "n_planes": int(opt.n_planes),
+            "seed": int(opt.seed),
         }
-        return cls(np.array(centers), np.array(rotations), radii_arr, normals, offsets, settings)
+        return cls(centers, rotations, radii, normals, offsets, settings)
 
     def refit(self, points: Any) -> Workspace:
         """Fit a new region to ``points`` with this region's settings."""
@@ -728,3 +680,76 @@ class ContextRange:
             if isinstance(exc, SkillError):
                 raise
             raise SkillError(f"context range: damaged ({exc})") from None
+
+
+@dataclass(frozen=True)
+class WorkspaceOptions:
+    """How :meth:`Workspace.fit` fits the region (its keywords of the same names)."""
+
+    n_ellipsoids: int = 4
+    margin_m: float = 0.01
+    regularization_m: float = 0.01
+    plane_normal: Any | None = None
+    n_planes: int = 2
+    seed: int = 0
+    bridge_m: float | None = None
+    min_points: int = 8
+
+    def __post_init__(self) -> None:
+        margin_m, regularization_m, bridge_m = self.margin_m, self.regularization_m, self.bridge_m
+        if int(self.n_ellipsoids) < 1:
+            raise SkillError(f"n_ellipsoids must be >= 1, got {self.n_ellipsoids}")
+        if not (np.isfinite(margin_m) and margin_m >= 0):
+            raise SkillError(f"margin_m must be a finite number >= 0, got {margin_m}")
+        if not (np.isfinite(regularization_m) and regularization_m > 0):
+            raise SkillError(f"regularization_m must be > 0 (metres), got {regularization_m}")
+        if self.n_planes not in (0, 2):
+            raise SkillError(f"n_planes must be 0 or 2, got {self.n_planes}")
+        if bridge_m is not None and not (np.isfinite(bridge_m) and bridge_m >= 0):
+            raise SkillError(f"bridge_m must be a finite number >= 0 (metres), got {bridge_m}")
+        if int(self.min_points) < 1:
+            raise SkillError(f"min_points must be >= 1, got {self.min_points}")
+
+
+def _fit_ellipsoids(
+    pts: np.ndarray, labels: np.ndarray, opt: WorkspaceOptions
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Centres (K, 3), rotations (K, 3, 3) and semi-axes (K, 3) of the clusters' ellipsoids."""
+    centers, rotations, radii = [], [], []
+    for j in range(int(labels.max()) + 1):
+        members = pts[labels == j]
+        c = members.mean(axis=0)
+        d = members - c
+        cov = d.T @ d / len(members) + opt.regularization_m**2 * np.eye(3)
+        evals, evecs = np.linalg.eigh(cov)
+        if np.linalg.det(evecs) < 0:
+            evecs[:, 0] = -evecs[:, 0]
+        sd = np.sqrt(evals)
+        maha = np.linalg.norm((d @ evecs) / sd, axis=1)
+        scale = max(1.0, float(maha.max()) * (1 + 1e-9))
+        centers.append(c)
+        rotations.append(evecs)
+        radii.append(scale * sd + opt.margin_m)
+    return np.array(centers), np.array(rotations), np.array(radii)
+
+
+def _fit_planes(
+    pts: np.ndarray, opt: WorkspaceOptions
+) -> tuple[np.ndarray | None, np.ndarray, np.ndarray]:
+    """(plane normal, normals (m, 3), offsets (m,)) of the bounding planes (m = 0 or 2)."""
+    if opt.n_planes == 0:
+        return None, np.zeros((0, 3)), np.zeros(0)
+    if opt.plane_normal is None:
+        centred = pts - pts.mean(axis=0)
+        _, evecs = np.linalg.eigh(centred.T @ centred + 1e-18 * np.eye(3))
+        normal = evecs[:, 0]
+        normal = normal * (1.0 if normal[np.argmax(np.abs(normal))] > 0 else -1.0)
+    else:
+        normal = np.asarray(_check_points(opt.plane_normal, "plane_normal"), dtype=float)
+        if normal.shape != (3,) or np.linalg.norm(normal) < 1e-12:
+            raise SkillError("plane_normal must be a non-zero vector of shape (3,)")
+        normal = normal / np.linalg.norm(normal)
+    proj = pts @ normal
+    # + 1 nm so that rounding never puts an extreme point outside when margin_m = 0
+    offsets = np.array([proj.max() + opt.margin_m, -proj.min() + opt.margin_m]) + 1e-9
+    return normal, np.stack([normal, -normal]), offsets
