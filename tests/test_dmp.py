@@ -578,3 +578,34 @@ def test_runner_with_absurd_step_is_a_dmp_error(
 ) -> None:
     with pytest.raises(DMPError):
         dmp_rk4.runner(dt, duration=duration, integrator=integrator)
+
+
+def test_from_parameters_shares_the_gains_and_checks_the_parameters(dmp_rk4: DMP) -> None:
+    goal = dmp_rk4.goal + 0.1
+    weights = dmp_rk4.weights * 1.5
+    new = DMP.from_parameters(dmp_rk4, goal=goal, weights=weights, duration=1.3, y0=Y0 + 0.2)
+    slow = DMP(
+        y0=Y0 + 0.2,
+        goal=goal,
+        duration=1.3,
+        weights=weights,
+        alpha_z=dmp_rk4.alpha_z,
+        beta_z=dmp_rk4.beta_z,
+        alpha_x=dmp_rk4.alpha_x,
+        integrator=dmp_rk4.integrator,
+    )
+    assert new == slow
+    np.testing.assert_array_equal(new.rollout(DT), slow.rollout(DT))
+    assert not new.goal.flags.writeable and not new.weights.flags.writeable
+    same = DMP.from_parameters(dmp_rk4)
+    assert same == dmp_rk4 and same is not dmp_rk4
+    bad = {
+        "goal": {"goal": np.full(3, 0.1)},
+        "weights": {"weights": np.ones((24, 4))},
+        "NaN or inf": {"weights": np.full_like(weights, np.nan)},
+        "duration": {"duration": 0.0},
+        "y0": {"y0": [np.inf, 0.0, 0.0, 0.0]},
+    }
+    for message, change in bad.items():
+        with pytest.raises(DMPError, match=message):
+            DMP.from_parameters(dmp_rk4, **change)

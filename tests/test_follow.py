@@ -13,7 +13,12 @@ from test_skill import goal_postures, make_demos
 
 from gpdmp.errors import SkillError
 from gpdmp.learning.database import MovementDatabase
-from gpdmp.learning.follow import follow_database, load_published, publish_skill
+from gpdmp.learning.follow import (
+    FollowSettings,
+    follow_database,
+    load_published,
+    publish_skill,
+)
 from gpdmp.learning.skill import Skill
 
 
@@ -105,6 +110,10 @@ def test_stop_file_and_timeout(tmp_path, demos):
     assert len(updates) == 1  # published once, then idle until the stop file
     with pytest.raises(SkillError, match="poll_s"):
         follow_database(path, tmp_path / "s", poll_s=0)
+    with pytest.raises(SkillError, match="poll_s"):
+        FollowSettings(poll_s=math.inf)
+    with pytest.raises(TypeError, match="not both"):
+        follow_database(path, tmp_path / "s", settings=FollowSettings(), poll_s=0.05)
 
 
 def test_publish_is_atomic_for_readers(tmp_path, demos):

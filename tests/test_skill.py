@@ -228,6 +228,13 @@ def test_uncertain_query_is_refused(skill: Skill) -> None:
         strict.query_batch(skill.queries[:3])
     strict.max_goal_std_rad = 10.0  # an absolute threshold wins over the relative one
     assert strict.query(x).inside
+    # a threshold that would refuse (negative) or accept (NaN) everything is refused when set
+    for bad in (-1.0, np.nan, 0.0):
+        with pytest.raises(SkillError, match="positive and finite"):
+            strict.max_relative_std = bad
+        with pytest.raises(SkillError, match="positive and finite"):
+            strict.max_goal_std_rad = bad
+    assert strict.max_goal_std_rad == 10.0 and strict.query(x).inside
 
 
 def test_start_posture_override(skill: Skill) -> None:

@@ -75,6 +75,30 @@ def test_yaw_skill_near_plus_minus_180_has_no_wrap_bug():
         sk.query(p, yaw_rad=0.0)
 
 
+def test_the_pose_refinement_needs_the_arms_own_pose_ik():
+    class NoPoseIK:  # positions and a tool frame, but no pose_inverse_kinematics
+        def forward_kinematics(self, q):
+            return np.asarray(q, dtype=float)[..., :3]
+
+        def jacobian(self, q):
+            return np.broadcast_to(np.eye(3), (*np.shape(q)[:-1], 3, 3)).copy()
+
+        def tip_pose(self, q):
+            out = np.zeros((*np.shape(q)[:-1], 4, 4))
+            out[..., :3, :3] = np.eye(3)
+            out[..., :3, 3] = np.asarray(q, dtype=float)[..., :3]
+            out[..., 3, 3] = 1.0
+            return out
+
+    demos = _toy_demos(np.linspace(-40, 40, 12))
+    sk = Skill.from_demonstrations(demos, context="position_yaw", n_basis=5)
+    sk.kinematics = NoPoseIK()
+    p = np.array([0.3, 0.0, 0.3])
+    assert sk.query(p, yaw_rad=0.1, refine=False).yaw_rad is not None
+    with pytest.raises(SkillError, match="pose_inverse_kinematics"):
+        sk.query(p, yaw_rad=0.1, refine=True)
+
+
 def test_pose_skill_across_the_quaternion_sign_flip():
     # rotations about the vertical near 180 deg: their canonical quaternion flips sign there
     yaws = np.concatenate([np.linspace(165, 180, 8), np.linspace(-180, -165, 8)[1:]])

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gpdmp.errors import GpdmpError, SkillError
-from gpdmp.learning.workspace import Workspace, kmeans
+from gpdmp.learning.workspace import Workspace, WorkspaceOptions, kmeans
 
 
 def plate_points(jitter_m: float = 0.0, seed: int = 0) -> np.ndarray:
@@ -275,3 +275,13 @@ def _call_in_thread(fn, timeout_s: float = 20.0) -> BaseException | None:
     t.join(timeout_s)
     assert not t.is_alive(), "the call blocked on a FIFO"
     return box[0]
+
+
+def test_fit_options_are_the_keywords(points) -> None:
+    by_keywords = Workspace.fit(points, n_ellipsoids=2, margin_m=0.02)
+    by_options = Workspace.fit(points, options=WorkspaceOptions(n_ellipsoids=2, margin_m=0.02))
+    assert by_options.to_dict() == by_keywords.to_dict()
+    with pytest.raises(TypeError, match="not both"):
+        Workspace.fit(points, options=WorkspaceOptions(), margin_m=0.02)
+    with pytest.raises(SkillError, match="margin_m"):
+        WorkspaceOptions(margin_m=-1.0)
