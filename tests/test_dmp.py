@@ -1,4 +1,4 @@
-"""Tests of the DMP engine (issue 2) on the reference demonstration of the notes.
+"""Tests of the DMP engine on the reference demonstration of the notes.
 
 4 joints, 240 samples at 120 Hz, minimum-jerk curve plus a bump
 (the formulation notes of the project), 25 basis functions.
@@ -66,7 +66,7 @@ def test_accurate_reproduction_rms_below_1e4(demo: np.ndarray, dmp_rk4: DMP) -> 
         y = dmp_rk4.rollout(DT, integrator=integrator)
         assert y.shape == demo.shape
         assert rms(y, demo) <= 1e-4, integrator
-    # measured 8.7e-6 rad; the bound above is the issue's, keep a tighter guard too
+    # measured 8.7e-6 rad; the bound above is the specification's, keep a tighter guard too
     assert rms(dmp_rk4.rollout(DT), demo) <= 3e-5
 
 
@@ -560,7 +560,7 @@ def test_long_rollout_computes_the_forcing_in_chunks(
     dmp_rk4: DMP, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Above 5000 samples the forcing is computed chunk by chunk: same result as at once."""
-    import gpdmp.core.dmp as dmp_module
+    import gpdmp.core.dmp.rollout as dmp_module
 
     whole = dmp_rk4.trajectory(DT / 40)  # 9560 steps, 19121 rk4 input samples
     monkeypatch.setattr(dmp_module, "_FEATURE_CHUNK", 1000)
@@ -578,3 +578,34 @@ def test_runner_with_absurd_step_is_a_dmp_error(
 ) -> None:
     with pytest.raises(DMPError):
         dmp_rk4.runner(dt, duration=duration, integrator=integrator)
+
+
+def test_from_parameters_shares_the_gains_and_checks_the_parameters(dmp_rk4: DMP) -> None:
+    goal = dmp_rk4.goal + 0.1
+    weights = dmp_rk4.weights * 1.5
+    new = DMP.from_parameters(dmp_rk4, goal=goal, weights=weights, duration=1.3, y0=Y0 + 0.2)
+    slow = DMP(
+        y0=Y0 + 0.2,
+        goal=goal,
+        duration=1.3,
+        weights=weights,
+        alpha_z=dmp_rk4.alpha_z,
+        beta_z=dmp_rk4.beta_z,
+        alpha_x=dmp_rk4.alpha_x,
+        integrator=dmp_rk4.integrator,
+    )
+    assert new == slow
+    np.testing.assert_array_equal(new.rollout(DT), slow.rollout(DT))
+    assert not new.goal.flags.writeable and not new.weights.flags.writeable
+    same = DMP.from_parameters(dmp_rk4)
+    assert same == dmp_rk4 and same is not dmp_rk4
+    bad = {
+        "goal": {"goal": np.full(3, 0.1)},
+        "weights": {"weights": np.ones((24, 4))},
+        "NaN or inf": {"weights": np.full_like(weights, np.nan)},
+        "duration": {"duration": 0.0},
+        "y0": {"y0": [np.inf, 0.0, 0.0, 0.0]},
+    }
+    for message, change in bad.items():
+        with pytest.raises(DMPError, match=message):
+            DMP.from_parameters(dmp_rk4, **change)
