@@ -39,13 +39,22 @@ def test_follow_learns_every_demonstration_as_it_arrives(target, tmp_path, demos
     with MovementDatabase(target) as db:
         db.add_many(demos[:6])
 
+    published = []
+    learned = threading.Semaphore(0)  # released once per published skill
+
     def writer() -> None:
+        # each batch arrives after the previous one was learned and published, so the
+        # follower sees every batch as its own update however slow the machine is
         with MovementDatabase(target) as db:
             for k in range(6, len(demos), 10):
-                time.sleep(0.3)
+                assert learned.acquire(timeout=60), "the follower published nothing"
+                time.sleep(0.1)
                 db.add_many(demos[k : k + 10])
 
-    published = []
+    def on_publish(s, p) -> None:
+        published.append((s.n_demos, p))
+        learned.release()
+
     thread = threading.Thread(target=writer)
     thread.start()
     updates = follow_database(
@@ -56,7 +65,7 @@ def test_follow_learns_every_demonstration_as_it_arrives(target, tmp_path, demos
         stop=None,
         max_updates=4,
         keep=2,
-        on_publish=lambda s, p: published.append((s.n_demos, p)),
+        on_publish=on_publish,
     )
     thread.join()
     assert [u.n_demos for u in updates] == [6, 16, 26, 36]
