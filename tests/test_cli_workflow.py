@@ -98,7 +98,7 @@ def _no_blank_start(text: str) -> None:
 @pytest.fixture
 def terminal(monkeypatch):
     """Pretend stderr is a terminal (progress is shown only there)."""
-    monkeypatch.setattr(cli, "_stderr_is_terminal", lambda: True)
+    monkeypatch.setattr(cli.progress, "_stderr_is_terminal", lambda: True)
 
 
 class _NoSimulator(GpdmpError):
@@ -275,7 +275,7 @@ def test_progress_object_shown_only_on_a_terminal(monkeypatch):
         assert not bar.shown
         bar.update("a", 1, 2)
         bar.finish("a")
-    monkeypatch.setattr(cli, "_stderr_is_terminal", lambda: True)
+    monkeypatch.setattr(cli.progress, "_stderr_is_terminal", lambda: True)
     with cli._progress() as bar:
         assert bar.shown
         bar.update("starting")
