@@ -1,4 +1,4 @@
-"""The command line as a workflow (issue 18) and the teacher options (issue 14).
+"""The command line as a workflow and the teacher options.
 
 Progress on a terminal only (and never with ``--quiet``), one final summary
 line, no output starting with a blank line, the help's one-line descriptions
@@ -299,7 +299,7 @@ def test_db_export_progress_and_quiet(db, tmp_path, terminal):
     assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()
 
 
-# ----------------------------------------------------------------------------- teacher (issue 14)
+# ----------------------------------------------------------------------------- teacher
 def test_teach_teacher_file_and_careful_teacher(tmp_path, fake_teach):
     cfg = TeachingConfig(swivel_jitter_rad=0.01)
     path = tmp_path / "teacher.json"

@@ -23,6 +23,7 @@ from gpdmp.apps.cli.options import (
     _DbTarget,
     _out_option,
     _quiet_option,
+    _where_option,
 )
 from gpdmp.apps.cli.progress import _import_progress, _progress_wanted, _step
 
@@ -124,11 +125,8 @@ def db_info(db_path: str) -> None:
 @db_group.command(name="list")
 @_DB_OPTION
 @click.option("--limit", type=click.IntRange(min=0), default=None, help="Show at most N.")
-@click.option(
-    "--where",
-    default=None,
-    metavar="KEY=VALUE,...",
-    help="Only these: robot=NAME, task=NAME (empty: not recorded), other keys match metadata.",
+@_where_option(
+    "Only these: robot=NAME, task=NAME (empty: not recorded), other keys match metadata."
 )
 def db_list(db_path: str, limit: int | None, where: str | None) -> None:
     """One line per demonstration: id, samples, duration, endpoint, metadata; grouped by robot and task."""
@@ -182,9 +180,7 @@ def db_list(db_path: str, limit: int | None, where: str | None) -> None:
     show_default=True,
     help="auto: by the --out suffix (.csv, .npz); lerobot: a LeRobotDataset v3 folder.",
 )
-@click.option(
-    "--where", default=None, metavar="KEY=VALUE,...", help="Export only these (as db list)."
-)
+@_where_option("Export only these (as db list).")
 @_quiet_option()
 def db_export(db_path: str, out_path: str, fmt: str, where: str | None) -> None:
     """Write demonstrations to a .csv (long format), an .npz, or a LeRobot v3 dataset."""
@@ -468,11 +464,9 @@ def db_delete(db_path: str, id_values: tuple[str, ...]) -> None:
 
 @db_group.command(name="filter")
 @_DB_OPTION
-@click.option(
-    "--where",
+@_where_option(
+    "robot=NAME, task=NAME (empty: not recorded), other keys match metadata values.",
     required=True,
-    metavar="KEY=VALUE,...",
-    help="robot=NAME, task=NAME (empty: not recorded), other keys match metadata values.",
 )
 @click.option(
     "--delete", "delete", is_flag=True, help="Delete the matching demonstrations (one transaction)."
@@ -492,7 +486,6 @@ def db_filter(db_path: str, where: str, delete: bool) -> None:
     click.echo(f"{len(ids)} demonstrations match", err=True)
 
 
-# --------------------------------------------------------------------------- gpdmp db copy
 @db_group.command(name="copy")
 @click.option(
     "--from",

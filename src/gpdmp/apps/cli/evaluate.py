@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import click
@@ -148,17 +149,10 @@ def evaluate(
     gp_canonical_calibrated). --sweep swivel measures the sensitivity to the
     teacher instead (no --db).
     """
-    import json
-
-    from gpdmp._io import atomic_write_text
-    from gpdmp.apps import plots
-    from gpdmp.apps.evaluation import evaluate_skill, hand_paths
-
     teacher = _teacher_config(teacher_path, False)
     if sweep is not None:
-        _evaluate_sweep(
-            db_path, out_dir, jitters, seeds, n_heldout, teacher, exact_model, robot_spec, camera
-        )
+        _refuse_with_sweep(db_path, robot_spec, camera)
+        _evaluate_sweep(out_dir, jitters, seeds, n_heldout, teacher, exact_model)
         return
     if db_path is None:
         raise UserError(
@@ -176,65 +170,20 @@ def evaluate(
             f"--teacher is the HOAP-3's teacher; the {arm.name}'s held-out targets are "
             "demonstrated by gpdmp.teach.arm"
         )
-    query = "camera_endpoint" if camera else "endpoint"
-    kwargs: dict[str, Any] = {}
-    gp_options = _gp_options(gp_mean, arm)
-    if gp_options is not None:
-        kwargs["gp_options"] = gp_options
-    if teacher is not None:
-        kwargs["teacher"] = teacher
-    kinematics = None
-    if arm is not None and not _is_hoap3(arm):
-        from gpdmp.robot.redundancy import imperfect_model
-        from gpdmp.teach.arm import heldout_teacher
-
-        kinematics = arm
-        kwargs["kinematics"] = arm
-        kwargs["model_kinematics"] = imperfect_model(arm, seed)
-        kwargs["heldout_teacher"] = heldout_teacher(arm)
-    if exact_model:
-        kwargs["model_kinematics"] = "exact"
+    kwargs = _evaluation_options(arm, gp_mean, teacher, seed, exact_model)
     if arm is not None and (robot_spec is not None or not _is_hoap3(arm)):
-        mean = (gp_options or {}).get("mean", "linear")
+        mean = kwargs.get("gp_options", {}).get("mean", "linear")
         click.echo(
             f"robot: {arm.name}, {_describe_joints(tuple(arm.joint_names))}; GP mean: {mean}"
             + (f"; skipped {skipped} demonstrations of other joints" if skipped else "")
         )
     if left_out:
         click.echo(f"note: {left_out} demonstrations have no camera-seen endpoint: left out")
-    with _progress() as bar:
-        result = evaluate_skill(
-            demos,
-            seed=seed,
-            quick=quick,
-            query=query,
-            n_heldout=n_heldout,
-            curve_sizes=() if no_curve else None,
-            progress=lambda stage, done, total: bar.update(f"evaluating: {stage}", done, total),
-            **kwargs,
-        )
+    query = "camera_endpoint" if camera else "endpoint"
+    result = _run_evaluation(demos, seed, quick, query, n_heldout, no_curve, kwargs)
     _echo_block(result.table())
     with _step("writing the figures"), _created_folder(out):  # removed again if nothing written
-        written = [
-            plots.plot_demonstrations_3d(
-                hand_paths(demos, kinematics), out / "fig2_demonstrations.png"
-            ),
-        ]
-        written.append(
-            plots.plot_workspace(
-                result.loo_queries_m, result.skill.workspace, out / "fig4_workspace.png"
-            )
-        )
-        if result.curves:
-            written.append(plots.plot_learning_curve(result.curves, out / "learning_curve.png"))
-        if camera:
-            written.append(
-                plots.plot_camera_shift(
-                    result.loo_targets_m, result.loo_queries_m, out / "fig7_camera_shift.png"
-                )
-            )
-        atomic_write_text(out / "evaluation.json", json.dumps(result.to_dict(), indent=1))
-        written.append(out / "evaluation.json")
+        written = _write_evaluation(result, demos, kwargs.get("kinematics"), camera, out)
     for p in written:
         click.echo(f"wrote {p}")
     gp = result.methods.get("gp")
@@ -249,16 +198,105 @@ def evaluate(
     _summary("evaluate", f"{len(demos)} demonstrations{score}; {len(written)} files in {out}")
 
 
+def _evaluation_options(
+    arm: Any | None, gp_mean: str, teacher: Any | None, seed: int, exact_model: bool
+) -> dict[str, Any]:
+    """The keyword arguments of :func:`gpdmp.apps.evaluation.evaluate_skill` for the arm.
+
+    An arm other than the HOAP-3 brings its kinematics, an imperfect model of them
+    (seeded by ``seed``; the true arm with ``exact_model``) and its held-out teacher.
+    """
+    kwargs: dict[str, Any] = {}
+    gp_options = _gp_options(gp_mean, arm)
+    if gp_options is not None:
+        kwargs["gp_options"] = gp_options
+    if teacher is not None:
+        kwargs["teacher"] = teacher
+    if arm is not None and not _is_hoap3(arm):
+        from gpdmp.robot.redundancy import imperfect_model
+        from gpdmp.teach.arm import heldout_teacher
+
+        kwargs["kinematics"] = arm
+        kwargs["model_kinematics"] = imperfect_model(arm, seed)
+        kwargs["heldout_teacher"] = heldout_teacher(arm)
+    if exact_model:
+        kwargs["model_kinematics"] = "exact"
+    return kwargs
+
+
+def _run_evaluation(
+    demos: list[Any],
+    seed: int,
+    quick: bool,
+    query: str,
+    n_heldout: int | None,
+    no_curve: bool,
+    kwargs: dict[str, Any],
+) -> Any:
+    """:func:`gpdmp.apps.evaluation.evaluate_skill` with a progress display."""
+    from gpdmp.apps.evaluation import evaluate_skill
+
+    with _progress() as bar:
+        return evaluate_skill(
+            demos,
+            seed=seed,
+            quick=quick,
+            query=query,
+            n_heldout=n_heldout,
+            curve_sizes=() if no_curve else None,
+            progress=lambda stage, done, total: bar.update(f"evaluating: {stage}", done, total),
+            **kwargs,
+        )
+
+
+def _write_evaluation(
+    result: Any, demos: list[Any], kinematics: Any | None, camera: bool, out: Path
+) -> list[Path]:
+    """The figures and evaluation.json in ``out``: the paths written, in order."""
+    import json
+
+    from gpdmp._io import atomic_write_text
+    from gpdmp.apps import plots
+    from gpdmp.apps.evaluation import hand_paths
+
+    written = [
+        plots.plot_demonstrations_3d(
+            hand_paths(demos, kinematics), out / "fig2_demonstrations.png"
+        ),
+        plots.plot_workspace(
+            result.loo_queries_m, result.skill.workspace, out / "fig4_workspace.png"
+        ),
+    ]
+    if result.curves:
+        written.append(plots.plot_learning_curve(result.curves, out / "learning_curve.png"))
+    if camera:
+        written.append(
+            plots.plot_camera_shift(
+                result.loo_targets_m, result.loo_queries_m, out / "fig7_camera_shift.png"
+            )
+        )
+    atomic_write_text(out / "evaluation.json", json.dumps(result.to_dict(), indent=1))
+    written.append(out / "evaluation.json")
+    return written
+
+
+def _refuse_with_sweep(db_path: str | None, robot_spec: str | None, camera: bool) -> None:
+    """The options ``--sweep swivel`` does not take."""
+    if db_path is not None:
+        raise UserError("--sweep teaches its own demonstration sets: it takes no --db")
+    if robot_spec is not None and robot_spec != "hoap3":
+        raise UserError("--sweep swivel teaches the HOAP-3 (the paper's set): it takes no --robot")
+    if camera:
+        raise UserError("--sweep swivel scores the kinematic endpoints: it takes no --camera")
+
+
 def _evaluate_sweep(
-    db_path: str | None,
     out_dir: str,
     jitters: str,
     seeds: str,
     n_heldout: int | None,
     teacher: Any | None,
     exact_model: bool,
-    robot_spec: str | None,
-    camera: bool,
 ) -> None:
     """``evaluate --sweep swivel``: :func:`gpdmp.apps.evaluation.swivel_sweep`, its table, sweep.json."""
     import json
@@ -266,12 +304,6 @@ def _evaluate_sweep(
     from gpdmp._io import atomic_write_text
     from gpdmp.apps.evaluation import swivel_sweep
 
-    if db_path is not None:
-        raise UserError("--sweep teaches its own demonstration sets: it takes no --db")
-    if robot_spec is not None and robot_spec != "hoap3":
-        raise UserError("--sweep swivel teaches the HOAP-3 (the paper's set): it takes no --robot")
-    if camera:
-        raise UserError("--sweep swivel scores the kinematic endpoints: it takes no --camera")
     jit = _number_list(jitters, "--jitters", integer=False)
     seed_list = _number_list(seeds, "--seeds", integer=True)
     if n_heldout == 0:

@@ -9,6 +9,7 @@ import click
 from gpdmp.apps.cli.errors import UserError
 from gpdmp.apps.cli.files import _check_output_folder, _created_folder
 from gpdmp.apps.cli.options import (
+    _calibration_option,
     _flag_option,
     _out_option,
     _quiet_option,
@@ -19,18 +20,38 @@ from gpdmp.apps.cli.progress import _progress_wanted
 from gpdmp.apps.cli.robots import _is_hoap3, _load_robot
 
 
-# --------------------------------------------------------------------------- gpdmp experiment (issue 9)
-def _arm_experiment(arm: Any, out_dir: str, quick: bool, seed: str, no_progress: bool) -> None:
-    """``gpdmp experiment --robot ARM`` for an arm other than the HOAP-3 (issue 13)."""
+def _seed_value(seed: str) -> int:
+    """``--seed`` as an integer >= 0 (the option is text, so that its error says so)."""
     try:
         seed_value = int(seed)
     except ValueError:
         raise UserError(f"--seed must be an integer >= 0, got {seed!r}") from None
     if seed_value < 0:
         raise UserError(f"--seed must be an integer >= 0, got {seed_value}")
+    return seed_value
+
+
+def _print_table(title: str, columns: list[tuple[str, str]], rows: Any, result: Any) -> None:
+    """The result table (rich, at least 100 columns wide) and the files written."""
     from rich.console import Console
     from rich.table import Table
 
+    table = Table(title=title)
+    for name, justify in columns:
+        table.add_column(name, justify=justify)  # type: ignore[arg-type]
+    for row in rows:
+        table.add_row(*row)
+    console = Console(width=max(100, Console().width))
+    console.print(table)
+    console.print(
+        f"wall time {result.results['total_wall_time_s']:.1f} s; "
+        f"wrote {result.results_path} and {result.report_path}"
+    )
+
+
+def _arm_experiment(arm: Any, out_dir: str, quick: bool, seed: str, no_progress: bool) -> None:
+    """``gpdmp experiment --robot ARM`` for an arm other than the HOAP-3."""
+    seed_value = _seed_value(seed)
     from gpdmp.apps.arm_experiment import arm_table_rows, run_arm_experiment
 
     out = _check_output_folder(out_dir, "--out")
@@ -38,19 +59,11 @@ def _arm_experiment(arm: Any, out_dir: str, quick: bool, seed: str, no_progress:
         result = run_arm_experiment(
             arm, out_dir, quick=quick, seed=seed_value, progress=not no_progress
         )
-    r = result.results
-    table = Table(
-        title=f"gpdmp experiment, {arm.name} ({'quick' if quick else 'full'}, seed {seed_value})"
-    )
-    table.add_column("quantity")
-    table.add_column(f"gpdmp ({arm.name})", justify="right")
-    for row in arm_table_rows(r):
-        table.add_row(*row)
-    console = Console(width=max(100, Console().width))
-    console.print(table)
-    console.print(
-        f"wall time {r['total_wall_time_s']:.1f} s; "
-        f"wrote {result.results_path} and {result.report_path}"
+    _print_table(
+        f"gpdmp experiment, {arm.name} ({'quick' if quick else 'full'}, seed {seed_value})",
+        [("quantity", "left"), (f"gpdmp ({arm.name})", "right")],
+        arm_table_rows(result.results),
+        result,
     )
 
 
@@ -64,13 +77,8 @@ def _arm_experiment(arm: Any, out_dir: str, quick: bool, seed: str, no_progress:
 )
 @_flag_option("--quick", "The same pipeline, smaller (well under a minute).")
 @_seed_option("Seeds every draw (integer >= 0).", type=None, default="0", metavar="N")
-@click.option(
-    "--calibration",
-    "calibration_path",
-    type=click.Path(exists=True, dir_okay=False),
-    default=None,
-    metavar="FILE",
-    help="Use this calibration (`gpdmp calibrate`) instead of calibrating on rendered chessboards.",
+@_calibration_option(
+    "Use this calibration (`gpdmp calibrate`) instead of calibrating on rendered chessboards."
 )
 @click.option("--no-progress", is_flag=True, help="No progress bars (as --quiet).")
 @_quiet_option()
@@ -111,15 +119,7 @@ def experiment_command(
             return
         if tip is not None:
             raise UserError("--tip does not apply to --robot hoap3")
-    try:
-        seed_value = int(seed)
-    except ValueError:
-        raise UserError(f"--seed must be an integer >= 0, got {seed!r}") from None
-    if seed_value < 0:
-        raise UserError(f"--seed must be an integer >= 0, got {seed_value}")
-    from rich.console import Console
-    from rich.table import Table
-
+    seed_value = _seed_value(seed)
     from gpdmp.apps.experiment import paper_table_rows, run_experiment
 
     out = _check_output_folder(out_dir, "--out")  # before the long run, creating nothing
@@ -131,21 +131,9 @@ def experiment_command(
             progress=not no_progress and _progress_wanted(),
             calibration=calibration_path,
         )
-    r = result.results
-    table = Table(
-        title=f"gpdmp experiment ({'quick' if quick else 'full'}, seed {seed_value}) beside the paper"
+    _print_table(
+        f"gpdmp experiment ({'quick' if quick else 'full'}, seed {seed_value}) beside the paper",
+        [("quantity", "left"), ("paper", "right"), ("gpdmp (simulation)", "right")],
+        paper_table_rows(result.results),
+        result,
     )
-    table.add_column("quantity")
-    table.add_column("paper", justify="right")
-    table.add_column("gpdmp (simulation)", justify="right")
-    for row in paper_table_rows(r):
-        table.add_row(*row)
-    console = Console(width=max(100, Console().width))
-    console.print(table)
-    console.print(
-        f"wall time {r['total_wall_time_s']:.1f} s; "
-        f"wrote {result.results_path} and {result.report_path}"
-    )
-
-
-# --------------------------------------------------------------------------- gpdmp suggest

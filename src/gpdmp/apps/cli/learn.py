@@ -29,7 +29,6 @@ from gpdmp.apps.cli.robots import (
 )
 
 
-# ----------------------------------------------------------------------------- skill
 def _follow_options(f: Callable[..., Any]) -> Callable[..., Any]:
     """``learn --follow``: keep learning as demonstrations arrive (gpdmp.learning.follow)."""
     for option in reversed(
@@ -175,12 +174,7 @@ def learn(
     """
     import time
 
-    from gpdmp.learning.skill import Skill
-
-    _check_output_folder(out_path, "--out")  # before the learning, and creating nothing
-    if Path(out_path).is_dir() and any(Path(out_path).iterdir()):
-        if not (Path(out_path) / "skill.json").is_file():
-            raise UserError(f"--out {out_path!r} is a folder that is not a saved gpdmp skill")
+    _check_skill_folder(out_path)  # before the learning, and creating nothing
     demos, arm, skipped = _database_robot(
         db_path, robot_spec, tip, need_arm=refine, what="learn from", task=task
     )
@@ -190,6 +184,32 @@ def learn(
     if len(demos) < 2:
         raise UserError(f"the database holds {len(demos)} demonstrations; a skill needs 2")
     query = "camera_endpoint" if camera else "endpoint"
+    kwargs = _skill_options(gp_mean, arm, context, refine)
+    start = time.perf_counter()
+    with _step(f"learning from {len(demos)} demonstrations"):
+        skill = _learn_skill(demos, arm, query, n_basis, hyperparameters, refine, kwargs)
+    if follow_opts.pop("follow"):
+        return _follow(skill, db_path, out_path, task, follow_opts)
+    with _step("saving the skill"):
+        skill.save(out_path)
+    took = time.perf_counter() - start
+    if left_out:
+        click.echo(f"note: {left_out} demonstrations have no camera-seen endpoint: left out")
+    _echo_learned(skill, query, took, skipped)
+    click.echo(f"wrote {out_path}")
+    _summary("learn", f"a skill of {skill.n_demos} demonstrations ({query}) written to {out_path}")
+
+
+def _check_skill_folder(out_path: str) -> None:
+    """``--out`` is a new folder, an empty one or a saved skill (which is replaced)."""
+    _check_output_folder(out_path, "--out")
+    if Path(out_path).is_dir() and any(Path(out_path).iterdir()):
+        if not (Path(out_path) / "skill.json").is_file():
+            raise UserError(f"--out {out_path!r} is a folder that is not a saved gpdmp skill")
+
+
+def _skill_options(gp_mean: str, arm: Any | None, context: str, refine: bool) -> dict[str, Any]:
+    """The keyword arguments of the skill's factory for ``--gp-mean``, the arm and ``--context``."""
     kwargs: dict[str, Any] = {}
     gp_options = _gp_options(gp_mean, arm)
     if gp_options is not None:
@@ -200,29 +220,38 @@ def learn(
         if refine:
             raise UserError("--refine is for position skills; --context learns the orientation")
         kwargs["context"] = context
-    start = time.perf_counter()
-    with _step(f"learning from {len(demos)} demonstrations"):
-        if refine and not _is_hoap3(arm):
-            skill = _calibrated_skill(demos, arm, query, n_basis, hyperparameters, kwargs)
-        else:
-            if refine:
-                from gpdmp.robot.hoap3 import HOAP3
+    return kwargs
 
-                kwargs["kinematics"] = HOAP3()
-            skill = Skill.from_demonstrations(
-                demos,
-                query=query,  # type: ignore[arg-type]
-                n_basis=n_basis,
-                hyperparameters=hyperparameters,  # type: ignore[arg-type]
-                **kwargs,
-            )
-    if follow_opts.pop("follow"):
-        return _follow(skill, db_path, out_path, task, follow_opts)
-    with _step("saving the skill"):
-        skill.save(out_path)
-    took = time.perf_counter() - start
-    if left_out:
-        click.echo(f"note: {left_out} demonstrations have no camera-seen endpoint: left out")
+
+def _learn_skill(
+    demos: list[Any],
+    arm: Any | None,
+    query: str,
+    n_basis: int,
+    hyperparameters: str,
+    refine: bool,
+    kwargs: dict[str, Any],
+) -> Any:
+    """The skill; with ``--refine`` the HOAP-3's Gauss-Newton or any arm's calibrated refinement."""
+    from gpdmp.learning.skill import Skill
+
+    if refine and not _is_hoap3(arm):
+        return _calibrated_skill(demos, arm, query, n_basis, hyperparameters, kwargs)
+    if refine:
+        from gpdmp.robot.hoap3 import HOAP3
+
+        kwargs["kinematics"] = HOAP3()
+    return Skill.from_demonstrations(
+        demos,
+        query=query,  # type: ignore[arg-type]
+        n_basis=n_basis,
+        hyperparameters=hyperparameters,  # type: ignore[arg-type]
+        **kwargs,
+    )
+
+
+def _echo_learned(skill: Any, query: str, took: float, skipped: int) -> None:
+    """What was learned: demonstrations, parameters, refinement, robot, GP mean, workspace."""
     lo, hi = skill.workspace.bounds()
     on = ""
     if skill.refine:
@@ -245,8 +274,6 @@ def learn(
             skill.workspace.n_ellipsoids, skill.workspace.plane_normals.shape[0], *lo, *hi
         )
     )
-    click.echo(f"wrote {out_path}")
-    _summary("learn", f"a skill of {skill.n_demos} demonstrations ({query}) written to {out_path}")
 
 
 def _calibrated_skill(

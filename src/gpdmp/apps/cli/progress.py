@@ -11,7 +11,6 @@ import click
 
 from gpdmp.apps.cli.errors import _one_line
 
-# ----------------------------------------------------------------------------- progress, summary
 _QUIET_KEY = "gpdmp.quiet"
 _STARTED_KEY = "gpdmp.started"
 

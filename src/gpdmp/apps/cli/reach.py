@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
-from typing import Any
+from typing import Any, NamedTuple
 
 import click
 
@@ -12,6 +12,7 @@ from gpdmp.apps.cli.errors import UserError
 from gpdmp.apps.cli.files import _check_output_file
 from gpdmp.apps.cli.options import (
     _BoundedFloat,
+    _calibration_option,
     _flag_option,
     _quiet_option,
     _robot_options,
@@ -19,7 +20,7 @@ from gpdmp.apps.cli.options import (
     _target_option,
 )
 from gpdmp.apps.cli.progress import _echo_block, _step, _summary
-from gpdmp.apps.cli.robots import _is_hoap3, _load_skill_for_robot
+from gpdmp.apps.cli.robots import _is_hoap3, _load_calibration, _load_skill_for_robot
 from gpdmp.apps.cli.targets import CAMERA_BIAS_MARGIN_M, _workspace_problem
 
 TICK_BUDGET_S = 1.0 / 120.0
@@ -99,15 +100,10 @@ def _overruns(log: Any, budget_s: float = TICK_BUDGET_S) -> dict[str, Any]:
     "stereo pair (auto, perfect: its exact camera model) or uses the oracle (paper is the "
     "HOAP-3's head only).",
 )
-@click.option(
-    "--calibration",
-    "calibration_path",
-    type=click.Path(exists=True, dir_okay=False),
-    default=None,
-    metavar="FILE",
-    help="The cameras' calibration written by `gpdmp calibrate`: the estimator's believed "
+@_calibration_option(
+    "The cameras' calibration written by `gpdmp calibrate`: the estimator's believed "
     "rig (HOAP-3: its intrinsics with the paper's camera model; any other arm: the fixed "
-    "pair's intrinsics and baseline from the left camera's place).",
+    "pair's intrinsics and baseline from the left camera's place)."
 )
 @click.option(
     "--integrator",
@@ -133,10 +129,9 @@ def _overruns(log: Any, budget_s: float = TICK_BUDGET_S) -> dict[str, Any]:
     metavar="SECONDS",
     help="Stop the run after this many seconds (at most 3600).",
 )
-@click.option(
+@_flag_option(
     "--extrapolate",
-    is_flag=True,
-    help="Reach for a target outside the skill's workspace (default: refused before the "
+    "Reach for a target outside the skill's workspace (default: refused before the "
     "simulator starts) or above its deviation threshold (default: a safe stop); the safety "
     "checks of every command stay on.",
 )
@@ -182,37 +177,123 @@ def reach(
     it). Exit code 0 when the reach was done, 1 when the controller stopped
     safely (the reason is printed), 2 on bad input.
     """
-    import numpy as np
-
-    from gpdmp.reach.controller import (
-        KnownTargetEstimator,
-        ReachConfig,
-        ReachController,
-        StereoEstimator,
-        TargetPath,
-    )
-    from gpdmp.sim import MujocoRobot
-
     if (target is None) == (moving_path is None):
         raise UserError("give exactly one of --target X Y Z or --moving FILE")
-    # check the outputs before the run, not after it
+    sink = _check_outputs(video_path, log_path, rerun_target, view)  # before the run
+    calibration = _believed_calibration(calibration_path, camera)
+    skill, arm, path, camera_trained = _reach_setup(
+        skill_path, target, moving_path, robot_spec, tip, extrapolate
+    )
+    hoap3 = _is_hoap3(arm)
+    camera = _camera_model(camera, arm, camera_trained, calibration is not None)
+    _echo_setup(skill_path, camera, calibration_path, camera_trained, arm)
+    if extrapolate and _workspace_problem(skill, path.points_m) is not None:
+        click.echo("note: the target is outside the skill's workspace: extrapolating")
+    from gpdmp.reach.controller import ReachConfig
+
+    config = ReachConfig(
+        integrator=integrator, estimate_every_ticks=vision_every, max_time_s=max_time_s
+    )
+    robot = _start_robot(arm, hoap3, video=bool(video_path), rerun=bool(rerun_target))
+    try:
+        robot.set_ball_path(path.position)
+        estimator = _estimator(robot, path, camera, calibration, hoap3)
+        asked = _Extrapolating(skill) if extrapolate else skill
+        controller, outcome = _run_controller(robot, asked, estimator, config, view)
+        ball_held = bool(getattr(robot, "ball_held", False))
+        with _step("writing the outputs"):
+            logged = _write_outputs(controller, robot, skill, log_path, video_path, sink)
+    finally:
+        robot.close()
+    over = _print_outcome(controller, outcome, ball_held)
+    for written in (log_path, video_path):
+        if written:
+            click.echo(f"wrote {written}")
+    if logged is not None:
+        where = sink.file if sink.file is not None else sink.target
+        click.echo(f"logged {logged.ticks} ticks and {logged.goals} goals to Rerun ({where})")
+    _reach_summary(outcome, ball_held, over)
+    import numpy as np
+
+    if not np.isfinite(outcome.timing.control_median_s) or not outcome.success:
+        sys.exit(1)
+
+
+class _RerunSink(NamedTuple):
+    """Where ``--rerun`` logs: a file, a spawned viewer or a URL; ``target`` as given."""
+
+    file: str | None
+    spawn: bool
+    url: str | None
+    target: str | None
+
+
+def _rerun_sink(target: str | None) -> _RerunSink:
+    """``--rerun``: (file, spawn, url, target); the SDK and the file are checked before the run."""
+    if target is None:
+        return _RerunSink(None, False, None, None)
+    from gpdmp.apps.viz import check_rerun_output
+
+    if target == "spawn":
+        check_rerun_output(None)
+        return _RerunSink(None, True, None, target)
+    if target.startswith(("rerun://", "rerun+http://", "rerun+https://")):
+        check_rerun_output(None)
+        return _RerunSink(None, False, target, target)
+    if not target.endswith(".rrd"):
+        raise UserError(f"--rerun takes FILE.rrd, spawn or a rerun+http:// URL, got {target!r}")
+    _check_output_file(target, "--rerun", (".rrd",))
+    check_rerun_output(target)
+    return _RerunSink(target, False, None, target)
+
+
+def _check_display() -> None:
+    """``--view`` needs a display: say so before the run, not after it."""
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise UserError("--view needs a display (DISPLAY or WAYLAND_DISPLAY is not set)")
+
+
+def _check_outputs(
+    video_path: str | None, log_path: str | None, rerun_target: str | None, view: bool
+) -> _RerunSink:
+    """Check ``--video``, ``--log``, ``--rerun`` and ``--view`` before the run, not after it."""
     if video_path is not None:
         _check_output_file(video_path, "--video", (".gif",))
     if log_path is not None:
         _check_output_file(log_path, "--log", (".npz", ".json"))
-    rerun_file, rerun_spawn, rerun_url = _rerun_sink(rerun_target)
+    sink = _rerun_sink(rerun_target)
     if view:
         _check_display()
-    calibration = None
-    if calibration_path is not None:
-        if camera in ("perfect", "oracle"):
-            raise UserError(
-                f"--calibration is the believed camera model; --camera {camera} does not use "
-                "one (use --camera auto or paper)"
-            )
-        from gpdmp.perception import StereoCalibration
+    return sink
 
-        calibration = StereoCalibration.load(calibration_path)
+
+def _believed_calibration(calibration_path: str | None, camera: str) -> Any | None:
+    """The ``--calibration`` the estimator believes in (None when not given)."""
+    if calibration_path is None:
+        return None
+    if camera in ("perfect", "oracle"):
+        raise UserError(
+            f"--calibration is the believed camera model; --camera {camera} does not use "
+            "one (use --camera auto or paper)"
+        )
+    return _load_calibration(calibration_path)
+
+
+def _reach_setup(
+    skill_path: str,
+    target: tuple[float, float, float] | None,
+    moving_path: str | None,
+    robot_spec: str | None,
+    tip: str | None,
+    extrapolate: bool,
+) -> tuple[Any, Any, Any, bool]:
+    """(skill, arm, ball path, camera-trained), the target checked against the workspace.
+
+    Outside the workspace is refused at once (unless ``extrapolate``), not after
+    the simulator has searched for seconds.
+    """
+    from gpdmp.reach.controller import TargetPath
+
     path = TargetPath.static(target) if target is not None else TargetPath.from_csv(moving_path)
     # a skill learned with --refine refines again through its robot's kinematics
     skill, arm, _ = _load_skill_for_robot(skill_path, robot_spec, tip, required=True)
@@ -220,10 +301,15 @@ def reach(
         skill.settings.get("queries", getattr(skill, "query_kind", "endpoint")) == "camera_endpoint"
     )
     margin_m = CAMERA_BIAS_MARGIN_M if camera_trained else 0.0
-    if not extrapolate:  # at once, not after the simulator has searched for seconds
+    if not extrapolate:
         problem = _workspace_problem(skill, path.points_m, margin_m)
         if problem is not None:
             raise UserError(problem)
+    return skill, arm, path, camera_trained
+
+
+def _camera_model(camera: str, arm: Any, camera_trained: bool, calibrated: bool) -> str:
+    """``--camera`` checked for the arm; ``auto`` resolved to ``paper`` or ``perfect``."""
     hoap3 = _is_hoap3(arm)
     if not hoap3 and camera == "paper":
         raise UserError(
@@ -231,8 +317,16 @@ def reach(
             "with the fixed stereo pair (--camera perfect or auto) or uses --camera oracle"
         )
     if camera == "auto":
-        camera = "paper" if hoap3 and (camera_trained or calibration is not None) else "perfect"
-    if calibration is not None:
+        return "paper" if hoap3 and (camera_trained or calibrated) else "perfect"
+    return camera
+
+
+def _echo_setup(
+    skill_path: str, camera: str, calibration_path: str | None, camera_trained: bool, arm: Any
+) -> None:
+    """The first lines of ``reach``: the skill, the camera model, the robot; a bias note."""
+    hoap3 = _is_hoap3(arm)
+    if calibration_path is not None:
         model = f"{camera}, calibrated ({calibration_path})"
     else:
         model = camera
@@ -247,78 +341,103 @@ def reach(
             "note: the paper's imperfect cameras with a skill learned on kinematic endpoints: "
             "expect the camera bias (several cm) in the hand error"
         )
-    if extrapolate and _workspace_problem(skill, path.points_m) is not None:
-        click.echo("note: the target is outside the skill's workspace: extrapolating")
-    config = ReachConfig(
-        integrator=integrator, estimate_every_ticks=vision_every, max_time_s=max_time_s
-    )
-    view_every = 4 if video_path else 0
-    frames_every = 12 if rerun_target else 0  # eye images for the Rerun recording
+
+
+def _start_robot(arm: Any, hoap3: bool, *, video: bool, rerun: bool) -> Any:
+    """The simulator: the HOAP-3's scene or the arm's; recording views for a GIF, eyes for Rerun."""
+    from gpdmp.sim import MujocoRobot
+
+    view_every = 4 if video else 0
+    frames_every = 12 if rerun else 0  # eye images for the Rerun recording
     with _step("starting the simulator"):
         if hoap3:
-            robot = MujocoRobot(record_view_every=view_every, record_frames_every=frames_every)
+            return MujocoRobot(record_view_every=view_every, record_frames_every=frames_every)
+        from gpdmp.sim import MujocoArmRobot
+
+        return MujocoArmRobot(arm, record_view_every=view_every, record_frames_every=frames_every)
+
+
+def _estimator(robot: Any, path: Any, camera: str, calibration: Any | None, hoap3: bool) -> Any:
+    """The target estimator of ``--camera``: the oracle, the fixed pair or the HOAP-3's head."""
+    from gpdmp.reach.controller import KnownTargetEstimator, StereoEstimator
+
+    if camera == "oracle":
+        return KnownTargetEstimator(path)
+    if not hoap3:
+        from gpdmp.perception import FixedStereoEstimator, FixedStereoRig
+
+        if calibration is not None:
+            rig = FixedStereoRig.from_calibration(calibration, robot.camera_pose("left"))
         else:
-            from gpdmp.sim import MujocoArmRobot
+            rig = FixedStereoRig.from_robot(robot)
+        return FixedStereoEstimator(rig)
+    rig = None
+    if calibration is not None:
+        from gpdmp.perception import VisionErrorModel
 
-            robot = MujocoArmRobot(
-                arm, record_view_every=view_every, record_frames_every=frames_every
-            )
-    ball_held: bool | None = None
-    try:
-        robot.set_ball_path(path.position)
-        truth = lambda r: r.ball_position()  # noqa: E731
-        if camera == "oracle":
-            estimator = KnownTargetEstimator(path)
-        elif not hoap3:
-            from gpdmp.perception import FixedStereoEstimator, FixedStereoRig
+        rig = VisionErrorModel(calibration=calibration).rig(robot.kinematics)
+    elif camera == "perfect":
+        from gpdmp.perception import VisionErrorModel
 
-            if calibration is not None:
-                rig = FixedStereoRig.from_calibration(calibration, robot.camera_pose("left"))
-            else:
-                rig = FixedStereoRig.from_robot(robot)
-            estimator = FixedStereoEstimator(rig)
-        else:
-            rig = None
-            if calibration is not None:
-                from gpdmp.perception import VisionErrorModel
+        rig = VisionErrorModel.perfect().rig(robot.kinematics)
+    return StereoEstimator(rig, kinematics=robot.kinematics, truth=_true_ball)
 
-                rig = VisionErrorModel(calibration=calibration).rig(robot.kinematics)
-            elif camera == "perfect":
-                from gpdmp.perception import VisionErrorModel
 
-                rig = VisionErrorModel.perfect().rig(robot.kinematics)
-            estimator = StereoEstimator(rig, kinematics=robot.kinematics, truth=truth)
-        asked = _Extrapolating(skill) if extrapolate else skill
-        controller = ReachController(robot, asked, estimator, config, truth=truth)
-        with _step("reaching (simulated 120 Hz control)"):
-            if view:
-                from gpdmp.apps.viz import viewing
+def _true_ball(robot: Any) -> Any:
+    """The simulator's true ball position (the controller logs its error to it)."""
+    return robot.ball_position()
 
-                with viewing(robot):
-                    outcome = controller.run()
-            else:
-                outcome = controller.run()
-        ball_held = bool(getattr(robot, "ball_held", False))
-        with _step("writing the outputs"):
-            if log_path:
-                controller.log.save(log_path)
-            if video_path:
-                robot.recording().write_gif(video_path)
-            logged = None
-            if rerun_target is not None:
-                from gpdmp.apps.viz import goal_answers, log_reach
 
-                logged = log_reach(
-                    controller.log,
-                    robot.kinematics,
-                    rerun_file,
-                    images=robot.recording(),
-                    skill_answer=goal_answers(controller.log, skill),
-                    spawn=rerun_spawn,
-                    connect=rerun_url,
-                )
-    finally:
-        robot.close()
+def _run_controller(
+    robot: Any, skill: Any, estimator: Any, config: Any, view: bool
+) -> tuple[Any, Any]:
+    """Run the reach controller to its end: (controller, outcome); in the viewer with ``view``."""
+    from gpdmp.reach.controller import ReachController
+
+    controller = ReachController(robot, skill, estimator, config, truth=_true_ball)
+    with _step("reaching (simulated 120 Hz control)"):
+        if view:
+            from gpdmp.apps.viz import viewing
+
+            with viewing(robot):
+                return controller, controller.run()
+        return controller, controller.run()
+
+
+def _write_outputs(
+    controller: Any,
+    robot: Any,
+    skill: Any,
+    log_path: str | None,
+    video_path: str | None,
+    sink: _RerunSink,
+) -> Any | None:
+    """Write ``--log``, ``--video`` and ``--rerun``; what was logged to Rerun (or None)."""
+    if log_path:
+        controller.log.save(log_path)
+    if video_path:
+        robot.recording().write_gif(video_path)
+    if sink.target is None:
+        return None
+    from gpdmp.apps.viz import goal_answers, log_reach
+
+    return log_reach(
+        controller.log,
+        robot.kinematics,
+        sink.file,
+        images=robot.recording(),
+        skill_answer=goal_answers(controller.log, skill),
+        spawn=sink.spawn,
+        connect=sink.url,
+    )
+
+
+def _overrun_text(n: int, worst: float | None) -> str:
+    return f"{n} (max {worst * 1e3:.2f} ms)" if worst is not None else "0"
+
+
+def _print_outcome(controller: Any, outcome: Any, ball_held: bool) -> dict[str, Any]:
+    """The outcome, its phases, the grasp, the hand errors, the timing; the overruns."""
     reason = str(outcome.reason).replace("extrapolate=True", "--extrapolate")
     status = "done" if outcome.success else f"STOPPED ({outcome.stop_kind}): {reason}"
     click.echo(f"outcome: {status}")
@@ -337,22 +456,15 @@ def reach(
         )
     _echo_block(outcome.timing.table())
     over = _overruns(controller.log)
-    budget_ms = TICK_BUDGET_S * 1e3
-
-    def overrun(n: int, worst: float | None) -> str:
-        return f"{n} (max {worst * 1e3:.2f} ms)" if worst is not None else "0"
-
     click.echo(
-        f"ticks over the {budget_ms:.2f} ms budget: controller {overrun(*over['controller'])} "
-        f"of {over['ticks']}; with the estimator {overrun(*over['with_estimator'])}"
+        f"ticks over the {TICK_BUDGET_S * 1e3:.2f} ms budget: controller "
+        f"{_overrun_text(*over['controller'])} of {over['ticks']}; "
+        f"with the estimator {_overrun_text(*over['with_estimator'])}"
     )
-    if log_path:
-        click.echo(f"wrote {log_path}")
-    if video_path:
-        click.echo(f"wrote {video_path}")
-    if logged is not None:
-        where = rerun_file if rerun_file is not None else rerun_target
-        click.echo(f"logged {logged.ticks} ticks and {logged.goals} goals to Rerun ({where})")
+    return over
+
+
+def _reach_summary(outcome: Any, ball_held: bool, over: dict[str, Any]) -> None:
     error = (
         f", final hand error {outcome.final_error_m * 1e3:.1f} mm"
         if outcome.final_error_m is not None
@@ -362,32 +474,5 @@ def reach(
         "reach",
         ("done" if outcome.success else f"stopped ({outcome.stop_kind})")
         + f", ball {'held' if ball_held else 'not held'}{error}, "
-        f"{over['controller'][0]} controller ticks over {budget_ms:.2f} ms",
+        f"{over['controller'][0]} controller ticks over {TICK_BUDGET_S * 1e3:.2f} ms",
     )
-    if not np.isfinite(outcome.timing.control_median_s) or not outcome.success:
-        sys.exit(1)
-
-
-def _rerun_sink(target: str | None) -> tuple[str | None, bool, str | None]:
-    """``--rerun``: (file, spawn, url); the SDK and the file are checked before the run."""
-    if target is None:
-        return None, False, None
-    from gpdmp.apps.viz import check_rerun_output
-
-    if target == "spawn":
-        check_rerun_output(None)
-        return None, True, None
-    if target.startswith(("rerun://", "rerun+http://", "rerun+https://")):
-        check_rerun_output(None)
-        return None, False, target
-    if not target.endswith(".rrd"):
-        raise UserError(f"--rerun takes FILE.rrd, spawn or a rerun+http:// URL, got {target!r}")
-    _check_output_file(target, "--rerun", (".rrd",))
-    check_rerun_output(target)
-    return target, False, None
-
-
-def _check_display() -> None:
-    """``--view`` needs a display: say so before the run, not after it."""
-    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise UserError("--view needs a display (DISPLAY or WAYLAND_DISPLAY is not set)")

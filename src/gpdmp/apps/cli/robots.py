@@ -217,3 +217,12 @@ def _camera_demos(demos: list[Any], db_path: str) -> tuple[list[Any], int]:
             f"first: gpdmp locate --db {db_path} --calibration FILE"
         )
     return seen, len(demos) - len(seen)
+
+
+def _load_calibration(calibration_path: str | None) -> Any | None:
+    """The :class:`gpdmp.perception.StereoCalibration` of ``--calibration`` (None when not given)."""
+    if calibration_path is None:
+        return None
+    from gpdmp.perception import StereoCalibration
+
+    return StereoCalibration.load(calibration_path)

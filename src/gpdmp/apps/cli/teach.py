@@ -111,7 +111,6 @@ def teach_command(
         raise UserError("--tip needs --robot (the description file the tip belongs to)")
     config = _teacher_config(teacher_path, careful_teacher)
     arm = _load_robot(robot_spec or "hoap3", tip)
-    names = tuple(arm.joint_names)
     if config is not None and not _is_hoap3(arm):
         raise UserError(
             f"--teacher and --careful-teacher set the HOAP-3's teacher; the {arm.name} is "
@@ -122,49 +121,11 @@ def teach_command(
             f"--grasp top needs an arm with a tool orientation (e.g. --robot panda), "
             f"not the {arm.name}"
         )
-
-    def refuse_if_full(db: MovementDatabase) -> None:
-        if len(db) and not append:
-            raise UserError(
-                f"{db_path} already holds {len(db)} demonstrations; pass --append to add to it"
-            )
-        other = [s for s in db.info().joint_sets if tuple(s) != names]
-        if other:
-            raise UserError(
-                f"{db_path} holds demonstrations of {_describe_joints(tuple(other[0]))}, "
-                f"not those of the robot {arm.name!r} ({_describe_joints(names)}); "
-                "use another database"
-            )
-
-    if _is_url(db_path):  # a server database: create the tables if there are none
-        with MovementDatabase(db_path) as db:
-            refuse_if_full(db)
-    elif Path(db_path).exists():  # check an existing database before the long teaching
-        with MovementDatabase.open(db_path) as db:
-            refuse_if_full(db)
-    else:
-        _check_output_file(db_path, "--db")
-    if _is_hoap3(arm):
-        from gpdmp.teach.hoap3 import teach_paper_set
-
-        with _progress() as bar:
-            bar.update("teaching the HOAP-3")
-            result = teach_paper_set(
-                seed=seed, config=config, progress=bar.counter("teaching the HOAP-3")
-            )
-    else:
-        from gpdmp.teach.arm import ArmTeachingConfig, teach_arm_set
-
-        with _step(f"teaching the {arm.name}"):
-            result = teach_arm_set(arm, ArmTeachingConfig(grasp=grasp), seed=seed)
-        if not result.demonstrations:
-            raise UserError(
-                f"the teacher could not demonstrate any target for the robot {arm.name!r} "
-                f"({result.summary()}); nothing was written"
-            )
+    _check_teach_database(db_path, arm, append)  # before the long teaching
+    result = _teach_set(arm, config, grasp, seed)
     # the database file is created only now, so a failed teaching leaves none behind
     with _new_database(db_path), MovementDatabase(db_path) as db:
-        refuse_if_full(db)
+        _refuse_if_full(db, db_path, arm, append)
         ids = db.add_many(result.demonstrations)
         total = len(db)
     _echo_block(result.summary())
@@ -176,5 +137,57 @@ def teach_command(
     span = f" (ids {ids[0]}..{ids[-1]})" if ids else ""
     click.echo(f"stored {len(ids)} demonstrations{span}; {db_path} now holds {total}")
     if not _is_hoap3(arm):
-        click.echo(f"joints: {', '.join(names)}")
+        click.echo(f"joints: {', '.join(arm.joint_names)}")
     _summary("teach", f"{len(ids)} demonstrations of the {arm.name} stored in {db_path}")
+
+
+def _refuse_if_full(db: Any, db_path: str, arm: Any, append: bool) -> None:
+    """A database that holds demonstrations (without ``--append``) or another robot's: refused."""
+    names = tuple(arm.joint_names)
+    if len(db) and not append:
+        raise UserError(
+            f"{db_path} already holds {len(db)} demonstrations; pass --append to add to it"
+        )
+    other = [s for s in db.info().joint_sets if tuple(s) != names]
+    if other:
+        raise UserError(
+            f"{db_path} holds demonstrations of {_describe_joints(tuple(other[0]))}, "
+            f"not those of the robot {arm.name!r} ({_describe_joints(names)}); "
+            "use another database"
+        )
+
+
+def _check_teach_database(db_path: str, arm: Any, append: bool) -> None:
+    """Check ``--db`` before teaching: an existing one with :func:`_refuse_if_full`, a new one's folder."""
+    from gpdmp.learning.database import MovementDatabase
+
+    if _is_url(db_path):  # a server database: create the tables if there are none
+        with MovementDatabase(db_path) as db:
+            _refuse_if_full(db, db_path, arm, append)
+    elif Path(db_path).exists():
+        with MovementDatabase.open(db_path) as db:
+            _refuse_if_full(db, db_path, arm, append)
+    else:
+        _check_output_file(db_path, "--db")
+
+
+def _teach_set(arm: Any, config: Any | None, grasp: str, seed: int) -> Any:
+    """The teacher's result: the HOAP-3's paper set, or any other arm's (at least one demonstration)."""
+    if _is_hoap3(arm):
+        from gpdmp.teach.hoap3 import teach_paper_set
+
+        with _progress() as bar:
+            bar.update("teaching the HOAP-3")
+            return teach_paper_set(
+                seed=seed, config=config, progress=bar.counter("teaching the HOAP-3")
+            )
+    from gpdmp.teach.arm import ArmTeachingConfig, teach_arm_set
+
+    with _step(f"teaching the {arm.name}"):
+        result = teach_arm_set(arm, ArmTeachingConfig(grasp=grasp), seed=seed)
+    if not result.demonstrations:
+        raise UserError(
+            f"the teacher could not demonstrate any target for the robot {arm.name!r} "
+            f"({result.summary()}); nothing was written"
+        )
+    return result
