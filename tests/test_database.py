@@ -239,7 +239,7 @@ def test_add_many_is_all_or_nothing(db, monkeypatch):
     assert db.ids() == [1]
 
     # a failure after some rows were inserted inside the transaction rolls all back
-    import gpdmp.learning.database as module
+    import gpdmp.learning.database.store as module  # where add_many finds _insert_demos
 
     def insert_then_fail(conn, rows):
         module_insert(conn, rows)
@@ -409,8 +409,9 @@ _KILLED_WRITER = textwrap.dedent(
     import sys, time
     import numpy as np
     import gpdmp.learning.database as m
+    import gpdmp.learning.database.store as store  # where add_many finds _insert_demos
 
-    original = m._insert_demos
+    original = store._insert_demos
 
     def insert_and_hang(conn, rows):
         ids = original(conn, rows)          # rows are written inside the open transaction
@@ -418,7 +419,7 @@ _KILLED_WRITER = textwrap.dedent(
         time.sleep(60)
         return ids
 
-    m._insert_demos = insert_and_hang
+    store._insert_demos = insert_and_hang
     db = m.MovementDatabase.open(sys.argv[1])
     big = m.Demonstration(np.ones((200_000, 4)), rate_hz=1000.0, metadata={"partial": True})  # 6.4 MB
     db.add_many([big, m.Demonstration(np.zeros((3, 4)), metadata={"partial": True})])

@@ -379,7 +379,7 @@ def test_concurrent_metadata_updates_lose_nothing(target):
 
 
 def _killed_writer(target: str, committed, inside, n: int) -> None:
-    import gpdmp.learning.database as database
+    import gpdmp.learning.database.rows as database  # where _insert_demos finds _seal
 
     seal = database._seal
     sealed = [0]
@@ -451,7 +451,7 @@ def test_pg_server_restart_clear_errors_then_recovery(pg_server, pg_url):
 
 @pytest.mark.postgres
 def test_pg_server_stopped_mid_transaction_writes_nothing(pg_server, pg_url, monkeypatch):
-    import gpdmp.learning.database as database
+    import gpdmp.learning.database.rows as database  # where _insert_demos finds _seal
 
     seal = database._seal
     sealed = [0]

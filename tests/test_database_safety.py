@@ -1,4 +1,4 @@
-"""Safety of the movement database (issue 12): plausibility, whole-row integrity, schema 2
+"""Safety of the movement database: plausibility, whole-row integrity, schema 2
 migration, type damage, read-only use, readers that never write, export onto itself,
 duplicates, CSV details."""
 
@@ -712,6 +712,8 @@ def test_csv_non_finite_values_name_file_line_and_column(tmp_path, bad):
 
 
 def test_export_writes_through_the_shared_atomic_writer(tmp_path, db_path=None):
+    import gpdmp.learning.database.fileio as m  # where the file writers find atomic_write
+
     assert m.atomic_write is gpdmp._io.atomic_write
     path = tmp_path / "d.sqlite"
     with MovementDatabase(path) as db:
