@@ -145,6 +145,16 @@ def read_csv(
 def _parse_csv_rows(
     path: Path, header: list[str] | None, rows: Iterator[list[str]], limits: PlausibilityLimits
 ) -> list[Demonstration]:
+    """Every demonstration of the rows after the header, each checked against ``limits``."""
+    joint_cols = _csv_joint_columns(path, header)
+    groups = _csv_groups(path, len(header), rows, joint_cols)  # type: ignore[arg-type]
+    if not groups:
+        raise DatabaseError(f"{path} contains no demonstrations")
+    return [_csv_demo(path, g, joint_cols, limits) for g in groups]
+
+
+def _csv_joint_columns(path: Path, header: list[str] | None) -> list[str]:
+    """The ``<joint>_rad`` columns of a header checked against the layout."""
     if header is None:
         raise DatabaseError(f"{path}: the header line is missing")
     n_tail = len(_TAIL_COLUMNS)
@@ -160,17 +170,23 @@ def _parse_csv_rows(
     joint_cols = header[2:-n_tail]
     if not all(c.endswith("_rad") and len(c) > 4 for c in joint_cols):
         raise DatabaseError(f"{path}: joint columns must be named <joint>_rad, got {joint_cols}")
-    names = tuple(c[:-4] for c in joint_cols)
-    d = len(names)
+    return joint_cols
+
+
+def _csv_groups(
+    path: Path, n_fields: int, rows: Iterator[list[str]], joint_cols: list[str]
+) -> list[dict[str, Any]]:
+    """The rows grouped by demo_id (contiguous): times and angles parsed, with line numbers."""
+    n_tail = len(_TAIL_COLUMNS)
     groups: list[dict[str, Any]] = []
     seen: set[str] = set()
     current: dict[str, Any] | None = None
     for line_no, fields in enumerate(rows, start=3):
         if not fields:
             continue  # blank line
-        if len(fields) != len(header):
+        if len(fields) != n_fields:
             raise DatabaseError(
-                f"{path}: line {line_no} has {len(fields)} fields, the header has {len(header)}"
+                f"{path}: line {line_no} has {len(fields)} fields, the header has {n_fields}"
             )
         label = fields[0].strip()
         if not label:
@@ -184,67 +200,70 @@ def _parse_csv_rows(
             seen.add(label)
             where = f"{path}: line {line_no}: metadata_json"
             metadata = parse_metadata_json(tail[7], where) if tail[7].strip() else {}
-            current = {
-                "label": label,
-                "line": line_no,
-                "tail": tail[:7],
-                "times": [],
-                "q": [],
-                "lines": [],
-                "metadata": metadata,
-            }
+            current = {"label": label, "line": line_no, "tail": tail[:7], "metadata": metadata}
+            current.update(times=[], q=[], lines=[])
             groups.append(current)
         else:
-            if tail[:7] != current["tail"]:
-                raise DatabaseError(
-                    f"{path}: line {line_no}: endpoint or rate_hz differ from the first row of "
-                    f"demo_id {label} (line {current['line']})"
-                )
-            if tail[7].strip():
-                raise DatabaseError(
-                    f"{path}: line {line_no}: metadata_json belongs on the first row of a demo only"
-                )
+            _check_repeated_tail(path, line_no, tail, current)
         current["lines"].append(line_no)
         current["times"].append(_parse_float(path, fields[1], line_no, "time_s"))
         current["q"].append(
             [
                 _parse_float(path, v, line_no, c)
-                for v, c in zip(fields[2 : 2 + d], joint_cols, strict=True)
+                for v, c in zip(fields[2 : 2 + len(joint_cols)], joint_cols, strict=True)
             ]
         )
-    if not groups:
-        raise DatabaseError(f"{path} contains no demonstrations")
-    demos = []
-    for g in groups:
-        line, tail = g["line"], g["tail"]
-        rate = _parse_float(path, tail[6], line, "rate_hz")
-        q = np.array(g["q"], dtype=np.float64)
-        bad = _check_joint_range(q, names, limits)
-        if bad is not None:
-            k, j = bad
-            raise DatabaseError(
-                f"{path}: line {g['lines'][k]}: column {joint_cols[j]}: demo_id {g['label']} "
-                + _joint_range_message(q, names, k, j, limits.max_abs_joint_rad)
-            )
-        try:
-            demo = Demonstration(
-                q,
-                rate_hz=rate,
-                joint_names=names,
-                endpoint=_parse_xyz(path, tail[0:3], line, _ENDPOINT_COLUMNS),
-                camera_endpoint=_parse_xyz(path, tail[3:6], line, _CAMERA_COLUMNS),
-                metadata=g["metadata"],
-                limits=limits,
-            )
-        except DatabaseError as exc:
-            raise DatabaseError(f"{path}: demo_id {g['label']} (line {line}): {exc}") from exc
-        times = np.array(g["times"])
-        worst = np.max(np.abs(times - demo.times))
-        if worst > 1e-3 / rate:
-            k = int(np.argmax(np.abs(times - demo.times)))
-            raise DatabaseError(
-                f"{path}: line {g['lines'][k]}: time_s {float(times[k])!r} does not match sample {k} "
-                f"at {rate:g} Hz ({float(demo.times[k])!r} s)"
-            )
-        demos.append(demo)
-    return demos
+    return groups
+
+
+def _check_repeated_tail(
+    path: Path, line_no: int, tail: list[str], current: dict[str, Any]
+) -> None:
+    """A later row of a demonstration repeats the first's endpoints and rate, no metadata."""
+    if tail[:7] != current["tail"]:
+        raise DatabaseError(
+            f"{path}: line {line_no}: endpoint or rate_hz differ from the first row of "
+            f"demo_id {current['label']} (line {current['line']})"
+        )
+    if tail[7].strip():
+        raise DatabaseError(
+            f"{path}: line {line_no}: metadata_json belongs on the first row of a demo only"
+        )
+
+
+def _csv_demo(
+    path: Path, g: dict[str, Any], joint_cols: list[str], limits: PlausibilityLimits
+) -> Demonstration:
+    """One group of rows as a :class:`Demonstration`; its times must follow its rate."""
+    names = tuple(c[:-4] for c in joint_cols)
+    line, tail = g["line"], g["tail"]
+    rate = _parse_float(path, tail[6], line, "rate_hz")
+    q = np.array(g["q"], dtype=np.float64)
+    bad = _check_joint_range(q, names, limits)
+    if bad is not None:
+        k, j = bad
+        raise DatabaseError(
+            f"{path}: line {g['lines'][k]}: column {joint_cols[j]}: demo_id {g['label']} "
+            + _joint_range_message(q, names, k, j, limits.max_abs_joint_rad)
+        )
+    try:
+        demo = Demonstration(
+            q,
+            rate_hz=rate,
+            joint_names=names,
+            endpoint=_parse_xyz(path, tail[0:3], line, _ENDPOINT_COLUMNS),
+            camera_endpoint=_parse_xyz(path, tail[3:6], line, _CAMERA_COLUMNS),
+            metadata=g["metadata"],
+            limits=limits,
+        )
+    except DatabaseError as exc:
+        raise DatabaseError(f"{path}: demo_id {g['label']} (line {line}): {exc}") from exc
+    times = np.array(g["times"])
+    worst = np.max(np.abs(times - demo.times))
+    if worst > 1e-3 / rate:
+        k = int(np.argmax(np.abs(times - demo.times)))
+        raise DatabaseError(
+            f"{path}: line {g['lines'][k]}: time_s {float(times[k])!r} does not match sample {k} "
+            f"at {rate:g} Hz ({float(demo.times[k])!r} s)"
+        )
+    return demo
