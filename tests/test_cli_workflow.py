@@ -413,7 +413,7 @@ def test_evaluate_sweep_swivel(tmp_path, monkeypatch):
     assert data["format"] == "gpdmp-swivel-sweep/1" and data["loo_mean_mm"][1][1] == [4.0]
     assert "| swivel jitter |" in res.stdout and "3 deg" in res.stdout
     assert res.stdout.splitlines()[-1].startswith("evaluate: swivel sweep of 2 jitters x 2 seeds")
-    # the defaults: the jitters and seeds, 30 held-out targets, the imperfect model
+    # the defaults: jitters 0,3,5,10,15 deg, seeds 0,1,2, 30 held-out targets, the imperfect model
     res = CliRunner().invoke(main, ["evaluate", "--sweep", "swivel", "--out", str(tmp_path / "d")])
     assert res.exit_code == 0, res.output
     assert calls[1][:3] == ((0.0, 3.0, 5.0, 10.0, 15.0), (0, 1, 2), None)
