@@ -12,7 +12,9 @@ import click
 from gpdmp.apps.cli.errors import _one_line
 
 _QUIET_KEY = "gpdmp.quiet"
+"""``ctx.meta`` key set by ``--quiet`` (before or after the verb)."""
 _STARTED_KEY = "gpdmp.started"
+"""``ctx.meta`` key of the start time (``time.perf_counter``) of the summary's elapsed seconds."""
 
 
 def _stderr_is_terminal() -> bool:

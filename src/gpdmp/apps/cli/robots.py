@@ -1,4 +1,8 @@
-"""The robot and skill of a verb: ``--robot``/``--tip`` resolved and checked against the data."""
+"""What a verb works on: the robot (``--robot``/``--tip``), skill, demonstrations and cameras.
+
+Each is resolved and checked against the data (the database's joint sets and tasks,
+the robot the skill records) before any long computation, with a one-line error.
+"""
 
 from __future__ import annotations
 
