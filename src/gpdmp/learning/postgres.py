@@ -39,18 +39,10 @@ from typing import Any
 from urllib.parse import quote, unquote, urlsplit, urlunsplit
 
 from gpdmp.errors import DatabaseError
-from gpdmp.learning.database import (
-    _NO_LIMITS,
-    _V3_COLUMNS,
-    APPLICATION_ID,
-    SCHEMA_VERSION,
-    MovementDatabase,
-    PlausibilityLimits,
-    _clean_limits,
-    _decode_row,
-    _seal,
-    _select,
-)
+from gpdmp.learning.database.limits import _NO_LIMITS, PlausibilityLimits, _clean_limits
+from gpdmp.learning.database.rows import _decode_row, _seal
+from gpdmp.learning.database.schema import _V3_COLUMNS, APPLICATION_ID, SCHEMA_VERSION, _select
+from gpdmp.learning.database.store import MovementDatabase
 
 try:  # optional dependency: pip install gpdmp[postgres]
     import psycopg
@@ -195,7 +187,7 @@ class _Conn:
 
 def _pg_metadata_filter(where: Any, equals: Any) -> tuple[str, list[Any]]:
     """The SQLite backend's metadata filter, in PostgreSQL's JSON functions."""
-    from gpdmp.learning.database import _metadata_filter
+    from gpdmp.learning.database.rows import _metadata_filter
 
     clause, params = _metadata_filter(where, equals)  # validates, builds the SQLite form
     if not clause:
