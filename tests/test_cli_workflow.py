@@ -1,4 +1,4 @@
-"""The command line as a workflow (issue 18) and the teacher options (issue 14).
+"""The command line as a workflow and the teacher options.
 
 Progress on a terminal only (and never with ``--quiet``), one final summary
 line, no output starting with a blank line, the help's one-line descriptions
@@ -98,7 +98,7 @@ def _no_blank_start(text: str) -> None:
 @pytest.fixture
 def terminal(monkeypatch):
     """Pretend stderr is a terminal (progress is shown only there)."""
-    monkeypatch.setattr(cli, "_stderr_is_terminal", lambda: True)
+    monkeypatch.setattr(cli.progress, "_stderr_is_terminal", lambda: True)
 
 
 class _NoSimulator(GpdmpError):
@@ -275,7 +275,7 @@ def test_progress_object_shown_only_on_a_terminal(monkeypatch):
         assert not bar.shown
         bar.update("a", 1, 2)
         bar.finish("a")
-    monkeypatch.setattr(cli, "_stderr_is_terminal", lambda: True)
+    monkeypatch.setattr(cli.progress, "_stderr_is_terminal", lambda: True)
     with cli._progress() as bar:
         assert bar.shown
         bar.update("starting")
@@ -299,7 +299,7 @@ def test_db_export_progress_and_quiet(db, tmp_path, terminal):
     assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()
 
 
-# ----------------------------------------------------------------------------- teacher (issue 14)
+# ----------------------------------------------------------------------------- teacher
 def test_teach_teacher_file_and_careful_teacher(tmp_path, fake_teach):
     cfg = TeachingConfig(swivel_jitter_rad=0.01)
     path = tmp_path / "teacher.json"
@@ -413,7 +413,7 @@ def test_evaluate_sweep_swivel(tmp_path, monkeypatch):
     assert data["format"] == "gpdmp-swivel-sweep/1" and data["loo_mean_mm"][1][1] == [4.0]
     assert "| swivel jitter |" in res.stdout and "3 deg" in res.stdout
     assert res.stdout.splitlines()[-1].startswith("evaluate: swivel sweep of 2 jitters x 2 seeds")
-    # the defaults: the issue's jitters and seeds, 30 held-out targets, the imperfect model
+    # the defaults: jitters 0,3,5,10,15 deg, seeds 0,1,2, 30 held-out targets, the imperfect model
     res = CliRunner().invoke(main, ["evaluate", "--sweep", "swivel", "--out", str(tmp_path / "d")])
     assert res.exit_code == 0, res.output
     assert calls[1][:3] == ((0.0, 3.0, 5.0, 10.0, 15.0), (0, 1, 2), None)
