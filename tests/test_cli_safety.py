@@ -12,6 +12,7 @@ import os
 import sqlite3
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -804,3 +805,28 @@ def test_learn_replaces_an_existing_skill(db_file, skill_dir, tmp_path):
     result = _run([*args, "--hyperparameters", "shared"])
     assert result.exit_code == 0, result.output
     assert json.loads((out / "skill.json").read_text())["layout"]["n_basis"] == 6
+
+
+def test_a_ctrl_c_during_an_import_is_an_interruption():
+    """A Ctrl-C landing in an extension's initialization surfaces as an ImportError: still 130."""
+    import signal
+
+    from gpdmp.apps.cli import errors
+
+    previous = signal.getsignal(signal.SIGINT)
+    try:
+        errors.watch_interrupts()
+        assert not isinstance(
+            errors._as_click_exception(ImportError("initialization failed"), None),
+            errors.Interrupted,
+        )  # without a Ctrl-C an ImportError is an internal error
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(5)  # the signal is delivered before this ends
+        out = errors._as_click_exception(ImportError("initialization failed"), None)
+        assert isinstance(out, errors.Interrupted)
+        errors.watch_interrupts()  # the next command starts without the note
+        assert not errors._interrupted.is_set()
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        errors._interrupted.clear()

@@ -7,7 +7,7 @@ import sys
 import click
 
 from gpdmp import __version__
-from gpdmp.apps.cli.errors import _ErrorHandlingGroup
+from gpdmp.apps.cli.errors import _ErrorHandlingGroup, watch_interrupts
 from gpdmp.apps.cli.options import _debug_option, _quiet_option
 from gpdmp.apps.cli.progress import _STARTED_KEY
 
@@ -80,6 +80,7 @@ def main(ctx: click.Context, debug: bool) -> None:
     import time
 
     ctx.meta.setdefault(_STARTED_KEY, time.perf_counter())
+    watch_interrupts()
 
 
 def run() -> None:  # pragma: no cover - thin wrapper for `python -m gpdmp`

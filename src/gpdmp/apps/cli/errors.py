@@ -11,7 +11,9 @@ that line. Ctrl-C prints ``interrupted`` and exits with 130; a closed pipe
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 from typing import Any, NoReturn
 
 import click
@@ -95,6 +97,29 @@ def debug_requested(ctx: click.Context | None = None) -> bool:
     return False
 
 
+_interrupted = threading.Event()
+
+
+def _on_sigint(signum: int, frame: Any) -> None:
+    _interrupted.set()
+    raise KeyboardInterrupt
+
+
+def watch_interrupts() -> None:
+    """Note every Ctrl-C of this command (then raise KeyboardInterrupt, as Python does).
+
+    A Ctrl-C that lands while an extension module initializes (numpy's import at
+    the start of a verb) surfaces as an ImportError, not a KeyboardInterrupt; the
+    note makes it an interruption (exit 130) all the same.
+    """
+    _interrupted.clear()
+    if threading.current_thread() is threading.main_thread():
+        try:
+            signal.signal(signal.SIGINT, _on_sigint)
+        except ValueError:  # not the main interpreter
+            pass
+
+
 def _quiet_broken_pipe() -> NoReturn:
     """The reader of stdout went away (``| head``): end quietly, as a pipeline expects.
 
@@ -121,7 +146,7 @@ def _as_click_exception(exc: BaseException, ctx: click.Context | None) -> BaseEx
         return exc
     if isinstance(exc, BrokenPipeError):
         _quiet_broken_pipe()
-    if isinstance(exc, KeyboardInterrupt):
+    if isinstance(exc, KeyboardInterrupt) or _interrupted.is_set():
         return Interrupted()
     if not isinstance(exc, Exception):  # GeneratorExit and other interpreter signals
         return exc
