@@ -1,0 +1,184 @@
+"""Fitted state shared by the exact and the sparse Gaussian process."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from gpdmp.core._gp_checks import _nonfinite_prediction
+from gpdmp.core._gp_linalg import LOG_2PI
+from gpdmp.core.gp_params import Hyperparameters, LOOResult
+from gpdmp.core.kernels import ARDKernel, SquaredExponential
+from gpdmp.errors import GPError
+
+_SE = SquaredExponential()
+
+
+@dataclass(frozen=True)
+class _Preprocessing:
+    """Affine input normalisation, the mean function and per-output scales."""
+
+    x_offset: np.ndarray  # (D,)
+    x_scale: np.ndarray  # (D,)
+    mean: str
+    coef: np.ndarray  # (p, m) regression coefficients on [1, xn] (p = 0, 1, D + 1)
+    y_scale: np.ndarray  # (m,)
+
+    def xn(self, X: np.ndarray) -> np.ndarray:
+        return (X - self.x_offset) / self.x_scale
+
+    def prior_mean(self, Xn: np.ndarray) -> np.ndarray:
+        if self.mean == "zero":
+            return np.zeros((len(Xn), self.y_scale.size))
+        if self.mean == "constant":
+            return np.broadcast_to(self.coef[0], (len(Xn), self.y_scale.size))
+        return self.coef[0] + Xn @ self.coef[1:]
+
+    def ys(self, Xn: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        return (Y - self.prior_mean(Xn)) / self.y_scale
+
+
+class _Group:
+    """State of one group of outputs sharing a kernel (one Cholesky factor)."""
+
+    __slots__ = (
+        "L",
+        "alpha",
+        "alpha_y",
+        "cols",
+        "jitter",
+        "kernel",
+        "name",
+        "sel",
+        "theta",
+        "z",
+    )
+
+    def __init__(
+        self, name: str, cols: np.ndarray, theta: np.ndarray, kernel: ARDKernel | None = None
+    ) -> None:
+        self.name = name
+        self.cols = cols
+        # a slice when the columns are contiguous (cheaper indexing in batch prediction)
+        contiguous = cols.size and np.array_equal(cols, np.arange(cols[0], cols[0] + cols.size))
+        self.sel: slice | np.ndarray = (
+            slice(int(cols[0]), int(cols[0]) + cols.size) if contiguous else cols
+        )
+        self.alpha_y = np.empty((0, cols.size))  # sf^2 K^-1 y times the output scales
+        self.theta = np.asarray(theta, dtype=float)
+        # the group's kernel at its fitted sf and lengthscales (normalised input units)
+        proto = _SE if kernel is None else kernel
+        self.kernel = proto.with_params(math.sqrt(self.sf2), np.exp(self.theta[2:]))
+        self.L = np.empty((0, 0))
+        self.z = np.empty((0, cols.size))  # L^-1 y
+        self.alpha = np.empty((0, cols.size))  # K^-1 y
+        self.jitter = 0.0
+
+    @property
+    def sf2(self) -> float:
+        return math.exp(2.0 * self.theta[0])
+
+    @property
+    def sn2(self) -> float:
+        return math.exp(2.0 * self.theta[1])
+
+    @property
+    def ell(self) -> np.ndarray:
+        return np.exp(self.theta[2:])
+
+    def lml(self) -> float:
+        n, m = self.z.shape
+        return (
+            -0.5 * float(np.vdot(self.z, self.z))
+            - m * float(np.sum(np.log(np.diag(self.L))))
+            - 0.5 * n * m * LOG_2PI
+        )
+
+
+class _FittedGP:
+    """What the exact and the sparse GP share once fitted: the training data and each
+    group's hyperparameters (attributes ``_fitted``, ``_X``, ``_Y``, ``_single``,
+    ``_groups``, ``_pre``)."""
+
+    def _check_fitted(self) -> None:
+        if not self._fitted:
+            raise GPError("the Gaussian process is not fitted yet: call fit(X, Y) first")
+
+    @property
+    def n_train(self) -> int:
+        """Number of training points."""
+        self._check_fitted()
+        return len(self._X)
+
+    @property
+    def n_inputs(self) -> int:
+        """Input dimension D."""
+        self._check_fitted()
+        return self._X.shape[1]
+
+    @property
+    def n_outputs(self) -> int:
+        """Number of outputs m."""
+        self._check_fitted()
+        return self._Y.shape[1]
+
+    @property
+    def X_train(self) -> np.ndarray:
+        """Training inputs (a copy)."""
+        self._check_fitted()
+        return self._X.copy()
+
+    @property
+    def Y_train(self) -> np.ndarray:
+        """Training outputs (a copy, (n,) for a single-output process)."""
+        self._check_fitted()
+        return self._Y[:, 0].copy() if self._single else self._Y.copy()
+
+    @property
+    def group_columns(self) -> dict[str, np.ndarray]:
+        """Output columns of each group."""
+        self._check_fitted()
+        return {g.name: g.cols.copy() for g in self._groups}
+
+    @property
+    def hyperparameters(self) -> dict[str, Hyperparameters]:
+        """Fitted hyperparameters per group (lengthscales in input units)."""
+        self._check_fitted()
+        out = {}
+        for g in self._groups:
+            ell = g.ell * self._pre.x_scale
+            out[g.name] = Hyperparameters(
+                math.exp(g.theta[0]), math.exp(g.theta[1]), tuple(ell.tolist())
+            )
+        return out
+
+    @property
+    def output_scales(self) -> np.ndarray:
+        """Scale of each output (m,): the standardised units times it are output units."""
+        self._check_fitted()
+        return self._pre.y_scale.copy()
+
+    @property
+    def kernel_name(self) -> str:
+        """Name of the kernel (``"squared_exponential"``, ``"matern52"``)."""
+        return self.kernel.name
+
+    def _loo_result(self, mu: np.ndarray, var: np.ndarray) -> LOOResult:
+        """The :class:`LOOResult` from leave-one-out means and variances (n, m) in the
+        standardised output space: back to the data's units, with the log predictive
+        density."""
+        if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(var))):
+            raise _nonfinite_prediction("leave-one-out prediction")
+        n = self._Y.shape[0]
+        ys = self._pre.y_scale
+        r_s = self._Ys - mu
+        lpd = float(np.sum(-0.5 * np.log(var) - 0.5 * r_s**2 / var - 0.5 * LOG_2PI))
+        lpd -= n * float(np.sum(np.log(ys)))
+        mean = self._pre.prior_mean(self._Xn) + mu * ys
+        std = np.sqrt(var) * ys
+        res = self._Y - mean
+        if self._single:
+            mean, std, res = mean[:, 0], std[:, 0], res[:, 0]
+        return LOOResult(mean=mean, std=std, residual=res, log_predictive=lpd)
