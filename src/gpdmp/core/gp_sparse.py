@@ -59,17 +59,18 @@ from scipy.linalg import blas, lapack, solve_triangular
 
 from gpdmp._io import atomic_write, load_json, load_npz
 from gpdmp.core import gp as _gp
+from gpdmp.core._gp_io import config_options
 from gpdmp.core.gp import (
     _LOG_2PI,
     MEAN_FUNCTIONS,
     GaussianProcess,
     GPBounds,
     GPJitterWarning,
-    GPPriors,
+    GPSettings,
     Hyperparameters,
-    LogNormalPrior,
     LOOResult,
     _as_array,
+    _as_kernel,
     _blas_limit,
     _cholesky,
     _FittedGP,
@@ -80,8 +81,8 @@ from gpdmp.core.gp import (
     _Preprocessing,
     _resolve_groups,
     _targets,
-    se_kernel,
 )
+from gpdmp.core.kernels import ARDKernel, SquaredExponential
 from gpdmp.errors import GPError
 
 __all__ = [
@@ -239,9 +240,24 @@ def _kmeans(Xn: np.ndarray, m: int, seed: int, n_iter: int) -> np.ndarray:
 class _SGroup:
     """State of one group of outputs sharing a kernel in the sparse model."""
 
-    __slots__ = ("LB", "Luu", "P", "b", "c", "cols", "jitter", "name", "sel", "theta", "w")
+    __slots__ = (
+        "LB",
+        "Luu",
+        "P",
+        "b",
+        "c",
+        "cols",
+        "jitter",
+        "kernel",
+        "name",
+        "sel",
+        "theta",
+        "w",
+    )
 
-    def __init__(self, name: str, cols: np.ndarray, theta: np.ndarray) -> None:
+    def __init__(
+        self, name: str, cols: np.ndarray, theta: np.ndarray, kernel: ARDKernel | None = None
+    ) -> None:
         self.name = name
         self.cols = cols
         contiguous = cols.size and np.array_equal(cols, np.arange(cols[0], cols[0] + cols.size))
@@ -249,6 +265,8 @@ class _SGroup:
             slice(int(cols[0]), int(cols[0]) + cols.size) if contiguous else cols
         )
         self.theta = np.asarray(theta, dtype=float)
+        proto = SquaredExponential() if kernel is None else kernel
+        self.kernel = proto.with_params(math.sqrt(self.sf2), np.exp(self.theta[2:]))
         self.jitter = 0.0
         self.Luu = np.empty((0, 0))
         self.P = np.empty((0, 0))  # A A^T
@@ -275,13 +293,12 @@ def _statistics(
 ) -> tuple[np.ndarray, np.ndarray]:
     """P = A A^T and b = A y / sn over the rows of (Xn, Ys), chunk by chunk."""
     m = len(Z)
-    sf = math.sqrt(g.sf2)
     sn = math.sqrt(g.sn2)
     P = np.zeros((m, m), order="F")
     b = np.zeros((m, g.cols.size))
     for a in range(0, len(Xn), _CHUNK):
         e = min(len(Xn), a + _CHUNK)
-        Kuf = se_kernel(Z, Xn[a:e], sf, g.ell)
+        Kuf = g.kernel(Z, Xn[a:e])
         A = solve_triangular(g.Luu, Kuf, lower=True, check_finite=False)
         A *= 1.0 / sn
         P = blas.dsyrk(1.0, A, beta=1.0, c=P, lower=1, overwrite_c=1)
@@ -298,8 +315,8 @@ class SparseGaussianProcess(_FittedGP):
 
     Parameters
     ----------
-    groups, mean, normalize_x, standardize, optimize, n_restarts, seed, bounds, priors, init, max_iter
-        As in :class:`~gpdmp.core.gp.GaussianProcess`; the hyperparameters are fitted
+    settings, kernel, groups, mean, normalize_x, standardize, optimize, n_restarts, seed, bounds, priors, init, max_iter
+        As in :class:`~gpdmp.core.gp.GaussianProcess` (the kernel's form is shared); the hyperparameters are fitted
         (``optimize=True``) by an exact GP with these options on a random subset of
         ``subset_size`` training points, or taken from ``init`` (``optimize=False``).
     n_inducing : int
@@ -331,46 +348,40 @@ class SparseGaussianProcess(_FittedGP):
 
     def __init__(
         self,
+        settings: GPSettings | None = None,
         *,
-        groups: str | Mapping[str, Any] | None = "shared",
-        mean: str = "constant",
-        normalize_x: bool = True,
-        standardize: bool = True,
-        optimize: bool = True,
-        n_restarts: int = 2,
-        seed: int = 0,
-        bounds: GPBounds | None = None,
-        priors: GPPriors | None = None,
-        init: Hyperparameters | Mapping[str, Hyperparameters] | None = None,
-        max_iter: int = 500,
+        kernel: Any = None,
         n_inducing: int = DEFAULT_N_INDUCING,
         subset_size: int = DEFAULT_SUBSET_SIZE,
         kmeans_iter: int = 25,
+        **options: Any,
     ) -> None:
-        if mean not in MEAN_FUNCTIONS:
-            raise GPError(f"mean must be one of {sorted(MEAN_FUNCTIONS)}, got {mean!r}")
+        st = GPSettings.of(settings, options, "SparseGaussianProcess")
+        if st.mean not in MEAN_FUNCTIONS:
+            raise GPError(f"mean must be one of {sorted(MEAN_FUNCTIONS)}, got {st.mean!r}")
         for name, v, lo in (
-            ("n_restarts", n_restarts, 0),
-            ("max_iter", max_iter, 1),
+            ("n_restarts", st.n_restarts, 0),
+            ("max_iter", st.max_iter, 1),
             ("n_inducing", n_inducing, 1),
             ("subset_size", subset_size, 2),
             ("kmeans_iter", kmeans_iter, 0),
         ):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or int(v) < lo:
                 raise GPError(f"{name} must be an integer >= {lo}, got {v!r}")
-        if isinstance(groups, str) and groups not in ("shared", "per_output"):
-            raise GPError(f"groups must be 'shared', 'per_output' or a mapping, got {groups!r}")
-        self.groups = groups
-        self.mean = mean
-        self.normalize_x = bool(normalize_x)
-        self.standardize = bool(standardize)
-        self.optimize = bool(optimize)
-        self.n_restarts = int(n_restarts)
-        self.seed = int(seed)
-        self.bounds = bounds if bounds is not None else GPBounds()
-        self.priors = priors
-        self.init = init
-        self.max_iter = int(max_iter)
+        if isinstance(st.groups, str) and st.groups not in ("shared", "per_output"):
+            raise GPError(f"groups must be 'shared', 'per_output' or a mapping, got {st.groups!r}")
+        self.kernel = _as_kernel(kernel)
+        self.groups = st.groups
+        self.mean = st.mean
+        self.normalize_x = bool(st.normalize_x)
+        self.standardize = bool(st.standardize)
+        self.optimize = bool(st.optimize)
+        self.n_restarts = int(st.n_restarts)
+        self.seed = int(st.seed)
+        self.bounds = st.bounds if st.bounds is not None else GPBounds()
+        self.priors = st.priors
+        self.init = st.init
+        self.max_iter = int(st.max_iter)
         self.n_inducing = int(n_inducing)
         self.subset_size = int(subset_size)
         self.kmeans_iter = int(kmeans_iter)
@@ -470,6 +481,7 @@ class SparseGaussianProcess(_FittedGP):
             "bounds": self.bounds,
             "priors": self.priors,
             "max_iter": self.max_iter,
+            "kernel": self.kernel,
         }
 
     def _fit(
@@ -518,7 +530,7 @@ class SparseGaussianProcess(_FittedGP):
         self._groups: list[_SGroup] = []
         for name, cols in groups.items():
             hp = hps.get(name) if hps else self._init_for(name)
-            self._groups.append(_SGroup(name, cols, self._theta_from(hp, D)))
+            self._groups.append(_SGroup(name, cols, self._theta_from(hp, D), self.kernel))
         # inducing inputs: k-means on the distinct normalised inputs
         uniq = np.unique(self._Xn, axis=0)
         m = min(self.n_inducing, len(uniq))
@@ -549,7 +561,7 @@ class SparseGaussianProcess(_FittedGP):
         return np.concatenate([[math.log(hp.signal_std), math.log(hp.noise_std)], np.log(ell)])
 
     def _factor_uu(self, g: _SGroup, jitter: float | None = None) -> None:
-        Kuu = se_kernel(self._Z, self._Z, math.sqrt(g.sf2), g.ell)
+        Kuu = g.kernel(self._Z, self._Z)
         base = _KUU_JITTER * g.sf2
         if jitter is None:
             L, extra = _cholesky(Kuu, base)
@@ -685,8 +697,12 @@ class SparseGaussianProcess(_FittedGP):
         xn = (xa - pre.x_offset) / pre.x_scale
         d = self._Z - xn
         d *= d
-        E = d @ self._W  # (m, G) exponents
-        np.exp(E, out=E)
+        E = d @ self._W  # (m, G): -r^2 / 2 per group
+        if isinstance(self.kernel, SquaredExponential):
+            np.exp(E, out=E)
+        else:
+            E *= -2.0
+            E = self.kernel.profile(E)
         if len(self._groups) == 1:
             mean = E[:, 0] @ self._A
         else:
@@ -743,7 +759,7 @@ class SparseGaussianProcess(_FittedGP):
                 mean[a:b] = self._pre.prior_mean(Xb)
                 for g in self._groups:
                     sel = g.sel
-                    Ku = se_kernel(self._Z, Xb, math.sqrt(g.sf2), g.ell)  # (m, qb)
+                    Ku = g.kernel(self._Z, Xb)  # (m, qb)
                     mean[a:b, sel] += (Ku.T @ g.w) * ys[sel]
                     if not (return_std or return_cov):
                         continue
@@ -759,7 +775,7 @@ class SparseGaussianProcess(_FittedGP):
                         )
                         std[a:b, sel] = np.sqrt(np.maximum(var, 0.0))[:, None] * ys[sel]
                     else:
-                        C = se_kernel(Xb, Xb, math.sqrt(g.sf2), g.ell) - V1.T @ V1 + V2.T @ V2
+                        C = g.kernel(Xb, Xb) - V1.T @ V1 + V2.T @ V2
                         C = 0.5 * (C + C.T)
                         C.flat[:: len(Xb) + 1] += extra
                         cov[:, :, sel] = C[:, :, None] * (ys[sel] ** 2)
@@ -809,11 +825,11 @@ class SparseGaussianProcess(_FittedGP):
         var = np.empty((n, m_out))
         with _blas_limit(n):
             for g in self._groups:
-                sf, sn = math.sqrt(g.sf2), math.sqrt(g.sn2)
+                sn = math.sqrt(g.sn2)
                 t = solve_triangular(g.LB, g.c, lower=True, trans="T", check_finite=False)
                 for a in range(0, n, _CHUNK):
                     e = min(n, a + _CHUNK)
-                    Kuf = se_kernel(self._Z, self._Xn[a:e], sf, g.ell)
+                    Kuf = g.kernel(self._Z, self._Xn[a:e])
                     A = solve_triangular(g.Luu, Kuf, lower=True, check_finite=False) / sn
                     V = solve_triangular(g.LB, A, lower=True, check_finite=False)
                     d = (1.0 - np.einsum("ij,ij->j", V, V)) / g.sn2  # diag of (Q + sn^2 I)^-1
@@ -824,7 +840,7 @@ class SparseGaussianProcess(_FittedGP):
         if not np.all(var > 0):  # the approximation's variances: positive, or no answer
             raise _nonfinite_prediction("leave-one-out prediction")
         # the same assembly as the exact GP's (same attribute names for the data)
-        return GaussianProcess._loo_result(self, mu, var)  # type: ignore[arg-type]
+        return self._loo_result(mu, var)
 
     # ------------------------------------------------------------------ properties
 
@@ -882,6 +898,7 @@ class SparseGaussianProcess(_FittedGP):
             "n_inducing": self.n_inducing,
             "subset_size": self.subset_size,
             "kmeans_iter": self.kmeans_iter,
+            **({} if isinstance(self.kernel, SquaredExponential) else {"kernel": self.kernel.name}),
         }
 
     def npz_arrays(self) -> dict[str, np.ndarray]:
@@ -961,36 +978,16 @@ class SparseGaussianProcess(_FittedGP):
     @classmethod
     def _rebuild(cls, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> SparseGaussianProcess:
         cfg = meta["config"]
-        pri = cfg["priors"]
-        priors = None
-        if pri is not None:
-            priors = GPPriors(
-                **{k: (None if v is None else LogNormalPrior(**v)) for k, v in pri.items()}
-            )
-        for key in ("normalize_x", "standardize", "optimize"):
-            if not isinstance(cfg[key], bool):
-                raise GPError(f"config {key!r} must be true or false, got {cfg[key]!r}")
-        for key in ("n_restarts", "seed", "max_iter", "n_inducing", "subset_size", "kmeans_iter"):
+        for key in ("n_inducing", "subset_size", "kmeans_iter"):
             if not isinstance(cfg[key], int) or isinstance(cfg[key], bool):
                 raise GPError(f"config {key!r} must be an integer, got {cfg[key]!r}")
-        if not isinstance(cfg["groups"], dict) or not isinstance(cfg["mean"], str):
-            raise GPError("config 'groups' must be a mapping and 'mean' a name")
         if not isinstance(meta["single"], bool):
             raise GPError(f"'single' must be true or false, got {meta['single']!r}")
         gp = cls(
-            groups={k: list(v) for k, v in cfg["groups"].items()},
-            mean=cfg["mean"],
-            normalize_x=cfg["normalize_x"],
-            standardize=cfg["standardize"],
-            optimize=cfg["optimize"],
-            n_restarts=cfg["n_restarts"],
-            seed=cfg["seed"],
-            bounds=GPBounds(**{k: tuple(v) for k, v in cfg["bounds"].items()}),
-            priors=priors,
-            max_iter=cfg["max_iter"],
             n_inducing=cfg["n_inducing"],
             subset_size=cfg["subset_size"],
             kmeans_iter=cfg["kmeans_iter"],
+            **config_options(cfg),
         )
         for k, v in arrays.items():
             if not isinstance(v, np.ndarray) or v.dtype.kind not in "fiu":
@@ -1060,7 +1057,7 @@ class SparseGaussianProcess(_FittedGP):
                     raise GPError(
                         f"g{i}_theta must be {D + 2} log-hyperparameters of moderate size, got {theta}"
                     )
-                g = _SGroup(name, cols[name], theta)
+                g = _SGroup(name, cols[name], theta, gp.kernel)
                 P, b = arrays[f"g{i}_P"].astype(float), arrays[f"g{i}_b"].astype(float)
                 if P.shape != (m, m) or b.shape != (m, g.cols.size):
                     raise GPError(f"g{i}_P or g{i}_b has the wrong shape")
