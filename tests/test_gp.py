@@ -151,7 +151,7 @@ def test_lml_formula_matches_dense_computation() -> None:
     X, Y = _data(20, seed=4)
     theta = np.log([1.1, 0.3, 0.1, 0.1, 0.05])
     K = se_kernel(X, X, 1.1, np.array([0.1, 0.1, 0.05])) + 0.09 * np.eye(20)
-    sign, logdet = np.linalg.slogdet(K)
+    _, logdet = np.linalg.slogdet(K)
     y = Y[:, 0]
     expected = -0.5 * y @ np.linalg.solve(K, y) - 0.5 * logdet - 10 * np.log(2 * np.pi)
     assert sign > 0
@@ -712,3 +712,249 @@ def test_a_valid_saved_process_loads_bit_identical(tmp_path) -> None:
         gp.predict(Xq, return_std=True), back.predict(Xq, return_std=True), strict=True
     ):
         assert np.array_equal(a, b)
+
+
+# ------------------------------------------------------------------ kernels, one path, posterior
+
+
+def test_matern_gp_fits_predicts_and_its_loo_matches_refits(tmp_path) -> None:
+    from gpdmp.core.kernels import Matern52
+
+    X, Y = _data(30)
+    gp = GaussianProcess(kernel=Matern52(), groups="per_output", n_restarts=0).fit(X, Y)
+    assert gp.kernel_name == "matern52"
+    se = GaussianProcess(groups="per_output", n_restarts=0).fit(X, Y)
+    assert gp.log_marginal_likelihood() != pytest.approx(se.log_marginal_likelihood())
+    # the fitted state is the Matern posterior: compare with scikit-learn at the same values
+    hp = gp.hyperparameters["y0"]
+    k = sk_kernels
+    kern = k.ConstantKernel(hp.signal_std**2) * k.Matern(np.array(hp.lengthscales), nu=2.5)
+    kern = kern + k.WhiteKernel(hp.noise_std**2)
+    sk = sk_gp.GaussianProcessRegressor(kern, optimizer=None, normalize_y=True, alpha=0.0)
+    sk.fit(X, Y[:, 0])
+    Xq = _data(10, seed=4)[0]
+    m, s = gp.predict(Xq, return_std=True, noise=True)
+    m_sk, s_sk = sk.predict(Xq, return_std=True)
+    assert _rel(m[:, 0], m_sk) < 1e-8 and _rel(s[:, 0], s_sk) < 1e-8
+    loo = gp.loo()  # (equal to refits: test_matern_loo_equals_explicit_refits)
+    assert np.all(np.isfinite(loo.std)) and loo.rmse.shape == (3,)
+    # incremental add equals recomputing, and save/load is exact with the kernel's name
+    gp.add(Xq[:3], Y[:3])
+    m1 = gp.predict(Xq, return_std=True)
+    gp.recompute()
+    m2 = gp.predict(Xq, return_std=True)
+    for a, b in zip(m1, m2, strict=True):
+        assert _rel(a, b) < 1e-9
+    for suffix in (".npz", ".json"):
+        gp.save(tmp_path / f"m{suffix}")
+        back = GaussianProcess.load(tmp_path / f"m{suffix}")
+        assert back.kernel_name == "matern52"
+        np.testing.assert_array_equal(back.predict(Xq), gp.predict(Xq))
+
+
+def test_matern_loo_equals_explicit_refits() -> None:
+    from gpdmp.core.kernels import Matern52
+
+    X, Y = _data(25)
+    gp = GaussianProcess(kernel=Matern52(), **RAW, init=HP).fit(X, Y)
+    loo = gp.loo()
+    for i in (0, 11, 24):
+        keep = np.arange(len(X)) != i
+        ref = GaussianProcess(kernel=Matern52(), **RAW, init=HP).fit(X[keep], Y[keep])
+        np.testing.assert_allclose(loo.mean[i], ref.predict(X[i]), rtol=1e-8, atol=1e-10)
+        _, s = ref.predict(X[i], return_std=True, noise=True)
+        np.testing.assert_allclose(loo.std[i], s, rtol=1e-8)
+
+
+def test_matern_likelihood_gradient_matches_finite_differences() -> None:
+    from gpdmp.core.kernels import Matern52
+
+    X, Y = _data(20)
+    Ys = (Y - Y.mean(0)) / Y.std(0)
+    theta = np.log([1.2, 0.1, 0.09, 0.13, 0.06])
+    f, g = log_marginal_likelihood_and_gradient(theta, X, Ys, kernel=Matern52())
+    h = 1e-6
+    for i in range(len(theta)):
+        e = np.zeros_like(theta)
+        e[i] = h
+        fp = log_marginal_likelihood_and_gradient(
+            theta + e, X, Ys, gradient=False, kernel=Matern52()
+        )[0]
+        fm = log_marginal_likelihood_and_gradient(
+            theta - e, X, Ys, gradient=False, kernel=Matern52()
+        )[0]
+        assert g[i] == pytest.approx((fp - fm) / (2 * h), rel=1e-5, abs=1e-6)
+    # and the value is the Gaussian log density with the Matern covariance
+    k = Matern52(1.2, (0.09, 0.13, 0.06))
+    K = k(X) + 0.01 * np.eye(len(X))
+    _, logdet = np.linalg.slogdet(K)
+    ref = sum(
+        -0.5 * y @ np.linalg.solve(K, y) - 0.5 * logdet - 0.5 * len(X) * np.log(2 * np.pi)
+        for y in Ys.T
+    )
+    assert f == pytest.approx(ref, rel=1e-10)
+
+
+def test_matern_mean_gradient_matches_finite_differences() -> None:
+    from gpdmp.core.kernels import Matern52
+
+    X, Y = _data(20)
+    gp = GaussianProcess(kernel="matern52", mean="linear", groups="per_output", optimize=False)
+    gp.fit(X, Y)
+    x = np.array([0.02, -0.03, 0.01])
+    G = gp.mean_gradient(x)
+    h = 1e-6
+    for d in range(3):
+        e = np.zeros(3)
+        e[d] = h
+        fd = (gp.predict(x + e) - gp.predict(x - e)) / (2 * h)
+        np.testing.assert_allclose(G[:, d], fd, rtol=1e-5, atol=1e-6 * np.abs(Y).max())
+    assert isinstance(gp.kernel, Matern52)
+
+
+@pytest.mark.parametrize("kernel", ["squared_exponential", "matern52"])
+@pytest.mark.parametrize("groups", ["shared", "per_output"])
+def test_predict_on_one_query_equals_the_batch(kernel: str, groups: str) -> None:
+    X, Y = _data(30)
+    gp = GaussianProcess(kernel=kernel, groups=groups, mean="linear", optimize=False).fit(X, Y)
+    Xq = np.vstack([_data(6, seed=2)[0], [[3.0, -2.0, 1.0]]])  # the last one far away
+    M, S = gp._batch(Xq, False, True, False, False)  # the batch route, forced
+    _, Sn = gp._batch(Xq, False, True, False, True)
+    for i, x in enumerate(Xq):
+        for call in (gp.predict, gp.predict_one):
+            m, s = call(x, return_std=True)
+            np.testing.assert_allclose(m, M[i], rtol=1e-10, atol=1e-12 * np.abs(Y).max())
+            np.testing.assert_allclose(s, S[i], rtol=1e-9, atol=1e-12 * np.abs(Y).max())
+        m2, s2 = gp.predict(x[None], return_std=True)
+        assert m2.shape == (1, 3) and s2.shape == (1, 3)
+        np.testing.assert_array_equal(m2[0], gp.predict(x))
+        _, sn = gp.predict(x, return_std=True, noise=True)
+        np.testing.assert_allclose(sn, Sn[i], rtol=1e-9)
+        assert gp.predict(list(x)).shape == (3,)
+    with pytest.raises(GPError, match="Xq contains NaN"):
+        gp.predict(np.array([0.0, np.nan, 0.0]))
+    single = GaussianProcess(kernel=kernel, optimize=False).fit(X, Y[:, 0])
+    m, s = single.predict(X[0], return_std=True)
+    assert np.ndim(m) == 0 and np.ndim(s) == 0
+
+
+def _rederived_covariance(gp: GaussianProcess, A: np.ndarray, B: np.ndarray, name: str):
+    """What evaluation.integrated_variance_picks computes today with se_kernel."""
+    from scipy.linalg import cho_factor, cho_solve
+
+    X = gp.X_train
+    hp = gp.hyperparameters[name]
+    ell = np.asarray(hp.lengthscales)
+    kxx = se_kernel(X, X, hp.signal_std, ell) + hp.noise_std**2 * np.eye(len(X))
+    fac = cho_factor(kxx, lower=True)
+    kxa, kxb = se_kernel(X, A, hp.signal_std, ell), se_kernel(X, B, hp.signal_std, ell)
+    return se_kernel(A, B, hp.signal_std, ell) - kxa.T @ cho_solve(fac, kxb)
+
+
+@pytest.mark.parametrize("groups", ["shared", {"a": [0, 2], "b": [1]}])
+def test_posterior_covariance_equals_the_rederivation(groups) -> None:
+    X, Y = _data(30)
+    gp = GaussianProcess(groups=groups, n_restarts=0).fit(X, Y)
+    cand, ref = _data(12, seed=5)[0], _data(20, seed=6)[0]
+    s_cc = gp.posterior_covariance(cand)
+    s_rc = gp.posterior_covariance(ref, cand)
+    for name in gp.group_columns:
+        assert s_cc[name].shape == (12, 12) and s_rc[name].shape == (20, 12)
+        scale = gp.hyperparameters[name].signal_std ** 2
+        np.testing.assert_allclose(
+            s_cc[name], _rederived_covariance(gp, cand, cand, name), rtol=0, atol=1e-10 * scale
+        )
+        np.testing.assert_allclose(
+            s_rc[name], _rederived_covariance(gp, ref, cand, name), rtol=0, atol=1e-10 * scale
+        )
+    # in output units it is predict's covariance; its diagonal predict's variance
+    _, cov = gp.predict(cand, return_cov=True)
+    _, std = gp.predict(cand, return_std=True)
+    for name, cols in gp.group_columns.items():
+        for j in cols:
+            ys2 = gp.output_scales[j] ** 2
+            np.testing.assert_allclose(s_cc[name] * ys2, cov[:, :, j], rtol=1e-10, atol=1e-20)
+            tol = 1e-10 * gp.hyperparameters[name].signal_std ** 2 * ys2  # cancellation
+            np.testing.assert_allclose(np.diag(s_cc[name]) * ys2, std[:, j] ** 2, rtol=0, atol=tol)
+    noisy = gp.posterior_covariance(cand, noise=True, groups=[next(iter(gp.group_columns))])
+    name = next(iter(noisy))
+    sn2 = gp.hyperparameters[name].noise_std ** 2 + gp.jitter[name]
+    np.testing.assert_allclose(np.diag(noisy[name]) - np.diag(s_cc[name]), sn2, rtol=1e-10)
+    with pytest.raises(GPError, match="only with Xb=None"):
+        gp.posterior_covariance(cand, ref, noise=True)
+    with pytest.raises(GPError, match="unknown groups"):
+        gp.posterior_covariance(cand, groups=["nope"])
+
+
+def test_greedy_variance_picks_from_the_posterior_covariance_equal_fantasized_adds() -> None:
+    """The replacement of Skill.suggest_targets' copy-and-add loop gives the same picks."""
+    import copy
+
+    X, Y = _data(25)
+    gp = GaussianProcess(groups={"a": [0], "b": [1, 2]}, n_restarts=0).fit(X, Y)
+    cand = _data(40, seed=9)[0]
+    rep = np.array([0, 1])
+    prior = np.array([gp.hyperparameters[n].signal_std ** 2 for n in ("a", "b")])
+    prior = prior * gp.output_scales[rep] ** 2
+    # today: a copy of the process, predict, add the predicted mean, repeat
+    work = copy.deepcopy(gp)
+    old: list[int] = []
+    for _ in range(5):
+        mean, std = work.predict(cand, return_std=True)
+        score = np.mean(std[:, rep] ** 2 / prior, axis=1)
+        score[old] = -np.inf
+        old.append(int(np.argmax(score)))
+        work.add(cand[old[-1]], mean[old[-1]])
+    # with the posterior covariance: rank-one downdates of the candidates' variances
+    names = ["a", "b"]
+    _, std = gp.predict(cand, return_std=True)
+    var = std[:, rep] ** 2 / prior
+    unit = gp.output_scales[rep] ** 2 / prior
+    noise = [gp.hyperparameters[n].noise_std ** 2 + gp.jitter[n] for n in names]
+    us: dict[str, list[np.ndarray]] = {n: [] for n in names}
+    new: list[int] = []
+    for _ in range(5):
+        score = var.mean(axis=1)
+        score[new] = -np.inf
+        i = int(np.argmax(score))
+        new.append(i)
+        col = gp.posterior_covariance(cand, cand[i], groups=names)
+        for j, n in enumerate(names):
+            c = col[n][:, 0] - sum(u * u[i] for u in us[n])
+            u = c / np.sqrt(max(c[i], 0.0) + noise[j])
+            us[n].append(u)
+            var[:, j] -= u * u * unit[j]
+    assert new == old
+
+
+def test_kernel_name_is_saved_only_when_not_the_default(tmp_path) -> None:
+    X, Y = _data(15)
+    GaussianProcess(optimize=False).fit(X, Y).save(tmp_path / "se.json")
+    GaussianProcess(kernel="matern52", optimize=False).fit(X, Y).save(tmp_path / "m.json")
+    assert "kernel" not in json.loads((tmp_path / "se.json").read_text())["config"]
+    assert json.loads((tmp_path / "m.json").read_text())["config"]["kernel"] == "matern52"
+    assert GaussianProcess.load(tmp_path / "se.json").kernel_name == "squared_exponential"
+    doc = json.loads((tmp_path / "m.json").read_text())
+    doc["config"]["kernel"] = "cubic"
+    (tmp_path / "bad.json").write_text(json.dumps(doc))
+    with pytest.raises(GPError, match="unknown kernel 'cubic'"):
+        GaussianProcess.load(tmp_path / "bad.json")
+    # a Matern file's factor does not match the squared exponential: refused if relabelled
+    del doc["config"]["kernel"]
+    (tmp_path / "relabelled.json").write_text(json.dumps(doc))
+    with pytest.raises(GPError, match="does not match"):
+        GaussianProcess.load(tmp_path / "relabelled.json")
+
+
+def test_settings_and_keywords_configure_the_same_process() -> None:
+    from gpdmp.core.gp import GPSettings
+
+    X, Y = _data(15)
+    a = GaussianProcess(GPSettings(mean="zero", groups="per_output"), optimize=False).fit(X, Y)
+    b = GaussianProcess(mean="zero", groups="per_output", optimize=False).fit(X, Y)
+    np.testing.assert_array_equal(a.predict(X), b.predict(X))
+    assert a.settings == b.settings
+    with pytest.raises(TypeError, match="unexpected keyword arguments \\['nosuch'\\]"):
+        GaussianProcess(nosuch=1)
+    with pytest.raises(GPError, match="stationary ARD kernel"):
+        GaussianProcess(kernel=object())
