@@ -151,7 +151,7 @@ def test_lml_formula_matches_dense_computation() -> None:
     X, Y = _data(20, seed=4)
     theta = np.log([1.1, 0.3, 0.1, 0.1, 0.05])
     K = se_kernel(X, X, 1.1, np.array([0.1, 0.1, 0.05])) + 0.09 * np.eye(20)
-    _, logdet = np.linalg.slogdet(K)
+    sign, logdet = np.linalg.slogdet(K)
     y = Y[:, 0]
     expected = -0.5 * y @ np.linalg.solve(K, y) - 0.5 * logdet - 10 * np.log(2 * np.pi)
     assert sign > 0
