@@ -366,3 +366,35 @@ def test_memory_is_linear_in_n() -> None:
         tracemalloc.stop()
         assert peaks[-1] < 2 * sp.memory_bytes()
     assert peaks[1] < 6 * peaks[0]  # 4x the data: not 16x
+
+
+# ----------------------------------------------------------------------------- kernels
+def test_matern_sparse_with_every_input_inducing_equals_the_exact_matern(tmp_path) -> None:
+    from gpdmp.core.kernels import Matern52
+
+    X, Y = data(120)
+    opts = dict(groups=GROUPS, mean="linear", optimize=False, init=HP, kernel=Matern52())
+    ex = GaussianProcess(**opts).fit(X, Y)
+    sp = SparseGaussianProcess(**opts, n_inducing=len(X)).fit(X, Y)
+    assert sp.kernel_name == "matern52"
+    Xq, _ = data(30, seed=5)
+    m1, s1 = ex.predict(Xq, return_std=True)
+    m2, s2 = sp.predict(Xq, return_std=True)
+    np.testing.assert_allclose(m2, m1, rtol=0, atol=1e-5 * np.abs(Y).max())
+    np.testing.assert_allclose(s2, s1, rtol=1e-3, atol=1e-6 * Y.std(axis=0).max())
+    # and differs from the squared exponential at the same hyperparameters
+    se = fixed("sparse", n_inducing=len(X)).fit(X, Y)
+    assert np.max(np.abs(se.predict(Xq) - m2)) > 1e-4 * np.abs(Y).max()
+    for x in Xq[:5]:  # the single-query path takes the kernel too
+        a, b = sp.predict_one(x, return_std=True)
+        np.testing.assert_allclose(a, sp.predict(x), rtol=1e-10, atol=1e-10)
+        np.testing.assert_allclose(b, sp.predict(x, return_std=True)[1], rtol=1e-8)
+    sp.add(Xq[:4], Y[:4])
+    sp.save(tmp_path / "m.npz")
+    back = load_gp(tmp_path / "m.npz")
+    assert isinstance(back, SparseGaussianProcess) and back.kernel_name == "matern52"
+    np.testing.assert_array_equal(back.predict(Xq), sp.predict(Xq))
+    meta = json.loads(str(np.load(tmp_path / "m.npz")["meta"]))
+    assert meta["config"]["kernel"] == "matern52"
+    se.save(tmp_path / "se.npz")
+    assert "kernel" not in json.loads(str(np.load(tmp_path / "se.npz")["meta"]))["config"]

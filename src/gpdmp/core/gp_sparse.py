@@ -1,8 +1,8 @@
 """A sparse Gaussian process for many demonstrations (inducing points, Titsias 2009).
 
 The exact :class:`gpdmp.core.gp.GaussianProcess` costs O(n^3) time and O(n^2) memory per
-hyperparameter group; at n = 3000 a skill's fit takes about a minute and 10^4..10^5
-demonstrations are out of reach. :class:`SparseGaussianProcess` replaces it above
+hyperparameter group, which puts 10^4..10^5 demonstrations out of reach.
+:class:`SparseGaussianProcess` replaces it above
 :data:`EXACT_MAX_N` training points by the variational sparse GP of Titsias (2009)
 ("SGPR", the deterministic-training-conditional predictive of Quinonero-Candela &
 Rasmussen 2005):
@@ -50,16 +50,16 @@ import math
 import os
 import warnings
 from collections.abc import Mapping
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from scipy.linalg import blas, lapack, solve_triangular
+from scipy.linalg import lapack, solve_triangular
 
 from gpdmp._io import atomic_write, load_json, load_npz
+from gpdmp.core import _gp_sparse_io
 from gpdmp.core import gp as _gp
-from gpdmp.core._gp_io import config_options
+from gpdmp.core._gp_sparse_state import _CHUNK, _kmeans, _SGroup, _statistics
 from gpdmp.core.gp import (
     _LOG_2PI,
     MEAN_FUNCTIONS,
@@ -82,7 +82,7 @@ from gpdmp.core.gp import (
     _resolve_groups,
     _targets,
 )
-from gpdmp.core.kernels import ARDKernel, SquaredExponential
+from gpdmp.core.kernels import SquaredExponential
 from gpdmp.errors import GPError
 
 __all__ = [
@@ -99,10 +99,9 @@ __all__ = [
 ]
 
 GPKind = Literal["auto", "exact", "sparse"]
-#: Largest training set :func:`make_gp` gives to the exact GP in ``"auto"`` mode. Measured
-#: (``benchmarks/bench_gp_scaling.py``, 105 outputs in 6 groups, 2 shared cores): at
-#: n = 3000 the exact fit takes 400-600 s and 0.8 GiB, the sparse one 25-50 s and
-#: 0.16 GiB, with 1.028 x the exact GP's held-out error of the latent function.
+#: Largest training set :func:`make_gp` gives to the exact GP in ``"auto"`` mode (above
+#: it the sparse fit is an order of magnitude faster at nearly the same held-out error:
+#: ``benchmarks/bench_gp_scaling.py``).
 EXACT_MAX_N = 3000
 #: Default number of inducing inputs.
 DEFAULT_N_INDUCING = 600
@@ -112,14 +111,8 @@ DEFAULT_SUBSET_SIZE = 1000
 SPARSE_ONLY_OPTIONS = ("n_inducing", "subset_size", "kmeans_iter")
 #: Relative diagonal jitter on the inducing-point kernel Kuu (times sf^2).
 _KUU_JITTER = 1e-8
-#: Rows of the training data handled at once (memory: chunk x m per group).
-_CHUNK = 4096
-#: Points the k-means of the inducing inputs runs on at most (a seeded subsample).
-_KMEANS_SAMPLE = 40000
-_FORMAT = "gpdmp.SparseGaussianProcess"
-_FORMAT_VERSION = 1
-#: Relative tolerance of the load-time recomputation of the sufficient statistics.
-_CONSISTENCY_RTOL = 1e-6
+_FORMAT = _gp_sparse_io.FORMAT
+_FORMAT_VERSION = _gp_sparse_io.FORMAT_VERSION
 
 
 def sparse_memory_bytes(
@@ -199,112 +192,6 @@ def load_gp(path: str | os.PathLike[str]) -> GaussianProcess | SparseGaussianPro
 
 
 # ----------------------------------------------------------------------------- helpers
-
-
-def _kmeans(Xn: np.ndarray, m: int, seed: int, n_iter: int) -> np.ndarray:
-    """m centres of the rows of Xn: k-means++ start and Lloyd iterations (seeded)."""
-    rng = np.random.default_rng(seed)
-    S = Xn if len(Xn) <= _KMEANS_SAMPLE else Xn[rng.choice(len(Xn), _KMEANS_SAMPLE, replace=False)]
-    S = np.ascontiguousarray(S)
-    centres = np.empty((m, S.shape[1]))
-    centres[0] = S[rng.integers(len(S))]
-    d2 = np.sum((S - centres[0]) ** 2, axis=1)
-    for k in range(1, m):
-        total = float(d2.sum())
-        if total <= 0.0:  # fewer distinct points than centres (caller prevents this)
-            centres[k] = S[rng.integers(len(S))]
-        else:
-            centres[k] = S[
-                min(int(np.searchsorted(np.cumsum(d2), rng.random() * total)), len(S) - 1)
-            ]
-        np.minimum(d2, np.sum((S - centres[k]) ** 2, axis=1), out=d2)
-    for _ in range(n_iter):
-        lab = np.empty(len(S), dtype=np.intp)
-        for a in range(0, len(S), _CHUNK):
-            b = min(len(S), a + _CHUNK)
-            cross = S[a:b] @ centres.T
-            lab[a:b] = np.argmin(np.sum(centres**2, axis=1) - 2.0 * cross, axis=1)
-        counts = np.bincount(lab, minlength=m)
-        sums = np.zeros_like(centres)
-        np.add.at(sums, lab, S)
-        nonempty = counts > 0
-        new = centres.copy()
-        new[nonempty] = sums[nonempty] / counts[nonempty, None]
-        if np.allclose(new, centres, rtol=0.0, atol=1e-10):
-            centres = new
-            break
-        centres = new
-    return centres
-
-
-class _SGroup:
-    """State of one group of outputs sharing a kernel in the sparse model."""
-
-    __slots__ = (
-        "LB",
-        "Luu",
-        "P",
-        "b",
-        "c",
-        "cols",
-        "jitter",
-        "kernel",
-        "name",
-        "sel",
-        "theta",
-        "w",
-    )
-
-    def __init__(
-        self, name: str, cols: np.ndarray, theta: np.ndarray, kernel: ARDKernel | None = None
-    ) -> None:
-        self.name = name
-        self.cols = cols
-        contiguous = cols.size and np.array_equal(cols, np.arange(cols[0], cols[0] + cols.size))
-        self.sel: slice | np.ndarray = (
-            slice(int(cols[0]), int(cols[0]) + cols.size) if contiguous else cols
-        )
-        self.theta = np.asarray(theta, dtype=float)
-        proto = SquaredExponential() if kernel is None else kernel
-        self.kernel = proto.with_params(math.sqrt(self.sf2), np.exp(self.theta[2:]))
-        self.jitter = 0.0
-        self.Luu = np.empty((0, 0))
-        self.P = np.empty((0, 0))  # A A^T
-        self.b = np.empty((0, cols.size))  # A y / sn
-        self.LB = np.empty((0, 0))  # chol(I + P)
-        self.c = np.empty((0, cols.size))  # LB^-1 b
-        self.w = np.empty((0, cols.size))  # Luu^-T LB^-T c: mean = k_u(x)^T w
-
-    @property
-    def sf2(self) -> float:
-        return math.exp(2.0 * self.theta[0])
-
-    @property
-    def sn2(self) -> float:
-        return math.exp(2.0 * self.theta[1])
-
-    @property
-    def ell(self) -> np.ndarray:
-        return np.exp(self.theta[2:])
-
-
-def _statistics(
-    g: _SGroup, Z: np.ndarray, Xn: np.ndarray, Ys: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """P = A A^T and b = A y / sn over the rows of (Xn, Ys), chunk by chunk."""
-    m = len(Z)
-    sn = math.sqrt(g.sn2)
-    P = np.zeros((m, m), order="F")
-    b = np.zeros((m, g.cols.size))
-    for a in range(0, len(Xn), _CHUNK):
-        e = min(len(Xn), a + _CHUNK)
-        Kuf = g.kernel(Z, Xn[a:e])
-        A = solve_triangular(g.Luu, Kuf, lower=True, check_finite=False)
-        A *= 1.0 / sn
-        P = blas.dsyrk(1.0, A, beta=1.0, c=P, lower=1, overwrite_c=1)
-        b += A @ (Ys[a:e] * (1.0 / sn))
-    P = np.tril(P) + np.tril(P, -1).T
-    return P, b
 
 
 # ----------------------------------------------------------------------------- the process
@@ -883,50 +770,10 @@ class SparseGaussianProcess(_FittedGP):
 
     # ------------------------------------------------------------------ persistence
 
-    def _config(self) -> dict[str, Any]:
-        return {
-            "groups": {g.name: g.cols.tolist() for g in self._groups},
-            "mean": self.mean,
-            "normalize_x": self.normalize_x,
-            "standardize": self.standardize,
-            "optimize": self.optimize,
-            "n_restarts": self.n_restarts,
-            "seed": self.seed,
-            "bounds": asdict(self.bounds),
-            "priors": None if self.priors is None else asdict(self.priors),
-            "max_iter": self.max_iter,
-            "n_inducing": self.n_inducing,
-            "subset_size": self.subset_size,
-            "kmeans_iter": self.kmeans_iter,
-            **({} if isinstance(self.kernel, SquaredExponential) else {"kernel": self.kernel.name}),
-        }
-
     def npz_arrays(self) -> dict[str, np.ndarray]:
         """Every array :meth:`save` writes (``meta`` is the JSON header)."""
         self._check_fitted()
-        meta = {
-            "format": _FORMAT,
-            "version": _FORMAT_VERSION,
-            "config": self._config(),
-            "single": self._single,
-            "group_names": [g.name for g in self._groups],
-            "jitter": [g.jitter for g in self._groups],
-            "n_iter": self._n_iter,
-        }
-        arrays = {
-            "X": self._X,
-            "Y": self._Y,
-            "Z": self._Z,
-            "x_offset": self._pre.x_offset,
-            "x_scale": self._pre.x_scale,
-            "coef": self._pre.coef,
-            "y_scale": self._pre.y_scale,
-        }
-        for i, g in enumerate(self._groups):
-            arrays[f"g{i}_theta"] = g.theta
-            arrays[f"g{i}_P"] = np.ascontiguousarray(g.P)
-            arrays[f"g{i}_b"] = g.b
-        return {"meta": np.array(json.dumps(meta)), **arrays}
+        return _gp_sparse_io.sparse_npz_arrays(self)
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Save to ``.npz`` (atomically: an existing file is never left half-written)."""
@@ -968,113 +815,8 @@ class SparseGaussianProcess(_FittedGP):
         if meta.get("version") != _FORMAT_VERSION or isinstance(meta.get("version"), bool):
             raise GPError(f"{where!r} has format version {meta.get('version')!r}, expected 1")
         try:
-            gp = cls._rebuild(meta, arrays)
+            return _gp_sparse_io.rebuild_sparse(cls, meta, arrays)
         except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
             if isinstance(exc, GPError):
                 raise GPError(f"{where!r} is a damaged Gaussian process file: {exc}") from None
             raise GPError(f"{where!r} is an incomplete Gaussian process file: {exc}") from None
-        return gp
-
-    @classmethod
-    def _rebuild(cls, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> SparseGaussianProcess:
-        cfg = meta["config"]
-        for key in ("n_inducing", "subset_size", "kmeans_iter"):
-            if not isinstance(cfg[key], int) or isinstance(cfg[key], bool):
-                raise GPError(f"config {key!r} must be an integer, got {cfg[key]!r}")
-        if not isinstance(meta["single"], bool):
-            raise GPError(f"'single' must be true or false, got {meta['single']!r}")
-        gp = cls(
-            n_inducing=cfg["n_inducing"],
-            subset_size=cfg["subset_size"],
-            kmeans_iter=cfg["kmeans_iter"],
-            **config_options(cfg),
-        )
-        for k, v in arrays.items():
-            if not isinstance(v, np.ndarray) or v.dtype.kind not in "fiu":
-                raise GPError(f"array {k!r} is not numeric")
-            if not np.all(np.isfinite(v)):
-                raise GPError(f"array {k!r} contains NaN or inf")
-        X, Y, Z = arrays["X"], arrays["Y"], arrays["Z"]
-        if X.ndim != 2 or Y.ndim != 2 or len(X) != len(Y) or len(X) < 2 or X.shape[1] < 1:
-            raise GPError(f"X {X.shape} and Y {Y.shape} must be (n, D) and (n, m)")
-        n, D = X.shape
-        m_out = Y.shape[1]
-        if m_out < 1:
-            raise GPError("Y has no outputs")
-        if Z.ndim != 2 or Z.shape[1] != D or not 1 <= len(Z) <= min(n, gp.n_inducing):
-            raise GPError(
-                f"Z has shape {Z.shape}, expected (m, {D}) with 1 <= m <= {gp.n_inducing}"
-            )
-        m = len(Z)
-        if cfg["mean"] not in MEAN_FUNCTIONS:
-            raise GPError(f"unknown mean function {cfg['mean']!r}")
-        p = MEAN_FUNCTIONS[cfg["mean"]](D)
-        for k, shape in {
-            "x_offset": (D,),
-            "x_scale": (D,),
-            "coef": (p, m_out),
-            "y_scale": (m_out,),
-        }.items():
-            if arrays[k].shape != shape:
-                raise GPError(f"array {k!r} has shape {arrays[k].shape}, expected {shape}")
-        for k in ("x_scale", "y_scale"):
-            if not np.all(arrays[k] > 0):
-                raise GPError(f"array {k!r} must be positive, got {arrays[k].tolist()}")
-        _not_absurd("X", X)
-        _not_absurd("Y", Y)
-        names, jit = meta["group_names"], meta["jitter"]
-        if not isinstance(names, list) or not isinstance(jit, list) or len(names) != len(jit):
-            raise GPError("group_names and jitter must be lists of the same length")
-        cols = _resolve_groups(gp.groups, m_out)
-        if sorted(names) != sorted(cols) or len(set(names)) != len(names):
-            raise GPError(f"group_names {names} do not match the groups {sorted(cols)}")
-        n_iter = meta.get("n_iter", 0)
-        if not isinstance(n_iter, int) or isinstance(n_iter, bool) or n_iter < 0:
-            raise GPError(f"n_iter must be an integer >= 0, got {n_iter!r}")
-        gp._X, gp._Y = np.ascontiguousarray(X, dtype=float), np.ascontiguousarray(Y, dtype=float)
-        gp._Z = np.ascontiguousarray(Z, dtype=float)
-        gp._pre = _Preprocessing(
-            arrays["x_offset"].astype(float),
-            arrays["x_scale"].astype(float),
-            cfg["mean"],
-            arrays["coef"].astype(float).reshape(p, m_out),
-            arrays["y_scale"].astype(float),
-        )
-        gp._single = meta["single"]
-        gp._n_iter = n_iter
-        gp._Xn = gp._pre.xn(gp._X)
-        gp._Ys = gp._pre.ys(gp._Xn, gp._Y)
-        gp._groups = []
-        with _blas_limit(n):
-            for i, name in enumerate(names):
-                j = jit[i]
-                if not isinstance(j, (int, float)) or isinstance(j, bool) or not 0.0 < j < math.inf:
-                    raise GPError(
-                        f"jitter of group {name!r} must be a finite number > 0, got {j!r}"
-                    )
-                theta = arrays[f"g{i}_theta"].astype(float)
-                if theta.shape != (D + 2,) or not np.all(np.abs(theta) < 300.0):
-                    raise GPError(
-                        f"g{i}_theta must be {D + 2} log-hyperparameters of moderate size, got {theta}"
-                    )
-                g = _SGroup(name, cols[name], theta, gp.kernel)
-                P, b = arrays[f"g{i}_P"].astype(float), arrays[f"g{i}_b"].astype(float)
-                if P.shape != (m, m) or b.shape != (m, g.cols.size):
-                    raise GPError(f"g{i}_P or g{i}_b has the wrong shape")
-                gp._factor_uu(g, float(j))
-                P2, b2 = _statistics(g, gp._Z, gp._Xn, gp._Ys[:, g.cols])
-                scale = float(np.max(np.abs(np.diag(P2)))) + 1.0
-                if not np.all(np.abs(P - P2) <= _CONSISTENCY_RTOL * scale):
-                    raise GPError(f"g{i}_P does not match the data (edited or damaged)")
-                bscale = float(np.max(np.abs(b2))) + 1.0
-                if not np.all(np.abs(b - b2) <= _CONSISTENCY_RTOL * bscale):
-                    raise GPError(f"g{i}_b does not match the data (edited or damaged)")
-                g.P, g.b = np.asfortranarray(P), np.ascontiguousarray(b)
-                gp._finish_group(g)
-                gp._groups.append(g)
-        gp._fitted = True
-        gp._build_fast()
-        bad = gp._nonfinite_state()
-        if bad:
-            raise GPError(f"non-finite {bad}")
-        return gp
