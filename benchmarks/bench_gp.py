@@ -1,4 +1,4 @@
-"""Benchmark of the Gaussian-process engine against scikit-learn and GPy (issue 3).
+"""Benchmark of the Gaussian-process engine against scikit-learn and GPy.
 
 A smooth 3-D -> 105-output function (4 "goal angles" in rad, 100 "DMP weights" of
 scales 1-200, 1 "duration" in s; 1 % observation noise) is sampled on a
@@ -8,7 +8,8 @@ uniform points in the same box. For each library, side by side in one run:
 - fit time with one kernel shared by all 105 outputs (one optimizer start each),
 - the log marginal likelihood reached, evaluated by one formula for all libraries
   (R&W eq. 5.8 on the standardised outputs, at each library's hyperparameters),
-- one-query latency, mean only and mean + standard deviation,
+- one-query latency, mean only and mean + standard deviation (ours through both
+  ``predict_one(x)`` and the public ``predict(x)``; the peers through ``predict``),
 - 1000-query batch time (mean + standard deviation),
 - at n = 140: per-output hyperparameters for all 105 outputs (105 separate fits
   for the peers), and our peak memory of the fit.
@@ -98,6 +99,7 @@ class Row:
     lml: float = math.nan
     one_mean: float = math.nan
     one_std: float = math.nan
+    via_predict: float = math.nan  # ours: predict(x) with the deviation, one query
     batch: float = math.nan
     notes: list[str] = field(default_factory=list)
 
@@ -115,6 +117,7 @@ def run_ours(X, Y, Xq, repeat) -> tuple[Row, GaussianProcess]:
     nq = 2000 if len(X) <= 1000 else 500
     row.one_mean = per_call_us(gp.predict_one, Xq[:nq])
     row.one_std = per_call_us(lambda x: gp.predict_one(x, return_std=True), Xq[:nq])
+    row.via_predict = per_call_us(lambda x: gp.predict(x, return_std=True), Xq[:nq])
     row.batch = best_time(lambda: gp.predict(Xq[:1000], return_std=True), repeat) * 1e3
     return row, gp
 
@@ -318,6 +321,19 @@ def main() -> None:
     print("(x) = peer / gpdmp (time ratios; > 1 means gpdmp is faster).")
     for line in extra:
         print(line)
+    for r in rows:
+        if r.lib == "gpdmp":
+            extra.append(
+                f"n={r.n}: gpdmp predict(x) mean+std {r.via_predict:.1f} us = "
+                f"{r.via_predict / r.one_std:.2f} x predict_one(x)"
+            )
+    for r in rows:
+        ref = next(o for o in rows if o.n == r.n and o.lib == "gpdmp")
+        if r.lib != "gpdmp":
+            extra.append(
+                f"n={r.n}: 1000-query batch, {r.lib} / gpdmp = {r.batch / ref.batch:.2f}; "
+                f"one query mean+std, {r.lib} / gpdmp predict(x) = {r.one_std / ref.via_predict:.1f}"
+            )
     notes = {note for r in rows for note in r.notes}
     for note in sorted(notes):
         print(f"note: {note}")

@@ -1,4 +1,4 @@
-"""Scaling benchmark: exact GP vs the sparse GP (issue 17), and GPyTorch's SGPR on CPU.
+"""Scaling benchmark: exact GP vs the sparse GP, and GPyTorch's SGPR on CPU.
 
 The smooth synthetic 3-D -> 105-output function of ``benchmarks/bench_gp.py`` (4 "goal
 angles" in rad, 100 "DMP weights", 1 "duration"; 1 % noise; targets uniform in a
