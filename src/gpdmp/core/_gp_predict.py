@@ -251,19 +251,7 @@ class PredictMixin:
             for a in range(0, max(q, 1), chunk):
                 b = min(q, a + chunk)
                 self._chunk(Xn[a:b], slice(a, b), mean, std, cov, noise)
-        for what, arr in (("mean", mean), ("deviation", std), ("covariance", cov)):
-            if arr is not None and not np.all(np.isfinite(arr)):
-                raise _nonfinite_prediction(what)
-        out: list[np.ndarray] = [mean]
-        if return_std:
-            out.append(std)
-        if return_cov:
-            out.append(cov)
-        if self._single:
-            out = [o[..., 0] for o in out]
-        if one:
-            out = [o[0] if i == 0 or return_std else o[0, 0] for i, o in enumerate(out)]
-        return out[0] if len(out) == 1 else tuple(out)
+        return self._batch_result(mean, std, cov, one)
 
     def _chunk(
         self,

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from gpdmp.core._gp_checks import _nonfinite_prediction
+from gpdmp.core._gp_checks import _as_array, _inputs, _nonfinite_prediction, _targets
 from gpdmp.core._gp_linalg import LOG_2PI
 from gpdmp.core.gp_params import Hyperparameters, LOOResult
 from gpdmp.core.kernels import ARDKernel, SquaredExponential
@@ -182,3 +184,44 @@ class _FittedGP:
         if self._single:
             mean, std, res = mean[:, 0], std[:, 0], res[:, 0]
         return LOOResult(mean=mean, std=std, residual=res, log_predictive=lpd)
+
+    def _init_for(self, name: str) -> Hyperparameters | None:
+        if self.init is None or isinstance(self.init, Hyperparameters):
+            return self.init
+        if not isinstance(self.init, Mapping):
+            raise GPError(
+                "init must be Hyperparameters, a mapping group -> Hyperparameters or None"
+            )
+        return self.init.get(name)
+
+    def _new_points(self, X: Any, Y: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Validated points to add, (p, D) and (p, m)."""
+        D, m = self._X.shape[1], self._Y.shape[1]
+        Xa = _as_array("X", X)
+        if Xa.ndim == 1:
+            Xa = Xa[None, :]
+        Xa = _inputs("X", Xa, D)
+        Ya = _as_array("Y", Y)
+        if Ya.ndim == 0 and self._single:
+            Ya = Ya.reshape(1, 1)
+        if Ya.ndim == 1:
+            Ya = Ya[:, None] if (self._single and m == 1 and Ya.size == len(Xa)) else Ya[None, :]
+        return Xa, _targets(Ya, len(Xa), m)
+
+    def _batch_result(
+        self, mean: np.ndarray, std: np.ndarray | None, cov: np.ndarray | None, one: bool
+    ) -> Any:
+        """What ``predict`` returns from the (q, m) mean and the std or (q, q, m) cov.
+
+        A non-finite value anywhere is a GPError; a single-output process drops the
+        output axis and one 1-D query the query axis.
+        """
+        for what, arr in (("mean", mean), ("deviation", std), ("covariance", cov)):
+            if arr is not None and not np.all(np.isfinite(arr)):
+                raise _nonfinite_prediction(what)
+        out = [a for a in (mean, std, cov) if a is not None]
+        if self._single:
+            out = [o[..., 0] for o in out]
+        if one:
+            out = [o[0] if i == 0 or std is not None else o[0, 0] for i, o in enumerate(out)]
+        return out[0] if len(out) == 1 else tuple(out)

@@ -47,7 +47,6 @@ from gpdmp._io import atomic_write, load_json, load_npz
 from gpdmp.core import _gp_io
 from gpdmp.core._gp_checks import (
     MAX_ABS_VALUE,
-    _as_array,
     _inputs,
     _nonfinite_prediction,
     _nonzero_scale,
@@ -487,15 +486,6 @@ class GaussianProcess(PredictMixin, _FittedGP):
         self._fitted = True
         self.recompute()
 
-    def _init_for(self, name: str) -> Hyperparameters | None:
-        if self.init is None or isinstance(self.init, Hyperparameters):
-            return self.init
-        if not isinstance(self.init, Mapping):
-            raise GPError(
-                "init must be Hyperparameters, a mapping group -> Hyperparameters or None"
-            )
-        return self.init.get(name)
-
     def _theta_from(self, hp: Hyperparameters | None, D: int) -> np.ndarray:
         if hp is None:
             return np.concatenate([[0.0, math.log(0.1)], np.log(self._spread_n)])
@@ -532,20 +522,6 @@ class GaussianProcess(PredictMixin, _FittedGP):
         return self
 
     # ------------------------------------------------------------------ incremental
-
-    def _new_points(self, X: Any, Y: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Validated points to add, (p, D) and (p, m)."""
-        D, m = self._X.shape[1], self._Y.shape[1]
-        Xa = _as_array("X", X)
-        if Xa.ndim == 1:
-            Xa = Xa[None, :]
-        Xa = _inputs("X", Xa, D)
-        Ya = _as_array("Y", Y)
-        if Ya.ndim == 0 and self._single:
-            Ya = Ya.reshape(1, 1)
-        if Ya.ndim == 1:
-            Ya = Ya[:, None] if (self._single and m == 1 and Ya.size == len(Xa)) else Ya[None, :]
-        return Xa, _targets(Ya, len(Xa), m)
 
     @_small_blas
     def add(self, X: Any, Y: Any) -> GaussianProcess:

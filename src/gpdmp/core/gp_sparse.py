@@ -59,28 +59,27 @@ from scipy.linalg import lapack, solve_triangular
 from gpdmp._io import atomic_write, load_json, load_npz
 from gpdmp.core import _gp_sparse_io
 from gpdmp.core import gp as _gp
+from gpdmp.core._gp_checks import (
+    _as_array,
+    _inputs,
+    _nonfinite_prediction,
+    _nonzero_scale,
+    _not_absurd,
+    _resolve_groups,
+    _targets,
+)
+from gpdmp.core._gp_linalg import LOG_2PI as _LOG_2PI
+from gpdmp.core._gp_linalg import _cholesky
 from gpdmp.core._gp_sparse_state import _CHUNK, _kmeans, _SGroup, _statistics
-from gpdmp.core.gp import (
-    _LOG_2PI,
+from gpdmp.core._gp_state import _FittedGP, _Preprocessing
+from gpdmp.core.gp import GaussianProcess, _as_kernel, _blas_limit
+from gpdmp.core.gp_params import (
     MEAN_FUNCTIONS,
-    GaussianProcess,
     GPBounds,
     GPJitterWarning,
     GPSettings,
     Hyperparameters,
     LOOResult,
-    _as_array,
-    _as_kernel,
-    _blas_limit,
-    _cholesky,
-    _FittedGP,
-    _inputs,
-    _nonfinite_prediction,
-    _nonzero_scale,
-    _not_absurd,
-    _Preprocessing,
-    _resolve_groups,
-    _targets,
 )
 from gpdmp.core.kernels import SquaredExponential
 from gpdmp.errors import GPError
@@ -429,15 +428,6 @@ class SparseGaussianProcess(_FittedGP):
         self._fitted = True
         self.recompute()
 
-    def _init_for(self, name: str) -> Hyperparameters | None:
-        if self.init is None or isinstance(self.init, Hyperparameters):
-            return self.init
-        if not isinstance(self.init, Mapping):
-            raise GPError(
-                "init must be Hyperparameters, a mapping group -> Hyperparameters or None"
-            )
-        return self.init.get(name)
-
     def _theta_from(self, hp: Hyperparameters | None, D: int) -> np.ndarray:
         if hp is None:
             spread_n = _nonzero_scale(self._Xn.std(axis=0), np.abs(self._Xn).max(axis=0))
@@ -511,19 +501,7 @@ class SparseGaussianProcess(_FittedGP):
         :meth:`gpdmp.core.gp.GaussianProcess.add`.
         """
         self._check_fitted()
-        D, m_out = self._X.shape[1], self._Y.shape[1]
-        Xa = _as_array("X", X)
-        if Xa.ndim == 1:
-            Xa = Xa[None, :]
-        Xa = _inputs("X", Xa, D)
-        Ya = _as_array("Y", Y)
-        if Ya.ndim == 0 and self._single:
-            Ya = Ya.reshape(1, 1)
-        if Ya.ndim == 1:
-            Ya = (
-                Ya[:, None] if (self._single and m_out == 1 and Ya.size == len(Xa)) else Ya[None, :]
-            )
-        Ya = _targets(Ya, len(Xa), m_out)
+        Xa, Ya = self._new_points(X, Y)
         if len(Xa) == 0:
             return self
         _not_absurd("X", Xa)
@@ -666,19 +644,7 @@ class SparseGaussianProcess(_FittedGP):
                         C = 0.5 * (C + C.T)
                         C.flat[:: len(Xb) + 1] += extra
                         cov[:, :, sel] = C[:, :, None] * (ys[sel] ** 2)
-        for what, arr in (("mean", mean), ("deviation", std), ("covariance", cov)):
-            if arr is not None and not np.all(np.isfinite(arr)):
-                raise _nonfinite_prediction(what)
-        out: list[np.ndarray] = [mean]
-        if return_std:
-            out.append(std)
-        if return_cov:
-            out.append(cov)
-        if self._single:
-            out = [o[..., 0] for o in out]
-        if one:
-            out = [o[0] if i == 0 or return_std else o[0, 0] for i, o in enumerate(out)]
-        return out[0] if len(out) == 1 else tuple(out)
+        return self._batch_result(mean, std, cov, one)
 
     # ------------------------------------------------------------------ likelihood, LOO
 
