@@ -1,4 +1,4 @@
-"""Tests of the sparse Gaussian process and the automatic exact/sparse choice (issue 17)."""
+"""Tests of the sparse Gaussian process and the automatic exact/sparse choice."""
 
 from __future__ import annotations
 
