@@ -910,7 +910,9 @@ def test_greedy_variance_picks_from_the_posterior_covariance_equal_fantasized_ad
     _, std = gp.predict(cand, return_std=True)
     var = std[:, rep] ** 2 / prior
     unit = gp.output_scales[rep] ** 2 / prior
-    noise = [gp.hyperparameters[n].noise_std ** 2 + gp.jitter[n] for n in names]
+    noise = gp.noise_variances
+    for n in names:
+        assert noise[n] == pytest.approx(gp.hyperparameters[n].noise_std ** 2 + gp.jitter[n])
     us: dict[str, list[np.ndarray]] = {n: [] for n in names}
     new: list[int] = []
     for _ in range(5):
@@ -921,7 +923,7 @@ def test_greedy_variance_picks_from_the_posterior_covariance_equal_fantasized_ad
         col = gp.posterior_covariance(cand, cand[i], groups=names)
         for j, n in enumerate(names):
             c = col[n][:, 0] - sum(u * u[i] for u in us[n])
-            u = c / np.sqrt(max(c[i], 0.0) + noise[j])
+            u = c / np.sqrt(max(c[i], 0.0) + noise[n])
             us[n].append(u)
             var[:, j] -= u * u * unit[j]
     assert new == old

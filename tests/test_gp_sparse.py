@@ -398,3 +398,20 @@ def test_matern_sparse_with_every_input_inducing_equals_the_exact_matern(tmp_pat
     assert meta["config"]["kernel"] == "matern52"
     se.save(tmp_path / "se.npz")
     assert "kernel" not in json.loads(str(np.load(tmp_path / "se.npz")["meta"]))["config"]
+
+
+def test_sparse_posterior_covariance_is_its_predictive_covariance(sparse, train) -> None:
+    Xq, _ = data(15, seed=8)
+    S = sparse.posterior_covariance(Xq)
+    _, cov = sparse.predict(Xq, return_cov=True)
+    for name, cols in sparse.group_columns.items():
+        for j in cols:
+            ys2 = sparse.output_scales[j] ** 2
+            np.testing.assert_allclose(S[name] * ys2, cov[:, :, j], rtol=1e-9, atol=1e-12 * ys2)
+    cross = sparse.posterior_covariance(Xq[:4], Xq[4:])
+    for name in S:
+        np.testing.assert_allclose(cross[name], S[name][:4, 4:], rtol=1e-9, atol=1e-12)
+    noisy = sparse.posterior_covariance(Xq, noise=True, groups=["goal"])
+    np.testing.assert_allclose(
+        np.diag(noisy["goal"]) - np.diag(S["goal"]), sparse.noise_variances["goal"], rtol=1e-9
+    )

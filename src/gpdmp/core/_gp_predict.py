@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -291,68 +290,20 @@ class PredictMixin:
         """
         return g.sf2 * g.kernel.unit(Xa, Xb) - (g.sf2 * g.sf2) * (Va.T @ Vb)
 
-    def posterior_covariance(
-        self,
-        Xa: Any,
-        Xb: Any = None,
-        *,
-        noise: bool = False,
-        groups: Sequence[str] | None = None,
-    ) -> dict[str, np.ndarray]:
-        """Posterior covariance of the latent function between query sets, per group.
+    def _group_posterior(self, g: Any, Xa: np.ndarray, Xb: np.ndarray | None) -> np.ndarray:
+        """Posterior covariance of group g between normalised Xa and Xb (None: Xa)."""
+        Va = solve_triangular(g.L, g.kernel.unit(self._Xn, Xa), lower=True, check_finite=False)
+        if Xb is None:
+            return self._group_cov(g, Xa, Xa, Va, Va)
+        Vb = solve_triangular(g.L, g.kernel.unit(self._Xn, Xb), lower=True, check_finite=False)
+        return self._group_cov(g, Xa, Xb, Va, Vb)
 
-        ``S_g(a, b) = k_g(a, b) - k_g(a, X) (K_g + sn_g^2 I)^-1 k_g(X, b)`` (eq. 5 for
-        two sets), in each group's standardised units: the covariance of output j of
-        group g in output units is ``S_g * output_scales[j] ** 2``, and the prior
-        variance is ``sf_g^2`` (:attr:`hyperparameters`).
-
-        Parameters
-        ----------
-        Xa : array_like, shape (p, D) or (D,)
-            First query set (input units).
-        Xb : array_like, shape (q, D) or (D,), or None
-            Second query set; None: ``Xa`` again (a symmetric (p, p) matrix).
-        noise : bool
-            Add the noise variance sn_g^2 (and the factor's jitter) to the diagonal:
-            the covariance of new observations (only with ``Xb=None``).
-        groups : sequence of str or None
-            The groups to compute (default all).
-
-        Returns
-        -------
-        dict of group name to ndarray, shape (p, q)
-        """
+    @property
+    def noise_variances(self) -> dict[str, float]:
+        """Variance of a new observation's noise per group, standardised units: sn^2 plus
+        the jitter the factor carries."""
         self._check_fitted()
-        if noise and Xb is not None:
-            raise GPError("noise=True adds to the diagonal: only with Xb=None")
-        names = [g.name for g in self._groups] if groups is None else list(groups)
-        unknown = sorted(set(names) - {g.name for g in self._groups})
-        if unknown:
-            raise GPError(f"unknown groups {unknown}; the process has {self.group_columns.keys()}")
-        Xna = self._query_set("Xa", Xa)
-        Xnb = Xna if Xb is None else self._query_set("Xb", Xb)
-        out: dict[str, np.ndarray] = {}
-        with _batch_limit(len(self._Xn), len(Xna) + len(Xnb)):
-            for g in self._groups:
-                if g.name not in names:
-                    continue
-                Va = solve_triangular(g.L, g.kernel.unit(self._Xn, Xna), lower=True)
-                Vb = (
-                    Va
-                    if Xb is None
-                    else solve_triangular(g.L, g.kernel.unit(self._Xn, Xnb), lower=True)
-                )
-                C = self._group_cov(g, Xna, Xnb, Va, Vb)
-                if noise:
-                    C.flat[:: len(Xna) + 1] += g.sn2 + g.jitter
-                if not np.all(np.isfinite(C)):
-                    raise _nonfinite_prediction("covariance")
-                out[g.name] = C
-        return out
-
-    def _query_set(self, name: str, X: Any) -> np.ndarray:
-        Xa = _as_array(name, X)
-        return self._pre.xn(_inputs(name, Xa[None, :] if Xa.ndim == 1 else Xa, self._D))
+        return {g.name: g.sn2 + g.jitter for g in self._groups}
 
     # ------------------------------------------------------------------ gradient
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -225,3 +225,63 @@ class _FittedGP:
         if one:
             out = [o[0] if i == 0 or std is not None else o[0, 0] for i, o in enumerate(out)]
         return out[0] if len(out) == 1 else tuple(out)
+
+    def posterior_covariance(
+        self,
+        Xa: Any,
+        Xb: Any = None,
+        *,
+        noise: bool = False,
+        groups: Sequence[str] | None = None,
+    ) -> dict[str, np.ndarray]:
+        """Posterior covariance of the latent function between query sets, per group.
+
+        ``S_g(a, b) = k_g(a, b) - k_g(a, X) (K_g + sn_g^2 I)^-1 k_g(X, b)`` (eq. 5 for
+        two sets), in each group's standardised units: the covariance of output j of
+        group g in output units is ``S_g * output_scales[j] ** 2``, and the prior
+        variance is ``sf_g^2`` (:attr:`hyperparameters`).
+
+        Parameters
+        ----------
+        Xa : array_like, shape (p, D) or (D,)
+            First query set (input units).
+        Xb : array_like, shape (q, D) or (D,), or None
+            Second query set; None: ``Xa`` again (a symmetric (p, p) matrix).
+        noise : bool
+            Add :attr:`noise_variances` to the diagonal: the covariance of new
+            observations (only with ``Xb=None``).
+        groups : sequence of str or None
+            The groups to compute (default all).
+
+        Returns
+        -------
+        dict of group name to ndarray, shape (p, q)
+        """
+        self._check_fitted()
+        if noise and Xb is not None:
+            raise GPError("noise=True adds to the diagonal: only with Xb=None")
+        names = [g.name for g in self._groups] if groups is None else list(groups)
+        unknown = sorted(set(names) - {g.name for g in self._groups})
+        if unknown:
+            raise GPError(f"unknown groups {unknown}; the process has {sorted(self.group_columns)}")
+        Xna = self._query_set("Xa", Xa)
+        Xnb = None if Xb is None else self._query_set("Xb", Xb)
+        noise_var = self.noise_variances
+        out: dict[str, np.ndarray] = {}
+        from gpdmp.core.gp import _batch_limit
+
+        with _batch_limit(len(self._Xn), len(Xna) + (0 if Xnb is None else len(Xnb))):
+            for g in self._groups:
+                if g.name not in names:
+                    continue
+                C = self._group_posterior(g, Xna, Xnb)
+                if noise:
+                    C.flat[:: len(Xna) + 1] += noise_var[g.name]
+                if not np.all(np.isfinite(C)):
+                    raise _nonfinite_prediction("covariance")
+                out[g.name] = C
+        return out
+
+    def _query_set(self, name: str, X: Any) -> np.ndarray:
+        Xa = _as_array(name, X)
+        return self._pre.xn(_inputs(name, Xa[None, :] if Xa.ndim == 1 else Xa, self.n_inputs))

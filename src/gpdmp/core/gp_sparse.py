@@ -646,6 +646,23 @@ class SparseGaussianProcess(_FittedGP):
                         cov[:, :, sel] = C[:, :, None] * (ys[sel] ** 2)
         return self._batch_result(mean, std, cov, one)
 
+    def _group_posterior(self, g: _SGroup, Xa: np.ndarray, Xb: np.ndarray | None) -> np.ndarray:
+        """Posterior covariance of the sparse model for group g (normalised inputs)."""
+
+        def parts(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            V1 = solve_triangular(g.Luu, g.kernel(self._Z, X), lower=True, check_finite=False)
+            return V1, solve_triangular(g.LB, V1, lower=True, check_finite=False)
+
+        V1a, V2a = parts(Xa)
+        V1b, V2b = (V1a, V2a) if Xb is None else parts(Xb)
+        return g.kernel(Xa, Xa if Xb is None else Xb) - V1a.T @ V1b + V2a.T @ V2b
+
+    @property
+    def noise_variances(self) -> dict[str, float]:
+        """Variance of a new observation's noise per group (sn^2, standardised units)."""
+        self._check_fitted()
+        return {g.name: g.sn2 for g in self._groups}
+
     # ------------------------------------------------------------------ likelihood, LOO
 
     def log_marginal_likelihood(self) -> float:
