@@ -104,6 +104,30 @@ class _FittedGP:
     group's hyperparameters (attributes ``_fitted``, ``_X``, ``_Y``, ``_single``,
     ``_groups``, ``_pre``)."""
 
+    #: Attributes of a group that must be finite once fitted.
+    _GROUP_STATE: tuple[str, ...] = ()
+
+    def _extra_state(self) -> tuple[tuple[str, np.ndarray], ...]:
+        """Named arrays of the fitted state beyond the preprocessing (must be finite)."""
+        return ()
+
+    def _nonfinite_state(self) -> str:
+        """Name of the first non-finite part of the fitted state ('' if all finite)."""
+        pre = self._pre
+        for name, arr in (
+            ("x_scale", pre.x_scale),
+            ("coef", pre.coef),
+            ("y_scale", pre.y_scale),
+            *self._extra_state(),
+        ):
+            if not np.all(np.isfinite(arr)):
+                return name
+        for g in self._groups:
+            for name in self._GROUP_STATE:
+                if not np.all(np.isfinite(getattr(g, name))):
+                    return f"{name} of group {g.name!r}"
+        return ""
+
     def _check_fitted(self) -> None:
         if not self._fitted:
             raise GPError("the Gaussian process is not fitted yet: call fit(X, Y) first")

@@ -411,22 +411,10 @@ class GaussianProcess(PredictMixin, _FittedGP):
                 "or degenerate)"
             )
 
-    def _nonfinite_state(self) -> str:
-        """Name of the first non-finite part of the fitted state ('' if all finite)."""
-        pre = self._pre
-        for name, arr in (
-            ("x_scale", pre.x_scale),
-            ("coef", pre.coef),
-            ("y_scale", pre.y_scale),
-            ("Ys", self._Ys),
-        ):
-            if not np.all(np.isfinite(arr)):
-                return name
-        for g in self._groups:
-            for name, arr in (("theta", g.theta), ("L", g.L), ("alpha", g.alpha)):
-                if not np.all(np.isfinite(arr)):
-                    return f"{name} of group {g.name!r}"
-        return ""
+    _GROUP_STATE = ("theta", "L", "alpha")
+
+    def _extra_state(self) -> tuple[tuple[str, np.ndarray], ...]:
+        return (("Ys", self._Ys),)
 
     @_small_blas
     def refit(self) -> GaussianProcess:

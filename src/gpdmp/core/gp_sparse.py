@@ -11,12 +11,10 @@ Rasmussen 2005):
   k-means (k-means++ start, seeded) on the normalised 3-D inputs; one set of inducing
   inputs is shared by every hyperparameter group, each group has its own kernel.
 - The hyperparameters of each group are those of an exact
-  :class:`~gpdmp.core.gp.GaussianProcess` fitted (with the same options: groups, mean,
-  bounds, priors, restarts) on a seeded random subset of :data:`DEFAULT_SUBSET_SIZE`
-  training points: in three input dimensions that many points pin the lengthscales,
-  signal and noise down (the benchmark ``benchmarks/bench_gp_scaling.py`` measures the
-  accuracy cost), and it keeps the per-group ARD hyperparameters of the exact GP
-  without optimising a bound over all n points for each of the skill's groups.
+  :class:`~gpdmp.core.gp.GaussianProcess` fitted (with the same options and kernel) on a
+  seeded random subset of :data:`DEFAULT_SUBSET_SIZE` training points: in three input
+  dimensions that many points pin the lengthscales, signal and noise down, without
+  optimising a bound over all n points for each of the skill's groups.
 - With ``A = Luu^-1 Kuf / sn`` (``Luu Luu^T = Kuu``), the sufficient statistics
   ``P = A A^T`` (m x m) and ``b = A y / sn`` (m x outputs) are accumulated over chunks
   of the training data, so a fit never holds more than a chunk x m block: memory is
@@ -339,21 +337,10 @@ class SparseGaussianProcess(_FittedGP):
                 "or degenerate)"
             )
 
-    def _nonfinite_state(self) -> str:
-        pre = self._pre
-        for name, arr in (
-            ("x_scale", pre.x_scale),
-            ("coef", pre.coef),
-            ("y_scale", pre.y_scale),
-            ("inducing inputs", self._Z),
-        ):
-            if not np.all(np.isfinite(arr)):
-                return name
-        for g in self._groups:
-            for name, arr in (("theta", g.theta), ("P", g.P), ("b", g.b), ("w", g.w)):
-                if not np.all(np.isfinite(arr)):
-                    return f"{name} of group {g.name!r}"
-        return ""
+    _GROUP_STATE = ("theta", "P", "b", "w")
+
+    def _extra_state(self) -> tuple[tuple[str, np.ndarray], ...]:
+        return (("inducing inputs", self._Z),)
 
     def _exact_options(self) -> dict[str, Any]:
         return {
