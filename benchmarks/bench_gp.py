@@ -300,6 +300,11 @@ def main() -> None:
                     f"(4 n^2 + 6 n m doubles = {est:.0f} MiB)"
                 )
 
+    report(rows, extra)
+
+
+def report(rows: list[Row], extra: list[str]) -> None:
+    """The table, the ratios and the notes."""
     head = (
         "| n | library | fit [s] | LML reached | 1 query mean [us] | 1 query mean+std [us] "
         "| 1000 queries mean+std [ms] |"
