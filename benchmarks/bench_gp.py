@@ -10,7 +10,8 @@ uniform points in the same box. For each library, side by side in one run:
   (R&W eq. 5.8 on the standardised outputs, at each library's hyperparameters),
 - one-query latency, mean only and mean + standard deviation (ours through both
   ``predict_one(x)`` and the public ``predict(x)``; the peers through ``predict``),
-- 1000-query batch time (mean + standard deviation),
+- 1000-query batch time (mean + standard deviation), the libraries timed in turn
+  (best of several rounds) so that the machine's load hits them alike,
 - at n = 140: per-output hyperparameters for all 105 outputs (105 separate fits
   for the peers), and our peak memory of the fit.
 
@@ -102,6 +103,7 @@ class Row:
     via_predict: float = math.nan  # ours: predict(x) with the deviation, one query
     batch: float = math.nan
     notes: list[str] = field(default_factory=list)
+    batch_call: Callable[[], object] | None = None  # the 1000-query batch, for the duel
 
 
 # ------------------------------------------------------------------ libraries
@@ -118,7 +120,7 @@ def run_ours(X, Y, Xq, repeat) -> tuple[Row, GaussianProcess]:
     row.one_mean = per_call_us(gp.predict_one, Xq[:nq])
     row.one_std = per_call_us(lambda x: gp.predict_one(x, return_std=True), Xq[:nq])
     row.via_predict = per_call_us(lambda x: gp.predict(x, return_std=True), Xq[:nq])
-    row.batch = best_time(lambda: gp.predict(Xq[:1000], return_std=True), repeat) * 1e3
+    row.batch_call = lambda: gp.predict(Xq[:1000], return_std=True)
     return row, gp
 
 
@@ -147,7 +149,7 @@ def run_sklearn(X, Y, Xq, repeat) -> Row:
     nq = 300 if len(X) <= 1000 else 50
     row.one_mean = per_call_us(lambda x: sk.predict(x[None]), Xq[:nq])
     row.one_std = per_call_us(lambda x: sk.predict(x[None], return_std=True), Xq[:nq])
-    row.batch = best_time(lambda: sk.predict(Xq[:1000], return_std=True), repeat) * 1e3
+    row.batch_call = lambda: sk.predict(Xq[:1000], return_std=True)
     return row
 
 
@@ -178,8 +180,23 @@ def run_gpy(X, Y, Xq, repeat) -> Row:
     row.one_mean = per_call_us(lambda x: m.predict_noiseless(x[None], full_cov=False), Xq[:nq])
     row.one_std = row.one_mean
     row.notes.append("GPy always computes mean and variance")
-    row.batch = best_time(lambda: m.predict_noiseless(Xq[:1000]), repeat) * 1e3
+    row.batch_call = lambda: m.predict_noiseless(Xq[:1000])
     return row
+
+
+def batch_duel(rows: list[Row], repeat: int = 5) -> None:
+    """Time the libraries' 1000-query batches in turn, best of ``repeat`` rounds each.
+
+    Interleaved so that a change of the machine's load hits every library alike.
+    """
+    best = [math.inf] * len(rows)
+    for _ in range(repeat):
+        for i, r in enumerate(rows):
+            if r.batch_call is not None:
+                best[i] = min(best[i], best_time(r.batch_call, 1))
+    for r, b in zip(rows, best, strict=True):
+        r.batch = b * 1e3
+        r.batch_call = None
 
 
 def per_output_fits(X, Y, peers: list[str]) -> dict[str, float]:
@@ -286,6 +303,7 @@ def main() -> None:
                     fn = run_sklearn if peer == "scikit-learn" else run_gpy
                     rows.append(fn(X, Y, Xq, repeat))
                     print(f"  n={n}: {peer} fit {rows[-1].fit:.3f} s", flush=True)
+            batch_duel([r for r in rows if r.n == n], repeat=max(3, repeat))
             if n == 140:
                 po = per_output_fits(X, Y, args.peers)
                 parts = [f"{k} {v:.2f} s" + ratio(v, po["gpdmp"]) for k, v in po.items()]
@@ -323,9 +341,6 @@ def report(rows: list[Row], extra: list[str]) -> None:
             f"| {fmt(r.batch, '.1f')}{ratio(r.batch, ref.batch) if peer else ''} |"
         )
     print()
-    print("(x) = peer / gpdmp (time ratios; > 1 means gpdmp is faster).")
-    for line in extra:
-        print(line)
     for r in rows:
         if r.lib == "gpdmp":
             extra.append(
@@ -339,6 +354,9 @@ def report(rows: list[Row], extra: list[str]) -> None:
                 f"n={r.n}: 1000-query batch, {r.lib} / gpdmp = {r.batch / ref.batch:.2f}; "
                 f"one query mean+std, {r.lib} / gpdmp predict(x) = {r.one_std / ref.via_predict:.1f}"
             )
+    print("(x) = peer / gpdmp (time ratios; > 1 means gpdmp is faster).")
+    for line in extra:
+        print(line)
     notes = {note for r in rows for note in r.notes}
     for note in sorted(notes):
         print(f"note: {note}")
