@@ -1,8 +1,8 @@
 """A sparse Gaussian process for many demonstrations (inducing points, Titsias 2009).
 
 The exact :class:`gpdmp.core.gp.GaussianProcess` costs O(n^3) time and O(n^2) memory per
-hyperparameter group; at n = 3000 a skill's fit takes about a minute and 10^4..10^5
-demonstrations are out of reach. :class:`SparseGaussianProcess` replaces it above
+hyperparameter group, which puts 10^4..10^5 demonstrations out of reach.
+:class:`SparseGaussianProcess` replaces it above
 :data:`EXACT_MAX_N` training points by the variational sparse GP of Titsias (2009)
 ("SGPR", the deterministic-training-conditional predictive of Quinonero-Candela &
 Rasmussen 2005):
@@ -11,12 +11,10 @@ Rasmussen 2005):
   k-means (k-means++ start, seeded) on the normalised 3-D inputs; one set of inducing
   inputs is shared by every hyperparameter group, each group has its own kernel.
 - The hyperparameters of each group are those of an exact
-  :class:`~gpdmp.core.gp.GaussianProcess` fitted (with the same options: groups, mean,
-  bounds, priors, restarts) on a seeded random subset of :data:`DEFAULT_SUBSET_SIZE`
-  training points: in three input dimensions that many points pin the lengthscales,
-  signal and noise down (the benchmark ``benchmarks/bench_gp_scaling.py`` measures the
-  accuracy cost), and it keeps the per-group ARD hyperparameters of the exact GP
-  without optimising a bound over all n points for each of the skill's groups.
+  :class:`~gpdmp.core.gp.GaussianProcess` fitted (with the same options and kernel) on a
+  seeded random subset of :data:`DEFAULT_SUBSET_SIZE` training points: in three input
+  dimensions that many points pin the lengthscales, signal and noise down, without
+  optimising a bound over all n points for each of the skill's groups.
 - With ``A = Luu^-1 Kuf / sn`` (``Luu Luu^T = Kuu``), the sufficient statistics
   ``P = A A^T`` (m x m) and ``b = A y / sn`` (m x outputs) are accumulated over chunks
   of the training data, so a fit never holds more than a chunk x m block: memory is
@@ -50,38 +48,38 @@ import math
 import os
 import warnings
 from collections.abc import Mapping
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from scipy.linalg import blas, lapack, solve_triangular
+from scipy.linalg import lapack, solve_triangular
 
 from gpdmp._io import atomic_write, load_json, load_npz
+from gpdmp.core import _gp_sparse_io
 from gpdmp.core import gp as _gp
-from gpdmp.core.gp import (
-    _LOG_2PI,
-    MEAN_FUNCTIONS,
-    GaussianProcess,
-    GPBounds,
-    GPJitterWarning,
-    GPPriors,
-    Hyperparameters,
-    LogNormalPrior,
-    LOOResult,
+from gpdmp.core._gp_checks import (
     _as_array,
-    _blas_limit,
-    _cholesky,
-    _FittedGP,
     _inputs,
     _nonfinite_prediction,
     _nonzero_scale,
     _not_absurd,
-    _Preprocessing,
     _resolve_groups,
     _targets,
-    se_kernel,
 )
+from gpdmp.core._gp_linalg import LOG_2PI as _LOG_2PI
+from gpdmp.core._gp_linalg import _cholesky
+from gpdmp.core._gp_sparse_state import _CHUNK, _kmeans, _SGroup, _statistics
+from gpdmp.core._gp_state import _FittedGP, _Preprocessing
+from gpdmp.core.gp import GaussianProcess, _as_kernel, _blas_limit
+from gpdmp.core.gp_params import (
+    MEAN_FUNCTIONS,
+    GPBounds,
+    GPJitterWarning,
+    GPSettings,
+    Hyperparameters,
+    LOOResult,
+)
+from gpdmp.core.kernels import SquaredExponential
 from gpdmp.errors import GPError
 
 __all__ = [
@@ -98,10 +96,9 @@ __all__ = [
 ]
 
 GPKind = Literal["auto", "exact", "sparse"]
-#: Largest training set :func:`make_gp` gives to the exact GP in ``"auto"`` mode. Measured
-#: (``benchmarks/bench_gp_scaling.py``, 105 outputs in 6 groups, 2 shared cores): at
-#: n = 3000 the exact fit takes 400-600 s and 0.8 GiB, the sparse one 25-50 s and
-#: 0.16 GiB, with 1.028 x the exact GP's held-out error of the latent function.
+#: Largest training set :func:`make_gp` gives to the exact GP in ``"auto"`` mode (above
+#: it the sparse fit is an order of magnitude faster at nearly the same held-out error:
+#: ``benchmarks/bench_gp_scaling.py``).
 EXACT_MAX_N = 3000
 #: Default number of inducing inputs.
 DEFAULT_N_INDUCING = 600
@@ -111,14 +108,8 @@ DEFAULT_SUBSET_SIZE = 1000
 SPARSE_ONLY_OPTIONS = ("n_inducing", "subset_size", "kmeans_iter")
 #: Relative diagonal jitter on the inducing-point kernel Kuu (times sf^2).
 _KUU_JITTER = 1e-8
-#: Rows of the training data handled at once (memory: chunk x m per group).
-_CHUNK = 4096
-#: Points the k-means of the inducing inputs runs on at most (a seeded subsample).
-_KMEANS_SAMPLE = 40000
-_FORMAT = "gpdmp.SparseGaussianProcess"
-_FORMAT_VERSION = 1
-#: Relative tolerance of the load-time recomputation of the sufficient statistics.
-_CONSISTENCY_RTOL = 1e-6
+_FORMAT = _gp_sparse_io.FORMAT
+_FORMAT_VERSION = _gp_sparse_io.FORMAT_VERSION
 
 
 def sparse_memory_bytes(
@@ -200,96 +191,6 @@ def load_gp(path: str | os.PathLike[str]) -> GaussianProcess | SparseGaussianPro
 # ----------------------------------------------------------------------------- helpers
 
 
-def _kmeans(Xn: np.ndarray, m: int, seed: int, n_iter: int) -> np.ndarray:
-    """m centres of the rows of Xn: k-means++ start and Lloyd iterations (seeded)."""
-    rng = np.random.default_rng(seed)
-    S = Xn if len(Xn) <= _KMEANS_SAMPLE else Xn[rng.choice(len(Xn), _KMEANS_SAMPLE, replace=False)]
-    S = np.ascontiguousarray(S)
-    centres = np.empty((m, S.shape[1]))
-    centres[0] = S[rng.integers(len(S))]
-    d2 = np.sum((S - centres[0]) ** 2, axis=1)
-    for k in range(1, m):
-        total = float(d2.sum())
-        if total <= 0.0:  # fewer distinct points than centres (caller prevents this)
-            centres[k] = S[rng.integers(len(S))]
-        else:
-            centres[k] = S[
-                min(int(np.searchsorted(np.cumsum(d2), rng.random() * total)), len(S) - 1)
-            ]
-        np.minimum(d2, np.sum((S - centres[k]) ** 2, axis=1), out=d2)
-    for _ in range(n_iter):
-        lab = np.empty(len(S), dtype=np.intp)
-        for a in range(0, len(S), _CHUNK):
-            b = min(len(S), a + _CHUNK)
-            cross = S[a:b] @ centres.T
-            lab[a:b] = np.argmin(np.sum(centres**2, axis=1) - 2.0 * cross, axis=1)
-        counts = np.bincount(lab, minlength=m)
-        sums = np.zeros_like(centres)
-        np.add.at(sums, lab, S)
-        nonempty = counts > 0
-        new = centres.copy()
-        new[nonempty] = sums[nonempty] / counts[nonempty, None]
-        if np.allclose(new, centres, rtol=0.0, atol=1e-10):
-            centres = new
-            break
-        centres = new
-    return centres
-
-
-class _SGroup:
-    """State of one group of outputs sharing a kernel in the sparse model."""
-
-    __slots__ = ("LB", "Luu", "P", "b", "c", "cols", "jitter", "name", "sel", "theta", "w")
-
-    def __init__(self, name: str, cols: np.ndarray, theta: np.ndarray) -> None:
-        self.name = name
-        self.cols = cols
-        contiguous = cols.size and np.array_equal(cols, np.arange(cols[0], cols[0] + cols.size))
-        self.sel: slice | np.ndarray = (
-            slice(int(cols[0]), int(cols[0]) + cols.size) if contiguous else cols
-        )
-        self.theta = np.asarray(theta, dtype=float)
-        self.jitter = 0.0
-        self.Luu = np.empty((0, 0))
-        self.P = np.empty((0, 0))  # A A^T
-        self.b = np.empty((0, cols.size))  # A y / sn
-        self.LB = np.empty((0, 0))  # chol(I + P)
-        self.c = np.empty((0, cols.size))  # LB^-1 b
-        self.w = np.empty((0, cols.size))  # Luu^-T LB^-T c: mean = k_u(x)^T w
-
-    @property
-    def sf2(self) -> float:
-        return math.exp(2.0 * self.theta[0])
-
-    @property
-    def sn2(self) -> float:
-        return math.exp(2.0 * self.theta[1])
-
-    @property
-    def ell(self) -> np.ndarray:
-        return np.exp(self.theta[2:])
-
-
-def _statistics(
-    g: _SGroup, Z: np.ndarray, Xn: np.ndarray, Ys: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """P = A A^T and b = A y / sn over the rows of (Xn, Ys), chunk by chunk."""
-    m = len(Z)
-    sf = math.sqrt(g.sf2)
-    sn = math.sqrt(g.sn2)
-    P = np.zeros((m, m), order="F")
-    b = np.zeros((m, g.cols.size))
-    for a in range(0, len(Xn), _CHUNK):
-        e = min(len(Xn), a + _CHUNK)
-        Kuf = se_kernel(Z, Xn[a:e], sf, g.ell)
-        A = solve_triangular(g.Luu, Kuf, lower=True, check_finite=False)
-        A *= 1.0 / sn
-        P = blas.dsyrk(1.0, A, beta=1.0, c=P, lower=1, overwrite_c=1)
-        b += A @ (Ys[a:e] * (1.0 / sn))
-    P = np.tril(P) + np.tril(P, -1).T
-    return P, b
-
-
 # ----------------------------------------------------------------------------- the process
 
 
@@ -298,8 +199,8 @@ class SparseGaussianProcess(_FittedGP):
 
     Parameters
     ----------
-    groups, mean, normalize_x, standardize, optimize, n_restarts, seed, bounds, priors, init, max_iter
-        As in :class:`~gpdmp.core.gp.GaussianProcess`; the hyperparameters are fitted
+    settings, kernel, groups, mean, normalize_x, standardize, optimize, n_restarts, seed, bounds, priors, init, max_iter
+        As in :class:`~gpdmp.core.gp.GaussianProcess` (the kernel's form is shared); the hyperparameters are fitted
         (``optimize=True``) by an exact GP with these options on a random subset of
         ``subset_size`` training points, or taken from ``init`` (``optimize=False``).
     n_inducing : int
@@ -331,46 +232,40 @@ class SparseGaussianProcess(_FittedGP):
 
     def __init__(
         self,
+        settings: GPSettings | None = None,
         *,
-        groups: str | Mapping[str, Any] | None = "shared",
-        mean: str = "constant",
-        normalize_x: bool = True,
-        standardize: bool = True,
-        optimize: bool = True,
-        n_restarts: int = 2,
-        seed: int = 0,
-        bounds: GPBounds | None = None,
-        priors: GPPriors | None = None,
-        init: Hyperparameters | Mapping[str, Hyperparameters] | None = None,
-        max_iter: int = 500,
+        kernel: Any = None,
         n_inducing: int = DEFAULT_N_INDUCING,
         subset_size: int = DEFAULT_SUBSET_SIZE,
         kmeans_iter: int = 25,
+        **options: Any,
     ) -> None:
-        if mean not in MEAN_FUNCTIONS:
-            raise GPError(f"mean must be one of {sorted(MEAN_FUNCTIONS)}, got {mean!r}")
+        st = GPSettings.of(settings, options, "SparseGaussianProcess")
+        if st.mean not in MEAN_FUNCTIONS:
+            raise GPError(f"mean must be one of {sorted(MEAN_FUNCTIONS)}, got {st.mean!r}")
         for name, v, lo in (
-            ("n_restarts", n_restarts, 0),
-            ("max_iter", max_iter, 1),
+            ("n_restarts", st.n_restarts, 0),
+            ("max_iter", st.max_iter, 1),
             ("n_inducing", n_inducing, 1),
             ("subset_size", subset_size, 2),
             ("kmeans_iter", kmeans_iter, 0),
         ):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or int(v) < lo:
                 raise GPError(f"{name} must be an integer >= {lo}, got {v!r}")
-        if isinstance(groups, str) and groups not in ("shared", "per_output"):
-            raise GPError(f"groups must be 'shared', 'per_output' or a mapping, got {groups!r}")
-        self.groups = groups
-        self.mean = mean
-        self.normalize_x = bool(normalize_x)
-        self.standardize = bool(standardize)
-        self.optimize = bool(optimize)
-        self.n_restarts = int(n_restarts)
-        self.seed = int(seed)
-        self.bounds = bounds if bounds is not None else GPBounds()
-        self.priors = priors
-        self.init = init
-        self.max_iter = int(max_iter)
+        if isinstance(st.groups, str) and st.groups not in ("shared", "per_output"):
+            raise GPError(f"groups must be 'shared', 'per_output' or a mapping, got {st.groups!r}")
+        self.kernel = _as_kernel(kernel)
+        self.groups = st.groups
+        self.mean = st.mean
+        self.normalize_x = bool(st.normalize_x)
+        self.standardize = bool(st.standardize)
+        self.optimize = bool(st.optimize)
+        self.n_restarts = int(st.n_restarts)
+        self.seed = int(st.seed)
+        self.bounds = st.bounds if st.bounds is not None else GPBounds()
+        self.priors = st.priors
+        self.init = st.init
+        self.max_iter = int(st.max_iter)
         self.n_inducing = int(n_inducing)
         self.subset_size = int(subset_size)
         self.kmeans_iter = int(kmeans_iter)
@@ -442,21 +337,10 @@ class SparseGaussianProcess(_FittedGP):
                 "or degenerate)"
             )
 
-    def _nonfinite_state(self) -> str:
-        pre = self._pre
-        for name, arr in (
-            ("x_scale", pre.x_scale),
-            ("coef", pre.coef),
-            ("y_scale", pre.y_scale),
-            ("inducing inputs", self._Z),
-        ):
-            if not np.all(np.isfinite(arr)):
-                return name
-        for g in self._groups:
-            for name, arr in (("theta", g.theta), ("P", g.P), ("b", g.b), ("w", g.w)):
-                if not np.all(np.isfinite(arr)):
-                    return f"{name} of group {g.name!r}"
-        return ""
+    _GROUP_STATE = ("theta", "P", "b", "w")
+
+    def _extra_state(self) -> tuple[tuple[str, np.ndarray], ...]:
+        return (("inducing inputs", self._Z),)
 
     def _exact_options(self) -> dict[str, Any]:
         return {
@@ -470,6 +354,7 @@ class SparseGaussianProcess(_FittedGP):
             "bounds": self.bounds,
             "priors": self.priors,
             "max_iter": self.max_iter,
+            "kernel": self.kernel,
         }
 
     def _fit(
@@ -518,7 +403,7 @@ class SparseGaussianProcess(_FittedGP):
         self._groups: list[_SGroup] = []
         for name, cols in groups.items():
             hp = hps.get(name) if hps else self._init_for(name)
-            self._groups.append(_SGroup(name, cols, self._theta_from(hp, D)))
+            self._groups.append(_SGroup(name, cols, self._theta_from(hp, D), self.kernel))
         # inducing inputs: k-means on the distinct normalised inputs
         uniq = np.unique(self._Xn, axis=0)
         m = min(self.n_inducing, len(uniq))
@@ -530,15 +415,6 @@ class SparseGaussianProcess(_FittedGP):
         self._fitted = True
         self.recompute()
 
-    def _init_for(self, name: str) -> Hyperparameters | None:
-        if self.init is None or isinstance(self.init, Hyperparameters):
-            return self.init
-        if not isinstance(self.init, Mapping):
-            raise GPError(
-                "init must be Hyperparameters, a mapping group -> Hyperparameters or None"
-            )
-        return self.init.get(name)
-
     def _theta_from(self, hp: Hyperparameters | None, D: int) -> np.ndarray:
         if hp is None:
             spread_n = _nonzero_scale(self._Xn.std(axis=0), np.abs(self._Xn).max(axis=0))
@@ -549,7 +425,7 @@ class SparseGaussianProcess(_FittedGP):
         return np.concatenate([[math.log(hp.signal_std), math.log(hp.noise_std)], np.log(ell)])
 
     def _factor_uu(self, g: _SGroup, jitter: float | None = None) -> None:
-        Kuu = se_kernel(self._Z, self._Z, math.sqrt(g.sf2), g.ell)
+        Kuu = g.kernel(self._Z, self._Z)
         base = _KUU_JITTER * g.sf2
         if jitter is None:
             L, extra = _cholesky(Kuu, base)
@@ -612,19 +488,7 @@ class SparseGaussianProcess(_FittedGP):
         :meth:`gpdmp.core.gp.GaussianProcess.add`.
         """
         self._check_fitted()
-        D, m_out = self._X.shape[1], self._Y.shape[1]
-        Xa = _as_array("X", X)
-        if Xa.ndim == 1:
-            Xa = Xa[None, :]
-        Xa = _inputs("X", Xa, D)
-        Ya = _as_array("Y", Y)
-        if Ya.ndim == 0 and self._single:
-            Ya = Ya.reshape(1, 1)
-        if Ya.ndim == 1:
-            Ya = (
-                Ya[:, None] if (self._single and m_out == 1 and Ya.size == len(Xa)) else Ya[None, :]
-            )
-        Ya = _targets(Ya, len(Xa), m_out)
+        Xa, Ya = self._new_points(X, Y)
         if len(Xa) == 0:
             return self
         _not_absurd("X", Xa)
@@ -685,8 +549,12 @@ class SparseGaussianProcess(_FittedGP):
         xn = (xa - pre.x_offset) / pre.x_scale
         d = self._Z - xn
         d *= d
-        E = d @ self._W  # (m, G) exponents
-        np.exp(E, out=E)
+        E = d @ self._W  # (m, G): -r^2 / 2 per group
+        if isinstance(self.kernel, SquaredExponential):
+            np.exp(E, out=E)
+        else:
+            E *= -2.0
+            E = self.kernel.profile(E)
         if len(self._groups) == 1:
             mean = E[:, 0] @ self._A
         else:
@@ -743,7 +611,7 @@ class SparseGaussianProcess(_FittedGP):
                 mean[a:b] = self._pre.prior_mean(Xb)
                 for g in self._groups:
                     sel = g.sel
-                    Ku = se_kernel(self._Z, Xb, math.sqrt(g.sf2), g.ell)  # (m, qb)
+                    Ku = g.kernel(self._Z, Xb)  # (m, qb)
                     mean[a:b, sel] += (Ku.T @ g.w) * ys[sel]
                     if not (return_std or return_cov):
                         continue
@@ -759,23 +627,28 @@ class SparseGaussianProcess(_FittedGP):
                         )
                         std[a:b, sel] = np.sqrt(np.maximum(var, 0.0))[:, None] * ys[sel]
                     else:
-                        C = se_kernel(Xb, Xb, math.sqrt(g.sf2), g.ell) - V1.T @ V1 + V2.T @ V2
+                        C = g.kernel(Xb, Xb) - V1.T @ V1 + V2.T @ V2
                         C = 0.5 * (C + C.T)
                         C.flat[:: len(Xb) + 1] += extra
                         cov[:, :, sel] = C[:, :, None] * (ys[sel] ** 2)
-        for what, arr in (("mean", mean), ("deviation", std), ("covariance", cov)):
-            if arr is not None and not np.all(np.isfinite(arr)):
-                raise _nonfinite_prediction(what)
-        out: list[np.ndarray] = [mean]
-        if return_std:
-            out.append(std)
-        if return_cov:
-            out.append(cov)
-        if self._single:
-            out = [o[..., 0] for o in out]
-        if one:
-            out = [o[0] if i == 0 or return_std else o[0, 0] for i, o in enumerate(out)]
-        return out[0] if len(out) == 1 else tuple(out)
+        return self._batch_result(mean, std, cov, one)
+
+    def _group_posterior(self, g: _SGroup, Xa: np.ndarray, Xb: np.ndarray | None) -> np.ndarray:
+        """Posterior covariance of the sparse model for group g (normalised inputs)."""
+
+        def parts(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            V1 = solve_triangular(g.Luu, g.kernel(self._Z, X), lower=True, check_finite=False)
+            return V1, solve_triangular(g.LB, V1, lower=True, check_finite=False)
+
+        V1a, V2a = parts(Xa)
+        V1b, V2b = (V1a, V2a) if Xb is None else parts(Xb)
+        return g.kernel(Xa, Xa if Xb is None else Xb) - V1a.T @ V1b + V2a.T @ V2b
+
+    @property
+    def noise_variances(self) -> dict[str, float]:
+        """Variance of a new observation's noise per group (sn^2, standardised units)."""
+        self._check_fitted()
+        return {g.name: g.sn2 for g in self._groups}
 
     # ------------------------------------------------------------------ likelihood, LOO
 
@@ -809,11 +682,11 @@ class SparseGaussianProcess(_FittedGP):
         var = np.empty((n, m_out))
         with _blas_limit(n):
             for g in self._groups:
-                sf, sn = math.sqrt(g.sf2), math.sqrt(g.sn2)
+                sn = math.sqrt(g.sn2)
                 t = solve_triangular(g.LB, g.c, lower=True, trans="T", check_finite=False)
                 for a in range(0, n, _CHUNK):
                     e = min(n, a + _CHUNK)
-                    Kuf = se_kernel(self._Z, self._Xn[a:e], sf, g.ell)
+                    Kuf = g.kernel(self._Z, self._Xn[a:e])
                     A = solve_triangular(g.Luu, Kuf, lower=True, check_finite=False) / sn
                     V = solve_triangular(g.LB, A, lower=True, check_finite=False)
                     d = (1.0 - np.einsum("ij,ij->j", V, V)) / g.sn2  # diag of (Q + sn^2 I)^-1
@@ -824,7 +697,7 @@ class SparseGaussianProcess(_FittedGP):
         if not np.all(var > 0):  # the approximation's variances: positive, or no answer
             raise _nonfinite_prediction("leave-one-out prediction")
         # the same assembly as the exact GP's (same attribute names for the data)
-        return GaussianProcess._loo_result(self, mu, var)  # type: ignore[arg-type]
+        return self._loo_result(mu, var)
 
     # ------------------------------------------------------------------ properties
 
@@ -867,49 +740,10 @@ class SparseGaussianProcess(_FittedGP):
 
     # ------------------------------------------------------------------ persistence
 
-    def _config(self) -> dict[str, Any]:
-        return {
-            "groups": {g.name: g.cols.tolist() for g in self._groups},
-            "mean": self.mean,
-            "normalize_x": self.normalize_x,
-            "standardize": self.standardize,
-            "optimize": self.optimize,
-            "n_restarts": self.n_restarts,
-            "seed": self.seed,
-            "bounds": asdict(self.bounds),
-            "priors": None if self.priors is None else asdict(self.priors),
-            "max_iter": self.max_iter,
-            "n_inducing": self.n_inducing,
-            "subset_size": self.subset_size,
-            "kmeans_iter": self.kmeans_iter,
-        }
-
     def npz_arrays(self) -> dict[str, np.ndarray]:
         """Every array :meth:`save` writes (``meta`` is the JSON header)."""
         self._check_fitted()
-        meta = {
-            "format": _FORMAT,
-            "version": _FORMAT_VERSION,
-            "config": self._config(),
-            "single": self._single,
-            "group_names": [g.name for g in self._groups],
-            "jitter": [g.jitter for g in self._groups],
-            "n_iter": self._n_iter,
-        }
-        arrays = {
-            "X": self._X,
-            "Y": self._Y,
-            "Z": self._Z,
-            "x_offset": self._pre.x_offset,
-            "x_scale": self._pre.x_scale,
-            "coef": self._pre.coef,
-            "y_scale": self._pre.y_scale,
-        }
-        for i, g in enumerate(self._groups):
-            arrays[f"g{i}_theta"] = g.theta
-            arrays[f"g{i}_P"] = np.ascontiguousarray(g.P)
-            arrays[f"g{i}_b"] = g.b
-        return {"meta": np.array(json.dumps(meta)), **arrays}
+        return _gp_sparse_io.sparse_npz_arrays(self)
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Save to ``.npz`` (atomically: an existing file is never left half-written)."""
@@ -951,133 +785,8 @@ class SparseGaussianProcess(_FittedGP):
         if meta.get("version") != _FORMAT_VERSION or isinstance(meta.get("version"), bool):
             raise GPError(f"{where!r} has format version {meta.get('version')!r}, expected 1")
         try:
-            gp = cls._rebuild(meta, arrays)
+            return _gp_sparse_io.rebuild_sparse(cls, meta, arrays)
         except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as exc:
             if isinstance(exc, GPError):
                 raise GPError(f"{where!r} is a damaged Gaussian process file: {exc}") from None
             raise GPError(f"{where!r} is an incomplete Gaussian process file: {exc}") from None
-        return gp
-
-    @classmethod
-    def _rebuild(cls, meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> SparseGaussianProcess:
-        cfg = meta["config"]
-        pri = cfg["priors"]
-        priors = None
-        if pri is not None:
-            priors = GPPriors(
-                **{k: (None if v is None else LogNormalPrior(**v)) for k, v in pri.items()}
-            )
-        for key in ("normalize_x", "standardize", "optimize"):
-            if not isinstance(cfg[key], bool):
-                raise GPError(f"config {key!r} must be true or false, got {cfg[key]!r}")
-        for key in ("n_restarts", "seed", "max_iter", "n_inducing", "subset_size", "kmeans_iter"):
-            if not isinstance(cfg[key], int) or isinstance(cfg[key], bool):
-                raise GPError(f"config {key!r} must be an integer, got {cfg[key]!r}")
-        if not isinstance(cfg["groups"], dict) or not isinstance(cfg["mean"], str):
-            raise GPError("config 'groups' must be a mapping and 'mean' a name")
-        if not isinstance(meta["single"], bool):
-            raise GPError(f"'single' must be true or false, got {meta['single']!r}")
-        gp = cls(
-            groups={k: list(v) for k, v in cfg["groups"].items()},
-            mean=cfg["mean"],
-            normalize_x=cfg["normalize_x"],
-            standardize=cfg["standardize"],
-            optimize=cfg["optimize"],
-            n_restarts=cfg["n_restarts"],
-            seed=cfg["seed"],
-            bounds=GPBounds(**{k: tuple(v) for k, v in cfg["bounds"].items()}),
-            priors=priors,
-            max_iter=cfg["max_iter"],
-            n_inducing=cfg["n_inducing"],
-            subset_size=cfg["subset_size"],
-            kmeans_iter=cfg["kmeans_iter"],
-        )
-        for k, v in arrays.items():
-            if not isinstance(v, np.ndarray) or v.dtype.kind not in "fiu":
-                raise GPError(f"array {k!r} is not numeric")
-            if not np.all(np.isfinite(v)):
-                raise GPError(f"array {k!r} contains NaN or inf")
-        X, Y, Z = arrays["X"], arrays["Y"], arrays["Z"]
-        if X.ndim != 2 or Y.ndim != 2 or len(X) != len(Y) or len(X) < 2 or X.shape[1] < 1:
-            raise GPError(f"X {X.shape} and Y {Y.shape} must be (n, D) and (n, m)")
-        n, D = X.shape
-        m_out = Y.shape[1]
-        if m_out < 1:
-            raise GPError("Y has no outputs")
-        if Z.ndim != 2 or Z.shape[1] != D or not 1 <= len(Z) <= min(n, gp.n_inducing):
-            raise GPError(
-                f"Z has shape {Z.shape}, expected (m, {D}) with 1 <= m <= {gp.n_inducing}"
-            )
-        m = len(Z)
-        if cfg["mean"] not in MEAN_FUNCTIONS:
-            raise GPError(f"unknown mean function {cfg['mean']!r}")
-        p = MEAN_FUNCTIONS[cfg["mean"]](D)
-        for k, shape in {
-            "x_offset": (D,),
-            "x_scale": (D,),
-            "coef": (p, m_out),
-            "y_scale": (m_out,),
-        }.items():
-            if arrays[k].shape != shape:
-                raise GPError(f"array {k!r} has shape {arrays[k].shape}, expected {shape}")
-        for k in ("x_scale", "y_scale"):
-            if not np.all(arrays[k] > 0):
-                raise GPError(f"array {k!r} must be positive, got {arrays[k].tolist()}")
-        _not_absurd("X", X)
-        _not_absurd("Y", Y)
-        names, jit = meta["group_names"], meta["jitter"]
-        if not isinstance(names, list) or not isinstance(jit, list) or len(names) != len(jit):
-            raise GPError("group_names and jitter must be lists of the same length")
-        cols = _resolve_groups(gp.groups, m_out)
-        if sorted(names) != sorted(cols) or len(set(names)) != len(names):
-            raise GPError(f"group_names {names} do not match the groups {sorted(cols)}")
-        n_iter = meta.get("n_iter", 0)
-        if not isinstance(n_iter, int) or isinstance(n_iter, bool) or n_iter < 0:
-            raise GPError(f"n_iter must be an integer >= 0, got {n_iter!r}")
-        gp._X, gp._Y = np.ascontiguousarray(X, dtype=float), np.ascontiguousarray(Y, dtype=float)
-        gp._Z = np.ascontiguousarray(Z, dtype=float)
-        gp._pre = _Preprocessing(
-            arrays["x_offset"].astype(float),
-            arrays["x_scale"].astype(float),
-            cfg["mean"],
-            arrays["coef"].astype(float).reshape(p, m_out),
-            arrays["y_scale"].astype(float),
-        )
-        gp._single = meta["single"]
-        gp._n_iter = n_iter
-        gp._Xn = gp._pre.xn(gp._X)
-        gp._Ys = gp._pre.ys(gp._Xn, gp._Y)
-        gp._groups = []
-        with _blas_limit(n):
-            for i, name in enumerate(names):
-                j = jit[i]
-                if not isinstance(j, (int, float)) or isinstance(j, bool) or not 0.0 < j < math.inf:
-                    raise GPError(
-                        f"jitter of group {name!r} must be a finite number > 0, got {j!r}"
-                    )
-                theta = arrays[f"g{i}_theta"].astype(float)
-                if theta.shape != (D + 2,) or not np.all(np.abs(theta) < 300.0):
-                    raise GPError(
-                        f"g{i}_theta must be {D + 2} log-hyperparameters of moderate size, got {theta}"
-                    )
-                g = _SGroup(name, cols[name], theta)
-                P, b = arrays[f"g{i}_P"].astype(float), arrays[f"g{i}_b"].astype(float)
-                if P.shape != (m, m) or b.shape != (m, g.cols.size):
-                    raise GPError(f"g{i}_P or g{i}_b has the wrong shape")
-                gp._factor_uu(g, float(j))
-                P2, b2 = _statistics(g, gp._Z, gp._Xn, gp._Ys[:, g.cols])
-                scale = float(np.max(np.abs(np.diag(P2)))) + 1.0
-                if not np.all(np.abs(P - P2) <= _CONSISTENCY_RTOL * scale):
-                    raise GPError(f"g{i}_P does not match the data (edited or damaged)")
-                bscale = float(np.max(np.abs(b2))) + 1.0
-                if not np.all(np.abs(b - b2) <= _CONSISTENCY_RTOL * bscale):
-                    raise GPError(f"g{i}_b does not match the data (edited or damaged)")
-                g.P, g.b = np.asfortranarray(P), np.ascontiguousarray(b)
-                gp._finish_group(g)
-                gp._groups.append(g)
-        gp._fitted = True
-        gp._build_fast()
-        bad = gp._nonfinite_state()
-        if bad:
-            raise GPError(f"non-finite {bad}")
-        return gp
