@@ -35,29 +35,6 @@ ORDERS = ("grid", "random", "active", "active_ivr")
 ACTIVE_ORDERS = ("active", "active_ivr")
 
 
-def _posterior_covariances(
-    X: np.ndarray, hp: Any, ref: np.ndarray, cand: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Posterior covariances ``S(ref, cand)`` (r, c) and ``S(cand, cand)`` (c, c) of one GP group.
-
-    The squared-exponential GP on training inputs ``X`` (n, 3) with the group's
-    hyperparameters ``hp`` (signal, noise, lengthscales); observed values do not
-    enter (R&W eq. 2.24).
-    """
-    from scipy.linalg import cho_factor, cho_solve
-
-    from gpdmp.core.gp import se_kernel
-
-    ell = np.asarray(hp.lengthscales)
-    kxx = se_kernel(X, X, hp.signal_std, ell) + hp.noise_std**2 * np.eye(len(X))
-    fac = cho_factor(kxx, lower=True)
-    kxc = se_kernel(X, cand, hp.signal_std, ell)
-    kxr = se_kernel(X, ref, hp.signal_std, ell)
-    s_cc = se_kernel(cand, cand, hp.signal_std, ell) - kxc.T @ cho_solve(fac, kxc)
-    s_rc = se_kernel(ref, cand, hp.signal_std, ell) - kxr.T @ cho_solve(fac, kxc)
-    return s_rc, s_cc
-
-
 def integrated_variance_picks(
     skill: Skill,
     candidates_m: Any,
@@ -102,14 +79,12 @@ def integrated_variance_picks(
     k = min(int(k), len(cand))
     if k <= 0:
         return np.zeros(0, dtype=int)
-    X = np.asarray(skill.gp.X_train, dtype=float)
-    hps = skill.gp.hyperparameters
+    gp = skill.gp
+    hps = gp.hyperparameters
     names = list(hps) if groups is None else list(groups)
-    state = []
-    for name in names:
-        hp = hps[name]
-        s_rc, s_cc = _posterior_covariances(X, hp, ref, cand)
-        state.append([s_rc, s_cc, hp.noise_std**2, hp.signal_std**2])
+    s_cc = gp.posterior_covariance(cand, groups=names)  # R&W eq. 2.24, per group
+    s_rc = gp.posterior_covariance(ref, cand, groups=names)
+    state = [[s_rc[n], s_cc[n], hps[n].noise_std**2, hps[n].signal_std**2] for n in names]
     chosen: list[int] = []
     taken = np.zeros(len(cand), dtype=bool)
     for _ in range(k):
