@@ -192,3 +192,15 @@ def test_quick_panda_results_are_plausible(quick_panda: tuple[Any, Path]) -> Non
         rows["demonstrations kept"] == f"{r['demonstrations_kept']} of {r['demonstrations_total']}"
     )
     assert set(r["files"]) >= {"database", "calibration", "skill", "skill_camera", "gif"}
+
+
+@pytest.mark.slow
+def test_quick_panda_report_is_rendered_from_the_results_alone(
+    quick_panda: tuple[Any, Path],
+) -> None:
+    from gpdmp.apps.arm_experiment.report import render_report
+
+    result, out = quick_panda
+    assert result.exit_code == 0, result.output
+    r = json.loads((out / "results.json").read_text())
+    assert render_report(r) == (out / "report.md").read_text()

@@ -331,3 +331,40 @@ def test_api_validates_before_working(tmp_path: Path) -> None:
     assert not (tmp_path / "x").exists()
     assert gpdmp.run_experiment is run_experiment
     assert ExperimentConfig.quick_preset(3).seed == 3 and ExperimentConfig.quick_preset().quick
+
+
+def test_report_is_rendered_from_the_results_alone(run) -> None:
+    from gpdmp.apps.experiment.report import render_report
+
+    out, r, _ = run
+    assert render_report(r) == (out / "report.md").read_text()
+
+
+# ----------------------------------------------------------------------------- stage results
+
+
+def test_stage_results_are_their_json_fields_in_order() -> None:
+    from dataclasses import dataclass, field
+
+    from gpdmp.apps.experiment.common import INTERNAL, StageResult
+
+    @dataclass(frozen=True)
+    class Stage(StageResult):
+        b_mm: float
+        a_count: int
+        hidden: object = field(repr=False, metadata=INTERNAL)
+
+    s = Stage(1.5, 2, hidden=object())
+    assert list(s.results().items()) == [("b_mm", 1.5), ("a_count", 2)]
+
+
+def test_report_template_reads_n_a_for_missing_numbers_and_refuses_unknown_fields() -> None:
+    from gpdmp.apps.experiment.common import render_template
+
+    text = render_template(
+        "{x:.2f} / {y:.1f} / {z} / {w[k]} / {t}", {"x": None, "y": math.nan, "z": None, "w": {"k": 3}},
+        {"t": "built"},
+    )  # fmt: skip
+    assert text == "n/a / n/a / None / 3 / built"
+    with pytest.raises(KeyError):
+        render_template("{missing:.1f}", {}, {})
