@@ -160,14 +160,7 @@ def demonstrate_arm(
     ends = targets + draws.placement_error_m
     q_end, ok, reasons, yaws, rot_goal = _final_postures(arm, ends, rngs, draws, habit, config)
     plan = _Plan(lim, q0, p0, targets, ends, q_end, draws, habit, rot_goal, yaws)
-    travel = np.linalg.norm(ends - p0, axis=-1)
-    duration = movement_duration(travel, config) * draws.duration_factor  # type: ignore[arg-type]
-    vmax = getattr(arm, "velocity_limits_rad_s", None)
-    vlim = None if vmax is None else config.speed_fraction * np.asarray(vmax, dtype=float)
-    if vlim is not None:
-        # minimum jerk peaks at 1.875 x the mean speed (a little more with the warp)
-        need = 1.875 * 1.15 * np.max(np.abs(q_end - q0) / vlim, axis=-1)
-        duration = np.maximum(duration, need)
+    duration, vlim = _durations(arm, plan, config)
     out: list[Demonstration | None] = [None] * n_t
     idx = np.flatnonzero(ok)
     for _attempt in range(4):
@@ -189,6 +182,22 @@ def demonstrate_arm(
     for i in idx:
         reasons[int(i)] = "too fast for the joint velocity limits"
     return out, reasons
+
+
+def _durations(
+    arm: Any, plan: _Plan, config: ArmTeachingConfig
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Each movement's duration (N,) s: Fitts-like, stretched by its draw, slowed where a
+    joint would exceed ``speed_fraction`` of its velocity limit; and those limits (rad/s)."""
+    travel = np.linalg.norm(plan.ends - plan.p0, axis=-1)
+    duration = movement_duration(travel, config) * plan.draws.duration_factor  # type: ignore[arg-type]
+    vmax = getattr(arm, "velocity_limits_rad_s", None)
+    vlim = None if vmax is None else config.speed_fraction * np.asarray(vmax, dtype=float)
+    if vlim is not None:
+        # minimum jerk peaks at 1.875 x the mean speed (a little more with the warp)
+        need = 1.875 * 1.15 * np.max(np.abs(plan.q_end - plan.q0) / vlim, axis=-1)
+        duration = np.maximum(duration, need)
+    return duration, vlim
 
 
 def _checked_targets(
