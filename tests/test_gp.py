@@ -579,7 +579,7 @@ def test_memory_check_counts_the_address_space_limit(monkeypatch) -> None:
     """RLIMIT_AS / RLIMIT_DATA minus what the process maps already bound a fit (GPError)."""
     import resource
 
-    from gpdmp.core import _gp_resources as gp_mod  # the memory probes live there
+    from gpdmp.core._gp import resources as gp_mod  # the memory probes live there
 
     limits = {
         resource.RLIMIT_AS: (2**30, resource.RLIM_INFINITY),

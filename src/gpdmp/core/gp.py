@@ -44,8 +44,8 @@ import numpy as np
 from scipy.linalg import lapack, solve_triangular
 
 from gpdmp._io import atomic_write, load_json, load_npz
-from gpdmp.core import _gp_io
-from gpdmp.core._gp_checks import (
+from gpdmp.core._gp import io as _gp_io
+from gpdmp.core._gp.checks import (
     MAX_ABS_VALUE,
     _inputs,
     _nonfinite_prediction,
@@ -54,21 +54,21 @@ from gpdmp.core._gp_checks import (
     _resolve_groups,
     _targets,
 )
-from gpdmp.core._gp_linalg import (
+from gpdmp.core._gp.linalg import (
     LOG_2PI,
     _cholesky,
     _lml_grad,
     log_marginal_likelihood_and_gradient,
 )
-from gpdmp.core._gp_optimize import optimize_group
-from gpdmp.core._gp_predict import PredictMixin
-from gpdmp.core._gp_resources import (
+from gpdmp.core._gp.optimize import optimize_group
+from gpdmp.core._gp.predict import PredictMixin
+from gpdmp.core._gp.resources import (
     _available_memory,
     _process_vm,
     _rlimit_room,
     kernel_memory_bytes,
 )
-from gpdmp.core._gp_state import _FittedGP, _Group, _Preprocessing
+from gpdmp.core._gp.state import _FittedGP, _Group, _Preprocessing
 from gpdmp.core.gp_params import (
     MEAN_FUNCTIONS,
     GPBounds,
@@ -194,7 +194,7 @@ def _check_memory(n: int, n_inputs: int, n_groups: int, optimize: bool) -> None:
 
 
 def _gp_resources_available() -> int | None:
-    from gpdmp.core import _gp_resources
+    from gpdmp.core._gp import resources as _gp_resources
 
     return _gp_resources._available_memory()
 

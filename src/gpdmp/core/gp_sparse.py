@@ -55,9 +55,9 @@ import numpy as np
 from scipy.linalg import lapack, solve_triangular
 
 from gpdmp._io import atomic_write, load_json, load_npz
-from gpdmp.core import _gp_sparse_io
 from gpdmp.core import gp as _gp
-from gpdmp.core._gp_checks import (
+from gpdmp.core._gp import sparse_io as _gp_sparse_io
+from gpdmp.core._gp.checks import (
     _as_array,
     _inputs,
     _nonfinite_prediction,
@@ -66,10 +66,10 @@ from gpdmp.core._gp_checks import (
     _resolve_groups,
     _targets,
 )
-from gpdmp.core._gp_linalg import LOG_2PI as _LOG_2PI
-from gpdmp.core._gp_linalg import _cholesky
-from gpdmp.core._gp_sparse_state import _CHUNK, _kmeans, _SGroup, _statistics
-from gpdmp.core._gp_state import _FittedGP, _Preprocessing
+from gpdmp.core._gp.linalg import LOG_2PI as _LOG_2PI
+from gpdmp.core._gp.linalg import _cholesky
+from gpdmp.core._gp.sparse_state import _CHUNK, _kmeans, _SGroup, _statistics
+from gpdmp.core._gp.state import _FittedGP, _Preprocessing
 from gpdmp.core.gp import GaussianProcess, _as_kernel, _blas_limit
 from gpdmp.core.gp_params import (
     MEAN_FUNCTIONS,

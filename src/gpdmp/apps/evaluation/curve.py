@@ -84,7 +84,7 @@ def integrated_variance_picks(
     names = list(hps) if groups is None else list(groups)
     s_cc = gp.posterior_covariance(cand, groups=names)  # R&W eq. 2.24, per group
     s_rc = gp.posterior_covariance(ref, cand, groups=names)
-    state = [[s_rc[n], s_cc[n], hps[n].noise_std**2, hps[n].signal_std**2] for n in names]
+    state = [[s_rc[n], s_cc[n], hps[n].noise_std ** 2, hps[n].signal_std ** 2] for n in names]
     chosen: list[int] = []
     taken = np.zeros(len(cand), dtype=bool)
     for _ in range(k):

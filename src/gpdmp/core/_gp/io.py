@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from gpdmp.core._gp_checks import _resolve_groups
-from gpdmp.core._gp_state import _Group, _Preprocessing
+from gpdmp.core._gp.checks import _resolve_groups
+from gpdmp.core._gp.state import _Group, _Preprocessing
 from gpdmp.core.gp_params import MEAN_FUNCTIONS, GPBounds, GPPriors, LogNormalPrior
 from gpdmp.core.kernels import SquaredExponential, kernel_from_name
 from gpdmp.errors import GPError

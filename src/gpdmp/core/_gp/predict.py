@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import blas, solve_triangular
 
-from gpdmp.core._gp_checks import _as_array, _inputs, _nonfinite_prediction
+from gpdmp.core._gp.checks import _as_array, _inputs, _nonfinite_prediction
 from gpdmp.core.kernels import SquaredExponential
 from gpdmp.errors import GPError
 

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
-from gpdmp.core._gp_linalg import _lml_grad
+from gpdmp.core._gp.linalg import _lml_grad
 from gpdmp.core.gp_params import GPBounds, GPPriors
 from gpdmp.errors import GPError
 

@@ -9,10 +9,10 @@ from typing import Any
 
 import numpy as np
 
-from gpdmp.core._gp_checks import _not_absurd, _resolve_groups
-from gpdmp.core._gp_io import config_options
-from gpdmp.core._gp_sparse_state import _SGroup, _statistics
-from gpdmp.core._gp_state import _Preprocessing
+from gpdmp.core._gp.checks import _not_absurd, _resolve_groups
+from gpdmp.core._gp.io import config_options
+from gpdmp.core._gp.sparse_state import _SGroup, _statistics
+from gpdmp.core._gp.state import _Preprocessing
 from gpdmp.core.gp_params import MEAN_FUNCTIONS
 from gpdmp.core.kernels import SquaredExponential
 from gpdmp.errors import GPError

@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from gpdmp.core._gp_checks import _as_array, _inputs, _nonfinite_prediction, _targets
-from gpdmp.core._gp_linalg import LOG_2PI
+from gpdmp.core._gp.checks import _as_array, _inputs, _nonfinite_prediction, _targets
+from gpdmp.core._gp.linalg import LOG_2PI
 from gpdmp.core.gp_params import Hyperparameters, LOOResult
 from gpdmp.core.kernels import ARDKernel, SquaredExponential
 from gpdmp.errors import GPError
