@@ -99,5 +99,7 @@ nav:
       - Sim: api/sim.md
       - Apps: api/apps.md
       - Errors: api/errors.md
+  - Developer guide:
+      - Layers and recipes: developing.md
   - Changelog: changelog.md
   - License: license.md

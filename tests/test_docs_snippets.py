@@ -519,7 +519,7 @@ def test_snippets_use_the_new_module_paths() -> None:
     assert not old, f"old module paths (they warn): {old}"
 
 
-OLD_PATHS_NAMED_ON = {"docs/api/index.md"}
+OLD_PATHS_NAMED_ON = {"docs/api/index.md", "docs/developing.md"}
 """Pages that name old module paths on purpose (to say where they went)."""
 
 
