@@ -80,7 +80,7 @@ from gpdmp.core.gp_params import (
     LOOResult,
     MeanKind,
 )
-from gpdmp.core.kernels import ARDKernel, Kernel, Matern52, SquaredExponential, _sqdiff, se_kernel
+from gpdmp.core.kernels import Kernel, Matern52, SquaredExponential, _sqdiff, se_kernel
 from gpdmp.errors import GPError
 
 try:  # optional (installed with scikit-learn): keeps small factorizations single-threaded
@@ -225,21 +225,6 @@ def _factor(Xn: np.ndarray, g: _Group) -> tuple[np.ndarray, np.ndarray, float]:
     return Kf, L, jit
 
 
-def _as_kernel(kernel: Any) -> ARDKernel:
-    if kernel is None:
-        return SquaredExponential()
-    if isinstance(kernel, str):
-        from gpdmp.core.kernels import kernel_from_name
-
-        return kernel_from_name(kernel)
-    if not isinstance(kernel, ARDKernel):
-        raise GPError(
-            "kernel must be a stationary ARD kernel (gpdmp.core.kernels.SquaredExponential, "
-            f"Matern52) or its name, got {type(kernel).__name__}"
-        )
-    return kernel
-
-
 class GaussianProcess(PredictMixin, _FittedGP):
     """Multi-output Gaussian-process regression with an ARD kernel (paper eqs. 1-5).
 
@@ -313,21 +298,7 @@ class GaussianProcess(PredictMixin, _FittedGP):
             raise GPError(f"mean must be one of {sorted(MEAN_FUNCTIONS)}, got {s.mean!r}")
         if int(s.n_restarts) < 0 or int(s.max_iter) < 1:
             raise GPError("n_restarts must be >= 0 and max_iter >= 1")
-        if isinstance(s.groups, str) and s.groups not in ("shared", "per_output"):
-            raise GPError(f"groups must be 'shared', 'per_output' or a mapping, got {s.groups!r}")
-        self.kernel = _as_kernel(kernel)
-        self.groups = s.groups
-        self.mean = s.mean
-        self.normalize_x = bool(s.normalize_x)
-        self.standardize = bool(s.standardize)
-        self.optimize = bool(s.optimize)
-        self.n_restarts = int(s.n_restarts)
-        self.seed = int(s.seed)
-        self.bounds = s.bounds if s.bounds is not None else GPBounds()
-        self.priors = s.priors
-        self.init = s.init
-        self.max_iter = int(s.max_iter)
-        self._fitted = False
+        self._take_settings(s, kernel)
 
     @property
     def settings(self) -> GPSettings:

@@ -70,10 +70,9 @@ from gpdmp.core._gp.linalg import LOG_2PI as _LOG_2PI
 from gpdmp.core._gp.linalg import _cholesky
 from gpdmp.core._gp.sparse_state import _CHUNK, _kmeans, _SGroup, _statistics
 from gpdmp.core._gp.state import _FittedGP, _Preprocessing
-from gpdmp.core.gp import GaussianProcess, _as_kernel, _blas_limit
+from gpdmp.core.gp import GaussianProcess, _blas_limit
 from gpdmp.core.gp_params import (
     MEAN_FUNCTIONS,
-    GPBounds,
     GPJitterWarning,
     GPSettings,
     Hyperparameters,
@@ -252,20 +251,7 @@ class SparseGaussianProcess(_FittedGP):
         ):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or int(v) < lo:
                 raise GPError(f"{name} must be an integer >= {lo}, got {v!r}")
-        if isinstance(st.groups, str) and st.groups not in ("shared", "per_output"):
-            raise GPError(f"groups must be 'shared', 'per_output' or a mapping, got {st.groups!r}")
-        self.kernel = _as_kernel(kernel)
-        self.groups = st.groups
-        self.mean = st.mean
-        self.normalize_x = bool(st.normalize_x)
-        self.standardize = bool(st.standardize)
-        self.optimize = bool(st.optimize)
-        self.n_restarts = int(st.n_restarts)
-        self.seed = int(st.seed)
-        self.bounds = st.bounds if st.bounds is not None else GPBounds()
-        self.priors = st.priors
-        self.init = st.init
-        self.max_iter = int(st.max_iter)
+        self._take_settings(st, kernel)
         self.n_inducing = int(n_inducing)
         self.subset_size = int(subset_size)
         self.kmeans_iter = int(kmeans_iter)

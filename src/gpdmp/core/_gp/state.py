@@ -11,7 +11,7 @@ import numpy as np
 
 from gpdmp.core._gp.checks import _as_array, _inputs, _nonfinite_prediction, _targets
 from gpdmp.core._gp.linalg import LOG_2PI
-from gpdmp.core.gp_params import Hyperparameters, LOOResult
+from gpdmp.core.gp_params import GPBounds, GPSettings, Hyperparameters, LOOResult
 from gpdmp.core.kernels import ARDKernel, SquaredExponential
 from gpdmp.errors import GPError
 
@@ -99,6 +99,22 @@ class _Group:
         )
 
 
+def _as_kernel(kernel: Any) -> ARDKernel:
+    """The GP's kernel: the squared exponential by default, an ARD kernel or its name."""
+    if kernel is None:
+        return SquaredExponential()
+    if isinstance(kernel, str):
+        from gpdmp.core.kernels import kernel_from_name
+
+        return kernel_from_name(kernel)
+    if not isinstance(kernel, ARDKernel):
+        raise GPError(
+            "kernel must be a stationary ARD kernel (gpdmp.core.kernels.SquaredExponential, "
+            f"Matern52) or its name, got {type(kernel).__name__}"
+        )
+    return kernel
+
+
 class _FittedGP:
     """What the exact and the sparse GP share once fitted: the training data and each
     group's hyperparameters (attributes ``_fitted``, ``_X``, ``_Y``, ``_single``,
@@ -106,6 +122,24 @@ class _FittedGP:
 
     #: Attributes of a group that must be finite once fitted.
     _GROUP_STATE: tuple[str, ...] = ()
+
+    def _take_settings(self, s: GPSettings, kernel: Any) -> None:
+        """Keep the options both GPs share (checked here: the groups) and the kernel."""
+        if isinstance(s.groups, str) and s.groups not in ("shared", "per_output"):
+            raise GPError(f"groups must be 'shared', 'per_output' or a mapping, got {s.groups!r}")
+        self.kernel = _as_kernel(kernel)
+        self.groups = s.groups
+        self.mean = s.mean
+        self.normalize_x = bool(s.normalize_x)
+        self.standardize = bool(s.standardize)
+        self.optimize = bool(s.optimize)
+        self.n_restarts = int(s.n_restarts)
+        self.seed = int(s.seed)
+        self.bounds = s.bounds if s.bounds is not None else GPBounds()
+        self.priors = s.priors
+        self.init = s.init
+        self.max_iter = int(s.max_iter)
+        self._fitted = False
 
     def _extra_state(self) -> tuple[tuple[str, np.ndarray], ...]:
         """Named arrays of the fitted state beyond the preprocessing (must be finite)."""
