@@ -42,11 +42,6 @@ plugins:
           paths: [src]
           options:
             docstring_style: numpy
-            # functions taking **keywords (fields of a settings object) document each
-            # keyword as a parameter; griffe would flag them as unknown and untyped
-            docstring_options:
-              warn_unknown_params: false
-              warn_missing_types: false
             show_source: false
             show_root_heading: true
             show_root_full_path: false

@@ -237,6 +237,8 @@ class GaussianProcess(PredictMixin, _FittedGP):
         (default, paper eq. 2) or :class:`~gpdmp.core.kernels.Matern52` (or their
         names). Its own parameter values are not used: sf and the lengthscales are
         fitted per group.
+    Other Parameters
+    ----------------
     groups : "shared", "per_output" or mapping of str to column indices
         Which outputs share hyperparameters (and one Cholesky factor). A mapping must
         put every output column in exactly one group, e.g.

@@ -198,16 +198,24 @@ class SparseGaussianProcess(_FittedGP):
 
     Parameters
     ----------
-    settings, kernel, groups, mean, normalize_x, standardize, optimize, n_restarts, seed, bounds, priors, init, max_iter
-        As in :class:`~gpdmp.core.gp.GaussianProcess` (the kernel's form is shared); the hyperparameters are fitted
+    settings : GPSettings or None
+        As in :class:`~gpdmp.core.gp.GaussianProcess`; the hyperparameters are fitted
         (``optimize=True``) by an exact GP with these options on a random subset of
         ``subset_size`` training points, or taken from ``init`` (``optimize=False``).
+    kernel : ARDKernel, str or None
+        As in :class:`~gpdmp.core.gp.GaussianProcess` (the kernel's form is shared).
     n_inducing : int
         Number m of inducing inputs (at most the number of distinct training inputs).
     subset_size : int
         Size of the seeded random subset of the hyperparameter fit (>= 2).
     kmeans_iter : int
         Lloyd iterations of the k-means placing the inducing inputs.
+
+    Other Parameters
+    ----------------
+    groups, mean, normalize_x, standardize, optimize, n_restarts, seed, bounds, priors, init, max_iter : see GPSettings
+        The fields of :class:`~gpdmp.core.gp.GPSettings`, as in
+        :class:`~gpdmp.core.gp.GaussianProcess`; each replaces its field of ``settings``.
 
     Notes
     -----

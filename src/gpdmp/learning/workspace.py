@@ -295,31 +295,33 @@ class Workspace:
             The learned endpoints, shape (n, 3), metres, n >= 1.
         options
             The keywords below as one :class:`WorkspaceOptions` (not together with them).
-        n_ellipsoids
+        Other Parameters
+        ----------------
+        n_ellipsoids : int
             Number of ellipsoids K (k-means clusters); at most the number of
             distinct points.
-        margin_m
+        margin_m : float
             Added to every semi-axis, and the planes' distance beyond the extreme
             points, metres (>= 0).
-        regularization_m
+        regularization_m : float
             Standard deviation added in every direction of a cluster's covariance
             (metres, > 0), so that flat clusters (points on a plate) still get a
             thickness and single points a sphere.
-        plane_normal
+        plane_normal : array_like (3,) or None
             Normal of the two bounding planes; default the thinnest principal
             direction of the points.
-        n_planes
+        n_planes : int
             2 (both sides, as the paper), 0 (ellipsoids only).
-        seed
+        seed : int
             Seed of the k-means initialisation (the fit is deterministic).
-        bridge_m
+        bridge_m : float or None
             Every midpoint of two points closer than this (metres) is made part of
             the region: an ellipsoid that misses it is scaled up until it contains it
             (the smallest scaling among the ellipsoids). This closes the seams
             between neighbouring clusters. Default 1.5 x the median nearest-neighbour
             distance of the points; 0 disables it.
 
-        min_points
+        min_points : int
             At least this many points per ellipsoid on average: with few points
             the number of ellipsoids is ``max(1, min(n_ellipsoids, n // min_points))``
             (a sparse set is better covered by one ellipsoid than by four slivers).

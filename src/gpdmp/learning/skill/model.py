@@ -193,27 +193,29 @@ class Skill:
             cameras saw it), n >= 2.
         dmps
             One DMP per query, all with the same joints, basis and gains.
-        endpoints
+        Other Parameters
+        ----------------
+        endpoints : array_like or None
             True hand endpoints (n, 3), metres, used by :func:`loo_reach_error`;
             default the queries.
-        joint_names
+        joint_names : sequence of str or None
             Names of the D joints; default the robot's (``robot``), else ``joint_0 ..``.
-        hyperparameters
+        hyperparameters : str or mapping
             ``"per_group"`` (default: goal, weights of each joint, duration),
             ``"shared"``, ``"per_output"``, or a mapping group name -> columns.
-        gp_options
+        gp_options : mapping or None
             Extra keyword arguments of :class:`~gpdmp.core.gp.GaussianProcess`
             (default ``mean="linear"``, ``n_restarts=2``, lengthscales bounded
             below by :data:`DEFAULT_LENGTHSCALE_BOUNDS`).
-        workspace_options
+        workspace_options : mapping or None
             Keyword arguments of :meth:`Workspace.fit` (``n_ellipsoids``,
             ``margin_m``, ...).
-        max_goal_std_rad, max_relative_std
+        max_goal_std_rad, max_relative_std : float or None, float
             Default refusal thresholds of :meth:`query` (see :class:`Skill`).
-        init, optimize
+        init, optimize : Hyperparameters or mapping, bool
             Hyperparameters to start from (or to use as they are when
             ``optimize=False``), by group name.
-        kinematics
+        kinematics : object or None
             Opt-in kinematic refinement (beyond the paper): any object with
             ``forward_kinematics(q)`` and ``jacobian(q)`` (e.g. ``gpdmp.robot.hoap3.HOAP3()``).
             The GP then also predicts the true endpoint (3 extra outputs, the
@@ -224,22 +226,22 @@ class Skill:
             endpoints) or the predicted true endpoint (a skill learned from
             camera-seen endpoints: this cancels the cameras' bias). Default None:
             the paper's pure GP.
-        refine_steps
+        refine_steps : int
             Gauss-Newton steps of the refinement.
-        robot
+        robot : object or None
             The arm the skill is learned for (:class:`gpdmp.robot.arm.ArmModel`, or a
             :class:`SkillRobot`): recorded as :attr:`Skill.robot` (name, joint
             names, description hash); its joint names must be ``joint_names``
             and its joint count the DMPs'. Default: a record of ``joint_names``
             alone when they are given, else none.
-        context, context_columns, chart
+        context, context_columns, chart : str, array_like or TangentChart
             The task parameters beyond the position (see
             :meth:`from_demonstrations`): the context's name (or metadata keys),
             its columns (n, k) (``"position_yaw"``: cos, sin of the yaw;
             ``"pose"``: ``chart.to_vector`` of the final rotations) and, for
             ``"pose"``, the :class:`gpdmp.core.rotation.TangentChart`. Default
             ``"position"``: the paper's 3-D query.
-        gp
+        gp : str
             ``"auto"`` (default): the exact GP for up to
             :data:`gpdmp.core.gp_sparse.EXACT_MAX_N` demonstrations, the sparse GP
             (:class:`~gpdmp.core.gp_sparse.SparseGaussianProcess`) above; ``"exact"`` or
