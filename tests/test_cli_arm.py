@@ -20,6 +20,10 @@ from gpdmp.learning.database import MovementDatabase
 from gpdmp.learning.skill import HASH_KEY, Skill, SkillRobot, content_hash
 from gpdmp.robot.arm import load_arm
 
+# the module-scoped fixtures are computed once: every test of this file on one worker
+pytestmark = pytest.mark.xdist_group("cli_arm")
+
+
 ARM6 = Path(__file__).resolve().parent / "data" / "arm6.urdf"
 PANDA_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 

@@ -27,6 +27,10 @@ from gpdmp.learning.database import Demonstration
 from gpdmp.learning.skill import Skill
 from gpdmp.robot.hoap3 import HOAP3
 
+# the module-scoped fixtures are computed once: every test of this file on one worker
+pytestmark = pytest.mark.xdist_group("evaluation")
+
+
 ROBOT = HOAP3()
 LO = np.array([0.13, -0.19, 0.02])
 HI = np.array([0.18, -0.07, 0.10])

@@ -33,6 +33,10 @@ from gpdmp.robot.arm import ArmModel, load_arm
 from gpdmp.robot.protocols import ActiveHead, KinematicRobot, Robot, StereoCameras
 from gpdmp.robot.safety import GuardedRobot
 
+# the module-scoped fixtures are computed once: every test of this file on one worker
+pytestmark = pytest.mark.xdist_group("reach_arm")
+
+
 RATE_HZ = 120.0
 
 

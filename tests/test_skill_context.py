@@ -13,6 +13,10 @@ from gpdmp.learning.database import Demonstration
 from gpdmp.learning.skill import Skill
 from gpdmp.learning.workspace import ContextRange
 
+# the module-scoped fixtures are computed once: every test of this file on one worker
+pytestmark = pytest.mark.xdist_group("skill_context")
+
+
 RNG = np.random.default_rng(7)
 
 

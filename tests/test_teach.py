@@ -27,6 +27,10 @@ from gpdmp.teach.hoap3 import (
     visible_head_posture,
 )
 
+# the module-scoped fixtures are computed once: every test of this file on one worker
+pytestmark = pytest.mark.xdist_group("teach")
+
+
 ROBOT = HOAP3()
 # a small, fast configuration: one plate of 3 x 3 points, two side points
 SMALL = TeachingConfig(
