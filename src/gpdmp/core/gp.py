@@ -363,26 +363,8 @@ class GaussianProcess(PredictMixin, _FittedGP):
             raise _out_of_memory(X.shape[0], exc) from None
         return self
 
-    def _fit_checked(
-        self, X: np.ndarray, Y: np.ndarray, single: bool, warm: dict[str, Hyperparameters] | None
-    ) -> None:
-        """:meth:`_fit`, with an overflow anywhere and a non-finite result as GPError."""
-        try:
-            with np.errstate(over="ignore", invalid="ignore"):
-                self._fit(X, Y, single, warm)
-        except (OverflowError, FloatingPointError, np.linalg.LinAlgError) as exc:
-            self._fitted = False
-            raise GPError(f"the fit overflowed ({type(exc).__name__}: {exc})") from None
-        except MemoryError as exc:  # past the estimate of _check_memory
-            self._fitted = False
-            raise _out_of_memory(len(X), exc) from None
-        bad = self._nonfinite_state()
-        if bad:
-            self._fitted = False
-            raise GPError(
-                f"the fit produced non-finite {bad} (overflow: inputs or outputs too large "
-                "or degenerate)"
-            )
+    def _out_of_memory_error(self, n: int, exc: MemoryError) -> BaseException:
+        return _out_of_memory(n, exc)  # past the estimate of _check_memory
 
     _GROUP_STATE = ("theta", "L", "alpha")
 

@@ -311,26 +311,6 @@ class SparseGaussianProcess(_FittedGP):
         self._fit_checked(X.copy(), Y.copy(), single, warm=None)
         return self
 
-    def _fit_checked(
-        self, X: np.ndarray, Y: np.ndarray, single: bool, warm: dict[str, Hyperparameters] | None
-    ) -> None:
-        try:
-            with np.errstate(over="ignore", invalid="ignore"):
-                self._fit(X, Y, single, warm)
-        except (OverflowError, FloatingPointError, np.linalg.LinAlgError) as exc:
-            self._fitted = False
-            raise GPError(f"the fit overflowed ({type(exc).__name__}: {exc})") from None
-        except GPError:
-            self._fitted = False
-            raise
-        bad = self._nonfinite_state()
-        if bad:
-            self._fitted = False
-            raise GPError(
-                f"the fit produced non-finite {bad} (overflow: inputs or outputs too large "
-                "or degenerate)"
-            )
-
     _GROUP_STATE = ("theta", "P", "b", "w")
 
     def _extra_state(self) -> tuple[tuple[str, np.ndarray], ...]:

@@ -141,6 +141,37 @@ class _FittedGP:
         self.max_iter = int(s.max_iter)
         self._fitted = False
 
+    def _fit_checked(
+        self, X: np.ndarray, Y: np.ndarray, single: bool, warm: dict[str, Hyperparameters] | None
+    ) -> None:
+        """``_fit``, with an overflow anywhere and a non-finite result as GPError.
+
+        After any error the GP is not fitted (never half-fitted state).
+        """
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):
+                self._fit(X, Y, single, warm)  # type: ignore[attr-defined]
+        except (OverflowError, FloatingPointError, np.linalg.LinAlgError) as exc:
+            self._fitted = False
+            raise GPError(f"the fit overflowed ({type(exc).__name__}: {exc})") from None
+        except MemoryError as exc:
+            self._fitted = False
+            raise self._out_of_memory_error(len(X), exc) from None
+        except GPError:
+            self._fitted = False
+            raise
+        bad = self._nonfinite_state()
+        if bad:
+            self._fitted = False
+            raise GPError(
+                f"the fit produced non-finite {bad} (overflow: inputs or outputs too large "
+                "or degenerate)"
+            )
+
+    def _out_of_memory_error(self, n: int, exc: MemoryError) -> BaseException:
+        """The error a MemoryError of a fit on ``n`` points becomes (itself by default)."""
+        return exc
+
     def _extra_state(self) -> tuple[tuple[str, np.ndarray], ...]:
         """Named arrays of the fitted state beyond the preprocessing (must be finite)."""
         return ()
