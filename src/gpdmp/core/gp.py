@@ -54,6 +54,7 @@ from gpdmp.core._gp.checks import (
     _resolve_groups,
     _targets,
 )
+from gpdmp.core._gp.io import split_header
 from gpdmp.core._gp.linalg import (
     LOG_2PI,
     _cholesky,
@@ -657,14 +658,7 @@ class GaussianProcess(PredictMixin, _FittedGP):
     @classmethod
     def from_npz_arrays(cls, arrays: Mapping[str, np.ndarray], where: str) -> GaussianProcess:
         """Rebuild a process from :meth:`npz_arrays` (validated as in :meth:`load`)."""
-        arrays = dict(arrays)
-        try:
-            meta_text = arrays.pop("meta")
-            if meta_text.ndim != 0 or meta_text.dtype.kind != "U":
-                raise GPError("its 'meta' array is not a JSON text")
-            meta = load_json(str(meta_text), error_cls=GPError, what="Gaussian process header")
-        except (KeyError, ValueError) as exc:
-            raise GPError(f"cannot read Gaussian process file {where!r}: {exc}") from None
+        meta, arrays = split_header(arrays, where)
         return cls._from_meta(meta, arrays, where)
 
     @classmethod

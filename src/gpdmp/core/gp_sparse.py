@@ -54,7 +54,7 @@ from typing import Any, Literal
 import numpy as np
 from scipy.linalg import lapack, solve_triangular
 
-from gpdmp._io import atomic_write, load_json, load_npz
+from gpdmp._io import atomic_write, load_npz
 from gpdmp.core import gp as _gp
 from gpdmp.core._gp import sparse_io as _gp_sparse_io
 from gpdmp.core._gp.checks import (
@@ -66,6 +66,7 @@ from gpdmp.core._gp.checks import (
     _resolve_groups,
     _targets,
 )
+from gpdmp.core._gp.io import split_header
 from gpdmp.core._gp.linalg import LOG_2PI as _LOG_2PI
 from gpdmp.core._gp.linalg import _cholesky
 from gpdmp.core._gp.sparse_state import _CHUNK, _kmeans, _SGroup, _statistics
@@ -746,14 +747,7 @@ class SparseGaussianProcess(_FittedGP):
     @classmethod
     def from_npz_arrays(cls, arrays: Mapping[str, np.ndarray], where: str) -> SparseGaussianProcess:
         """Rebuild a process from :meth:`npz_arrays` (validated as in :meth:`load`)."""
-        arrays = dict(arrays)
-        try:
-            meta_text = arrays.pop("meta")
-            if meta_text.ndim != 0 or meta_text.dtype.kind != "U":
-                raise GPError("its 'meta' array is not a JSON text")
-            meta = load_json(str(meta_text), error_cls=GPError, what="Gaussian process header")
-        except (KeyError, ValueError) as exc:
-            raise GPError(f"cannot read Gaussian process file {where!r}: {exc}") from None
+        meta, arrays = split_header(arrays, where)
         if not isinstance(meta, dict) or meta.get("format") != _FORMAT:
             raise GPError(f"{where!r} is not a saved gpdmp sparse Gaussian process")
         if meta.get("version") != _FORMAT_VERSION or isinstance(meta.get("version"), bool):

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from gpdmp._io import load_json
 from gpdmp.core._gp.checks import _resolve_groups
 from gpdmp.core._gp.state import _Group, _Preprocessing
 from gpdmp.core.gp_params import MEAN_FUNCTIONS, GPBounds, GPPriors, LogNormalPrior
@@ -229,3 +230,16 @@ def validate_consistency(gp: Any) -> None:
         col = np.sqrt(np.einsum("ij,ij->j", L, L))
         close(f"z of group {g.name!r}", L @ g.z, Yg, np.sqrt(row2)[:, None] * zn + np.abs(Yg))
         close(f"alpha of group {g.name!r}", L.T @ g.alpha, g.z, col[:, None] * an)
+
+
+def split_header(arrays: Mapping[str, np.ndarray], where: str) -> tuple[Any, dict[str, np.ndarray]]:
+    """The JSON header of a saved GP (its ``meta`` array) and the other arrays; else GPError."""
+    arrays = dict(arrays)
+    try:
+        meta_text = arrays.pop("meta")
+        if meta_text.ndim != 0 or meta_text.dtype.kind != "U":
+            raise GPError("its 'meta' array is not a JSON text")
+        meta = load_json(str(meta_text), error_cls=GPError, what="Gaussian process header")
+    except (KeyError, ValueError) as exc:
+        raise GPError(f"cannot read Gaussian process file {where!r}: {exc}") from None
+    return meta, arrays
